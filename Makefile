@@ -1,0 +1,51 @@
+# The user-facing commands. Set-up on a fresh machine is one of:
+#   make demo   -- the main job (regenerate if stale, build, simulate, compare, report)
+#   make test   -- the test suite (what CI runs)
+# Both bootstrap .venv (PyPI) and Debian packages when missing, and are quick
+# when already set up.
+
+VENV   := .venv
+PY     := $(VENV)/bin/python
+BUILD  := build
+# FROZEN=1: stop on drift instead of regenerating (default in CI).
+FROZEN ?= $(if $(CI),1,0)
+
+.PHONY: all bootstrap demo test generate check harness harness-rig lint bench clean help
+
+all: demo
+
+help:
+	@echo "make demo      main job: regenerate if stale, build, simulate the paper scenario, compare, report"
+	@echo "make test      run the test suite (what CI runs)"
+	@echo "make generate  regenerate generated/ from models/"
+	@echo "make check     fail if generated/ does not match models/"
+	@echo "make harness   build the C harness (equivalence and rig builds) under build/"
+	@echo "make lint      ruff over the Python sources"
+	@echo "make bench     benchmarks -> BENCHMARKS.md"
+
+bootstrap:
+	@tools/bootstrap.sh
+
+generate: bootstrap
+	$(PY) -m codegen generate
+
+check: bootstrap
+	$(PY) -m codegen check
+
+harness: bootstrap
+	$(PY) -m tools.heli build
+
+lint: bootstrap
+	$(VENV)/bin/ruff check models codegen tools tests
+
+test: bootstrap
+	$(PY) -m pytest
+
+demo: bootstrap
+	$(PY) -m tools.heli demo $(if $(filter 1,$(FROZEN)),--frozen,)
+
+bench: bootstrap
+	$(PY) -m tools.heli bench
+
+clean:
+	rm -rf $(BUILD) out

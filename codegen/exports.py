@@ -1,0 +1,156 @@
+"""The one list of exported functions: name, inputs, outputs, C file.
+
+Every generated symbol is ``heli_<what>``. Generation runs once over
+:data:`EXPORTS`; the loader, the layout header and the tests all read it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+
+from models import closedloop, controller, plant, reference, signals
+from models.backend import CasadiBackend as B
+
+
+@dataclass(frozen=True)
+class Port:
+    """One input or output of an exported function.
+
+    Parameters
+    ----------
+    name : str
+        Argument name (also the CasADi name).
+    size : int
+        Number of doubles.
+    layout : str
+        Name of the :mod:`models.signals` vector giving the slot layout, or a
+        unit for scalars.
+    doc : str
+        Meaning.
+    """
+
+    name: str
+    size: int
+    layout: str
+    doc: str
+
+
+@dataclass(frozen=True)
+class Export:
+    """An exported function.
+
+    Parameters
+    ----------
+    name : str
+        C symbol (``heli_...``).
+    file : str
+        Stem of the generated ``.c``/``.h`` pair it lives in.
+    doc : str
+        What it computes.
+    inputs, outputs : tuple of Port
+        Argument layout.
+    """
+
+    name: str
+    file: str
+    doc: str
+    inputs: tuple[Port, ...]
+    outputs: tuple[Port, ...]
+
+
+def _vp(name: str, vec: signals.Vector, doc: str) -> Port:
+    return Port(name, vec.size, vec.key, doc)
+
+
+def _sp(name: str, unit: str, doc: str) -> Port:
+    return Port(name, 1, unit, doc)
+
+
+T = _sp("t", "s", "time")
+DT = _sp("dt", "s", "step")
+Zp = _vp("z", signals.Z, "plant state")
+Rp = _vp("r", signals.REF, "reference and its derivatives")
+ESTp = _vp("est", signals.EST, "adaptive estimates")
+PCp = _vp("pc", signals.PC, "controller parameters")
+PPp = _vp("pp", signals.PP, "plant parameters")
+REFPp = _vp("refp", signals.REFP, "reference parameters")
+Xp = _vp("x", signals.X, "closed-loop state [z, est]")
+Vp = _vp("v", signals.V, "commanded motor voltages (clipped by the amplifier model)")
+
+EXPORTS: tuple[Export, ...] = (
+    Export("heli_reference", "heli_reference",
+           "reference z_d1, z_d3 and first/second derivatives at time t",
+           (T, REFPp), (_vp("r", signals.REF, "reference"),)),
+    Export("heli_ctrl_step", "heli_ctrl",
+           "the control law (5.16)-(5.28) and the (5.11) input path at one instant",
+           (T, Zp, Rp, ESTp, PCp, PPp),
+           (_vp("u", signals.U, "u before h"), _vp("hu", signals.HU, "h(u)"),
+            Port("v_cmd", 2, "V", "voltages before the amplifier clip"),
+            _vp("v", signals.V, "voltages after the clip (what to write)"),
+            Port("est_dot", signals.EST.size, "EST", "time derivative of the estimates (5.25)-(5.28)"),
+            _vp("diag", signals.DIAG, "diagnostics"))),
+    Export("heli_plant_rhs", "heli_plant",
+           "plant (5.9)-(5.10) with amplifier clip: dz/dt",
+           (Zp, Vp, PPp), (Port("z_dot", 4, "Z", "dz/dt"),)),
+    Export("heli_plant_rk4", "heli_plant",
+           "one RK4 step of the plant with the voltages held (zero-order hold)",
+           (DT, Zp, Vp, PPp), (Port("z_next", 4, "Z", "state at t + dt"),)),
+    Export("heli_cl_rhs", "heli_cl",
+           "continuous-time closed loop dX/dt (reference, controller, plant, estimates)",
+           (T, Xp, REFPp, PCp, PPp), (Port("x_dot", signals.X.size, "X", "dX/dt"),)),
+    Export("heli_cl_rk4", "heli_cl",
+           "one fixed-step RK4 step of the continuous-time closed loop",
+           (T, DT, Xp, REFPp, PCp, PPp), (Port("x_next", signals.X.size, "X", "X at t + dt"),)),
+)
+
+
+def _syms(ports: tuple[Port, ...]) -> list[ca.SX]:
+    return [ca.SX.sym(p.name, p.size) for p in ports]
+
+
+def build(e: Export, options: dict[str, object]) -> ca.Function:
+    """Build the CasADi Function of an export from the models.
+
+    Parameters
+    ----------
+    e : Export
+        The export.
+    options : dict
+        CasADi Function options (e.g. ``{"cse": True}``).
+
+    Returns
+    -------
+    casadi.Function
+        Named inputs and outputs as in ``e``.
+    """
+    a = _syms(e.inputs)
+    if e.name == "heli_reference":
+        out = [ca.vertcat(*reference.reference(B, a[0], a[1]))]
+    elif e.name == "heli_ctrl_step":
+        c = controller.controller(B, *a)
+        out = [ca.vertcat(*c[k]) for k in ("u", "hu", "v_cmd", "v", "est_dot", "diag")]
+    elif e.name == "heli_plant_rhs":
+        out = [ca.vertcat(*plant.rhs(B, *a))]
+    elif e.name == "heli_plant_rk4":
+        dt, z, v, pp = a
+        out = [ca.vertcat(*closedloop.rk4(lambda _t, zz: plant.rhs(B, zz, v, pp), 0, dt, z))]
+    elif e.name == "heli_cl_rhs":
+        out = [ca.vertcat(*closedloop.rhs(B, *a))]
+    elif e.name == "heli_cl_rk4":
+        t, dt, x, refp, pc, pp = a
+        out = [ca.vertcat(*closedloop.rk4(
+            lambda tt, xx: closedloop.rhs(B, tt, xx, refp, pc, pp), t, dt, x))]
+    else:
+        raise KeyError(e.name)
+    return ca.Function(e.name, a, out, [p.name for p in e.inputs], [p.name for p in e.outputs],
+                       dict(options))
+
+
+def by_name(name: str) -> Export:
+    """The export called ``name``."""
+    for e in EXPORTS:
+        if e.name == name:
+            return e
+    raise KeyError(name)

@@ -1,0 +1,7 @@
+"""Symbolic models of the Quanser 2-DOF helicopter and the chapter's controller.
+
+One source of truth: :mod:`models.params` (numbers), :mod:`models.signals`
+(vector layouts), :mod:`models.plant`, :mod:`models.timing`,
+:mod:`models.reference`, :mod:`models.controller`, :mod:`models.closedloop`
+(equations), :mod:`models.scenario` (run-time parameter vectors).
+"""

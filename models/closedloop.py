@@ -1,0 +1,64 @@
+"""The continuous-time closed loop (as in the chapter) and its RK4 step.
+
+Closed-loop state X = [z (4), estimates (7)] (:data:`models.signals.X`).
+The controller is evaluated inside every RK4 stage, so the RK4 step
+integrates the continuous-time loop of the chapter, not a sampled one.
+"""
+
+from __future__ import annotations
+
+from models import plant
+from models.backend import Backend, Expr
+from models.controller import controller
+from models.reference import reference
+
+
+def rhs(b: Backend, t: Expr, x: Expr, refp: Expr, pc: Expr, pp: Expr) -> list[Expr]:
+    """dX/dt of the closed loop.
+
+    Parameters
+    ----------
+    b : Backend
+        Symbolic backend.
+    t : Expr
+        Time (s), scalar.
+    x : Expr
+        Closed-loop state X, shape (11,).
+    refp, pc, pp : Expr
+        Reference (6,), controller (31,) and plant (14,) parameters.
+
+    Returns
+    -------
+    list of Expr
+        dX/dt, shape (11,).
+    """
+    r = reference(b, t, refp)
+    z, est = x[0:4], x[4:11]
+    c = controller(b, t, z, r, est, pc, pp)
+    return list(plant.rhs(b, z, c["v_cmd"], pp)) + list(c["est_dot"])
+
+
+def rk4(f: object, t: Expr, dt: Expr, x: Expr) -> list[Expr]:
+    """One classical RK4 step of ``dx/dt = f(t, x)``.
+
+    Parameters
+    ----------
+    f : callable
+        ``f(t, x) -> list`` of the same length as ``x``.
+    t, dt : Expr
+        Time and step (s).
+    x : Expr
+        State, shape (n,).
+
+    Returns
+    -------
+    list of Expr
+        State at t + dt, shape (n,).
+    """
+    n = x.numel() if hasattr(x, "numel") else len(x)
+    xs = [x[i] for i in range(n)]
+    k1 = f(t, xs)
+    k2 = f(t + dt / 2, [xs[i] + dt / 2 * k1[i] for i in range(n)])
+    k3 = f(t + dt / 2, [xs[i] + dt / 2 * k2[i] for i in range(n)])
+    k4 = f(t + dt, [xs[i] + dt * k3[i] for i in range(n)])
+    return [xs[i] + dt / 6 * (k1[i] + 2 * k2[i] + 2 * k3[i] + k4[i]) for i in range(n)]

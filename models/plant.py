@@ -1,0 +1,191 @@
+"""The helicopter plant: equations (5.9)-(5.10) and the control-oriented form (5.11).
+
+State z = [theta, theta_dot, psi, psi_dot] (:data:`models.signals.Z`), input
+the motor voltages V = [V_p, V_y]; parameters PP (:data:`models.signals.PP`).
+The amplifier saturates V to +-V_max_p, +-V_max_y before it reaches the motors
+(part of the physical plant). Note: the letter psi is the yaw angle here; the
+prescribed-time function is ``psi_t`` everywhere in code.
+"""
+
+from __future__ import annotations
+
+from models import signals
+from models.backend import Backend, Expr
+
+
+def _pp(pp: Expr, *names: str) -> list[Expr]:
+    """Entries of the plant parameter vector by name (layout of signals.PP)."""
+    return [pp[signals.PP.index(n)] for n in names]
+
+
+def clip(b: Backend, v: Expr, lim: Expr) -> Expr:
+    """Saturate ``v`` to [-lim, lim] (SAFETY: the amplifier limit).
+
+    Parameters
+    ----------
+    b : Backend
+        Symbolic backend.
+    v, lim : Expr
+        Scalar value and positive limit.
+
+    Returns
+    -------
+    Expr
+        min(max(v, -lim), lim).
+    """
+    return b.fmin(b.fmax(v, -lim), lim)
+
+
+def amplifier(b: Backend, v: Expr, pp: Expr) -> list[Expr]:
+    """The hardware clip of both motor voltages.
+
+    Parameters
+    ----------
+    b : Backend
+        Symbolic backend.
+    v : Expr
+        Commanded voltages, shape (2,).
+    pp : Expr
+        Plant parameters PP, shape (14,).
+
+    Returns
+    -------
+    list of Expr
+        Applied voltages, shape (2,).
+    """
+    vmp, vmy = _pp(pp, "V_max_p", "V_max_y")
+    return [clip(b, v[0], vmp), clip(b, v[1], vmy)]
+
+
+def torques(v: Expr, pp: Expr) -> list[Expr]:
+    """Generalised torques (5.14)-(5.15): [K_pp V_p + K_py V_y, K_yp V_p + K_yy V_y].
+
+    Parameters
+    ----------
+    v : Expr
+        Applied voltages, shape (2,).
+    pp : Expr
+        Plant parameters PP.
+
+    Returns
+    -------
+    list of Expr
+        Torques (N m), shape (2,).
+    """
+    kpp, kpy, kyp, kyy = _pp(pp, "K_pp", "K_py", "K_yp", "K_yy")
+    return [kpp * v[0] + kpy * v[1], kyp * v[0] + kyy * v[1]]
+
+
+def k_inverse(v: Expr, pp: Expr) -> list[Expr]:
+    """V = K^-1 tau, the inverse of :func:`torques`.
+
+    Parameters
+    ----------
+    v : Expr
+        Torques (N m), shape (2,).
+    pp : Expr
+        Plant parameters PP.
+
+    Returns
+    -------
+    list of Expr
+        Voltages (V), shape (2,).
+    """
+    kpp, kpy, kyp, kyy = _pp(pp, "K_pp", "K_py", "K_yp", "K_yy")
+    det = kpp * kyy - kpy * kyp
+    return [(kyy * v[0] - kpy * v[1]) / det, (kpp * v[1] - kyp * v[0]) / det]
+
+
+def rhs(b: Backend, z: Expr, v_cmd: Expr, pp: Expr) -> list[Expr]:
+    """Plant right-hand side (5.9)-(5.10), driven by the commanded voltages.
+
+    Parameters
+    ----------
+    b : Backend
+        Symbolic backend.
+    z : Expr
+        State Z, shape (4,).
+    v_cmd : Expr
+        Commanded motor voltages, shape (2,); clipped by :func:`amplifier`.
+    pp : Expr
+        Plant parameters PP, shape (14,). ``yaw_inertia`` = 0 uses J_y as in
+        (5.10); 1 uses J_y + m l^2 cos^2(theta) (Lagrangian of the rig).
+
+    Returns
+    -------
+    list of Expr
+        dz/dt, shape (4,).
+    """
+    jp, jy, bp, by, m, l, g, yaw_model = _pp(
+        pp, "J_p", "J_y", "B_p", "B_y", "m_h", "l_cm", "g", "yaw_inertia")
+    v = amplifier(b, v_cmd, pp)
+    tau = torques(v, pp)
+    th, thd, psd = z[0], z[1], z[3]
+    s, c = b.sin(th), b.cos(th)
+    ml2 = m * l * l
+    jt = jp + ml2
+    thdd = (-bp * thd - ml2 * psd * psd * s * c - m * g * l * c + tau[0]) / jt
+    jy_eff = b.if_else(b.eq(yaw_model, 0), jy, jy + ml2 * c * c)
+    psdd = (2 * ml2 * psd * s * c * thd - by * psd + tau[1]) / jy_eff
+    return [thd, thdd, psd, psdd]
+
+
+def theta1(b: Backend, z: Expr) -> list[Expr]:
+    """Regressor Theta_1(z) of (5.11), shape (3,)."""
+    s, c = b.sin(z[0]), b.cos(z[0])
+    return [-z[1], -c, -z[3] * z[3] * c * s]
+
+
+def theta2(b: Backend, z: Expr) -> list[Expr]:
+    """Regressor Theta_2(z) of (5.11), shape (2,)."""
+    s, c = b.sin(z[0]), b.cos(z[0])
+    return [-z[3], z[1] * z[3] * c * s]
+
+
+def true_parameters(pp: Expr) -> tuple[list[Expr], list[Expr], Expr, Expr]:
+    """Phi_1, Phi_2, b_p, b_y of (5.11) from the physical parameters.
+
+    Parameters
+    ----------
+    pp : Expr
+        Plant parameters PP.
+
+    Returns
+    -------
+    phi1 : list of Expr
+        Shape (3,).
+    phi2 : list of Expr
+        Shape (2,).
+    b_p, b_y : Expr
+        Input gains.
+    """
+    jp, jy, bp, by, m, l, g = _pp(pp, "J_p", "J_y", "B_p", "B_y", "m_h", "l_cm", "g")
+    ml2 = m * l * l
+    jt = jp + ml2
+    return [bp / jt, m * g * l / jt, ml2 / jt], [by / jy, 2 * ml2 / jy], 1 / jt, 1 / jy
+
+
+def rhs_control_oriented(b: Backend, z: Expr, tau: Expr, pp: Expr) -> list[Expr]:
+    """Control-oriented form (5.11) driven by torques tau = K V.
+
+    Parameters
+    ----------
+    b : Backend
+        Symbolic backend.
+    z : Expr
+        State Z, shape (4,).
+    tau : Expr
+        Torques [K_pp V_p + K_py V_y, K_yp V_p + K_yy V_y], shape (2,).
+    pp : Expr
+        Plant parameters PP (``yaw_inertia`` must be 0: (5.11) assumes (5.10)).
+
+    Returns
+    -------
+    list of Expr
+        dz/dt, shape (4,).
+    """
+    phi1, phi2, bp, by = true_parameters(pp)
+    t1, t2 = theta1(b, z), theta2(b, z)
+    z2d = sum(t1[i] * phi1[i] for i in range(3)) + bp * tau[0]
+    z4d = sum(t2[i] * phi2[i] for i in range(2)) + by * tau[1]
+    return [z[1], z2d, z[3], z4d]

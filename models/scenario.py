@@ -1,0 +1,474 @@
+"""The scenario format: one JSON file read by Python (``json``) and C (cJSON).
+
+The schema below is the single definition of every key: its type, unit,
+range, default and meaning. ``python -m codegen generate`` exports it to
+``generated/heli_scenario_schema.h`` so that the C reader validates exactly
+the same rules; the README's key-by-key table is printed from it
+(``python -m codegen schema``).
+
+Keys are written in nested objects in the file and named by their dotted path
+(``gains.gamma1``). Angles are in degrees where people think in degrees
+(keys ending in ``_deg`` / ``_deg_s``); everything is converted to SI on load.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from models import params, signals
+
+SCHEMA_ID = "heli-scenario/1"
+
+
+class ScenarioError(ValueError):
+    """A scenario file is invalid; the message names the key."""
+
+
+@dataclass(frozen=True)
+class Key:
+    """One scenario key.
+
+    Parameters
+    ----------
+    path : str
+        Dotted path, e.g. ``"gains.gamma1"``.
+    kind : str
+        ``number``, ``integer``, ``bool``, ``enum``, ``vector`` or ``matrix``.
+    unit : str
+        Unit of the value as written in the file.
+    doc : str
+        Meaning.
+    default : Any
+        Default value; ``None`` means the key is required.
+    lo, hi : float
+        Allowed range (every element of a vector or matrix).
+    lo_open : bool
+        Whether ``lo`` itself is excluded (``> lo`` instead of ``>= lo``).
+    choices : tuple of str
+        Allowed strings of an ``enum``.
+    n : int
+        Length of a ``vector``; rows = cols of a ``matrix``.
+    """
+
+    path: str
+    kind: str
+    unit: str
+    doc: str
+    default: Any = None
+    lo: float = -math.inf
+    hi: float = math.inf
+    lo_open: bool = False
+    choices: tuple[str, ...] = ()
+    n: int = 0
+
+
+_POS = {"lo": 0.0, "lo_open": True}
+_R = params.RIG
+
+SCHEMA: tuple[Key, ...] = (
+    Key("schema", "enum", "", "format identifier", choices=(SCHEMA_ID,)),
+    Key("name", "string", "", "free-text scenario name", default=""),
+    # plant
+    Key("plant.parameter_set", "enum", "", "physical parameter set (models/params.py)",
+        choices=tuple(params.PARAMETER_SETS)),
+    Key("plant.yaw_inertia", "enum", "", "plant yaw inertia: J_y as in (5.10), or J_y + m l^2 cos^2 theta",
+        default="seed", choices=signals.YAW_INERTIA_MODELS),
+    # initial state
+    Key("initial.theta_deg", "number", "deg", "z1(0), pitch angle", lo=-90.0, hi=90.0),
+    Key("initial.theta_dot_deg_s", "number", "deg/s", "z2(0), pitch rate", lo=-1000.0, hi=1000.0),
+    Key("initial.psi_deg", "number", "deg", "z3(0), yaw angle", lo=-3600.0, hi=3600.0),
+    Key("initial.psi_dot_deg_s", "number", "deg/s", "z4(0), yaw rate", lo=-1000.0, hi=1000.0),
+    # reference
+    Key("reference.pitch_amp_deg", "number", "deg", "pitch reference amplitude", lo=-90.0, hi=90.0),
+    Key("reference.pitch_freq_hz", "number", "Hz", "pitch reference frequency", lo=0.0, hi=50.0),
+    Key("reference.pitch_offset_deg", "number", "deg", "pitch reference offset", default=0.0, lo=-90.0, hi=90.0),
+    Key("reference.yaw_amp_deg", "number", "deg", "yaw reference amplitude", lo=-3600.0, hi=3600.0),
+    Key("reference.yaw_freq_hz", "number", "Hz", "yaw reference frequency", lo=0.0, hi=50.0),
+    Key("reference.yaw_offset_deg", "number", "deg", "yaw reference offset", default=0.0, lo=-3600.0, hi=3600.0),
+    # prescribed time
+    Key("timing.tp", "number", "s", "prescribed time t_p", hi=1e6, **_POS),
+    Key("timing.ts", "number", "s", "freeze time t_s (0 <= t_s < t_p): psi held at psi(t_s) from t_s on",
+        lo=0.0, hi=1e6),
+    Key("timing.psi_kind", "enum", "", "psi(t, t_p): tp_over = t_p/(t_p-t), inverse = 1/(t_p-t), "
+        "power = (t_p/(t_p-t))^m", default="tp_over", choices=signals.PSI_KINDS),
+    Key("timing.psi_m", "number", "1", "exponent m of psi_kind power (m >= 1, Definition 5.3)",
+        default=1.0, lo=1.0, hi=20.0),
+    # gains
+    Key("gains.gamma1", "number", "1", "gamma_1 of (5.20)", hi=1e6, **_POS),
+    Key("gains.gamma2", "number", "1", "gamma_2 of (5.23)", hi=1e6, **_POS),
+    Key("gains.gamma3", "number", "1", "gamma_3 of (5.21)", hi=1e6, **_POS),
+    Key("gains.gamma4", "number", "1", "gamma_4 of (5.24)", hi=1e6, **_POS),
+    Key("gains.a1", "number", "1", "a_1* of (5.23)", hi=1e6, **_POS),
+    Key("gains.a2", "number", "1", "a_2* of (5.24)", hi=1e6, **_POS),
+    Key("gains.xi1", "matrix", "1", "Xi_1 of (5.25), symmetric positive definite 3x3", n=3, lo=-1e6, hi=1e6),
+    Key("gains.xi2", "matrix", "1", "Xi_2 of (5.26), symmetric positive definite 2x2", n=2, lo=-1e6, hi=1e6),
+    Key("gains.ups1", "number", "1", "Upsilon_1 of (5.27)", hi=1e6, **_POS),
+    Key("gains.ups2", "number", "1", "Upsilon_2 of (5.28)", hi=1e6, **_POS),
+    # bounds
+    Key("bounds.q1", "number", "rad/s", "bound of h_1(sigma_1)", hi=1e6, **_POS),
+    Key("bounds.qp", "number", "N m", "bound of h_p(u_p)", hi=1e6, **_POS),
+    Key("bounds.q2", "number", "rad/s", "bound of h_2(sigma_2)", hi=1e6, **_POS),
+    Key("bounds.qy", "number", "N m", "bound of h_y(u_y)", hi=1e6, **_POS),
+    Key("input_path", "enum", "", "reading of the (5.11) input path (models/signals.py INPUT_PATHS)",
+        default="torque", choices=signals.INPUT_PATHS),
+    # initial estimates
+    Key("estimates.phi0", "enum", "", "Phi_hat(0): zero, nominal (true values of the set) or given",
+        default="zero", choices=("zero", "nominal", "given")),
+    Key("estimates.phi1", "vector", "", "Phi1_hat(0) when phi0 = given", default=(0.0, 0.0, 0.0),
+        n=3, lo=-1e6, hi=1e6),
+    Key("estimates.phi2", "vector", "", "Phi2_hat(0) when phi0 = given", default=(0.0, 0.0), n=2,
+        lo=-1e6, hi=1e6),
+    Key("estimates.rho0", "enum", "", "rho_hat(0): nominal (1/b of the set) or given",
+        default="nominal", choices=("nominal", "given")),
+    Key("estimates.rho", "vector", "kg m^2", "rho_hat(0) when rho0 = given", default=(1.0, 1.0), n=2,
+        lo=0.0, hi=1e6, lo_open=True),
+    # simulation
+    Key("sim.t_end", "number", "s", "end time", hi=3600.0, **_POS),
+    Key("sim.dt", "number", "s", "integration step (continuous mode) or plant sub-step (sampled)",
+        hi=0.01, **_POS),
+    Key("sim.mode", "enum", "", "continuous (controller in every RK4 stage) or sampled (ZOH)",
+        default="continuous", choices=("continuous", "sampled")),
+    Key("sim.decimate", "integer", "1", "write every n-th step to the CSV", default=10, lo=1, hi=1e9),
+    # rig (sampled mode of the simulator and the rig loop)
+    Key("rig.sample_rate_hz", "number", "Hz", "controller sample rate", default=_R["sample_rate"].value,
+        lo=10.0, hi=100000.0),
+    Key("rig.run_time_s", "number", "s", "rig loop stops (safely) after this time", default=30.0,
+        hi=3600.0, **_POS),
+    Key("rig.backend", "enum", "", "I/O backend of the rig loop", default="sim",
+        choices=("sim", "udp", "quanser")),
+    Key("rig.theta_limit_deg", "number", "deg", "safe stop if |pitch| exceeds this", default=60.0,
+        hi=90.0, **_POS),
+    Key("rig.psi_limit_deg", "number", "deg", "safe stop if |yaw| exceeds this", default=180.0,
+        hi=3600.0, **_POS),
+    Key("rig.rate_limit_deg_s", "number", "deg/s", "safe stop if a rate exceeds this", default=400.0,
+        hi=1e5, **_POS),
+    Key("rig.theta_rest_deg", "number", "deg", "pitch angle at encoder zero (nose resting down)",
+        default=math.degrees(_R["theta_rest"].value), lo=-90.0, hi=90.0),
+    Key("rig.enc_counts_p", "number", "counts/rev", "pitch encoder resolution",
+        default=_R["enc_counts_p"].value, **_POS, hi=1e9),
+    Key("rig.enc_counts_y", "number", "counts/rev", "yaw encoder resolution",
+        default=_R["enc_counts_y"].value, **_POS, hi=1e9),
+    Key("rig.enc_sign_p", "number", "1", "pitch encoder sign (+1 or -1)", default=_R["enc_sign_p"].value,
+        lo=-1.0, hi=1.0),
+    Key("rig.enc_sign_y", "number", "1", "yaw encoder sign (+1 or -1)", default=_R["enc_sign_y"].value,
+        lo=-1.0, hi=1.0),
+    Key("rig.vel_filter_wc", "number", "rad/s", "velocity filter cut-off", default=_R["vel_filter_wc"].value,
+        hi=1e5, **_POS),
+    Key("rig.vel_filter_zeta", "number", "1", "velocity filter damping", default=_R["vel_filter_zeta"].value,
+        hi=10.0, **_POS),
+    Key("rig.udp_port", "integer", "1", "UDP plant server port on 127.0.0.1", default=47555, lo=1024,
+        hi=65535),
+    Key("rig.udp_timeout_ms", "number", "ms", "receive timeout of one UDP reply", default=5.0, hi=1000.0,
+        **_POS),
+    Key("rig.udp_max_lost", "integer", "1", "lost/late packets in a row before a safe stop", default=5,
+        lo=1, hi=1000),
+    Key("rig.max_overrun_streak", "integer", "1", "missed deadlines in a row before a safe stop",
+        default=10, lo=1, hi=100000),
+    Key("rig.lock_memory", "bool", "", "mlockall before the loop (if permitted)", default=True),
+    Key("rig.realtime", "bool", "", "SCHED_FIFO (if permitted)", default=True),
+)
+
+SCHEMA_BY_PATH: dict[str, Key] = {k.path: k for k in SCHEMA}
+
+
+def _flatten(obj: dict[str, Any], prefix: str = "") -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for k, v in obj.items():
+        path = f"{prefix}{k}"
+        if isinstance(v, dict):
+            if not v:
+                raise ScenarioError(f"{path}: empty section")
+            out.update(_flatten(v, path + "."))
+        else:
+            out[path] = v
+    return out
+
+
+def _is_num(v: Any) -> bool:
+    return isinstance(v, int | float) and not isinstance(v, bool)
+
+
+def _check_range(key: Key, x: float) -> None:
+    if not math.isfinite(x):
+        raise ScenarioError(f"{key.path}: must be finite, got {x!r}")
+    low_bad = x <= key.lo if key.lo_open else x < key.lo
+    if low_bad or x > key.hi:
+        lb = "(" if key.lo_open else "["
+        raise ScenarioError(f"{key.path}: {x!r} is out of range {lb}{key.lo:g}, {key.hi:g}]")
+
+
+def _check_value(key: Key, v: Any) -> Any:
+    if key.kind == "number":
+        if not _is_num(v):
+            raise ScenarioError(f"{key.path}: expected a number, got {type(v).__name__}")
+        _check_range(key, float(v))
+        return float(v)
+    if key.kind == "integer":
+        if not _is_num(v) or float(v) != int(v):
+            raise ScenarioError(f"{key.path}: expected an integer, got {v!r}")
+        _check_range(key, float(v))
+        return int(v)
+    if key.kind == "bool":
+        if not isinstance(v, bool):
+            raise ScenarioError(f"{key.path}: expected true or false, got {v!r}")
+        return v
+    if key.kind == "string":
+        if not isinstance(v, str):
+            raise ScenarioError(f"{key.path}: expected a string, got {type(v).__name__}")
+        return v
+    if key.kind == "enum":
+        if not isinstance(v, str) or v not in key.choices:
+            raise ScenarioError(f"{key.path}: expected one of {', '.join(key.choices)}; got {v!r}")
+        return v
+    if key.kind == "vector":
+        if not isinstance(v, list | tuple) or len(v) != key.n:
+            raise ScenarioError(f"{key.path}: expected an array of {key.n} numbers")
+        for x in v:
+            if not _is_num(x):
+                raise ScenarioError(f"{key.path}: expected an array of {key.n} numbers")
+            _check_range(key, float(x))
+        return tuple(float(x) for x in v)
+    if key.kind == "matrix":
+        ok = isinstance(v, list | tuple) and len(v) == key.n and all(
+            isinstance(r, list | tuple) and len(r) == key.n for r in v)
+        if not ok:
+            raise ScenarioError(f"{key.path}: expected a {key.n}x{key.n} array of arrays of numbers")
+        rows = []
+        for r in v:
+            for x in r:
+                if not _is_num(x):
+                    raise ScenarioError(f"{key.path}: expected a {key.n}x{key.n} array of arrays of numbers")
+                _check_range(key, float(x))
+            rows.append(tuple(float(x) for x in r))
+        return tuple(rows)
+    raise AssertionError(key.kind)
+
+
+def _check_spd(path: str, m: tuple[tuple[float, ...], ...]) -> None:
+    a = np.array(m)
+    if not np.array_equal(a, a.T):
+        raise ScenarioError(f"{path}: must be symmetric")
+    # Sylvester's criterion, the same test the C reader applies.
+    for k in range(1, a.shape[0] + 1):
+        if not np.linalg.det(a[:k, :k]) > 0.0:
+            raise ScenarioError(f"{path}: must be positive definite")
+
+
+def validate(raw: dict[str, Any]) -> dict[str, Any]:
+    """Validate a parsed scenario and fill in defaults.
+
+    Parameters
+    ----------
+    raw : dict
+        The parsed JSON object (nested sections).
+
+    Returns
+    -------
+    dict
+        Value by dotted path for every key of :data:`SCHEMA`.
+
+    Raises
+    ------
+    ScenarioError
+        Unknown key, missing required key, wrong type, out-of-range value or
+        inconsistent pair (``timing.ts`` >= ``timing.tp``, non-SPD ``Xi``);
+        the message starts with the key's path.
+    """
+    if not isinstance(raw, dict):
+        raise ScenarioError("scenario: the top level must be a JSON object")
+    flat = _flatten(raw)
+    for path in flat:
+        if path not in SCHEMA_BY_PATH:
+            raise ScenarioError(f"{path}: unknown key")
+    out: dict[str, Any] = {}
+    for key in SCHEMA:
+        if key.path in flat:
+            out[key.path] = _check_value(key, flat[key.path])
+        elif key.default is None:
+            raise ScenarioError(f"{key.path}: required key is missing")
+        else:
+            out[key.path] = key.default
+    if not out["timing.ts"] < out["timing.tp"]:
+        raise ScenarioError(
+            f"timing.ts: must be < timing.tp (got ts={out['timing.ts']!r}, tp={out['timing.tp']!r})")
+    _check_spd("gains.xi1", out["gains.xi1"])
+    _check_spd("gains.xi2", out["gains.xi2"])
+    for s in ("rig.enc_sign_p", "rig.enc_sign_y"):
+        if out[s] not in (-1.0, 1.0):
+            raise ScenarioError(f"{s}: must be +1 or -1")
+    return out
+
+
+def load(path: str | Path) -> dict[str, Any]:
+    """Read and validate a scenario file.
+
+    Parameters
+    ----------
+    path : str or Path
+        JSON file.
+
+    Returns
+    -------
+    dict
+        See :func:`validate`.
+
+    Raises
+    ------
+    ScenarioError
+        Unreadable file, invalid JSON (with line and column), or any
+        :func:`validate` error.
+    """
+    return validate(read_json(path))
+
+
+def read_json(path: str | Path) -> Any:
+    """Parse a JSON file strictly (no NaN/Infinity), errors as ScenarioError.
+
+    Parameters
+    ----------
+    path : str or Path
+        JSON file.
+
+    Returns
+    -------
+    Any
+        The parsed document.
+    """
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except OSError as e:
+        raise ScenarioError(f"{p}: cannot read: {e.strerror}") from None
+    except UnicodeDecodeError:
+        raise ScenarioError(f"{p}: not UTF-8 text") from None
+    try:
+        return json.loads(text, parse_constant=_reject_constant)
+    except json.JSONDecodeError as e:
+        raise ScenarioError(f"{p}: invalid JSON at line {e.lineno} column {e.colno}: {e.msg}") from None
+
+
+def _reject_constant(name: str) -> float:
+    raise ScenarioError(f"scenario: {name} is not valid JSON")
+
+
+@dataclass
+class Vectors:
+    """A validated scenario as the numeric vectors the generated C takes.
+
+    Attributes
+    ----------
+    refp : ndarray, shape (6,)
+        REFP (SI).
+    pc : ndarray, shape (31,)
+        PC.
+    pp : ndarray, shape (14,)
+        PP.
+    x0 : ndarray, shape (11,)
+        Initial closed-loop state X(0) (SI).
+    t_end, dt : float
+        End time and step (s).
+    """
+
+    refp: np.ndarray
+    pc: np.ndarray
+    pp: np.ndarray
+    x0: np.ndarray
+    t_end: float
+    dt: float
+    values: dict[str, Any] = field(default_factory=dict)
+
+
+def vectors(v: dict[str, Any]) -> Vectors:
+    """Convert validated scenario values to the C parameter vectors.
+
+    Parameters
+    ----------
+    v : dict
+        Output of :func:`validate`.
+
+    Returns
+    -------
+    Vectors
+        The numeric vectors, SI units.
+    """
+    rad = math.radians
+    pset = v["plant.parameter_set"]
+    plant = params.plant_values(pset)
+    pp = np.zeros(signals.PP.size)
+    for i, name in enumerate(params.PLANT_PARAM_NAMES):
+        pp[i] = plant[name]
+    pp[signals.PP.index("V_max_p")] = params.RIG["V_max_p"].value
+    pp[signals.PP.index("V_max_y")] = params.RIG["V_max_y"].value
+    pp[signals.PP.index("yaw_inertia")] = signals.YAW_INERTIA_MODELS.index(v["plant.yaw_inertia"])
+
+    refp = np.array([
+        rad(v["reference.pitch_amp_deg"]), v["reference.pitch_freq_hz"], rad(v["reference.pitch_offset_deg"]),
+        rad(v["reference.yaw_amp_deg"]), v["reference.yaw_freq_hz"], rad(v["reference.yaw_offset_deg"]),
+    ])
+
+    pc = np.zeros(signals.PC.size)
+    def put(name: str, x: float) -> None:
+        pc[signals.PC.index(name)] = x
+    for g in ("gamma1", "gamma2", "gamma3", "gamma4", "a1", "a2", "ups1", "ups2"):
+        put(g, v[f"gains.{g}"])
+    for i in range(3):
+        for j in range(3):
+            put(f"xi1_{i}{j}", v["gains.xi1"][i][j])
+    for i in range(2):
+        for j in range(2):
+            put(f"xi2_{i}{j}", v["gains.xi2"][i][j])
+    for q in ("q1", "qp", "q2", "qy"):
+        put(q, v[f"bounds.{q}"])
+    put("tp", v["timing.tp"])
+    put("ts", v["timing.ts"])
+    put("psi_kind", signals.PSI_KINDS.index(v["timing.psi_kind"]))
+    put("psi_m", v["timing.psi_m"])
+    put("input_path", signals.INPUT_PATHS.index(v["input_path"]))
+
+    if v["estimates.phi0"] == "zero":
+        phi = (0.0,) * 5
+    elif v["estimates.phi0"] == "nominal":
+        phi = params.nominal_phi(pset)
+    else:
+        phi = tuple(v["estimates.phi1"]) + tuple(v["estimates.phi2"])
+    rho = params.nominal_rho(pset) if v["estimates.rho0"] == "nominal" else tuple(v["estimates.rho"])
+    z0 = (rad(v["initial.theta_deg"]), rad(v["initial.theta_dot_deg_s"]),
+          rad(v["initial.psi_deg"]), rad(v["initial.psi_dot_deg_s"]))
+    x0 = np.array(z0 + tuple(phi) + tuple(rho))
+    return Vectors(refp, pc, pp, x0, v["sim.t_end"], v["sim.dt"], v)
+
+
+def load_vectors(path: str | Path, overrides: dict[str, Any] | None = None) -> Vectors:
+    """Load a scenario file, apply dotted-path overrides, validate, convert.
+
+    Parameters
+    ----------
+    path : str or Path
+        Scenario JSON file.
+    overrides : dict, optional
+        Value by dotted path (e.g. ``{"plant.parameter_set": "seed-table"}``),
+        applied before validation.
+
+    Returns
+    -------
+    Vectors
+        The numeric vectors.
+    """
+    raw = read_json(path)
+    if not isinstance(raw, dict):
+        raise ScenarioError("scenario: the top level must be a JSON object")
+    for dotted, val in (overrides or {}).items():
+        if dotted not in SCHEMA_BY_PATH:
+            raise ScenarioError(f"{dotted}: unknown key")
+        node = raw
+        parts = dotted.split(".")
+        for part in parts[:-1]:
+            node = node.setdefault(part, {})
+        node[parts[-1]] = val
+    return vectors(validate(raw))

@@ -1,0 +1,220 @@
+"""Ordered names of every signal vector: the one layout shared by C, CSV and plots.
+
+Each :class:`Vector` becomes, in ``generated/heli_layout.h``, a size macro
+``HELI_N<NAME>`` and one index macro ``HELI_<NAME>_<ENTRY>`` per slot. The
+Python loader, the scenario reader and the CSV writer all take their indices
+from here. Reordering a vector changes the layout hash, which the C harness
+checks at build time.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class Entry:
+    """One slot of a signal vector.
+
+    Parameters
+    ----------
+    name : str
+        Identifier (C macro suffix, CSV column).
+    unit : str
+        SI unit, ``"1"`` for dimensionless, ``"enum"`` for a selector.
+    doc : str
+        One-line description.
+    """
+
+    name: str
+    unit: str
+    doc: str
+
+
+@dataclass(frozen=True)
+class Vector:
+    """An ordered signal vector.
+
+    Parameters
+    ----------
+    key : str
+        Short upper-case key used in C macros (``Z`` -> ``HELI_NZ``).
+    doc : str
+        What the vector holds.
+    entries : tuple of Entry
+        The slots in order.
+    """
+
+    key: str
+    doc: str
+    entries: tuple[Entry, ...]
+
+    @property
+    def size(self) -> int:
+        """Number of slots."""
+        return len(self.entries)
+
+    @property
+    def names(self) -> list[str]:
+        """Slot names in order."""
+        return [e.name for e in self.entries]
+
+    def index(self, name: str) -> int:
+        """Index of a slot by name.
+
+        Parameters
+        ----------
+        name : str
+            Slot name.
+
+        Returns
+        -------
+        int
+            Zero-based index.
+        """
+        try:
+            return self.names.index(name)
+        except ValueError:
+            raise KeyError(f"{self.key}: no slot named {name!r}") from None
+
+
+def _v(key: str, doc: str, *rows: tuple[str, str, str]) -> Vector:
+    return Vector(key, doc, tuple(Entry(*r) for r in rows))
+
+
+Z = _v(
+    "Z", "plant state z of (5.12)",
+    ("theta", "rad", "pitch angle z1 (0 = level, positive nose up)"),
+    ("theta_dot", "rad/s", "pitch rate z2"),
+    ("psi", "rad", "yaw angle z3"),
+    ("psi_dot", "rad/s", "yaw rate z4"),
+)
+
+EST = _v(
+    "EST", "adaptive estimates: Phi1_hat (3), Phi2_hat (2), rho1_hat, rho2_hat",
+    ("phi1_0", "1/s", "estimate of B_p/(J_p+m l^2)"),
+    ("phi1_1", "1/s^2", "estimate of m g l/(J_p+m l^2)"),
+    ("phi1_2", "1", "estimate of m l^2/(J_p+m l^2)"),
+    ("phi2_0", "1/s", "estimate of B_y/J_y"),
+    ("phi2_1", "1", "estimate of 2 m l^2/J_y"),
+    ("rho1", "kg m^2", "estimate of rho1 = 1/b_p = J_p + m l^2"),
+    ("rho2", "kg m^2", "estimate of rho2 = 1/b_y = J_y"),
+)
+
+REF = _v(
+    "REF", "reference signals and their time derivatives",
+    ("zd1", "rad", "pitch reference z_d1"),
+    ("zd1_dot", "rad/s", "d/dt z_d1"),
+    ("zd1_ddot", "rad/s^2", "d2/dt2 z_d1"),
+    ("zd3", "rad", "yaw reference z_d3"),
+    ("zd3_dot", "rad/s", "d/dt z_d3"),
+    ("zd3_ddot", "rad/s^2", "d2/dt2 z_d3"),
+)
+
+REFP = _v(
+    "REFP", "reference parameters: z_d = amp sin(2 pi freq t) + off per axis",
+    ("amp_p", "rad", "pitch reference amplitude"),
+    ("freq_p", "Hz", "pitch reference frequency"),
+    ("off_p", "rad", "pitch reference offset"),
+    ("amp_y", "rad", "yaw reference amplitude"),
+    ("freq_y", "Hz", "yaw reference frequency"),
+    ("off_y", "rad", "yaw reference offset"),
+)
+
+PSI_KINDS: tuple[str, ...] = ("tp_over", "inverse", "power")
+"""psi(t, tp) family: tp/(tp-t), 1/(tp-t), (tp/(tp-t))^m (index = psi_kind)."""
+
+INPUT_PATHS: tuple[str, ...] = ("torque", "tanh_volts", "u_volts")
+"""Readings of the (5.11) input path (index = input_path).
+
+torque
+    u are torques (5.14)-(5.15); V = K^-1 [h_p(u_p), h_y(u_y)] (default).
+tanh_volts
+    u are torques; V = q tanh(K^-1 u / q), the tanh applied to volts.
+u_volts
+    u read as volts; V = [h_p(u_p), h_y(u_y)].
+"""
+
+YAW_INERTIA_MODELS: tuple[str, ...] = ("seed", "lagrangian")
+"""Yaw inertia of the plant: J_y alone as in (5.10), or J_y + m l^2 cos^2(theta)."""
+
+PC = _v(
+    "PC", "controller parameters (runtime, not baked into the C)",
+    ("gamma1", "1", "gain of sigma1 (5.20)"),
+    ("gamma2", "1", "gain of x2 in u_p (5.23)"),
+    ("gamma3", "1", "gain of sigma2 (5.21)"),
+    ("gamma4", "1", "gain of x4 in u_y (5.24)"),
+    ("a1", "1", "a1* of (5.23)"),
+    ("a2", "1", "a2* of (5.24)"),
+    *((f"xi1_{i}{j}", "1", f"Xi_1[{i},{j}] adaptive gain (5.25)") for i in range(3) for j in range(3)),
+    *((f"xi2_{i}{j}", "1", f"Xi_2[{i},{j}] adaptive gain (5.26)") for i in range(2) for j in range(2)),
+    ("ups1", "1", "Upsilon_1 of (5.27)"),
+    ("ups2", "1", "Upsilon_2 of (5.28)"),
+    ("q1", "rad/s", "bound of h_1(sigma1)"),
+    ("qp", "N m", "bound of h_p(u_p)"),
+    ("q2", "rad/s", "bound of h_2(sigma2)"),
+    ("qy", "N m", "bound of h_y(u_y)"),
+    ("tp", "s", "prescribed time t_p"),
+    ("ts", "s", "freeze time t_s < t_p: psi held at psi(t_s) for t >= t_s"),
+    ("psi_kind", "enum", "psi family: 0 tp/(tp-t), 1 1/(tp-t), 2 (tp/(tp-t))^m"),
+    ("psi_m", "1", "exponent m of psi_kind 2"),
+    ("input_path", "enum", "0 torque (default), 1 tanh_volts, 2 u_volts"),
+)
+
+PP = _v(
+    "PP", "plant parameters (from models/params.py) and amplifier limits",
+    ("J_p", "kg m^2", "pitch inertia about the pivot"),
+    ("J_y", "kg m^2", "yaw inertia"),
+    ("B_p", "N m s/rad", "pitch viscous damping"),
+    ("B_y", "N m s/rad", "yaw viscous damping"),
+    ("K_pp", "N m/V", "pitch torque from pitch motor"),
+    ("K_py", "N m/V", "pitch torque from yaw motor"),
+    ("K_yp", "N m/V", "yaw torque from pitch motor"),
+    ("K_yy", "N m/V", "yaw torque from yaw motor"),
+    ("m_h", "kg", "moving mass"),
+    ("l_cm", "m", "centre-of-mass distance"),
+    ("g", "m/s^2", "gravity"),
+    ("V_max_p", "V", "pitch amplifier limit"),
+    ("V_max_y", "V", "yaw amplifier limit"),
+    ("yaw_inertia", "enum", "0 J_y as in (5.10), 1 J_y + m l^2 cos^2(theta)"),
+)
+
+U = _v(
+    "U", "controller output",
+    ("u_p", "N m", "u_p of (5.23), before h_p"),
+    ("u_y", "N m", "u_y of (5.24), before h_y"),
+)
+
+HU = _v(
+    "HU", "constrained controller output",
+    ("hu_p", "N m", "h_p(u_p) = qp tanh(u_p/qp)"),
+    ("hu_y", "N m", "h_y(u_y) = qy tanh(u_y/qy)"),
+)
+
+V = _v(
+    "V", "motor voltages",
+    ("V_p", "V", "pitch motor voltage"),
+    ("V_y", "V", "yaw motor voltage"),
+)
+
+DIAG = _v(
+    "DIAG", "controller diagnostics",
+    ("x1", "rad", "x1 = z1 - z_d1 (5.16)"),
+    ("x2", "rad/s", "x2 = z2 - h1 - dz_d1 (5.17)"),
+    ("x3", "rad", "x3 = z3 - z_d3 (5.18)"),
+    ("x4", "rad/s", "x4 = z4 - h2 - dz_d3 (5.19)"),
+    ("sigma1", "rad/s", "virtual control (5.20)"),
+    ("sigma2", "rad/s", "virtual control (5.21)"),
+    ("h1", "rad/s", "h_1(sigma1)"),
+    ("h2", "rad/s", "h_2(sigma2)"),
+    ("h1_dot", "rad/s^2", "d/dt h_1(sigma1), by symbolic differentiation"),
+    ("h2_dot", "rad/s^2", "d/dt h_2(sigma2), by symbolic differentiation"),
+    ("psi_t", "1/s or 1", "prescribed-time function psi(t, tp) (frozen after ts)"),
+    ("psi_t_dot", "", "d/dt psi(t, tp) (0 after ts)"),
+    ("ubar_p", "rad/s^2", "u_bar_p of (5.23)"),
+    ("ubar_y", "rad/s^2", "u_bar_y of (5.24)"),
+)
+
+X = Vector("X", "closed-loop state: z (4) then estimates (7)", Z.entries + EST.entries)
+
+ALL: tuple[Vector, ...] = (Z, EST, REF, REFP, PC, PP, U, HU, V, DIAG, X)
