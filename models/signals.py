@@ -218,3 +218,10 @@ DIAG = _v(
 X = Vector("X", "closed-loop state: z (4) then estimates (7)", Z.entries + EST.entries)
 
 ALL: tuple[Vector, ...] = (Z, EST, REF, REFP, PC, PP, U, HU, V, DIAG, X)
+
+#: Columns of every trajectory CSV (C simulator, rig log, Python reference), SI units.
+#: Row k holds X(t_k) and the controller evaluated at (t_k, X(t_k)) with the reference at t_k.
+CSV_COLUMNS: tuple[str, ...] = (
+    ("t",) + tuple(Z.names) + ("theta_ref", "psi_ref") + tuple(DIAG.names) + tuple(U.names)
+    + tuple(HU.names) + ("V_cmd_p", "V_cmd_y") + tuple(V.names) + tuple(EST.names)
+)

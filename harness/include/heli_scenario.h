@@ -1,0 +1,55 @@
+/*
+ * Scenario reader: the one JSON scenario format (models/scenario.py), read
+ * with cJSON and validated against the generated schema table
+ * (generated/heli_scenario_schema.h), so C and Python apply the same rules.
+ */
+#ifndef HELI_SCENARIO_H
+#define HELI_SCENARIO_H
+
+#include <stddef.h>
+
+#include "heli_layout.h"
+
+enum { HELI_BACKEND_SIM = 0, HELI_BACKEND_UDP = 1, HELI_BACKEND_QUANSER = 2 };
+
+typedef struct {
+  char name[128];
+  int param_set;                 /* index into heli_param_set_names (heli_params.h) */
+  double refp[HELI_NREFP];       /* REFP, SI */
+  double pc[HELI_NPC];           /* PC */
+  double pp[HELI_NPP];           /* PP */
+  double x0[HELI_NX];            /* X(0) = [z(0), est(0)], SI */
+  double t_end;                  /* s */
+  double dt;                     /* s: RK4 step (continuous) or plant sub-step (sampled) */
+  int sampled;                   /* 0 continuous, 1 sampled (ZOH at rig.sample_rate_hz) */
+  long decimate;                 /* CSV: every n-th step */
+  struct {
+    double sample_rate_hz;       /* Hz */
+    double run_time_s;           /* s */
+    int backend;                 /* HELI_BACKEND_* */
+    double theta_limit;          /* rad (|theta| above: safe stop) */
+    double psi_limit;            /* rad */
+    double rate_limit;           /* rad/s */
+    double theta_rest;           /* rad, pitch angle at encoder count 0 */
+    double enc_counts_p, enc_counts_y;  /* counts/rev */
+    double enc_sign_p, enc_sign_y;      /* +1 / -1 */
+    double vel_wc;               /* rad/s */
+    double vel_zeta;             /* 1 */
+    int udp_port;
+    double udp_timeout_s;        /* s */
+    int udp_max_lost;
+    int max_overrun_streak;
+    int lock_memory;             /* bool */
+    int realtime;                /* bool */
+  } rig;
+} heli_scenario;
+
+/* Read and validate a scenario file. Returns 0 on success; otherwise -1 and a
+ * message in err that starts with the offending key's dotted path (or the
+ * file name for I/O and JSON syntax errors). Never aborts. */
+int heli_scenario_load(const char *path, heli_scenario *out, char *err, size_t errlen);
+
+/* Same, from a NUL-terminated JSON text (used by the fuzzer and tests). */
+int heli_scenario_parse(const char *json, heli_scenario *out, char *err, size_t errlen);
+
+#endif /* HELI_SCENARIO_H */

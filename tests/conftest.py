@@ -1,0 +1,40 @@
+"""Shared fixtures: the repository root, the compiled generated C, the CasADi functions."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+@pytest.fixture(scope="session")
+def root() -> Path:
+    return ROOT
+
+
+@pytest.fixture(scope="session")
+def clib():
+    """The generated C compiled with the strict equivalence flags, loaded via ctypes."""
+    from codegen.loader import GeneratedLib
+
+    return GeneratedLib()
+
+
+@pytest.fixture(scope="session")
+def cfuncs():
+    """The CasADi Functions of every export, built from models/ with the codegen options."""
+    from codegen.exports import EXPORTS, build
+    from codegen.generate import load_options
+
+    opts = load_options()
+    return {e.name: build(e, opts["casadi_options"]) for e in EXPORTS}
+
+
+@pytest.fixture(scope="session")
+def paper():
+    """The paper scenario as numeric vectors."""
+    from models import scenario
+
+    return scenario.load_vectors(ROOT / "scenarios" / "paper.json")
