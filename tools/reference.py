@@ -1,0 +1,418 @@
+"""Symbolic references for the C simulator: CasADi RK4, a stiff solver, diagnostics.
+
+Three references, all built from the CasADi Functions of :mod:`codegen.exports`
+(the same expressions the generated C comes from):
+
+* :func:`casadi_trajectory` iterates ``heli_cl_rk4`` inside CasADi
+  (``mapaccum`` over chunks). With the equivalence build of the harness
+  (``-O2 -ffp-contract=off``) it is expected to equal the C simulator bit for
+  bit: both compute ``t_k = k * dt`` (never by repeated addition) and evaluate
+  the same expression graph in the same order.
+* :func:`stiff_trajectory` integrates ``heli_cl_rhs`` with an independent
+  implicit method (SciPy's Radau, Jacobian from CasADi) at tight tolerances,
+  restarting at the freeze time t_s (psi_dot jumps there) and at every crossing
+  of an amplifier clip (the right-hand side has a kink there).
+* :func:`diagnostics` evaluates ``heli_reference`` and ``heli_ctrl_step`` at
+  every row of a trajectory to produce the columns of the C CSV.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cache
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+from models import signals
+from models.scenario import Vectors
+
+CSV_COLUMNS: tuple[str, ...] = signals.CSV_COLUMNS
+COL: dict[str, int] = {c: i for i, c in enumerate(CSV_COLUMNS)}
+
+
+@cache
+def function(name: str) -> ca.Function:
+    """The CasADi Function of an export, built with the codegen options (cached).
+
+    Parameters
+    ----------
+    name : str
+        Export name, e.g. ``"heli_cl_rk4"``.
+
+    Returns
+    -------
+    casadi.Function
+        The function the generated C was produced from.
+
+    """
+    from codegen.exports import build, by_name
+    from codegen.generate import load_options
+
+    return build(by_name(name), load_options()["casadi_options"])
+
+
+def n_steps_of(vec: Vectors) -> int:
+    """Number of RK4 steps of a scenario, ``round(t_end / dt)``.
+
+    Parameters
+    ----------
+    vec : Vectors
+        The scenario.
+
+    Returns
+    -------
+    int
+        Steps N; the trajectory has N + 1 rows, t_k = k dt.
+
+    """
+    return int(round(vec.t_end / vec.dt))
+
+
+@cache
+def _accumulator(chunk: int) -> ca.Function:
+    f = function("heli_cl_rk4")
+    x = ca.MX.sym("x", signals.X.size)
+    t = ca.MX.sym("t")
+    dt = ca.MX.sym("dt")
+    refp = ca.MX.sym("refp", signals.REFP.size)
+    pc = ca.MX.sym("pc", signals.PC.size)
+    pp = ca.MX.sym("pp", signals.PP.size)
+    # x first: mapaccum feeds output 0 back into input 0; the inner call is the
+    # unmodified SX function, so every step is evaluated exactly as by itself.
+    step = ca.Function("heli_cl_rk4_xfirst", [x, t, dt, refp, pc, pp], [f(t, dt, x, refp, pc, pp)])
+    return step.mapaccum("heli_cl_rk4_acc", chunk)
+
+
+def casadi_trajectory(vec: Vectors, n_steps: int | None = None, chunk: int = 2000) -> np.ndarray:
+    """Iterate the CasADi RK4 step of the continuous closed loop.
+
+    Parameters
+    ----------
+    vec : Vectors
+        Scenario vectors (``x0``, ``dt``, ``refp``, ``pc``, ``pp``).
+    n_steps : int, optional
+        Number of steps N (default :func:`n_steps_of`).
+    chunk : int
+        Steps per ``mapaccum`` call (memory/speed trade-off only; the result
+        does not depend on it).
+
+    Returns
+    -------
+    ndarray, shape (N + 1, 11)
+        X(t_k) for k = 0..N, t_k = k * dt; row 0 is ``x0``.
+
+    """
+    n = n_steps_of(vec) if n_steps is None else int(n_steps)
+    out = np.empty((n + 1, signals.X.size))
+    out[0] = vec.x0
+    x = np.asarray(vec.x0, dtype=float)
+    k = 0
+    while k < n:
+        m = min(chunk, n - k)
+        acc = _accumulator(m)
+        tk = np.arange(k, k + m, dtype=float) * vec.dt  # t_k = k*dt, as the C simulator
+        xs = np.array(acc(x, tk[None, :], vec.dt, vec.refp, vec.pc, vec.pp))
+        out[k + 1:k + m + 1] = xs.T
+        x = xs[:, -1]
+        k += m
+    return out
+
+
+@dataclass
+class StiffResult:
+    """A stiff-solver trajectory.
+
+    Attributes
+    ----------
+    t : ndarray, shape (M,)
+        Requested times.
+    x : ndarray, shape (M, 11)
+        X(t).
+    n_restarts : int
+        Segments the integration was split into (t_s, clip crossings).
+    nfev : int
+        Right-hand side evaluations.
+    rtol, atol : float
+        Tolerances used.
+
+    """
+
+    t: np.ndarray
+    x: np.ndarray
+    n_restarts: int
+    nfev: int
+    rtol: float
+    atol: float
+
+
+@cache
+def _stiff_funcs() -> tuple[ca.Function, ca.Function, ca.Function]:
+    rhs = function("heli_cl_rhs")
+    t = ca.SX.sym("t")
+    x = ca.SX.sym("x", signals.X.size)
+    refp = ca.SX.sym("refp", signals.REFP.size)
+    pc = ca.SX.sym("pc", signals.PC.size)
+    pp = ca.SX.sym("pp", signals.PP.size)
+    f = rhs(t, x, refp, pc, pp)
+    jac = ca.Function("heli_cl_rhs_jac", [t, x, refp, pc, pp], [ca.jacobian(f, x)])
+    ref = function("heli_reference")
+    ctrl = function("heli_ctrl_step")
+    r = ref(t, refp)
+    outs = ctrl(t, x[0:4], r, x[4:11], pc, pp)
+    vmax = ca.vertcat(pp[signals.PP.index("V_max_p")], pp[signals.PP.index("V_max_y")])
+    # Zero where a commanded voltage crosses its amplifier limit (|V_cmd| = V_max).
+    g = ca.Function("heli_clip_events", [t, x, refp, pc, pp], [ca.fabs(outs[2]) - vmax])
+    return rhs, jac, g
+
+
+def stiff_trajectory(vec: Vectors, t_eval: np.ndarray, rtol: float = 1e-10, atol: float = 1e-12,
+                     max_restarts: int = 400) -> StiffResult:
+    """High-accuracy stiff integration of the continuous closed loop ``heli_cl_rhs``.
+
+    SciPy's Radau IIA (order 5) with the exact Jacobian from CasADi. The
+    integration is restarted at t_s (psi_dot jumps to 0 there) and at every
+    crossing of an amplifier clip (kink of the right-hand side), so that no
+    step straddles a non-smooth point. After ``max_restarts`` clip crossings
+    (a chattering clip) the remaining kinks are left to the step-size control.
+
+    Parameters
+    ----------
+    vec : Vectors
+        Scenario vectors.
+    t_eval : ndarray, shape (M,)
+        Increasing output times in [0, t_end].
+    rtol, atol : float
+        Relative and absolute tolerances.
+    max_restarts : int
+        Cap on clip-crossing restarts.
+
+    Returns
+    -------
+    StiffResult
+        X at ``t_eval`` and solver statistics.
+
+    """
+    from scipy.integrate import solve_ivp
+
+    rhs, jac, g = _stiff_funcs()
+    args = (vec.refp, vec.pc, vec.pp)
+    t_eval = np.asarray(t_eval, dtype=float)
+    ts = float(vec.pc[signals.PC.index("ts")])
+    t_end = float(max(t_eval[-1], 0.0))
+    out = np.full((t_eval.size, signals.X.size), np.nan)
+
+    # On a segment that ends at t_s, Radau's last stage sits on t_s itself, where
+    # the law has already switched (psi_dot = 0 for t >= t_s): evaluate the
+    # left-hand law there by taking t one ulp below t_s.
+    t_cap = [np.inf]
+
+    def f(t: float, x: np.ndarray) -> np.ndarray:
+        return np.array(rhs(min(t, t_cap[0]), x, *args)).ravel()
+
+    def jf(t: float, x: np.ndarray) -> np.ndarray:
+        return np.array(jac(min(t, t_cap[0]), x, *args))
+
+    def event(i: int) -> object:
+        def ev(t: float, x: np.ndarray) -> float:
+            return float(g(t, x, *args)[i])
+        ev.terminal = True  # type: ignore[attr-defined]
+        return ev
+
+    events = [event(0), event(1)]
+    breaks = sorted({0.0, t_end} | ({ts} if 0.0 < ts < t_end else set()))
+    x = np.asarray(vec.x0, dtype=float)
+    mask0 = t_eval <= 0.0
+    out[mask0] = x
+    restarts = 0
+    nfev = 0
+    for a, b in zip(breaks[:-1], breaks[1:], strict=True):
+        t0 = a
+        t_cap[0] = float(np.nextafter(ts, -np.inf)) if b == ts else np.inf
+        while t0 < b:
+            sel = (t_eval > t0) & (t_eval <= b)
+            use_events = events if restarts < max_restarts else None
+            sol = solve_ivp(f, (t0, b), x, method="Radau", jac=jf, rtol=rtol, atol=atol,
+                            dense_output=True, events=use_events)
+            if not sol.success:
+                raise RuntimeError(f"stiff reference failed at t = {sol.t[-1]:.6g}: {sol.message}")
+            nfev += int(sol.nfev)
+            t1 = float(sol.t[-1])
+            done = sel & (t_eval <= t1)
+            if done.any():
+                out[done] = sol.sol(t_eval[done]).T
+            x = sol.y[:, -1].copy()
+            if t1 < b:  # stopped at a clip crossing
+                restarts += 1
+                # restart just past the crossing so the event does not fire again at t0
+                nudge = min(1e-9 * max(1.0, abs(t1)), (b - t1) / 2)
+                x = x + nudge * f(t1, x)
+                t0 = t1 + nudge
+                close = sel & (t_eval > t1) & (t_eval <= t0)
+                if close.any():
+                    out[close] = x
+            else:
+                t0 = b
+    return StiffResult(t_eval, out, restarts, nfev, rtol, atol)
+
+
+@cache
+def _diag_map(n: int) -> ca.Function:
+    ref = function("heli_reference")
+    ctrl = function("heli_ctrl_step")
+    t = ca.SX.sym("t")
+    x = ca.SX.sym("x", signals.X.size)
+    refp = ca.SX.sym("refp", signals.REFP.size)
+    pc = ca.SX.sym("pc", signals.PC.size)
+    pp = ca.SX.sym("pp", signals.PP.size)
+    r = ref(t, refp)
+    u, hu, v_cmd, v, _est_dot, diag = ctrl(t, x[0:4], r, x[4:11], pc, pp)
+    row = ca.vertcat(t, x[0:4], r[signals.REF.index("zd1")], r[signals.REF.index("zd3")],
+                     diag, u, hu, v_cmd, v, x[4:11])
+    one = ca.Function("heli_csv_row", [t, x, refp, pc, pp], [row])
+    return one.map(n)
+
+
+def diagnostics(vec: Vectors, t: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """Build the trajectory CSV rows from times and closed-loop states.
+
+    Parameters
+    ----------
+    vec : Vectors
+        Scenario vectors.
+    t : ndarray, shape (N,)
+        Times (s).
+    x : ndarray, shape (N, 11)
+        X(t) at those times.
+
+    Returns
+    -------
+    ndarray, shape (N, len(CSV_COLUMNS))
+        Columns in :data:`models.signals.CSV_COLUMNS` order: the reference,
+        controller and voltages evaluated at (t_k, X(t_k)).
+
+    """
+    t = np.asarray(t, dtype=float)
+    x = np.asarray(x, dtype=float)
+    n = t.size
+    if n == 0:
+        return np.zeros((0, len(CSV_COLUMNS)))
+    m = _diag_map(n)
+    rows = np.array(m(t[None, :], x.T, vec.refp, vec.pc, vec.pp))
+    return rows.T
+
+
+def rows_for_steps(n_steps: int, decimate: int) -> np.ndarray:
+    """Step indices the C simulator writes to its CSV: every ``decimate``-th, and the last.
+
+    Parameters
+    ----------
+    n_steps : int
+        Steps N.
+    decimate : int
+        Write every n-th step.
+
+    Returns
+    -------
+    ndarray of int, shape (M,)
+        Step indices k (0 and N included).
+
+    """
+    k = np.arange(0, n_steps + 1, max(int(decimate), 1))
+    if k[-1] != n_steps:
+        k = np.append(k, n_steps)
+    return k
+
+
+def write_csv(path: str | Path, rows: np.ndarray) -> Path:
+    """Write trajectory rows with the CSV_COLUMNS header, ``%.17g`` (round-trip exact).
+
+    Parameters
+    ----------
+    path : str or Path
+        Output file.
+    rows : ndarray, shape (N, len(CSV_COLUMNS))
+        The rows.
+
+    Returns
+    -------
+    Path
+        The file written.
+
+    """
+    p = Path(path)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    rows = np.asarray(rows, dtype=float)
+    if rows.ndim != 2 or rows.shape[1] != len(CSV_COLUMNS):
+        raise ValueError(f"expected (N, {len(CSV_COLUMNS)}) rows, got {rows.shape}")
+    with p.open("w", encoding="ascii") as fh:
+        fh.write(",".join(CSV_COLUMNS) + "\n")
+        for r in rows:
+            fh.write(",".join(f"{v:.17g}" for v in r) + "\n")
+    return p
+
+
+class CsvError(ValueError):
+    """A trajectory CSV is malformed; the message names file and line."""
+
+
+def read_csv(path: str | Path) -> np.ndarray:
+    """Read a trajectory CSV in the CSV_COLUMNS layout.
+
+    Parameters
+    ----------
+    path : str or Path
+        The file (header line = CSV_COLUMNS).
+
+    Returns
+    -------
+    ndarray, shape (N, len(CSV_COLUMNS))
+        The rows.
+
+    Raises
+    ------
+    CsvError
+        Missing file, wrong header, ragged or non-numeric rows.
+
+    """
+    p = Path(path)
+    try:
+        with p.open(encoding="ascii") as fh:
+            header = fh.readline().strip()
+            if tuple(header.split(",")) != CSV_COLUMNS:
+                raise CsvError(f"{p}: header does not match CSV_COLUMNS: {header[:120]!r}")
+            data = np.loadtxt(fh, delimiter=",", ndmin=2)
+    except OSError as e:
+        raise CsvError(f"{p}: cannot read: {e.strerror}") from None
+    except ValueError as e:
+        raise CsvError(f"{p}: malformed rows: {e}") from None
+    if data.size == 0:
+        return np.zeros((0, len(CSV_COLUMNS)))
+    if data.shape[1] != len(CSV_COLUMNS):
+        raise CsvError(f"{p}: {data.shape[1]} columns, expected {len(CSV_COLUMNS)}")
+    return data
+
+
+def reference_rows(vec: Vectors, decimate: int = 1, n_steps: int | None = None) -> np.ndarray:
+    """The CasADi RK4 trajectory as CSV rows, decimated as the C simulator writes them.
+
+    Parameters
+    ----------
+    vec : Vectors
+        Scenario vectors.
+    decimate : int
+        Every n-th step (plus the last).
+    n_steps : int, optional
+        Steps N (default :func:`n_steps_of`).
+
+    Returns
+    -------
+    ndarray, shape (M, len(CSV_COLUMNS))
+        Rows at t_k = k dt for k in :func:`rows_for_steps`.
+
+    """
+    n = n_steps_of(vec) if n_steps is None else int(n_steps)
+    xs = casadi_trajectory(vec, n)
+    k = rows_for_steps(n, decimate)
+    return diagnostics(vec, k.astype(float) * vec.dt, xs[k])
