@@ -1,0 +1,1 @@
+"""Code generation: models/ -> generated/ (C + manifest), and the ctypes loader."""

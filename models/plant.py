@@ -116,15 +116,15 @@ def rhs(b: Backend, z: Expr, v_cmd: Expr, pp: Expr) -> list[Expr]:
     list of Expr
         dz/dt, shape (4,).
     """
-    jp, jy, bp, by, m, l, g, yaw_model = _pp(
+    jp, jy, bp, by, m, lc, g, yaw_model = _pp(
         pp, "J_p", "J_y", "B_p", "B_y", "m_h", "l_cm", "g", "yaw_inertia")
     v = amplifier(b, v_cmd, pp)
     tau = torques(v, pp)
     th, thd, psd = z[0], z[1], z[3]
     s, c = b.sin(th), b.cos(th)
-    ml2 = m * l * l
+    ml2 = m * lc * lc
     jt = jp + ml2
-    thdd = (-bp * thd - ml2 * psd * psd * s * c - m * g * l * c + tau[0]) / jt
+    thdd = (-bp * thd - ml2 * psd * psd * s * c - m * g * lc * c + tau[0]) / jt
     jy_eff = b.if_else(b.eq(yaw_model, 0), jy, jy + ml2 * c * c)
     psdd = (2 * ml2 * psd * s * c * thd - by * psd + tau[1]) / jy_eff
     return [thd, thdd, psd, psdd]
@@ -159,10 +159,10 @@ def true_parameters(pp: Expr) -> tuple[list[Expr], list[Expr], Expr, Expr]:
     b_p, b_y : Expr
         Input gains.
     """
-    jp, jy, bp, by, m, l, g = _pp(pp, "J_p", "J_y", "B_p", "B_y", "m_h", "l_cm", "g")
-    ml2 = m * l * l
+    jp, jy, bp, by, m, lc, g = _pp(pp, "J_p", "J_y", "B_p", "B_y", "m_h", "l_cm", "g")
+    ml2 = m * lc * lc
     jt = jp + ml2
-    return [bp / jt, m * g * l / jt, ml2 / jt], [by / jy, 2 * ml2 / jy], 1 / jt, 1 / jy
+    return [bp / jt, m * g * lc / jt, ml2 / jt], [by / jy, 2 * ml2 / jy], 1 / jt, 1 / jy
 
 
 def rhs_control_oriented(b: Backend, z: Expr, tau: Expr, pp: Expr) -> list[Expr]:

@@ -1,0 +1,474 @@
+"""What a sample period can carry: the sampled closed loop and its stability limit.
+
+The chapter's law is continuous-time. On the rig it runs at a sample period T
+with a zero-order hold on the motor voltages, the estimates integrated by
+forward Euler over each period (as ``heli_law_integrate`` does in C), and the
+plant evolving continuously in between. This module builds that discrete map
+
+    X_{k+1} = F(t_k, X_k),   X = [z (4), estimates (7)]
+
+symbolically (CasADi SX, from the same ``models/`` as the generated C), and
+computes along a scenario's trajectory the spectral radius of the Jacobian
+dz_{k+1}/dz_k of its plant part, the estimates held at their current values.
+After the freeze time t_s the gain psi is constant, so the loop is a
+fixed-gain sampled system whose local stability requires that radius below 1.
+The estimates are excluded from the eigenvalue test on purpose: without
+persistent excitation their directions are marginal (eigenvalues 1 + O(1e-10)
+of the full Jacobian, pure integrators once the errors are small), which says
+nothing about the divergence of the fast loop; their effect enters through
+the trajectory, where rho_hat multiplies the loop gain.
+
+The *latest freeze time* t_s (equivalently the *largest held psi*) for which
+the radius stays below 1 along the whole run is the limit a sample period
+can carry; it is found by bisection over t_s, each candidate simulated in full
+because the estimates (rho_hat in particular, which multiplies the loop gain)
+grow differently along different runs.
+
+Sensing is ideal here (exact angles and rates at the sample instants). The
+rig's encoder quantisation and velocity filter only add phase lag, so this
+limit is an upper bound for the rig; the rig-realistic simulator checks the
+margin with the real sensing code.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+
+import casadi as ca
+import numpy as np
+
+from models import closedloop, controller, plant, reference, signals
+from models.backend import CasadiBackend as B
+from models.scenario import Vectors
+
+PC_TS = signals.PC.index("ts")
+PC_TP = signals.PC.index("tp")
+
+
+def sampled_step(n_sub: int) -> ca.Function:
+    """The discrete closed-loop map of one sample period (ideal sensing).
+
+    Parameters
+    ----------
+    n_sub : int
+        Number of plant RK4 sub-steps per period.
+
+    Returns
+    -------
+    casadi.Function
+        ``F(t, T, x, refp, pc, pp) -> x_next`` with x of shape (11,): the law
+        at (t, x), voltages held over [t, t + T], the plant integrated with
+        ``n_sub`` RK4 steps of T/n_sub, estimates by forward Euler.
+    """
+    t, T = ca.SX.sym("t"), ca.SX.sym("T")
+    x = ca.SX.sym("x", signals.X.size)
+    refp = ca.SX.sym("refp", signals.REFP.size)
+    pc = ca.SX.sym("pc", signals.PC.size)
+    pp = ca.SX.sym("pp", signals.PP.size)
+    z = [x[i] for i in range(4)]
+    est = [x[4 + i] for i in range(7)]
+    r = reference.reference(B, t, refp)
+    c = controller.controller(B, t, z, r, est, pc, pp)
+    v = c["v"]
+    h = T / n_sub
+    for _ in range(n_sub):
+        z = closedloop.rk4(lambda _t, zz: plant.rhs(B, zz, v, pp), 0, h, z)
+    est_next = [est[i] + T * c["est_dot"][i] for i in range(7)]
+    return ca.Function("heli_sampled_step", [t, T, x, refp, pc, pp], [ca.vertcat(*z, *est_next)],
+                       ["t", "T", "x", "refp", "pc", "pp"], ["x_next"], {"cse": True})
+
+
+@dataclass
+class SampledRun:
+    """A sampled closed-loop run and its stability record.
+
+    Attributes
+    ----------
+    t : ndarray, shape (N+1,)
+        Sample instants (s).
+    x : ndarray, shape (N+1, 11)
+        Closed-loop state at the sample instants.
+    radius_t : ndarray, shape (M,)
+        Instants at which the Jacobian was evaluated (from t_s on).
+    radius : ndarray, shape (M,)
+        Spectral radius of dz_{k+1}/dz_k there (estimates held).
+    diverged : bool
+        The state became non-finite or left a physically meaningful range.
+    """
+
+    t: np.ndarray
+    x: np.ndarray
+    radius_t: np.ndarray
+    radius: np.ndarray
+    diverged: bool
+
+    @property
+    def max_radius(self) -> float:
+        """Largest spectral radius after t_s (inf if the run diverged)."""
+        if self.diverged or self.radius.size == 0:
+            return math.inf
+        return float(np.max(self.radius))
+
+
+_CACHE: dict[int, tuple[ca.Function, ca.Function]] = {}
+
+
+def _functions(n_sub: int) -> tuple[ca.Function, ca.Function]:
+    if n_sub not in _CACHE:
+        f = sampled_step(n_sub)
+        x = ca.SX.sym("x", signals.X.size)
+        args = [ca.SX.sym(n, f.size1_in(i)) for i, n in enumerate(f.name_in())]
+        args[2] = x
+        # Jacobian of the plant part of the map with respect to the plant state,
+        # the estimates held (see module docstring).
+        jac = ca.Function("heli_sampled_jac", args, [ca.jacobian(f(*args)[:4], x[:4])], {"cse": True})
+        _CACHE[n_sub] = (f, jac)
+    return _CACHE[n_sub]
+
+
+def simulate(vec: Vectors, T: float, n_sub: int = 10, t_end: float | None = None,
+             jac_every: int = 20) -> SampledRun:
+    """Simulate the sampled loop and record the Jacobian's spectral radius after t_s.
+
+    Parameters
+    ----------
+    vec : Vectors
+        Scenario vectors (t_s, gains, parameters, X(0)).
+    T : float
+        Sample period (s).
+    n_sub : int
+        Plant sub-steps per period.
+    t_end : float, optional
+        End time (default: the scenario's).
+    jac_every : int
+        Evaluate the Jacobian every this many samples from t_s on.
+
+    Returns
+    -------
+    SampledRun
+        The run.
+    """
+    f, jac = _functions(n_sub)
+    t_end = vec.t_end if t_end is None else t_end
+    n = int(round(t_end / T))
+    tk = np.arange(n + 1) * T
+    chunk = 500
+    acc = {}
+    xs = np.empty((n + 1, signals.X.size))
+    xs[0] = vec.x0
+    xcur = vec.x0.copy()
+    k = 0
+    diverged = False
+    while k < n:
+        m = min(chunk, n - k)
+        if m not in acc:
+            xsym = ca.MX.sym("x", signals.X.size)
+            tsym = ca.MX.sym("t")
+            step = ca.Function("s", [xsym, tsym], [f(tsym, T, xsym, vec.refp, vec.pc, vec.pp)])
+            acc[m] = step.mapaccum("acc", m, [0], [0])
+        out = np.array(acc[m](xcur, tk[k:k + m].reshape(1, -1)))
+        xs[k + 1:k + m + 1] = out.T
+        xcur = out[:, -1]
+        k += m
+        # SAFETY of the analysis: stop a run that has clearly left the physical range.
+        if not np.all(np.isfinite(xcur)) or abs(xcur[0]) > math.pi or abs(xcur[1]) > 1e3:
+            xs = xs[:k + 1]
+            tk = tk[:k + 1]
+            diverged = True
+            break
+    ts = vec.pc[PC_TS]
+    idx = np.arange(int(math.ceil(ts / T)), len(tk) - 1, jac_every)
+    radius = np.empty(idx.size)
+    for j, i in enumerate(idx):
+        J = np.array(jac(tk[i], T, xs[i], vec.refp, vec.pc, vec.pp))
+        radius[j] = np.max(np.abs(np.linalg.eigvals(J))) if np.all(np.isfinite(J)) else math.inf
+    return SampledRun(tk, xs, tk[idx], radius, diverged)
+
+
+def with_ts(vec: Vectors, ts: float) -> Vectors:
+    """A copy of the scenario vectors with another freeze time.
+
+    Parameters
+    ----------
+    vec : Vectors
+        Scenario vectors.
+    ts : float
+        New t_s (s), 0 <= ts < tp.
+
+    Returns
+    -------
+    Vectors
+        Copy with ``pc[ts]`` replaced.
+    """
+    pc = vec.pc.copy()
+    pc[PC_TS] = ts
+    return replace(vec, pc=pc)
+
+
+def psi_held(vec: Vectors, ts: float) -> float:
+    """The value psi(t_s) at which psi is held, for the scenario's psi family.
+
+    Parameters
+    ----------
+    vec : Vectors
+        Scenario vectors.
+    ts : float
+        Freeze time (s).
+
+    Returns
+    -------
+    float
+        psi(t_s).
+    """
+    tp = vec.pc[PC_TP]
+    kind = int(vec.pc[signals.PC.index("psi_kind")])
+    m = vec.pc[signals.PC.index("psi_m")]
+    return [tp / (tp - ts), 1.0 / (tp - ts), (tp / (tp - ts)) ** m][kind]
+
+
+def ts_for_psi(vec: Vectors, psi: float) -> float:
+    """The freeze time at which psi is held at a given value (inverse of :func:`psi_held`).
+
+    Parameters
+    ----------
+    vec : Vectors
+        Scenario vectors (t_p and the psi family).
+    psi : float
+        Target held psi (>= psi(0)).
+
+    Returns
+    -------
+    float
+        t_s in [0, t_p) with psi(t_s) = psi (to 1e-12 s).
+    """
+    lo, hi = 0.0, vec.pc[PC_TP]
+    if psi <= psi_held(vec, 0.0):
+        return 0.0
+    while hi - lo > 1e-12 * max(1.0, hi):
+        mid = 0.5 * (lo + hi)
+        if psi_held(vec, mid) < psi:
+            lo = mid
+        else:
+            hi = mid
+    return lo
+
+
+@dataclass
+class Limit:
+    """The latest freeze time (largest held psi) a sample period carries.
+
+    Attributes
+    ----------
+    T : float
+        Sample period (s).
+    ts_max : float
+        Latest stable t_s found (s); 0 when even t_s = 0 is unstable.
+    psi_max : float
+        psi(ts_max).
+    radius_at : float
+        Max spectral radius at ts_max (< 1).
+    ts_unstable : float
+        Smallest t_s found unstable (bisection bracket, s).
+    """
+
+    T: float
+    ts_max: float
+    psi_max: float
+    radius_at: float
+    ts_unstable: float
+
+
+def ts_limit(vec: Vectors, T: float, n_sub: int = 10, tol: float = 0.01,
+             t_after: float = 5.0) -> Limit:
+    """Bisection for the latest t_s whose sampled loop stays stable.
+
+    Parameters
+    ----------
+    vec : Vectors
+        Scenario vectors.
+    T : float
+        Sample period (s).
+    n_sub : int
+        Plant sub-steps per period.
+    tol : float
+        Bracket width on t_s (s).
+    t_after : float
+        How long after t_s each candidate is simulated (s) (at least to the
+        scenario's end time when that is later).
+
+    Returns
+    -------
+    Limit
+        The limit and its bracket.
+    """
+    tp = vec.pc[PC_TP]
+
+    def stable(ts: float) -> tuple[bool, float]:
+        run = simulate(with_ts(vec, ts), T, n_sub, t_end=max(vec.t_end, ts + t_after))
+        r = run.max_radius
+        return r < 1.0, r
+
+    lo, hi = 0.0, tp * (1 - 1e-6)
+    ok_lo, r_lo = stable(lo)
+    if not ok_lo:
+        return Limit(T, 0.0, psi_held(vec, 0.0), r_lo, 0.0)
+    ok_hi, r_hi = stable(hi)
+    if ok_hi:
+        return Limit(T, hi, psi_held(vec, hi), r_hi, math.inf)
+    r_at = r_lo
+    # psi(ts) grows like 1/(tp - ts): bisect on log(tp - ts) so that the bracket
+    # is tight in psi as well as in time.
+    while hi - lo > tol:
+        mid = tp - math.sqrt((tp - lo) * (tp - hi))
+        ok, r = stable(mid)
+        if ok:
+            lo, r_at = mid, r
+        else:
+            hi = mid
+    return Limit(T, lo, psi_held(vec, lo), r_at, hi)
+
+
+_CTRL: dict[str, ca.Function] = {}
+
+
+def voltages(vec: Vectors, run: SampledRun) -> tuple[np.ndarray, np.ndarray]:
+    """Commanded voltages along a sampled run (before and after the clip).
+
+    Parameters
+    ----------
+    vec : Vectors
+        Scenario vectors of the run.
+    run : SampledRun
+        The run.
+
+    Returns
+    -------
+    v_cmd, v : ndarray, shape (N+1, 2)
+        Voltages before and after the amplifier clip (V).
+    """
+    from codegen.exports import build, by_name  # local: codegen imports models only
+
+    if not _CTRL:
+        _CTRL["c"] = build(by_name("heli_ctrl_step"), {"cse": True})
+        _CTRL["r"] = build(by_name("heli_reference"), {"cse": True})
+    n = len(run.t)
+    tt = run.t.reshape(1, -1)
+    r = _CTRL["r"].map(n)(tt, vec.refp)
+    out = _CTRL["c"].map(n)(tt, run.x[:, :4].T, r, run.x[:, 4:].T, vec.pc, vec.pp)
+    return np.array(out[2]).T, np.array(out[3]).T
+
+
+@dataclass
+class Chatter:
+    """How the voltages behave after t_s (judge stability by the voltages too).
+
+    Attributes
+    ----------
+    flip_fraction : float
+        Fraction of samples at which the pitch-voltage increment changes sign
+        (0 for a smooth signal, 1 for sample-to-sample chatter).
+    median_step : float
+        Median |V_p(k+1) - V_p(k)| (V).
+    clip_fraction : float
+        Fraction of samples with a commanded voltage beyond the amplifier limit.
+    """
+
+    flip_fraction: float
+    median_step: float
+    clip_fraction: float
+
+    @property
+    def chattering(self) -> bool:
+        """Voltages chatter (sign flips most samples with steps over 1 V) or pin at the clip."""
+        return (self.flip_fraction > 0.5 and self.median_step > 1.0) or self.clip_fraction > 0.1
+
+
+def chatter(vec: Vectors, run: SampledRun, settle: float = 0.5) -> Chatter:
+    """Measure voltage chatter from ``settle`` seconds after t_s to the end.
+
+    Parameters
+    ----------
+    vec : Vectors
+        Scenario vectors of the run.
+    run : SampledRun
+        The run.
+    settle : float
+        Seconds after t_s before measuring.
+
+    Returns
+    -------
+    Chatter
+        The measures.
+    """
+    v_cmd, v = voltages(vec, run)
+    k = run.t > vec.pc[PC_TS] + settle
+    vp = v[k, 0]
+    d = np.diff(vp)
+    flips = float(np.mean(d[1:] * d[:-1] < 0)) if d.size > 2 else 0.0
+    lim = np.array([vec.pp[signals.PP.index("V_max_p")], vec.pp[signals.PP.index("V_max_y")]])
+    clip = float(np.mean(np.any(np.abs(v_cmd[k]) > lim, axis=1))) if np.any(k) else 0.0
+    return Chatter(flips, float(np.median(np.abs(d))) if d.size else 0.0, clip)
+
+
+RATES_HZ: tuple[float, ...] = (250.0, 500.0, 1000.0, 2000.0, 5000.0)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m tools.sampling SCENARIO``: the psi limit per sample rate, validated.
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        Command-line arguments.
+
+    Returns
+    -------
+    int
+        0, or 2 on bad input.
+    """
+    import argparse
+    import sys
+
+    from models.scenario import ScenarioError, load_vectors
+
+    ap = argparse.ArgumentParser(prog="python -m tools.sampling",
+                                 description="Latest freeze time t_s (largest held psi) each sample rate carries.")
+    ap.add_argument("scenario")
+    ap.add_argument("--rates", default=",".join(f"{r:g}" for r in RATES_HZ), help="comma-separated Hz")
+    ap.add_argument("--substeps", type=int, default=10)
+    ap.add_argument("--no-validate", action="store_true", help="skip the simulations below/above the limit")
+    ap.add_argument("--above", type=float, default=1.2,
+                    help="validate above the limit at this multiple of the largest stable psi")
+    a = ap.parse_args(argv)
+    try:
+        vec = load_vectors(a.scenario)
+        rates = [float(r) for r in a.rates.split(",")]
+    except (ScenarioError, ValueError) as e:
+        print(f"sampling: error: {e}", file=sys.stderr)
+        return 2
+    ts_cfg = vec.pc[PC_TS]
+    print(f"configured t_s = {ts_cfg:g} s -> held psi = {psi_held(vec, ts_cfg):.4g}")
+    print(f"| rate (Hz) | latest stable t_s (s) | largest held psi | configured psi / limit | "
+          f"at the limit: radius, voltages | at {a.above:g} x the limit: radius, voltages |")
+    print("|---|---|---|---|---|---|")
+    for hz in rates:
+        T = 1.0 / hz
+        lim = ts_limit(vec, T, a.substeps)
+        ratio = psi_held(vec, ts_cfg) / lim.psi_max
+        below = above = "-"
+        if not a.no_validate and lim.ts_max > 0 and math.isfinite(lim.ts_unstable):
+            t_end = max(vec.t_end, ts_for_psi(vec, a.above * lim.psi_max) + 5.0)
+            for name, ts in (("below", lim.ts_max), ("above", ts_for_psi(vec, a.above * lim.psi_max))):
+                vv = with_ts(vec, ts)
+                run = simulate(vv, T, a.substeps, t_end=t_end)
+                ch = chatter(vv, run)
+                txt = (f"{run.max_radius:.3f}, {'CHATTER' if ch.chattering else 'smooth'} "
+                       f"(flips {ch.flip_fraction:.2f}, median step {ch.median_step:.2g} V)")
+                below, above = (txt, above) if name == "below" else (below, txt)
+        print(f"| {hz:g} | {lim.ts_max:.3f} | {lim.psi_max:.4g} | {ratio:.2f} | {below} | {above} |")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
