@@ -24,10 +24,14 @@ can carry; it is found by bisection over t_s, each candidate simulated in full
 because the estimates (rho_hat in particular, which multiplies the loop gain)
 grow differently along different runs.
 
-Sensing is ideal here (exact angles and rates at the sample instants). The
-rig's encoder quantisation and velocity filter only add phase lag, so this
-limit is an upper bound for the rig; the rig-realistic simulator checks the
-margin with the real sensing code.
+Two sensing models: ``ideal`` (exact angles and rates at the sample
+instants: the limit of the sample period alone) and ``filter`` (exact angles,
+rates from the rig's Tustin velocity filter, the same coefficients as
+``harness/src/rig/sensing.c``: the limit of the deployed loop; encoder
+quantisation is not part of the smooth map). Measured on the paper scenario:
+ideal sensing carries t_s = 9.39 s (psi 16.3) at 1 kHz, but with Quanser's
+20 Hz velocity filter only t_s = 0.99 s (psi 1.11) — the filter, not the
+sample rate, is what binds on the rig (50 Hz filter: psi 2.7; 100 Hz: 4.8).
 """
 
 from __future__ import annotations
@@ -46,37 +50,86 @@ PC_TS = signals.PC.index("ts")
 PC_TP = signals.PC.index("tp")
 
 
-def sampled_step(n_sub: int) -> ca.Function:
-    """The discrete closed-loop map of one sample period (ideal sensing).
+#: Extra states of the rig's velocity filter: (s1, s2) per axis, pitch then yaw.
+N_FILT = 4
+
+
+def velfilt_coefficients(wc: float, zeta: float, T: float) -> np.ndarray:
+    """Tustin coefficients of the rig's velocity filter wc^2 s/(s^2 + 2 zeta wc s + wc^2).
+
+    The same formulas, in the same order, as ``heli_velfilt_init`` in
+    ``harness/src/rig/sensing.c`` (transposed direct form II, b1 = 0).
+
+    Parameters
+    ----------
+    wc, zeta, T : float
+        Cut-off (rad/s), damping, sample period (s).
+
+    Returns
+    -------
+    ndarray, shape (4,)
+        ``[b0, b2, a1, a2]``.
+    """
+    K = 2.0 / T
+    a0 = K * K + 2.0 * zeta * wc * K + wc * wc
+    b0 = wc * wc * K / a0
+    return np.array([b0, -b0, 2.0 * (wc * wc - K * K) / a0, (K * K - 2.0 * zeta * wc * K + wc * wc) / a0])
+
+
+def sampled_step(n_sub: int, sensing: str = "ideal") -> ca.Function:
+    """The discrete closed-loop map of one sample period.
 
     Parameters
     ----------
     n_sub : int
         Number of plant RK4 sub-steps per period.
+    sensing : {"ideal", "filter"}
+        ``ideal``: the law sees the exact state at the sample instant.
+        ``filter``: it sees the exact angles and the rig's velocity filter
+        outputs (as the rig loop computes them; quantisation is not part of
+        this smooth map).
 
     Returns
     -------
     casadi.Function
-        ``F(t, T, x, refp, pc, pp) -> x_next`` with x of shape (11,): the law
-        at (t, x), voltages held over [t, t + T], the plant integrated with
-        ``n_sub`` RK4 steps of T/n_sub, estimates by forward Euler.
+        ``F(t, T, x, refp, pc, pp, fc) -> x_next``; x is X (11) for ideal
+        sensing and X followed by the filter states (15) with ``filter``;
+        fc = :func:`velfilt_coefficients` (ignored when ideal). The law at
+        (t, measured z), voltages held over [t, t + T], the plant integrated
+        with ``n_sub`` RK4 steps of T/n_sub, estimates by forward Euler.
     """
+    nx = signals.X.size + (N_FILT if sensing == "filter" else 0)
     t, T = ca.SX.sym("t"), ca.SX.sym("T")
-    x = ca.SX.sym("x", signals.X.size)
+    x = ca.SX.sym("x", nx)
     refp = ca.SX.sym("refp", signals.REFP.size)
     pc = ca.SX.sym("pc", signals.PC.size)
     pp = ca.SX.sym("pp", signals.PP.size)
+    fc = ca.SX.sym("fc", 4)
     z = [x[i] for i in range(4)]
     est = [x[4 + i] for i in range(7)]
+    filt_next: list[ca.SX] = []
+    if sensing == "filter":
+        b0, b2, a1, a2 = (fc[i] for i in range(4))
+        zm = list(z)
+        for axis, ang in ((0, 0), (1, 2)):
+            s1, s2 = x[11 + 2 * axis], x[12 + 2 * axis]
+            y = b0 * z[ang] + s1
+            filt_next += [-a1 * y + s2, b2 * z[ang] - a2 * y]
+            zm[ang + 1] = y
+    elif sensing == "ideal":
+        zm = z
+    else:
+        raise ValueError(f"sensing: expected ideal or filter, got {sensing!r}")
     r = reference.reference(B, t, refp)
-    c = controller.controller(B, t, z, r, est, pc, pp)
+    c = controller.controller(B, t, zm, r, est, pc, pp)
     v = c["v"]
     h = T / n_sub
     for _ in range(n_sub):
         z = closedloop.rk4(lambda _t, zz: plant.rhs(B, zz, v, pp), 0, h, z)
     est_next = [est[i] + T * c["est_dot"][i] for i in range(7)]
-    return ca.Function("heli_sampled_step", [t, T, x, refp, pc, pp], [ca.vertcat(*z, *est_next)],
-                       ["t", "T", "x", "refp", "pc", "pp"], ["x_next"], {"cse": True})
+    return ca.Function("heli_sampled_step", [t, T, x, refp, pc, pp, fc],
+                       [ca.vertcat(*z, *est_next, *filt_next)],
+                       ["t", "T", "x", "refp", "pc", "pp", "fc"], ["x_next"], {"cse": True})
 
 
 @dataclass
@@ -111,24 +164,26 @@ class SampledRun:
         return float(np.max(self.radius))
 
 
-_CACHE: dict[int, tuple[ca.Function, ca.Function]] = {}
+_CACHE: dict[tuple[int, str], tuple[ca.Function, ca.Function]] = {}
 
 
-def _functions(n_sub: int) -> tuple[ca.Function, ca.Function]:
-    if n_sub not in _CACHE:
-        f = sampled_step(n_sub)
-        x = ca.SX.sym("x", signals.X.size)
+def _functions(n_sub: int, sensing: str) -> tuple[ca.Function, ca.Function]:
+    key = (n_sub, sensing)
+    if key not in _CACHE:
+        f = sampled_step(n_sub, sensing)
         args = [ca.SX.sym(n, f.size1_in(i)) for i, n in enumerate(f.name_in())]
-        args[2] = x
-        # Jacobian of the plant part of the map with respect to the plant state,
-        # the estimates held (see module docstring).
-        jac = ca.Function("heli_sampled_jac", args, [ca.jacobian(f(*args)[:4], x[:4])], {"cse": True})
-        _CACHE[n_sub] = (f, jac)
-    return _CACHE[n_sub]
+        x = args[2]
+        # Jacobian of the fast part of the map (plant and filter states) with
+        # respect to itself, the estimates held (see module docstring).
+        fast = list(range(4)) + list(range(signals.X.size, x.numel()))
+        y = f(*args)
+        jac = ca.Function("heli_sampled_jac", args, [ca.jacobian(y[fast], x[fast])], {"cse": True})
+        _CACHE[key] = (f, jac)
+    return _CACHE[key]
 
 
 def simulate(vec: Vectors, T: float, n_sub: int = 10, t_end: float | None = None,
-             jac_every: int = 20) -> SampledRun:
+             jac_every: int = 20, sensing: str = "ideal") -> SampledRun:
     """Simulate the sampled loop and record the Jacobian's spectral radius after t_s.
 
     Parameters
@@ -143,29 +198,39 @@ def simulate(vec: Vectors, T: float, n_sub: int = 10, t_end: float | None = None
         End time (default: the scenario's).
     jac_every : int
         Evaluate the Jacobian every this many samples from t_s on.
+    sensing : {"ideal", "filter"}
+        See :func:`sampled_step`. With ``filter`` the filter coefficients
+        come from the scenario's ``rig.vel_filter_wc/zeta`` and the filter
+        starts at rest at the initial angles.
 
     Returns
     -------
     SampledRun
-        The run.
+        The run; ``x`` has 11 columns (filter states dropped).
     """
-    f, jac = _functions(n_sub)
+    f, jac = _functions(n_sub, sensing)
+    x0 = vec.x0.copy()
+    fc = np.zeros(4)
+    if sensing == "filter":
+        fc = velfilt_coefficients(vec.values["rig.vel_filter_wc"], vec.values["rig.vel_filter_zeta"], T)
+        # at rest at the initial angles: s1 = s2 = b2 * angle (heli_velfilt_reset)
+        x0 = np.concatenate([x0, [fc[1] * x0[0], fc[1] * x0[0], fc[1] * x0[2], fc[1] * x0[2]]])
     t_end = vec.t_end if t_end is None else t_end
     n = int(round(t_end / T))
     tk = np.arange(n + 1) * T
     chunk = 500
     acc = {}
-    xs = np.empty((n + 1, signals.X.size))
-    xs[0] = vec.x0
-    xcur = vec.x0.copy()
+    xs = np.empty((n + 1, x0.size))
+    xs[0] = x0
+    xcur = x0.copy()
     k = 0
     diverged = False
     while k < n:
         m = min(chunk, n - k)
         if m not in acc:
-            xsym = ca.MX.sym("x", signals.X.size)
+            xsym = ca.MX.sym("x", x0.size)
             tsym = ca.MX.sym("t")
-            step = ca.Function("s", [xsym, tsym], [f(tsym, T, xsym, vec.refp, vec.pc, vec.pp)])
+            step = ca.Function("s", [xsym, tsym], [f(tsym, T, xsym, vec.refp, vec.pc, vec.pp, fc)])
             acc[m] = step.mapaccum("acc", m, [0], [0])
         out = np.array(acc[m](xcur, tk[k:k + m].reshape(1, -1)))
         xs[k + 1:k + m + 1] = out.T
@@ -181,9 +246,9 @@ def simulate(vec: Vectors, T: float, n_sub: int = 10, t_end: float | None = None
     idx = np.arange(int(math.ceil(ts / T)), len(tk) - 1, jac_every)
     radius = np.empty(idx.size)
     for j, i in enumerate(idx):
-        J = np.array(jac(tk[i], T, xs[i], vec.refp, vec.pc, vec.pp))
+        J = np.array(jac(tk[i], T, xs[i], vec.refp, vec.pc, vec.pp, fc))
         radius[j] = np.max(np.abs(np.linalg.eigvals(J))) if np.all(np.isfinite(J)) else math.inf
-    return SampledRun(tk, xs, tk[idx], radius, diverged)
+    return SampledRun(tk, xs[:, :signals.X.size], tk[idx], radius, diverged)
 
 
 def with_ts(vec: Vectors, ts: float) -> Vectors:
@@ -280,7 +345,7 @@ class Limit:
 
 
 def ts_limit(vec: Vectors, T: float, n_sub: int = 10, tol: float = 0.01,
-             t_after: float = 5.0) -> Limit:
+             t_after: float = 5.0, sensing: str = "ideal") -> Limit:
     """Bisection for the latest t_s whose sampled loop stays stable.
 
     Parameters
@@ -296,6 +361,8 @@ def ts_limit(vec: Vectors, T: float, n_sub: int = 10, tol: float = 0.01,
     t_after : float
         How long after t_s each candidate is simulated (s) (at least to the
         scenario's end time when that is later).
+    sensing : {"ideal", "filter"}
+        See :func:`sampled_step`.
 
     Returns
     -------
@@ -305,7 +372,7 @@ def ts_limit(vec: Vectors, T: float, n_sub: int = 10, tol: float = 0.01,
     tp = vec.pc[PC_TP]
 
     def stable(ts: float) -> tuple[bool, float]:
-        run = simulate(with_ts(vec, ts), T, n_sub, t_end=max(vec.t_end, ts + t_after))
+        run = simulate(with_ts(vec, ts), T, n_sub, t_end=max(vec.t_end, ts + t_after), sensing=sensing)
         r = run.max_radius
         return r < 1.0, r
 
@@ -438,35 +505,41 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--rates", default=",".join(f"{r:g}" for r in RATES_HZ), help="comma-separated Hz")
     ap.add_argument("--substeps", type=int, default=10)
     ap.add_argument("--no-validate", action="store_true", help="skip the simulations below/above the limit")
+    ap.add_argument("--sensing", default="ideal,filter",
+                    help="comma-separated: ideal (exact state) and/or filter (the rig's velocity filter)")
     ap.add_argument("--above", type=float, default=1.2,
                     help="validate above the limit at this multiple of the largest stable psi")
     a = ap.parse_args(argv)
     try:
         vec = load_vectors(a.scenario)
         rates = [float(r) for r in a.rates.split(",")]
+        sensings = a.sensing.split(",")
+        for s in sensings:
+            if s not in ("ideal", "filter"):
+                raise ValueError(f"--sensing: expected ideal or filter, got {s!r}")
     except (ScenarioError, ValueError) as e:
         print(f"sampling: error: {e}", file=sys.stderr)
         return 2
     ts_cfg = vec.pc[PC_TS]
     print(f"configured t_s = {ts_cfg:g} s -> held psi = {psi_held(vec, ts_cfg):.4g}")
-    print(f"| rate (Hz) | latest stable t_s (s) | largest held psi | configured psi / limit | "
+    print(f"| sensing | rate (Hz) | latest stable t_s (s) | largest held psi | configured psi / limit | "
           f"at the limit: radius, voltages | at {a.above:g} x the limit: radius, voltages |")
-    print("|---|---|---|---|---|---|")
-    for hz in rates:
+    print("|---|---|---|---|---|---|---|")
+    for sensing, hz in ((s, r) for s in sensings for r in rates):
         T = 1.0 / hz
-        lim = ts_limit(vec, T, a.substeps)
+        lim = ts_limit(vec, T, a.substeps, sensing=sensing)
         ratio = psi_held(vec, ts_cfg) / lim.psi_max
         below = above = "-"
         if not a.no_validate and lim.ts_max > 0 and math.isfinite(lim.ts_unstable):
             t_end = max(vec.t_end, ts_for_psi(vec, a.above * lim.psi_max) + 5.0)
             for name, ts in (("below", lim.ts_max), ("above", ts_for_psi(vec, a.above * lim.psi_max))):
                 vv = with_ts(vec, ts)
-                run = simulate(vv, T, a.substeps, t_end=t_end)
+                run = simulate(vv, T, a.substeps, t_end=t_end, sensing=sensing)
                 ch = chatter(vv, run)
                 txt = (f"{run.max_radius:.3f}, {'CHATTER' if ch.chattering else 'smooth'} "
                        f"(flips {ch.flip_fraction:.2f}, median step {ch.median_step:.2g} V)")
                 below, above = (txt, above) if name == "below" else (below, txt)
-        print(f"| {hz:g} | {lim.ts_max:.3f} | {lim.psi_max:.4g} | {ratio:.2f} | {below} | {above} |")
+        print(f"| {sensing} | {hz:g} | {lim.ts_max:.3f} | {lim.psi_max:.4g} | {ratio:.2f} | {below} | {above} |")
     return 0
 
 
