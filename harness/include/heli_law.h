@@ -6,6 +6,8 @@
 #ifndef HELI_LAW_H
 #define HELI_LAW_H
 
+#include <stddef.h>
+
 #include "heli_layout.h"
 #include "heli_scenario.h"
 
@@ -46,5 +48,11 @@ int heli_law_step(heli_law *law, double t, const double z[HELI_NZ]);
 void heli_law_integrate(heli_law *law, double T);
 
 const char *heli_law_strerror(int code);
+
+/* Check every port of every generated function (CasADi sparsity: a dense
+ * column of the heli_layout.h size) and the manifest's input hash against
+ * heli_layout.h. Returns 0, or -1 with a message naming the port. Called by
+ * heli_law_init; callable on its own at start-up. */
+int heli_layout_check(char *msg, size_t msglen);
 
 #endif /* HELI_LAW_H */

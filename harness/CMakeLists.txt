@@ -1,0 +1,122 @@
+# The C harness: scenario reader, control-law wrapper, closed-loop simulator
+# (and, through cmake/rig.cmake, the rig loop). Built from generated/ alone.
+#
+#   cmake -S harness -B build/harness-equiv -DHELI_BUILD=equiv   # tests: bit-identical to CasADi
+#   cmake -S harness -B build/harness-rig   -DHELI_BUILD=rig     # the rig build
+#   cmake --build build/harness-equiv -j2
+#
+# HELI_BUILD=equiv: -O2 -ffp-contract=off (no fused multiply-adds: the
+#   generated C then equals the CasADi evaluator bit for bit).
+# HELI_BUILD=rig:   -O2, plus -march=${HELI_MARCH} when HELI_MARCH is set
+#   (e.g. -DHELI_MARCH=native). FMA contraction is then allowed and results
+#   differ from the evaluator by a few ulps; not used by the tests.
+# HELI_GENERATED_DIR: the generated/ to build from (default ../generated).
+cmake_minimum_required(VERSION 3.19)  # string(JSON ...)
+project(heli_harness C)
+
+set(CMAKE_C_STANDARD 99)
+set(CMAKE_C_STANDARD_REQUIRED ON)
+set(CMAKE_C_EXTENSIONS OFF)
+
+# ---- configuration ---------------------------------------------------------
+set(_heli_default_build equiv)
+if(CMAKE_BUILD_TYPE MATCHES "^(equiv|rig)$")
+  set(_heli_default_build ${CMAKE_BUILD_TYPE})
+endif()
+set(HELI_BUILD ${_heli_default_build} CACHE STRING "equiv (bit-identical to CasADi) or rig")
+set_property(CACHE HELI_BUILD PROPERTY STRINGS equiv rig)
+if(NOT HELI_BUILD MATCHES "^(equiv|rig)$")
+  message(FATAL_ERROR "HELI_BUILD must be equiv or rig, got '${HELI_BUILD}'")
+endif()
+set(HELI_MARCH "" CACHE STRING "rig build only: value of -march= (empty: none)")
+set(HELI_GENERATED_DIR "${CMAKE_CURRENT_SOURCE_DIR}/../generated" CACHE PATH
+    "directory of the generated C (python -m codegen generate)")
+get_filename_component(HELI_GENERATED_DIR "${HELI_GENERATED_DIR}" ABSOLUTE)
+
+# Our flags replace CMake's per-build-type defaults.
+set(CMAKE_C_FLAGS_EQUIV "")
+set(CMAKE_C_FLAGS_RIG "")
+set(CMAKE_C_FLAGS_RELEASE "")
+set(CMAKE_C_FLAGS_DEBUG "")
+set(CMAKE_C_FLAGS_RELWITHDEBINFO "")
+set(CMAKE_C_FLAGS_MINSIZEREL "")
+if(HELI_BUILD STREQUAL "equiv")
+  set(HELI_OPT_FLAGS -O2 -ffp-contract=off)
+else()
+  set(HELI_OPT_FLAGS -O2)
+  if(HELI_MARCH)
+    list(APPEND HELI_OPT_FLAGS -march=${HELI_MARCH})
+  endif()
+endif()
+set(HELI_STRICT_FLAGS -Wall -Wextra -Werror -pedantic)
+message(STATUS "heli: HELI_BUILD=${HELI_BUILD}, flags ${HELI_OPT_FLAGS}, generated ${HELI_GENERATED_DIR}")
+
+# ---- manifest integrity: generated/ must be exactly what codegen wrote --------
+set(_manifest "${HELI_GENERATED_DIR}/manifest.json")
+if(NOT EXISTS "${_manifest}")
+  message(FATAL_ERROR "${_manifest} is missing; run make generate")
+endif()
+file(READ "${_manifest}" _manifest_text)
+string(JSON HELI_MANIFEST_INPUT_HASH ERROR_VARIABLE _jerr GET "${_manifest_text}" input_hash)
+if(_jerr)
+  message(FATAL_ERROR "generated/manifest.json: no input_hash (${_jerr}); run make generate")
+endif()
+string(JSON _nout ERROR_VARIABLE _jerr LENGTH "${_manifest_text}" outputs)
+if(_jerr OR _nout EQUAL 0)
+  message(FATAL_ERROR "generated/manifest.json: no outputs (${_jerr}); run make generate")
+endif()
+set(_watch "${_manifest}")
+math(EXPR _last "${_nout} - 1")
+foreach(i RANGE ${_last})
+  string(JSON _name MEMBER "${_manifest_text}" outputs ${i})
+  string(JSON _want GET "${_manifest_text}" outputs "${_name}")
+  set(_file "${HELI_GENERATED_DIR}/${_name}")
+  list(APPEND _watch "${_file}")
+  if(NOT EXISTS "${_file}")
+    message(FATAL_ERROR "generated/${_name} is missing (listed in manifest.json); run make generate")
+  endif()
+  file(SHA256 "${_file}" _have)
+  if(NOT _have STREQUAL _want)
+    message(FATAL_ERROR "generated/${_name} does not match manifest.json; run make generate")
+  endif()
+endforeach()
+# Re-run this check whenever a generated file or the manifest changes.
+set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS ${_watch})
+
+# ---- cJSON (Debian libcjson-dev) ---------------------------------------------
+find_path(CJSON_INCLUDE_DIR cjson/cJSON.h)
+find_library(CJSON_LIBRARY NAMES cjson)
+if(NOT CJSON_INCLUDE_DIR OR NOT CJSON_LIBRARY)
+  message(FATAL_ERROR "cJSON not found: install libcjson-dev (tools/bootstrap.sh does)")
+endif()
+
+# ---- heli_core: generated C + scenario reader + law wrapper -------------------
+file(GLOB HELI_GENERATED_SOURCES CONFIGURE_DEPENDS "${HELI_GENERATED_DIR}/*.c")
+set_source_files_properties(${HELI_GENERATED_SOURCES} PROPERTIES
+  COMPILE_OPTIONS "-Wno-unused-parameter")
+add_library(heli_core STATIC
+  ${HELI_GENERATED_SOURCES}
+  src/scenario.c
+  src/law.c
+  src/common.c)
+target_include_directories(heli_core PUBLIC
+  "${HELI_GENERATED_DIR}"
+  "${CMAKE_CURRENT_SOURCE_DIR}/include"
+  "${CMAKE_CURRENT_SOURCE_DIR}/src"
+  "${CJSON_INCLUDE_DIR}")
+target_compile_options(heli_core PUBLIC ${HELI_OPT_FLAGS} ${HELI_STRICT_FLAGS})
+target_compile_definitions(heli_core PUBLIC
+  HELI_MANIFEST_INPUT_HASH="${HELI_MANIFEST_INPUT_HASH}"
+  HELI_BUILD_NAME="${HELI_BUILD}")
+target_link_libraries(heli_core PUBLIC ${CJSON_LIBRARY} m)
+set_target_properties(heli_core PROPERTIES POSITION_INDEPENDENT_CODE ON)
+
+# ---- the closed-loop simulator and the reader's test program -----------------
+add_executable(heli_sim src/sim_main.c)
+target_link_libraries(heli_sim PRIVATE heli_core)
+
+add_executable(heli_test_scenario src/test_scenario.c)
+target_link_libraries(heli_test_scenario PRIVATE heli_core)
+
+# ---- the rig loop (owned separately) ------------------------------------------
+include(${CMAKE_CURRENT_SOURCE_DIR}/cmake/rig.cmake OPTIONAL)

@@ -1,0 +1,77 @@
+#include "common.h"
+
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+/* The CSV layout computed from the vector sizes must be the generated one. */
+HELI_STATIC_ASSERT(HELI_CSV_NCOLS == HELI_NCSV, csv_columns_match_heli_ncsv);
+HELI_STATIC_ASSERT(HELI_NX == HELI_NZ + HELI_NEST, x_is_z_then_est);
+
+int heli_first_nonfinite(const double *v, int n) {
+  int i;
+  for (i = 0; i < n; ++i) {
+    if (!isfinite(v[i])) return i;
+  }
+  return -1;
+}
+
+const char *heli_x_slot_name(int i) {
+  /* Names of X: CSV columns HELI_CSV_COL_Z.. and HELI_CSV_COL_EST.. */
+  static char names[HELI_NX][32];
+  static int ready = 0;
+  if (i < 0 || i >= HELI_NX) return "?";
+  if (!ready) {
+    const char *h = HELI_CSV_HEADER;
+    int col = 0, k;
+    for (k = 0; k < HELI_NX; ++k) strcpy(names[k], "?");
+    while (*h) {
+      const char *e = strchr(h, ',');
+      size_t len = e ? (size_t)(e - h) : strlen(h);
+      int slot = -1;
+      if (col >= HELI_CSV_COL_Z && col < HELI_CSV_COL_Z + HELI_NZ) slot = col - HELI_CSV_COL_Z;
+      if (col >= HELI_CSV_COL_EST && col < HELI_CSV_COL_EST + HELI_NEST)
+        slot = HELI_NZ + col - HELI_CSV_COL_EST;
+      if (slot >= 0 && len < sizeof names[0]) {
+        memcpy(names[slot], h, len);
+        names[slot][len] = '\0';
+      }
+      ++col;
+      if (!e) break;
+      h = e + 1;
+    }
+    ready = 1;
+  }
+  return names[i];
+}
+
+void heli_fmt_repr(char *buf, size_t len, double x) {
+  int p;
+  if (len == 0) return;
+  if (isnan(x)) {
+    snprintf(buf, len, "nan");
+    return;
+  }
+  if (isinf(x)) {
+    snprintf(buf, len, x > 0 ? "inf" : "-inf");
+    return;
+  }
+  for (p = 1; p <= 17; ++p) {
+    snprintf(buf, len, "%.*g", p, x);
+    if (strtod(buf, NULL) == x) break;
+  }
+  if (!strpbrk(buf, ".eE")) {
+    size_t n = strlen(buf);
+    if (n + 2 < len) memcpy(buf + n, ".0", 3);
+  }
+}
+
+void heli_fprint_json_number(FILE *f, double x) {
+  char buf[40];
+  snprintf(buf, sizeof buf, "%.17g", x);
+  if (!strpbrk(buf, ".eE")) {
+    fprintf(f, "%s.0", buf);
+  } else {
+    fputs(buf, f);
+  }
+}

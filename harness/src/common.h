@@ -1,0 +1,44 @@
+/*
+ * Small helpers shared by the harness sources: layout ties between the
+ * harness's arrays and the generated heli_layout.h, finite checks, number
+ * formatting for messages and JSON, and the trajectory CSV row.
+ */
+#ifndef HELI_COMMON_H
+#define HELI_COMMON_H
+
+#include <stddef.h>
+#include <stdio.h>
+
+#include "heli_layout.h"
+
+/* C99 static assertion (negative array size when cond is false). */
+#define HELI_STATIC_ASSERT(cond, tag) typedef char heli_static_assert_##tag[(cond) ? 1 : -1]
+
+/* Column offsets of the trajectory CSV (models/signals.py CSV_COLUMNS):
+ * t, Z, theta_ref, psi_ref, DIAG, U, HU, V_cmd, V, EST. */
+#define HELI_CSV_COL_T 0
+#define HELI_CSV_COL_Z 1
+#define HELI_CSV_COL_REF (HELI_CSV_COL_Z + HELI_NZ)
+#define HELI_CSV_COL_DIAG (HELI_CSV_COL_REF + 2)
+#define HELI_CSV_COL_U (HELI_CSV_COL_DIAG + HELI_NDIAG)
+#define HELI_CSV_COL_HU (HELI_CSV_COL_U + HELI_NU)
+#define HELI_CSV_COL_VCMD (HELI_CSV_COL_HU + HELI_NHU)
+#define HELI_CSV_COL_V (HELI_CSV_COL_VCMD + HELI_NV)
+#define HELI_CSV_COL_EST (HELI_CSV_COL_V + HELI_NV)
+#define HELI_CSV_NCOLS (HELI_CSV_COL_EST + HELI_NEST)
+
+/* Index of the first non-finite element of v[0..n), or -1. */
+int heli_first_nonfinite(const double *v, int n);
+
+/* Name of slot i of X (from HELI_CSV_HEADER), "?" if out of range. */
+const char *heli_x_slot_name(int i);
+
+/* Shortest text that reads back as exactly x (like Python's repr of a float:
+ * "10.0", "0.1", "inf"). */
+void heli_fmt_repr(char *buf, size_t len, double x);
+
+/* x as a JSON number that reads back bit-exactly (always has '.' or 'e', so
+ * -0.0 survives JSON readers that turn "-0" into an integer). */
+void heli_fprint_json_number(FILE *f, double x);
+
+#endif /* HELI_COMMON_H */

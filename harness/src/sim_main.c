@@ -1,0 +1,333 @@
+/*
+ * heli_sim: the closed-loop simulator.
+ *
+ *   heli_sim SCENARIO.json [-o out.csv] [--decimate N] [--t-end T]
+ *            [--mode continuous|sampled] [--dump-vectors] [--help]
+ *
+ * continuous: X_{k+1} = heli_cl_rk4(t_k, dt, X_k, ...) for k = 0..N-1 with
+ *   N = round(t_end/dt) and t_k = k*dt (computed as a product, never
+ *   accumulated, so the Python reference can reproduce it bit for bit).
+ *   Row k of the CSV holds X_k and heli_ctrl_step at (t_k, X_k, reference at
+ *   t_k); rows are written for k % decimate == 0 and for k = N.
+ * sampled: the controller runs at rig.sample_rate_hz (period T = 1/rate,
+ *   which must be an integer multiple m of dt within 1e-9 relative); sample j
+ *   is at t_j = j*T; the voltages are held (zero-order hold) over m plant RK4
+ *   sub-steps heli_plant_rk4(dt); the estimates are integrated by forward
+ *   Euler est += T*est_dot (heli_law_integrate), as on the rig. One CSV row
+ *   per sample (decimate counts samples), j = 0..round(t_end/T).
+ *
+ * Exit codes: 0 ok; 1 runtime failure (non-finite state or law output, write
+ * error); 2 bad input or usage.
+ */
+#include <errno.h>
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "common.h"
+#include "heli_cl.h"
+#include "heli_law.h"
+#include "heli_plant.h"
+#include "heli_scenario.h"
+#include "heli_scenario_schema.h"
+
+#define EXIT_RUNTIME 1
+#define EXIT_USAGE 2
+#define HELI_MAX1(n) ((n) > 0 ? (n) : 1)
+
+static const char *usage_text =
+    "usage: heli_sim SCENARIO.json [-o OUT.csv] [--decimate N] [--t-end T]\n"
+    "                [--mode continuous|sampled] [--dump-vectors] [--help]\n"
+    "\n"
+    "Simulate the closed loop of the scenario and write a trajectory CSV\n"
+    "(header: models/signals.py CSV_COLUMNS, SI units, %.17g).\n"
+    "\n"
+    "  -o, --output FILE   CSV file (default: standard output)\n"
+    "  --decimate N        write every N-th step (sampled: sample) plus the last\n"
+    "                      (default: sim.decimate)\n"
+    "  --t-end T           end time in s (default: sim.t_end)\n"
+    "  --mode M            continuous: controller in every RK4 stage (heli_cl_rk4)\n"
+    "                      sampled: controller at rig.sample_rate_hz, voltages held,\n"
+    "                      plant RK4 sub-steps of sim.dt (default: sim.mode)\n"
+    "  --dump-vectors      print the scenario's SI vectors as JSON and exit\n"
+    "  --help              this text\n"
+    "\n"
+    "exit status: 0 ok, 1 runtime failure (non-finite state), 2 bad input/usage\n";
+
+static char stdio_buf[1 << 16];
+
+static void write_row(FILE *f, double t, const double *z, const heli_law *law) {
+  int i;
+  fprintf(f, "%.17g", t);
+  for (i = 0; i < HELI_NZ; ++i) fprintf(f, ",%.17g", z[i]);
+  fprintf(f, ",%.17g,%.17g", law->r[HELI_REF_ZD1], law->r[HELI_REF_ZD3]);
+  for (i = 0; i < HELI_NDIAG; ++i) fprintf(f, ",%.17g", law->diag[i]);
+  for (i = 0; i < HELI_NU; ++i) fprintf(f, ",%.17g", law->u[i]);
+  for (i = 0; i < HELI_NHU; ++i) fprintf(f, ",%.17g", law->hu[i]);
+  for (i = 0; i < HELI_NV; ++i) fprintf(f, ",%.17g", law->v_cmd[i]);
+  for (i = 0; i < HELI_NV; ++i) fprintf(f, ",%.17g", law->v[i]);
+  for (i = 0; i < HELI_NEST; ++i) fprintf(f, ",%.17g", law->est[i]);
+  fputc('\n', f);
+}
+
+static void json_array(FILE *f, const char *name, const double *v, int n, int last) {
+  int i;
+  fprintf(f, "  \"%s\": [", name);
+  for (i = 0; i < n; ++i) {
+    if (i) fputs(", ", f);
+    heli_fprint_json_number(f, v[i]);
+  }
+  fprintf(f, "]%s\n", last ? "" : ",");
+}
+
+static void json_num(FILE *f, const char *indent, const char *name, double x, int last) {
+  fprintf(f, "%s\"%s\": ", indent, name);
+  heli_fprint_json_number(f, x);
+  fprintf(f, "%s\n", last ? "" : ",");
+}
+
+static void dump_vectors(FILE *f, const heli_scenario *sc) {
+  const char *p;
+  fputs("{\n  \"name\": \"", f);
+  for (p = sc->name; *p; ++p) {
+    unsigned char c = (unsigned char)*p;
+    if (c == '"' || c == '\\') fprintf(f, "\\%c", c);
+    else if (c < 0x20) fprintf(f, "\\u%04x", c);
+    else fputc(c, f);
+  }
+  fputs("\",\n", f);
+  fprintf(f, "  \"param_set\": %d,\n  \"sampled\": %d,\n  \"decimate\": %ld,\n", sc->param_set, sc->sampled,
+          sc->decimate);
+  json_num(f, "  ", "t_end", sc->t_end, 0);
+  json_num(f, "  ", "dt", sc->dt, 0);
+  json_array(f, "refp", sc->refp, HELI_NREFP, 0);
+  json_array(f, "pc", sc->pc, HELI_NPC, 0);
+  json_array(f, "pp", sc->pp, HELI_NPP, 0);
+  json_array(f, "x0", sc->x0, HELI_NX, 0);
+  fputs("  \"rig\": {\n", f);
+  json_num(f, "    ", "sample_rate_hz", sc->rig.sample_rate_hz, 0);
+  json_num(f, "    ", "run_time_s", sc->rig.run_time_s, 0);
+  fprintf(f, "    \"backend\": %d,\n", sc->rig.backend);
+  json_num(f, "    ", "theta_limit", sc->rig.theta_limit, 0);
+  json_num(f, "    ", "psi_limit", sc->rig.psi_limit, 0);
+  json_num(f, "    ", "rate_limit", sc->rig.rate_limit, 0);
+  json_num(f, "    ", "theta_rest", sc->rig.theta_rest, 0);
+  json_num(f, "    ", "enc_counts_p", sc->rig.enc_counts_p, 0);
+  json_num(f, "    ", "enc_counts_y", sc->rig.enc_counts_y, 0);
+  json_num(f, "    ", "enc_sign_p", sc->rig.enc_sign_p, 0);
+  json_num(f, "    ", "enc_sign_y", sc->rig.enc_sign_y, 0);
+  json_num(f, "    ", "vel_wc", sc->rig.vel_wc, 0);
+  json_num(f, "    ", "vel_zeta", sc->rig.vel_zeta, 0);
+  fprintf(f, "    \"udp_port\": %d,\n", sc->rig.udp_port);
+  json_num(f, "    ", "udp_timeout_s", sc->rig.udp_timeout_s, 0);
+  fprintf(f, "    \"udp_max_lost\": %d,\n    \"max_overrun_streak\": %d,\n", sc->rig.udp_max_lost,
+          sc->rig.max_overrun_streak);
+  fprintf(f, "    \"lock_memory\": %d,\n    \"realtime\": %d\n  }\n}\n", sc->rig.lock_memory, sc->rig.realtime);
+}
+
+/* Report a non-finite state: name the time and the first bad slot. */
+static int check_state(const char *what, double t, const double *x, int n, int offset) {
+  int i = heli_first_nonfinite(x, n);
+  if (i < 0) return 0;
+  fprintf(stderr, "heli_sim: %s became non-finite at t = %.17g s: X[%d] (%s) = %g\n", what, t, i + offset,
+          heli_x_slot_name(i + offset), x[i]);
+  return -1;
+}
+
+static int law_failed(int rc, double t) {
+  fprintf(stderr, "heli_sim: control law failed at t = %.17g s: %s\n", t, heli_law_strerror(rc));
+  return EXIT_RUNTIME;
+}
+
+static int run_continuous(FILE *out, const heli_scenario *sc, heli_law *law, double t_end, long decimate) {
+  double x[HELI_NX], xn[HELI_NX], t, dt = sc->dt;
+  const casadi_real *arg[HELI_MAX1(heli_cl_rk4_SZ_ARG)];
+  casadi_real *res[HELI_MAX1(heli_cl_rk4_SZ_RES)];
+  casadi_int iw[HELI_MAX1(heli_cl_rk4_SZ_IW)];
+  casadi_real w[HELI_MAX1(heli_cl_rk4_SZ_W)];
+  long k, n = (long)llround(t_end / dt);
+  int rc;
+  if (n < 1) {
+    fprintf(stderr, "heli_sim: t_end = %g s is shorter than one step dt = %g s\n", t_end, dt);
+    return EXIT_USAGE;
+  }
+  memcpy(x, sc->x0, sizeof x);
+  arg[HELI_CL_RK4_IN_T] = &t;
+  arg[HELI_CL_RK4_IN_DT] = &dt;
+  arg[HELI_CL_RK4_IN_X] = x;
+  arg[HELI_CL_RK4_IN_REFP] = sc->refp;
+  arg[HELI_CL_RK4_IN_PC] = sc->pc;
+  arg[HELI_CL_RK4_IN_PP] = sc->pp;
+  res[HELI_CL_RK4_OUT_X_NEXT] = xn;
+  for (k = 0;; ++k) {
+    t = (double)k * dt;
+    if (k % decimate == 0 || k == n) {
+      memcpy(law->est, x + HELI_NZ, sizeof law->est);
+      rc = heli_law_step(law, t, x);
+      if (rc != HELI_LAW_OK) return law_failed(rc, t);
+      write_row(out, t, x, law);
+    }
+    if (k == n) break;
+    if (heli_cl_rk4(arg, res, iw, w, 0) != 0) {
+      fprintf(stderr, "heli_sim: heli_cl_rk4 failed at t = %.17g s\n", t);
+      return EXIT_RUNTIME;
+    }
+    if (check_state("the state", (double)(k + 1) * dt, xn, HELI_NX, 0) != 0) return EXIT_RUNTIME;
+    memcpy(x, xn, sizeof x);
+  }
+  return 0;
+}
+
+static int run_sampled(FILE *out, const heli_scenario *sc, heli_law *law, double t_end, long decimate) {
+  double z[HELI_NZ], zn[HELI_NZ], dt = sc->dt;
+  double T = 1.0 / sc->rig.sample_rate_hz;
+  const casadi_real *arg[HELI_MAX1(heli_plant_rk4_SZ_ARG)];
+  casadi_real *res[HELI_MAX1(heli_plant_rk4_SZ_RES)];
+  casadi_int iw[HELI_MAX1(heli_plant_rk4_SZ_IW)];
+  casadi_real w[HELI_MAX1(heli_plant_rk4_SZ_W)];
+  long m = (long)llround(T / dt), j, n, s;
+  int rc;
+  if (m < 1 || fabs((double)m * dt - T) > 1e-9 * T) {
+    fprintf(stderr,
+            "rig.sample_rate_hz: the sample period 1/%g s is not an integer multiple of sim.dt = %g s "
+            "(within 1e-9 relative)\n",
+            sc->rig.sample_rate_hz, dt);
+    return EXIT_USAGE;
+  }
+  n = (long)llround(t_end / T);
+  if (n < 1) {
+    fprintf(stderr, "heli_sim: t_end = %g s is shorter than one sample period %g s\n", t_end, T);
+    return EXIT_USAGE;
+  }
+  memcpy(z, sc->x0, sizeof z);
+  arg[HELI_PLANT_RK4_IN_DT] = &dt;
+  arg[HELI_PLANT_RK4_IN_Z] = z;
+  arg[HELI_PLANT_RK4_IN_V] = law->v;
+  arg[HELI_PLANT_RK4_IN_PP] = sc->pp;
+  res[HELI_PLANT_RK4_OUT_Z_NEXT] = zn;
+  for (j = 0;; ++j) {
+    double t = (double)j * T;
+    rc = heli_law_step(law, t, z);
+    if (rc != HELI_LAW_OK) return law_failed(rc, t);
+    if (j % decimate == 0 || j == n) write_row(out, t, z, law);
+    if (j == n) break;
+    for (s = 0; s < m; ++s) { /* zero-order hold of law->v */
+      if (heli_plant_rk4(arg, res, iw, w, 0) != 0) {
+        fprintf(stderr, "heli_sim: heli_plant_rk4 failed at t = %.17g s\n", t);
+        return EXIT_RUNTIME;
+      }
+      if (check_state("the plant state", t + (double)(s + 1) * dt, zn, HELI_NZ, 0) != 0) return EXIT_RUNTIME;
+      memcpy(z, zn, sizeof z);
+    }
+    heli_law_integrate(law, T);
+    if (check_state("an estimate", (double)(j + 1) * T, law->est, HELI_NEST, HELI_NZ) != 0) return EXIT_RUNTIME;
+  }
+  return 0;
+}
+
+static int parse_double(const char *s, double *out) {
+  char *end;
+  errno = 0;
+  *out = strtod(s, &end);
+  return (end != s && *end == '\0' && errno == 0 && isfinite(*out)) ? 0 : -1;
+}
+
+int main(int argc, char **argv) {
+  const char *scen = NULL, *outpath = "-", *mode = NULL;
+  double t_end = -1.0;
+  long decimate = 0;
+  int dump = 0, i, rc;
+  static heli_scenario sc;
+  static heli_law law;
+  char err[512];
+  FILE *out;
+
+  for (i = 1; i < argc; ++i) {
+    const char *a = argv[i];
+    if (strcmp(a, "--help") == 0 || strcmp(a, "-h") == 0) {
+      fputs(usage_text, stdout);
+      return 0;
+    } else if (strcmp(a, "-o") == 0 || strcmp(a, "--output") == 0) {
+      if (++i >= argc) goto usage;
+      outpath = argv[i];
+    } else if (strcmp(a, "--decimate") == 0) {
+      char *end;
+      if (++i >= argc) goto usage;
+      errno = 0;
+      decimate = strtol(argv[i], &end, 10);
+      if (end == argv[i] || *end || errno || decimate < 1) {
+        fprintf(stderr, "heli_sim: --decimate: expected a positive integer, got '%s'\n", argv[i]);
+        return EXIT_USAGE;
+      }
+    } else if (strcmp(a, "--t-end") == 0) {
+      const heli_key *k = &heli_scenario_schema[HELI_KEY_SIM_T_END];
+      if (++i >= argc) goto usage;
+      if (parse_double(argv[i], &t_end) != 0 || !(t_end > k->lo) || t_end > k->hi) {
+        fprintf(stderr, "heli_sim: --t-end: expected a number in (%g, %g], got '%s'\n", k->lo, k->hi, argv[i]);
+        return EXIT_USAGE;
+      }
+    } else if (strcmp(a, "--mode") == 0) {
+      if (++i >= argc) goto usage;
+      mode = argv[i];
+      if (strcmp(mode, "continuous") != 0 && strcmp(mode, "sampled") != 0) {
+        fprintf(stderr, "heli_sim: --mode: expected continuous or sampled, got '%s'\n", mode);
+        return EXIT_USAGE;
+      }
+    } else if (strcmp(a, "--dump-vectors") == 0) {
+      dump = 1;
+    } else if (a[0] == '-' && a[1] != '\0') {
+      fprintf(stderr, "heli_sim: unknown option '%s'\n", a);
+      goto usage;
+    } else if (!scen) {
+      scen = a;
+    } else {
+      fprintf(stderr, "heli_sim: more than one scenario given\n");
+      goto usage;
+    }
+  }
+  if (!scen) goto usage;
+
+  if (heli_scenario_load(scen, &sc, err, sizeof err) != 0) {
+    fprintf(stderr, "heli_sim: %s\n", err);
+    return EXIT_USAGE;
+  }
+  if (t_end > 0.0) sc.t_end = t_end;
+  if (decimate > 0) sc.decimate = decimate;
+  if (mode) sc.sampled = strcmp(mode, "sampled") == 0;
+  if (dump) {
+    dump_vectors(stdout, &sc);
+    return fflush(stdout) == 0 ? 0 : EXIT_RUNTIME;
+  }
+  rc = heli_law_init(&law, &sc, err, sizeof err);
+  if (rc != HELI_LAW_OK) {
+    fprintf(stderr, "heli_sim: %s\n", err[0] ? err : heli_law_strerror(rc));
+    return EXIT_USAGE;
+  }
+  if (strcmp(outpath, "-") == 0) {
+    out = stdout;
+  } else {
+    out = fopen(outpath, "w");
+    if (!out) {
+      fprintf(stderr, "heli_sim: %s: cannot write: %s\n", outpath, strerror(errno));
+      return EXIT_USAGE;
+    }
+  }
+  setvbuf(out, stdio_buf, _IOFBF, sizeof stdio_buf);
+  fprintf(out, "%s\n", HELI_CSV_HEADER);
+  rc = sc.sampled ? run_sampled(out, &sc, &law, sc.t_end, sc.decimate)
+                  : run_continuous(out, &sc, &law, sc.t_end, sc.decimate);
+  if (fflush(out) != 0 || ferror(out)) {
+    fprintf(stderr, "heli_sim: %s: write error\n", outpath);
+    rc = rc ? rc : EXIT_RUNTIME;
+  }
+  if (out != stdout && fclose(out) != 0) {
+    fprintf(stderr, "heli_sim: %s: write error\n", outpath);
+    rc = rc ? rc : EXIT_RUNTIME;
+  }
+  return rc;
+
+usage:
+  fputs(usage_text, stderr);
+  return EXIT_USAGE;
+}

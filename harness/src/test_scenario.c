@@ -1,0 +1,70 @@
+/*
+ * heli_test_scenario PAPER.json: the C reader on the default scenario gives
+ * vectors bit-identical to the ones Python computed (heli_default_* of
+ * generated/heli_params.h), and heli_scenario_parse rejects bad text with a
+ * message naming the key. Exit 0 when every check passes.
+ */
+#include <stdio.h>
+#include <string.h>
+
+#include "heli_law.h"
+#include "heli_params.h"
+#include "heli_scenario.h"
+
+static int failures = 0;
+
+static void same(const char *what, const double *a, const double *b, int n) {
+  int i;
+  for (i = 0; i < n; ++i) {
+    if (memcmp(&a[i], &b[i], sizeof(double)) != 0) {
+      printf("FAIL %s[%d]: C %.17g, Python %.17g\n", what, i, a[i], b[i]);
+      ++failures;
+    }
+  }
+}
+
+static void rejects(const char *json, const char *prefix) {
+  static heli_scenario sc;
+  char err[512];
+  if (heli_scenario_parse(json, &sc, err, sizeof err) == 0) {
+    printf("FAIL accepted: %s\n", json);
+    ++failures;
+  } else if (strncmp(err, prefix, strlen(prefix)) != 0) {
+    printf("FAIL message '%s' does not start with '%s'\n", err, prefix);
+    ++failures;
+  }
+}
+
+int main(int argc, char **argv) {
+  static heli_scenario sc;
+  static heli_law law;
+  char err[512];
+  double t_end = HELI_DEFAULT_T_END, dt = HELI_DEFAULT_DT;
+  if (argc != 2) {
+    fprintf(stderr, "usage: heli_test_scenario scenarios/paper.json\n");
+    return 2;
+  }
+  if (heli_scenario_load(argv[1], &sc, err, sizeof err) != 0) {
+    printf("FAIL load: %s\n", err);
+    return 1;
+  }
+  same("refp", sc.refp, heli_default_refp, HELI_NREFP);
+  same("pc", sc.pc, heli_default_pc, HELI_NPC);
+  same("pp", sc.pp, heli_default_pp, HELI_NPP);
+  same("x0", sc.x0, heli_default_x0, HELI_NX);
+  same("t_end", &sc.t_end, &t_end, 1);
+  same("dt", &sc.dt, &dt, 1);
+  if (heli_law_init(&law, &sc, err, sizeof err) != HELI_LAW_OK) {
+    printf("FAIL law init: %s\n", err);
+    ++failures;
+  }
+  rejects("", "scenario: invalid JSON");
+  rejects("[]", "scenario: the top level must be a JSON object");
+  rejects("{}", "schema: required key is missing");
+  rejects("{\"schema\": \"heli-scenario/1\", \"bogus\": 1}", "bogus: unknown key");
+  rejects("{\"schema\": \"heli-scenario/1\", \"plant\": {}}", "plant: empty section");
+  rejects("{\"schema\": 1}", "schema: expected one of heli-scenario/1");
+  rejects("{\"schema\": \"heli-scenario/1\", \"x\": +1}", "scenario: invalid JSON at line 1 column 36");
+  printf("%s\n", failures ? "FAILED" : "ok");
+  return failures ? 1 : 0;
+}

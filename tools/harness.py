@@ -1,0 +1,155 @@
+"""Configure and build the C harness with CMake, and run its simulator.
+
+``build("equiv")`` is the equivalence build the tests use (``-O2
+-ffp-contract=off``, bit-identical to the CasADi evaluator); ``build("rig")``
+is the rig build. Both live under ``build/harness-<config>/``; a second call
+is quick (CMake's own up-to-date check; it re-configures by itself when a
+generated file or ``manifest.json`` changed).
+
+Usage from the command line::
+
+    python -m tools.harness [equiv|rig]      # prints the binary directory
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+HARNESS = ROOT / "harness"
+CONFIGS: tuple[str, ...] = ("equiv", "rig")
+
+#: Exit codes of heli_sim.
+EXIT_OK, EXIT_RUNTIME, EXIT_USAGE = 0, 1, 2
+
+
+class HarnessBuildError(RuntimeError):
+    """CMake configure or build failed; the message has CMake's output."""
+
+
+def _run(cmd: Sequence[str]) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(list(cmd), capture_output=True, text=True)
+
+
+def build(config: str = "equiv", build_dir: Path | None = None, generated_dir: Path | None = None,
+          targets: Sequence[str] = (), jobs: int | None = None) -> Path:
+    """Configure (first time) and build the harness; return the binary directory.
+
+    Parameters
+    ----------
+    config : str
+        ``"equiv"`` (tests; bit-identical to CasADi) or ``"rig"``.
+    build_dir : Path, optional
+        Binary directory (default ``build/harness-<config>``).
+    generated_dir : Path, optional
+        The ``generated/`` to build from (CMake ``HELI_GENERATED_DIR``;
+        default the repository's).
+    targets : sequence of str
+        CMake targets (default: all).
+    jobs : int, optional
+        Parallel jobs (default: the number of CPUs).
+
+    Returns
+    -------
+    Path
+        The binary directory holding ``heli_sim`` and ``heli_test_scenario``.
+
+    Raises
+    ------
+    HarnessBuildError
+        If CMake is missing or configuring/building fails.
+    """
+    if config not in CONFIGS:
+        raise ValueError(f"config must be one of {CONFIGS}, got {config!r}")
+    cmake = shutil.which("cmake")
+    if cmake is None:
+        raise HarnessBuildError("cmake not found: run tools/bootstrap.sh")
+    bdir = Path(build_dir) if build_dir is not None else ROOT / "build" / f"harness-{config}"
+    args = [f"-DHELI_BUILD={config}"]
+    if generated_dir is not None:
+        args.append(f"-DHELI_GENERATED_DIR={Path(generated_dir).resolve()}")
+    if not (bdir / "CMakeCache.txt").exists() or generated_dir is not None:
+        r = _run([cmake, "-S", str(HARNESS), "-B", str(bdir), *args])
+        if r.returncode != 0:
+            raise HarnessBuildError(f"cmake configure failed ({bdir}):\n{r.stdout}\n{r.stderr}")
+    cmd = [cmake, "--build", str(bdir), "-j", str(jobs or os.cpu_count() or 2)]
+    for t in targets:
+        cmd += ["--target", t]
+    r = _run(cmd)
+    if r.returncode != 0:
+        raise HarnessBuildError(f"cmake build failed ({bdir}):\n{r.stdout}\n{r.stderr}")
+    return bdir
+
+
+def sim_path(config: str = "equiv") -> Path:
+    """Path of the (built) simulator binary.
+
+    Parameters
+    ----------
+    config : str
+        Build configuration.
+
+    Returns
+    -------
+    Path
+        ``heli_sim`` of :func:`build`'s directory.
+    """
+    return build(config) / "heli_sim"
+
+
+def run_sim(scenario: str | Path, out: str | Path | None = None, *extra: str,
+            config: str = "equiv") -> subprocess.CompletedProcess[str]:
+    """Run ``heli_sim`` on a scenario.
+
+    Parameters
+    ----------
+    scenario : str or Path
+        Scenario JSON file.
+    out : str or Path, optional
+        CSV output (``-o``); none: standard output.
+    *extra : str
+        Further options (``--decimate``, ``--t-end``, ``--mode``, ``--dump-vectors``).
+    config : str
+        Build configuration.
+
+    Returns
+    -------
+    subprocess.CompletedProcess
+        With ``returncode``, ``stdout`` and ``stderr`` (text).
+    """
+    cmd = [str(sim_path(config)), str(scenario)]
+    if out is not None:
+        cmd += ["-o", str(out)]
+    return _run([*cmd, *extra])
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Command line: build a configuration and print its binary directory.
+
+    Parameters
+    ----------
+    argv : sequence of str, optional
+        Arguments (default ``sys.argv[1:]``): configurations to build.
+
+    Returns
+    -------
+    int
+        Exit status.
+    """
+    configs = list(argv if argv is not None else sys.argv[1:]) or ["equiv"]
+    for c in configs:
+        try:
+            print(build(c))
+        except (HarnessBuildError, ValueError) as e:
+            print(f"harness: {e}", file=sys.stderr)
+            return 1
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
