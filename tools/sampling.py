@@ -92,7 +92,7 @@ def sampled_step(n_sub: int, sensing: str = "ideal") -> ca.Function:
     Returns
     -------
     casadi.Function
-        ``F(t, T, x, refp, pc, pp, fc) -> x_next``; x is X (11) for ideal
+        ``F(t, T, x, refp, pc, pp, fc) -> (x_next, v_cmd)``; x is X (11) for ideal
         sensing and X followed by the filter states (15) with ``filter``;
         fc = :func:`velfilt_coefficients` (ignored when ideal). The law at
         (t, measured z), voltages held over [t, t + T], the plant integrated
@@ -128,8 +128,8 @@ def sampled_step(n_sub: int, sensing: str = "ideal") -> ca.Function:
         z = closedloop.rk4(lambda _t, zz: plant.rhs(B, zz, v, pp), 0, h, z)
     est_next = [est[i] + T * c["est_dot"][i] for i in range(7)]
     return ca.Function("heli_sampled_step", [t, T, x, refp, pc, pp, fc],
-                       [ca.vertcat(*z, *est_next, *filt_next)],
-                       ["t", "T", "x", "refp", "pc", "pp", "fc"], ["x_next"], {"cse": True})
+                       [ca.vertcat(*z, *est_next, *filt_next), ca.vertcat(*c["v_cmd"])],
+                       ["t", "T", "x", "refp", "pc", "pp", "fc"], ["x_next", "v_cmd"], {"cse": True})
 
 
 @dataclass
@@ -148,6 +148,12 @@ class SampledRun:
         Spectral radius of dz_{k+1}/dz_k there (estimates held).
     diverged : bool
         The state became non-finite or left a physically meaningful range.
+    lyapunov : float
+        Largest Lyapunov exponent (1/s) of the fast part of the sampled loop
+        along the run from t_s on (inf if diverged); stable when negative.
+    v_cmd : ndarray, shape (N, 2)
+        Voltages commanded at each sample (before the clip), from the
+        measured state the law saw.
     """
 
     t: np.ndarray
@@ -155,6 +161,8 @@ class SampledRun:
     radius_t: np.ndarray
     radius: np.ndarray
     diverged: bool
+    lyapunov: float
+    v_cmd: np.ndarray
 
     @property
     def max_radius(self) -> float:
@@ -176,7 +184,7 @@ def _functions(n_sub: int, sensing: str) -> tuple[ca.Function, ca.Function]:
         # Jacobian of the fast part of the map (plant and filter states) with
         # respect to itself, the estimates held (see module docstring).
         fast = list(range(4)) + list(range(signals.X.size, x.numel()))
-        y = f(*args)
+        y = f(*args)[0]
         jac = ca.Function("heli_sampled_jac", args, [ca.jacobian(y[fast], x[fast])], {"cse": True})
         _CACHE[key] = (f, jac)
     return _CACHE[key]
@@ -221,6 +229,7 @@ def simulate(vec: Vectors, T: float, n_sub: int = 10, t_end: float | None = None
     chunk = 500
     acc = {}
     xs = np.empty((n + 1, x0.size))
+    vc = np.zeros((n, 2))
     xs[0] = x0
     xcur = x0.copy()
     k = 0
@@ -230,25 +239,59 @@ def simulate(vec: Vectors, T: float, n_sub: int = 10, t_end: float | None = None
         if m not in acc:
             xsym = ca.MX.sym("x", x0.size)
             tsym = ca.MX.sym("t")
-            step = ca.Function("s", [xsym, tsym], [f(tsym, T, xsym, vec.refp, vec.pc, vec.pp, fc)])
+            step = ca.Function("s", [xsym, tsym], list(f(tsym, T, xsym, vec.refp, vec.pc, vec.pp, fc)))
             acc[m] = step.mapaccum("acc", m, [0], [0])
-        out = np.array(acc[m](xcur, tk[k:k + m].reshape(1, -1)))
+        res = acc[m](xcur, tk[k:k + m].reshape(1, -1))
+        out = np.array(res[0])
         xs[k + 1:k + m + 1] = out.T
+        vc[k:k + m] = np.array(res[1]).T
         xcur = out[:, -1]
         k += m
         # SAFETY of the analysis: stop a run that has clearly left the physical range.
         if not np.all(np.isfinite(xcur)) or abs(xcur[0]) > math.pi or abs(xcur[1]) > 1e3:
             xs = xs[:k + 1]
             tk = tk[:k + 1]
+            vc = vc[:k]
             diverged = True
             break
     ts = vec.pc[PC_TS]
-    idx = np.arange(int(math.ceil(ts / T)), len(tk) - 1, jac_every)
-    radius = np.empty(idx.size)
-    for j, i in enumerate(idx):
-        J = np.array(jac(tk[i], T, xs[i], vec.refp, vec.pc, vec.pp, fc))
-        radius[j] = np.max(np.abs(np.linalg.eigvals(J))) if np.all(np.isfinite(J)) else math.inf
-    return SampledRun(tk, xs[:, :signals.X.size], tk[idx], radius, diverged)
+    k0 = int(math.ceil(ts / T))
+    radius = np.empty(0)
+    lyap = math.inf
+    idx = np.arange(k0, len(tk) - 1, jac_every)
+    if not diverged and len(tk) - 1 > k0:
+        # Tangent dynamics along the run from t_s on: delta_{k+1} = J_k delta_k,
+        # renormalised every step; the mean log growth is the largest Lyapunov
+        # exponent of the sampled loop (per second), the right test for a
+        # time-varying loop (a frozen-time radius above 1 at some instants is
+        # neither necessary nor sufficient).
+        nf = jac.size1_out(0)
+        rng = np.random.default_rng(0)
+        d = rng.standard_normal(nf)
+        d /= np.linalg.norm(d)
+        logsum = 0.0
+        chunk_j = 1000
+        jm = jac.map(chunk_j)
+        radius_list = []
+        for c0 in range(k0, len(tk) - 1, chunk_j):
+            ks = np.arange(c0, min(c0 + chunk_j, len(tk) - 1))
+            pad = chunk_j - ks.size
+            kk = np.concatenate([ks, np.full(pad, ks[-1])])
+            Js = np.array(jm(tk[kk].reshape(1, -1), T, xs[kk].T, vec.refp, vec.pc, vec.pp, fc))
+            Js = Js.reshape(nf, chunk_j, nf).transpose(1, 0, 2)[: ks.size]
+            if not np.all(np.isfinite(Js)):
+                logsum = math.inf
+                break
+            for j, J in zip(ks, Js, strict=True):
+                d = J @ d
+                nrm = float(np.linalg.norm(d))
+                logsum += math.log(nrm) if nrm > 0 else -745.0
+                d /= nrm if nrm > 0 else 1.0
+                if (j - k0) % jac_every == 0:
+                    radius_list.append(float(np.max(np.abs(np.linalg.eigvals(J)))))
+        lyap = logsum / ((len(tk) - 1 - k0) * T)
+        radius = np.array(radius_list)
+    return SampledRun(tk, xs[:, :signals.X.size], tk[idx][: radius.size], radius, diverged, lyap, vc)
 
 
 def with_ts(vec: Vectors, ts: float) -> Vectors:
@@ -292,6 +335,31 @@ def psi_held(vec: Vectors, ts: float) -> float:
     return [tp / (tp - ts), 1.0 / (tp - ts), (tp / (tp - ts)) ** m][kind]
 
 
+def carried(vec: Vectors, run: SampledRun) -> bool:
+    """Whether the sample period carries the run's gain.
+
+    Carried means: perturbations of the fast loop decay along the run from
+    t_s on (largest Lyapunov exponent < 0) *and* the loop stays out of the
+    amplifier clip after t_s (clip active on less than 1 % of the samples
+    from t_s + 0.5 s on). The second condition catches the loops that the
+    linearisation calls stable only because the voltages are pinned at the
+    clip (a saturated limit cycle kills the loop gain).
+
+    Parameters
+    ----------
+    vec : Vectors
+        Scenario vectors of the run.
+    run : SampledRun
+        The run.
+
+    Returns
+    -------
+    bool
+        True if carried.
+    """
+    return (not run.diverged) and run.lyapunov < 0.0 and chatter(vec, run).clip_fraction < 0.01
+
+
 def ts_for_psi(vec: Vectors, psi: float) -> float:
     """The freeze time at which psi is held at a given value (inverse of :func:`psi_held`).
 
@@ -331,8 +399,8 @@ class Limit:
         Latest stable t_s found (s); 0 when even t_s = 0 is unstable.
     psi_max : float
         psi(ts_max).
-    radius_at : float
-        Max spectral radius at ts_max (< 1).
+    lyapunov_at : float
+        Largest Lyapunov exponent at ts_max (1/s, < 0).
     ts_unstable : float
         Smallest t_s found unstable (bisection bracket, s).
     """
@@ -340,7 +408,7 @@ class Limit:
     T: float
     ts_max: float
     psi_max: float
-    radius_at: float
+    lyapunov_at: float
     ts_unstable: float
 
 
@@ -372,9 +440,9 @@ def ts_limit(vec: Vectors, T: float, n_sub: int = 10, tol: float = 0.01,
     tp = vec.pc[PC_TP]
 
     def stable(ts: float) -> tuple[bool, float]:
-        run = simulate(with_ts(vec, ts), T, n_sub, t_end=max(vec.t_end, ts + t_after), sensing=sensing)
-        r = run.max_radius
-        return r < 1.0, r
+        vv = with_ts(vec, ts)
+        run = simulate(vv, T, n_sub, t_end=max(vec.t_end, ts + t_after), sensing=sensing)
+        return carried(vv, run), run.lyapunov
 
     lo, hi = 0.0, tp * (1 - 1e-6)
     ok_lo, r_lo = stable(lo)
@@ -394,36 +462,6 @@ def ts_limit(vec: Vectors, T: float, n_sub: int = 10, tol: float = 0.01,
         else:
             hi = mid
     return Limit(T, lo, psi_held(vec, lo), r_at, hi)
-
-
-_CTRL: dict[str, ca.Function] = {}
-
-
-def voltages(vec: Vectors, run: SampledRun) -> tuple[np.ndarray, np.ndarray]:
-    """Commanded voltages along a sampled run (before and after the clip).
-
-    Parameters
-    ----------
-    vec : Vectors
-        Scenario vectors of the run.
-    run : SampledRun
-        The run.
-
-    Returns
-    -------
-    v_cmd, v : ndarray, shape (N+1, 2)
-        Voltages before and after the amplifier clip (V).
-    """
-    from codegen.exports import build, by_name  # local: codegen imports models only
-
-    if not _CTRL:
-        _CTRL["c"] = build(by_name("heli_ctrl_step"), {"cse": True})
-        _CTRL["r"] = build(by_name("heli_reference"), {"cse": True})
-    n = len(run.t)
-    tt = run.t.reshape(1, -1)
-    r = _CTRL["r"].map(n)(tt, vec.refp)
-    out = _CTRL["c"].map(n)(tt, run.x[:, :4].T, r, run.x[:, 4:].T, vec.pc, vec.pp)
-    return np.array(out[2]).T, np.array(out[3]).T
 
 
 @dataclass
@@ -468,13 +506,13 @@ def chatter(vec: Vectors, run: SampledRun, settle: float = 0.5) -> Chatter:
     Chatter
         The measures.
     """
-    v_cmd, v = voltages(vec, run)
-    k = run.t > vec.pc[PC_TS] + settle
-    vp = v[k, 0]
-    d = np.diff(vp)
-    flips = float(np.mean(d[1:] * d[:-1] < 0)) if d.size > 2 else 0.0
     lim = np.array([vec.pp[signals.PP.index("V_max_p")], vec.pp[signals.PP.index("V_max_y")]])
-    clip = float(np.mean(np.any(np.abs(v_cmd[k]) > lim, axis=1))) if np.any(k) else 0.0
+    k = run.t[:-1] > vec.pc[PC_TS] + settle
+    v_cmd = run.v_cmd[k[: run.v_cmd.shape[0]]]
+    v = np.clip(v_cmd, -lim, lim)
+    d = np.diff(v[:, 0])
+    flips = float(np.mean(d[1:] * d[:-1] < 0)) if d.size > 2 else 0.0
+    clip = float(np.mean(np.any(np.abs(v_cmd) > lim, axis=1))) if v_cmd.size else 0.0
     return Chatter(flips, float(np.median(np.abs(d))) if d.size else 0.0, clip)
 
 
@@ -523,7 +561,7 @@ def main(argv: list[str] | None = None) -> int:
     ts_cfg = vec.pc[PC_TS]
     print(f"configured t_s = {ts_cfg:g} s -> held psi = {psi_held(vec, ts_cfg):.4g}")
     print(f"| sensing | rate (Hz) | latest stable t_s (s) | largest held psi | configured psi / limit | "
-          f"at the limit: radius, voltages | at {a.above:g} x the limit: radius, voltages |")
+          f"at the limit: Lyapunov exp., voltages | at {a.above:g} x the limit: Lyapunov exp., voltages |")
     print("|---|---|---|---|---|---|---|")
     for sensing, hz in ((s, r) for s in sensings for r in rates):
         T = 1.0 / hz
@@ -536,7 +574,7 @@ def main(argv: list[str] | None = None) -> int:
                 vv = with_ts(vec, ts)
                 run = simulate(vv, T, a.substeps, t_end=t_end, sensing=sensing)
                 ch = chatter(vv, run)
-                txt = (f"{run.max_radius:.3f}, {'CHATTER' if ch.chattering else 'smooth'} "
+                txt = (f"{run.lyapunov:+.3g}/s, {'CHATTER' if ch.chattering else 'smooth'} "
                        f"(flips {ch.flip_fraction:.2f}, median step {ch.median_step:.2g} V)")
                 below, above = (txt, above) if name == "below" else (below, txt)
         print(f"| {sensing} | {hz:g} | {lim.ts_max:.3f} | {lim.psi_max:.4g} | {ratio:.2f} | {below} | {above} |")
