@@ -604,13 +604,27 @@ def cmd_demo(args: argparse.Namespace) -> int:
                      "in-process sim backend")
     rate = float(run.vec.values["rig.sample_rate_hz"])
     try:
+        _binary("rig", "heli_rig")  # fail fast, before the (slow) sampling analysis
         ts, why = rig_ts(run.vec, rate, run.out)
         say(f"      {why}")
         rig_log = run.out / "rig.csv"
+        rig_log.unlink(missing_ok=True)
         rc, out = run_c_rig(run, {"timing.ts": ts, "rig.backend": "sim"}, args.rig_time, rig_log)
         d.extras.update(rig=out or "(no output)", rig_note=f"Configuration: {why}. Backend `sim`, "
                         f"{args.rig_time:g} s, log `{run.rel(rig_log)}`. heli_rig output:")
         d.check("rig loop", rc == 0, f"heli_rig exited {rc} after {time.perf_counter() - t:.1f} s (t_s = {ts:.3f} s)")
+        if rig_log.exists():
+            from tools import report
+            from tools.reference import CsvError, read_csv
+
+            try:
+                rs = report.summary(read_csv(rig_log), run.vec)
+                d.check("rig voltages within the amplifier limits", rs["clip_fraction"] == 0.0,
+                        f"rig log: peak |V_cmd_p| = {rs['V_cmd_p_peak']:.2f} V, "
+                        f"|V_cmd_y| = {rs['V_cmd_y_peak']:.2f} V, "
+                        f"clip active {100 * rs['clip_fraction']:.2f} % of {rs['t_end']:g} s")
+            except (CsvError, ValueError, KeyError) as e:
+                d.check("rig log readable", False, str(e))
     except (StepFailed, subprocess.TimeoutExpired) as e:
         d.check("rig loop", False, str(e))
 
