@@ -435,11 +435,13 @@ def write_report(csv_path: str | Path, vec: Vectors, out_dir: str | Path,
 
     L += ["## Readings we had to choose", "",
           "Where the chapter is silent or inconsistent (see README and FACTS section 3), this run used:", "",
-          "| where | default | this run | why | alternative |", "|---|---|---|---|---|"]
+          "| where | scenario key | default | this run | why | alternative |", "|---|---|---|---|---|---|"]
     for rd in READINGS:
         this = _value_str(vec, rd.key)
         mark_ = "" if not this or this == rd.default else " **(non-default)**"
-        L.append(f"| {rd.where} | {rd.default} | {this or rd.default}{mark_} | {rd.why} | {rd.alternative} |")
+        key = f"`{rd.key}`" if rd.key else "—"
+        L.append(f"| {rd.where} | {key} | {rd.default} | {this or rd.default}{mark_} | {rd.why} | "
+                 f"{rd.alternative} |")
     L.append("")
     path = out / "report.md"
     path.write_text("\n".join(L), encoding="utf-8")
