@@ -46,7 +46,11 @@ const char *heli_x_slot_name(int i) {
 }
 
 void heli_fmt_repr(char *buf, size_t len, double x) {
-  int p;
+  /* Python's repr of a float: the shortest digits that round-trip, in fixed
+   * notation for exponents -4..15 and as d.ddde+XX otherwise. */
+  char e[40], digits[24], out[64];
+  int p, nd = 0, ex, o = 0, i;
+  const char *q;
   if (len == 0) return;
   if (isnan(x)) {
     snprintf(buf, len, "nan");
@@ -56,14 +60,42 @@ void heli_fmt_repr(char *buf, size_t len, double x) {
     snprintf(buf, len, x > 0 ? "inf" : "-inf");
     return;
   }
-  for (p = 1; p <= 17; ++p) {
-    snprintf(buf, len, "%.*g", p, x);
-    if (strtod(buf, NULL) == x) break;
+  for (p = 0; p <= 16; ++p) {
+    snprintf(e, sizeof e, "%.*e", p, x);
+    if (strtod(e, NULL) == x) break;
   }
-  if (!strpbrk(buf, ".eE")) {
-    size_t n = strlen(buf);
-    if (n + 2 < len) memcpy(buf + n, ".0", 3);
+  q = e;
+  if (*q == '-') out[o++] = *q++;
+  for (; *q && *q != 'e'; ++q)
+    if (*q >= '0' && *q <= '9') digits[nd++] = *q;
+  while (nd > 1 && digits[nd - 1] == '0') --nd;
+  digits[nd] = '\0';
+  ex = atoi(q + 1);
+  if (ex >= -4 && ex <= 15) {
+    if (ex < 0) {
+      out[o++] = '0';
+      out[o++] = '.';
+      for (i = 0; i < -ex - 1; ++i) out[o++] = '0';
+      for (i = 0; i < nd; ++i) out[o++] = digits[i];
+    } else {
+      for (i = 0; i <= ex; ++i) out[o++] = i < nd ? digits[i] : '0';
+      out[o++] = '.';
+      if (nd > ex + 1) {
+        for (i = ex + 1; i < nd; ++i) out[o++] = digits[i];
+      } else {
+        out[o++] = '0';
+      }
+    }
+    out[o] = '\0';
+  } else {
+    out[o++] = digits[0];
+    if (nd > 1) {
+      out[o++] = '.';
+      for (i = 1; i < nd; ++i) out[o++] = digits[i];
+    }
+    snprintf(out + o, sizeof out - (size_t)o, "e%c%02d", ex < 0 ? '-' : '+', ex < 0 ? -ex : ex);
   }
+  snprintf(buf, len, "%s", out);
 }
 
 void heli_fprint_json_number(FILE *f, double x) {

@@ -199,6 +199,13 @@ static int strict_precheck(const char *text, size_t n, size_t *off, const char *
       *why = "control character outside a string";
       return -1;
     }
+    if ((c == 'N' && n - i >= 3 && strncmp(text + i, "NaN", 3) == 0) ||
+        (c == 'I' && n - i >= 8 && strncmp(text + i, "Infinity", 8) == 0) ||
+        (c == '-' && n - i >= 9 && strncmp(text + i, "-Infinity", 9) == 0)) {
+      *off = i;
+      *why = c == 'N' ? "NaN is not valid JSON" : "Infinity is not valid JSON";
+      return -1;
+    }
     if (c == '-' || c == '+' || c == '.' || (c >= '0' && c <= '9')) {
       size_t j = i;
       while (j < n && (u[j] == '-' || u[j] == '+' || u[j] == '.' || u[j] == 'e' || u[j] == 'E' ||

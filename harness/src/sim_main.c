@@ -51,6 +51,8 @@ static const char *usage_text =
     "                      sampled: controller at rig.sample_rate_hz, voltages held,\n"
     "                      plant RK4 sub-steps of sim.dt (default: sim.mode)\n"
     "  --dump-vectors      print the scenario's SI vectors as JSON and exit\n"
+    "  --fault-nan-at T    testing: make theta NaN from time T on (exercises the\n"
+    "                      non-finite exit, status 1)\n"
     "  --help              this text\n"
     "\n"
     "exit status: 0 ok, 1 runtime failure (non-finite state), 2 bad input/usage\n";
@@ -140,18 +142,60 @@ static int law_failed(int rc, double t) {
   return EXIT_RUNTIME;
 }
 
-static int run_continuous(FILE *out, const heli_scenario *sc, heli_law *law, double t_end, long decimate) {
+/* Number of steps (continuous) or samples and sub-steps (sampled), checked
+ * before any output is opened. */
+typedef struct {
+  long n; /* continuous: RK4 steps N; sampled: samples */
+  long m; /* sampled: plant sub-steps per sample */
+  double T; /* sampled: sample period, s */
+} heli_plan;
+
+static int make_plan(const heli_scenario *sc, double t_end, heli_plan *p) {
+  double dt = sc->dt;
+  p->m = 1;
+  p->T = dt;
+  if (!sc->sampled) {
+    p->n = (long)llround(t_end / dt);
+    if (p->n < 1) {
+      fprintf(stderr, "heli_sim: t_end = %g s is shorter than one step dt = %g s\n", t_end, dt);
+      return -1;
+    }
+    return 0;
+  }
+  p->T = 1.0 / sc->rig.sample_rate_hz;
+  p->m = (long)llround(p->T / dt);
+  if (p->m < 1 || fabs((double)p->m * dt - p->T) > 1e-9 * p->T) {
+    fprintf(stderr,
+            "heli_sim: rig.sample_rate_hz: the sample period 1/%g s is not an integer multiple of "
+            "sim.dt = %g s (within 1e-9 relative)\n",
+            sc->rig.sample_rate_hz, dt);
+    return -1;
+  }
+  p->n = (long)llround(t_end / p->T);
+  if (p->n < 1) {
+    fprintf(stderr, "heli_sim: t_end = %g s is shorter than one sample period %g s\n", t_end, p->T);
+    return -1;
+  }
+  return 0;
+}
+
+/* Test hook (--fault-nan-at T): overwrite theta with NaN at the first state
+ * at or after T, to exercise the non-finite exit path. */
+static double fault_t = -1.0;
+
+static void inject_fault(double t, double *z) {
+  if (fault_t >= 0.0 && t >= fault_t) z[HELI_Z_THETA] = NAN;
+}
+
+static int run_continuous(FILE *out, const heli_scenario *sc, heli_law *law, const heli_plan *p,
+                          long decimate) {
   double x[HELI_NX], xn[HELI_NX], t, dt = sc->dt;
   const casadi_real *arg[HELI_MAX1(heli_cl_rk4_SZ_ARG)];
   casadi_real *res[HELI_MAX1(heli_cl_rk4_SZ_RES)];
   casadi_int iw[HELI_MAX1(heli_cl_rk4_SZ_IW)];
   casadi_real w[HELI_MAX1(heli_cl_rk4_SZ_W)];
-  long k, n = (long)llround(t_end / dt);
+  long k, n = p->n;
   int rc;
-  if (n < 1) {
-    fprintf(stderr, "heli_sim: t_end = %g s is shorter than one step dt = %g s\n", t_end, dt);
-    return EXIT_USAGE;
-  }
   memcpy(x, sc->x0, sizeof x);
   arg[HELI_CL_RK4_IN_T] = &t;
   arg[HELI_CL_RK4_IN_DT] = &dt;
@@ -161,7 +205,7 @@ static int run_continuous(FILE *out, const heli_scenario *sc, heli_law *law, dou
   arg[HELI_CL_RK4_IN_PP] = sc->pp;
   res[HELI_CL_RK4_OUT_X_NEXT] = xn;
   for (k = 0;; ++k) {
-    t = (double)k * dt;
+    t = (double)k * dt; /* t_k = k*dt, not accumulated */
     if (k % decimate == 0 || k == n) {
       memcpy(law->est, x + HELI_NZ, sizeof law->est);
       rc = heli_law_step(law, t, x);
@@ -173,33 +217,21 @@ static int run_continuous(FILE *out, const heli_scenario *sc, heli_law *law, dou
       fprintf(stderr, "heli_sim: heli_cl_rk4 failed at t = %.17g s\n", t);
       return EXIT_RUNTIME;
     }
+    inject_fault((double)(k + 1) * dt, xn);
     if (check_state("the state", (double)(k + 1) * dt, xn, HELI_NX, 0) != 0) return EXIT_RUNTIME;
     memcpy(x, xn, sizeof x);
   }
   return 0;
 }
 
-static int run_sampled(FILE *out, const heli_scenario *sc, heli_law *law, double t_end, long decimate) {
-  double z[HELI_NZ], zn[HELI_NZ], dt = sc->dt;
-  double T = 1.0 / sc->rig.sample_rate_hz;
+static int run_sampled(FILE *out, const heli_scenario *sc, heli_law *law, const heli_plan *p, long decimate) {
+  double z[HELI_NZ], zn[HELI_NZ], dt = sc->dt, T = p->T;
   const casadi_real *arg[HELI_MAX1(heli_plant_rk4_SZ_ARG)];
   casadi_real *res[HELI_MAX1(heli_plant_rk4_SZ_RES)];
   casadi_int iw[HELI_MAX1(heli_plant_rk4_SZ_IW)];
   casadi_real w[HELI_MAX1(heli_plant_rk4_SZ_W)];
-  long m = (long)llround(T / dt), j, n, s;
+  long j, s, n = p->n, m = p->m;
   int rc;
-  if (m < 1 || fabs((double)m * dt - T) > 1e-9 * T) {
-    fprintf(stderr,
-            "rig.sample_rate_hz: the sample period 1/%g s is not an integer multiple of sim.dt = %g s "
-            "(within 1e-9 relative)\n",
-            sc->rig.sample_rate_hz, dt);
-    return EXIT_USAGE;
-  }
-  n = (long)llround(t_end / T);
-  if (n < 1) {
-    fprintf(stderr, "heli_sim: t_end = %g s is shorter than one sample period %g s\n", t_end, T);
-    return EXIT_USAGE;
-  }
   memcpy(z, sc->x0, sizeof z);
   arg[HELI_PLANT_RK4_IN_DT] = &dt;
   arg[HELI_PLANT_RK4_IN_Z] = z;
@@ -207,7 +239,7 @@ static int run_sampled(FILE *out, const heli_scenario *sc, heli_law *law, double
   arg[HELI_PLANT_RK4_IN_PP] = sc->pp;
   res[HELI_PLANT_RK4_OUT_Z_NEXT] = zn;
   for (j = 0;; ++j) {
-    double t = (double)j * T;
+    double t = (double)j * T; /* t_j = j*T, not accumulated */
     rc = heli_law_step(law, t, z);
     if (rc != HELI_LAW_OK) return law_failed(rc, t);
     if (j % decimate == 0 || j == n) write_row(out, t, z, law);
@@ -217,6 +249,7 @@ static int run_sampled(FILE *out, const heli_scenario *sc, heli_law *law, double
         fprintf(stderr, "heli_sim: heli_plant_rk4 failed at t = %.17g s\n", t);
         return EXIT_RUNTIME;
       }
+      inject_fault(t + (double)(s + 1) * dt, zn);
       if (check_state("the plant state", t + (double)(s + 1) * dt, zn, HELI_NZ, 0) != 0) return EXIT_RUNTIME;
       memcpy(z, zn, sizeof z);
     }
@@ -241,6 +274,7 @@ int main(int argc, char **argv) {
   static heli_scenario sc;
   static heli_law law;
   char err[512];
+  heli_plan plan;
   FILE *out;
 
   for (i = 1; i < argc; ++i) {
@@ -274,6 +308,12 @@ int main(int argc, char **argv) {
         fprintf(stderr, "heli_sim: --mode: expected continuous or sampled, got '%s'\n", mode);
         return EXIT_USAGE;
       }
+    } else if (strcmp(a, "--fault-nan-at") == 0) {
+      if (++i >= argc) goto usage;
+      if (parse_double(argv[i], &fault_t) != 0 || fault_t < 0.0) {
+        fprintf(stderr, "heli_sim: --fault-nan-at: expected a time >= 0, got '%s'\n", argv[i]);
+        return EXIT_USAGE;
+      }
     } else if (strcmp(a, "--dump-vectors") == 0) {
       dump = 1;
     } else if (a[0] == '-' && a[1] != '\0') {
@@ -304,6 +344,7 @@ int main(int argc, char **argv) {
     fprintf(stderr, "heli_sim: %s\n", err[0] ? err : heli_law_strerror(rc));
     return EXIT_USAGE;
   }
+  if (make_plan(&sc, sc.t_end, &plan) != 0) return EXIT_USAGE;
   if (strcmp(outpath, "-") == 0) {
     out = stdout;
   } else {
@@ -315,8 +356,8 @@ int main(int argc, char **argv) {
   }
   setvbuf(out, stdio_buf, _IOFBF, sizeof stdio_buf);
   fprintf(out, "%s\n", HELI_CSV_HEADER);
-  rc = sc.sampled ? run_sampled(out, &sc, &law, sc.t_end, sc.decimate)
-                  : run_continuous(out, &sc, &law, sc.t_end, sc.decimate);
+  rc = sc.sampled ? run_sampled(out, &sc, &law, &plan, sc.decimate)
+                  : run_continuous(out, &sc, &law, &plan, sc.decimate);
   if (fflush(out) != 0 || ferror(out)) {
     fprintf(stderr, "heli_sim: %s: write error\n", outpath);
     rc = rc ? rc : EXIT_RUNTIME;

@@ -2,10 +2,18 @@
  * heli_test_scenario PAPER.json: the C reader on the default scenario gives
  * vectors bit-identical to the ones Python computed (heli_default_* of
  * generated/heli_params.h), and heli_scenario_parse rejects bad text with a
- * message naming the key. Exit 0 when every check passes.
+ * message naming the key; the law refuses non-finite input and leaves 0 V.
+ * Exit 0 when every check passes.
+ *
+ * heli_test_scenario --repr X...: print heli_fmt_repr of each number (one a
+ * line), compared with Python's repr by tests/test_scenario_c.py.
  */
+#include <math.h>
 #include <stdio.h>
+#include <stdlib.h>
 #include <string.h>
+
+#include "common.h"
 
 #include "heli_law.h"
 #include "heli_params.h"
@@ -40,6 +48,15 @@ int main(int argc, char **argv) {
   static heli_law law;
   char err[512];
   double t_end = HELI_DEFAULT_T_END, dt = HELI_DEFAULT_DT;
+  if (argc >= 2 && strcmp(argv[1], "--repr") == 0) {
+    int i;
+    for (i = 2; i < argc; ++i) {
+      char buf[64];
+      heli_fmt_repr(buf, sizeof buf, strtod(argv[i], NULL));
+      printf("%s\n", buf);
+    }
+    return 0;
+  }
   if (argc != 2) {
     fprintf(stderr, "usage: heli_test_scenario scenarios/paper.json\n");
     return 2;
@@ -57,6 +74,37 @@ int main(int argc, char **argv) {
   if (heli_law_init(&law, &sc, err, sizeof err) != HELI_LAW_OK) {
     printf("FAIL law init: %s\n", err);
     ++failures;
+  }
+  {
+    /* SAFETY path: NaN in, error out, zero volts left in law.v */
+    double z[HELI_NZ];
+    int rc;
+    memcpy(z, sc.x0, sizeof z);
+    if (heli_law_step(&law, 0.0, z) != HELI_LAW_OK || law.v[HELI_V_V_P] == 0.0) {
+      printf("FAIL law step at x0\n");
+      ++failures;
+    }
+    z[HELI_Z_PSI_DOT] = NAN;
+    rc = heli_law_step(&law, 0.0, z);
+    if (rc != HELI_LAW_ERR_NONFINITE_INPUT || law.v[HELI_V_V_P] != 0.0 || law.v[HELI_V_V_Y] != 0.0) {
+      printf("FAIL NaN input: rc %d, v = (%g, %g)\n", rc, law.v[0], law.v[1]);
+      ++failures;
+    }
+    z[HELI_Z_PSI_DOT] = 0.0;
+    if (heli_law_step(&law, INFINITY, z) != HELI_LAW_ERR_NONFINITE_INPUT) {
+      printf("FAIL infinite t accepted\n");
+      ++failures;
+    }
+    law.est[HELI_EST_RHO1] = NAN;
+    if (heli_law_step(&law, 0.0, z) != HELI_LAW_ERR_NONFINITE_INPUT) {
+      printf("FAIL NaN estimate accepted\n");
+      ++failures;
+    }
+    sc.pc[HELI_PC_TS] = sc.pc[HELI_PC_TP];
+    if (heli_law_init(&law, &sc, err, sizeof err) != HELI_LAW_ERR_PARAMS) {
+      printf("FAIL law init accepted ts = tp\n");
+      ++failures;
+    }
   }
   rejects("", "scenario: invalid JSON");
   rejects("[]", "scenario: the top level must be a JSON object");
