@@ -607,6 +607,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
         _binary("rig", "heli_rig")  # fail fast, before the (slow) sampling analysis
         ts, why = rig_ts(run.vec, rate, run.out)
         say(f"      {why}")
+        t = time.perf_counter()
         rig_log = run.out / "rig.csv"
         rig_log.unlink(missing_ok=True)
         rc, out = run_c_rig(run, {"timing.ts": ts, "rig.backend": "sim"}, args.rig_time, rig_log)
@@ -615,10 +616,13 @@ def cmd_demo(args: argparse.Namespace) -> int:
         d.check("rig loop", rc == 0, f"heli_rig exited {rc} after {time.perf_counter() - t:.1f} s (t_s = {ts:.3f} s)")
         if rig_log.exists():
             from tools import report
-            from tools.reference import CsvError, read_csv
+            from tools.reference import CsvError, read_log
 
             try:
-                rs = report.summary(read_csv(rig_log), run.vec)
+                lrows, lextra = read_log(rig_log)
+                if "row_kind" in lextra:  # 0: a control period; other kinds (the safe-stop row) hold NaN
+                    lrows = lrows[lextra["row_kind"] == 0]
+                rs = report.summary(lrows, run.vec)
                 d.check("rig voltages within the amplifier limits", rs["clip_fraction"] == 0.0,
                         f"rig log: peak |V_cmd_p| = {rs['V_cmd_p_peak']:.2f} V, "
                         f"|V_cmd_y| = {rs['V_cmd_y_peak']:.2f} V, "

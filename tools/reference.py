@@ -394,6 +394,45 @@ def read_csv(path: str | Path) -> np.ndarray:
     return data
 
 
+def read_log(path: str | Path) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """Read a CSV whose first columns are CSV_COLUMNS, followed by extra columns (the rig log).
+
+    Parameters
+    ----------
+    path : str or Path
+        The file.
+
+    Returns
+    -------
+    rows : ndarray, shape (N, len(CSV_COLUMNS))
+        The CSV_COLUMNS part.
+    extra : dict of str to ndarray, shape (N,)
+        Every further column by name (e.g. ``row_kind`` of ``heli_rig``).
+
+    Raises
+    ------
+    CsvError
+        Missing file, header not starting with CSV_COLUMNS, malformed rows.
+    """
+    p = Path(path)
+    n = len(CSV_COLUMNS)
+    try:
+        with p.open(encoding="ascii") as fh:
+            header = fh.readline().strip().split(",")
+            if tuple(header[:n]) != CSV_COLUMNS:
+                raise CsvError(f"{p}: header does not start with CSV_COLUMNS: {','.join(header)[:120]!r}")
+            data = np.loadtxt(fh, delimiter=",", ndmin=2)
+    except OSError as e:
+        raise CsvError(f"{p}: cannot read: {e.strerror}") from None
+    except ValueError as e:
+        raise CsvError(f"{p}: malformed rows: {e}") from None
+    if data.size == 0:
+        data = np.zeros((0, len(header)))
+    if data.shape[1] != len(header):
+        raise CsvError(f"{p}: {data.shape[1]} columns, header has {len(header)}")
+    return data[:, :n], {name: data[:, n + i] for i, name in enumerate(header[n:])}
+
+
 def reference_rows(vec: Vectors, decimate: int = 1, n_steps: int | None = None) -> np.ndarray:
     """The CasADi RK4 trajectory as CSV rows, decimated as the C simulator writes them.
 
