@@ -297,3 +297,31 @@ def test_layout_disagreeing_with_generated_code_is_refused(tmp_path: Path) -> No
     assert r.returncode == 2
     assert "layout mismatch: heli_ctrl_step input 4 (pc) is 30x1 in the generated C but heli_layout.h says 31" \
         in r.stderr
+
+
+def test_editing_a_generated_file_after_configure_fails_the_next_build(tmp_path: Path) -> None:
+    """CMAKE_CONFIGURE_DEPENDS: a plain `cmake --build` re-runs the manifest check."""
+    g = _gen_copy(tmp_path)
+    bdir, err = _build_copy(tmp_path, g)
+    assert bdir is not None, err
+    with (g / "heli_plant.c").open("a") as fh:
+        fh.write("/* edited by hand */\n")
+    r = subprocess.run(["cmake", "--build", str(bdir), "--target", "heli_sim"], capture_output=True, text=True)
+    assert r.returncode != 0
+    assert "generated/heli_plant.c does not match manifest.json; run make generate" in r.stdout + r.stderr
+
+
+@pytest.mark.skipif(shutil.which("valgrind") is None, reason="valgrind not installed")
+def test_valgrind_clean_on_runs_and_bad_files(bindir: Path, tmp_path: Path) -> None:
+    """No invalid access or leak in the reader (good and bad files) and a short run of both modes."""
+    bad = tmp_path / "bad.json"
+    bad.write_text('{"schema": "heli-scenario/1", "gains": {"xi1": [[1, 2], [3]]}, "x": [1, {"y": null}]')
+    trunc = tmp_path / "trunc.json"
+    trunc.write_text(PAPER.read_text()[:300])
+    runs = [([PAPER, "-o", tmp_path / "a.csv", "--t-end", "0.02"], 0),
+            ([PAPER, "-o", tmp_path / "b.csv", "--t-end", "0.02", "--mode", "sampled"], 0),
+            ([bad, "--dump-vectors"], 2), ([trunc], 2), ([tmp_path / "missing.json"], 2)]
+    for args, rc in runs:
+        r = subprocess.run(["valgrind", "-q", "--error-exitcode=99", "--leak-check=full", "--errors-for-leak-kinds=all",
+                            str(bindir / "heli_sim"), *map(str, args)], capture_output=True, text=True)
+        assert r.returncode == rc, (args, r.stderr[-2000:])

@@ -3,8 +3,8 @@
 ``build("equiv")`` is the equivalence build the tests use (``-O2
 -ffp-contract=off``, bit-identical to the CasADi evaluator); ``build("rig")``
 is the rig build. Both live under ``build/harness-<config>/``; a second call
-is quick (CMake's own up-to-date check; it re-configures by itself when a
-generated file or ``manifest.json`` changed).
+is quick (a cached configure, then CMake's own up-to-date check; the
+manifest check re-runs whenever a generated file or ``manifest.json`` changed).
 
 Usage from the command line::
 
@@ -73,10 +73,11 @@ def build(config: str = "equiv", build_dir: Path | None = None, generated_dir: P
     args = [f"-DHELI_BUILD={config}"]
     if generated_dir is not None:
         args.append(f"-DHELI_GENERATED_DIR={Path(generated_dir).resolve()}")
-    if not (bdir / "CMakeCache.txt").exists() or generated_dir is not None:
-        r = _run([cmake, "-S", str(HARNESS), "-B", str(bdir), *args])
-        if r.returncode != 0:
-            raise HarnessBuildError(f"cmake configure failed ({bdir}):\n{r.stdout}\n{r.stderr}")
+    # Configure every time (about 0.3 s when cached): it also picks up files
+    # that appeared since, such as harness/cmake/rig.cmake (an OPTIONAL include).
+    r = _run([cmake, "-S", str(HARNESS), "-B", str(bdir), *args])
+    if r.returncode != 0:
+        raise HarnessBuildError(f"cmake configure failed ({bdir}):\n{r.stdout}\n{r.stderr}")
     cmd = [cmake, "--build", str(bdir), "-j", str(jobs or os.cpu_count() or 2)]
     for t in targets:
         cmd += ["--target", t]
