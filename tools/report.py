@@ -374,7 +374,8 @@ def write_report(csv_path: str | Path, vec: Vectors, out_dir: str | Path,
     if checks:
         L += ["## Checks", "", "| check | result | detail |", "|---|---|---|"]
         for name, ok, detail in checks:
-            L.append(f"| {name} | {'PASS' if ok else 'FAIL'} | {detail} |")
+            cell = str(detail).replace("|", "\\|").replace("\n", " ")
+            L.append(f"| {name} | {'PASS' if ok else 'FAIL'} | {cell} |")
         L.append("")
 
     L += ["## Headline numbers", "",
@@ -422,7 +423,7 @@ def write_report(csv_path: str | Path, vec: Vectors, out_dir: str | Path,
             L += [extras["rig_note"], ""]
         if isinstance(rig, dict):
             L += ["| statistic | value |", "|---|---|"]
-            L += [f"| {k} | {v} |" for k, v in rig.items()]
+            L += [f"| {k} | {str(v).replace('|', chr(92) + '|')} |" for k, v in rig.items()]
         else:
             L += ["```", str(rig).rstrip(), "```"]
         L.append("")
