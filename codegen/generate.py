@@ -336,7 +336,8 @@ def render(opts: dict[str, Any]) -> tuple[dict[str, str], dict[str, Any]]:
             c_text = Path(td, f"{stem}.c").read_text()
             h_text = Path(td, f"{stem}.h").read_text()
         files[f"{stem}.c"] = _banner(digest) + c_text
-        files[f"{stem}.h"] = _banner(digest) + h_text
+        guard = f"{stem.upper()}_H"
+        files[f"{stem}.h"] = f"{_banner(digest)}#ifndef {guard}\n#define {guard}\n{h_text}#endif /* {guard} */\n"
     files["heli_layout.h"] = layout_header(digest)
     files["heli_scenario_schema.h"] = schema_header(digest)
     files["heli_params.h"] = params_h

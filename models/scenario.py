@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -194,6 +195,13 @@ def _is_num(v: Any) -> bool:
     return isinstance(v, int | float) and not isinstance(v, bool)
 
 
+def _as_float(key: Key, v: int | float) -> float:
+    try:
+        return float(v)
+    except OverflowError:
+        raise ScenarioError(f"{key.path}: number too large") from None
+
+
 def _check_range(key: Key, x: float) -> None:
     if not math.isfinite(x):
         raise ScenarioError(f"{key.path}: must be finite, got {x!r}")
@@ -207,13 +215,17 @@ def _check_value(key: Key, v: Any) -> Any:
     if key.kind == "number":
         if not _is_num(v):
             raise ScenarioError(f"{key.path}: expected a number, got {type(v).__name__}")
-        _check_range(key, float(v))
-        return float(v)
+        x = _as_float(key, v)
+        _check_range(key, x)
+        return x
     if key.kind == "integer":
-        if not _is_num(v) or float(v) != int(v):
+        if not _is_num(v):
             raise ScenarioError(f"{key.path}: expected an integer, got {v!r}")
-        _check_range(key, float(v))
-        return int(v)
+        x = _as_float(key, v)
+        if not math.isfinite(x) or x != math.floor(x):
+            raise ScenarioError(f"{key.path}: expected an integer, got {v!r}")
+        _check_range(key, x)
+        return int(x)
     if key.kind == "bool":
         if not isinstance(v, bool):
             raise ScenarioError(f"{key.path}: expected true or false, got {v!r}")
@@ -232,7 +244,7 @@ def _check_value(key: Key, v: Any) -> Any:
         for x in v:
             if not _is_num(x):
                 raise ScenarioError(f"{key.path}: expected an array of {key.n} numbers")
-            _check_range(key, float(x))
+            _check_range(key, _as_float(key, x))
         return tuple(float(x) for x in v)
     if key.kind == "matrix":
         ok = isinstance(v, list | tuple) and len(v) == key.n and all(
@@ -244,20 +256,28 @@ def _check_value(key: Key, v: Any) -> Any:
             for x in r:
                 if not _is_num(x):
                     raise ScenarioError(f"{key.path}: expected a {key.n}x{key.n} array of arrays of numbers")
-                _check_range(key, float(x))
+                _check_range(key, _as_float(key, x))
             rows.append(tuple(float(x) for x in r))
         return tuple(rows)
     raise AssertionError(key.kind)
 
 
 def _check_spd(path: str, m: tuple[tuple[float, ...], ...]) -> None:
-    a = np.array(m)
-    if not np.array_equal(a, a.T):
+    n = len(m)
+    if any(m[i][j] != m[j][i] for i in range(n) for j in range(n)):
         raise ScenarioError(f"{path}: must be symmetric")
-    # Sylvester's criterion, the same test the C reader applies.
-    for k in range(1, a.shape[0] + 1):
-        if not np.linalg.det(a[:k, :k]) > 0.0:
-            raise ScenarioError(f"{path}: must be positive definite")
+    # Sylvester's criterion with the leading minors written out as cofactor
+    # expansions, in the same floating-point order as the C reader
+    # (harness/src/scenario.c check_spd), so both decide borderline matrices alike.
+    a = [x for row in m for x in row]
+    d1 = a[0]
+    d2 = a[0] * a[n + 1] - a[1] * a[n] if n >= 2 else 1.0
+    d3 = 1.0
+    if n == 3:
+        d3 = (a[0] * (a[4] * a[8] - a[5] * a[7]) - a[1] * (a[3] * a[8] - a[5] * a[6])
+              + a[2] * (a[3] * a[7] - a[4] * a[6]))
+    if n > 3 or not (d1 > 0.0 and d2 > 0.0 and d3 > 0.0):
+        raise ScenarioError(f"{path}: must be positive definite")
 
 
 def validate(raw: dict[str, Any]) -> dict[str, Any]:
@@ -351,10 +371,22 @@ def read_json(path: str | Path) -> Any:
         return json.loads(text, parse_constant=_reject_constant)
     except json.JSONDecodeError as e:
         raise ScenarioError(f"{p}: invalid JSON at line {e.lineno} column {e.colno}: {e.msg}") from None
+    except _ConstantError as e:
+        m = re.search(r"(?<![\w\"])" + re.escape(e.name) + r"(?![\w\"])", text)
+        pos = m.start() if m else 0
+        line = text.count("\n", 0, pos) + 1
+        col = pos - (text.rfind("\n", 0, pos) + 1) + 1
+        raise ScenarioError(f"{p}: invalid JSON at line {line} column {col}: {e.name} is not valid JSON") from None
+
+
+class _ConstantError(Exception):
+    def __init__(self, name: str, pos: int) -> None:
+        self.name, self.pos = name, pos
 
 
 def _reject_constant(name: str) -> float:
-    raise ScenarioError(f"scenario: {name} is not valid JSON")
+    # json calls this for NaN, Infinity and -Infinity; the position is found by read_json.
+    raise _ConstantError(name, -1)
 
 
 @dataclass
@@ -365,7 +397,7 @@ class Vectors:
     ----------
     refp : ndarray, shape (6,)
         REFP (SI).
-    pc : ndarray, shape (31,)
+    pc : ndarray, shape (30,)
         PC.
     pp : ndarray, shape (14,)
         PP.
