@@ -28,10 +28,12 @@ Two sensing models: ``ideal`` (exact angles and rates at the sample
 instants: the limit of the sample period alone) and ``filter`` (exact angles,
 rates from the rig's Tustin velocity filter, the same coefficients as
 ``harness/src/rig/sensing.c``: the limit of the deployed loop; encoder
-quantisation is not part of the smooth map). Measured on the paper scenario:
-ideal sensing carries t_s = 9.39 s (psi 16.3) at 1 kHz, but with Quanser's
-20 Hz velocity filter only t_s = 0.99 s (psi 1.11) — the filter, not the
-sample rate, is what binds on the rig (50 Hz filter: psi 2.7; 100 Hz: 4.8).
+quantisation is not part of the smooth map). Measured on the paper scenario
+(``python -m tools.sampling scenarios/paper.json``): ideal sensing carries
+t_s = 9.40 s (held psi 16.5) at 1 kHz, 9.70 s (33) at 2 kHz, 9.88 s (84) at
+5 kHz; with Quanser's 20 Hz velocity filter only t_s = 2.56 s (psi 1.34) at
+1 kHz and no more than psi 1.5 at any rate -- the filter, not the sample
+rate, is what binds on the rig.
 """
 
 from __future__ import annotations
