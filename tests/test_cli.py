@@ -38,7 +38,7 @@ def test_every_subcommand_has_help(cmd, tmp_path):
     (("sim", "--ts", "12"), "timing.ts"),                       # ts >= tp
     (("sim", "--params", "bogus"), "invalid choice"),
     (("report", "--csv", "missing.csv"), "no such file"),
-    (("bench",), "not implemented yet (issue 6)"),
+    (("bench", "--bogus"), "unrecognized arguments"),
 ])
 def test_bad_input_exits_2(args, message, tmp_path):
     r = heli(*args, cwd=tmp_path)

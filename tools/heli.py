@@ -473,10 +473,15 @@ def cmd_rig(args: argparse.Namespace) -> int:
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
-    """Benchmarks (not implemented)."""
-    print("bench: not implemented yet (issue 6). Nothing was measured; BENCHMARKS.md was not written.",
-          file=sys.stderr)
-    return 2
+    """Benchmarks: delegates to ``python -m tools.bench`` (issue 6) when it is present."""
+    try:
+        from tools import bench
+    except ImportError:
+        print("bench: not implemented yet (issue 6). Nothing was measured; BENCHMARKS.md was not written.",
+              file=sys.stderr)
+        return 2
+    argv = (["--quick"] if args.quick else []) + (["--out", str(_out_arg(args))] if args.out else [])
+    return int(bench.main(argv))
 
 
 # --------------------------------------------------------------------- demo --
@@ -685,6 +690,7 @@ def _out_arg(args: argparse.Namespace) -> Path | None:
     return (Path(o) if Path(o).is_absolute() else Path.cwd() / o).resolve() if o else None
 
 
+
 def _add_scenario_args(p: argparse.ArgumentParser) -> None:
     from models import params, signals
 
@@ -732,7 +738,7 @@ def make_parser() -> argparse.ArgumentParser:
         "report": (cmd_report, "write report.md and figures from a trajectory CSV"),
         "rig": (cmd_rig, "run the rig loop heli_rig"),
         "demo": (cmd_demo, "the main job: check/regenerate, build, simulate, compare, rig loop, report"),
-        "bench": (cmd_bench, "benchmarks (not implemented yet, issue 6)"),
+        "bench": (cmd_bench, "benchmarks -> BENCHMARKS.md (python -m tools.bench)"),
     }
     for name, (fn, hlp) in cmds.items():
         p = sub.add_parser(name, help=hlp, description=hlp)
@@ -754,6 +760,9 @@ def make_parser() -> argparse.ArgumentParser:
             p.add_argument("--log", help="CSV log path")
             p.add_argument("--safe-ts", action="store_true",
                            help="hold psi at 80%% of what the sample rate carries (tools.sampling)")
+        if name == "bench":
+            p.add_argument("--quick", action="store_true", help="few repetitions (smoke test)")
+            p.add_argument("--out", help="report file (default BENCHMARKS.md)")
         if name == "demo":
             p.add_argument("--frozen", action="store_true",
                            help="stop (exit 1) instead of regenerating when generated/ is stale")
