@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 import casadi as ca
 
-from models import closedloop, controller, plant, reference, signals
+from models import closedloop, controller, plant, reference, sampled, signals
 from models.backend import CasadiBackend as B
 
 
@@ -78,6 +78,9 @@ PPp = _vp("pp", signals.PP, "plant parameters")
 REFPp = _vp("refp", signals.REFP, "reference parameters")
 Xp = _vp("x", signals.X, "closed-loop state [z, est]")
 Vp = _vp("v", signals.V, "commanded motor voltages (clipped by the amplifier model)")
+Sp = _vp("s", signals.S, "sampled-loop state [z, est, filter states]")
+FCp = _vp("fc", signals.FC, "velocity filter coefficients")
+SENSp = _sp("sensing", "enum", "0 ideal (exact state), 1 velocity filter")
 
 EXPORTS: tuple[Export, ...] = (
     Export("heli_reference", "heli_reference",
@@ -103,6 +106,16 @@ EXPORTS: tuple[Export, ...] = (
     Export("heli_cl_rk4", "heli_cl",
            "one fixed-step RK4 step of the continuous-time closed loop",
            (T, DT, Xp, REFPp, PCp, PPp), (Port("x_next", signals.X.size, "X", "X at t + dt"),)),
+    Export("heli_sampled_step", "heli_sampled",
+           "one sample period of the rig's sampled loop (ZOH, filter, forward-Euler estimates)",
+           (T, _sp("period", "s", "sample period T"), Sp, REFPp, PCp, PPp, FCp, SENSp),
+           (Port("s_next", signals.S.size, "S", "S at t + T"),
+            Port("v_cmd", 2, "V", "voltages commanded at t, before the clip"))),
+    Export("heli_sampled_jac", "heli_sampled",
+           "Jacobian of the fast part (z, filter) of heli_sampled_step, estimates held; column-major",
+           (T, _sp("period", "s", "sample period T"), Sp, REFPp, PCp, PPp, FCp, SENSp),
+           (Port("jac", len(sampled.FAST) ** 2, "8x8 column-major",
+                 "d s_next[FAST] / d s[FAST], FAST = (z, filter states)"),)),
 )
 
 
@@ -142,6 +155,14 @@ def build(e: Export, options: dict[str, object]) -> ca.Function:
         t, dt, x, refp, pc, pp = a
         out = [ca.vertcat(*closedloop.rk4(
             lambda tt, xx: closedloop.rhs(B, tt, xx, refp, pc, pp), t, dt, x))]
+    elif e.name == "heli_sampled_step":
+        s_next, v_cmd = sampled.step(B, *a)
+        out = [ca.vertcat(*s_next), ca.vertcat(*v_cmd)]
+    elif e.name == "heli_sampled_jac":
+        s_next, _ = sampled.step(B, *a)
+        fast = list(sampled.FAST)
+        jac = ca.jacobian(ca.vertcat(*s_next)[fast], a[2][fast])
+        out = [ca.reshape(ca.densify(jac), -1, 1)]
     else:
         raise KeyError(e.name)
     return ca.Function(e.name, a, out, [p.name for p in e.inputs], [p.name for p in e.outputs],

@@ -189,6 +189,10 @@ def layout_header(digest: str) -> str:
     lines.append(f'#define HELI_SYMPY_VERSION "{sympy.__version__}"')
     lines.append("")
     lines.append("#endif /* HELI_LAYOUT_H */")
+    macros = [ln.split()[1] for ln in lines if ln.startswith("#define ")]
+    dup = sorted({m for m in macros if macros.count(m) > 1})
+    if dup:
+        raise GenerateError(f"layout: macro names collide (C macros are upper case): {', '.join(dup)}")
     return "\n".join(lines) + "\n"
 
 

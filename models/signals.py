@@ -217,7 +217,21 @@ DIAG = _v(
 
 X = Vector("X", "closed-loop state: z (4) then estimates (7)", Z.entries + EST.entries)
 
-ALL: tuple[Vector, ...] = (Z, EST, REF, REFP, PC, PP, U, HU, V, DIAG, X)
+S = Vector("S", "sampled-loop state (models/sampled.py): X then the velocity filter states",
+           X.entries + (Entry("filt_p_s1", "rad/s", "pitch velocity filter state s1"),
+                        Entry("filt_p_s2", "rad/s", "pitch velocity filter state s2"),
+                        Entry("filt_y_s1", "rad/s", "yaw velocity filter state s1"),
+                        Entry("filt_y_s2", "rad/s", "yaw velocity filter state s2")))
+
+FC = _v(
+    "FC", "velocity filter coefficients (Tustin, transposed direct form II, b1 = 0)",
+    ("b0", "1/s", "numerator coefficient b0"),
+    ("b2", "1/s", "numerator coefficient b2 = -b0"),
+    ("a1", "1", "denominator coefficient a1"),
+    ("a2", "1", "denominator coefficient a2"),
+)
+
+ALL: tuple[Vector, ...] = (Z, EST, REF, REFP, PC, PP, U, HU, V, DIAG, X, S, FC)
 
 #: Columns of every trajectory CSV (C simulator, rig log, Python reference), SI units.
 #: Row k holds X(t_k) and the controller evaluated at (t_k, X(t_k)) with the reference at t_k.

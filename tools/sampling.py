@@ -44,23 +44,20 @@ from dataclasses import dataclass, replace
 import casadi as ca
 import numpy as np
 
-from models import closedloop, controller, plant, reference, signals
-from models.backend import CasadiBackend as B
+from codegen.exports import build, by_name
+from models import sampled, signals
 from models.scenario import Vectors
 
 PC_TS = signals.PC.index("ts")
 PC_TP = signals.PC.index("tp")
 
 
-#: Extra states of the rig's velocity filter: (s1, s2) per axis, pitch then yaw.
-N_FILT = 4
+N_FILT = 4  # filter states of S (models/sampled.py)
+SENSING = {"ideal": 0.0, "filter": 1.0}
 
 
 def velfilt_coefficients(wc: float, zeta: float, T: float) -> np.ndarray:
-    """Tustin coefficients of the rig's velocity filter wc^2 s/(s^2 + 2 zeta wc s + wc^2).
-
-    The same formulas, in the same order, as ``heli_velfilt_init`` in
-    ``harness/src/rig/sensing.c`` (transposed direct form II, b1 = 0).
+    """Tustin coefficients of the rig's velocity filter (see :func:`models.sampled.velfilt_coefficients`).
 
     Parameters
     ----------
@@ -72,66 +69,7 @@ def velfilt_coefficients(wc: float, zeta: float, T: float) -> np.ndarray:
     ndarray, shape (4,)
         ``[b0, b2, a1, a2]``.
     """
-    K = 2.0 / T
-    a0 = K * K + 2.0 * zeta * wc * K + wc * wc
-    b0 = wc * wc * K / a0
-    return np.array([b0, -b0, 2.0 * (wc * wc - K * K) / a0, (K * K - 2.0 * zeta * wc * K + wc * wc) / a0])
-
-
-def sampled_step(n_sub: int, sensing: str = "ideal") -> ca.Function:
-    """The discrete closed-loop map of one sample period.
-
-    Parameters
-    ----------
-    n_sub : int
-        Number of plant RK4 sub-steps per period.
-    sensing : {"ideal", "filter"}
-        ``ideal``: the law sees the exact state at the sample instant.
-        ``filter``: it sees the exact angles and the rig's velocity filter
-        outputs (as the rig loop computes them; quantisation is not part of
-        this smooth map).
-
-    Returns
-    -------
-    casadi.Function
-        ``F(t, T, x, refp, pc, pp, fc) -> (x_next, v_cmd)``; x is X (11) for ideal
-        sensing and X followed by the filter states (15) with ``filter``;
-        fc = :func:`velfilt_coefficients` (ignored when ideal). The law at
-        (t, measured z), voltages held over [t, t + T], the plant integrated
-        with ``n_sub`` RK4 steps of T/n_sub, estimates by forward Euler.
-    """
-    nx = signals.X.size + (N_FILT if sensing == "filter" else 0)
-    t, T = ca.SX.sym("t"), ca.SX.sym("T")
-    x = ca.SX.sym("x", nx)
-    refp = ca.SX.sym("refp", signals.REFP.size)
-    pc = ca.SX.sym("pc", signals.PC.size)
-    pp = ca.SX.sym("pp", signals.PP.size)
-    fc = ca.SX.sym("fc", 4)
-    z = [x[i] for i in range(4)]
-    est = [x[4 + i] for i in range(7)]
-    filt_next: list[ca.SX] = []
-    if sensing == "filter":
-        b0, b2, a1, a2 = (fc[i] for i in range(4))
-        zm = list(z)
-        for axis, ang in ((0, 0), (1, 2)):
-            s1, s2 = x[11 + 2 * axis], x[12 + 2 * axis]
-            y = b0 * z[ang] + s1
-            filt_next += [-a1 * y + s2, b2 * z[ang] - a2 * y]
-            zm[ang + 1] = y
-    elif sensing == "ideal":
-        zm = z
-    else:
-        raise ValueError(f"sensing: expected ideal or filter, got {sensing!r}")
-    r = reference.reference(B, t, refp)
-    c = controller.controller(B, t, zm, r, est, pc, pp)
-    v = c["v"]
-    h = T / n_sub
-    for _ in range(n_sub):
-        z = closedloop.rk4(lambda _t, zz: plant.rhs(B, zz, v, pp), 0, h, z)
-    est_next = [est[i] + T * c["est_dot"][i] for i in range(7)]
-    return ca.Function("heli_sampled_step", [t, T, x, refp, pc, pp, fc],
-                       [ca.vertcat(*z, *est_next, *filt_next), ca.vertcat(*c["v_cmd"])],
-                       ["t", "T", "x", "refp", "pc", "pp", "fc"], ["x_next", "v_cmd"], {"cse": True})
+    return np.array(sampled.velfilt_coefficients(wc, zeta, T), dtype=float)
 
 
 @dataclass
@@ -174,25 +112,21 @@ class SampledRun:
         return float(np.max(self.radius))
 
 
-_CACHE: dict[tuple[int, str], tuple[ca.Function, ca.Function]] = {}
+_CACHE: dict[str, ca.Function] = {}
 
 
-def _functions(n_sub: int, sensing: str) -> tuple[ca.Function, ca.Function]:
-    key = (n_sub, sensing)
-    if key not in _CACHE:
-        f = sampled_step(n_sub, sensing)
-        args = [ca.SX.sym(n, f.size1_in(i)) for i, n in enumerate(f.name_in())]
-        x = args[2]
-        # Jacobian of the fast part of the map (plant and filter states) with
-        # respect to itself, the estimates held (see module docstring).
-        fast = list(range(4)) + list(range(signals.X.size, x.numel()))
-        y = f(*args)[0]
-        jac = ca.Function("heli_sampled_jac", args, [ca.jacobian(y[fast], x[fast])], {"cse": True})
-        _CACHE[key] = (f, jac)
-    return _CACHE[key]
+def _functions() -> tuple[ca.Function, ca.Function]:
+    """The exported heli_sampled_step and heli_sampled_jac (as generated to C)."""
+    if not _CACHE:
+        from codegen.generate import load_options
+
+        opts = load_options()["casadi_options"]
+        _CACHE["f"] = build(by_name("heli_sampled_step"), opts)
+        _CACHE["j"] = build(by_name("heli_sampled_jac"), opts)
+    return _CACHE["f"], _CACHE["j"]
 
 
-def simulate(vec: Vectors, T: float, n_sub: int = 10, t_end: float | None = None,
+def simulate(vec: Vectors, T: float, t_end: float | None = None,
              jac_every: int = 20, sensing: str = "ideal") -> SampledRun:
     """Simulate the sampled loop and record the Jacobian's spectral radius after t_s.
 
@@ -202,29 +136,28 @@ def simulate(vec: Vectors, T: float, n_sub: int = 10, t_end: float | None = None
         Scenario vectors (t_s, gains, parameters, X(0)).
     T : float
         Sample period (s).
-    n_sub : int
-        Plant sub-steps per period.
     t_end : float, optional
         End time (default: the scenario's).
     jac_every : int
         Evaluate the Jacobian every this many samples from t_s on.
     sensing : {"ideal", "filter"}
-        See :func:`sampled_step`. With ``filter`` the filter coefficients
-        come from the scenario's ``rig.vel_filter_wc/zeta`` and the filter
-        starts at rest at the initial angles.
+        See :mod:`models.sampled`. The filter coefficients come from the
+        scenario's ``rig.vel_filter_wc/zeta``; the filter starts at rest at
+        the initial angles (``heli_velfilt_reset``).
 
     Returns
     -------
     SampledRun
         The run; ``x`` has 11 columns (filter states dropped).
     """
-    f, jac = _functions(n_sub, sensing)
+    if sensing not in SENSING:
+        raise ValueError(f"sensing: expected ideal or filter, got {sensing!r}")
+    f, jac = _functions()
+    sens = SENSING[sensing]
+    fc = velfilt_coefficients(vec.values["rig.vel_filter_wc"], vec.values["rig.vel_filter_zeta"], T)
     x0 = vec.x0.copy()
-    fc = np.zeros(4)
-    if sensing == "filter":
-        fc = velfilt_coefficients(vec.values["rig.vel_filter_wc"], vec.values["rig.vel_filter_zeta"], T)
-        # at rest at the initial angles: s1 = s2 = b2 * angle (heli_velfilt_reset)
-        x0 = np.concatenate([x0, [fc[1] * x0[0], fc[1] * x0[0], fc[1] * x0[2], fc[1] * x0[2]]])
+    # at rest at the initial angles: s1 = s2 = b2 * angle (heli_velfilt_reset)
+    x0 = np.concatenate([x0, [fc[1] * x0[0], fc[1] * x0[0], fc[1] * x0[2], fc[1] * x0[2]]])
     t_end = vec.t_end if t_end is None else t_end
     n = int(round(t_end / T))
     tk = np.arange(n + 1) * T
@@ -241,7 +174,7 @@ def simulate(vec: Vectors, T: float, n_sub: int = 10, t_end: float | None = None
         if m not in acc:
             xsym = ca.MX.sym("x", x0.size)
             tsym = ca.MX.sym("t")
-            step = ca.Function("s", [xsym, tsym], list(f(tsym, T, xsym, vec.refp, vec.pc, vec.pp, fc)))
+            step = ca.Function("s", [xsym, tsym], list(f(tsym, T, xsym, vec.refp, vec.pc, vec.pp, fc, sens)))
             acc[m] = step.mapaccum("acc", m, [0], [0])
         res = acc[m](xcur, tk[k:k + m].reshape(1, -1))
         out = np.array(res[0])
@@ -267,7 +200,7 @@ def simulate(vec: Vectors, T: float, n_sub: int = 10, t_end: float | None = None
         # exponent of the sampled loop (per second), the right test for a
         # time-varying loop (a frozen-time radius above 1 at some instants is
         # neither necessary nor sufficient).
-        nf = jac.size1_out(0)
+        nf = len(sampled.FAST)
         rng = np.random.default_rng(0)
         d = rng.standard_normal(nf)
         d /= np.linalg.norm(d)
@@ -279,8 +212,9 @@ def simulate(vec: Vectors, T: float, n_sub: int = 10, t_end: float | None = None
             ks = np.arange(c0, min(c0 + chunk_j, len(tk) - 1))
             pad = chunk_j - ks.size
             kk = np.concatenate([ks, np.full(pad, ks[-1])])
-            Js = np.array(jm(tk[kk].reshape(1, -1), T, xs[kk].T, vec.refp, vec.pc, vec.pp, fc))
-            Js = Js.reshape(nf, chunk_j, nf).transpose(1, 0, 2)[: ks.size]
+            Js = np.array(jm(tk[kk].reshape(1, -1), T, xs[kk].T, vec.refp, vec.pc, vec.pp, fc, sens))
+            # column j of the output is the column-major 8x8 Jacobian at sample kk[j]
+            Js = Js.T.reshape(chunk_j, nf, nf).transpose(0, 2, 1)[: ks.size]
             if not np.all(np.isfinite(Js)):
                 logsum = math.inf
                 break
@@ -414,7 +348,7 @@ class Limit:
     ts_unstable: float
 
 
-def ts_limit(vec: Vectors, T: float, n_sub: int = 10, tol: float = 0.01,
+def ts_limit(vec: Vectors, T: float, tol: float = 0.01,
              t_after: float = 5.0, sensing: str = "ideal") -> Limit:
     """Bisection for the latest t_s whose sampled loop stays stable.
 
@@ -424,15 +358,13 @@ def ts_limit(vec: Vectors, T: float, n_sub: int = 10, tol: float = 0.01,
         Scenario vectors.
     T : float
         Sample period (s).
-    n_sub : int
-        Plant sub-steps per period.
     tol : float
         Bracket width on t_s (s).
     t_after : float
         How long after t_s each candidate is simulated (s) (at least to the
         scenario's end time when that is later).
     sensing : {"ideal", "filter"}
-        See :func:`sampled_step`.
+        See :mod:`models.sampled`.
 
     Returns
     -------
@@ -443,7 +375,7 @@ def ts_limit(vec: Vectors, T: float, n_sub: int = 10, tol: float = 0.01,
 
     def stable(ts: float) -> tuple[bool, float]:
         vv = with_ts(vec, ts)
-        run = simulate(vv, T, n_sub, t_end=max(vec.t_end, ts + t_after), sensing=sensing)
+        run = simulate(vv, T, t_end=max(vec.t_end, ts + t_after), sensing=sensing)
         return carried(vv, run), run.lyapunov
 
     lo, hi = 0.0, tp * (1 - 1e-6)
@@ -543,7 +475,6 @@ def main(argv: list[str] | None = None) -> int:
                                  description="Latest freeze time t_s (largest held psi) each sample rate carries.")
     ap.add_argument("scenario")
     ap.add_argument("--rates", default=",".join(f"{r:g}" for r in RATES_HZ), help="comma-separated Hz")
-    ap.add_argument("--substeps", type=int, default=10)
     ap.add_argument("--no-validate", action="store_true", help="skip the simulations below/above the limit")
     ap.add_argument("--sensing", default="ideal,filter",
                     help="comma-separated: ideal (exact state) and/or filter (the rig's velocity filter)")
@@ -567,14 +498,14 @@ def main(argv: list[str] | None = None) -> int:
     print("|---|---|---|---|---|---|---|")
     for sensing, hz in ((s, r) for s in sensings for r in rates):
         T = 1.0 / hz
-        lim = ts_limit(vec, T, a.substeps, sensing=sensing)
+        lim = ts_limit(vec, T, sensing=sensing)
         ratio = psi_held(vec, ts_cfg) / lim.psi_max
         below = above = "-"
         if not a.no_validate and lim.ts_max > 0 and math.isfinite(lim.ts_unstable):
             t_end = max(vec.t_end, ts_for_psi(vec, a.above * lim.psi_max) + 5.0)
             for name, ts in (("below", lim.ts_max), ("above", ts_for_psi(vec, a.above * lim.psi_max))):
                 vv = with_ts(vec, ts)
-                run = simulate(vv, T, a.substeps, t_end=t_end, sensing=sensing)
+                run = simulate(vv, T, t_end=t_end, sensing=sensing)
                 ch = chatter(vv, run)
                 txt = (f"{run.lyapunov:+.3g}/s, {'CHATTER' if ch.chattering else 'smooth'} "
                        f"(flips {ch.flip_fraction:.2f}, median step {ch.median_step:.2g} V)")

@@ -1,0 +1,97 @@
+"""The sampled closed loop of the rig: one sample period as a discrete map.
+
+On the rig the law runs at a sample period T: at t_k it sees the measured
+state, the motor voltages are held over [t_k, t_k + T] (zero-order hold), the
+plant evolves continuously (integrated here with :data:`N_SUB` RK4 sub-steps
+of T/N_SUB), and the estimates are integrated by forward Euler over the
+period (as ``heli_law_integrate`` in C). Sensing is selected at run time:
+
+0. ideal: the law sees the exact state z(t_k);
+1. filter: it sees the exact angles and the rates from the rig's velocity
+   filter w_c^2 s/(s^2 + 2 zeta w_c s + w_c^2), Tustin-discretised at T as a
+   transposed direct-form-II biquad (the realisation and coefficients of
+   ``harness/src/rig/sensing.c``).
+
+The map's state is S = [z (4), estimates (7), filter states (4: s1, s2 of
+pitch, then of yaw)] (:data:`models.signals.S`). Encoder quantisation is not
+part of this smooth map; the rig-realistic simulator adds it with the rig's
+own sensing code.
+"""
+
+from __future__ import annotations
+
+from models import closedloop, controller, plant, reference
+from models.backend import Backend, Expr
+
+#: Plant RK4 sub-steps per sample period in the sampled map.
+N_SUB = 10
+
+#: Indices of the fast part of S (plant and filter states): what the
+#: stability analysis linearises, the estimates held.
+FAST = (0, 1, 2, 3, 11, 12, 13, 14)
+
+
+def velfilt_coefficients(wc: Expr, zeta: Expr, T: Expr) -> list[Expr]:
+    """Tustin coefficients [b0, b2, a1, a2] of the velocity filter (b1 = 0).
+
+    Parameters
+    ----------
+    wc, zeta, T : Expr or float
+        Cut-off (rad/s), damping, sample period (s).
+
+    Returns
+    -------
+    list
+        ``[b0, b2, a1, a2]``, in the same floating-point order as
+        ``heli_velfilt_init`` in C.
+    """
+    K = 2.0 / T
+    a0 = K * K + 2.0 * zeta * wc * K + wc * wc
+    b0 = wc * wc * K / a0
+    return [b0, -b0, 2.0 * (wc * wc - K * K) / a0, (K * K - 2.0 * zeta * wc * K + wc * wc) / a0]
+
+
+def step(b: Backend, t: Expr, T: Expr, s: Expr, refp: Expr, pc: Expr, pp: Expr,
+         fc: Expr, sensing: Expr) -> tuple[list[Expr], list[Expr]]:
+    """One sample period of the sampled loop.
+
+    Parameters
+    ----------
+    b : Backend
+        Symbolic backend.
+    t, T : Expr
+        Sample instant and period (s).
+    s : Expr
+        State S, shape (15,).
+    refp, pc, pp : Expr
+        Reference (6,), controller (30,) and plant (14,) parameters.
+    fc : Expr
+        Filter coefficients [b0, b2, a1, a2], shape (4,).
+    sensing : Expr
+        0 ideal, 1 filter.
+
+    Returns
+    -------
+    s_next : list of Expr
+        S at t + T, shape (15,).
+    v_cmd : list of Expr
+        Voltages commanded at t (before the clip), shape (2,).
+    """
+    z = [s[i] for i in range(4)]
+    est = [s[4 + i] for i in range(7)]
+    b0, b2, a1, a2 = (fc[i] for i in range(4))
+    zm = list(z)
+    filt_next: list[Expr] = []
+    for axis, ang in ((0, 0), (1, 2)):
+        s1, s2 = s[11 + 2 * axis], s[12 + 2 * axis]
+        y = b0 * z[ang] + s1
+        filt_next += [-a1 * y + s2, b2 * z[ang] - a2 * y]
+        zm[ang + 1] = b.if_else(b.eq(sensing, 0), z[ang + 1], y)
+    r = reference.reference(b, t, refp)
+    c = controller.controller(b, t, zm, r, est, pc, pp)
+    v = c["v"]
+    h = T / N_SUB
+    for _ in range(N_SUB):
+        z = closedloop.rk4(lambda _t, zz: plant.rhs(b, zz, v, pp), 0, h, z)
+    est_next = [est[i] + T * c["est_dot"][i] for i in range(7)]
+    return list(z) + est_next + filt_next, list(c["v_cmd"])
