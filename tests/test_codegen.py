@@ -1,0 +1,197 @@
+"""Generation: deterministic, stamped, drift-checked, refuses bad input without writing."""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from codegen import generate as gen
+from models import scenario
+
+
+def _tree_bytes(d: Path) -> dict[str, bytes]:
+    return {p.name: p.read_bytes() for p in sorted(d.iterdir()) if p.is_file()}
+
+
+@pytest.fixture(scope="module")
+def rendered():
+    opts = gen.load_options()
+    t0 = time.perf_counter()
+    a = gen.render(opts)
+    print(f"\nrender: {time.perf_counter() - t0:.2f} s")
+    return opts, a
+
+
+def test_generation_is_byte_identical_run_to_run(rendered, tmp_path):
+    opts, (files1, man1) = rendered
+    files2, man2 = gen.render(opts)
+    assert files1 == files2 and man1 == man2
+    gen.write(files1, man1, tmp_path / "a")
+    gen.write(files2, man2, tmp_path / "b")
+    ta, tb = _tree_bytes(tmp_path / "a"), _tree_bytes(tmp_path / "b")
+    assert ta == tb
+    assert set(ta) >= {"manifest.json", "heli_ctrl.c", "heli_ctrl.h", "heli_layout.h", "heli_params.h"}
+
+
+def test_every_generated_file_has_the_banner(rendered):
+    _, (files, manifest) = rendered
+    digest = manifest["input_hash"]
+    assert re.fullmatch(r"sha256:[0-9a-f]{64}", digest)
+    for name, text in files.items():
+        head = text[:600]
+        assert "DO NOT EDIT" in head, name
+        assert gen.GENERATOR in head, name
+        assert digest in head, name
+
+
+def test_manifest_records_versions_and_hash(rendered, tmp_path):
+    import casadi
+    import sympy
+
+    _, (files, manifest) = rendered
+    gen.write(files, manifest, tmp_path / "g")
+    m = json.loads((tmp_path / "g" / "manifest.json").read_text())
+    assert m["casadi"] == casadi.__version__ and m["sympy"] == sympy.__version__
+    assert m["input_hash"] == manifest["input_hash"]
+    assert set(m["outputs"]) == set(files)
+    assert {e["name"] for e in m["exports"]} == {e.name for e in __import__("codegen.exports").exports.EXPORTS}
+
+
+# --- drift and bad input, in a temporary copy of the repository ------------------------------
+
+@pytest.fixture()
+def repo_copy(root, tmp_path):
+    dst = tmp_path / "repo"
+    dst.mkdir()
+    for d in ("models", "codegen", "scenarios", "generated"):
+        shutil.copytree(root / d, dst / d, ignore=shutil.ignore_patterns("__pycache__"))
+    shutil.copy2(root / "pyproject.toml", dst / "pyproject.toml")
+    # start from a copy that is in sync whatever the state of the checkout
+    r = _run(dst, "generate")
+    assert r.returncode == 0, r.stderr
+    assert _run(dst, "check").returncode == 0
+    return dst
+
+
+def _run(cwd: Path, cmd: str) -> subprocess.CompletedProcess:
+    env = dict(os.environ, PYTHONPATH=str(cwd))
+    t0 = time.perf_counter()
+    r = subprocess.run([sys.executable, "-m", "codegen", cmd], cwd=cwd, env=env, capture_output=True,
+                       text=True, timeout=300)
+    print(f"python -m codegen {cmd}: exit {r.returncode} in {time.perf_counter() - t0:.2f} s")
+    return r
+
+
+def test_drift_detected_and_fixed_by_generate(repo_copy):
+    p = repo_copy / "models" / "params.py"
+    text = p.read_text()
+    assert '"B_p": Param(0.800,' in text
+    p.write_text(text.replace('"B_p": Param(0.800,', '"B_p": Param(0.810,', 1))
+    r = _run(repo_copy, "check")
+    assert r.returncode == 1
+    assert gen.FIX_COMMAND in r.stderr
+    assert "models/params.py" in r.stderr
+    r = _run(repo_copy, "generate")
+    assert r.returncode == 0, r.stderr
+    assert "0.81" in (repo_copy / "generated" / "heli_params.h").read_text()
+    assert _run(repo_copy, "check").returncode == 0
+
+
+def test_hand_edited_or_truncated_file_detected(repo_copy):
+    c = repo_copy / "generated" / "heli_ctrl.c"
+    orig = c.read_bytes()
+    c.write_bytes(orig.replace(b"casadi_real", b"casadi_real ", 1))
+    r = _run(repo_copy, "check")
+    assert r.returncode == 1 and "heli_ctrl.c" in r.stderr and gen.FIX_COMMAND in r.stderr
+    c.write_bytes(orig[: len(orig) // 2])
+    r = _run(repo_copy, "check")
+    assert r.returncode == 1 and "heli_ctrl.c" in r.stderr
+    c.write_bytes(orig)
+    assert _run(repo_copy, "check").returncode == 0
+
+
+@pytest.mark.parametrize("edit, field", [
+    (lambda d: d["plant"].__setitem__("parameter_set", "nonsense"), "plant.parameter_set"),
+    (lambda d: d["timing"].__setitem__("tp", 0.0), "timing.tp"),
+    (lambda d: d["timing"].__setitem__("tp", -3.0), "timing.tp"),
+    (lambda d: d["timing"].__setitem__("ts", d["timing"]["tp"]), "timing.ts"),
+    (lambda d: d["timing"].__setitem__("ts", d["timing"]["tp"] + 1.0), "timing.ts"),
+    ("gamma1_huge", "gains.gamma1"),
+])
+def test_bad_default_scenario_exit_2_and_nothing_written(repo_copy, edit, field):
+    scen = repo_copy / "scenarios" / "paper.json"
+    before = _tree_bytes(repo_copy / "generated")
+    if edit == "gamma1_huge":
+        text = scen.read_text()
+        assert '"gamma1": 7.0' in text
+        scen.write_text(text.replace('"gamma1": 7.0', '"gamma1": 1e999', 1))
+    else:
+        d = json.loads(scen.read_text())
+        edit(d)
+        scen.write_text(json.dumps(d, indent=2))
+    r = _run(repo_copy, "generate")
+    assert r.returncode == 2, (r.stdout, r.stderr)
+    assert field in r.stderr
+    assert _tree_bytes(repo_copy / "generated") == before
+    assert not [p for p in repo_copy.iterdir() if p.name.startswith(".generated")]
+
+
+# --- the Python scenario reader ------------------------------------------------------------------
+
+def _paper(root):
+    return json.loads((root / "scenarios" / "paper.json").read_text())
+
+
+def _load(tmp_path, doc=None, text=None):
+    p = tmp_path / "s.json"
+    p.write_text(text if text is not None else json.dumps(doc))
+    return scenario.load(p)
+
+
+def test_reader_accepts_paper(root):
+    v = scenario.load(root / "scenarios" / "paper.json")
+    assert v["timing.tp"] == 10.0 and v["timing.ts"] == 9.9
+
+
+@pytest.mark.parametrize("mutate, key", [
+    (lambda d: d["gains"].__setitem__("gamma9", 1.0), "gains.gamma9"),
+    (lambda d: d.__setitem__("colour", "red"), "colour"),
+    (lambda d: d["gains"].pop("gamma1"), "gains.gamma1"),
+    (lambda d: d["timing"].pop("tp"), "timing.tp"),
+    (lambda d: d["gains"].__setitem__("gamma2", True), "gains.gamma2"),
+    (lambda d: d["bounds"].__setitem__("q1", "10"), "bounds.q1"),
+    (lambda d: d["sim"].__setitem__("decimate", 2.5), "sim.decimate"),
+    (lambda d: d["gains"].__setitem__("xi1", [[1, 0, 0], [0, -1, 0], [0, 0, 1]]), "gains.xi1"),
+    (lambda d: d["gains"].__setitem__("xi2", [[1, 2], [2, 1]]), "gains.xi2"),
+    (lambda d: d["gains"].__setitem__("xi2", [[1, 0.5], [0.4, 1]]), "gains.xi2"),
+    (lambda d: d["timing"].__setitem__("psi_kind", "cubic"), "timing.psi_kind"),
+])
+def test_reader_rejects_and_names_the_key(root, tmp_path, mutate, key):
+    d = _paper(root)
+    mutate(d)
+    with pytest.raises(scenario.ScenarioError) as e:
+        _load(tmp_path, d)
+    assert key in str(e.value)
+
+
+@pytest.mark.parametrize("literal", ["NaN", "Infinity", "-Infinity"])
+def test_reader_rejects_non_finite_literals(root, tmp_path, literal):
+    text = (root / "scenarios" / "paper.json").read_text().replace('"gamma1": 7.0', f'"gamma1": {literal}', 1)
+    with pytest.raises(scenario.ScenarioError) as e:
+        _load(tmp_path, text=text)
+    assert literal.lstrip("-") in str(e.value) or "gamma1" in str(e.value)
+
+
+def test_reader_rejects_overflowing_number_naming_the_key(root, tmp_path):
+    text = (root / "scenarios" / "paper.json").read_text().replace('"gamma1": 7.0', '"gamma1": 1e999', 1)
+    with pytest.raises(scenario.ScenarioError) as e:
+        _load(tmp_path, text=text)
+    assert "gamma1" in str(e.value)
