@@ -120,3 +120,4 @@ target_link_libraries(heli_test_scenario PRIVATE heli_core)
 
 # ---- the rig loop (owned separately) ------------------------------------------
 include(${CMAKE_CURRENT_SOURCE_DIR}/cmake/rig.cmake OPTIONAL)
+include(${CMAKE_CURRENT_SOURCE_DIR}/cmake/hardening.cmake OPTIONAL)
