@@ -8,6 +8,7 @@
  *
  *   bench_record POINTS > calls.txt
  */
+#define _GNU_SOURCE
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -26,6 +27,11 @@ double bench_rec_sin(double x) { log_call('s', x, 0.0); return sin(x); }
 double bench_rec_cos(double x) { log_call('c', x, 0.0); return cos(x); }
 double bench_rec_tanh(double x) { log_call('t', x, 0.0); return tanh(x); }
 double bench_rec_pow(double x, double y) { log_call('p', x, y); return pow(x, y); }
+void bench_rec_sincos(double x, double *s, double *c) {
+  log_call('s', x, 0.0);
+  log_call('c', x, 0.0);
+  sincos(x, s, c);
+}
 
 int main(int argc, char **argv) {
   bench_points P;

@@ -7,13 +7,18 @@
  */
 #ifndef HELI_BENCH_RECORD_H
 #define HELI_BENCH_RECORD_H
+#ifndef _GNU_SOURCE
+#define _GNU_SOURCE /* sincos, if the C calls it */
+#endif
 #include <math.h>
 double bench_rec_sin(double x);
 double bench_rec_cos(double x);
 double bench_rec_tanh(double x);
 double bench_rec_pow(double x, double y);
+void bench_rec_sincos(double x, double *s, double *c);
 #define sin(x) bench_rec_sin(x)
 #define cos(x) bench_rec_cos(x)
 #define tanh(x) bench_rec_tanh(x)
 #define pow(x, y) bench_rec_pow(x, y)
+#define sincos(x, s, c) bench_rec_sincos(x, s, c)
 #endif

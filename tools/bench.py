@@ -548,11 +548,12 @@ def radau_comparison(sim: Path, mode: Mode, csim_wall: float, tmp: Path) -> dict
     """SciPy Radau on the same model at a matched accuracy vs ``heli_sim``.
 
     The accuracy of the C simulator (RK4, dt = 1e-4) is measured against a
-    tight Radau run (rtol 1e-10, atol 1e-12) at the report times (every 0.1 s)
-    as the max over times of the max-norm error of X. Radau is then timed at
-    the loosest of rtol in {1e-6, 1e-7, 1e-8, 1e-9, 1e-10} whose own error
-    against the same tight run is at most that of the C simulator (if none
-    is, the tightest, and the ratio understates the gap).
+    tight Radau run (rtol 1e-12, atol 1e-14; quick: 1e-10) at the report
+    times (every 0.1 s) as the max over times of the max-norm error of X.
+    Radau is then timed at the loosest rtol in {1e-8, ..., 1e-11} (atol =
+    rtol/100) whose own error against the same tight run is at most that of
+    the C simulator (if none is, the tight run itself is timed, and the ratio
+    understates the gap).
 
     Parameters
     ----------
@@ -582,10 +583,11 @@ def radau_comparison(sim: Path, mode: Mode, csim_wall: float, tmp: Path) -> dict
     sel = np.isin(np.round(rows[:, COL["t"]], 10), t_eval)
     xc = rows[sel][:, [COL[n] for n in signals.X.names]]
     t0 = time.perf_counter()
-    truth = stiff_trajectory(vec, t_eval, rtol=1e-10, atol=1e-12)
+    truth_rtol = 1e-10 if mode.quick else 1e-12
+    truth = stiff_trajectory(vec, t_eval, rtol=truth_rtol, atol=truth_rtol * 1e-2)
     t_truth = time.perf_counter() - t0
     e_c = float(np.max(np.abs(xc - truth.x)))
-    tols = (1e-6, 1e-8) if mode.quick else (1e-6, 1e-7, 1e-8, 1e-9)
+    tols = (1e-6, 1e-8) if mode.quick else (1e-8, 1e-9, 1e-10, 1e-11)
     tried = []
     chosen = None
     for rt in tols:
@@ -597,9 +599,11 @@ def radau_comparison(sim: Path, mode: Mode, csim_wall: float, tmp: Path) -> dict
         if e <= e_c:
             chosen = (rt, e, dt)
             break
+    matched = chosen is not None
     if chosen is None:
-        chosen = (1e-10, 0.0, t_truth)
-    return {"e_c": e_c, "tried": tried, "rtol": chosen[0], "e_radau": chosen[1], "t_radau": chosen[2],
+        chosen = (truth_rtol, 0.0, t_truth)
+    return {"e_c": e_c, "tried": tried, "matched": matched, "truth_rtol": truth_rtol,
+            "rtol": chosen[0], "e_radau": chosen[1], "t_radau": chosen[2],
             "t_truth": t_truth, "ratio": chosen[2] / csim_wall, "n_times": int(t_eval.size)}
 
 
@@ -821,11 +825,39 @@ def machine() -> dict[str, str]:
             "os": f"{platform.system()} {platform.release()}", "python": platform.python_version()}
 
 
+def _or_nan(fn: Callable[[], float], log: Callable[[str], None]) -> float:
+    try:
+        return fn()
+    except RuntimeError as e:
+        log(f"FAILED: {str(e).splitlines()[0]}")
+        return float("nan")
+
+
 def _verdict(value: float, goal: float, le: bool) -> str:
+    if value != value:
+        return "FAILED (see the runner's log)"
     ok = value <= goal if le else value >= goal
     if ok:
         return "met"
     return f"missed by {value / goal:.2f}x" if le else f"missed by {goal / value:.2f}x"
+
+
+def _run_snapshot(args: argparse.Namespace) -> int:
+    """Re-run the benchmarks inside a ``git archive`` snapshot of ``args.rev``."""
+    rev = _run(["git", "rev-parse", "--short=12", args.rev], cwd=ROOT).stdout.strip()
+    with tempfile.TemporaryDirectory(prefix="heli-bench-rev-") as td:
+        snap = Path(td)
+        arch = subprocess.run(["git", "archive", rev, "models", "codegen", "scenarios", "generated", "harness",
+                               "tools"], cwd=ROOT, capture_output=True, check=True).stdout
+        subprocess.run(["tar", "-x", "-C", str(snap)], input=arch, check=True)
+        shutil.copytree(BENCH, snap / "bench", dirs_exist_ok=True)
+        shutil.copy2(Path(__file__), snap / "tools" / "bench.py")
+        cmd = [sys.executable, "-m", "tools.bench", "--out", str(Path(args.out).resolve()),
+               "--label", f"git revision {rev} (snapshot; runner from the working tree)"]
+        cmd += ["--quick"] if args.quick else []
+        cmd += ["--no-levers"] if args.no_levers else []
+        env = dict(os.environ, PYTHONPATH=str(snap))
+        return subprocess.run(cmd, cwd=snap, env=env).returncode
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -845,7 +877,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--quick", action="store_true", help="few repetitions, short horizons (CI smoke test)")
     ap.add_argument("--out", default=str(ROOT / "BENCHMARKS.md"), help="report file (default BENCHMARKS.md)")
     ap.add_argument("--no-levers", action="store_true", help="skip the lever experiments (full mode)")
+    ap.add_argument("--rev", help="benchmark this git revision (a snapshot via git archive; bench/ and "
+                    "tools/bench.py from the working tree) instead of the working tree")
+    ap.add_argument("--label", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
+    if args.rev:
+        return _run_snapshot(args)
     mode = QUICK if args.quick else FULL
     t_start = time.perf_counter()
     from tools import harness
@@ -900,8 +937,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         log("codegen and harness rebuild in a temp copy")
         repo = copy_repo(tmp / "repo")
         cg = codegen_times(repo, 1 if mode.quick else 3)
-        rb_equiv = harness_rebuild(repo, "equiv")
-        rb_rig = harness_rebuild(repo, "rig")
+        rb_equiv = _or_nan(lambda: harness_rebuild(repo, "equiv"), log)
+        rb_rig = _or_nan(lambda: harness_rebuild(repo, "rig"), log)
 
         log("rig loop")
         rig_time = 1.0 if mode.quick else 10.0
@@ -914,7 +951,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             log("levers")
             lev = levers(tmp, points, mode, calls)
 
-    report = render(mode, machine(), builds, micro, {
+    mach = machine()
+    mach["what"] = args.label or "the working tree"
+    report = render(mode, mach, builds, micro, {
         "sim": sim_t, "sim_rig": sim_rt, "cas": cas_t, "step": step_t, "ratio_cas": statistics.median(ratios_cas),
         "n_steps": n_steps, "cas_diff": cas_diff}, radau, cg, (rb_equiv, rb_rig), rig, rig_rc, rig_time, lev,
         time.perf_counter() - t_start)
@@ -963,7 +1002,8 @@ def render(mode: Mode, mach: dict[str, str], builds: dict[str, Build], micro: di
         The report.
     """
     L: list[str] = []
-    cmd = ".venv/bin/python -m tools.bench" + (" --quick" if mode.quick else "") + "   (or: make bench)"
+    cmd = ".venv/bin/python -m tools.bench" + (" --quick" if mode.quick else "")
+    cmd += " --rev HEAD" if mach.get("what", "").startswith("git") else ""
     L += ["# Benchmarks", "",
           "Written by `python -m tools.bench` — do not edit by hand. Every timing claim is a ratio "
           "against a baseline measured in the same run, baseline and subject interleaved (ABAB) in "
@@ -971,7 +1011,7 @@ def render(mode: Mode, mach: dict[str, str], builds: dict[str, Build], micro: di
           f"Rerun: `{cmd}`" + ("  — QUICK MODE: smoke-test sizes, numbers not meaningful." if mode.quick else ""),
           "",
           f"Machine: {mach['cpu']}, {mach['cores']} cores, {mach['os']}; compiler: {mach['cc']}; "
-          f"Python {mach['python']}. Run took {total:.0f} s.", "",
+          f"Python {mach['python']}. Run took {total:.0f} s. Measured: {mach['what']}.", "",
           f"Micro-benchmarks: {mode.points} input points from the paper trajectory, {mode.calls} calls "
           f"({mode.rk4_calls} RK4 steps) per timed block, {mode.reps} repetitions, clock_gettime(CLOCK_MONOTONIC).",
           "", "## Summary", "",
@@ -1014,7 +1054,9 @@ def render(mode: Mode, mach: dict[str, str], builds: dict[str, Build], micro: di
              "| — | — |")
     r = float(radau["ratio"])  # type: ignore[arg-type]
     L.append(f"| heli_sim (equiv) | SciPy Radau rtol {radau['rtol']:g}: {float(radau['t_radau']):.2f} s "  # type: ignore[arg-type]
-             f"(error {float(radau['e_radau']):.1e} <= C's {float(radau['e_c']):.1e})"  # type: ignore[arg-type]
+             + (f"(error {float(radau['e_radau']):.1e} <= C's {float(radau['e_c']):.1e})"  # type: ignore[arg-type]
+                if radau["matched"] else f"(the accuracy reference itself; no looser rtol reached C's error "
+                f"{float(radau['e_c']):.1e})") +  # type: ignore[arg-type]
              f" | {r:.0f}x faster | >= 100x | {_verdict(r, 100.0, False)} |")
     L.append(f"| `python -m codegen generate` (temp copy, whole process) | — | {cg['generate']:.2f} s "
              f"(generator's own: {cg['generate_inner']:.2f} s) | <= 3 s | {_verdict(cg['generate'], 3.0, True)} |")
@@ -1064,7 +1106,8 @@ def render(mode: Mode, mach: dict[str, str], builds: dict[str, Build], micro: di
           f"final state differs from heli_sim's by {sim['cas_diff']:.1e} (max abs).",
           f"- SciPy Radau (tools/reference.stiff_trajectory: CasADi right-hand side and Jacobian called from "
           f"Python, restarts at t_s and clip crossings) at {radau['n_times']} report times every 0.1 s. "
-          f"Accuracy matched: max-norm error of X against a Radau run at rtol 1e-10/atol 1e-12 "
+          f"Accuracy matched: max-norm error of X against a Radau run at rtol {radau['truth_rtol']:g}/atol "
+          f"{float(radau['truth_rtol']) * 1e-2:g} "  # type: ignore[arg-type]
           f"({float(radau['t_truth']):.1f} s): heli_sim {float(radau['e_c']):.2e}; Radau tried (rtol, error, s): "  # type: ignore[arg-type]
           + ", ".join(f"({a:g}, {e:.1e}, {t:.2f})" for a, e, t in radau["tried"])  # type: ignore[attr-defined]
           + f"; timed at rtol {radau['rtol']:g}.", ""]
