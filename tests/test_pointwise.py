@@ -116,6 +116,7 @@ def make_points(name, n, seed=SEED):
         "t": lambda: _times(rng, pc),
         "dt": lambda: 10.0 ** rng.uniform(-5, -2, n),
         "T": lambda: period,
+        "period": lambda: period,
         "z": lambda: z,
         "est": lambda: est,
         "x": lambda: np.column_stack([z, est]),
