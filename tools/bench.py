@@ -550,7 +550,7 @@ def radau_comparison(sim: Path, mode: Mode, csim_wall: float, tmp: Path) -> dict
     The accuracy of the C simulator (RK4, dt = 1e-4) is measured against a
     tight Radau run (rtol 1e-12, atol 1e-14; quick: 1e-10) at the report
     times (every 0.1 s) as the max over times of the max-norm error of X.
-    Radau is then timed at the loosest rtol in {1e-8, ..., 1e-11} (atol =
+    Radau is then timed at the loosest rtol in {1e-5, ..., 1e-11} (atol =
     rtol/100) whose own error against the same tight run is at most that of
     the C simulator (if none is, the tight run itself is timed, and the ratio
     understates the gap).
@@ -587,7 +587,7 @@ def radau_comparison(sim: Path, mode: Mode, csim_wall: float, tmp: Path) -> dict
     truth = stiff_trajectory(vec, t_eval, rtol=truth_rtol, atol=truth_rtol * 1e-2)
     t_truth = time.perf_counter() - t0
     e_c = float(np.max(np.abs(xc - truth.x)))
-    tols = (1e-6, 1e-8) if mode.quick else (1e-8, 1e-9, 1e-10, 1e-11)
+    tols = (1e-6, 1e-8) if mode.quick else (1e-5, 1e-6, 1e-7, 1e-8, 1e-9, 1e-10, 1e-11)
     tried = []
     chosen = None
     for rt in tols:
