@@ -8,12 +8,23 @@
  * --port P      UDP port (default rig.udp_port; 0 = any free port).
  * --once        exit after the first run (BYE), exit code 0.
  * --drop-every N  test hook: do not answer every N-th SAMPLE (lost replies).
+ * Fault hooks (issue 5; TEST HOOKS, never for the rig), K is a sample index:
+ * --fault-jump-at K[:DC]   from sample K on, the pitch count reads DC counts
+ *                          more (default 200 = 17.6 deg: more than the rig
+ *                          can move in one period; the loop must stop).
+ * --stop-answering-at K    no reply to SAMPLE k >= K (an I/O timeout); VOLTS
+ *                          and BYE are still received and recorded.
+ * --die-at K               the server kills itself (SIGKILL) on SAMPLE K: a
+ *                          plant process that dies at a known period.
+ * At every BYE and at exit it prints the last DAC volts it received
+ * ("last DAC volts P Y"): the backend's record of the final write.
  * Prints "heli_plant_server: listening on 127.0.0.1:PORT" on stdout when ready.
  * SIGINT/SIGTERM: exit 0.
  */
 #define _POSIX_C_SOURCE 200809L
 #include <arpa/inet.h>
 #include <errno.h>
+#include <stdint.h>
 #include <netinet/in.h>
 #include <signal.h>
 #include <stdio.h>
@@ -36,13 +47,14 @@ static heli_scenario sc;
 static heli_plant_model plant;
 
 static void usage(void) {
-  fprintf(stderr, "usage: heli_plant_server CONFIG [--port P] [--once] [--drop-every N]\n");
+  fprintf(stderr, "usage: heli_plant_server CONFIG [--port P] [--once] [--drop-every N]\n"
+                  "       [--fault-jump-at K[:DC]] [--stop-answering-at K] [--die-at K]   (test hooks)\n");
 }
 
 int main(int argc, char **argv) {
   char err[512];
   const char *cfg = NULL;
-  long port = -1, drop_every = 0;
+  long port = -1, drop_every = 0, jump_at = -1, jump_counts = 200, mute_at = -1, die_at = -1;
   int once = 0, i, fd, running = 0;
   long samples = 0, volts_pkts = 0, bad = 0, dropped = 0;
   double last_dac[2] = {0.0, 0.0};
@@ -68,6 +80,24 @@ int main(int argc, char **argv) {
         fprintf(stderr, "heli_plant_server: bad --drop-every '%s'\n", argv[i]);
         return 2;
       }
+    } else if (!strcmp(argv[i], "--fault-jump-at") && i + 1 < argc) {
+      char *end;
+      jump_at = strtol(argv[++i], &end, 10);
+      if (*end == ':') jump_counts = strtol(end + 1, &end, 10);
+      if (*end || jump_at < 0) {
+        fprintf(stderr, "heli_plant_server: bad --fault-jump-at '%s' (K[:DC])\n", argv[i]);
+        return 2;
+      }
+    } else if ((!strcmp(argv[i], "--stop-answering-at") || !strcmp(argv[i], "--die-at")) && i + 1 < argc) {
+      char *end;
+      long v = strtol(argv[i + 1], &end, 10);
+      if (*end || v < 0) {
+        fprintf(stderr, "heli_plant_server: bad %s '%s'\n", argv[i], argv[i + 1]);
+        return 2;
+      }
+      if (!strcmp(argv[i], "--die-at")) die_at = v;
+      else mute_at = v;
+      ++i;
     } else if (argv[i][0] == '-' || cfg) {
       usage();
       return 2;
@@ -144,6 +174,15 @@ int main(int argc, char **argv) {
           continue;
         }
         samples++;
+        if (die_at >= 0 && p.u.sample.k >= die_at) { /* TEST HOOK: a plant process that dies */
+          fprintf(stderr, "heli_plant_server: TEST HOOK --die-at: killing myself at sample %ld\n",
+                  (long)p.u.sample.k);
+          raise(SIGKILL);
+        }
+        if (mute_at >= 0 && p.u.sample.k >= mute_at) { /* TEST HOOK: stops answering (I/O timeout) */
+          dropped++;
+          continue;
+        }
         if (drop_every > 0 && samples % drop_every == 0) {
           dropped++;
           continue;
@@ -170,11 +209,19 @@ int main(int argc, char **argv) {
       default: bad++; continue;
     }
     heli_plant_model_counts(&plant, r.u.counts.count);
+    if (jump_at >= 0 && plant.k >= jump_at) { /* TEST HOOK: encoder jump, saturated to the int32 range */
+      long long c = (long long)r.u.counts.count[0] + jump_counts;
+      if (c > INT32_MAX) c = INT32_MAX;
+      if (c < INT32_MIN) c = INT32_MIN;
+      r.u.counts.count[0] = (int32_t)c;
+    }
     r.u.counts.k = plant.k;
     heli_packet_encode(&r, out);
     if (sendto(fd, out, sizeof out, 0, (struct sockaddr *)&from, flen) < 0)
       fprintf(stderr, "heli_plant_server: sendto: %s\n", strerror(errno));
   }
+  fprintf(stderr, "heli_plant_server: exit: last DAC volts %g %g (%ld volts packets)\n", last_dac[0], last_dac[1],
+          volts_pkts);
   close(fd);
   return 0;
 }

@@ -9,6 +9,7 @@
 #include <signal.h>
 #include <stdatomic.h>
 #include <stdio.h>
+#include <stdlib.h>
 #include <string.h>
 #include <sys/mman.h>
 #include <time.h>
@@ -33,6 +34,21 @@ _Static_assert(HELI_NCSV == 36, "log row layout assumes the 36 CSV columns of he
 
 enum { ROW_CONTROL = 0, ROW_SAFE_STOP = 1 };
 
+/* Causes added by issue 5 (hardening). Defined here until heli_rig.h carries
+ * them; the numbers continue its enum. */
+#ifndef HELI_RIG_FAULT_JUMP
+#define HELI_RIG_FAULT_JUMP 9 /* an encoder moved farther in one period than the rig physically can */
+#endif
+#ifndef HELI_RIG_FAULT_LOG
+#define HELI_RIG_FAULT_LOG 10 /* the log file could not be written (disk full, I/O error) */
+#endif
+
+/* SAFETY: an encoder step larger than rig.rate_limit * T * (periods since the
+ * last reading) plus this many counts is not motion but a fault (a glitch on
+ * the encoder line, a counter reset, a corrupted reply). The margin covers
+ * quantisation (one count each side) and the rounding of the limit. */
+#define RIG_JUMP_MARGIN_COUNTS 4.0
+
 static double ring[RIG_RING][RIG_NCOL]; /* static: no allocation in the loop */
 static atomic_long ring_head;            /* next row to write (loop thread) */
 static atomic_long ring_tail;            /* next row to drain (writer thread) */
@@ -41,6 +57,7 @@ static long ring_dropped;
 static FILE *log_file;
 static char log_buf[1 << 16];            /* stdio buffer, static */
 static long log_rows_written;
+static atomic_int log_errno; /* SAFETY: nonzero once a log write failed (the loop then stops) */
 
 static int ring_push(const double *row) {
   long h = atomic_load_explicit(&ring_head, memory_order_relaxed);
@@ -60,14 +77,18 @@ static void ring_drain(void) {
   for (; t < h; ++t) {
     const double *r = ring[t & (RIG_RING - 1)];
     int j;
-    if (log_file) {
+    if (log_file && !atomic_load(&log_errno)) {
       for (j = 0; j < RIG_NCOL; ++j) fprintf(log_file, j ? ",%.17g" : "%.17g", r[j]);
       fputc('\n', log_file);
-      log_rows_written++;
+      if (ferror(log_file)) atomic_store(&log_errno, errno ? errno : EIO);
+      else log_rows_written++;
     }
     atomic_store_explicit(&ring_tail, t + 1, memory_order_release);
   }
-  if (log_file) fflush(log_file);
+  /* SAFETY: a failed write (ENOSPC, EFBIG, EIO) is reported to the loop, which
+   * makes a safe stop: the rig is never run without its log. */
+  if (log_file && !atomic_load(&log_errno) && (fflush(log_file) != 0 || ferror(log_file)))
+    atomic_store(&log_errno, errno ? errno : EIO);
 }
 
 static void *writer_main(void *arg) {
@@ -145,6 +166,8 @@ const char *heli_rig_cause_name(int cause) {
     case HELI_RIG_FAULT_OVERRUN: return "overrun";
     case HELI_RIG_FAULT_LAW: return "law";
     case HELI_RIG_FAULT_OPEN: return "open";
+    case HELI_RIG_FAULT_JUMP: return "encoder_jump";
+    case HELI_RIG_FAULT_LOG: return "log";
     default: return "unknown";
   }
 }
@@ -226,6 +249,24 @@ static void realtime_setup(int lock_memory, int realtime) {
   }
 }
 
+/* TEST HOOK (issue 5): HELI_RIG_INJECT_STALL="K:MS" makes every period from
+ * K on sleep MS milliseconds after its write, so the loop misses its
+ * deadlines in a row (the overrun-streak safe stop). Read once, before the
+ * loop; -1 when unset. Never set it on the rig. */
+static int parse_stall_hook(long *k, long *ms) {
+  const char *s = getenv("HELI_RIG_INJECT_STALL");
+  char *end;
+  *k = -1;
+  *ms = 0;
+  if (!s || !*s) return 0;
+  *k = strtol(s, &end, 10);
+  if (*end != ':' || *k < 0) return -1;
+  *ms = strtol(end + 1, &end, 10);
+  if (*end || *ms <= 0 || *ms > 10000) return -1;
+  fprintf(stderr, "heli_rig: TEST HOOK HELI_RIG_INJECT_STALL: every period from %ld on sleeps %ld ms\n", *k, *ms);
+  return 0;
+}
+
 int heli_rig_run(const heli_rig_options *opt, heli_rig_result *res) {
   char err[512];
   heli_io_config cfg;
@@ -236,7 +277,9 @@ int heli_rig_run(const heli_rig_options *opt, heli_rig_result *res) {
   int writer_started = 0, rc, cause = -1, i;
   double T, run_time, row[RIG_NCOL], z[HELI_NZ] = {0.0, 0.0, 0.0, 0.0};
   double exec_sum = 0.0, ctrl_sum = 0.0;
-  long k = 0, streak = 0, n_lat = 0;
+  long k = 0, streak = 0, n_lat = 0, k_prev = -1, stall_k = -1, stall_ms = 0;
+  int32_t counts_prev[2] = {0, 0};
+  double jump_lim[2];
   long long T_ns;
   struct timespec t0, deadline, now, wake;
 
@@ -246,6 +289,7 @@ int heli_rig_run(const heli_rig_options *opt, heli_rig_result *res) {
   atomic_store(&writer_done, 0);
   ring_dropped = 0;
   log_rows_written = 0;
+  atomic_store(&log_errno, 0);
   memset(lat_hist, 0, sizeof lat_hist);
 
   /* ---- configuration (nothing is driven yet: errors exit 2) ---- */
@@ -276,6 +320,13 @@ int heli_rig_run(const heli_rig_options *opt, heli_rig_result *res) {
     return HELI_RIG_EXIT_USAGE;
   }
   run_time = opt->run_time >= 0.0 ? opt->run_time : sc.rig.run_time_s;
+  if (parse_stall_hook(&stall_k, &stall_ms) != 0) {
+    fprintf(stderr, "heli_rig: HELI_RIG_INJECT_STALL: expected K:MS (period >= 0, 1..10000 ms)\n");
+    return HELI_RIG_EXIT_USAGE;
+  }
+  /* SAFETY: the largest physically possible encoder step in one period, in counts */
+  jump_lim[0] = sc.rig.rate_limit * T / fabs(heli_encoder_gain(&enc, HELI_AXIS_PITCH));
+  jump_lim[1] = sc.rig.rate_limit * T / fabs(heli_encoder_gain(&enc, HELI_AXIS_YAW));
   ops = heli_io_backend(opt->backend >= 0 ? opt->backend : sc.rig.backend);
   if (!ops) {
     fprintf(stderr,
@@ -303,7 +354,13 @@ int heli_rig_run(const heli_rig_options *opt, heli_rig_result *res) {
     }
     setvbuf(log_file, log_buf, _IOFBF, sizeof log_buf);
     fprintf(log_file, "%s%s\n", HELI_CSV_HEADER, RIG_EXTRA_HEADER);
-    fflush(log_file);
+    /* SAFETY: a log that cannot be written (e.g. /dev/full) stops us before any motor is driven */
+    if (fflush(log_file) != 0 || ferror(log_file)) {
+      fprintf(stderr, "heli_rig: cannot write log %s: %s (nothing was started)\n", opt->log_path, strerror(errno));
+      fclose(log_file);
+      log_file = NULL;
+      return HELI_RIG_EXIT_USAGE;
+    }
   }
 
   /* ---- start-up: pre-fault static buffers, threads, locking, priorities ---- */
@@ -339,6 +396,12 @@ int heli_rig_run(const heli_rig_options *opt, heli_rig_result *res) {
       cause = HELI_RIG_END_SIGNAL;
       break;
     }
+    if (atomic_load(&log_errno)) { /* SAFETY: the writer thread could not write the log */
+      cause = HELI_RIG_FAULT_LOG;
+      snprintf(res->msg, sizeof res->msg, "log %s: write failed at t = %.6g s: %s (rig stopped safely)",
+               opt->log_path ? opt->log_path : "?", t, strerror(atomic_load(&log_errno)));
+      break;
+    }
     deadline = ts_add(t0, T_ns * k);
     if (!ops->paced) {
       int s;
@@ -367,6 +430,30 @@ int heli_rig_run(const heli_rig_options *opt, heli_rig_result *res) {
       snprintf(res->msg, sizeof res->msg, "read at t = %.6g s: %s", t, io.msg);
       break;
     }
+    /* SAFETY: encoder jump: farther than the rig can move in the periods since the last reading */
+    if (k_prev >= 0) {
+      int ax;
+      for (ax = 0; ax < 2; ++ax) {
+        double step = fabs((double)counts[ax] - (double)counts_prev[ax]); /* exact: |int32 - int32| < 2^53 */
+        double lim = jump_lim[ax] * (double)(k - k_prev) + RIG_JUMP_MARGIN_COUNTS;
+        if (step > lim) break;
+      }
+      if (ax < 2) {
+        cause = HELI_RIG_FAULT_JUMP;
+        snprintf(res->msg, sizeof res->msg,
+                 "encoder jump at t = %.6g s (period %ld): %s counts %ld -> %ld, more than %.1f counts "
+                 "(rig.rate_limit_deg_s over %ld period(s) + %g counts)",
+                 t, k, ax == 0 ? "pitch" : "yaw", (long)counts_prev[ax], (long)counts[ax],
+                 jump_lim[ax] * (double)(k - k_prev) + RIG_JUMP_MARGIN_COUNTS, k - k_prev,
+                 RIG_JUMP_MARGIN_COUNTS);
+        z[HELI_Z_THETA] = heli_counts_to_rad(&enc, HELI_AXIS_PITCH, counts[0]);
+        z[HELI_Z_PSI] = heli_counts_to_rad(&enc, HELI_AXIS_YAW, counts[1]);
+        break;
+      }
+    }
+    counts_prev[0] = counts[0];
+    counts_prev[1] = counts[1];
+    k_prev = k;
     z[HELI_Z_THETA] = heli_counts_to_rad(&enc, HELI_AXIS_PITCH, counts[0]);
     z[HELI_Z_PSI] = heli_counts_to_rad(&enc, HELI_AXIS_YAW, counts[1]);
     if (opt->inject_nan >= 0 && k == opt->inject_nan) z[HELI_Z_THETA] = NAN; /* TEST HOOK (--inject-nan) */
@@ -422,6 +509,13 @@ int heli_rig_run(const heli_rig_options *opt, heli_rig_result *res) {
       cause = HELI_RIG_FAULT_IO;
       snprintf(res->msg, sizeof res->msg, "write at t = %.6g s: %s", t, io.msg);
       break;
+    }
+
+    if (stall_k >= 0 && k >= stall_k) { /* TEST HOOK (HELI_RIG_INJECT_STALL): miss deadlines on purpose */
+      struct timespec d;
+      d.tv_sec = (time_t)(stall_ms / 1000);
+      d.tv_nsec = (stall_ms % 1000) * 1000000L;
+      nanosleep(&d, NULL);
     }
 
     /* timing of this period; skip missed deadlines (cyclictest style) */
@@ -505,8 +599,18 @@ safe_stop:
   if (writer_started) pthread_join(writer, NULL);
   else ring_drain();
   if (log_file) {
-    fclose(log_file);
+    if (fclose(log_file) != 0 && !atomic_load(&log_errno)) atomic_store(&log_errno, errno ? errno : EIO);
     log_file = NULL;
+  }
+  if (atomic_load(&log_errno)) { /* SAFETY: say so: the log on disk is incomplete */
+    fprintf(stderr, "heli_rig: LOG INCOMPLETE: writing %s failed: %s (%ld rows written)\n",
+            opt->log_path ? opt->log_path : "?", strerror(atomic_load(&log_errno)), log_rows_written);
+    if (cause == HELI_RIG_END_RUN_TIME) { /* the run itself ended well, its record did not */
+      cause = HELI_RIG_FAULT_LOG;
+      snprintf(res->msg, sizeof res->msg, "run time reached, but the log %s is incomplete: %s", opt->log_path,
+               strerror(atomic_load(&log_errno)));
+      res->cause = cause;
+    }
   }
   res->log_rows = log_rows_written;
   res->log_dropped = ring_dropped;
