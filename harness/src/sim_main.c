@@ -15,6 +15,17 @@
  *   sub-steps heli_plant_rk4(dt); the estimates are integrated by forward
  *   Euler est += T*est_dot (heli_law_integrate), as on the rig. One CSV row
  *   per sample (decimate counts samples), j = 0..round(t_end/T).
+ * rig: rig-realistic: the sampled loop through the rig's own per-period code
+ *   (heli_rig_step.h: encoder counts -> radians, the velocity filter, the
+ *   SAFETY checks, the law, heli_io_write_volts with its clip and cable/DAC
+ *   conversion) against the rig's sim backend (heli_io_sim_ops: the plant,
+ *   HELI_IO_SIM_SUBSTEPS RK4 sub-steps per period, amplifier = DAC x cable
+ *   gain, encoders rounded to counts), plus optional seeded measurement noise
+ *   in counts (--noise-counts) and a one-sample computation delay (--delay 1).
+ *   SAFETY: refuses (exit 2) a timing.ts whose held psi the sample rate does
+ *   not carry with the velocity filter (heli_limit.h), unless
+ *   --allow-unsafe-gain. Rows: the TRUE plant state, then the rig-log extras.
+ * --limit: print the limit (latest carried t_s, largest held psi) as JSON.
  *
  * Exit codes: 0 ok; 1 runtime failure (non-finite state or law output, write
  * error); 2 bad input or usage.
@@ -24,11 +35,16 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <time.h>
 
 #include "common.h"
 #include "heli_cl.h"
 #include "heli_law.h"
+#include "heli_limit.h"
 #include "heli_plant.h"
+#include "heli_plant_model.h"
+#include "heli_rig.h"
+#include "heli_rig_step.h"
 #include "heli_scenario.h"
 #include "heli_scenario_schema.h"
 
@@ -38,7 +54,9 @@
 
 static const char *usage_text =
     "usage: heli_sim SCENARIO.json [-o OUT.csv] [--decimate N] [--t-end T]\n"
-    "                [--mode continuous|sampled] [--dump-vectors] [--help]\n"
+    "                [--mode continuous|sampled|rig] [--noise-counts SIGMA] [--delay 0|1]\n"
+    "                [--seed N] [--allow-unsafe-gain] [--limit] [--limit-at TS]\n"
+    "                [--sensing filter|ideal] [--rate HZ] [--dump-vectors] [--help]\n"
     "\n"
     "Simulate the closed loop of the scenario and write a trajectory CSV\n"
     "(header: models/signals.py CSV_COLUMNS, SI units, %.17g).\n"
@@ -50,6 +68,22 @@ static const char *usage_text =
     "  --mode M            continuous: controller in every RK4 stage (heli_cl_rk4)\n"
     "                      sampled: controller at rig.sample_rate_hz, voltages held,\n"
     "                      plant RK4 sub-steps of sim.dt (default: sim.mode)\n"
+    "                      rig: rig-realistic: encoders (counts), the velocity filter,\n"
+    "                      the rig's checks and volts write path, the rig's sim plant\n"
+    "                      (10 RK4 sub-steps per period); refuses a timing.ts whose\n"
+    "                      held psi rig.sample_rate_hz does not carry (exit 2)\n"
+    "  --noise-counts S    rig mode: add seeded Gaussian noise of S counts (rounded)\n"
+    "                      to each encoder reading\n"
+    "  --delay D           rig mode: 1 = one-sample computation delay (the volts of\n"
+    "                      period k are written at period k+1; 0 V first), 0 = none\n"
+    "  --seed N            rig mode: noise seed (default 1)\n"
+    "  --allow-unsafe-gain rig mode: run even if the sample rate does not carry the\n"
+    "                      held psi (logged on stderr)\n"
+    "  --limit             print the latest t_s (largest held psi) the sample rate\n"
+    "                      carries (bisection, heli_limit.h) as JSON and exit\n"
+    "  --limit-at TS       print one sampled-loop stability run at t_s = TS as JSON\n"
+    "  --sensing S         for --limit/--limit-at: filter (default) or ideal\n"
+    "  --rate HZ           sample rate for --limit/--limit-at/rig (default rig.sample_rate_hz)\n"
     "  --dump-vectors      print the scenario's SI vectors as JSON and exit\n"
     "  --fault-nan-at T    testing: make theta NaN from time T on (exercises the\n"
     "                      non-finite exit, status 1)\n"
@@ -59,7 +93,7 @@ static const char *usage_text =
 
 static char stdio_buf[1 << 16];
 
-static void write_row(FILE *f, double t, const double *z, const heli_law *law) {
+static void write_row_open(FILE *f, double t, const double *z, const heli_law *law) {
   int i;
   fprintf(f, "%.17g", t);
   for (i = 0; i < HELI_NZ; ++i) fprintf(f, ",%.17g", z[i]);
@@ -70,6 +104,10 @@ static void write_row(FILE *f, double t, const double *z, const heli_law *law) {
   for (i = 0; i < HELI_NV; ++i) fprintf(f, ",%.17g", law->v_cmd[i]);
   for (i = 0; i < HELI_NV; ++i) fprintf(f, ",%.17g", law->v[i]);
   for (i = 0; i < HELI_NEST; ++i) fprintf(f, ",%.17g", law->est[i]);
+}
+
+static void write_row(FILE *f, double t, const double *z, const heli_law *law) {
+  write_row_open(f, t, z, law);
   fputc('\n', f);
 }
 
@@ -259,6 +297,140 @@ static int run_sampled(FILE *out, const heli_scenario *sc, heli_law *law, const 
   return 0;
 }
 
+
+/* ---- rig-realistic mode ---------------------------------------------------- */
+
+#define RIG_EXTRA_COLUMNS ",theta_meas,theta_dot_meas,psi_meas,psi_dot_meas,count_p,count_y,dac_p,dac_y,motor_p,motor_y"
+
+typedef struct {
+  double noise_counts; /* sigma of the encoder noise, counts (0: none) */
+  int delay;           /* 1: one-sample computation delay */
+  unsigned long long seed;
+} heli_rig_sim_opts;
+
+/* splitmix64 + Box-Muller: seeded, portable, no allocation. */
+static unsigned long long rng_state;
+
+static double rng_uniform(void) {
+  unsigned long long z = (rng_state += 0x9E3779B97F4A7C15ULL);
+  z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ULL;
+  z = (z ^ (z >> 27)) * 0x94D049BB133111EBULL;
+  z ^= z >> 31;
+  return ((double)(z >> 11) + 0.5) * (1.0 / 9007199254740992.0); /* (0, 1) */
+}
+
+static double rng_gauss(void) {
+  double u1 = rng_uniform(), u2 = rng_uniform();
+  return sqrt(-2.0 * log(u1)) * cos(6.283185307179586 * u2);
+}
+
+static int32_t add_noise(int32_t c, double sigma) {
+  double x = (double)c + floor(sigma * rng_gauss() + 0.5);
+  if (x > 2147483647.0) return INT32_MAX;
+  if (x < -2147483648.0) return INT32_MIN;
+  return (int32_t)x;
+}
+
+static heli_io rig_io; /* static: no allocation */
+
+/* The causes heli_rig_check / _control / _write return (heli_rig.h names;
+ * heli_rig_cause_name lives in rig.c, which heli_sim does not link). */
+static const char *cause_name(int cause) {
+  switch (cause) {
+    case HELI_RIG_FAULT_NONFINITE: return "non-finite";
+    case HELI_RIG_FAULT_ANGLE: return "angle limit";
+    case HELI_RIG_FAULT_RATE: return "rate limit";
+    case HELI_RIG_FAULT_IO: return "I/O";
+    case HELI_RIG_FAULT_LAW: return "control law";
+    default: return "fault";
+  }
+}
+
+static int run_rig(FILE *out, const heli_scenario *sc, heli_law *law, double T, long n, long decimate,
+                   const heli_rig_sim_opts *o) {
+  static heli_rig_sensor sens;
+  heli_io_config cfg;
+  const heli_plant_model *plant;
+  char msg[512];
+  double zm[HELI_NZ], held[2] = {0.0, 0.0};
+  long k;
+  int rc, cause = 0, i;
+
+  if (heli_rig_sensor_init(&sens, sc, T, msg, sizeof msg) != 0) {
+    fprintf(stderr, "heli_sim: %s\n", msg);
+    return EXIT_USAGE;
+  }
+  memset(&cfg, 0, sizeof cfg);
+  cfg.sc = sc;
+  cfg.period = T;
+  cfg.sim_substeps = HELI_IO_SIM_SUBSTEPS;
+  rc = heli_io_open(&rig_io, &heli_io_sim_ops, &cfg);
+  if (rc != HELI_IO_OK) {
+    fprintf(stderr, "heli_sim: rig mode: backend sim: %s\n", rig_io.msg);
+    return EXIT_USAGE;
+  }
+  plant = (const heli_plant_model *)rig_io.ctx;
+  rng_state = o->seed;
+  for (k = 0;; ++k) {
+    int32_t counts[2];
+    double t = (double)k * T; /* t_k = k T, not accumulated */
+    double ztrue[HELI_NZ];
+    rc = heli_io_read(&rig_io, k, counts); /* the plant advanced (volts held) to t_k */
+    if (rc != HELI_IO_OK) {
+      snprintf(msg, sizeof msg, "read at t = %.6g s: %s", t, rig_io.msg);
+      cause = HELI_RIG_FAULT_IO;
+      break;
+    }
+    memcpy(ztrue, plant->z, sizeof ztrue);
+    if (o->noise_counts > 0.0)
+      for (i = 0; i < 2; ++i) counts[i] = add_noise(counts[i], o->noise_counts);
+    heli_rig_sense(&sens, k, counts, zm);
+    inject_fault(t, zm); /* test hook (--fault-nan-at): the NaN reaches the rig's checks */
+    cause = heli_rig_check(&sens, t, k, zm, msg, sizeof msg);
+    if (cause) break;
+    cause = heli_rig_control(law, t, zm, msg, sizeof msg);
+    if (cause) break;
+    if (k < n) {
+      /* SAFETY: the rig's write path (clip, cable gain, DAC clip) */
+      const double *v = o->delay ? held : law->v;
+      cause = heli_rig_write(&rig_io, t, v, msg, sizeof msg);
+      if (cause) break;
+      held[0] = law->v[0];
+      held[1] = law->v[1];
+    }
+    if (k % decimate == 0 || k == n) {
+      write_row_open(out, t, ztrue, law);
+      fprintf(out, ",%.17g,%.17g,%.17g,%.17g,%ld,%ld,%.17g,%.17g,%.17g,%.17g\n", zm[0], zm[1], zm[2], zm[3],
+              (long)counts[0], (long)counts[1], rig_io.last_dac[0], rig_io.last_dac[1], rig_io.last_motor[0],
+              rig_io.last_motor[1]);
+    }
+    if (k == n) break;
+    heli_law_integrate(law, T);
+    if (check_state("an estimate", (double)(k + 1) * T, law->est, HELI_NEST, HELI_NZ) != 0) {
+      cause = -1;
+      break;
+    }
+  }
+  /* SAFETY: the rig's exit: 0 V is the last write */
+  heli_io_safe_stop(&rig_io);
+  heli_io_close(&rig_io);
+  if (cause > 0) {
+    fprintf(stderr, "heli_sim: rig mode: safe stop (%s): %s\n", cause_name(cause), msg);
+    return EXIT_RUNTIME;
+  }
+  return cause ? EXIT_RUNTIME : 0;
+}
+
+static void print_run_json(FILE *f, const heli_limit_run *r, double T, int sensing, const char *last) {
+  fprintf(f, "{\"T\": %.17g, \"rate_hz\": %.17g, \"sensing\": \"%s\", \"ts\": %.17g, \"psi\": %.17g, ", T, 1.0 / T,
+          sensing == HELI_LIMIT_SENSING_FILTER ? "filter" : "ideal", r->ts, r->psi);
+  fprintf(f, "\"horizon\": %.17g, \"n\": %ld, \"diverged\": %s, \"lyapunov\": ", r->horizon, r->n,
+          r->diverged ? "true" : "false");
+  heli_fprint_json_number(f, r->lyapunov);
+  fprintf(f, ", \"clip_fraction\": %.17g, \"carried\": %s%s}\n", r->clip_fraction, r->carried ? "true" : "false",
+          last ? last : "");
+}
+
 static int parse_double(const char *s, double *out) {
   char *end;
   errno = 0;
@@ -268,9 +440,10 @@ static int parse_double(const char *s, double *out) {
 
 int main(int argc, char **argv) {
   const char *scen = NULL, *outpath = "-", *mode = NULL;
-  double t_end = -1.0;
+  double t_end = -1.0, rate = -1.0, limit_at = -1.0;
   long decimate = 0;
-  int dump = 0, i, rc;
+  int dump = 0, i, rc, rig_mode = 0, want_limit = 0, sensing = HELI_LIMIT_SENSING_FILTER, allow_unsafe = 0;
+  heli_rig_sim_opts ro = {0.0, 0, 1ULL};
   static heli_scenario sc;
   static heli_law law;
   char err[512];
@@ -304,8 +477,56 @@ int main(int argc, char **argv) {
     } else if (strcmp(a, "--mode") == 0) {
       if (++i >= argc) goto usage;
       mode = argv[i];
-      if (strcmp(mode, "continuous") != 0 && strcmp(mode, "sampled") != 0) {
-        fprintf(stderr, "heli_sim: --mode: expected continuous or sampled, got '%s'\n", mode);
+      if (strcmp(mode, "continuous") != 0 && strcmp(mode, "sampled") != 0 && strcmp(mode, "rig") != 0) {
+        fprintf(stderr, "heli_sim: --mode: expected continuous, sampled or rig, got '%s'\n", mode);
+        return EXIT_USAGE;
+      }
+    } else if (strcmp(a, "--noise-counts") == 0) {
+      if (++i >= argc) goto usage;
+      if (parse_double(argv[i], &ro.noise_counts) != 0 || ro.noise_counts < 0.0 || ro.noise_counts > 1e6) {
+        fprintf(stderr, "heli_sim: --noise-counts: expected a standard deviation in counts >= 0, got '%s'\n", argv[i]);
+        return EXIT_USAGE;
+      }
+    } else if (strcmp(a, "--delay") == 0) {
+      if (++i >= argc) goto usage;
+      if (strcmp(argv[i], "0") != 0 && strcmp(argv[i], "1") != 0) {
+        fprintf(stderr, "heli_sim: --delay: expected 0 or 1 (samples), got '%s'\n", argv[i]);
+        return EXIT_USAGE;
+      }
+      ro.delay = argv[i][0] == '1';
+    } else if (strcmp(a, "--seed") == 0) {
+      char *end;
+      unsigned long long v;
+      if (++i >= argc) goto usage;
+      errno = 0;
+      v = strtoull(argv[i], &end, 10);
+      if (end == argv[i] || *end || errno || argv[i][0] == '-') {
+        fprintf(stderr, "heli_sim: --seed: expected a non-negative integer, got '%s'\n", argv[i]);
+        return EXIT_USAGE;
+      }
+      ro.seed = v;
+    } else if (strcmp(a, "--allow-unsafe-gain") == 0) {
+      allow_unsafe = 1;
+    } else if (strcmp(a, "--limit") == 0) {
+      want_limit = 1;
+    } else if (strcmp(a, "--limit-at") == 0) {
+      if (++i >= argc) goto usage;
+      if (parse_double(argv[i], &limit_at) != 0 || limit_at < 0.0) {
+        fprintf(stderr, "heli_sim: --limit-at: expected a freeze time >= 0, got '%s'\n", argv[i]);
+        return EXIT_USAGE;
+      }
+    } else if (strcmp(a, "--sensing") == 0) {
+      if (++i >= argc) goto usage;
+      if (strcmp(argv[i], "filter") == 0) sensing = HELI_LIMIT_SENSING_FILTER;
+      else if (strcmp(argv[i], "ideal") == 0) sensing = HELI_LIMIT_SENSING_IDEAL;
+      else {
+        fprintf(stderr, "heli_sim: --sensing: expected filter or ideal, got '%s'\n", argv[i]);
+        return EXIT_USAGE;
+      }
+    } else if (strcmp(a, "--rate") == 0) {
+      if (++i >= argc) goto usage;
+      if (parse_double(argv[i], &rate) != 0 || rate <= 0.0 || rate > 1e6) {
+        fprintf(stderr, "heli_sim: --rate: expected a sample rate in Hz in (0, 1e6], got '%s'\n", argv[i]);
         return EXIT_USAGE;
       }
     } else if (strcmp(a, "--fault-nan-at") == 0) {
@@ -334,7 +555,15 @@ int main(int argc, char **argv) {
   }
   if (t_end > 0.0) sc.t_end = t_end;
   if (decimate > 0) sc.decimate = decimate;
-  if (mode) sc.sampled = strcmp(mode, "sampled") == 0;
+  if (mode) {
+    rig_mode = strcmp(mode, "rig") == 0;
+    sc.sampled = strcmp(mode, "sampled") == 0 || rig_mode;
+  }
+  if (rate > 0.0) sc.rig.sample_rate_hz = rate;
+  if ((ro.noise_counts > 0.0 || ro.delay || allow_unsafe) && !rig_mode) {
+    fprintf(stderr, "heli_sim: --noise-counts, --delay and --allow-unsafe-gain need --mode rig\n");
+    return EXIT_USAGE;
+  }
   if (dump) {
     dump_vectors(stdout, &sc);
     return fflush(stdout) == 0 ? 0 : EXIT_RUNTIME;
@@ -344,7 +573,70 @@ int main(int argc, char **argv) {
     fprintf(stderr, "heli_sim: %s\n", err[0] ? err : heli_law_strerror(rc));
     return EXIT_USAGE;
   }
-  if (make_plan(&sc, sc.t_end, &plan) != 0) return EXIT_USAGE;
+  if (want_limit || limit_at >= 0.0) {
+    double T = 1.0 / sc.rig.sample_rate_hz;
+    heli_limit_result lim;
+    heli_limit_run run;
+    clock_t c0 = clock();
+    if (limit_at >= 0.0) {
+      if (limit_at >= sc.pc[HELI_PC_TP] ||
+          heli_limit_simulate(&sc, T, limit_at, sc.t_end, HELI_LIMIT_T_AFTER, sensing, &run) != 0) {
+        fprintf(stderr, "heli_sim: --limit-at %g: unusable (t_s must be < timing.tp)\n", limit_at);
+        return EXIT_USAGE;
+      }
+      print_run_json(stdout, &run, T, sensing, NULL);
+      return fflush(stdout) == 0 ? 0 : EXIT_RUNTIME;
+    }
+    if (heli_limit_search(&sc, T, sc.t_end, HELI_LIMIT_T_AFTER, HELI_LIMIT_TOL, sensing, &lim) != 0) {
+      fprintf(stderr, "heli_sim: --limit: the limit search failed\n");
+      return EXIT_RUNTIME;
+    }
+    printf("{\"T\": %.17g, \"rate_hz\": %.17g, \"sensing\": \"%s\", \"ts_max\": %.17g, \"psi_max\": %.17g, ", T,
+           1.0 / T, sensing == HELI_LIMIT_SENSING_FILTER ? "filter" : "ideal", lim.ts_max, lim.psi_max);
+    fputs("\"lyapunov_at\": ", stdout);
+    heli_fprint_json_number(stdout, lim.lyapunov_at);
+    fputs(", \"ts_unstable\": ", stdout);
+    heli_fprint_json_number(stdout, lim.ts_unstable);
+    printf(", \"runs\": %d, \"cpu_s\": %.6g}\n", lim.runs, (double)(clock() - c0) / CLOCKS_PER_SEC);
+    fprintf(stderr, "heli_sim: %.6g Hz with %s carries t_s <= %.4g s (held psi <= %.4g); not carried from t_s = %.4g s\n",
+            1.0 / T, heli_limit_sensing_name(sensing), lim.ts_max, lim.psi_max, lim.ts_unstable);
+    return fflush(stdout) == 0 ? 0 : EXIT_RUNTIME;
+  }
+  if (rig_mode) {
+    /* SAFETY: the rig's gain check, before anything runs (heli_limit.h) */
+    static heli_limit_check_result chk;
+    char cmsg[1024];
+    double T = 1.0 / sc.rig.sample_rate_hz;
+    clock_t c0 = clock();
+    int crc = heli_limit_check(&sc, T, sc.t_end, HELI_LIMIT_SENSING_FILTER, &chk, cmsg, sizeof cmsg);
+    double cpu = (double)(clock() - c0) / CLOCKS_PER_SEC;
+    if (crc < 0) {
+      fprintf(stderr, "heli_sim: %s\n", cmsg);
+      return EXIT_USAGE;
+    }
+    if (crc > 0 && !allow_unsafe) {
+      fprintf(stderr, "heli_sim: refusing: %s\n", cmsg);
+      return EXIT_USAGE;
+    }
+    if (crc > 0)
+      fprintf(stderr, "heli_sim: WARNING: unsafe gain override (--allow-unsafe-gain): %s\n", cmsg);
+    else
+      fprintf(stderr, "heli_sim: gain check: %s\n", cmsg);
+    fprintf(stderr, "heli_sim: gain check took %.3f s CPU (%d simulation%s)\n", cpu,
+            1 + (chk.searched ? chk.limit.runs : 0), chk.searched ? "s" : "");
+    if (ro.noise_counts > 0.0 || ro.delay)
+      fprintf(stderr, "heli_sim: rig mode: encoder noise %g counts (seed %llu), delay %d sample%s\n", ro.noise_counts,
+              ro.seed, ro.delay, ro.delay == 1 ? "" : "s");
+    plan.T = T;
+    plan.n = (long)llround(sc.t_end / T);
+    plan.m = HELI_IO_SIM_SUBSTEPS;
+    if (plan.n < 1) {
+      fprintf(stderr, "heli_sim: t_end = %g s is shorter than one sample period %g s\n", sc.t_end, T);
+      return EXIT_USAGE;
+    }
+  } else if (make_plan(&sc, sc.t_end, &plan) != 0) {
+    return EXIT_USAGE;
+  }
   if (strcmp(outpath, "-") == 0) {
     out = stdout;
   } else {
@@ -355,9 +647,10 @@ int main(int argc, char **argv) {
     }
   }
   setvbuf(out, stdio_buf, _IOFBF, sizeof stdio_buf);
-  fprintf(out, "%s\n", HELI_CSV_HEADER);
-  rc = sc.sampled ? run_sampled(out, &sc, &law, &plan, sc.decimate)
-                  : run_continuous(out, &sc, &law, &plan, sc.decimate);
+  fprintf(out, "%s%s\n", HELI_CSV_HEADER, rig_mode ? RIG_EXTRA_COLUMNS : "");
+  if (rig_mode) rc = run_rig(out, &sc, &law, plan.T, plan.n, sc.decimate, &ro);
+  else rc = sc.sampled ? run_sampled(out, &sc, &law, &plan, sc.decimate)
+                       : run_continuous(out, &sc, &law, &plan, sc.decimate);
   if (fflush(out) != 0 || ferror(out)) {
     fprintf(stderr, "heli_sim: %s: write error\n", outpath);
     rc = rc ? rc : EXIT_RUNTIME;

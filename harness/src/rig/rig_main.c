@@ -3,7 +3,16 @@
  *
  *   heli_rig CONFIG [--log out.csv] [--run-time S] [--backend sim|udp|quanser]
  *                   [--udp-port P] [--card TYPE[:ID]] [--no-realtime]
- *                   [--inject-nan K]
+ *                   [--inject-nan K] [--allow-unsafe-gain]
+ *
+ * SAFETY: before anything is opened or driven, the gain check (heli_limit.h):
+ * the sampled loop at rig.sample_rate_hz with the rig's velocity filter is
+ * simulated once at the configured timing.ts over the run time (at least
+ * t_s + 5 s); if that run is not carried (unstable tangent dynamics, or the
+ * amplifier clip active on 1 % or more of the samples from t_s + 0.5 s on),
+ * the limit is found by bisection and heli_rig refuses with exit 2, naming it.
+ * --allow-unsafe-gain runs anyway; the override is printed on stderr and
+ * recorded in <log>.stats.json ("unsafe_gain_override": true, "gain_check").
  *
  * Exit codes: 0 run time reached; 1 a fault ended the run (safe stop done);
  * 2 bad command line or configuration (nothing started); 128 + N stopped by
@@ -15,13 +24,17 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <time.h>
 
+#include "heli_limit.h"
 #include "heli_rig.h"
 
 static void usage(void) {
   fprintf(stderr,
           "usage: heli_rig CONFIG [--log out.csv] [--run-time S] [--backend sim|udp|quanser] [--udp-port P]\n"
-          "                [--card TYPE[:ID]] [--no-realtime] [--inject-nan K]\n"
+          "                [--card TYPE[:ID]] [--no-realtime] [--inject-nan K] [--allow-unsafe-gain]\n"
+          "  --allow-unsafe-gain  run even if rig.sample_rate_hz does not carry the held psi of timing.ts\n"
+          "                       (refused otherwise, exit 2; the override is logged)\n"
           "  --inject-nan K   TEST HOOK: the pitch reading of period K is replaced by NaN (must safe-stop)\n");
 }
 
@@ -35,8 +48,47 @@ static int parse_long(const char *s, long lo, long hi, long *out) {
   return 0;
 }
 
+static heli_scenario check_sc;           /* static: large struct off the stack */
+static heli_limit_check_result check_res;
+static char stats_buf[1 << 16];
+
+/* Add the gain check to <log>.stats.json (written by heli_rig_run): the
+ * fields go before the closing brace. */
+static void stats_append(const char *log_path, int override, double cpu_s) {
+  char path[1024];
+  FILE *f;
+  size_t n;
+  char *end;
+  const heli_limit_run *r = &check_res.run;
+  snprintf(path, sizeof path, "%s.stats.json", log_path);
+  f = fopen(path, "r");
+  if (!f) return;
+  n = fread(stats_buf, 1, sizeof stats_buf - 1, f);
+  fclose(f);
+  stats_buf[n] = '\0';
+  end = strrchr(stats_buf, '}');
+  if (!end) return;
+  while (end > stats_buf && (end[-1] == '\n' || end[-1] == ' ')) --end;
+  *end = '\0';
+  f = fopen(path, "w");
+  if (!f) return;
+  fprintf(f, "%s,\n  \"unsafe_gain_override\": %s,\n  \"gain_check\": {\"ts\": %.17g, \"psi\": %.17g, "
+             "\"sample_rate_hz\": %.17g, \"sensing\": \"filter\", \"carried\": %s, \"lyapunov\": %.9g, "
+             "\"clip_fraction\": %.9g, \"horizon_s\": %.9g, \"check_s\": %.6g",
+          stats_buf, override ? "true" : "false", r->ts, r->psi, check_sc.rig.sample_rate_hz,
+          r->carried ? "true" : "false", isfinite(r->lyapunov) ? r->lyapunov : 1e300, r->clip_fraction, r->horizon,
+          cpu_s);
+  if (check_res.searched)
+    fprintf(f, ", \"ts_max\": %.17g, \"psi_max\": %.17g", check_res.limit.ts_max, check_res.limit.psi_max);
+  fputs("}\n}\n", f);
+  fclose(f);
+}
+
 int main(int argc, char **argv) {
   static char card_buf[128];
+  char err[512], cmsg[1024];
+  int allow_unsafe = 0, crc = 0, rc;
+  double check_s = 0.0;
   heli_rig_options opt;
   heli_rig_result res;
   int i;
@@ -94,6 +146,8 @@ int main(int argc, char **argv) {
       opt.card_type = card_buf;
     } else if (!strcmp(a, "--no-realtime")) {
       opt.no_realtime = 1;
+    } else if (!strcmp(a, "--allow-unsafe-gain")) {
+      allow_unsafe = 1;
     } else if (a[0] == '-' || opt.config) {
       fprintf(stderr, "heli_rig: unexpected argument '%s'\n", a);
       usage();
@@ -106,5 +160,32 @@ int main(int argc, char **argv) {
     usage();
     return HELI_RIG_EXIT_USAGE;
   }
-  return heli_rig_run(&opt, &res);
+  /* SAFETY: the gain check, before any backend is opened or motor driven.
+   * A configuration the reader rejects is left to heli_rig_run (same message). */
+  if (heli_scenario_load(opt.config, &check_sc, err, sizeof err) == 0) {
+    struct timespec c0, c1;
+    double T = 1.0 / check_sc.rig.sample_rate_hz;
+    double run_time = opt.run_time >= 0.0 ? opt.run_time : check_sc.rig.run_time_s;
+    clock_gettime(CLOCK_MONOTONIC, &c0);
+    crc = heli_limit_check(&check_sc, T, run_time, HELI_LIMIT_SENSING_FILTER, &check_res, cmsg, sizeof cmsg);
+    clock_gettime(CLOCK_MONOTONIC, &c1);
+    check_s = (double)(c1.tv_sec - c0.tv_sec) + 1e-9 * (double)(c1.tv_nsec - c0.tv_nsec);
+    if (crc < 0) {
+      fprintf(stderr, "heli_rig: %s\n", cmsg);
+      return HELI_RIG_EXIT_USAGE;
+    }
+    if (crc > 0 && !allow_unsafe) {
+      fprintf(stderr, "heli_rig: refusing: %s\n", cmsg);
+      return HELI_RIG_EXIT_USAGE;
+    }
+    if (crc > 0)
+      fprintf(stderr, "heli_rig: WARNING: unsafe gain override (--allow-unsafe-gain): %s\n", cmsg);
+    else
+      fprintf(stderr, "heli_rig: gain check: %s\n", cmsg);
+    fprintf(stderr, "heli_rig: gain check took %.3f s (%d simulation%s)\n", check_s,
+            1 + (check_res.searched ? check_res.limit.runs : 0), check_res.searched ? "s" : "");
+  }
+  rc = heli_rig_run(&opt, &res);
+  if (opt.log_path && rc != HELI_RIG_EXIT_USAGE) stats_append(opt.log_path, crc > 0, check_s);
+  return rc;
 }

@@ -1,0 +1,110 @@
+/*
+ * What a sample rate carries: the stability limit of the rig's sampled loop
+ * in C, the same algorithm as tools/sampling.py, on the same generated map.
+ *
+ * The sampled closed loop (models/sampled.py) is a discrete map of
+ * S = [z (4), estimates (7), velocity-filter states (4)], exported to C as
+ * heli_sampled_step (S_{k+1}, v_cmd_k) and heli_sampled_jac (the 8x8
+ * column-major Jacobian of its fast part, FAST = z + filter states, the
+ * estimates held). One run (heli_limit_simulate):
+ *
+ *   S(0) = [X(0), b2 theta0, b2 theta0, b2 psi0, b2 psi0]  (filter at rest,
+ *          heli_velfilt_reset);
+ *   S_{k+1} = heli_sampled_step(k T, T, S_k, ...),  k = 0 .. n-1,
+ *          n = round(horizon / T);
+ *   diverged: non-finite, or at the end of every 500 samples (and the last)
+ *          |theta| > pi or |theta_dot| > 1e3 (tools/sampling.py's chunked
+ *          check, mirrored exactly);
+ *   Lyapunov: from k0 = ceil(t_s / T): d_{k+1} = J_k d_k / |J_k d_k|, the
+ *          exponent = sum log|J_k d_k| / ((n - k0) T) (inf when diverged,
+ *          when a J is non-finite, or when n <= k0); d_0 = the unit vector
+ *          of HELI_LIMIT_SEED (numpy default_rng(0).standard_normal(8));
+ *   clip fraction: of the samples k < n with t_k > t_s + 0.5 s, those at
+ *          which some |v_cmd| exceeds its amplifier limit (pp V_max_p/y);
+ *   carried = not diverged and Lyapunov < 0 and clip fraction < 1 %.
+ *
+ * The horizon of a candidate t_s is max(t_end, t_s + t_after) (t_after =
+ * HELI_LIMIT_T_AFTER = 5 s), as tools.sampling.ts_limit. The bisection
+ * (heli_limit_search) brackets t_s in [0, t_p (1 - 1e-6)], bisecting on
+ * log(t_p - t_s), to a bracket width tol (HELI_LIMIT_TOL = 0.01 s).
+ *
+ * No allocation: each run keeps a fixed-size state on the stack; the cost of
+ * one run is n sampled steps and n - k0 Jacobians.
+ */
+#ifndef HELI_LIMIT_H
+#define HELI_LIMIT_H
+
+#include "heli_scenario.h"
+
+#define HELI_LIMIT_SENSING_IDEAL 0
+#define HELI_LIMIT_SENSING_FILTER 1
+#define HELI_LIMIT_T_AFTER 5.0    /* s: tools.sampling.ts_limit t_after */
+#define HELI_LIMIT_TOL 0.01       /* s: tools.sampling.ts_limit tol */
+#define HELI_LIMIT_CLIP_MAX 0.01  /* tools.sampling.carried: clip active on < 1 % of samples */
+#define HELI_LIMIT_SETTLE 0.5     /* s: clip fraction measured from t_s + 0.5 s (tools.sampling.chatter) */
+#define HELI_LIMIT_NFAST 8        /* size of the fast part (models/sampled.py FAST) */
+
+/* The tangent start vector: numpy.random.default_rng(0).standard_normal(8),
+ * the vector tools/sampling.py draws (tests/test_limit.py checks these
+ * digits against numpy). Normalised before use. */
+extern const double HELI_LIMIT_SEED[HELI_LIMIT_NFAST];
+
+typedef struct {
+  double ts;            /* s: freeze time of the run */
+  double psi;           /* psi(t_s): the held gain */
+  double horizon;       /* s: simulated time */
+  long n;               /* samples simulated (n = round(horizon / T), fewer when diverged) */
+  int diverged;         /* 1: non-finite or out of the physical range */
+  double lyapunov;      /* 1/s: largest Lyapunov exponent of the fast part from t_s on (inf: diverged) */
+  double clip_fraction; /* fraction of samples from t_s + 0.5 s with |v_cmd| beyond the amplifier limit */
+  int carried;          /* 1: not diverged, lyapunov < 0, clip_fraction < 1 % */
+} heli_limit_run;
+
+typedef struct {
+  double T;            /* s: sample period */
+  int sensing;         /* HELI_LIMIT_SENSING_* */
+  double ts_max;       /* s: latest carried t_s found (0: even t_s = 0 is not carried) */
+  double psi_max;      /* psi(ts_max) */
+  double lyapunov_at;  /* 1/s: Lyapunov exponent at ts_max */
+  double ts_unstable;  /* s: smallest t_s found not carried (inf: t_p (1 - 1e-6) is carried) */
+  int runs;            /* simulations made */
+} heli_limit_result;
+
+/* psi(t_s) for the scenario's psi family (pc psi_kind, psi_m, tp). */
+double heli_limit_psi_held(const double *pc, double ts);
+
+/* The t_s at which psi is held at psi (inverse of heli_limit_psi_held, 1e-12 s). */
+double heli_limit_ts_for_psi(const double *pc, double psi);
+
+/* One run of the sampled loop at period T with freeze time ts, simulated over
+ * max(t_end, ts + t_after). Returns 0, or -1 on unusable arguments (T, t_end
+ * not finite positive, ts outside [0, tp), sensing unknown, filter
+ * coefficients unusable) or if a generated function fails. */
+int heli_limit_simulate(const heli_scenario *sc, double T, double ts, double t_end, double t_after, int sensing,
+                        heli_limit_run *out);
+
+/* Bisection for the latest carried t_s (tools.sampling.ts_limit). Returns 0
+ * or -1 as heli_limit_simulate. */
+int heli_limit_search(const heli_scenario *sc, double T, double t_end, double t_after, double tol, int sensing,
+                      heli_limit_result *out);
+
+/* The start-up gain check of heli_rig and heli_sim --mode rig. SAFETY: it
+ * decides whether a configuration may drive the motors. One run at the
+ * configured t_s (cheap); only if that run is not carried, the bisection
+ * for the limit, to name it in the refusal. */
+typedef struct {
+  heli_limit_run run;        /* the configured t_s */
+  int searched;              /* 1: limit below holds the bisection */
+  heli_limit_result limit;
+} heli_limit_check_result;
+
+/* Returns 0 if the configured t_s is carried at period T with the given
+ * sensing over the horizon rule above (msg: a one-line summary), 1 if not
+ * (msg: the refusal, naming the limit and the override), -1 on error (msg). */
+int heli_limit_check(const heli_scenario *sc, double T, double t_end, int sensing, heli_limit_check_result *out,
+                     char *msg, size_t msglen);
+
+/* "ideal sensing" / "the velocity filter" (for messages). */
+const char *heli_limit_sensing_name(int sensing);
+
+#endif /* HELI_LIMIT_H */

@@ -1,0 +1,51 @@
+/*
+ * One control period of the rig, factored: encoder counts -> radians and the
+ * velocity filter (heli_sensing.h), the SAFETY checks on the measured state,
+ * the law, and the write through heli_io_write_volts (the SAFETY clip and
+ * cable/DAC conversion of heli_io.h). Used by the rig-realistic simulator
+ * (heli_sim --mode rig) so that it runs the rig's own sensing and write code.
+ *
+ * The rig loop (harness/src/rig/rig.c) still has the same steps inline; the
+ * functions here do them in the same order with the same calls
+ * (heli_counts_to_rad, heli_velfilt_reset at k = 0, heli_velfilt_step,
+ * finite / angle / rate checks, heli_law_step, heli_io_write_volts) so that
+ * rig.c can call them instead (see the issue-7 report).
+ */
+#ifndef HELI_RIG_STEP_H
+#define HELI_RIG_STEP_H
+
+#include <stddef.h>
+#include <stdint.h>
+
+#include "heli_io.h"
+#include "heli_law.h"
+#include "heli_scenario.h"
+#include "heli_sensing.h"
+
+typedef struct {
+  heli_encoder_cfg enc;
+  heli_velfilt vf[HELI_NAXES];
+  double theta_limit, psi_limit, rate_limit; /* rad, rad, rad/s (rig.*_limit) */
+} heli_rig_sensor;
+
+/* Encoders and filters from the scenario's rig.* values at period T.
+ * Returns 0, or -1 (message in msg) on unusable values. */
+int heli_rig_sensor_init(heli_rig_sensor *s, const heli_scenario *sc, double T, char *msg, size_t msglen);
+
+/* Counts of period k -> z = [theta, theta_dot, psi, psi_dot]: angles from the
+ * counts, rates from the velocity filter (reset at rest at k = 0). */
+void heli_rig_sense(heli_rig_sensor *s, long k, const int32_t counts[2], double z[HELI_NZ]);
+
+/* SAFETY: the measured state must be finite and within rig.theta/psi/rate
+ * limits. Returns 0, or the HELI_RIG_FAULT_* cause (heli_rig.h) with msg. */
+int heli_rig_check(const heli_rig_sensor *s, double t, long k, const double z[HELI_NZ], char *msg, size_t msglen);
+
+/* The law at (t, z). Returns 0, or the HELI_RIG_FAULT_* cause with msg;
+ * SAFETY: on an error nothing may be written. */
+int heli_rig_control(heli_law *law, double t, const double z[HELI_NZ], char *msg, size_t msglen);
+
+/* SAFETY: write motor volts through heli_io_write_volts (clip, cable gain,
+ * DAC clip). Returns 0, or HELI_RIG_FAULT_IO with msg. */
+int heli_rig_write(heli_io *io, double t, const double motor[2], char *msg, size_t msglen);
+
+#endif /* HELI_RIG_STEP_H */

@@ -1,0 +1,80 @@
+/* One control period of the rig, factored (heli_rig_step.h). */
+#include "heli_rig_step.h"
+
+#include <math.h>
+#include <stdio.h>
+
+#include "heli_rig.h"
+
+int heli_rig_sensor_init(heli_rig_sensor *s, const heli_scenario *sc, double T, char *msg, size_t msglen) {
+  if (heli_encoder_cfg_init(&s->enc, sc->rig.enc_counts_p, sc->rig.enc_sign_p, sc->rig.theta_rest,
+                            sc->rig.enc_counts_y, sc->rig.enc_sign_y) != 0) {
+    snprintf(msg, msglen, "rig.enc_sign_p / rig.enc_sign_y must be +1 or -1, counts > 0");
+    return -1;
+  }
+  if (heli_velfilt_init(&s->vf[HELI_AXIS_PITCH], sc->rig.vel_wc, sc->rig.vel_zeta, T) != 0 ||
+      heli_velfilt_init(&s->vf[HELI_AXIS_YAW], sc->rig.vel_wc, sc->rig.vel_zeta, T) != 0) {
+    snprintf(msg, msglen, "rig.vel_filter_*: unusable values");
+    return -1;
+  }
+  s->theta_limit = sc->rig.theta_limit;
+  s->psi_limit = sc->rig.psi_limit;
+  s->rate_limit = sc->rig.rate_limit;
+  return 0;
+}
+
+void heli_rig_sense(heli_rig_sensor *s, long k, const int32_t counts[2], double z[HELI_NZ]) {
+  z[HELI_Z_THETA] = heli_counts_to_rad(&s->enc, HELI_AXIS_PITCH, counts[0]);
+  z[HELI_Z_PSI] = heli_counts_to_rad(&s->enc, HELI_AXIS_YAW, counts[1]);
+  if (k == 0) { /* start at rest: no filter transient */
+    heli_velfilt_reset(&s->vf[HELI_AXIS_PITCH], z[HELI_Z_THETA]);
+    heli_velfilt_reset(&s->vf[HELI_AXIS_YAW], z[HELI_Z_PSI]);
+  }
+  z[HELI_Z_THETA_DOT] = heli_velfilt_step(&s->vf[HELI_AXIS_PITCH], z[HELI_Z_THETA]);
+  z[HELI_Z_PSI_DOT] = heli_velfilt_step(&s->vf[HELI_AXIS_YAW], z[HELI_Z_PSI]);
+}
+
+int heli_rig_check(const heli_rig_sensor *s, double t, long k, const double z[HELI_NZ], char *msg, size_t msglen) {
+  int i;
+  /* SAFETY: readings must be finite and within the rig's limits (as rig.c) */
+  for (i = 0; i < HELI_NZ; ++i)
+    if (!isfinite(z[i])) {
+      snprintf(msg, msglen, "non-finite state z[%d] at t = %.6g s (period %ld)", i, t, k);
+      return HELI_RIG_FAULT_NONFINITE;
+    }
+  if (fabs(z[HELI_Z_THETA]) > s->theta_limit || fabs(z[HELI_Z_PSI]) > s->psi_limit) {
+    snprintf(msg, msglen, "angle limit at t = %.6g s: theta %.4g deg, psi %.4g deg", t,
+             z[HELI_Z_THETA] * 57.29577951308232, z[HELI_Z_PSI] * 57.29577951308232);
+    return HELI_RIG_FAULT_ANGLE;
+  }
+  if (fabs(z[HELI_Z_THETA_DOT]) > s->rate_limit || fabs(z[HELI_Z_PSI_DOT]) > s->rate_limit) {
+    snprintf(msg, msglen, "rate limit at t = %.6g s: %.4g / %.4g deg/s", t, z[HELI_Z_THETA_DOT] * 57.29577951308232,
+             z[HELI_Z_PSI_DOT] * 57.29577951308232);
+    return HELI_RIG_FAULT_RATE;
+  }
+  return 0;
+}
+
+int heli_rig_control(heli_law *law, double t, const double z[HELI_NZ], char *msg, size_t msglen) {
+  int rc = heli_law_step(law, t, z);
+  if (rc != HELI_LAW_OK) { /* SAFETY: never write what the law could not compute */
+    snprintf(msg, msglen, "control law at t = %.6g s: %s", t, heli_law_strerror(rc));
+    return rc == HELI_LAW_ERR_NONFINITE_INPUT || rc == HELI_LAW_ERR_NONFINITE_OUTPUT ? HELI_RIG_FAULT_NONFINITE
+                                                                                       : HELI_RIG_FAULT_LAW;
+  }
+  if (!isfinite(law->v[0]) || !isfinite(law->v[1])) { /* SAFETY: defensive, law.v should be finite here */
+    snprintf(msg, msglen, "non-finite voltage at t = %.6g s", t);
+    return HELI_RIG_FAULT_NONFINITE;
+  }
+  return 0;
+}
+
+int heli_rig_write(heli_io *io, double t, const double motor[2], char *msg, size_t msglen) {
+  /* SAFETY: heli_io_write_volts clips again to +-V_MAX and to the DAC range */
+  int rc = heli_io_write_volts(io, motor);
+  if (rc != HELI_IO_OK) {
+    snprintf(msg, msglen, "write at t = %.6g s: %s", t, io->msg);
+    return HELI_RIG_FAULT_IO;
+  }
+  return 0;
+}
