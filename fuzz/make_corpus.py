@@ -98,7 +98,7 @@ def scenario_seeds() -> dict[str, bytes]:
     out["bad_truncated.json"] = paper_text[: len(paper_text) // 2].encode()
     out["bad_nan.json"] = paper_text.replace('"gamma1": 7.0', '"gamma1": NaN').encode()
     out["bad_huge.json"] = paper_text.replace('"gamma1": 7.0', '"gamma1": 1e999').encode()
-    out["bad_duplicate.json"] = paper_text.replace('"gamma1": 7.0', '"gamma1": 7.0, "gamma1": 8.0').encode()
+    out["dup_key_last_wins.json"] = paper_text.replace('"gamma1": 7.0', '"gamma1": 7.0, "gamma1": 8.0').encode()
     missing = dict(paper)
     del missing["timing"]
     out["bad_missing.json"] = json.dumps(missing).encode()
