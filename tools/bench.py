@@ -587,6 +587,11 @@ def radau_comparison(sim: Path, mode: Mode, csim_wall: float, tmp: Path) -> dict
     truth = stiff_trajectory(vec, t_eval, rtol=truth_rtol, atol=truth_rtol * 1e-2)
     t_truth = time.perf_counter() - t0
     e_c = float(np.max(np.abs(xc - truth.x)))
+    ts = float(vec.pc[signals.PC.index("ts")])
+    e_t = np.max(np.abs(xc - truth.x), axis=1)
+    windows = [(f"t < {ts - 0.05:g}", t_eval < ts - 0.05), (f"{ts - 0.05:g} <= t < {ts + 0.1:g}",
+               (t_eval >= ts - 0.05) & (t_eval < ts + 0.1)), (f"t >= {ts + 0.1:g}", t_eval >= ts + 0.1)]
+    e_windows = [(name, float(e_t[m].max())) for name, m in windows if m.any()]
     tols = (1e-6, 1e-8) if mode.quick else (1e-5, 1e-6, 1e-7, 1e-8, 1e-9, 1e-10, 1e-11)
     tried = []
     chosen = None
@@ -602,7 +607,7 @@ def radau_comparison(sim: Path, mode: Mode, csim_wall: float, tmp: Path) -> dict
     matched = chosen is not None
     if chosen is None:
         chosen = (truth_rtol, 0.0, t_truth)
-    return {"e_c": e_c, "tried": tried, "matched": matched, "truth_rtol": truth_rtol,
+    return {"e_c": e_c, "tried": tried, "matched": matched, "truth_rtol": truth_rtol, "e_windows": e_windows,
             "rtol": chosen[0], "e_radau": chosen[1], "t_radau": chosen[2],
             "t_truth": t_truth, "ratio": chosen[2] / csim_wall, "n_times": int(t_eval.size)}
 
@@ -942,8 +947,19 @@ def main(argv: Sequence[str] | None = None) -> int:
 
         log("rig loop")
         rig_time = 1.0 if mode.quick else 10.0
-        r = _run([rig_dir / "heli_rig", SCENARIO, "--run-time", f"{rig_time:g}", "--backend", "sim"], check=False)
-        rig = parse_rig(r.stderr)
+        rig_cmd = [rig_dir / "heli_rig", SCENARIO, "--run-time", f"{rig_time:g}", "--backend", "sim"]
+        r = _run(rig_cmd, check=False)
+        rig_note = ""
+        if "--allow-unsafe-gain" in r.stderr and "timing:" not in r.stderr:
+            # heli_rig refuses the paper scenario's gain at 1 kHz (a safety check); the loop's
+            # timing against the simulated plant is still what is measured here.
+            r = _run([*rig_cmd, "--allow-unsafe-gain"], check=False)
+            rig_note = ", --allow-unsafe-gain (heli_rig refuses the paper's t_s at 1 kHz otherwise)"
+        try:
+            rig = parse_rig(r.stderr)
+        except RuntimeError as e:
+            log(f"FAILED: {str(e)[:300]}")
+            rig = dict.fromkeys(("periods", "p50", "p99", "max", "overruns", "ctrl_max", "ctrl_mean"), float("nan"))
         rig_rc = r.returncode
 
         lev: list[dict[str, object]] = []
@@ -955,8 +971,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     mach["what"] = args.label or "the working tree"
     report = render(mode, mach, builds, micro, {
         "sim": sim_t, "sim_rig": sim_rt, "cas": cas_t, "step": step_t, "ratio_cas": statistics.median(ratios_cas),
-        "n_steps": n_steps, "cas_diff": cas_diff}, radau, cg, (rb_equiv, rb_rig), rig, rig_rc, rig_time, lev,
-        time.perf_counter() - t_start)
+        "n_steps": n_steps, "cas_diff": cas_diff}, radau, cg, (rb_equiv, rb_rig), rig, rig_rc,
+        f"{rig_time:g} s{rig_note}", lev, time.perf_counter() - t_start)
     Path(args.out).write_text(report)
     print(report)
     log(f"wrote {args.out}")
@@ -965,7 +981,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 def render(mode: Mode, mach: dict[str, str], builds: dict[str, Build], micro: dict[str, Micro],
            sim: dict[str, float], radau: dict[str, object], cg: dict[str, float], rebuild: tuple[float, float],
-           rig: dict[str, float], rig_rc: int, rig_time: float, lev: list[dict[str, object]],
+           rig: dict[str, float], rig_rc: int, rig_time: str, lev: list[dict[str, object]],
            total: float) -> str:
     """The Markdown report.
 
@@ -989,8 +1005,8 @@ def render(mode: Mode, mach: dict[str, str], builds: dict[str, Build], micro: di
         :func:`parse_rig`.
     rig_rc : int
         heli_rig's exit status.
-    rig_time : float
-        Its run time (s).
+    rig_time : str
+        Its run time and options.
     lev : list of dict
         :func:`levers`.
     total : float
@@ -1065,9 +1081,9 @@ def render(mode: Mode, mach: dict[str, str], builds: dict[str, Build], micro: di
              f"| <= 10 s | {_verdict(rebuild[0], 10.0, True)} |")
     L.append(f"| same, rig build (adds heli_rig, plant server, test double) | — | {rebuild[1]:.2f} s | <= 10 s "
              f"| {_verdict(rebuild[1], 10.0, True)} |")
-    L.append(f"| heli_rig, 1 kHz, {rig_time:g} s, sim backend (exit {rig_rc}) | — | wake-up latency p50 "
+    L.append(f"| heli_rig, 1 kHz, {rig_time}, sim backend (exit {rig_rc}) | — | wake-up latency p50 "
              f"{rig['p50']:.1f} us, p99 {rig['p99']:.1f} us, max {rig['max']:.1f} us; overruns "
-             f"{int(rig['overruns'])} of {int(rig['periods'])}; controller max {rig['ctrl_max']:.2f} us "
+             f"{rig['overruns']:.0f} of {rig['periods']:.0f}; controller max {rig['ctrl_max']:.2f} us "
              f"(mean {rig['ctrl_mean']:.2f} us) | report | — |")
     b = builds["rig"]
     L.append(f"| code size of the generated controller (heli_ctrl.o, -O2) | — | .text {b.text_bytes} bytes "
@@ -1110,7 +1126,9 @@ def render(mode: Mode, mach: dict[str, str], builds: dict[str, Build], micro: di
           f"{float(radau['truth_rtol']) * 1e-2:g} "  # type: ignore[arg-type]
           f"({float(radau['t_truth']):.1f} s): heli_sim {float(radau['e_c']):.2e}; Radau tried (rtol, error, s): "  # type: ignore[arg-type]
           + ", ".join(f"({a:g}, {e:.1e}, {t:.2f})" for a, e, t in radau["tried"])  # type: ignore[attr-defined]
-          + f"; timed at rtol {radau['rtol']:g}.", ""]
+          + f"; timed at rtol {radau['rtol']:g}.",
+          "- heli_sim's error by time window (where its accuracy is lost; t_s = freeze time, psi_dot jumps "
+          "there): " + ", ".join(f"{n}: {e:.1e}" for n, e in radau["e_windows"]) + ".", ""]  # type: ignore[attr-defined]
     if lev:
         L += ["## Levers (temp copies; rig -O2; alternating processes, medians)", "",
               "| lever | heli_ctrl_step ns (base -> variant) | ref+ctrl ns | heli_cl_rk4 ns | ctrl calls "
