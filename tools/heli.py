@@ -458,6 +458,143 @@ def rig_ts(vec: Any, rate_hz: float, cache_dir: Path | None = None) -> tuple[flo
                 f"psi at {RIG_PSI_MARGIN:g} x the limit: t_s = {ts:.3f} s (psi = {sampling.psi_held(vec, ts):.3g})")
 
 
+#: Sample rates of the psi-limit table of the report (Hz).
+LIMIT_RATES_HZ: tuple[float, ...] = (250.0, 500.0, 1000.0, 2000.0, 5000.0)
+#: Rates of the continuous vs rig-realistic comparison of the report (Hz).
+RIG_REALISTIC_RATES_HZ: tuple[float, ...] = (1000.0, 5000.0)
+
+
+def psi_limit_table(run: Run, cache_dir: Path | None = None,
+                    rates: Sequence[float] = LIMIT_RATES_HZ) -> tuple[list[dict[str, Any]], bool]:
+    """The largest held psi each sample rate carries, ideal sensing and with the velocity filter.
+
+    From the C limit tool (``heli_sim --limit``, harness/src/limit.c: the
+    algorithm of :func:`tools.sampling.ts_limit` on the same generated map),
+    two processes at a time; cached in ``cache_dir/psi_limits.json`` keyed by
+    the scenario file and the ``heli_sim`` binary.
+
+    Parameters
+    ----------
+    run : Run
+        The scenario.
+    cache_dir : Path, optional
+        Where to keep the cache.
+    rates : sequence of float
+        Sample rates (Hz).
+
+    Returns
+    -------
+    rows : list of dict
+        Per (sensing, rate): the ``--limit`` JSON (``rate_hz``, ``sensing``,
+        ``ts_max``, ``psi_max``, ``ts_unstable``, ``lyapunov_at``, ``runs``, ``cpu_s``).
+    cached : bool
+        Whether the rows came from the cache.
+    """
+    import hashlib
+    from concurrent.futures import ThreadPoolExecutor
+
+    exe = _binary("equiv", "heli_sim")
+    scen = run.scenario_for_c(name="limit_scenario.json")
+    h = hashlib.sha256(scen.read_bytes())
+    h.update(exe.read_bytes())
+    h.update(repr(list(rates)).encode())
+    key = h.hexdigest()
+    cache = cache_dir / "psi_limits.json" if cache_dir is not None else None
+    if cache is not None and cache.exists():
+        try:
+            c = json.loads(cache.read_text())
+            if c.get("key") == key:
+                return list(c["rows"]), True
+        except (ValueError, KeyError):
+            pass
+    jobs = [(sens, r) for sens in ("ideal", "filter") for r in rates]
+
+    def one(job: tuple[str, float]) -> dict[str, Any]:
+        sens, r = job
+        p = subprocess.run([str(exe), str(scen), "--limit", "--rate", f"{r:g}", "--sensing", sens],
+                           capture_output=True, text=True, timeout=600)
+        if p.returncode != 0:
+            raise StepFailed(f"heli_sim --limit --rate {r:g} --sensing {sens} exited {p.returncode}: "
+                             f"{p.stderr.strip()}")
+        return json.loads(p.stdout)
+
+    with ThreadPoolExecutor(max_workers=2) as ex:
+        rows = list(ex.map(one, jobs))
+    if cache is not None:
+        cache.parent.mkdir(parents=True, exist_ok=True)
+        cache.write_text(json.dumps({"key": key, "rows": rows}, indent=1))
+    return rows, False
+
+
+def _v_max(run: Run) -> tuple[float, float]:
+    """The amplifier limits (V) of the run's plant parameters."""
+    from models import signals
+
+    pp = run.vec.pp
+    return float(pp[signals.PP.index("V_max_p")]), float(pp[signals.PP.index("V_max_y")])
+
+
+def rig_realistic_runs(run: Run, ts: float, rates: Sequence[float] = RIG_REALISTIC_RATES_HZ,
+                       out: Path | None = None) -> list[dict[str, Any]]:
+    """Continuous vs rig-realistic (``heli_sim --mode rig``) tracking at the same freeze time.
+
+    Parameters
+    ----------
+    run : Run
+        The scenario.
+    ts : float
+        Freeze time for every run (one the rig's sample rate carries).
+    rates : sequence of float
+        Sample rates of the rig-realistic runs (Hz).
+    out : Path, optional
+        Directory for the CSVs (default the run's output directory).
+
+    Returns
+    -------
+    list of dict
+        Per run: ``mode``, ``rate_hz`` (NaN for continuous), ``rc``, ``e_theta_deg`` and
+        ``e_psi_deg`` (max |angle - reference| of the TRUE plant state from t_p on), ``V_p_peak``,
+        ``V_y_peak`` (volts reaching the motors), ``clip_fraction`` (law command beyond the
+        clip), ``dV_median`` (median |V_p| change per sample after t_s + 0.5 s), ``wall_s``, ``csv``.
+    """
+    import numpy as np
+
+    from tools.reference import CSV_COLUMNS, read_log
+
+    exe = _binary("equiv", "heli_sim")
+    out = out or run.out
+    scen = run.scenario_for_c({"timing.ts": ts}, name="rig_realistic_scenario.json")
+    tp = float(run.vec.values["timing.tp"])
+    vmax = _v_max(run)
+    res: list[dict[str, Any]] = []
+    for mode, rate in [("continuous", math.nan)] + [("rig", float(r)) for r in rates]:
+        csv = out / (f"cont_ts{ts:.3f}.csv" if mode == "continuous" else f"rig_{rate:g}Hz.csv")
+        cmd = [str(exe), str(scen), "--mode", mode, "-o", str(csv)]
+        if mode == "rig":
+            cmd += ["--rate", f"{rate:g}", "--decimate", "1"]
+        t0 = time.perf_counter()
+        p = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+        wall = time.perf_counter() - t0
+        row: dict[str, Any] = {"mode": mode, "rate_hz": rate, "rc": p.returncode, "wall_s": wall, "csv": rel(csv),
+                               "stderr": p.stderr.strip()}
+        if p.returncode == 0:
+            rows, extra = read_log(csv)
+            t = rows[:, 0]
+            col = {c: i for i, c in enumerate(CSV_COLUMNS)}
+            m = t >= tp
+            row["e_theta_deg"] = float(np.degrees(np.max(np.abs(rows[m, col["theta"]] - rows[m, col["theta_ref"]]))))
+            row["e_psi_deg"] = float(np.degrees(np.max(np.abs(rows[m, col["psi"]] - rows[m, col["psi_ref"]]))))
+            vp = extra["motor_p"] if "motor_p" in extra else rows[:, col["V_p"]]
+            vy = extra["motor_y"] if "motor_y" in extra else rows[:, col["V_y"]]
+            row["V_p_peak"], row["V_y_peak"] = float(np.max(np.abs(vp))), float(np.max(np.abs(vy)))
+            row["clip_fraction"] = float(np.mean((np.abs(rows[:, col["V_cmd_p"]]) > vmax[0])
+                                                 | (np.abs(rows[:, col["V_cmd_y"]]) > vmax[1])))
+            k = t > ts + 0.5
+            row["dV_median"] = float(np.median(np.abs(np.diff(rows[k, col["V_p"]])))) if mode == "rig" else math.nan
+        res.append(row)
+    return res
+
+
 def cmd_rig(args: argparse.Namespace) -> int:
     """Run the rig loop against its configured backend."""
     run = Run(resolve_input(args.scenario), overrides_from(args), _out_arg(args))
@@ -636,6 +773,29 @@ def cmd_demo(args: argparse.Namespace) -> int:
                 d.check("rig log readable", False, str(e))
     except (StepFailed, subprocess.TimeoutExpired) as e:
         d.check("rig loop", False, str(e))
+
+    t = time.perf_counter()
+    say("      what the rig can carry: psi limits (heli_sim --limit) and rig-realistic runs (heli_sim --mode rig)")
+    try:
+        lim_rows, lim_cached = psi_limit_table(run, run.out)
+        d.extras["psi_limits"] = lim_rows
+        d.extras["psi_limits_note"] = ("C limit tool `heli_sim --limit` (harness/src/limit.c, the algorithm of "
+                                       "tools.sampling.ts_limit), horizon max(sim.t_end, t_s + 5 s)"
+                                       + (", cached" if lim_cached else ""))
+        ts_rr = ts if "ts" in locals() else float(run.vec.values["timing.ts"])
+        rr = rig_realistic_runs(run, ts_rr)
+        d.extras["rig_realistic"] = rr
+        d.extras["rig_realistic_ts"] = ts_rr
+        vm = _v_max(run)
+        ok = all(r["rc"] == 0 and r["V_p_peak"] <= vm[0] + 1e-9 and r["V_y_peak"] <= vm[1] + 1e-9 for r in rr)
+        d.check("rig-realistic runs (heli_sim --mode rig)", ok,
+                "; ".join(f"{r['mode']}{'' if r['mode'] == 'continuous' else ' ' + format(r['rate_hz'], 'g') + ' Hz'}"
+                          + (f": max error after t_p {r['e_theta_deg']:.3g} / {r['e_psi_deg']:.3g} deg"
+                             if r["rc"] == 0 else f": exit {r['rc']}") for r in rr)
+                + f" (t_s = {ts_rr:.3f} s, {time.perf_counter() - t:.1f} s"
+                + (", limits cached)" if lim_cached else ")"))
+    except (StepFailed, subprocess.TimeoutExpired, OSError) as e:
+        d.check("rig-realistic runs (heli_sim --mode rig)", False, str(e))
 
     return _finish(d, csv)
 

@@ -332,6 +332,9 @@ def write_report(csv_path: str | Path, vec: Vectors, out_dir: str | Path,
         ``symbolic_rows`` (int), ``stiff`` (dict: ``max_diff`` per state
         name or float, ``times`` list, ``accuracy`` float, ``rtol``),
         ``rig`` (dict of timing statistics, or str), ``rig_note`` (str),
+        ``psi_limits`` (list of ``heli_sim --limit`` dicts), ``psi_limits_note`` (str),
+        ``rig_realistic`` (list of dicts of :func:`tools.heli.rig_realistic_runs`),
+        ``rig_realistic_ts`` (float),
         ``checks`` (list of (name, passed, detail)).
 
     Returns
@@ -428,6 +431,8 @@ def write_report(csv_path: str | Path, vec: Vectors, out_dir: str | Path,
             L += ["```", str(rig).rstrip(), "```"]
         L.append("")
 
+    L += rig_capacity_section(extras, vec)
+
     L += ["## Figures", ""]
     for name, title in figs:
         L += [f"### {title}", "", f"![{title}]({name})", ""]
@@ -447,3 +452,66 @@ def write_report(csv_path: str | Path, vec: Vectors, out_dir: str | Path,
     path = out / "report.md"
     path.write_text("\n".join(L), encoding="utf-8")
     return path
+
+
+def rig_capacity_section(extras: dict, vec: Vectors) -> list[str]:
+    """What the rig can carry: the psi-limit table and continuous vs rig-realistic tracking.
+
+    Parameters
+    ----------
+    extras : dict
+        ``psi_limits``, ``psi_limits_note``, ``rig_realistic``, ``rig_realistic_ts``
+        (see :func:`write_report`); missing keys leave their table out.
+    vec : Vectors
+        The scenario (its configured t_s, for the ratio column).
+
+    Returns
+    -------
+    list of str
+        Markdown lines (empty when there is nothing to show).
+    """
+    L: list[str] = []
+    lim = extras.get("psi_limits") or []
+    rr = extras.get("rig_realistic") or []
+    if not lim and not rr:
+        return L
+    L += ["## What the rig can carry", ""]
+    if lim:
+        ts_cfg = _pc(vec, "ts")
+        tp = _pc(vec, "tp")
+        psi_cfg = tp / (tp - ts_cfg) if int(_pc(vec, "psi_kind")) == 0 else math.nan
+        L += ["Latest freeze time t_s (largest held psi) whose sampled loop is carried: perturbations decay "
+              "(largest Lyapunov exponent of the fast part < 0) and the amplifier clip is active on under 1 % of "
+              "the samples from t_s + 0.5 s on. "
+              + (extras.get("psi_limits_note") or "") + ". heli_rig and heli_sim --mode rig refuse a "
+              "timing.ts beyond the velocity-filter column at their rate (`--allow-unsafe-gain` overrides).", "",
+              "| rate (Hz) | ideal sensing: t_s max (s) | psi max | with the velocity filter: t_s max (s) | "
+              "psi max | configured psi / filter limit |", "|---|---|---|---|---|---|"]
+        by = {(r["sensing"], float(r["rate_hz"])): r for r in lim}
+        for rate in sorted({float(r["rate_hz"]) for r in lim}):
+            i, f = by.get(("ideal", rate)), by.get(("filter", rate))
+            cell = (lambda r, k, fmt: format(r[k], fmt) if r else "-")  # noqa: E731
+            ratio = f"{psi_cfg / f['psi_max']:.3g}" if f and math.isfinite(psi_cfg) else "-"
+            L.append(f"| {rate:g} | {cell(i, 'ts_max', '.3f')} | {cell(i, 'psi_max', '.4g')} | "
+                     f"{cell(f, 'ts_max', '.3f')} | {cell(f, 'psi_max', '.4g')} | {ratio} |")
+        L.append("")
+    if rr:
+        ts = extras.get("rig_realistic_ts", math.nan)
+        L += [f"Continuous (controller in every RK4 stage, exact state) vs rig-realistic (`heli_sim --mode rig`: "
+              f"the rig's encoders rounded to counts, the Tustin velocity filter, the rig's checks and volts "
+              f"write path, clip, cable gain and DAC), all at t_s = {ts:.3f} s. Errors: max |angle - reference| "
+              f"of the true plant state from t_p on; volts: what reaches the motors; clip: law command beyond "
+              f"the amplifier limit; dV: median |V_p| change per sample after t_s + 0.5 s.", "",
+              "| run | rate (Hz) | max pitch error (deg) | max yaw error (deg) | peak V_p, V_y (V) | clip | "
+              "dV median (V) | wall (s) |", "|---|---|---|---|---|---|---|---|"]
+        for r in rr:
+            rate = "-" if r["mode"] == "continuous" else f"{r['rate_hz']:g}"
+            if r.get("rc", 0) != 0:
+                L.append(f"| {r['mode']} | {rate} | exit {r['rc']} | | | | | |")
+                continue
+            dv = "-" if not math.isfinite(r.get("dV_median", math.nan)) else f"{r['dV_median']:.3g}"
+            L.append(f"| {r['mode']} | {rate} | {r['e_theta_deg']:.3g} | {r['e_psi_deg']:.3g} | "
+                     f"{r['V_p_peak']:.3g}, {r['V_y_peak']:.3g} | {100 * r['clip_fraction']:.2f} % | {dv} | "
+                     f"{r['wall_s']:.2f} |")
+        L.append("")
+    return L
