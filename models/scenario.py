@@ -371,6 +371,8 @@ def read_json(path: str | Path) -> Any:
         return json.loads(text, parse_constant=_reject_constant)
     except json.JSONDecodeError as e:
         raise ScenarioError(f"{p}: invalid JSON at line {e.lineno} column {e.colno}: {e.msg}") from None
+    except RecursionError:
+        raise ScenarioError(f"{p}: invalid JSON: nested too deeply") from None
     except _ConstantError as e:
         m = re.search(r"(?<![\w\"])" + re.escape(e.name) + r"(?![\w\"])", text)
         pos = m.start() if m else 0

@@ -76,22 +76,23 @@ def test_refusals_are_named(edges: dict) -> None:
     assert edges["nan_gain"][0] == 4 and "non-finite" in edges["nan_gain"][4]
     for name in ("nan_state", "inf_state", "nan_time", "nan_estimate"):
         assert edges[name][1] == 1 and "non-finite input" in edges[name][4]
-    for name in ("extreme_state", "all_est_huge", "all_est_huge_negative"):  # overflow inside the law
+    for name in ("extreme_state", "all_est_huge"):  # overflow inside the law
         assert edges[name][1] == 2 and "non-finite" in edges[name][4]
 
 
-def test_negative_rho_hat_during_a_run_is_not_refused(edges: dict) -> None:
-    """FINDING (reported, not fixed here): heli_law_step accepts rho_hat <= 0 reached during a run.
+def test_non_positive_rho_hat_during_a_run_is_refused(edges: dict) -> None:
+    """rho_hat <= 0 reached during a run: heli_law_step refuses with a named error and 0 V.
 
-    heli_law_init refuses rho_hat(0) <= 0, but an estimate that drifts to 0 or
-    below later gives 0 V (rho = 0) or voltages of the opposite sign (the
-    input direction flips). law.c is not this issue's file; the report asks
-    for a named error there.
+    heli_law_init refuses rho_hat(0) <= 0; an estimate that drifts to 0 or
+    below later would give no input (rho = 0) or the opposite input (rho < 0).
     """
-    assert edges["rho_hat_zero_in_step"][:4] == (0, 0, 0.0, 0.0)
-    neg = edges["rho_hat_negative_in_step"]
-    pos = edges["time_ts0.5_t1"] if "time_ts0.5_t1" in edges else None
-    assert neg[1] == 0 and neg[2] < 0 < (pos[2] if pos else 1.0)
+    for name in ("rho_hat_zero_in_step", "rho_hat_negative_in_step", "rho_hat_huge_negative_in_step",
+                 "all_est_zero", "all_est_negative", "all_est_huge_negative"):
+        irc, src, vp, vy, msg = edges[name]
+        assert (irc, src, vp, vy) == (0, 5, 0.0, 0.0), name
+        assert "rho_hat <= 0" in msg, name
+    # a tiny positive estimate is still a valid (weak) law
+    assert edges["rho_hat_tiny_in_step"][1] == 0
 
 
 # ------------------------------------------------------------ property tests

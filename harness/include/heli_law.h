@@ -16,7 +16,8 @@ enum {
   HELI_LAW_ERR_NONFINITE_INPUT = 1,   /* t, z or an estimate is NaN/Inf */
   HELI_LAW_ERR_NONFINITE_OUTPUT = 2,  /* the law produced NaN/Inf (SAFETY: do not write it) */
   HELI_LAW_ERR_GENERATED = 3,         /* a generated function returned nonzero */
-  HELI_LAW_ERR_PARAMS = 4             /* invalid parameters (e.g. ts >= tp, rho_hat <= 0) */
+  HELI_LAW_ERR_PARAMS = 4,            /* invalid parameters (e.g. ts >= tp, rho_hat(0) <= 0) */
+  HELI_LAW_ERR_ESTIMATE = 5           /* rho_hat <= 0 reached during a run (SAFETY: the input sign would flip) */
 };
 
 typedef struct {

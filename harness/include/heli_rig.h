@@ -31,7 +31,9 @@ enum {
   HELI_RIG_FAULT_IO = 5,      /* backend read/write error, timeout, lost packets */
   HELI_RIG_FAULT_OVERRUN = 6, /* more than rig.max_overrun_streak missed deadlines in a row */
   HELI_RIG_FAULT_LAW = 7,     /* heli_law_step returned an error */
-  HELI_RIG_FAULT_OPEN = 8     /* the backend could not be opened (no motor was driven) */
+  HELI_RIG_FAULT_OPEN = 8,    /* the backend could not be opened (no motor was driven) */
+  HELI_RIG_FAULT_JUMP = 9,    /* an encoder moved farther in one period than the rig physically can */
+  HELI_RIG_FAULT_LOG = 10     /* the log file could not be written (disk full, I/O error) */
 };
 
 /* Process exit codes of heli_rig. */

@@ -179,6 +179,10 @@ int heli_law_step(heli_law *law, double t, const double z[HELI_NZ]) {
   /* SAFETY: no NaN/Inf goes into the law. */
   if (!isfinite(t) || heli_first_nonfinite(z, HELI_NZ) >= 0 || heli_first_nonfinite(law->est, HELI_NEST) >= 0)
     return fail_safe(law, HELI_LAW_ERR_NONFINITE_INPUT);
+  /* SAFETY: u = rho_hat * u_bar (5.23)-(5.24); rho_hat estimates 1/b > 0 (Assumption 5). An estimate
+   * that has drifted to 0 or below would command no input or the opposite one: refuse, write 0 V. */
+  if (!(law->est[HELI_EST_RHO1] > 0.0) || !(law->est[HELI_EST_RHO2] > 0.0))
+    return fail_safe(law, HELI_LAW_ERR_ESTIMATE);
   arg[0] = &t;
   arg[1] = law->refp;
   res[0] = law->r;
@@ -225,6 +229,8 @@ const char *heli_law_strerror(int code) {
       return "a generated function failed or the generated layout does not match";
     case HELI_LAW_ERR_PARAMS:
       return "invalid parameters";
+    case HELI_LAW_ERR_ESTIMATE:
+      return "rho_hat <= 0: the law would command no input or reverse its sign (not written)";
     default:
       return "unknown error";
   }

@@ -34,14 +34,6 @@ _Static_assert(HELI_NCSV == 36, "log row layout assumes the 36 CSV columns of he
 
 enum { ROW_CONTROL = 0, ROW_SAFE_STOP = 1 };
 
-/* Causes added by issue 5 (hardening). Defined here until heli_rig.h carries
- * them; the numbers continue its enum. */
-#ifndef HELI_RIG_FAULT_JUMP
-#define HELI_RIG_FAULT_JUMP 9 /* an encoder moved farther in one period than the rig physically can */
-#endif
-#ifndef HELI_RIG_FAULT_LOG
-#define HELI_RIG_FAULT_LOG 10 /* the log file could not be written (disk full, I/O error) */
-#endif
 
 /* SAFETY: an encoder step larger than rig.rate_limit * T * (periods since the
  * last reading) plus this many counts is not motion but a fault (a glitch on
