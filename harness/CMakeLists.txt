@@ -121,9 +121,9 @@ target_link_libraries(heli_test_scenario PRIVATE heli_core)
 
 # ---- the rig loop (owned separately) ------------------------------------------
 include(${CMAKE_CURRENT_SOURCE_DIR}/cmake/rig.cmake OPTIONAL)
-# heli_sim --mode rig runs the rig's own sensing, write path and sim plant
-# (heli_rig_common) through the factored period step src/rig_step.c;
+# heli_sim --mode rig runs the rig's own period step (src/rig_step.c), sensing,
+# write path and sim plant (all in heli_rig_common, shared with heli_rig);
 # io_quanser.c only for heli_io_backend's symbol (returns NULL without the SDK).
-target_sources(heli_sim PRIVATE src/rig_step.c src/rig/io_quanser.c)
+target_sources(heli_sim PRIVATE src/rig/io_quanser.c)
 target_link_libraries(heli_sim PRIVATE heli_rig_common)
 include(${CMAKE_CURRENT_SOURCE_DIR}/cmake/hardening.cmake OPTIONAL)

@@ -3,9 +3,10 @@
 Scenario used for the closed-loop runs: ``scenarios/paper.json`` with
 ``timing.ts = 0.5`` s and ``rig.run_time_s = 5``. Why ts = 0.5: the chapter's
 t_s = 9.9 s holds psi at 100, which a 1 kHz loop with the rig's 20 Hz velocity
-filter cannot carry (FACTS.md section 4; ``tools/sampling.py`` puts the limit
-at t_s = 0.99 s, psi = 1.11, for this scenario). 0.5 s (psi = 1.05) keeps a
-margin for the encoder quantisation, which the smooth analysis leaves out.
+filter cannot carry (FACTS.md section 4; ``heli_sim --limit`` / ``tools/sampling.py``
+put the limit at t_s = 2.56 s, psi = 1.34, for this scenario over 30 s, less for
+longer runs). 0.5 s (psi = 1.05) keeps a margin for the encoder quantisation,
+which the smooth analysis leaves out; the 60 s signal tests use ts = 0.
 
 Timing is printed (run pytest with ``-s`` to see it), never asserted.
 """
@@ -52,13 +53,17 @@ def bindir() -> Path:
     return harness.build("rig", targets=TARGETS)
 
 
-def write_scenario(path: Path, **rig: object) -> Path:
+def write_scenario(path: Path, ts: float = 0.5, **rig: object) -> Path:
     """Write the test scenario: paper.json, ts = 0.5 s, rig keys overridden.
 
     Parameters
     ----------
     path : Path
         File to write.
+    ts : float
+        ``timing.ts``. The carried freeze time shrinks with the run length
+        (rho_hat keeps growing): the 60 s runs use 0 (psi = 1), which the
+        start-up gain check accepts with a clean margin (no clip).
     **rig : object
         ``rig.*`` keys (without the prefix).
 
@@ -68,7 +73,7 @@ def write_scenario(path: Path, **rig: object) -> Path:
         ``path``.
     """
     sc = json.loads((ROOT / "scenarios" / "paper.json").read_text())
-    sc["timing"]["ts"] = 0.5
+    sc["timing"]["ts"] = ts
     sc["rig"] = {"run_time_s": 5.0, **rig}
     path.write_text(json.dumps(sc, indent=1))
     return path
@@ -241,7 +246,7 @@ def test_killing_the_plant_server_makes_a_safe_stop(bindir: Path, scenario: Path
 
 
 def test_sigint_makes_a_safe_stop_and_flushes_the_log(bindir: Path, tmp_path: Path) -> None:
-    scenario = write_scenario(tmp_path / "long.json", run_time_s=60.0)
+    scenario = write_scenario(tmp_path / "long.json", ts=0.0, run_time_s=60.0)
     log = tmp_path / "int.csv"
     rig = subprocess.Popen([str(bindir / "heli_rig"), str(scenario), "--log", str(log)],
                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
@@ -264,7 +269,7 @@ def test_sigint_makes_a_safe_stop_and_flushes_the_log(bindir: Path, tmp_path: Pa
 
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGHUP])
 def test_sigterm_sighup_make_a_safe_stop(bindir: Path, tmp_path: Path, sig: int) -> None:
-    scenario = write_scenario(tmp_path / "long.json", run_time_s=60.0)
+    scenario = write_scenario(tmp_path / "long.json", ts=0.0, run_time_s=60.0)
     log = tmp_path / "term.csv"
     rig = subprocess.Popen([str(bindir / "heli_rig"), str(scenario), "--log", str(log)],
                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)

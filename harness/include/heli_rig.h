@@ -74,6 +74,12 @@ typedef struct {
 
 const char *heli_rig_cause_name(int cause);
 
+/* SAFETY: SIGINT/SIGTERM/SIGHUP set a flag that the loop turns into a safe stop.
+ * Call first thing in main (before the start-up checks) so that a signal that
+ * arrives during start-up is not lost: the loop then stops at its first period,
+ * writing 0 V. heli_rig_run installs them too. */
+void heli_rig_install_signals(void);
+
 /* Run the loop. Returns the process exit code (HELI_RIG_EXIT_*); res gets
  * the details. Prints the cause and the statistics on stderr. */
 int heli_rig_run(const heli_rig_options *opt, heli_rig_result *res);

@@ -5,11 +5,8 @@
  * cable/DAC conversion of heli_io.h). Used by the rig-realistic simulator
  * (heli_sim --mode rig) so that it runs the rig's own sensing and write code.
  *
- * The rig loop (harness/src/rig/rig.c) still has the same steps inline; the
- * functions here do them in the same order with the same calls
- * (heli_counts_to_rad, heli_velfilt_reset at k = 0, heli_velfilt_step,
- * finite / angle / rate checks, heli_law_step, heli_io_write_volts) so that
- * rig.c can call them instead (see the issue-7 report).
+ * The rig loop (harness/src/rig/rig.c) calls the same functions in the same
+ * order, so the rig and its simulation share one copy of this logic.
  */
 #ifndef HELI_RIG_STEP_H
 #define HELI_RIG_STEP_H
@@ -26,11 +23,25 @@ typedef struct {
   heli_encoder_cfg enc;
   heli_velfilt vf[HELI_NAXES];
   double theta_limit, psi_limit, rate_limit; /* rad, rad, rad/s (rig.*_limit) */
+  double jump_lim[HELI_NAXES];               /* counts: the largest physical step in one period */
+  int32_t counts_prev[HELI_NAXES];           /* last accepted reading */
+  long k_prev;                               /* its period, -1 before the first */
 } heli_rig_sensor;
+
+/* SAFETY: an encoder step larger than rig.rate_limit * T * (periods since the
+ * last reading) plus this many counts is not motion but a fault (a glitch on
+ * the encoder line, a counter reset, a corrupted reply). The margin covers
+ * quantisation (round-to-nearest on both readings) and jitter. */
+#define HELI_RIG_JUMP_MARGIN_COUNTS 4.0
 
 /* Encoders and filters from the scenario's rig.* values at period T.
  * Returns 0, or -1 (message in msg) on unusable values. */
 int heli_rig_sensor_init(heli_rig_sensor *s, const heli_scenario *sc, double T, char *msg, size_t msglen);
+
+/* SAFETY: the encoder-jump test on the counts of period k (against the last
+ * accepted reading); accepts the reading when it passes. Returns 0, or
+ * HELI_RIG_FAULT_JUMP with msg. */
+int heli_rig_check_jump(heli_rig_sensor *s, double t, long k, const int32_t counts[2], char *msg, size_t msglen);
 
 /* Counts of period k -> z = [theta, theta_dot, psi, psi_dot]: angles from the
  * counts, rates from the velocity filter (reset at rest at k = 0). */

@@ -20,6 +20,33 @@ int heli_rig_sensor_init(heli_rig_sensor *s, const heli_scenario *sc, double T, 
   s->theta_limit = sc->rig.theta_limit;
   s->psi_limit = sc->rig.psi_limit;
   s->rate_limit = sc->rig.rate_limit;
+  /* SAFETY: the largest physically possible encoder step in one period, in counts */
+  s->jump_lim[HELI_AXIS_PITCH] = sc->rig.rate_limit * T / fabs(heli_encoder_gain(&s->enc, HELI_AXIS_PITCH));
+  s->jump_lim[HELI_AXIS_YAW] = sc->rig.rate_limit * T / fabs(heli_encoder_gain(&s->enc, HELI_AXIS_YAW));
+  s->counts_prev[0] = s->counts_prev[1] = 0;
+  s->k_prev = -1;
+  return 0;
+}
+
+int heli_rig_check_jump(heli_rig_sensor *s, double t, long k, const int32_t counts[2], char *msg, size_t msglen) {
+  int ax;
+  if (s->k_prev >= 0) {
+    for (ax = 0; ax < HELI_NAXES; ++ax) {
+      double step = fabs((double)counts[ax] - (double)s->counts_prev[ax]); /* exact: |int32 - int32| < 2^53 */
+      double lim = s->jump_lim[ax] * (double)(k - s->k_prev) + HELI_RIG_JUMP_MARGIN_COUNTS;
+      if (step > lim) {
+        snprintf(msg, msglen,
+                 "encoder jump at t = %.6g s (period %ld): %s counts %ld -> %ld, more than %.1f counts "
+                 "(rig.rate_limit_deg_s over %ld period(s) + %g counts)",
+                 t, k, ax == 0 ? "pitch" : "yaw", (long)s->counts_prev[ax], (long)counts[ax], lim, k - s->k_prev,
+                 HELI_RIG_JUMP_MARGIN_COUNTS);
+        return HELI_RIG_FAULT_JUMP;
+      }
+    }
+  }
+  s->counts_prev[0] = counts[0];
+  s->counts_prev[1] = counts[1];
+  s->k_prev = k;
   return 0;
 }
 

@@ -1,6 +1,7 @@
 /* The real-time rig loop: see heli_rig.h. */
 #define _POSIX_C_SOURCE 200809L
 #include "heli_rig.h"
+#include "heli_rig_step.h"
 
 #include <errno.h>
 #include <math.h>
@@ -33,13 +34,6 @@ _Static_assert((RIG_RING & (RIG_RING - 1)) == 0, "ring size must be a power of t
 _Static_assert(HELI_NCSV == 36, "log row layout assumes the 36 CSV columns of heli_layout.h");
 
 enum { ROW_CONTROL = 0, ROW_SAFE_STOP = 1 };
-
-
-/* SAFETY: an encoder step larger than rig.rate_limit * T * (periods since the
- * last reading) plus this many counts is not motion but a fault (a glitch on
- * the encoder line, a counter reset, a corrupted reply). The margin covers
- * quantisation (one count each side) and the rounding of the limit. */
-#define RIG_JUMP_MARGIN_COUNTS 4.0
 
 static double ring[RIG_RING][RIG_NCOL]; /* static: no allocation in the loop */
 static atomic_long ring_head;            /* next row to write (loop thread) */
@@ -135,7 +129,7 @@ static struct timespec ts_add(struct timespec t, long long ns) {
 static volatile sig_atomic_t stop_signal = 0;
 static void on_signal(int sig) { stop_signal = sig; }
 
-static void install_signals(void) {
+void heli_rig_install_signals(void) {
   struct sigaction sa;
   memset(&sa, 0, sizeof sa);
   sa.sa_handler = on_signal; /* no SA_RESTART: sleeps return EINTR, the loop sees the flag */
@@ -262,16 +256,13 @@ static int parse_stall_hook(long *k, long *ms) {
 int heli_rig_run(const heli_rig_options *opt, heli_rig_result *res) {
   char err[512];
   heli_io_config cfg;
-  heli_encoder_cfg enc;
-  heli_velfilt vf[2];
+  static heli_rig_sensor sens; /* encoders, velocity filters, limits, jump state (heli_rig_step.h) */
   const heli_io_ops *ops;
   pthread_t writer;
-  int writer_started = 0, rc, cause = -1, i;
+  int writer_started = 0, rc, cause = -1;
   double T, run_time, row[RIG_NCOL], z[HELI_NZ] = {0.0, 0.0, 0.0, 0.0};
   double exec_sum = 0.0, ctrl_sum = 0.0;
-  long k = 0, streak = 0, n_lat = 0, k_prev = -1, stall_k = -1, stall_ms = 0;
-  int32_t counts_prev[2] = {0, 0};
-  double jump_lim[2];
+  long k = 0, streak = 0, n_lat = 0, stall_k = -1, stall_ms = 0;
   long long T_ns;
   struct timespec t0, deadline, now, wake;
 
@@ -295,20 +286,14 @@ int heli_rig_run(const heli_rig_options *opt, heli_rig_result *res) {
     fprintf(stderr, "heli_rig: %s: control law: %s\n", opt->config, err);
     return HELI_RIG_EXIT_USAGE;
   }
-  if (heli_encoder_cfg_init(&enc, sc.rig.enc_counts_p, sc.rig.enc_sign_p, sc.rig.theta_rest, sc.rig.enc_counts_y,
-                            sc.rig.enc_sign_y) != 0) {
-    fprintf(stderr, "heli_rig: %s: rig.enc_sign_p / rig.enc_sign_y must be +1 or -1, counts > 0\n", opt->config);
-    return HELI_RIG_EXIT_USAGE;
-  }
   T = 1.0 / sc.rig.sample_rate_hz;
   T_ns = (long long)llround(T * 1e9);
   if (T_ns < 1000) {
     fprintf(stderr, "heli_rig: rig.sample_rate_hz too high\n");
     return HELI_RIG_EXIT_USAGE;
   }
-  if (heli_velfilt_init(&vf[0], sc.rig.vel_wc, sc.rig.vel_zeta, T) != 0 ||
-      heli_velfilt_init(&vf[1], sc.rig.vel_wc, sc.rig.vel_zeta, T) != 0) {
-    fprintf(stderr, "heli_rig: %s: rig.vel_filter_*: unusable values\n", opt->config);
+  if (heli_rig_sensor_init(&sens, &sc, T, err, sizeof err) != 0) {
+    fprintf(stderr, "heli_rig: %s: %s\n", opt->config, err);
     return HELI_RIG_EXIT_USAGE;
   }
   run_time = opt->run_time >= 0.0 ? opt->run_time : sc.rig.run_time_s;
@@ -316,9 +301,6 @@ int heli_rig_run(const heli_rig_options *opt, heli_rig_result *res) {
     fprintf(stderr, "heli_rig: HELI_RIG_INJECT_STALL: expected K:MS (period >= 0, 1..10000 ms)\n");
     return HELI_RIG_EXIT_USAGE;
   }
-  /* SAFETY: the largest physically possible encoder step in one period, in counts */
-  jump_lim[0] = sc.rig.rate_limit * T / fabs(heli_encoder_gain(&enc, HELI_AXIS_PITCH));
-  jump_lim[1] = sc.rig.rate_limit * T / fabs(heli_encoder_gain(&enc, HELI_AXIS_YAW));
   ops = heli_io_backend(opt->backend >= 0 ? opt->backend : sc.rig.backend);
   if (!ops) {
     fprintf(stderr,
@@ -357,7 +339,7 @@ int heli_rig_run(const heli_rig_options *opt, heli_rig_result *res) {
 
   /* ---- start-up: pre-fault static buffers, threads, locking, priorities ---- */
   memset(ring, 0, sizeof ring);
-  install_signals();
+  heli_rig_install_signals(); /* again: harmless if rig_main already did */
   if (pthread_create(&writer, NULL, writer_main, NULL) == 0) writer_started = 1;
   else fprintf(stderr, "heli_rig: log writer thread not started: the log is written at exit only\n");
   if (!opt->no_realtime) realtime_setup(sc.rig.lock_memory, sc.rig.realtime);
@@ -374,7 +356,7 @@ int heli_rig_run(const heli_rig_options *opt, heli_rig_result *res) {
   clock_gettime(CLOCK_MONOTONIC, &t0);
   for (k = 0;;) {
     int32_t counts[2];
-    double t = (double)k * T, lat, exec, th_lim, ps_lim, rate_lim, t_read, t_ctrl = 0.0;
+    double t = (double)k * T, lat, exec, t_read, t_ctrl = 0.0;
     long k_next;
     struct timespec end, after_read, c0, c1;
 
@@ -422,86 +404,25 @@ int heli_rig_run(const heli_rig_options *opt, heli_rig_result *res) {
       snprintf(res->msg, sizeof res->msg, "read at t = %.6g s: %s", t, io.msg);
       break;
     }
-    /* SAFETY: encoder jump: farther than the rig can move in the periods since the last reading */
-    if (k_prev >= 0) {
-      int ax;
-      for (ax = 0; ax < 2; ++ax) {
-        double step = fabs((double)counts[ax] - (double)counts_prev[ax]); /* exact: |int32 - int32| < 2^53 */
-        double lim = jump_lim[ax] * (double)(k - k_prev) + RIG_JUMP_MARGIN_COUNTS;
-        if (step > lim) break;
-      }
-      if (ax < 2) {
-        cause = HELI_RIG_FAULT_JUMP;
-        snprintf(res->msg, sizeof res->msg,
-                 "encoder jump at t = %.6g s (period %ld): %s counts %ld -> %ld, more than %.1f counts "
-                 "(rig.rate_limit_deg_s over %ld period(s) + %g counts)",
-                 t, k, ax == 0 ? "pitch" : "yaw", (long)counts_prev[ax], (long)counts[ax],
-                 jump_lim[ax] * (double)(k - k_prev) + RIG_JUMP_MARGIN_COUNTS, k - k_prev,
-                 RIG_JUMP_MARGIN_COUNTS);
-        z[HELI_Z_THETA] = heli_counts_to_rad(&enc, HELI_AXIS_PITCH, counts[0]);
-        z[HELI_Z_PSI] = heli_counts_to_rad(&enc, HELI_AXIS_YAW, counts[1]);
-        break;
-      }
+    /* One period through the shared step (heli_rig_step.h, also used by heli_sim --mode rig). */
+    cause = heli_rig_check_jump(&sens, t, k, counts, res->msg, sizeof res->msg); /* SAFETY */
+    if (cause != 0) {
+      z[HELI_Z_THETA] = heli_counts_to_rad(&sens.enc, HELI_AXIS_PITCH, counts[0]);
+      z[HELI_Z_PSI] = heli_counts_to_rad(&sens.enc, HELI_AXIS_YAW, counts[1]);
+      break;
     }
-    counts_prev[0] = counts[0];
-    counts_prev[1] = counts[1];
-    k_prev = k;
-    z[HELI_Z_THETA] = heli_counts_to_rad(&enc, HELI_AXIS_PITCH, counts[0]);
-    z[HELI_Z_PSI] = heli_counts_to_rad(&enc, HELI_AXIS_YAW, counts[1]);
+    heli_rig_sense(&sens, k, counts, z);
     if (opt->inject_nan >= 0 && k == opt->inject_nan) z[HELI_Z_THETA] = NAN; /* TEST HOOK (--inject-nan) */
-    if (k == 0) { /* start at rest: no filter transient */
-      heli_velfilt_reset(&vf[0], z[HELI_Z_THETA]);
-      heli_velfilt_reset(&vf[1], z[HELI_Z_PSI]);
-    }
-    z[HELI_Z_THETA_DOT] = heli_velfilt_step(&vf[0], z[HELI_Z_THETA]);
-    z[HELI_Z_PSI_DOT] = heli_velfilt_step(&vf[1], z[HELI_Z_PSI]);
-
-    /* SAFETY: readings must be finite and within the rig's limits */
-    for (i = 0; i < HELI_NZ; ++i)
-      if (!isfinite(z[i])) break;
-    if (i < HELI_NZ) {
-      cause = HELI_RIG_FAULT_NONFINITE;
-      snprintf(res->msg, sizeof res->msg, "non-finite state z[%d] at t = %.6g s (period %ld)", i, t, k);
-      break;
-    }
-    th_lim = sc.rig.theta_limit;
-    ps_lim = sc.rig.psi_limit;
-    rate_lim = sc.rig.rate_limit;
-    if (fabs(z[HELI_Z_THETA]) > th_lim || fabs(z[HELI_Z_PSI]) > ps_lim) {
-      cause = HELI_RIG_FAULT_ANGLE;
-      snprintf(res->msg, sizeof res->msg, "angle limit at t = %.6g s: theta %.4g deg, psi %.4g deg", t,
-               z[HELI_Z_THETA] * 57.29577951308232, z[HELI_Z_PSI] * 57.29577951308232);
-      break;
-    }
-    if (fabs(z[HELI_Z_THETA_DOT]) > rate_lim || fabs(z[HELI_Z_PSI_DOT]) > rate_lim) {
-      cause = HELI_RIG_FAULT_RATE;
-      snprintf(res->msg, sizeof res->msg, "rate limit at t = %.6g s: %.4g / %.4g deg/s", t,
-               z[HELI_Z_THETA_DOT] * 57.29577951308232, z[HELI_Z_PSI_DOT] * 57.29577951308232);
-      break;
-    }
-
+    cause = heli_rig_check(&sens, t, k, z, res->msg, sizeof res->msg); /* SAFETY: finite, angle and rate limits */
+    if (cause != 0) break;
     clock_gettime(CLOCK_MONOTONIC, &c0);
-    rc = heli_law_step(&law, t, z);
+    cause = heli_rig_control(&law, t, z, res->msg, sizeof res->msg); /* SAFETY: nothing written on an error */
     clock_gettime(CLOCK_MONOTONIC, &c1);
     t_ctrl = ts_s(&c1) - ts_s(&c0);
-    if (rc != HELI_LAW_OK) { /* SAFETY: never write what the law could not compute */
-      cause = rc == HELI_LAW_ERR_NONFINITE_INPUT || rc == HELI_LAW_ERR_NONFINITE_OUTPUT ? HELI_RIG_FAULT_NONFINITE
-                                                                                         : HELI_RIG_FAULT_LAW;
-      snprintf(res->msg, sizeof res->msg, "control law at t = %.6g s: %s", t, heli_law_strerror(rc));
-      break;
-    }
-    if (!isfinite(law.v[0]) || !isfinite(law.v[1])) { /* SAFETY: defensive, law.v should be finite here */
-      cause = HELI_RIG_FAULT_NONFINITE;
-      snprintf(res->msg, sizeof res->msg, "non-finite voltage at t = %.6g s", t);
-      break;
-    }
-    /* SAFETY: heli_io_write_volts clips again to +-V_MAX and to the DAC range */
-    rc = heli_io_write_volts(&io, law.v);
-    if (rc != HELI_IO_OK) {
-      cause = HELI_RIG_FAULT_IO;
-      snprintf(res->msg, sizeof res->msg, "write at t = %.6g s: %s", t, io.msg);
-      break;
-    }
+    if (cause != 0) break;
+    cause = heli_rig_write(&io, t, law.v, res->msg, sizeof res->msg); /* SAFETY: clip, cable gain, DAC clip */
+    if (cause != 0) break;
+    cause = -1;
 
     if (stall_k >= 0 && k >= stall_k) { /* TEST HOOK (HELI_RIG_INJECT_STALL): miss deadlines on purpose */
       struct timespec d;

@@ -92,6 +92,7 @@ int main(int argc, char **argv) {
   heli_rig_options opt;
   heli_rig_result res;
   int i;
+  heli_rig_install_signals(); /* SAFETY: before the start-up checks, so no signal is lost */
   memset(&opt, 0, sizeof opt);
   opt.run_time = -1.0;
   opt.backend = -1;
