@@ -567,14 +567,24 @@ def rig_realistic_runs(run: Run, ts: float, rates: Sequence[float] = RIG_REALIST
     tp = float(run.vec.values["timing.tp"])
     vmax = _v_max(run)
     res: list[dict[str, Any]] = []
+    jobs = []
+    # the runs are independent: start them all (2 cores), then read them in order
     for mode, rate in [("continuous", math.nan)] + [("rig", float(r)) for r in rates]:
         csv = out / (f"cont_ts{ts:.3f}.csv" if mode == "continuous" else f"rig_{rate:g}Hz.csv")
         cmd = [str(exe), str(scen), "--mode", mode, "-o", str(csv)]
         if mode == "rig":
             cmd += ["--rate", f"{rate:g}", "--decimate", "1"]
-        t0 = time.perf_counter()
-        p = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+        jobs.append((mode, rate, csv, time.perf_counter(),
+                     subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)))
+    for mode, rate, csv, t0, proc in jobs:
+        try:
+            _, err = proc.communicate(timeout=600)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.communicate()
+            raise
         wall = time.perf_counter() - t0
+        p = subprocess.CompletedProcess(proc.args, proc.returncode, "", err)
         row: dict[str, Any] = {"mode": mode, "rate_hz": rate, "rc": p.returncode, "wall_s": wall, "csv": rel(csv),
                                "stderr": p.stderr.strip()}
         if p.returncode == 0:
@@ -796,6 +806,22 @@ def cmd_demo(args: argparse.Namespace) -> int:
                 + (", limits cached)" if lim_cached else ")"))
     except (StepFailed, subprocess.TimeoutExpired, OSError) as e:
         d.check("rig-realistic runs (heli_sim --mode rig)", False, str(e))
+
+    t = time.perf_counter()
+    say("      the proof's inequality (5.39) measured along the paper trajectory (tools/lyapunov.py)")
+    try:
+        import tempfile
+
+        from tools import lyapunov
+
+        with tempfile.TemporaryDirectory() as td:
+            md, nums = lyapunov.report(Path(td))
+        d.extras.setdefault("sections", []).append(md)
+        d.check("Lyapunov study (5.39) ran", True,
+                f"(5.39) holds on {100 * nums['holds_bound']:.1f} % of samples before t_s; |x1| decays like "
+                f"(t_p - t)^{nums['decay_exponent']:.2f} without a freeze ({time.perf_counter() - t:.1f} s)")
+    except Exception as e:  # noqa: BLE001 -- a study that fails is reported as a failed check, not a crash
+        d.check("Lyapunov study (5.39) ran", False, f"{type(e).__name__}: {e}")
 
     return _finish(d, csv)
 

@@ -433,6 +433,9 @@ def write_report(csv_path: str | Path, vec: Vectors, out_dir: str | Path,
 
     L += rig_capacity_section(extras, vec)
 
+    for sec in extras.get("sections") or []:  # further studies, each a Markdown section
+        L += [sec.rstrip(), ""]
+
     L += ["## Figures", ""]
     for name, title in figs:
         L += [f"### {title}", "", f"![{title}]({name})", ""]
