@@ -21,6 +21,11 @@ def _pp(pp: Expr, *names: str) -> list[Expr]:
 def clip(b: Backend, v: Expr, lim: Expr) -> Expr:
     """Saturate ``v`` to [-lim, lim] (SAFETY: the amplifier limit).
 
+    Written with comparisons, not fmin/fmax: C99's fmin/fmax return the other
+    argument when one is NaN, so fmin(fmax(NaN, -lim), lim) would turn a NaN
+    command into -lim volts silently. The comparisons propagate a NaN (both are
+    false), which the C wrapper then refuses (heli_law_step).
+
     Parameters
     ----------
     b : Backend
@@ -31,9 +36,9 @@ def clip(b: Backend, v: Expr, lim: Expr) -> Expr:
     Returns
     -------
     Expr
-        min(max(v, -lim), lim).
+        lim if v > lim, -lim if v < -lim, else v (NaN stays NaN).
     """
-    return b.fmin(b.fmax(v, -lim), lim)
+    return b.if_else(b.lt(lim, v), lim, b.if_else(b.lt(v, -lim), -lim, v))
 
 
 def amplifier(b: Backend, v: Expr, pp: Expr) -> list[Expr]:

@@ -74,7 +74,7 @@ def psi_frozen(
     tau = b.scalar("tau")
     f = psi_family(b, tau, tp, kind, m)
     df = b.diff(f, tau)
-    tau_t = b.fmin(t, ts)
+    tau_t = b.if_else(b.lt(t, ts), t, ts)  # min(t, ts), NaN-propagating (see plant.clip)
     psi = b.subs(f, [(tau, tau_t)])
     psi_dot = b.if_else(b.lt(t, ts), b.subs(df, [(tau, tau_t)]), 0)
     return psi, psi_dot
