@@ -36,10 +36,21 @@ def _check(args: argparse.Namespace) -> int:
     return 0
 
 
-def _schema(args: argparse.Namespace) -> int:
+README_BEGIN = "<!-- schema:begin -->"
+README_END = "<!-- schema:end -->"
+
+
+def schema_table() -> str:
+    """The scenario keys as a Markdown table.
+
+    Returns
+    -------
+    str
+        The table, one line per key of :data:`models.scenario.SCHEMA`.
+    """
     from models.scenario import SCHEMA
-    print("| key | type | unit | default | range / choices | meaning |")
-    print("|---|---|---|---|---|---|")
+
+    lines = ["| key | type | unit | default | range / choices | meaning |", "|---|---|---|---|---|---|"]
     for k in SCHEMA:
         if k.kind == "enum":
             rng = ", ".join(f"`{c}`" for c in k.choices)
@@ -50,7 +61,34 @@ def _schema(args: argparse.Namespace) -> int:
             rng = ""
         kind = k.kind + (f"[{k.n}]" if k.kind == "vector" else f"[{k.n}x{k.n}]" if k.kind == "matrix" else "")
         default = "**required**" if k.default is None else f"`{k.default}`"
-        print(f"| `{k.path}` | {kind} | {k.unit} | {default} | {rng} | {k.doc} |")
+        lines.append(f"| `{k.path}` | {kind} | {k.unit} | {default} | {rng} | {k.doc} |")
+    return "\n".join(lines) + "\n"
+
+
+def readme_with_schema(text: str) -> str:
+    """README text with the schema table between the markers replaced.
+
+    Parameters
+    ----------
+    text : str
+        README text containing :data:`README_BEGIN` and :data:`README_END`.
+
+    Returns
+    -------
+    str
+        The updated text.
+    """
+    i, j = text.index(README_BEGIN) + len(README_BEGIN), text.index(README_END)
+    return text[:i] + "\n" + schema_table() + text[j:]
+
+
+def _schema(args: argparse.Namespace) -> int:
+    if args.update_readme:
+        p = gen.ROOT / "README.md"
+        p.write_text(readme_with_schema(p.read_text(encoding="utf-8")), encoding="utf-8")
+        print(f"codegen: updated the scenario table in {p.name}")
+        return 0
+    sys.stdout.write(schema_table())
     return 0
 
 
@@ -72,7 +110,9 @@ def main(argv: list[str] | None = None) -> int:
     sub = ap.add_subparsers(dest="cmd", required=True)
     sub.add_parser("generate", help="regenerate generated/ from models/").set_defaults(fn=_generate)
     sub.add_parser("check", help="fail (exit 1) if generated/ does not match models/").set_defaults(fn=_check)
-    sub.add_parser("schema", help="print the scenario keys as a Markdown table").set_defaults(fn=_schema)
+    sp = sub.add_parser("schema", help="print the scenario keys as a Markdown table")
+    sp.add_argument("--update-readme", action="store_true", help="write the table into README.md")
+    sp.set_defaults(fn=_schema)
     args = ap.parse_args(argv)
     try:
         return int(args.fn(args))

@@ -29,8 +29,9 @@ OPTIONS_FILE = ROOT / "codegen" / "options.json"
 GENERATOR = "heli codegen (python -m codegen generate)"
 FIX_COMMAND = "make generate   (or: .venv/bin/python -m codegen generate)"
 
-#: Files whose contents shape the generated output (relative to ROOT).
-SOURCE_GLOBS = ("models/*.py", "codegen/*.py", "codegen/options.json")
+#: Files whose contents shape the generated output (relative to ROOT). The
+#: command line (codegen/__main__.py) and the ctypes loader do not.
+SOURCE_GLOBS = ("models/*.py", "codegen/exports.py", "codegen/generate.py", "codegen/options.json")
 
 
 class GenerateError(ValueError):
