@@ -153,8 +153,9 @@ def build(e: Export, options: dict[str, object]) -> ca.Function:
         out = [ca.vertcat(*closedloop.rhs(B, *a))]
     elif e.name == "heli_cl_rk4":
         t, dt, x, refp, pc, pp = a
+        # every stage of the step on the same side of t_s as the step's start (see timing.psi_frozen)
         out = [ca.vertcat(*closedloop.rk4(
-            lambda tt, xx: closedloop.rhs(B, tt, xx, refp, pc, pp), t, dt, x))]
+            lambda tt, xx: closedloop.rhs(B, tt, xx, refp, pc, pp, t_regime=t), t, dt, x))]
     elif e.name == "heli_sampled_step":
         s_next, v_cmd = sampled.step(B, *a)
         out = [ca.vertcat(*s_next), ca.vertcat(*v_cmd)]

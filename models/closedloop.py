@@ -13,7 +13,8 @@ from models.controller import controller
 from models.reference import reference
 
 
-def rhs(b: Backend, t: Expr, x: Expr, refp: Expr, pc: Expr, pp: Expr) -> list[Expr]:
+def rhs(b: Backend, t: Expr, x: Expr, refp: Expr, pc: Expr, pp: Expr,
+        t_regime: Expr | None = None) -> list[Expr]:
     """dX/dt of the closed loop.
 
     Parameters
@@ -25,7 +26,10 @@ def rhs(b: Backend, t: Expr, x: Expr, refp: Expr, pc: Expr, pp: Expr) -> list[Ex
     x : Expr
         Closed-loop state X, shape (11,).
     refp, pc, pp : Expr
-        Reference (6,), controller (31,) and plant (14,) parameters.
+        Reference (6,), controller (30,) and plant (14,) parameters.
+    t_regime : Expr, optional
+        Start of the integrator step: decides the side of the freeze time t_s
+        for every stage of the step (:func:`models.timing.psi_frozen`).
 
     Returns
     -------
@@ -34,7 +38,7 @@ def rhs(b: Backend, t: Expr, x: Expr, refp: Expr, pc: Expr, pp: Expr) -> list[Ex
     """
     r = reference(b, t, refp)
     z, est = x[0:4], x[4:11]
-    c = controller(b, t, z, r, est, pc, pp)
+    c = controller(b, t, z, r, est, pc, pp, t_regime)
     return list(plant.rhs(b, z, c["v_cmd"], pp)) + list(c["est_dot"])
 
 

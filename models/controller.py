@@ -71,7 +71,7 @@ def _virtual(
 
 
 def controller(
-    b: Backend, t: Expr, z: Expr, r: Expr, est: Expr, pc: Expr, pp: Expr
+    b: Backend, t: Expr, z: Expr, r: Expr, est: Expr, pc: Expr, pp: Expr, t_regime: Expr | None = None
 ) -> dict[str, list[Expr]]:
     """One evaluation of the control law.
 
@@ -91,6 +91,8 @@ def controller(
         Controller parameters PC, shape (30,).
     pp : Expr
         Plant parameters PP, shape (14,) (K for the input path, V limits).
+    t_regime : Expr, optional
+        Passed to :func:`models.timing.psi_frozen` (integrators only).
 
     Returns
     -------
@@ -108,7 +110,7 @@ def controller(
     ups1, ups2, q1, qp, q2, qy = (p(n) for n in ("ups1", "ups2", "q1", "qp", "q2", "qy"))
     tp, ts, kind, m, path = (p(n) for n in ("tp", "ts", "psi_kind", "psi_m", "input_path"))
 
-    psi, psi_dot = psi_frozen(b, t, tp, ts, kind, m)
+    psi, psi_dot = psi_frozen(b, t, tp, ts, kind, m, t_regime)
 
     x1, s1, h1, h1_dot = _virtual(b, g1, q1, psi, psi_dot, z[0], z[1], r[0], r[1], "p")
     x3, s2, h2, h2_dot = _virtual(b, g3, q2, psi, psi_dot, z[2], z[3], r[3], r[4], "y")

@@ -49,7 +49,7 @@ def psi_family(b: Backend, tau: Expr, tp: Expr, kind: Expr, m: Expr) -> Expr:
 
 
 def psi_frozen(
-    b: Backend, t: Expr, tp: Expr, ts: Expr, kind: Expr, m: Expr
+    b: Backend, t: Expr, tp: Expr, ts: Expr, kind: Expr, m: Expr, t_regime: Expr | None = None
 ) -> tuple[Expr, Expr]:
     """psi(t) held from the freeze time t_s on, and its time derivative.
 
@@ -63,18 +63,34 @@ def psi_frozen(
         Prescribed time and freeze time (s), ts < tp.
     kind, m : Expr
         Family selector and exponent, see :func:`psi_family`.
+    t_regime : Expr, optional
+        The time whose side of t_s decides the regime (default ``t``). A
+        fixed-step integrator passes the start of its step, so that all stages
+        of a step use the same branch of this piecewise law: the step that
+        ends at t_s integrates the live psi up to t_s (its stages may look a
+        little past t_s; the argument is capped halfway between t_s and t_p so
+        it never reaches t_p), and the next step starts frozen -- what a
+        solver with a breakpoint at t_s does. Without it, the RK4 step ending
+        at t_s mixes both branches and loses its order there.
 
     Returns
     -------
     psi : Expr
-        psi(min(t, ts)).
+        psi(min(t, ts)) (with ``t_regime``: psi(t) while t_regime < ts).
     psi_dot : Expr
         d psi/dt for t < ts (by symbolic differentiation), 0 for t >= ts.
     """
     tau = b.scalar("tau")
     f = psi_family(b, tau, tp, kind, m)
     df = b.diff(f, tau)
-    tau_t = b.if_else(b.lt(t, ts), t, ts)  # min(t, ts), NaN-propagating (see plant.clip)
+    if t_regime is None:
+        live = b.lt(t, ts)
+        tau_live = t
+    else:
+        live = b.lt(t_regime, ts)
+        cap = ts + 0.5 * (tp - ts)
+        tau_live = b.if_else(b.lt(t, cap), t, cap)
+    tau_t = b.if_else(live, tau_live, ts)  # NaN-propagating comparisons (see plant.clip)
     psi = b.subs(f, [(tau, tau_t)])
-    psi_dot = b.if_else(b.lt(t, ts), b.subs(df, [(tau, tau_t)]), 0)
+    psi_dot = b.if_else(live, b.subs(df, [(tau, tau_t)]), 0)
     return psi, psi_dot

@@ -181,11 +181,16 @@ class MpReference:
 
             return plant_rk4
         if name == "heli_cl_rk4":
-            rhs = self._build("heli_cl_rhs")
+            # the closed-loop rhs with the freeze regime decided by the step's start (as the export)
+            e_rhs = by_name("heli_cl_rhs")
+            rargs = _symbols(e_rhs) + [S.sym("t_regime", 1)]
+            t_s, x_s, refp_s, pc_s, pp_s, tr_s = rargs
+            rexprs = closedloop.rhs(S, t_s[0], x_s, refp_s, pc_s, pp_s, t_regime=tr_s[0])
+            rfn = _lambdify(rargs, [sp.sympify(o) for o in rexprs])
 
             def cl_rk4(a: list[list[Any]]) -> list[list[Any]]:
                 (t,), (dt,), x, refp, pc, pp = a
-                return [_rk4(lambda tt, xx: rhs([[tt], xx, refp, pc, pp])[0], t, dt, x)]
+                return [_rk4(lambda tt, xx: list(rfn(tt, *xx, *refp, *pc, *pp, t)), t, dt, x)]
 
             return cl_rk4
         if name == "heli_sampled_step":
