@@ -207,17 +207,23 @@ def test_encoder_and_velocity_filter_in_the_log(bindir: Path, scenario: Path, tm
     assert c["theta_dot"][0] == 0.0 and c["psi_dot"][0] == 0.0
     from tools.sampling import velfilt_coefficients
 
+    # A skipped period (overrun) is stepped with the angle interpolated between the two readings
+    # (heli_rig_sense), so the independent evaluation does the same and always applies.
     periods = np.rint(c["t"] * 1000).astype(int)
-    if np.all(np.diff(periods) == 1):  # no overrun skipped a period: the filter saw every sample
-        b0, b2, a1, a2 = velfilt_coefficients(2 * math.pi * 20, 0.85, 1e-3)
-        for col, rate in (("theta", "theta_dot"), ("psi", "psi_dot")):
-            x = c[col]
-            s1 = s2 = b2 * x[0]
-            y = np.empty_like(x)
-            for i, xi in enumerate(x):
-                y[i] = b0 * xi + s1
-                s1, s2 = -a1 * y[i] + s2, b2 * xi - a2 * y[i]
-            np.testing.assert_allclose(c[rate], y, rtol=1e-9, atol=1e-9)
+    b0, b2, a1, a2 = velfilt_coefficients(2 * math.pi * 20, 0.85, 1e-3)
+    for col, rate in (("theta", "theta_dot"), ("psi", "psi_dot")):
+        x = c[col]
+        s1 = s2 = b2 * x[0]
+        y = np.empty_like(x)
+        for i, xi in enumerate(x):
+            gap = periods[i] - periods[i - 1] if i else 1
+            for j in range(1, gap):  # the skipped periods
+                xj = x[i - 1] + (j / gap) * (xi - x[i - 1])
+                yj = b0 * xj + s1
+                s1, s2 = -a1 * yj + s2, b2 * xj - a2 * yj
+            y[i] = b0 * xi + s1
+            s1, s2 = -a1 * y[i] + s2, b2 * xi - a2 * y[i]
+        np.testing.assert_allclose(c[rate], y, rtol=1e-9, atol=1e-9)
 
 
 # ------------------------------------------------------------------ safe stops
@@ -413,10 +419,32 @@ def test_quanser_watchdog_expiry_is_a_fault(bindir: Path, scenario: Path, tmp_pa
     assert names(calls)[-len(CLOSE_SEQ):] == CLOSE_SEQ
 
 
+def test_quanser_failed_0V_write_leaves_the_watchdog_to_expire(bindir: Path, scenario: Path,
+                                                               tmp_path: Path) -> None:
+    """The safe-stop 0 V write fails (all 3 attempts): exit 1, never 'success'; the watchdog is not stopped or
+    cleared, so its 0 V expiration state takes over; the log does not claim 0 V."""
+    # writes: 1 at open, 300 in the loop (0.3 s at 1 kHz); the 302nd and every later one fail
+    r, calls = run_qdouble(bindir, scenario, tmp_path, HIL_DOUBLE_FAIL="hil_write_analog:302")
+    assert r.returncode == EXIT_FAULT, r.stderr
+    assert "BUT THE 0 V WRITE REPORTED AN ERROR" in r.stderr
+    n = names(calls)
+    first_fail = next(i for i, c in enumerate(calls) if c[0] == "hil_write_analog" and "ERROR" in c)
+    tail = n[first_fail:]
+    assert sum(1 for c in calls[first_fail:] if c[0] == "hil_write_analog" and "ERROR" in c) == 3  # retried
+    assert "hil_watchdog_stop" not in tail and "hil_watchdog_clear" not in tail
+    assert tail[-1] == "hil_close"
+    st = read_stats(tmp_path / "q.csv")
+    assert st["last_dac"] != [0.0, 0.0]
+    d = read_log(tmp_path / "q.csv")
+    assert d["row_kind"][-1] == 1 and math.isnan(d["V_p"][-1])
+
+
 def test_plain_rig_build_has_no_quanser_backend(bindir: Path, scenario: Path) -> None:
+    if "QUANSER_SDK_DIR:PATH=/" in (bindir / "CMakeCache.txt").read_text():
+        pytest.skip("this build has the Quanser SDK")
     r = run([str(bindir / "heli_rig"), str(scenario), "--backend", "quanser"])
-    if r.returncode == EXIT_USAGE:  # built without QUANSER_SDK_DIR
-        assert "not compiled in" in r.stderr
+    assert r.returncode == EXIT_USAGE
+    assert "not compiled in" in r.stderr
 
 
 # ------------------------------------------------------------ bad configurations

@@ -95,22 +95,36 @@ def test_rig_realistic_tracks_like_continuous(sim: Path, tmp_path: Path) -> None
 
 
 def test_noise_and_delay(sim: Path, tmp_path: Path) -> None:
-    """--noise-counts is seeded (same seed, same run); --delay 1 writes the previous period's volts."""
+    """--noise-counts is seeded (same seed, same run); --delay 1 writes the previous period's volts.
+
+    1 count of noise: the rig's encoder-jump check (rig.rate_limit_deg_s per period
+    plus 4 counts, 8.6 counts on pitch at 1 kHz) stays quiet; Gaussian noise of
+    2 counts trips it within seconds, as it would on the rig (test below).
+    """
     a, b, c, dl = (tmp_path / f"{n}.csv" for n in "abcd")
     base = [sim, RIG, "--mode", "rig", "--t-end", "3", "--decimate", "1"]
     for out, extra in ((a, ["--seed", "7"]), (b, ["--seed", "7"]), (c, ["--seed", "8"])):
-        r = run([*base, "--noise-counts", "2", *extra, "-o", out])
+        r = run([*base, "--noise-counts", "1", *extra, "-o", out])
         assert r.returncode == EXIT_OK, r.stderr
-        assert "encoder noise 2 counts" in r.stderr
+        assert "encoder noise 1 counts" in r.stderr
     assert a.read_bytes() == b.read_bytes() and a.read_bytes() != c.read_bytes()
     da = read_csv(a)
     q = np.round((da["theta"] - np.radians(-40.5)) / (-2 * np.pi / 4096))
-    assert 1.0 < np.std(da["count_p"] - q) < 3.0  # about 2 counts of noise
+    assert 0.6 < np.std(da["count_p"] - q) < 1.5  # about 1 count of noise
     r = run([*base, "--delay", "1", "-o", dl])
     assert r.returncode == EXIT_OK, r.stderr
     dd = read_csv(dl)
     assert dd["dac_p"][0] == 0.0  # nothing computed before period 0
     np.testing.assert_allclose(dd["dac_p"][1:-1], np.clip(dd["V_p"][:-2], -24, 24) / 5.0, rtol=0, atol=1e-12)
+
+
+def test_noisy_encoders_trip_the_jump_check_as_on_the_rig(sim: Path, tmp_path: Path) -> None:
+    """heli_sim --mode rig runs the rig's encoder-jump check: 3 counts of noise trip it (safe stop, exit 1)."""
+    out = tmp_path / "n.csv"
+    r = run([sim, RIG, "--mode", "rig", "--t-end", "10", "--decimate", "1", "--noise-counts", "3", "--seed", "1",
+             "-o", out])
+    assert r.returncode == 1, r.stderr
+    assert "encoder jump" in r.stderr
 
 
 def test_refusal_and_override_heli_sim(sim: Path, tmp_path: Path) -> None:

@@ -26,6 +26,8 @@ typedef struct {
   double jump_lim[HELI_NAXES];               /* counts: the largest physical step in one period */
   int32_t counts_prev[HELI_NAXES];           /* last accepted reading */
   long k_prev;                               /* its period, -1 before the first */
+  double ang_sensed[HELI_NAXES];             /* angles of the last sensed period */
+  long k_sensed;                             /* that period, -1 before the first */
 } heli_rig_sensor;
 
 /* SAFETY: an encoder step larger than rig.rate_limit * T * (periods since the
@@ -44,7 +46,11 @@ int heli_rig_sensor_init(heli_rig_sensor *s, const heli_scenario *sc, double T, 
 int heli_rig_check_jump(heli_rig_sensor *s, double t, long k, const int32_t counts[2], char *msg, size_t msglen);
 
 /* Counts of period k -> z = [theta, theta_dot, psi, psi_dot]: angles from the
- * counts, rates from the velocity filter (reset at rest at k = 0). */
+ * counts, rates from the velocity filter (reset at rest at k = 0). When periods
+ * were skipped (an overrun), the filter is first stepped through them with the
+ * angle interpolated linearly between the two readings, so that its state
+ * stays that of a filter at period T (one step over several periods' motion
+ * would inflate the rate estimate by that factor). */
 void heli_rig_sense(heli_rig_sensor *s, long k, const int32_t counts[2], double z[HELI_NZ]);
 
 /* SAFETY: the measured state must be finite and within rig.theta/psi/rate

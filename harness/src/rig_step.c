@@ -25,6 +25,8 @@ int heli_rig_sensor_init(heli_rig_sensor *s, const heli_scenario *sc, double T, 
   s->jump_lim[HELI_AXIS_YAW] = sc->rig.rate_limit * T / fabs(heli_encoder_gain(&s->enc, HELI_AXIS_YAW));
   s->counts_prev[0] = s->counts_prev[1] = 0;
   s->k_prev = -1;
+  s->ang_sensed[0] = s->ang_sensed[1] = 0.0;
+  s->k_sensed = -1;
   return 0;
 }
 
@@ -53,10 +55,21 @@ int heli_rig_check_jump(heli_rig_sensor *s, double t, long k, const int32_t coun
 void heli_rig_sense(heli_rig_sensor *s, long k, const int32_t counts[2], double z[HELI_NZ]) {
   z[HELI_Z_THETA] = heli_counts_to_rad(&s->enc, HELI_AXIS_PITCH, counts[0]);
   z[HELI_Z_PSI] = heli_counts_to_rad(&s->enc, HELI_AXIS_YAW, counts[1]);
-  if (k == 0) { /* start at rest: no filter transient */
+  if (k == 0 || s->k_sensed < 0) { /* start at rest: no filter transient */
     heli_velfilt_reset(&s->vf[HELI_AXIS_PITCH], z[HELI_Z_THETA]);
     heli_velfilt_reset(&s->vf[HELI_AXIS_YAW], z[HELI_Z_PSI]);
+  } else if (k - s->k_sensed > 1) { /* skipped periods: step the filter through them */
+    long j, n = k - s->k_sensed;
+    for (j = 1; j < n; ++j) {
+      double a = (double)j / (double)n;
+      (void)heli_velfilt_step(&s->vf[HELI_AXIS_PITCH],
+                              s->ang_sensed[0] + a * (z[HELI_Z_THETA] - s->ang_sensed[0]));
+      (void)heli_velfilt_step(&s->vf[HELI_AXIS_YAW], s->ang_sensed[1] + a * (z[HELI_Z_PSI] - s->ang_sensed[1]));
+    }
   }
+  s->ang_sensed[0] = z[HELI_Z_THETA];
+  s->ang_sensed[1] = z[HELI_Z_PSI];
+  s->k_sensed = k;
   z[HELI_Z_THETA_DOT] = heli_velfilt_step(&s->vf[HELI_AXIS_PITCH], z[HELI_Z_THETA]);
   z[HELI_Z_PSI_DOT] = heli_velfilt_step(&s->vf[HELI_AXIS_YAW], z[HELI_Z_PSI]);
 }

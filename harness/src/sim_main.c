@@ -384,6 +384,8 @@ static int run_rig(FILE *out, const heli_scenario *sc, heli_law *law, double T, 
     memcpy(ztrue, plant->z, sizeof ztrue);
     if (o->noise_counts > 0.0)
       for (i = 0; i < 2; ++i) counts[i] = add_noise(counts[i], o->noise_counts);
+    cause = heli_rig_check_jump(&sens, t, k, counts, msg, sizeof msg); /* SAFETY: as the rig loop */
+    if (cause) break;
     heli_rig_sense(&sens, k, counts, zm);
     inject_fault(t, zm); /* test hook (--fault-nan-at): the NaN reaches the rig's checks */
     cause = heli_rig_check(&sens, t, k, zm, msg, sizeof msg);

@@ -34,6 +34,7 @@
 #define _POSIX_C_SOURCE 200809L
 #include <stdio.h>
 #include <string.h>
+#include <time.h>
 
 #include "heli_io.h"
 
@@ -47,6 +48,8 @@ typedef struct {
   t_card card;
   t_task task;
   int card_open, task_created, task_started, watchdog_started;
+  int zero_failed;     /* the 0 V safe-stop write failed: let the watchdog force 0 V */
+  double wd_timeout_s; /* watchdog timeout (s) */
 } quanser_ctx;
 
 static quanser_ctx qctx; /* static: no allocation */
@@ -63,7 +66,16 @@ static void q_msg(heli_io *io, const char *what, t_error e) {
 static void q_teardown(void) {
   if (qctx.task_started) hil_task_stop(qctx.task);
   if (qctx.task_created) hil_task_delete(qctx.task);
-  if (qctx.watchdog_started) {
+  if (qctx.watchdog_started && qctx.zero_failed) {
+    /* SAFETY: the 0 V write failed, so the hardware watchdog is the only thing that
+     * can bring the outputs to 0 V: stop reloading it (we do), wait past its timeout
+     * so it expires to its 0 V expiration state, and do NOT stop or clear it. */
+    double w = 2.0 * qctx.wd_timeout_s + 0.01;
+    struct timespec d;
+    d.tv_sec = (time_t)w;
+    d.tv_nsec = (long)((w - (double)d.tv_sec) * 1e9);
+    nanosleep(&d, NULL);
+  } else if (qctx.watchdog_started) {
     hil_watchdog_stop(qctx.card);
     hil_watchdog_clear(qctx.card);
   }
@@ -84,6 +96,7 @@ static int q_open(heli_io *io, const heli_io_config *cfg) {
   t_error e;
   const char *what;
   if (wd_timeout < 0.01) wd_timeout = 0.01;
+  qctx.wd_timeout_s = wd_timeout;
   if (buffer < 2) buffer = 2;
   memset(&qctx, 0, sizeof qctx);
   io->ctx = &qctx;
@@ -155,12 +168,15 @@ static int q_write(heli_io *io, const double dac[2]) {
 
 static int q_safe_stop(heli_io *io) {
   static const t_double zero_v[2] = {0.0, 0.0};
-  t_error e = hil_write_analog(qctx.card, q_ao, 2, zero_v); /* SAFETY: 0 V, the last write */
-  if (e < 0) {
-    q_msg(io, "hil_write_analog (safe stop)", e);
-    return HELI_IO_ERR_WRITE;
+  t_error e = 0;
+  int attempt;
+  for (attempt = 0; attempt < 3; ++attempt) { /* SAFETY: 0 V, the last write; retried */
+    e = hil_write_analog(qctx.card, q_ao, 2, zero_v);
+    if (e >= 0) return HELI_IO_OK;
   }
-  return HELI_IO_OK;
+  qctx.zero_failed = 1; /* SAFETY: q_teardown leaves the watchdog to expire to 0 V */
+  q_msg(io, "hil_write_analog (safe stop, 3 attempts)", e);
+  return HELI_IO_ERR_WRITE;
 }
 
 static void q_close(heli_io *io) {

@@ -340,9 +340,28 @@ int heli_rig_run(const heli_rig_options *opt, heli_rig_result *res) {
   /* ---- start-up: pre-fault static buffers, threads, locking, priorities ---- */
   memset(ring, 0, sizeof ring);
   heli_rig_install_signals(); /* again: harmless if rig_main already did */
-  if (pthread_create(&writer, NULL, writer_main, NULL) == 0) writer_started = 1;
-  else fprintf(stderr, "heli_rig: log writer thread not started: the log is written at exit only\n");
+  {
+    /* The writer thread blocks the stop signals, so that they reach the loop's thread. */
+    sigset_t all, old_mask;
+    sigemptyset(&all);
+    sigaddset(&all, SIGINT);
+    sigaddset(&all, SIGTERM);
+    sigaddset(&all, SIGHUP);
+    pthread_sigmask(SIG_BLOCK, &all, &old_mask);
+    if (pthread_create(&writer, NULL, writer_main, NULL) == 0) writer_started = 1;
+    pthread_sigmask(SIG_SETMASK, &old_mask, NULL);
+  }
+  if (!writer_started && log_file) { /* SAFETY: the rig is never run without its log */
+    fprintf(stderr, "heli_rig: cannot start the log writer thread (nothing was started)\n");
+    fclose(log_file);
+    log_file = NULL;
+    return HELI_RIG_EXIT_USAGE;
+  }
   if (!opt->no_realtime) realtime_setup(sc.rig.lock_memory, sc.rig.realtime);
+  if (stop_signal) { /* SAFETY: a signal during start-up: do not open the backend at all */
+    cause = HELI_RIG_END_SIGNAL;
+    goto safe_stop;
+  }
 
   rc = heli_io_open(&io, ops, &cfg);
   if (rc != HELI_IO_OK) {
@@ -447,9 +466,8 @@ int heli_rig_run(const heli_rig_options *opt, heli_rig_result *res) {
     } else {
       streak = 0;
     }
+    fill_row(row, t, z, &law, 1); /* before integrating: the row holds the estimates the law used */
     heli_law_integrate(&law, T * (double)(k_next - k));
-
-    fill_row(row, t, z, &law, 1);
     row[HELI_NCSV + 0] = ROW_CONTROL;
     row[HELI_NCSV + 1] = counts[0];
     row[HELI_NCSV + 2] = counts[1];
@@ -487,8 +505,9 @@ safe_stop:
   res->last_dac[1] = io.last_dac[1];
   clock_gettime(CLOCK_MONOTONIC, &now);
   fill_row(row, (double)k * T, z, &law, 0);
-  row[13 + HELI_NDIAG + HELI_V_V_P] = 0.0; /* V_p: what was written */
-  row[13 + HELI_NDIAG + HELI_V_V_Y] = 0.0; /* V_y */
+  /* V_p, V_y: what was written -- 0 V, or NaN when the 0 V write failed (dac_* then keep the last values) */
+  row[13 + HELI_NDIAG + HELI_V_V_P] = res->safe_stop_rc == HELI_IO_OK ? 0.0 : NAN;
+  row[13 + HELI_NDIAG + HELI_V_V_Y] = res->safe_stop_rc == HELI_IO_OK ? 0.0 : NAN;
   row[HELI_NCSV + 0] = ROW_SAFE_STOP;
   row[HELI_NCSV + 3] = io.last_dac[0];
   row[HELI_NCSV + 4] = io.last_dac[1];
@@ -536,6 +555,7 @@ safe_stop:
           res->safe_stop_rc == HELI_IO_OK ? "" : ", BUT THE 0 V WRITE REPORTED AN ERROR", heli_rig_cause_name(cause),
           res->msg);
   write_stats(opt, res);
+  if (res->safe_stop_rc != HELI_IO_OK) return HELI_RIG_EXIT_FAULT; /* SAFETY: never report success then */
   if (cause == HELI_RIG_END_RUN_TIME) return HELI_RIG_EXIT_OK;
   if (cause == HELI_RIG_END_SIGNAL) return HELI_RIG_EXIT_SIGNAL_BASE + res->signal;
   return HELI_RIG_EXIT_FAULT;
