@@ -233,6 +233,8 @@ def _check_value(key: Key, v: Any) -> Any:
     if key.kind == "string":
         if not isinstance(v, str):
             raise ScenarioError(f"{key.path}: expected a string, got {type(v).__name__}")
+        if "\x00" in v:  # the C reader's strings end at a NUL: refuse it on both sides
+            raise ScenarioError(f"{key.path}: NUL character in a string")
         return v
     if key.kind == "enum":
         if not isinstance(v, str) or v not in key.choices:
@@ -367,6 +369,11 @@ def read_json(path: str | Path) -> Any:
         raise ScenarioError(f"{p}: cannot read: {e.strerror}") from None
     except UnicodeDecodeError:
         raise ScenarioError(f"{p}: not UTF-8 text") from None
+    nul = _escaped_nul(text)
+    if nul >= 0:  # the C reader's strings end at a NUL: refuse it on both sides, at the JSON level
+        line = text.count("\n", 0, nul) + 1
+        col = nul - (text.rfind("\n", 0, nul) + 1) + 1
+        raise ScenarioError(f"{p}: invalid JSON at line {line} column {col}: NUL character (\\u0000) in a string")
     try:
         return json.loads(text, parse_constant=_reject_constant)
     except json.JSONDecodeError as e:
@@ -379,6 +386,26 @@ def read_json(path: str | Path) -> Any:
         line = text.count("\n", 0, pos) + 1
         col = pos - (text.rfind("\n", 0, pos) + 1) + 1
         raise ScenarioError(f"{p}: invalid JSON at line {line} column {col}: {e.name} is not valid JSON") from None
+
+
+def _escaped_nul(text: str) -> int:
+    """Offset of the first escaped NUL (backslash-u0000) inside a JSON string, or -1."""
+    in_str = False
+    i, n = 0, len(text)
+    while i < n:
+        c = text[i]
+        if in_str:
+            if c == "\\":
+                if text.startswith("u0000", i + 1):
+                    return i
+                i += 2
+                continue
+            if c == '"':
+                in_str = False
+        elif c == '"':
+            in_str = True
+        i += 1
+    return -1
 
 
 class _ConstantError(Exception):

@@ -371,6 +371,7 @@ def names(calls: list[list[str]]) -> list[str]:
 def test_quanser_call_order(bindir: Path, scenario: Path, tmp_path: Path) -> None:
     r, calls = run_qdouble(bindir, scenario, tmp_path)
     assert r.returncode == EXIT_OK, r.stderr
+    assert "gain check from rest at the rest angle (-40.5 deg)" in r.stderr  # where the real rig starts
     n = names(calls)
     assert n[: len(OPEN_SEQ)] == OPEN_SEQ
     assert calls[1][1:] == ["0", "1", "4", "4"]            # 4X quadrature on encoders 0, 1

@@ -188,6 +188,10 @@ def _bad_files(base: dict[str, Any]) -> dict[str, str]:
         "control_char_in_string": text.replace('"paper:', '"pa\x01per:'),
         "control_char_outside": text.replace('"gains": {', '"gains":\x0b{'),
         "bom": "\ufeff" + text,
+        # an escaped NUL: cJSON would cut the string short there (review finding)
+        "nul_escape_in_enum": text.replace('"tp_over"', '"tp_over\\u0000junk"'),
+        "nul_escape_in_key": text.replace('"gamma1"', '"gamma1\\u0000x"'),
+        "nul_escape_in_name": text.replace('"paper:', '"pa\\u0000per:'),
     }
     return bad
 

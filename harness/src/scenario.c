@@ -182,6 +182,13 @@ static int strict_precheck(const char *text, size_t n, size_t *off, const char *
         return -1;
       }
       if (c == '\\') {
+        /* cJSON strings end at a NUL: an escaped NUL would silently cut a key or value short */
+        if (i + 5 < n && u[i + 1] == 'u' && u[i + 2] == '0' && u[i + 3] == '0' && u[i + 4] == '0' &&
+            u[i + 5] == '0') {
+          *off = i;
+          *why = "NUL character (\\u0000) in a string";
+          return -1;
+        }
         i += 2;
         continue;
       }

@@ -167,6 +167,17 @@ int main(int argc, char **argv) {
     struct timespec c0, c1;
     double T = 1.0 / check_sc.rig.sample_rate_hz;
     double run_time = opt.run_time >= 0.0 ? opt.run_time : check_sc.rig.run_time_s;
+    int backend = opt.backend >= 0 ? opt.backend : check_sc.rig.backend;
+    if (backend == HELI_BACKEND_QUANSER) {
+      /* SAFETY: the real rig starts at rest at the rest angle (encoders zeroed there), not at the
+       * scenario's z(0): check the gain along the run the rig will actually make. */
+      check_sc.x0[HELI_Z_THETA] = check_sc.rig.theta_rest;
+      check_sc.x0[HELI_Z_THETA_DOT] = 0.0;
+      check_sc.x0[HELI_Z_PSI] = 0.0;
+      check_sc.x0[HELI_Z_PSI_DOT] = 0.0;
+      fprintf(stderr, "heli_rig: gain check from rest at the rest angle (%.4g deg), where the rig starts\n",
+              check_sc.rig.theta_rest * 57.29577951308232);
+    }
     clock_gettime(CLOCK_MONOTONIC, &c0);
     crc = heli_limit_check(&check_sc, T, run_time, HELI_LIMIT_SENSING_FILTER, &check_res, cmsg, sizeof cmsg);
     clock_gettime(CLOCK_MONOTONIC, &c1);
