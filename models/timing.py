@@ -90,7 +90,7 @@ def psi_frozen(
         live = b.lt(t_regime, ts)
         cap = ts + 0.5 * (tp - ts)
         tau_live = b.if_else(b.lt(t, cap), t, cap)
-    tau_t = b.if_else(live, tau_live, ts)  # NaN-propagating comparisons (see plant.clip)
+    tau_t = b.if_else(live, tau_live, ts)  # a NaN t gives psi(ts); heli_law_step refuses a NaN t
     psi = b.subs(f, [(tau, tau_t)])
     psi_dot = b.if_else(live, b.subs(df, [(tau, tau_t)]), 0)
     return psi, psi_dot

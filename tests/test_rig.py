@@ -74,7 +74,9 @@ def write_scenario(path: Path, ts: float = 0.5, **rig: object) -> Path:
     """
     sc = json.loads((ROOT / "scenarios" / "paper.json").read_text())
     sc["timing"]["ts"] = ts
-    sc["rig"] = {"run_time_s": 5.0, **rig}
+    # max_overrun_streak: these tests are about tracking and safe stops, not timing; a loaded
+    # 2-core CI machine can miss ten 1 ms deadlines in a row (the overrun fault has its own test).
+    sc["rig"] = {"run_time_s": 5.0, "max_overrun_streak": 1000, **rig}
     path.write_text(json.dumps(sc, indent=1))
     return path
 

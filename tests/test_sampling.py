@@ -65,13 +65,24 @@ def test_the_paper_freeze_time_is_beyond_what_1khz_carries(vec):
     assert err.max() < 1.0
 
 
-def test_filter_coefficients_match_the_c_formula():
-    b0, b2, a1, a2 = sampling.velfilt_coefficients(2 * np.pi * 20, 0.85, 1e-3)
-    assert b2 == -b0
-    # DC gain 0 and unit ramp gain of H(z) = b0 (1 - z^-2) / (1 + a1 z^-1 + a2 z^-2)
-    assert abs(1 + a1 + a2) > 0
-    ramp_gain = b0 * 2 * 1e-3 / (1 + a1 + a2)  # d/dz of numerator at z=1 over denominator, per second
-    assert abs(ramp_gain - 1.0) < 1e-12
+def test_filter_coefficients_are_an_unbiased_differentiator():
+    """The Tustin coefficients give zero DC gain and unit ramp gain.
+
+    (That the C filter uses the same coefficients is checked on the rig's logged
+    rates in tests/test_rig.py::test_encoder_and_velocity_filter_in_the_log.)
+    """
+    T = 1e-3
+    b0, b2, a1, a2 = sampling.velfilt_coefficients(2 * np.pi * 20, 0.85, T)
+    # H(z) = b0 (1 - z^-2) / (1 + a1 z^-1 + a2 z^-2): H(1) = 0 since b2 = -b0 and 1 + a1 + a2 != 0 (stable)
+    assert b2 == -b0 and abs(1 + a1 + a2) > 1e-6
+    # response to the ramp x_k = k T converges to slope 1
+    s1 = s2 = 0.0
+    y = 0.0
+    for k in range(5000):
+        x = k * T
+        y = b0 * x + s1
+        s1, s2 = -a1 * y + s2, b2 * x - a2 * y
+    assert abs(y - 1.0) < 1e-9
 
 
 def test_psi_inverse(vec):

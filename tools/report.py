@@ -155,6 +155,9 @@ READINGS: tuple[Reading, ...] = (
             "gives the assignment used", "`--params seed-table`"),
     Reading("units of z1(0) = -20, z3(0) = 12 and the reference amplitudes", "", "degrees (converted to SI)",
             "read as radians the run needs over 100 V", "edit the `_deg` keys of the scenario"),
+    Reading("units of the bounds q1 = 10, q2 = 8 of h_1(sigma_1), h_2(sigma_2)", "bounds.q1", "10",
+            "rad/s, like the SI model (the angles are read as degrees); 10 deg/s = 0.17 rad/s would saturate "
+            "the virtual control and make it a different law", "`--set bounds.q1=0.1745 --set bounds.q2=0.1396`"),
     Reading("psi(t, t_p) (\"Remark 2.12\" is not in the chapter)", "timing.psi_kind", "tp_over",
             "t_p/(t_p - t), psi(0) = 1, satisfies Definition 5.3",
             "`--psi-kind inverse` or `--psi-kind power --psi-m 2`"),

@@ -649,6 +649,16 @@ int main(int argc, char **argv) {
     }
   }
   setvbuf(out, stdio_buf, _IOFBF, sizeof stdio_buf);
+  if (!rig_mode && !sc.sampled) {
+    /* heli_cl_rk4 decides the side of t_s by the start of each step (a breakpoint at t_s): exact
+     * only when t_s is on the time grid k*dt. Say so when it is not. */
+    double q = sc.pc[HELI_PC_TS] / sc.dt;
+    if (fabs(q - floor(q + 0.5)) > 1e-9 * (q > 1.0 ? q : 1.0))
+      fprintf(stderr,
+              "heli_sim: note: timing.ts = %.17g s is not a multiple of sim.dt = %.17g s: the RK4 step that "
+              "contains t_s integrates the live psi to its end (an error of order dt there)\n",
+              sc.pc[HELI_PC_TS], sc.dt);
+  }
   fprintf(out, "%s%s\n", HELI_CSV_HEADER, rig_mode ? RIG_EXTRA_COLUMNS : "");
   if (rig_mode) rc = run_rig(out, &sc, &law, plan.T, plan.n, sc.decimate, &ro);
   else rc = sc.sampled ? run_sampled(out, &sc, &law, &plan, sc.decimate)
