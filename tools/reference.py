@@ -376,22 +376,10 @@ def read_csv(path: str | Path) -> np.ndarray:
         Missing file, wrong header, ragged or non-numeric rows.
 
     """
-    p = Path(path)
-    try:
-        with p.open(encoding="ascii") as fh:
-            header = fh.readline().strip()
-            if tuple(header.split(",")) != CSV_COLUMNS:
-                raise CsvError(f"{p}: header does not match CSV_COLUMNS: {header[:120]!r}")
-            data = np.loadtxt(fh, delimiter=",", ndmin=2)
-    except OSError as e:
-        raise CsvError(f"{p}: cannot read: {e.strerror}") from None
-    except ValueError as e:
-        raise CsvError(f"{p}: malformed rows: {e}") from None
-    if data.size == 0:
-        return np.zeros((0, len(CSV_COLUMNS)))
-    if data.shape[1] != len(CSV_COLUMNS):
-        raise CsvError(f"{p}: {data.shape[1]} columns, expected {len(CSV_COLUMNS)}")
-    return data
+    rows, extra = read_log(path)
+    if extra:
+        raise CsvError(f"{Path(path)}: header does not match CSV_COLUMNS (extra columns: {', '.join(extra)[:120]})")
+    return rows
 
 
 def read_log(path: str | Path) -> tuple[np.ndarray, dict[str, np.ndarray]]:
