@@ -497,9 +497,17 @@ def rig_capacity_section(extras: dict, vec: Vectors) -> list[str]:
         for rate in sorted({float(r["rate_hz"]) for r in lim}):
             i, f = by.get(("ideal", rate)), by.get(("filter", rate))
             cell = (lambda r, k, fmt: format(r[k], fmt) if r else "-")  # noqa: E731
-            ratio = f"{psi_cfg / f['psi_max']:.3g}" if f and math.isfinite(psi_cfg) else "-"
-            L.append(f"| {rate:g} | {cell(i, 'ts_max', '.3f')} | {cell(i, 'psi_max', '.4g')} | "
-                     f"{cell(f, 'ts_max', '.3f')} | {cell(f, 'psi_max', '.4g')} | {ratio} |")
+
+            def none_carried(r: dict[str, Any] | None) -> bool:
+                return bool(r) and r["ts_max"] == 0.0 and r.get("ts_unstable", 1.0) == 0.0
+
+            ratio = (f"{psi_cfg / f['psi_max']:.3g}" if f and math.isfinite(psi_cfg) and not none_carried(f)
+                     else "-")
+            fcells = ("none (not even t_s = 0)", "-") if none_carried(f) else (
+                cell(f, "ts_max", ".3f"), cell(f, "psi_max", ".4g"))
+            icells = ("none (not even t_s = 0)", "-") if none_carried(i) else (
+                cell(i, "ts_max", ".3f"), cell(i, "psi_max", ".4g"))
+            L.append(f"| {rate:g} | {icells[0]} | {icells[1]} | {fcells[0]} | {fcells[1]} | {ratio} |")
         L.append("")
     if rr:
         ts = extras.get("rig_realistic_ts", math.nan)
