@@ -250,7 +250,8 @@ def condition_floor(f, inputs):
 #: Bounds asserted, in ulps of the metric above (max over the 50-digit points).
 #: Measured at the default seed (and seeds 1-3): reference 0.87, ctrl_step 2.6
 #: (diag; u 1.3, est_dot 1.4), plant_rhs 0.84, plant_rk4 0.55, cl_rhs 1.5,
-#: cl_rk4 2.3, sampled_step 2.3.
+#: cl_rk4 2.3, sampled_step 2.3, sampled_jac 1.9 (ulps of each Jacobian row's largest entry;
+#: reference by 50-digit central differences, tools/mpref.py).
 ULP_BOUND = {
     "heli_reference": 2,
     "heli_ctrl_step": 4,
@@ -259,10 +260,12 @@ ULP_BOUND = {
     "heli_cl_rhs": 4,
     "heli_cl_rk4": 4,
     "heli_sampled_step": 4,
+    "heli_sampled_jac": 4,
 }
 
-#: Fewer 50-digit points where the reference is slow (lazy numeric SymPy, ~0.2 s a point).
-N_MP_BY = {"heli_sampled_step": 40}
+#: Fewer 50-digit points where the reference is slow (lazy numeric SymPy, ~0.2 s a point; the
+#: Jacobian takes 16 of those).
+N_MP_BY = {"heli_sampled_step": 40, "heli_sampled_jac": 6}
 
 
 def _sigma_dot_floor(inputs, diag):
@@ -296,7 +299,14 @@ def test_c_vs_50_digits(name, clib, cfuncs, mpref, record_property):
     inputs, c_out = _c_outputs(clib, name)
     sub = [a[:n_mp] for a in inputs]
     exact = mpref.evaluate_many(name, sub)
-    cond = condition_floor(cfuncs[name], sub)
+    if name == "heli_sampled_jac":
+        # the Jacobian's own input sensitivity would need third derivatives: use the magnitude of each
+        # row of the 8x8 Jacobian (column-major) as the scale of its entries instead
+        ex = exact[0].astype(float).reshape(-1, 8, 8)  # [point, column, row]
+        row_scale = np.max(np.abs(ex), axis=1, keepdims=True)  # over columns -> [point, 1, row]
+        cond = [np.broadcast_to(row_scale, ex.shape).reshape(-1, 64)]
+    else:
+        cond = condition_floor(cfuncs[name], sub)
     worst = {}
     for port, c, ex, cf in zip(clib.functions[name].export.outputs, c_out, exact, cond, strict=True):
         floor = np.maximum(np.median(np.abs(ex.astype(float)), axis=0), cf)

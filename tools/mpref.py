@@ -195,6 +195,8 @@ class MpReference:
             return cl_rk4
         if name == "heli_sampled_step":
             return self._sampled_step
+        if name == "heli_sampled_jac":
+            return self._sampled_jac
         args = _symbols(e)
         if name == "heli_reference":
             outs = reference.reference(S, args[0][0], args[1])
@@ -233,6 +235,27 @@ class MpReference:
         (t,), (period,), s, refp, pc, pp, fc, (sensing,) = fl
         s_next, v_cmd = sampled.step(S, t, period, s, refp, pc, pp, fc, sensing)
         return [[_to_mpf(x, self.dps) for x in s_next], [_to_mpf(x, self.dps) for x in v_cmd]]
+
+    def _sampled_jac(self, a: list[list[Any]]) -> list[list[Any]]:
+        """heli_sampled_jac by central differences of the 50-digit sampled step.
+
+        Step h = 1e-20 max(1, |s_j|): the truncation error (h^2 times the third
+        derivative) and the rounding error (1e-50 / h) are both about 1e-30
+        relative, far below double precision. Column-major 8x8 over
+        ``sampled.FAST``.
+        """
+        s = list(a[2])
+        fast = list(sampled.FAST)
+        cols = []
+        for j in fast:
+            h = mpmath.mpf(10) ** -20 * max(mpmath.mpf(1), abs(s[j]))
+            sp_, sm_ = list(s), list(s)
+            sp_[j] += h
+            sm_[j] -= h
+            fp = self._sampled_step([a[0], a[1], sp_, *a[3:]])[0]
+            fm = self._sampled_step([a[0], a[1], sm_, *a[3:]])[0]
+            cols.append([(fp[i] - fm[i]) / (2 * h) for i in fast])
+        return [[x for col in cols for x in col]]
 
     def function(self, name: str) -> Callable[[list[list[Any]]], list[list[Any]]]:
         """The mpmath evaluator of an export (built on first use).
