@@ -369,23 +369,28 @@ def read_json(path: str | Path) -> Any:
         raise ScenarioError(f"{p}: cannot read: {e.strerror}") from None
     except UnicodeDecodeError:
         raise ScenarioError(f"{p}: not UTF-8 text") from None
+    # Report the first problem in file order, as the C reader does: an escaped NUL (which the
+    # C reader's strings cannot hold) or a JSON error, whichever comes first.
     nul = _escaped_nul(text)
-    if nul >= 0:  # the C reader's strings end at a NUL: refuse it on both sides, at the JSON level
-        line = text.count("\n", 0, nul) + 1
-        col = nul - (text.rfind("\n", 0, nul) + 1) + 1
-        raise ScenarioError(f"{p}: invalid JSON at line {line} column {col}: NUL character (\\u0000) in a string")
+    err: tuple[int, str] | None = None
+    doc: Any = None
     try:
-        return json.loads(text, parse_constant=_reject_constant)
+        doc = json.loads(text, parse_constant=_reject_constant)
     except json.JSONDecodeError as e:
-        raise ScenarioError(f"{p}: invalid JSON at line {e.lineno} column {e.colno}: {e.msg}") from None
+        err = (e.pos, e.msg)
     except RecursionError:
         raise ScenarioError(f"{p}: invalid JSON: nested too deeply") from None
     except _ConstantError as e:
         m = re.search(r"(?<![\w\"])" + re.escape(e.name) + r"(?![\w\"])", text)
-        pos = m.start() if m else 0
+        err = (m.start() if m else 0, f"{e.name} is not valid JSON")
+    if nul >= 0 and (err is None or nul < err[0]):
+        err = (nul, "NUL character (\\u0000) in a string")
+    if err is not None:
+        pos, msg = err
         line = text.count("\n", 0, pos) + 1
         col = pos - (text.rfind("\n", 0, pos) + 1) + 1
-        raise ScenarioError(f"{p}: invalid JSON at line {line} column {col}: {e.name} is not valid JSON") from None
+        raise ScenarioError(f"{p}: invalid JSON at line {line} column {col}: {msg}")
+    return doc
 
 
 def _escaped_nul(text: str) -> int:

@@ -193,9 +193,11 @@ def test_udp_backend_tracks_5s(bindir: Path, scenario: Path, tmp_path: Path) -> 
 
 
 def test_encoder_and_velocity_filter_in_the_log(bindir: Path, scenario: Path, tmp_path: Path) -> None:
-    """theta/psi are count * sign * 2 pi/N (+ rest angle); the rates are the Tustin filter of those."""
+    """theta/psi are count * sign * 2 pi/N (+ rest angle); the rates are the Tustin filter of those,
+    stepped through skipped periods with the angle interpolated (a stall from period 300 on forces them)."""
     log = tmp_path / "s.csv"
-    r = run([str(bindir / "heli_rig"), str(scenario), "--log", str(log), "--run-time", "0.5"])
+    r = run([str(bindir / "heli_rig"), str(scenario), "--log", str(log), "--run-time", "0.5"],
+            env={"HELI_RIG_INJECT_STALL": "300:3"})  # TEST HOOK: 3 ms of work per 1 ms period from 300 on
     assert r.returncode == EXIT_OK, r.stderr
     c = read_log(log)
     c = c[c["row_kind"] == 0]
@@ -212,6 +214,7 @@ def test_encoder_and_velocity_filter_in_the_log(bindir: Path, scenario: Path, tm
     # A skipped period (overrun) is stepped with the angle interpolated between the two readings
     # (heli_rig_sense), so the independent evaluation does the same and always applies.
     periods = np.rint(c["t"] * 1000).astype(int)
+    assert np.max(np.diff(periods)) > 1  # the stall did skip periods
     b0, b2, a1, a2 = velfilt_coefficients(2 * math.pi * 20, 0.85, 1e-3)
     for col, rate in (("theta", "theta_dot"), ("psi", "psi_dot")):
         x = c[col]
@@ -429,14 +432,19 @@ def test_quanser_failed_0V_write_leaves_the_watchdog_to_expire(bindir: Path, sce
     # writes: 1 at open, 300 in the loop (0.3 s at 1 kHz); the 302nd and every later one fail
     r, calls = run_qdouble(bindir, scenario, tmp_path, HIL_DOUBLE_FAIL="hil_write_analog:302")
     assert r.returncode == EXIT_FAULT, r.stderr
-    assert "BUT THE 0 V WRITE REPORTED AN ERROR" in r.stderr
+    assert "THE 0 V WRITE FAILED; the hardware watchdog is left to expire to 0 V" in r.stderr
+    assert "then the 0 V write failed: quanser: hil_write_analog (safe stop, 3 attempts) failed" in r.stderr
     n = names(calls)
     first_fail = next(i for i, c in enumerate(calls) if c[0] == "hil_write_analog" and "ERROR" in c)
     tail = n[first_fail:]
     assert sum(1 for c in calls[first_fail:] if c[0] == "hil_write_analog" and "ERROR" in c) == 3  # retried
     assert "hil_watchdog_stop" not in tail and "hil_watchdog_clear" not in tail
     assert tail[-1] == "hil_close"
+    # the card is closed only after the watchdog (timeout 10 periods, at least 10 ms) has expired
+    wd_timeout = float(next(c for c in calls if c[0] == "hil_watchdog_start")[1])
+    assert float(calls[-1][1]) >= 2 * wd_timeout  # the backend waits twice the timeout (+10 ms)
     st = read_stats(tmp_path / "q.csv")
+    assert st["cause"] == "io"
     assert st["last_dac"] != [0.0, 0.0]
     d = read_log(tmp_path / "q.csv")
     assert d["row_kind"][-1] == 1 and math.isnan(d["V_p"][-1])

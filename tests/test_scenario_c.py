@@ -262,6 +262,8 @@ def test_edge_files_accepted_by_both(bindir: Path, base: dict[str, Any], tmp_pat
         "integer_literals": text.replace('"gamma1": 7.0', '"gamma1": 7'),
         "utf8_name": text.replace("paper:", "paper \u00e9\u4e2d\U0001f681:"),
         "crlf_whitespace": json.dumps(base, indent=2).replace("\n", "\r\n"),
+        # an escaped backslash followed by the text u0000 is not a NUL
+        "escaped_backslash_u0000": text.replace('"paper:', '"pa\\\\u0000per:'),
     }
     for name, t in cases.items():
         p = tmp_path / f"{name}.json"

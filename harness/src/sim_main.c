@@ -342,6 +342,7 @@ static const char *cause_name(int cause) {
     case HELI_RIG_FAULT_RATE: return "rate limit";
     case HELI_RIG_FAULT_IO: return "I/O";
     case HELI_RIG_FAULT_LAW: return "control law";
+    case HELI_RIG_FAULT_JUMP: return "encoder jump";
     default: return "fault";
   }
 }

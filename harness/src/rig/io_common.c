@@ -62,8 +62,10 @@ int heli_io_write_volts(heli_io *io, const double motor[2]) {
 
 int heli_io_safe_stop(heli_io *io) {
   int rc = HELI_IO_OK;
-  io->stats.writes++;
-  if (io->opened) rc = io->ops->safe_stop(io);
+  if (io->opened) {
+    io->stats.writes++;
+    rc = io->ops->safe_stop(io);
+  }
   if (rc == HELI_IO_OK) { /* SAFETY: record 0 V only once it was written (nothing driven if not opened) */
     io->last_dac[0] = io->last_dac[1] = 0.0;
     io->last_motor[0] = io->last_motor[1] = 0.0;

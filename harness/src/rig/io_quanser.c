@@ -33,6 +33,7 @@
  */
 #define _POSIX_C_SOURCE 200809L
 #include <stdio.h>
+#include <errno.h>
 #include <string.h>
 #include <time.h>
 
@@ -71,10 +72,17 @@ static void q_teardown(void) {
      * can bring the outputs to 0 V: stop reloading it (we do), wait past its timeout
      * so it expires to its 0 V expiration state, and do NOT stop or clear it. */
     double w = 2.0 * qctx.wd_timeout_s + 0.01;
-    struct timespec d;
-    d.tv_sec = (time_t)w;
-    d.tv_nsec = (long)((w - (double)d.tv_sec) * 1e9);
-    nanosleep(&d, NULL);
+    struct timespec until;
+    clock_gettime(CLOCK_MONOTONIC, &until);
+    until.tv_sec += (time_t)w;
+    until.tv_nsec += (long)((w - (double)(time_t)w) * 1e9);
+    if (until.tv_nsec >= 1000000000L) {
+      until.tv_sec += 1;
+      until.tv_nsec -= 1000000000L;
+    }
+    /* SAFETY: an absolute deadline, resumed after every signal: a second Ctrl-C must not cut it short */
+    while (clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &until, NULL) == EINTR) {
+    }
   } else if (qctx.watchdog_started) {
     hil_watchdog_stop(qctx.card);
     hil_watchdog_clear(qctx.card);
@@ -96,9 +104,9 @@ static int q_open(heli_io *io, const heli_io_config *cfg) {
   t_error e;
   const char *what;
   if (wd_timeout < 0.01) wd_timeout = 0.01;
-  qctx.wd_timeout_s = wd_timeout;
   if (buffer < 2) buffer = 2;
   memset(&qctx, 0, sizeof qctx);
+  qctx.wd_timeout_s = wd_timeout; /* after the memset (review) */
   io->ctx = &qctx;
 
   what = "hil_open";
@@ -173,6 +181,10 @@ static int q_safe_stop(heli_io *io) {
   for (attempt = 0; attempt < 3; ++attempt) { /* SAFETY: 0 V, the last write; retried */
     e = hil_write_analog(qctx.card, q_ao, 2, zero_v);
     if (e >= 0) return HELI_IO_OK;
+    {
+      struct timespec d = {0, 1000000L}; /* 1 ms: back-to-back retries of a failed transfer fail together */
+      nanosleep(&d, NULL);
+    }
   }
   qctx.zero_failed = 1; /* SAFETY: q_teardown leaves the watchdog to expire to 0 V */
   q_msg(io, "hil_write_analog (safe stop, 3 attempts)", e);

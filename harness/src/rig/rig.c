@@ -259,7 +259,7 @@ int heli_rig_run(const heli_rig_options *opt, heli_rig_result *res) {
   static heli_rig_sensor sens; /* encoders, velocity filters, limits, jump state (heli_rig_step.h) */
   const heli_io_ops *ops;
   pthread_t writer;
-  int writer_started = 0, rc, cause = -1;
+  int writer_started = 0, rc, cause = -1, io_was_opened = 0;
   double T, run_time, row[RIG_NCOL], z[HELI_NZ] = {0.0, 0.0, 0.0, 0.0};
   double exec_sum = 0.0, ctrl_sum = 0.0;
   long k = 0, streak = 0, n_lat = 0, stall_k = -1, stall_ms = 0;
@@ -364,6 +364,10 @@ int heli_rig_run(const heli_rig_options *opt, heli_rig_result *res) {
   }
 
   rc = heli_io_open(&io, ops, &cfg);
+  if (rc != HELI_IO_OK && stop_signal) { /* interrupted while opening: report the signal */
+    cause = HELI_RIG_END_SIGNAL;
+    goto safe_stop;
+  }
   if (rc != HELI_IO_OK) {
     cause = HELI_RIG_FAULT_OPEN;
     snprintf(res->msg, sizeof res->msg, "backend %s: %s", ops->name, io.msg);
@@ -500,6 +504,7 @@ int heli_rig_run(const heli_rig_options *opt, heli_rig_result *res) {
 
 safe_stop:
   /* ---- the ONE exit path. SAFETY: 0 V is the last write ---- */
+  io_was_opened = io.opened;
   res->safe_stop_rc = heli_io_safe_stop(&io);
   res->last_dac[0] = io.last_dac[0];
   res->last_dac[1] = io.last_dac[1];
@@ -521,9 +526,14 @@ safe_stop:
   res->io = io.stats;
 
   if (cause == HELI_RIG_END_SIGNAL) {
-    cause = HELI_RIG_END_SIGNAL;
     res->signal = (int)stop_signal;
     snprintf(res->msg, sizeof res->msg, "stopped by signal %d", res->signal);
+  }
+  if (res->safe_stop_rc != HELI_IO_OK) { /* SAFETY: the stop itself failed: that is the cause now */
+    size_t used = strlen(res->msg);
+    if (used < sizeof res->msg)
+      snprintf(res->msg + used, sizeof res->msg - used, "; then the 0 V write failed: %s", io.msg);
+    cause = HELI_RIG_FAULT_IO;
   }
   res->cause = cause;
 
@@ -551,9 +561,11 @@ safe_stop:
   res->exec_mean = res->periods ? exec_sum / (double)res->periods : 0.0;
   res->ctrl_mean = res->periods ? ctrl_sum / (double)res->periods : 0.0;
 
-  fprintf(stderr, "heli_rig: safe stop (0 V written%s): %s: %s\n",
-          res->safe_stop_rc == HELI_IO_OK ? "" : ", BUT THE 0 V WRITE REPORTED AN ERROR", heli_rig_cause_name(cause),
-          res->msg);
+  fprintf(stderr, "heli_rig: safe stop (%s): %s: %s\n",
+          !io_was_opened ? "nothing was driven"
+          : res->safe_stop_rc == HELI_IO_OK ? "0 V written"
+                                            : "THE 0 V WRITE FAILED; the hardware watchdog is left to expire to 0 V",
+          heli_rig_cause_name(cause), res->msg);
   write_stats(opt, res);
   if (res->safe_stop_rc != HELI_IO_OK) return HELI_RIG_EXIT_FAULT; /* SAFETY: never report success then */
   if (cause == HELI_RIG_END_RUN_TIME) return HELI_RIG_EXIT_OK;

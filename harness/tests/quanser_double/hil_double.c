@@ -101,8 +101,15 @@ t_error hil_open(const char *card_type, const char *card_identifier, t_card *car
   return 0;
 }
 
+static struct timespec last_reload; /* when the loop last reloaded the watchdog */
+
 t_error hil_close(t_card card) {
-  logline("hil_close", "");
+  /* logs the time since the last watchdog reload: the watchdog must have expired by then
+   * when the 0 V write failed (the backend leaves it to expire) */
+  struct timespec now;
+  clock_gettime(CLOCK_MONOTONIC, &now);
+  logline("hil_close", "%.6f", (double)(now.tv_sec - last_reload.tv_sec) +
+                                   1e-9 * (double)(now.tv_nsec - last_reload.tv_nsec));
   if (card != &the_card || !card->open) return HIL_DOUBLE_ERR;
   card->open = 0;
   return ret("hil_close");
@@ -239,6 +246,7 @@ t_error hil_watchdog_reload(t_card card) {
   const char *e = getenv("HIL_DOUBLE_EXPIRE");
   (void)card;
   logline("hil_watchdog_reload", "");
+  clock_gettime(CLOCK_MONOTONIC, &last_reload);
   if (ret("hil_watchdog_reload")) return HIL_DOUBLE_ERR;
   ++n;
   if (e && n >= strtol(e, NULL, 10)) return 0; /* expired */
