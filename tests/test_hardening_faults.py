@@ -314,7 +314,27 @@ def test_deadline_overrun_streak_makes_a_safe_stop(bindir: Path, tmp_path: Path)
     assert "TEST HOOK HELI_RIG_INJECT_STALL" in r.stderr
     check_safe_stop(log, "overrun", r.returncode, 1, r.stderr, "missed deadlines in a row")
     st_ = tr.read_stats(log)
-    assert st_["overrun_streak_max"] == 11
+    assert st_["overrun_streak_max"] > 10  # every missed deadline counts; the stop comes at the first > 10
+
+
+def test_one_long_stall_is_an_overrun_fault(bindir: Path, tmp_path: Path) -> None:
+    """The process stopped for 0.3 s (SIGSTOP/SIGCONT): 300 deadlines missed at once count as 300 in a row."""
+    sc = tr.write_scenario(tmp_path / "stop.json", run_time_s=20.0, lock_memory=False, realtime=False,
+                           max_overrun_streak=50)
+    log = tmp_path / "stop.csv"
+    p = subprocess.Popen(rig_cmd(bindir, sc, log), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        wait_for_rows(log, p)
+        p.send_signal(signal.SIGSTOP)
+        time.sleep(0.3)
+        p.send_signal(signal.SIGCONT)
+        _, err = p.communicate(timeout=30)
+    finally:
+        if p.poll() is None:
+            p.kill()
+            p.wait()
+    check_safe_stop(log, "overrun", p.returncode, 1, err, "missed deadlines in a row")
+    assert tr.read_stats(log)["overrun_streak_max"] >= 250
 
 
 def test_bad_stall_hook_is_a_usage_error(bindir: Path, scenario: Path, tmp_path: Path) -> None:

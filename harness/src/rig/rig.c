@@ -465,7 +465,9 @@ int heli_rig_run(const heli_rig_options *opt, heli_rig_result *res) {
     }
     if (k_next > k + 1 || ts_s(&end) > ts_s(&deadline) + T) {
       res->overruns += k_next > k + 1 ? k_next - (k + 1) : 1;
-      streak++;
+      /* SAFETY: every missed deadline counts, so one long stall (e.g. the process stopped for a
+       * while) is as much a fault as many short ones: the law cannot run open-loop that long */
+      streak += k_next > k + 1 ? k_next - (k + 1) : 1;
       if (streak > res->overrun_streak_max) res->overrun_streak_max = streak;
     } else {
       streak = 0;
