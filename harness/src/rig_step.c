@@ -118,3 +118,21 @@ int heli_rig_write(heli_io *io, double t, const double motor[2], char *msg, size
   }
   return 0;
 }
+
+/* The cause names of heli_rig.h (stats JSON, messages); here so heli_sim shares them. */
+const char *heli_rig_cause_name(int cause) {
+  switch (cause) {
+    case HELI_RIG_END_RUN_TIME: return "run_time";
+    case HELI_RIG_END_SIGNAL: return "signal";
+    case HELI_RIG_FAULT_NONFINITE: return "nonfinite";
+    case HELI_RIG_FAULT_ANGLE: return "angle_limit";
+    case HELI_RIG_FAULT_RATE: return "rate_limit";
+    case HELI_RIG_FAULT_IO: return "io";
+    case HELI_RIG_FAULT_OVERRUN: return "overrun";
+    case HELI_RIG_FAULT_LAW: return "law";
+    case HELI_RIG_FAULT_OPEN: return "open";
+    case HELI_RIG_FAULT_JUMP: return "encoder_jump";
+    case HELI_RIG_FAULT_LOG: return "log";
+    default: return "unknown";
+  }
+}

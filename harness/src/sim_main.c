@@ -333,20 +333,6 @@ static int32_t add_noise(int32_t c, double sigma) {
 
 static heli_io rig_io; /* static: no allocation */
 
-/* The causes heli_rig_check / _control / _write return (heli_rig.h names;
- * heli_rig_cause_name lives in rig.c, which heli_sim does not link). */
-static const char *cause_name(int cause) {
-  switch (cause) {
-    case HELI_RIG_FAULT_NONFINITE: return "non-finite";
-    case HELI_RIG_FAULT_ANGLE: return "angle limit";
-    case HELI_RIG_FAULT_RATE: return "rate limit";
-    case HELI_RIG_FAULT_IO: return "I/O";
-    case HELI_RIG_FAULT_LAW: return "control law";
-    case HELI_RIG_FAULT_JUMP: return "encoder jump";
-    default: return "fault";
-  }
-}
-
 static int run_rig(FILE *out, const heli_scenario *sc, heli_law *law, double T, long n, long decimate,
                    const heli_rig_sim_opts *o) {
   static heli_rig_sensor sens;
@@ -418,7 +404,7 @@ static int run_rig(FILE *out, const heli_scenario *sc, heli_law *law, double T, 
   heli_io_safe_stop(&rig_io);
   heli_io_close(&rig_io);
   if (cause > 0) {
-    fprintf(stderr, "heli_sim: rig mode: safe stop (%s): %s\n", cause_name(cause), msg);
+    fprintf(stderr, "heli_sim: rig mode: safe stop (%s): %s\n", heli_rig_cause_name(cause), msg);
     return EXIT_RUNTIME;
   }
   return cause ? EXIT_RUNTIME : 0;
