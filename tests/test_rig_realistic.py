@@ -145,16 +145,25 @@ def test_refusal_and_override_heli_sim(sim: Path, tmp_path: Path) -> None:
     assert r.returncode == EXIT_USAGE and "need --mode rig" in r.stderr
 
 
+def _tolerant(src: Path, dst: Path) -> Path:
+    """A copy of a scenario whose overrun budget tolerates a loaded CI machine (this test is about the gain)."""
+    sc = json.loads(src.read_text())
+    sc.setdefault("rig", {})["max_overrun_streak"] = 1000
+    dst.write_text(json.dumps(sc))
+    return dst
+
+
 def test_refusal_and_override_heli_rig(rig: Path, tmp_path: Path) -> None:
     """heli_rig refuses before driving anything; accepts rig.json; the override is logged in the stats."""
     log = tmp_path / "r.csv"
+    paper, rigj = _tolerant(PAPER, tmp_path / "paper.json"), _tolerant(RIG, tmp_path / "rig.json")
     r = run([rig, PAPER, "--run-time", "30", "--no-realtime", "--log", log])
     print("\n" + r.stderr)
     assert r.returncode == EXIT_USAGE
     assert "heli_rig: refusing: timing.ts = 9.9 s holds psi = 100, but 1000 Hz with the velocity filter" in r.stderr
     assert "carries at most psi = 1.3" in r.stderr and "--allow-unsafe-gain overrides" in r.stderr
     assert not log.exists() and "backend" not in r.stderr  # nothing opened, no log, no motor driven
-    r = run([rig, PAPER, "--run-time", "0.5", "--no-realtime", "--log", log, "--allow-unsafe-gain"])
+    r = run([rig, paper, "--run-time", "0.5", "--no-realtime", "--log", log, "--allow-unsafe-gain"])
     assert r.returncode == EXIT_OK, r.stderr
     assert "WARNING: unsafe gain override" in r.stderr
     st = json.loads(Path(str(log) + ".stats.json").read_text())
@@ -162,7 +171,7 @@ def test_refusal_and_override_heli_rig(rig: Path, tmp_path: Path) -> None:
     g = st["gain_check"]
     assert g["carried"] is False and g["ts"] == 9.9 and g["psi"] == pytest.approx(100.0)
     assert 1.0 < g["psi_max"] < 2.0 and g["ts_max"] < 9.9
-    r = run([rig, RIG, "--run-time", "1", "--no-realtime", "--log", log])
+    r = run([rig, rigj, "--run-time", "1", "--no-realtime", "--log", log])
     assert r.returncode == EXIT_OK, r.stderr
     assert "gain check: timing.ts = 0.7 s holds psi = 1.075: carried" in r.stderr
     st = json.loads(Path(str(log) + ".stats.json").read_text())

@@ -762,9 +762,17 @@ def cmd_demo(args: argparse.Namespace) -> int:
         t = time.perf_counter()
         rig_log = run.out / "rig.csv"
         rig_log.unlink(missing_ok=True)
-        rc, out = run_c_rig(run, {"timing.ts": ts, "rig.backend": "sim"}, args.rig_time, rig_log)
+        # This demonstration runs on a development machine, not the rig's real-time PC: one scheduler
+        # hiccup of a few tens of ms is tens of missed deadlines, which the rig's own budget
+        # (rig.max_overrun_streak, default 10) rightly treats as a fault. Allow 0.25 s here, and say so.
+        budget = max(int(run.vec.values["rig.max_overrun_streak"]), int(round(0.25 * rate)))
+        rc, out = run_c_rig(run, {"timing.ts": ts, "rig.backend": "sim", "rig.max_overrun_streak": budget},
+                            args.rig_time, rig_log)
         d.extras.update(rig=out or "(no output)", rig_note=f"Configuration: {why}. Backend `sim`, "
-                        f"{args.rig_time:g} s, log `{run.rel(rig_log)}`. heli_rig output:")
+                        f"{args.rig_time:g} s, overrun budget {budget} missed deadlines in a row (a development "
+                        "machine, not the rig's real-time PC; the rig's default is "
+                        f"{int(run.vec.values['rig.max_overrun_streak'])}), log `{run.rel(rig_log)}`. "
+                        "heli_rig output:")
         d.check("rig loop", rc == 0, f"heli_rig exited {rc} after {time.perf_counter() - t:.1f} s (t_s = {ts:.3f} s)")
         if rig_log.exists():
             from tools import report
