@@ -389,23 +389,51 @@ def cmd_report(args: argparse.Namespace) -> int:
     return 0
 
 
-def rig_ts(vec: Any, rate_hz: float, cache_dir: Path | None = None) -> tuple[float, str]:
-    """The freeze time the rig demo uses, computed from what the sample rate carries.
+def c_limit(run: Run, rate_hz: float, sensing: str) -> dict[str, Any]:
+    """What a sample rate carries, from the C limit tool ``heli_sim --limit``.
 
-    The limit is :func:`tools.sampling.ts_limit` with the rig's sensing (encoder
-    angles through the 20 Hz velocity filter); psi is then held at
-    :data:`RIG_PSI_MARGIN` times the largest stable psi, never later than the
-    scenario's own t_s. The bisection takes tens of seconds, so its result is
-    cached in ``cache_dir`` keyed by the scenario vectors and the analysis code.
+    The same code (harness/src/limit.c, the algorithm of
+    :func:`tools.sampling.ts_limit`) that ``heli_rig`` runs as its gain check.
 
     Parameters
     ----------
-    vec : Vectors
+    run : Run
+        The scenario.
+    rate_hz : float
+        Sample rate (Hz).
+    sensing : {"ideal", "filter"}
+        Sensing model.
+
+    Returns
+    -------
+    dict
+        The ``--limit`` JSON (``rate_hz``, ``sensing``, ``ts_max``, ``psi_max``,
+        ``ts_unstable``, ``lyapunov_at``, ``runs``, ``cpu_s``).
+    """
+    exe = _binary("equiv", "heli_sim")
+    scen = run.scenario_for_c(name="limit_scenario.json")
+    p = subprocess.run([str(exe), str(scen), "--limit", "--rate", f"{rate_hz:g}", "--sensing", sensing],
+                       capture_output=True, text=True, timeout=600)
+    if p.returncode != 0:
+        raise StepFailed(f"heli_sim --limit --rate {rate_hz:g} --sensing {sensing} exited {p.returncode}: "
+                         f"{p.stderr.strip()}")
+    return json.loads(p.stdout)
+
+
+def rig_ts(run: Run, rate_hz: float) -> tuple[float, str]:
+    """The freeze time the rig demo uses, computed from what the sample rate carries.
+
+    The limit is :func:`c_limit` with the rig's sensing (encoder angles through
+    the 20 Hz velocity filter), the check ``heli_rig`` itself applies; psi is
+    then held at :data:`RIG_PSI_MARGIN` times the largest carried psi, never
+    later than the scenario's own t_s.
+
+    Parameters
+    ----------
+    run : Run
         The scenario.
     rate_hz : float
         Controller sample rate.
-    cache_dir : Path, optional
-        Where to keep ``rig_ts.json``.
 
     Returns
     -------
@@ -414,33 +442,10 @@ def rig_ts(vec: Any, rate_hz: float, cache_dir: Path | None = None) -> tuple[flo
     why : str
         One-line justification.
     """
-    import hashlib
-
-    import numpy as np
-
     from tools import sampling
 
-    T = 1.0 / rate_hz
-    h = hashlib.sha256()
-    for a in (vec.refp, vec.pc, vec.pp, vec.x0, np.array([vec.t_end, vec.dt, T])):
-        h.update(np.ascontiguousarray(a, dtype=float).tobytes())
-    h.update(Path(sampling.__file__).read_bytes())
-    key = h.hexdigest()
-    cache = cache_dir / "rig_ts.json" if cache_dir is not None else None
-    lim_d: dict[str, float] | None = None
-    if cache is not None and cache.exists():
-        try:
-            c = json.loads(cache.read_text())
-            lim_d = c["limit"] if c.get("key") == key else None
-        except (ValueError, KeyError):
-            lim_d = None
-    cached = lim_d is not None
-    if lim_d is None:
-        lim = sampling.ts_limit(vec, T, sensing="filter")
-        lim_d = {"ts_max": float(lim.ts_max), "psi_max": float(lim.psi_max), "ts_unstable": float(lim.ts_unstable)}
-        if cache is not None:
-            cache.parent.mkdir(parents=True, exist_ok=True)
-            cache.write_text(json.dumps({"key": key, "limit": lim_d}, indent=1))
+    vec = run.vec
+    lim_d = c_limit(run, rate_hz, "filter")
     ts_cfg = float(vec.values["timing.ts"])
     psi_cfg = sampling.psi_held(vec, ts_cfg)
     psi_target = RIG_PSI_MARGIN * lim_d["psi_max"]
@@ -451,7 +456,7 @@ def rig_ts(vec: Any, rate_hz: float, cache_dir: Path | None = None) -> tuple[flo
     ts = min(ts_cfg, ts_safe)
     head = (f"at {rate_hz:g} Hz with the rig's sensing (encoders + 20 Hz velocity filter, ZOH) the sampled loop "
             f"stays stable up to t_s = {lim_d['ts_max']:.3f} s, held psi = {lim_d['psi_max']:.3g} "
-            f"(tools.sampling.ts_limit{', cached' if cached else ''})")
+            "(heli_sim --limit, the check heli_rig applies)")
     if ts_cfg <= ts_safe:
         return ts, f"{head}; the scenario's t_s = {ts_cfg:g} s (psi = {psi_cfg:.3g}) is within the margin"
     return ts, (f"{head}; the chapter's t_s = {ts_cfg:g} s (psi = {psi_cfg:.3g}) is beyond it, so the rig run holds "
@@ -508,18 +513,8 @@ def psi_limit_table(run: Run, cache_dir: Path | None = None,
         except (ValueError, KeyError):
             pass
     jobs = [(sens, r) for sens in ("ideal", "filter") for r in rates]
-
-    def one(job: tuple[str, float]) -> dict[str, Any]:
-        sens, r = job
-        p = subprocess.run([str(exe), str(scen), "--limit", "--rate", f"{r:g}", "--sensing", sens],
-                           capture_output=True, text=True, timeout=600)
-        if p.returncode != 0:
-            raise StepFailed(f"heli_sim --limit --rate {r:g} --sensing {sens} exited {p.returncode}: "
-                             f"{p.stderr.strip()}")
-        return json.loads(p.stdout)
-
     with ThreadPoolExecutor(max_workers=2) as ex:
-        rows = list(ex.map(one, jobs))
+        rows = list(ex.map(lambda job: c_limit(run, job[1], job[0]), jobs))
     if cache is not None:
         cache.parent.mkdir(parents=True, exist_ok=True)
         cache.write_text(json.dumps({"key": key, "rows": rows}, indent=1))
@@ -610,7 +605,7 @@ def cmd_rig(args: argparse.Namespace) -> int:
     run = Run(resolve_input(args.scenario), overrides_from(args), _out_arg(args))
     extra: dict[str, Any] = {}
     if args.safe_ts:
-        ts, why = rig_ts(run.vec, float(run.vec.values["rig.sample_rate_hz"]), run.out)
+        ts, why = rig_ts(run, float(run.vec.values["rig.sample_rate_hz"]))
         extra["timing.ts"] = ts
         say(f"rig: {why}")
     log = Path(args.log).resolve() if args.log else None
@@ -756,8 +751,8 @@ def cmd_demo(args: argparse.Namespace) -> int:
                      "in-process sim backend")
     rate = float(run.vec.values["rig.sample_rate_hz"])
     try:
-        _binary("rig", "heli_rig")  # fail fast, before the (slow) sampling analysis
-        ts, why = rig_ts(run.vec, rate, run.out)
+        _binary("rig", "heli_rig")  # fail fast, before the limit analysis
+        ts, why = rig_ts(run, rate)
         say(f"      {why}")
         t = time.perf_counter()
         rig_log = run.out / "rig.csv"
