@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 import casadi as ca
 
-from models import closedloop, controller, plant, reference, sampled, signals
+from models import closedloop, controller, plant, reference, sampled, scenario, signals, timing
 from models.backend import CasadiBackend as B
 
 
@@ -81,6 +81,7 @@ Vp = _vp("v", signals.V, "commanded motor voltages (clipped by the amplifier mod
 Sp = _vp("s", signals.S, "sampled-loop state [z, est, filter states]")
 FCp = _vp("fc", signals.FC, "velocity filter coefficients")
 SENSp = _sp("sensing", "enum", "0 ideal (exact state), 1 velocity filter")
+KVp = _vp("kv", scenario.KV, "scenario values (models/scenario.py KV)")
 
 EXPORTS: tuple[Export, ...] = (
     Export("heli_reference", "heli_reference",
@@ -90,16 +91,16 @@ EXPORTS: tuple[Export, ...] = (
            "the control law (5.16)-(5.28) and the (5.11) input path at one instant",
            (T, Zp, Rp, ESTp, PCp, PPp),
            (_vp("u", signals.U, "u before h"), _vp("hu", signals.HU, "h(u)"),
-            Port("v_cmd", 2, "V", "voltages before the amplifier clip"),
+            Port("v_cmd", signals.V.size, "V", "voltages before the amplifier clip"),
             _vp("v", signals.V, "voltages after the clip (what to write)"),
             Port("est_dot", signals.EST.size, "EST", "time derivative of the estimates (5.25)-(5.28)"),
             _vp("diag", signals.DIAG, "diagnostics"))),
     Export("heli_plant_rhs", "heli_plant",
            "plant (5.9)-(5.10) with amplifier clip: dz/dt",
-           (Zp, Vp, PPp), (Port("z_dot", 4, "Z", "dz/dt"),)),
+           (Zp, Vp, PPp), (Port("z_dot", signals.Z.size, "Z", "dz/dt"),)),
     Export("heli_plant_rk4", "heli_plant",
            "one RK4 step of the plant with the voltages held (zero-order hold)",
-           (DT, Zp, Vp, PPp), (Port("z_next", 4, "Z", "state at t + dt"),)),
+           (DT, Zp, Vp, PPp), (Port("z_next", signals.Z.size, "Z", "state at t + dt"),)),
     Export("heli_cl_rhs", "heli_cl",
            "continuous-time closed loop dX/dt (reference, controller, plant, estimates)",
            (T, Xp, REFPp, PCp, PPp), (Port("x_dot", signals.X.size, "X", "dX/dt"),)),
@@ -110,12 +111,23 @@ EXPORTS: tuple[Export, ...] = (
            "one sample period of the rig's sampled loop (ZOH, filter, forward-Euler estimates)",
            (T, _sp("period", "s", "sample period T"), Sp, REFPp, PCp, PPp, FCp, SENSp),
            (Port("s_next", signals.S.size, "S", "S at t + T"),
-            Port("v_cmd", 2, "V", "voltages commanded at t, before the clip"))),
+            Port("v_cmd", signals.V.size, "V", "voltages commanded at t, before the clip"))),
     Export("heli_sampled_jac", "heli_sampled",
            "Jacobian of the fast part (z, filter) of heli_sampled_step, estimates held; column-major",
            (T, _sp("period", "s", "sample period T"), Sp, REFPp, PCp, PPp, FCp, SENSp),
-           (Port("jac", len(sampled.FAST) ** 2, "8x8 column-major",
+           (Port("jac", len(sampled.FAST) ** 2, f"{len(sampled.FAST)}x{len(sampled.FAST)} column-major",
                  "d s_next[FAST] / d s[FAST], FAST = (z, filter states)"),)),
+    Export("heli_psi", "heli_timing",
+           "the prescribed-time function psi(t, t_p) held from t_s on, and its time derivative",
+           (T, PCp), (_sp("psi", "1", "psi(t) (psi(t_s) from t_s on)"), _sp("psi_dot", "1/s", "d psi/dt"))),
+    Export("heli_velfilt_coeffs", "heli_velfilt",
+           "Tustin coefficients of the rig's velocity filter w_c^2 s/(s^2 + 2 zeta w_c s + w_c^2)",
+           (_sp("wc", "rad/s", "cut-off"), _sp("zeta", "1", "damping"), _sp("period", "s", "sample period T")),
+           (_vp("fc", signals.FC, "coefficients [b0, b2, a1, a2]"),)),
+    Export("heli_scenario_vectors", "heli_scenario_vectors",
+           "a scenario's parameter vectors and X(0) from its values (models/scenario.py to_vectors)",
+           (KVp,), (_vp("refp", signals.REFP, "reference parameters"), _vp("pc", signals.PC, "controller parameters"),
+                    _vp("pp", signals.PP, "plant parameters"), _vp("x0", signals.X, "X(0)"))),
 )
 
 
@@ -164,6 +176,15 @@ def build(e: Export, options: dict[str, object]) -> ca.Function:
         fast = list(sampled.FAST)
         jac = ca.jacobian(ca.vertcat(*s_next)[fast], a[2][fast])
         out = [ca.reshape(ca.densify(jac), -1, 1)]
+    elif e.name == "heli_psi":
+        t, pc = a
+        tp, ts, kind, m = signals.PC.pick(pc, "tp", "ts", "psi_kind", "psi_m")
+        out = list(timing.psi_frozen(B, t, tp, ts, kind, m))
+    elif e.name == "heli_velfilt_coeffs":
+        out = [ca.vertcat(*sampled.velfilt_coefficients(*a))]
+    elif e.name == "heli_scenario_vectors":
+        o = scenario.to_vectors(B, a[0])
+        out = [ca.vertcat(*o[k]) for k in scenario.TARGETS]
     else:
         raise KeyError(e.name)
     return ca.Function(e.name, a, out, [p.name for p in e.inputs], [p.name for p in e.outputs],

@@ -5,3 +5,7 @@ One source of truth: :mod:`models.params` (numbers), :mod:`models.signals`
 :mod:`models.reference`, :mod:`models.controller`, :mod:`models.closedloop`
 (equations), :mod:`models.scenario` (run-time parameter vectors).
 """
+
+
+class ModelError(ValueError):
+    """An inconsistent model definition under models/; the message names the file and what to do."""

@@ -7,7 +7,7 @@ integrates the continuous-time loop of the chapter, not a sampled one.
 
 from __future__ import annotations
 
-from models import plant
+from models import plant, signals
 from models.backend import Backend, Expr
 from models.controller import controller
 from models.reference import reference
@@ -37,9 +37,26 @@ def rhs(b: Backend, t: Expr, x: Expr, refp: Expr, pc: Expr, pp: Expr,
         dX/dt, shape (11,).
     """
     r = reference(b, t, refp)
-    z, est = x[0:4], x[4:11]
+    z, est = split_x(x)
     c = controller(b, t, z, r, est, pc, pp, t_regime)
     return list(plant.rhs(b, z, c["v_cmd"], pp)) + list(c["est_dot"])
+
+
+def split_x(x: Expr) -> tuple[list[Expr], list[Expr]]:
+    """The plant state z and the estimates of a closed-loop state X (layout :data:`models.signals.X`).
+
+    Parameters
+    ----------
+    x : Expr
+        Closed-loop state X, shape (NZ + NEST,).
+
+    Returns
+    -------
+    z, est : list of Expr
+        Shapes (NZ,) and (NEST,).
+    """
+    xs = signals.X.unpack(x)
+    return xs[:signals.Z.size], xs[signals.Z.size:]
 
 
 def rk4(f: object, t: Expr, dt: Expr, x: Expr) -> list[Expr]:

@@ -112,18 +112,22 @@ def controller(
 
     psi, psi_dot = psi_frozen(b, t, tp, ts, kind, m, t_regime)
 
-    x1, s1, h1, h1_dot = _virtual(b, g1, q1, psi, psi_dot, z[0], z[1], r[0], r[1], "p")
-    x3, s2, h2, h2_dot = _virtual(b, g3, q2, psi, psi_dot, z[2], z[3], r[3], r[4], "y")
-    x2 = z[1] - h1 - r[1]
-    x4 = z[3] - h2 - r[4]
+    th, thd, ps, psd = signals.Z.pick(z, "theta", "theta_dot", "psi", "psi_dot")
+    zd1, zd1_dot, zd1_ddot, zd3, zd3_dot, zd3_ddot = signals.REF.unpack(r)
+    x1, s1, h1, h1_dot = _virtual(b, g1, q1, psi, psi_dot, th, thd, zd1, zd1_dot, "p")
+    x3, s2, h2, h2_dot = _virtual(b, g3, q2, psi, psi_dot, ps, psd, zd3, zd3_dot, "y")
+    x2 = thd - h1 - zd1_dot
+    x4 = psd - h2 - zd3_dot
 
     t1, t2 = plant.theta1(b, z), plant.theta2(b, z)
-    ph1, ph2, rho1, rho2 = [est[i] for i in range(3)], [est[3], est[4]], est[5], est[6]
+    ph1 = signals.EST.pick(est, "phi1_0", "phi1_1", "phi1_2")
+    ph2 = signals.EST.pick(est, "phi2_0", "phi2_1")
+    rho1, rho2 = signals.EST.pick(est, "rho1", "rho2")
     t1phi = sum(t1[i] * ph1[i] for i in range(3))
     t2phi = sum(t2[i] * ph2[i] for i in range(2))
 
-    ubar_p = -a1 * x1 - a1 * t1phi - g2 * psi * x2 + h1_dot + r[2]
-    ubar_y = -a2 * x3 - a2 * t2phi - g4 * psi * x4 + h2_dot + r[5]
+    ubar_p = -a1 * x1 - a1 * t1phi - g2 * psi * x2 + h1_dot + zd1_ddot
+    ubar_y = -a2 * x3 - a2 * t2phi - g4 * psi * x4 + h2_dot + zd3_ddot
     u = [rho1 * ubar_p, rho2 * ubar_y]
     hu = [bound(b, u[0], qp), bound(b, u[1], qy)]
 
@@ -136,9 +140,15 @@ def controller(
     ]
     v = plant.amplifier(b, v_cmd, pp)
 
-    est_dot = [sum(xi1[i][j] * t1[j] for j in range(3)) * x2 for i in range(3)]
-    est_dot += [sum(xi2[i][j] * t2[j] for j in range(2)) * x4 for i in range(2)]
-    est_dot += [-ups1 * ubar_p * x2, -ups2 * ubar_y * x4]
+    d_phi1 = [sum(xi1[i][j] * t1[j] for j in range(3)) * x2 for i in range(3)]
+    d_phi2 = [sum(xi2[i][j] * t2[j] for j in range(2)) * x4 for i in range(2)]
+    est_dot = signals.EST.pack({
+        "phi1_0": d_phi1[0], "phi1_1": d_phi1[1], "phi1_2": d_phi1[2],
+        "phi2_0": d_phi2[0], "phi2_1": d_phi2[1],
+        "rho1": -ups1 * ubar_p * x2, "rho2": -ups2 * ubar_y * x4})
 
-    diag = [x1, x2, x3, x4, s1, s2, h1, h2, h1_dot, h2_dot, psi, psi_dot, ubar_p, ubar_y]
+    diag = signals.DIAG.pack({
+        "x1": x1, "x2": x2, "x3": x3, "x4": x4, "sigma1": s1, "sigma2": s2, "h1": h1, "h2": h2,
+        "h1_dot": h1_dot, "h2_dot": h2_dot, "psi_t": psi, "psi_t_dot": psi_dot,
+        "ubar_p": ubar_p, "ubar_y": ubar_y})
     return {"u": u, "hu": hu, "v_cmd": v_cmd, "v": v, "est_dot": est_dot, "diag": diag}

@@ -21,6 +21,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from models import ModelError
+
 
 @dataclass(frozen=True)
 class Param:
@@ -44,20 +46,48 @@ class Param:
 _QUANSER = "Quanser setup_heli_2d_configuration.m / 2-DOF Helicopter spec sheet"
 _SEED = "seed chapter, Table 5.1 as printed"
 
-#: Names of the plant parameters, in the order of the C parameter vector.
-PLANT_PARAM_NAMES: tuple[str, ...] = (
-    "J_p",   # pitch moment of inertia about the pivot (without m*l^2), kg m^2
-    "J_y",   # yaw moment of inertia, kg m^2
-    "B_p",   # pitch viscous damping, N m s/rad
-    "B_y",   # yaw viscous damping, N m s/rad
-    "K_pp",  # pitch torque from pitch motor, N m/V
-    "K_py",  # pitch torque from yaw motor, N m/V
-    "K_yp",  # yaw torque from pitch motor, N m/V
-    "K_yy",  # yaw torque from yaw motor, N m/V
-    "m_h",   # moving mass, kg
-    "l_cm",  # centre-of-mass distance from the pitch axis, m
-    "g",     # gravitational acceleration, m/s^2
+@dataclass(frozen=True)
+class PlantParam:
+    """Definition of one plant parameter: its slot in the PP vector, unit and meaning.
+
+    Parameters
+    ----------
+    name : str
+        Identifier (PP slot, C macro suffix ``HELI_PP_<NAME>``).
+    unit : str
+        SI unit; every parameter set must give the value in this unit.
+    doc : str
+        One-line meaning.
+    positive : bool
+        Whether a physical value must be > 0 (inertias, dampings, masses);
+        otherwise it must only be finite (e.g. cross-coupling constants).
+    """
+
+    name: str
+    unit: str
+    doc: str
+    positive: bool = True
+
+
+#: The plant parameters, in the order of the C parameter vector PP
+#: (:data:`models.signals.PP` is built from this tuple; nothing else orders them).
+#: To add one: add a row here and its value to every set of :data:`PARAMETER_SETS`.
+PLANT_PARAMS: tuple[PlantParam, ...] = (
+    PlantParam("J_p", "kg m^2", "pitch inertia about the pivot (without m l^2)"),
+    PlantParam("J_y", "kg m^2", "yaw inertia"),
+    PlantParam("B_p", "N m s/rad", "pitch viscous damping"),
+    PlantParam("B_y", "N m s/rad", "yaw viscous damping"),
+    PlantParam("K_pp", "N m/V", "pitch torque from pitch motor", positive=False),
+    PlantParam("K_py", "N m/V", "pitch torque from yaw motor", positive=False),
+    PlantParam("K_yp", "N m/V", "yaw torque from pitch motor", positive=False),
+    PlantParam("K_yy", "N m/V", "yaw torque from yaw motor", positive=False),
+    PlantParam("m_h", "kg", "moving mass"),
+    PlantParam("l_cm", "m", "centre-of-mass distance from the pitch axis"),
+    PlantParam("g", "m/s^2", "gravitational acceleration"),
 )
+
+#: Names of :data:`PLANT_PARAMS`, in order.
+PLANT_PARAM_NAMES: tuple[str, ...] = tuple(p.name for p in PLANT_PARAMS)
 
 PARAMETER_SETS: dict[str, dict[str, Param]] = {
     "quanser": {
@@ -90,7 +120,47 @@ PARAMETER_SETS: dict[str, dict[str, Param]] = {
 
 DEFAULT_PARAMETER_SET = "quanser"
 
-#: Rig facts (amplifiers, DAC, encoders): FACTS.md section 2.
+
+def check_sets() -> None:
+    """Check every parameter set against :data:`PLANT_PARAMS` (run at import).
+
+    Raises
+    ------
+    models.ModelError
+        A set lacks a parameter or has an unknown one, a unit differs from the
+        definition, or a value is not finite (or not > 0 where it must be);
+        the message names models/params.py, the set and the parameter.
+    """
+    where = "models/params.py"
+    defs = {p.name: p for p in PLANT_PARAMS}
+    if len(defs) != len(PLANT_PARAMS):
+        raise ModelError(f"{where}: PLANT_PARAMS names a parameter twice")
+    for set_name, values in PARAMETER_SETS.items():
+        missing = [n for n in defs if n not in values]
+        if missing:
+            raise ModelError(f"{where}: parameter set {set_name!r} has no value for {', '.join(missing)} "
+                             "(every set must give every parameter of PLANT_PARAMS)")
+        for name, prm in values.items():
+            if name not in defs:
+                raise ModelError(f"{where}: parameter set {set_name!r}: {name!r} is not in PLANT_PARAMS "
+                                 "(add a PlantParam row for it)")
+            d = defs[name]
+            if prm.unit != d.unit:
+                raise ModelError(f"{where}: parameter set {set_name!r}: {name} has unit {prm.unit!r}, "
+                                 f"PLANT_PARAMS says {d.unit!r}")
+            if not isinstance(prm.value, int | float) or not math.isfinite(prm.value):
+                raise ModelError(f"{where}: parameter set {set_name!r}: {name} = {prm.value!r} is not a finite number")
+            if d.positive and not prm.value > 0:
+                raise ModelError(f"{where}: parameter set {set_name!r}: {name} = {prm.value!r} must be > 0 "
+                                 "(a physical inertia, damping, mass or length)")
+        k = [values[n].value for n in ("K_pp", "K_py", "K_yp", "K_yy")]
+        if k[0] * k[3] - k[1] * k[2] == 0:
+            raise ModelError(f"{where}: parameter set {set_name!r}: det K = 0 (the input path inverts K)")
+    for name, prm in RIG.items():
+        if not math.isfinite(prm.value):
+            raise ModelError(f"{where}: RIG[{name!r}] = {prm.value!r} is not finite")
+
+#: Rig facts (amplifiers, DAC, encoders, velocity filter): docs/rig-facts.md, with sources.
 RIG: dict[str, Param] = {
     "V_max_p": Param(24.0, "V", "UPM-2405 amplifier, pitch motor"),
     "V_max_y": Param(15.0, "V", "UPM-1503 amplifier, yaw motor"),
@@ -106,6 +176,9 @@ RIG: dict[str, Param] = {
     "vel_filter_wc": Param(2.0 * math.pi * 20.0, "rad/s", "Quanser derivative filter"),
     "vel_filter_zeta": Param(0.85, "1", "Quanser derivative filter"),
 }
+
+
+check_sets()
 
 
 def parameter_set(name: str) -> dict[str, Param]:
@@ -147,46 +220,3 @@ def plant_values(name: str) -> dict[str, float]:
         Value by parameter name, SI units.
     """
     return {k: p.value for k, p in parameter_set(name).items()}
-
-
-def nominal_rho(name: str) -> tuple[float, float]:
-    """Nominal rho = (1/b_p, 1/b_y) = (J_p + m l^2, J_y) of a set.
-
-    Parameters
-    ----------
-    name : str
-        Name of the parameter set.
-
-    Returns
-    -------
-    tuple of float
-        ``(rho1, rho2)`` in kg m^2.
-    """
-    v = plant_values(name)
-    return v["J_p"] + v["m_h"] * v["l_cm"] ** 2, v["J_y"]
-
-
-def nominal_phi(name: str) -> tuple[float, ...]:
-    """True Phi_1 (3) and Phi_2 (2) of (5.11) for a set, concatenated.
-
-    Parameters
-    ----------
-    name : str
-        Name of the parameter set.
-
-    Returns
-    -------
-    tuple of float
-        ``(B_p/Jt, m g l/Jt, m l^2/Jt, B_y/J_y, 2 m l^2/J_y)``, shape (5,),
-        with ``Jt = J_p + m l^2``.
-    """
-    v = plant_values(name)
-    ml2 = v["m_h"] * v["l_cm"] ** 2
-    jt = v["J_p"] + ml2
-    return (
-        v["B_p"] / jt,
-        v["m_h"] * v["g"] * v["l_cm"] / jt,
-        ml2 / jt,
-        v["B_y"] / v["J_y"],
-        2.0 * ml2 / v["J_y"],
-    )

@@ -15,7 +15,12 @@ from models.backend import Backend, Expr
 
 def _pp(pp: Expr, *names: str) -> list[Expr]:
     """Entries of the plant parameter vector by name (layout of signals.PP)."""
-    return [pp[signals.PP.index(n)] for n in names]
+    return signals.PP.pick(pp, *names)
+
+
+def _z(z: Expr, *names: str) -> list[Expr]:
+    """Entries of the plant state by name (layout of signals.Z)."""
+    return signals.Z.pick(z, *names)
 
 
 def clip(b: Backend, v: Expr, lim: Expr) -> Expr:
@@ -125,26 +130,28 @@ def rhs(b: Backend, z: Expr, v_cmd: Expr, pp: Expr) -> list[Expr]:
         pp, "J_p", "J_y", "B_p", "B_y", "m_h", "l_cm", "g", "yaw_inertia")
     v = amplifier(b, v_cmd, pp)
     tau = torques(v, pp)
-    th, thd, psd = z[0], z[1], z[3]
+    th, thd, psd = _z(z, "theta", "theta_dot", "psi_dot")
     s, c = b.sin(th), b.cos(th)
     ml2 = m * lc * lc
     jt = jp + ml2
     thdd = (-bp * thd - ml2 * psd * psd * s * c - m * g * lc * c + tau[0]) / jt
     jy_eff = b.if_else(b.eq(yaw_model, 0), jy, jy + ml2 * c * c)
     psdd = (2 * ml2 * psd * s * c * thd - by * psd + tau[1]) / jy_eff
-    return [thd, thdd, psd, psdd]
+    return signals.Z.pack({"theta": thd, "theta_dot": thdd, "psi": psd, "psi_dot": psdd})
 
 
 def theta1(b: Backend, z: Expr) -> list[Expr]:
     """Regressor Theta_1(z) of (5.11), shape (3,)."""
-    s, c = b.sin(z[0]), b.cos(z[0])
-    return [-z[1], -c, -z[3] * z[3] * c * s]
+    th, thd, psd = _z(z, "theta", "theta_dot", "psi_dot")
+    s, c = b.sin(th), b.cos(th)
+    return [-thd, -c, -psd * psd * c * s]
 
 
 def theta2(b: Backend, z: Expr) -> list[Expr]:
     """Regressor Theta_2(z) of (5.11), shape (2,)."""
-    s, c = b.sin(z[0]), b.cos(z[0])
-    return [-z[3], z[1] * z[3] * c * s]
+    th, thd, psd = _z(z, "theta", "theta_dot", "psi_dot")
+    s, c = b.sin(th), b.cos(th)
+    return [-psd, thd * psd * c * s]
 
 
 def true_parameters(pp: Expr) -> tuple[list[Expr], list[Expr], Expr, Expr]:
@@ -191,6 +198,31 @@ def rhs_control_oriented(b: Backend, z: Expr, tau: Expr, pp: Expr) -> list[Expr]
     """
     phi1, phi2, bp, by = true_parameters(pp)
     t1, t2 = theta1(b, z), theta2(b, z)
+    thd, psd = _z(z, "theta_dot", "psi_dot")
     z2d = sum(t1[i] * phi1[i] for i in range(3)) + bp * tau[0]
     z4d = sum(t2[i] * phi2[i] for i in range(2)) + by * tau[1]
-    return [z[1], z2d, z[3], z4d]
+    return signals.Z.pack({"theta": thd, "theta_dot": z2d, "psi": psd, "psi_dot": z4d})
+
+
+def nominal_estimates(pp: Expr) -> list[Expr]:
+    """The estimates' nominal values: Phi_1, Phi_2 and rho = 1/b of (5.11) for the plant ``pp``.
+
+    Used for ``estimates.phi0 = "nominal"`` and ``estimates.rho0 = "nominal"``
+    (models/scenario.py), in Python and, generated, in C.
+
+    Parameters
+    ----------
+    pp : Expr
+        Plant parameters PP.
+
+    Returns
+    -------
+    list of Expr
+        Values in the layout of :data:`models.signals.EST`: Phi1 (3), Phi2 (2),
+        rho1 = J_p + m l^2, rho2 = J_y.
+    """
+    jp, jy, bp, by, m, lc, g = _pp(pp, "J_p", "J_y", "B_p", "B_y", "m_h", "l_cm", "g")
+    ml2 = m * lc * lc
+    jt = jp + ml2
+    return signals.EST.pack({"phi1_0": bp / jt, "phi1_1": m * g * lc / jt, "phi1_2": ml2 / jt,
+                             "phi2_0": by / jy, "phi2_1": 2 * ml2 / jy, "rho1": jt, "rho2": jy})

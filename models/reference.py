@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 
+from models import signals
 from models.backend import Backend, Expr
 
 
@@ -51,10 +52,12 @@ def reference(b: Backend, t: Expr, refp: Expr) -> list[Expr]:
         Six scalars, layout :data:`models.signals.REF`.
     """
     tau = b.scalar("t_ref")
-    out: list[Expr] = []
-    for k in (0, 3):
-        zd = sine(b, tau, refp[k], refp[k + 1], refp[k + 2])
+    out: dict[str, Expr] = {}
+    for ref, axis in (("zd1", "p"), ("zd3", "y")):
+        amp, freq, off = signals.REFP.pick(refp, f"amp_{axis}", f"freq_{axis}", f"off_{axis}")
+        zd = sine(b, tau, amp, freq, off)
         zd_dot = b.diff(zd, tau)
         zd_ddot = b.diff(zd_dot, tau)
-        out += [b.subs(e, [(tau, t)]) for e in (zd, zd_dot, zd_ddot)]
-    return out
+        for name, e in ((ref, zd), (f"{ref}_dot", zd_dot), (f"{ref}_ddot", zd_ddot)):
+            out[name] = b.subs(e, [(tau, t)])
+    return signals.REF.pack(out)

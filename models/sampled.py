@@ -20,15 +20,22 @@ own sensing code.
 
 from __future__ import annotations
 
-from models import closedloop, controller, plant, reference
+from models import closedloop, controller, plant, reference, signals
 from models.backend import Backend, Expr
 
 #: Plant RK4 sub-steps per sample period in the sampled map.
 N_SUB = 10
 
+#: Filter state slots of S per filtered angle: (angle slot of Z, rate slot it replaces, s1, s2).
+FILTERED: tuple[tuple[str, str, str, str], ...] = (
+    ("theta", "theta_dot", "filt_p_s1", "filt_p_s2"),
+    ("psi", "psi_dot", "filt_y_s1", "filt_y_s2"),
+)
+
 #: Indices of the fast part of S (plant and filter states): what the
 #: stability analysis linearises, the estimates held.
-FAST = (0, 1, 2, 3, 11, 12, 13, 14)
+FAST: tuple[int, ...] = tuple(
+    [signals.S.index(n) for n in signals.Z.names] + [signals.S.index(f[k]) for f in FILTERED for k in (2, 3)])
 
 
 def velfilt_coefficients(wc: Expr, zeta: Expr, T: Expr) -> list[Expr]:
@@ -77,21 +84,24 @@ def step(b: Backend, t: Expr, T: Expr, s: Expr, refp: Expr, pc: Expr, pp: Expr,
     v_cmd : list of Expr
         Voltages commanded at t (before the clip), shape (2,).
     """
-    z = [s[i] for i in range(4)]
-    est = [s[4 + i] for i in range(7)]
-    b0, b2, a1, a2 = (fc[i] for i in range(4))
+    z = signals.S.pick(s, *signals.Z.names)
+    est = signals.S.pick(s, *signals.EST.names)
+    b0, b2, a1, a2 = signals.FC.unpack(fc)
     zm = list(z)
-    filt_next: list[Expr] = []
-    for axis, ang in ((0, 0), (1, 2)):
-        s1, s2 = s[11 + 2 * axis], s[12 + 2 * axis]
+    filt_next: dict[str, Expr] = {}
+    for ang_name, rate_name, s1_name, s2_name in FILTERED:
+        ang, rate = signals.Z.index(ang_name), signals.Z.index(rate_name)
+        s1, s2 = signals.S.pick(s, s1_name, s2_name)
         y = b0 * z[ang] + s1
-        filt_next += [-a1 * y + s2, b2 * z[ang] - a2 * y]
-        zm[ang + 1] = b.if_else(b.eq(sensing, 0), z[ang + 1], y)
+        filt_next[s1_name] = -a1 * y + s2
+        filt_next[s2_name] = b2 * z[ang] - a2 * y
+        zm[rate] = b.if_else(b.eq(sensing, 0), z[rate], y)
     r = reference.reference(b, t, refp)
     c = controller.controller(b, t, zm, r, est, pc, pp)
     v = c["v"]
     h = T / N_SUB
     for _ in range(N_SUB):
         z = closedloop.rk4(lambda _t, zz: plant.rhs(b, zz, v, pp), 0, h, z)
-    est_next = [est[i] + T * c["est_dot"][i] for i in range(7)]
-    return list(z) + est_next + filt_next, list(c["v_cmd"])
+    est_next = [est[i] + T * c["est_dot"][i] for i in range(signals.EST.size)]
+    nxt = dict(zip(signals.Z.names, z, strict=True)) | dict(zip(signals.EST.names, est_next, strict=True))
+    return signals.S.pack(nxt | filt_next), list(c["v_cmd"])

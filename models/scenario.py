@@ -13,6 +13,7 @@ Keys are written in nested objects in the file and named by their dotted path
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 import re
@@ -22,7 +23,8 @@ from typing import Any
 
 import numpy as np
 
-from models import params, signals
+from models import ModelError, params, plant, signals
+from models.backend import Backend, Expr
 
 SCHEMA_ID = "heli-scenario/1"
 
@@ -55,6 +57,13 @@ class Key:
         Allowed strings of an ``enum``.
     n : int
         Length of a ``vector``; rows = cols of a ``matrix``.
+    to : tuple of str
+        The vector slots the value goes to, as ``"VEC.slot"`` of
+        :mod:`models.signals` (``REFP``, ``PC``, ``PP``, ``X``), one per element
+        (a matrix row by row); an enum gives the index of its choice. Values in
+        ``deg`` or ``deg/s`` are converted to radians. Empty: the key is read by
+        the harness itself (``sim.*``, ``rig.*``) or by :func:`to_vectors`
+        (``plant.parameter_set``, ``estimates.*``).
     """
 
     path: str
@@ -67,9 +76,17 @@ class Key:
     lo_open: bool = False
     choices: tuple[str, ...] = ()
     n: int = 0
+    to: tuple[str, ...] = ()
 
 
 _POS = {"lo": 0.0, "lo_open": True}
+
+
+def _matrix_slots(vec: str, stem: str, n: int) -> tuple[str, ...]:
+    """Slots ``VEC.<stem>_<i><j>`` of an n x n matrix, row by row."""
+    return tuple(f"{vec}.{stem}_{i}{j}" for i in range(n) for j in range(n))
+
+
 _R = params.RIG
 
 SCHEMA: tuple[Key, ...] = (
@@ -79,45 +96,49 @@ SCHEMA: tuple[Key, ...] = (
     Key("plant.parameter_set", "enum", "", "physical parameter set (models/params.py)",
         choices=tuple(params.PARAMETER_SETS)),
     Key("plant.yaw_inertia", "enum", "", "plant yaw inertia: J_y as in (5.10), or J_y + m l^2 cos^2 theta",
-        default="seed", choices=signals.YAW_INERTIA_MODELS),
+        default="seed", choices=signals.YAW_INERTIA_MODELS, to=("PP.yaw_inertia",)),
     # initial state
-    Key("initial.theta_deg", "number", "deg", "z1(0), pitch angle", lo=-90.0, hi=90.0),
-    Key("initial.theta_dot_deg_s", "number", "deg/s", "z2(0), pitch rate", lo=-1000.0, hi=1000.0),
-    Key("initial.psi_deg", "number", "deg", "z3(0), yaw angle", lo=-3600.0, hi=3600.0),
-    Key("initial.psi_dot_deg_s", "number", "deg/s", "z4(0), yaw rate", lo=-1000.0, hi=1000.0),
+    Key("initial.theta_deg", "number", "deg", "z1(0), pitch angle", lo=-90.0, hi=90.0, to=("X.theta",)),
+    Key("initial.theta_dot_deg_s", "number", "deg/s", "z2(0), pitch rate", lo=-1000.0, hi=1000.0, to=("X.theta_dot",)),
+    Key("initial.psi_deg", "number", "deg", "z3(0), yaw angle", lo=-3600.0, hi=3600.0, to=("X.psi",)),
+    Key("initial.psi_dot_deg_s", "number", "deg/s", "z4(0), yaw rate", lo=-1000.0, hi=1000.0, to=("X.psi_dot",)),
     # reference
-    Key("reference.pitch_amp_deg", "number", "deg", "pitch reference amplitude", lo=-90.0, hi=90.0),
-    Key("reference.pitch_freq_hz", "number", "Hz", "pitch reference frequency", lo=0.0, hi=50.0),
-    Key("reference.pitch_offset_deg", "number", "deg", "pitch reference offset", default=0.0, lo=-90.0, hi=90.0),
-    Key("reference.yaw_amp_deg", "number", "deg", "yaw reference amplitude", lo=-3600.0, hi=3600.0),
-    Key("reference.yaw_freq_hz", "number", "Hz", "yaw reference frequency", lo=0.0, hi=50.0),
-    Key("reference.yaw_offset_deg", "number", "deg", "yaw reference offset", default=0.0, lo=-3600.0, hi=3600.0),
+    Key("reference.pitch_amp_deg", "number", "deg", "pitch reference amplitude", lo=-90.0, hi=90.0, to=("REFP.amp_p",)),
+    Key("reference.pitch_freq_hz", "number", "Hz", "pitch reference frequency", lo=0.0, hi=50.0, to=("REFP.freq_p",)),
+    Key("reference.pitch_offset_deg", "number", "deg", "pitch reference offset", default=0.0, lo=-90.0, hi=90.0,
+        to=("REFP.off_p",)),
+    Key("reference.yaw_amp_deg", "number", "deg", "yaw reference amplitude", lo=-3600.0, hi=3600.0, to=("REFP.amp_y",)),
+    Key("reference.yaw_freq_hz", "number", "Hz", "yaw reference frequency", lo=0.0, hi=50.0, to=("REFP.freq_y",)),
+    Key("reference.yaw_offset_deg", "number", "deg", "yaw reference offset", default=0.0, lo=-3600.0, hi=3600.0,
+        to=("REFP.off_y",)),
     # prescribed time
-    Key("timing.tp", "number", "s", "prescribed time t_p", hi=1e6, **_POS),
+    Key("timing.tp", "number", "s", "prescribed time t_p", hi=1e6, **_POS, to=("PC.tp",)),
     Key("timing.ts", "number", "s", "freeze time t_s (0 <= t_s < t_p): psi held at psi(t_s) from t_s on",
-        lo=0.0, hi=1e6),
+        lo=0.0, hi=1e6, to=("PC.ts",)),
     Key("timing.psi_kind", "enum", "", "psi(t, t_p): tp_over = t_p/(t_p-t), inverse = 1/(t_p-t), "
-        "power = (t_p/(t_p-t))^m", default="tp_over", choices=signals.PSI_KINDS),
+        "power = (t_p/(t_p-t))^m", default="tp_over", choices=signals.PSI_KINDS, to=("PC.psi_kind",)),
     Key("timing.psi_m", "number", "1", "exponent m of psi_kind power (m >= 1, Definition 5.3)",
-        default=1.0, lo=1.0, hi=20.0),
+        default=1.0, lo=1.0, hi=20.0, to=("PC.psi_m",)),
     # gains
-    Key("gains.gamma1", "number", "1", "gamma_1 of (5.20)", hi=1e6, **_POS),
-    Key("gains.gamma2", "number", "1", "gamma_2 of (5.23)", hi=1e6, **_POS),
-    Key("gains.gamma3", "number", "1", "gamma_3 of (5.21)", hi=1e6, **_POS),
-    Key("gains.gamma4", "number", "1", "gamma_4 of (5.24)", hi=1e6, **_POS),
-    Key("gains.a1", "number", "1", "a_1* of (5.23)", hi=1e6, **_POS),
-    Key("gains.a2", "number", "1", "a_2* of (5.24)", hi=1e6, **_POS),
-    Key("gains.xi1", "matrix", "1", "Xi_1 of (5.25), symmetric positive definite 3x3", n=3, lo=-1e6, hi=1e6),
-    Key("gains.xi2", "matrix", "1", "Xi_2 of (5.26), symmetric positive definite 2x2", n=2, lo=-1e6, hi=1e6),
-    Key("gains.ups1", "number", "1", "Upsilon_1 of (5.27)", hi=1e6, **_POS),
-    Key("gains.ups2", "number", "1", "Upsilon_2 of (5.28)", hi=1e6, **_POS),
+    Key("gains.gamma1", "number", "1", "gamma_1 of (5.20)", hi=1e6, **_POS, to=("PC.gamma1",)),
+    Key("gains.gamma2", "number", "1", "gamma_2 of (5.23)", hi=1e6, **_POS, to=("PC.gamma2",)),
+    Key("gains.gamma3", "number", "1", "gamma_3 of (5.21)", hi=1e6, **_POS, to=("PC.gamma3",)),
+    Key("gains.gamma4", "number", "1", "gamma_4 of (5.24)", hi=1e6, **_POS, to=("PC.gamma4",)),
+    Key("gains.a1", "number", "1", "a_1* of (5.23)", hi=1e6, **_POS, to=("PC.a1",)),
+    Key("gains.a2", "number", "1", "a_2* of (5.24)", hi=1e6, **_POS, to=("PC.a2",)),
+    Key("gains.xi1", "matrix", "1", "Xi_1 of (5.25), symmetric positive definite 3x3", n=3, lo=-1e6, hi=1e6,
+        to=_matrix_slots("PC", "xi1", 3)),
+    Key("gains.xi2", "matrix", "1", "Xi_2 of (5.26), symmetric positive definite 2x2", n=2, lo=-1e6, hi=1e6,
+        to=_matrix_slots("PC", "xi2", 2)),
+    Key("gains.ups1", "number", "1", "Upsilon_1 of (5.27)", hi=1e6, **_POS, to=("PC.ups1",)),
+    Key("gains.ups2", "number", "1", "Upsilon_2 of (5.28)", hi=1e6, **_POS, to=("PC.ups2",)),
     # bounds
-    Key("bounds.q1", "number", "rad/s", "bound of h_1(sigma_1)", hi=1e6, **_POS),
-    Key("bounds.qp", "number", "N m", "bound of h_p(u_p)", hi=1e6, **_POS),
-    Key("bounds.q2", "number", "rad/s", "bound of h_2(sigma_2)", hi=1e6, **_POS),
-    Key("bounds.qy", "number", "N m", "bound of h_y(u_y)", hi=1e6, **_POS),
+    Key("bounds.q1", "number", "rad/s", "bound of h_1(sigma_1)", hi=1e6, **_POS, to=("PC.q1",)),
+    Key("bounds.qp", "number", "N m", "bound of h_p(u_p)", hi=1e6, **_POS, to=("PC.qp",)),
+    Key("bounds.q2", "number", "rad/s", "bound of h_2(sigma_2)", hi=1e6, **_POS, to=("PC.q2",)),
+    Key("bounds.qy", "number", "N m", "bound of h_y(u_y)", hi=1e6, **_POS, to=("PC.qy",)),
     Key("input_path", "enum", "", "reading of the (5.11) input path (models/signals.py INPUT_PATHS)",
-        default="torque", choices=signals.INPUT_PATHS),
+        default="torque", choices=signals.INPUT_PATHS, to=("PC.input_path",)),
     # initial estimates
     Key("estimates.phi0", "enum", "", "Phi_hat(0): zero, nominal (true values of the set) or given",
         default="zero", choices=("zero", "nominal", "given")),
@@ -450,8 +471,168 @@ class Vectors:
     values: dict[str, Any] = field(default_factory=dict)
 
 
+#: Vectors a key's ``to`` may name, and what :func:`to_vectors` returns.
+TARGETS: dict[str, signals.Vector] = {"REFP": signals.REFP, "PC": signals.PC, "PP": signals.PP, "X": signals.X}
+
+#: Degree units converted to radians on load (``x * (pi / 180)``, as ``math.radians``).
+DEGREE_UNITS = ("deg", "deg/s")
+
+
+def _n_elem(key: Key) -> int:
+    """Number of numeric elements a key contributes to :data:`KV` (0 for strings)."""
+    if key.kind == "string":
+        return 0
+    if key.kind == "vector":
+        return key.n
+    if key.kind == "matrix":
+        return key.n * key.n
+    return 1
+
+
+def _kv_names(key: Key) -> list[str]:
+    stem = key.path.replace(".", "__")
+    n = _n_elem(key)
+    return [stem] if n == 1 and key.kind not in ("vector", "matrix") else [f"{stem}_{i}" for i in range(n)]
+
+
+#: The numeric scenario values in one vector, one slot per element of every
+#: non-string key (enum: index of the choice; bool: 0/1), in schema order.
+#: Both readers validate a file into this vector and then evaluate the
+#: generated ``heli_scenario_vectors`` on it (:func:`to_vectors`).
+KV = signals.Vector("KV", "scenario values (models/scenario.py SCHEMA order; enum = choice index)", tuple(
+    signals.Entry(name, k.unit or ("enum" if k.kind == "enum" else "1"), k.path)
+    for k in SCHEMA for name in _kv_names(k)))
+
+#: First slot in :data:`KV` of each key (-1 for strings), by dotted path.
+KV_OFFSET: dict[str, int] = {}
+_off = 0
+for _k in SCHEMA:
+    KV_OFFSET[_k.path] = _off if _n_elem(_k) else -1
+    _off += _n_elem(_k)
+del _off, _k
+
+
+def _check_targets() -> None:
+    """Every ``to`` slot exists and no slot is written twice (at import: a model error)."""
+    seen: dict[str, str] = {}
+    for k in SCHEMA:
+        if k.to and len(k.to) != _n_elem(k):
+            raise ModelError(f"models/scenario.py: {k.path}: 'to' names {len(k.to)} slots for "
+                                f"{_n_elem(k)} values")
+        for slot in k.to:
+            vec, _, name = slot.partition(".")
+            if vec not in TARGETS:
+                raise ModelError(f"models/scenario.py: {k.path}: to={slot!r}: vector must be one of "
+                                    f"{', '.join(TARGETS)}")
+            if name not in TARGETS[vec].names:
+                raise ModelError(f"models/scenario.py: {k.path}: to={slot!r}: {vec} has no slot {name!r} "
+                                    f"(slots: {', '.join(TARGETS[vec].names)})")
+            if slot in seen:
+                raise ModelError(f"models/scenario.py: {slot} is written by both {seen[slot]} and {k.path}")
+            seen[slot] = k.path
+
+
+_check_targets()
+
+
+def kv_values(v: dict[str, Any]) -> np.ndarray:
+    """Validated values as the :data:`KV` vector.
+
+    Parameters
+    ----------
+    v : dict
+        Output of :func:`validate`.
+
+    Returns
+    -------
+    ndarray, shape (KV.size,)
+        Numbers as float; enums as the index of the choice; bools as 0/1.
+    """
+    kv = np.zeros(KV.size)
+    for k in SCHEMA:
+        off, x = KV_OFFSET[k.path], v[k.path]
+        if k.kind == "string":
+            continue
+        if k.kind == "enum":
+            kv[off] = k.choices.index(x)
+        elif k.kind == "vector":
+            kv[off:off + k.n] = x
+        elif k.kind == "matrix":
+            kv[off:off + k.n * k.n] = [e for row in x for e in row]
+        else:
+            kv[off] = float(x)
+    return kv
+
+
+def to_vectors(b: Backend, kv: Expr) -> dict[str, list[Expr]]:
+    """The parameter vectors and X(0) of a scenario, from its :data:`KV` vector (symbolic).
+
+    One definition of the conversion for both readers: generated to C as
+    ``heli_scenario_vectors`` and evaluated by :func:`vectors` in Python.
+
+    Parameters
+    ----------
+    b : Backend
+        Symbolic backend.
+    kv : Expr
+        Scenario values, shape (KV.size,).
+
+    Returns
+    -------
+    dict of str to list of Expr
+        ``REFP``, ``PC``, ``PP`` and ``X`` (= X(0)), each in its layout.
+    """
+    def val(path: str, i: int = 0) -> Expr:
+        return kv[KV_OFFSET[path] + i]
+
+    def choice_is(path: str, choice: str) -> Expr:
+        return b.eq(val(path), SCHEMA_BY_PATH[path].choices.index(choice))
+
+    out: dict[str, dict[str, Expr]] = {vec: {} for vec in TARGETS}
+    # the parameter set: every plant parameter of the chosen set, then the amplifier limits
+    sets = list(params.PARAMETER_SETS)
+    for p in params.PLANT_PARAMS:
+        e: Expr = params.PARAMETER_SETS[sets[-1]][p.name].value
+        for name in reversed(sets[:-1]):
+            e = b.if_else(choice_is("plant.parameter_set", name), params.PARAMETER_SETS[name][p.name].value, e)
+        out["PP"][p.name] = e
+    out["PP"]["V_max_p"] = params.RIG["V_max_p"].value
+    out["PP"]["V_max_y"] = params.RIG["V_max_y"].value
+    # keys with a slot
+    for k in SCHEMA:
+        for i, slot in enumerate(k.to):
+            vec, _, name = slot.partition(".")
+            x = val(k.path, i)
+            out[vec][name] = x * (math.pi / 180.0) if k.unit in DEGREE_UNITS else x
+    # initial estimates: zero, the nominal values of the plant, or given
+    pp = signals.PP.pack(out["PP"])
+    nominal = dict(zip(signals.EST.names, plant.nominal_estimates(pp), strict=True))
+    given = [val("estimates.phi1", i) for i in range(3)] + [val("estimates.phi2", i) for i in range(2)]
+    for i, name in enumerate(("phi1_0", "phi1_1", "phi1_2", "phi2_0", "phi2_1")):
+        out["X"][name] = b.if_else(choice_is("estimates.phi0", "nominal"), nominal[name],
+                                   b.if_else(choice_is("estimates.phi0", "given"), given[i], 0.0))
+    for i, name in enumerate(("rho1", "rho2")):
+        out["X"][name] = b.if_else(choice_is("estimates.rho0", "nominal"), nominal[name],
+                                   val("estimates.rho", i))
+    return {vec: TARGETS[vec].pack(vals) for vec, vals in out.items()}
+
+
+@functools.cache
+def _vectors_function() -> Any:
+    import casadi as ca
+
+    from models.backend import CasadiBackend
+    kv = ca.SX.sym("kv", KV.size)
+    o = to_vectors(CasadiBackend, kv)
+    return ca.Function("heli_scenario_vectors", [kv], [ca.vertcat(*o[v]) for v in TARGETS],
+                       ["kv"], [v.lower() for v in TARGETS])
+
+
 def vectors(v: dict[str, Any]) -> Vectors:
     """Convert validated scenario values to the C parameter vectors.
+
+    Evaluates :func:`to_vectors` (the function the C reader runs, generated)
+    on :func:`kv_values`.
 
     Parameters
     ----------
@@ -463,50 +644,8 @@ def vectors(v: dict[str, Any]) -> Vectors:
     Vectors
         The numeric vectors, SI units.
     """
-    rad = math.radians
-    pset = v["plant.parameter_set"]
-    plant = params.plant_values(pset)
-    pp = np.zeros(signals.PP.size)
-    for i, name in enumerate(params.PLANT_PARAM_NAMES):
-        pp[i] = plant[name]
-    pp[signals.PP.index("V_max_p")] = params.RIG["V_max_p"].value
-    pp[signals.PP.index("V_max_y")] = params.RIG["V_max_y"].value
-    pp[signals.PP.index("yaw_inertia")] = signals.YAW_INERTIA_MODELS.index(v["plant.yaw_inertia"])
-
-    refp = np.array([
-        rad(v["reference.pitch_amp_deg"]), v["reference.pitch_freq_hz"], rad(v["reference.pitch_offset_deg"]),
-        rad(v["reference.yaw_amp_deg"]), v["reference.yaw_freq_hz"], rad(v["reference.yaw_offset_deg"]),
-    ])
-
-    pc = np.zeros(signals.PC.size)
-    def put(name: str, x: float) -> None:
-        pc[signals.PC.index(name)] = x
-    for g in ("gamma1", "gamma2", "gamma3", "gamma4", "a1", "a2", "ups1", "ups2"):
-        put(g, v[f"gains.{g}"])
-    for i in range(3):
-        for j in range(3):
-            put(f"xi1_{i}{j}", v["gains.xi1"][i][j])
-    for i in range(2):
-        for j in range(2):
-            put(f"xi2_{i}{j}", v["gains.xi2"][i][j])
-    for q in ("q1", "qp", "q2", "qy"):
-        put(q, v[f"bounds.{q}"])
-    put("tp", v["timing.tp"])
-    put("ts", v["timing.ts"])
-    put("psi_kind", signals.PSI_KINDS.index(v["timing.psi_kind"]))
-    put("psi_m", v["timing.psi_m"])
-    put("input_path", signals.INPUT_PATHS.index(v["input_path"]))
-
-    if v["estimates.phi0"] == "zero":
-        phi = (0.0,) * 5
-    elif v["estimates.phi0"] == "nominal":
-        phi = params.nominal_phi(pset)
-    else:
-        phi = tuple(v["estimates.phi1"]) + tuple(v["estimates.phi2"])
-    rho = params.nominal_rho(pset) if v["estimates.rho0"] == "nominal" else tuple(v["estimates.rho"])
-    z0 = (rad(v["initial.theta_deg"]), rad(v["initial.theta_dot_deg_s"]),
-          rad(v["initial.psi_deg"]), rad(v["initial.psi_dot_deg_s"]))
-    x0 = np.array(z0 + tuple(phi) + tuple(rho))
+    res = _vectors_function()(kv_values(v))
+    refp, pc, pp, x0 = (np.array(r, dtype=float).ravel() for r in res)
     return Vectors(refp, pc, pp, x0, v["sim.t_end"], v["sim.dt"], v)
 
 

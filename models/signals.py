@@ -10,6 +10,9 @@ checks at build time.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
+
+from models import params
 
 
 @dataclass(frozen=True)
@@ -76,6 +79,65 @@ class Vector:
             return self.names.index(name)
         except ValueError:
             raise KeyError(f"{self.key}: no slot named {name!r}") from None
+
+    def pick(self, vec: Any, *names: str) -> list[Any]:
+        """Entries of a vector laid out as this one, by slot name.
+
+        Parameters
+        ----------
+        vec : indexable
+            A symbolic or numeric vector of this layout, shape (size,).
+        *names : str
+            Slot names.
+
+        Returns
+        -------
+        list
+            ``[vec[index(n)] for n in names]``.
+        """
+        return [vec[self.index(n)] for n in names]
+
+    def unpack(self, vec: Any) -> list[Any]:
+        """Every entry of ``vec`` in slot order, after checking its length.
+
+        Parameters
+        ----------
+        vec : indexable
+            A vector of this layout, shape (size,).
+
+        Returns
+        -------
+        list
+            ``[vec[0], ..., vec[size - 1]]``.
+        """
+        n = vec.numel() if hasattr(vec, "numel") else len(vec)
+        if n != self.size:
+            raise ValueError(f"{self.key}: expected {self.size} entries ({', '.join(self.names)}), got {n}")
+        return [vec[i] for i in range(n)]
+
+    def pack(self, values: dict[str, Any]) -> list[Any]:
+        """A list in slot order from values by slot name.
+
+        Parameters
+        ----------
+        values : dict of str to Any
+            One value per slot; a missing or an unknown name is an error.
+
+        Returns
+        -------
+        list
+            Values in slot order, length ``size``.
+        """
+        missing = [n for n in self.names if n not in values]
+        extra = [n for n in values if n not in self.names]
+        if missing or extra:
+            what = []
+            if missing:
+                what.append(f"no value for {', '.join(missing)}")
+            if extra:
+                what.append(f"{', '.join(extra)} not a slot (slots: {', '.join(self.names)})")
+            raise KeyError(f"{self.key}: {'; '.join(what)}")
+        return [values[n] for n in self.names]
 
 
 def _v(key: str, doc: str, *rows: tuple[str, str, str]) -> Vector:
@@ -161,22 +223,13 @@ PC = _v(
     ("input_path", "enum", "0 torque (default), 1 tanh_volts, 2 u_volts"),
 )
 
-PP = _v(
-    "PP", "plant parameters (from models/params.py) and amplifier limits",
-    ("J_p", "kg m^2", "pitch inertia about the pivot"),
-    ("J_y", "kg m^2", "yaw inertia"),
-    ("B_p", "N m s/rad", "pitch viscous damping"),
-    ("B_y", "N m s/rad", "yaw viscous damping"),
-    ("K_pp", "N m/V", "pitch torque from pitch motor"),
-    ("K_py", "N m/V", "pitch torque from yaw motor"),
-    ("K_yp", "N m/V", "yaw torque from pitch motor"),
-    ("K_yy", "N m/V", "yaw torque from yaw motor"),
-    ("m_h", "kg", "moving mass"),
-    ("l_cm", "m", "centre-of-mass distance"),
-    ("g", "m/s^2", "gravity"),
-    ("V_max_p", "V", "pitch amplifier limit"),
-    ("V_max_y", "V", "yaw amplifier limit"),
-    ("yaw_inertia", "enum", "0 J_y as in (5.10), 1 J_y + m l^2 cos^2(theta)"),
+PP = Vector(
+    "PP", "plant parameters (models/params.py PLANT_PARAMS), amplifier limits, plant options",
+    tuple(Entry(p.name, p.unit, p.doc) for p in params.PLANT_PARAMS) + (
+        Entry("V_max_p", "V", "pitch amplifier limit"),
+        Entry("V_max_y", "V", "yaw amplifier limit"),
+        Entry("yaw_inertia", "enum", "0 J_y as in (5.10), 1 J_y + m l^2 cos^2(theta)"),
+    ),
 )
 
 U = _v(
@@ -233,9 +286,40 @@ FC = _v(
 
 ALL: tuple[Vector, ...] = (Z, EST, REF, REFP, PC, PP, U, HU, V, DIAG, X, S, FC)
 
-#: Columns of every trajectory CSV (C simulator, rig log, Python reference), SI units.
+#: Where each CSV column comes from: a port of the row's sources (``t``; ``x`` = X(t_k), the state the
+#: law saw and the estimates it used; ``r`` = the reference; ``u``, ``hu``, ``v_cmd``, ``v``, ``diag`` =
+#: the outputs of the control law) and the slot in that port's layout.
+CSV_SOURCES: dict[str, Vector | None] = {"t": None, "x": X, "r": REF, "u": U, "hu": HU, "v_cmd": V, "v": V,
+                                         "diag": DIAG}
+
+#: The trajectory CSV (C simulator, rig log, Python reference), SI units: (column, source, slot).
 #: Row k holds X(t_k) and the controller evaluated at (t_k, X(t_k)) with the reference at t_k.
-CSV_COLUMNS: tuple[str, ...] = (
-    ("t",) + tuple(Z.names) + ("theta_ref", "psi_ref") + tuple(DIAG.names) + tuple(U.names)
-    + tuple(HU.names) + ("V_cmd_p", "V_cmd_y") + tuple(V.names) + tuple(EST.names)
+CSV: tuple[tuple[str, str, str], ...] = (
+    (("t", "t", ""),) + tuple((n, "x", n) for n in Z.names) + (("theta_ref", "r", "zd1"), ("psi_ref", "r", "zd3"))
+    + tuple((n, "diag", n) for n in DIAG.names) + tuple((n, "u", n) for n in U.names)
+    + tuple((n, "hu", n) for n in HU.names) + tuple((f"V_cmd_{n[2:]}", "v_cmd", n) for n in V.names)
+    + tuple((n, "v", n) for n in V.names) + tuple((n, "x", n) for n in EST.names)
 )
+
+#: Column names of :data:`CSV`.
+CSV_COLUMNS: tuple[str, ...] = tuple(c[0] for c in CSV)
+
+
+def csv_row(sources: dict[str, Any]) -> list[Any]:
+    """One CSV row from its sources (symbolic or numeric).
+
+    Parameters
+    ----------
+    sources : dict of str to Any
+        ``t`` (scalar) and one vector per other key of :data:`CSV_SOURCES`.
+
+    Returns
+    -------
+    list
+        The row in :data:`CSV_COLUMNS` order.
+    """
+    row = []
+    for _, src, slot in CSV:
+        vec = CSV_SOURCES[src]
+        row.append(sources[src] if vec is None else sources[src][vec.index(slot)])
+    return row

@@ -49,7 +49,7 @@ def test_every_generated_file_has_the_banner(rendered):
         head = text[:600]
         assert "DO NOT EDIT" in head, name
         assert gen.GENERATOR in head, name
-        assert digest in head, name
+        assert digest not in head, name  # the input hash lives in manifest.json only (per-file hashes)
 
 
 def test_manifest_records_versions_and_hash(rendered, tmp_path):

@@ -1,4 +1,4 @@
-"""The sample-rate limit in C (harness/src/limit.c) against tools/sampling.py.
+"""The sample-rate limit in C (harness/src/limit.c) against its Python oracle tests/sampling_oracle.py.
 
 Both run the same generated map (heli_sampled_step / heli_sampled_jac), so
 the trajectories are identical (equiv build); the largest Lyapunov exponent
@@ -18,14 +18,13 @@ from __future__ import annotations
 
 import json
 import math
-import re
 import subprocess
 from pathlib import Path
 
-import numpy as np
 import pytest
+import sampling_oracle as sampling
 
-from tools import harness, sampling
+from tools import harness, reference
 
 ROOT = Path(__file__).resolve().parent.parent
 PAPER = ROOT / "scenarios" / "paper.json"
@@ -46,19 +45,10 @@ def c_json(sim: Path, *args: str) -> dict:
 
 
 def py_run(vec, T: float, ts: float, sensing: str) -> tuple[bool, float, float]:
-    """tools.sampling's verdict at ts with ts_limit's horizon rule: (carried, lyapunov, clip fraction)."""
+    """the oracle's verdict at ts with ts_limit's horizon rule: (carried, lyapunov, clip fraction)."""
     vv = sampling.with_ts(vec, ts)
     run = sampling.simulate(vv, T, t_end=max(vec.t_end, ts + 5.0), sensing=sensing)
     return sampling.carried(vv, run), run.lyapunov, sampling.chatter(vv, run).clip_fraction
-
-
-def test_seed_vector_is_numpy_default_rng_0() -> None:
-    """The C start vector is numpy.random.default_rng(0).standard_normal(8), digit for digit."""
-    src = (ROOT / "harness" / "src" / "limit.c").read_text()
-    body = re.search(r"HELI_LIMIT_SEED\[HELI_LIMIT_NFAST\] = \{([^}]*)\}", src).group(1)
-    c_seed = np.array([float(x) for x in body.replace("\n", " ").split(",")])
-    want = np.random.default_rng(0).standard_normal(8)
-    assert np.array_equal(c_seed, want)
 
 
 CASES = [
@@ -78,8 +68,8 @@ def test_c_and_python_agree(sim: Path, paper, rate: float, sensing: str, near: f
     print(f"\nC limit {rate:g} Hz {sensing}: ts_max {lo:.4f} s (psi {lim['psi_max']:.4g}), "
           f"not carried from {hi:.4f} s, {lim['runs']} runs, {lim['cpu_s']:.2f} s CPU")
     assert 0.0 < lo < hi and hi - lo <= 0.01 + 1e-12
-    assert lim["psi_max"] == pytest.approx(sampling.psi_held(paper, lo), rel=1e-12)
-    if near is not None:  # the documented limits of tools/sampling.py (its module docstring)
+    assert lim["psi_max"] == pytest.approx(reference.psi_held(paper, lo), rel=1e-12)
+    if near is not None:  # the documented limits of tests/sampling_oracle.py (its module docstring)
         assert abs(lo - near) < 0.02
     tp = float(paper.pc[sampling.PC_TP])
     # around the limit: the bracket, and points 5 % further from it in log(tp - ts)

@@ -11,9 +11,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import sampling_oracle as sampling
 
 from models import scenario
-from tools import sampling
+from tools import reference
 
 
 @pytest.fixture(scope="module")
@@ -26,7 +27,7 @@ def test_predicted_limit_is_confirmed_by_simulation(vec, rate_hz, sensing):
     T = 1.0 / rate_hz
     lim = sampling.ts_limit(vec, T, sensing=sensing, tol=0.05)
     assert 0.0 < lim.ts_max < lim.ts_unstable < vec.pc[sampling.PC_TP]
-    t_end = max(vec.t_end, sampling.ts_for_psi(vec, 1.2 * lim.psi_max) + 5.0)
+    t_end = max(vec.t_end, reference.ts_for_psi(vec, 1.2 * lim.psi_max) + 5.0)
 
     below = sampling.with_ts(vec, lim.ts_max)
     run_b = sampling.simulate(below, T, t_end=t_end, sensing=sensing)
@@ -35,7 +36,7 @@ def test_predicted_limit_is_confirmed_by_simulation(vec, rate_hz, sensing):
     assert run_b.lyapunov < 0.0
     assert not ch_b.chattering, ch_b
 
-    above = sampling.with_ts(vec, sampling.ts_for_psi(vec, 1.2 * lim.psi_max))
+    above = sampling.with_ts(vec, reference.ts_for_psi(vec, 1.2 * lim.psi_max))
     run_a = sampling.simulate(above, T, t_end=t_end, sensing=sensing)
     ch_a = sampling.chatter(above, run_a)
     assert not sampling.carried(above, run_a)
@@ -52,7 +53,7 @@ def test_faster_sampling_carries_more_gain(vec):
 def test_the_paper_freeze_time_is_beyond_what_1khz_carries(vec):
     """FACTS.md section 4: at 1 kHz the voltages chatter well before t_s = 9.9 s."""
     lim = sampling.ts_limit(vec, 1e-3, tol=0.05)
-    assert sampling.psi_held(vec, 9.9) > lim.psi_max
+    assert reference.psi_held(vec, 9.9) > lim.psi_max
     run = sampling.simulate(sampling.with_ts(vec, 9.9), 1e-3, t_end=15.0)
     ch = sampling.chatter(sampling.with_ts(vec, 9.9), run)
     assert ch.chattering
@@ -87,5 +88,5 @@ def test_filter_coefficients_are_an_unbiased_differentiator():
 
 def test_psi_inverse(vec):
     for psi in (1.0, 2.0, 16.3, 100.0):
-        ts = sampling.ts_for_psi(vec, psi)
-        assert abs(sampling.psi_held(vec, ts) - psi) < 1e-9 * psi
+        ts = reference.ts_for_psi(vec, psi)
+        assert abs(reference.psi_held(vec, ts) - psi) < 1e-9 * psi

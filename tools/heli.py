@@ -393,7 +393,7 @@ def c_limit(run: Run, rate_hz: float, sensing: str) -> dict[str, Any]:
     """What a sample rate carries, from the C limit tool ``heli_sim --limit``.
 
     The same code (harness/src/limit.c, the algorithm of
-    :func:`tools.sampling.ts_limit`) that ``heli_rig`` runs as its gain check.
+    tests/sampling_oracle.py (the test oracle)) that ``heli_rig`` runs as its gain check.
 
     Parameters
     ----------
@@ -442,17 +442,17 @@ def rig_ts(run: Run, rate_hz: float) -> tuple[float, str]:
     why : str
         One-line justification.
     """
-    from tools import sampling
+    from tools.reference import psi_held, ts_for_psi
 
     vec = run.vec
     lim_d = c_limit(run, rate_hz, "filter")
     ts_cfg = float(vec.values["timing.ts"])
-    psi_cfg = sampling.psi_held(vec, ts_cfg)
+    psi_cfg = psi_held(vec, ts_cfg)
     psi_target = RIG_PSI_MARGIN * lim_d["psi_max"]
-    if psi_target <= sampling.psi_held(vec, 0.0):
+    if psi_target <= psi_held(vec, 0.0):
         ts_safe = 0.0
     else:
-        ts_safe = float(sampling.ts_for_psi(vec, psi_target))
+        ts_safe = float(ts_for_psi(vec, psi_target))
     ts = min(ts_cfg, ts_safe)
     head = (f"at {rate_hz:g} Hz with the rig's sensing (encoders + 20 Hz velocity filter, ZOH) the sampled loop "
             f"stays stable up to t_s = {lim_d['ts_max']:.3f} s, held psi = {lim_d['psi_max']:.3g} "
@@ -460,7 +460,7 @@ def rig_ts(run: Run, rate_hz: float) -> tuple[float, str]:
     if ts_cfg <= ts_safe:
         return ts, f"{head}; the scenario's t_s = {ts_cfg:g} s (psi = {psi_cfg:.3g}) is within the margin"
     return ts, (f"{head}; the chapter's t_s = {ts_cfg:g} s (psi = {psi_cfg:.3g}) is beyond it, so the rig run holds "
-                f"psi at {RIG_PSI_MARGIN:g} x the limit: t_s = {ts:.3f} s (psi = {sampling.psi_held(vec, ts):.3g})")
+                f"psi at {RIG_PSI_MARGIN:g} x the limit: t_s = {ts:.3f} s (psi = {psi_held(vec, ts):.3g})")
 
 
 #: Sample rates of the psi-limit table of the report (Hz).
@@ -474,7 +474,7 @@ def psi_limit_table(run: Run, cache_dir: Path | None = None,
     """The largest held psi each sample rate carries, ideal sensing and with the velocity filter.
 
     From the C limit tool (``heli_sim --limit``, harness/src/limit.c: the
-    algorithm of :func:`tools.sampling.ts_limit` on the same generated map),
+    algorithm of tests/sampling_oracle.py (the test oracle) on the same generated map),
     two processes at a time; cached in ``cache_dir/psi_limits.json`` keyed by
     the scenario file and the ``heli_sim`` binary.
 
@@ -793,7 +793,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
         lim_rows, lim_cached = psi_limit_table(run, run.out)
         d.extras["psi_limits"] = lim_rows
         d.extras["psi_limits_note"] = ("C limit tool `heli_sim --limit` (harness/src/limit.c, the algorithm of "
-                                       "tools.sampling.ts_limit), horizon max(sim.t_end, t_s + 5 s)"
+                                       "the algorithm of harness/src/limit.c), horizon max(sim.t_end, t_s + 5 s)"
                                        + (", cached" if lim_cached else ""))
         ts_rr = ts if "ts" in locals() else float(run.vec.values["timing.ts"])
         rr = rig_realistic_runs(run, ts_rr)
@@ -948,7 +948,7 @@ def make_parser() -> argparse.ArgumentParser:
             p.add_argument("--run-time", type=float, default=3.0, help="seconds (default 3)")
             p.add_argument("--log", help="CSV log path")
             p.add_argument("--safe-ts", action="store_true",
-                           help="hold psi at 80%% of what the sample rate carries (tools.sampling)")
+                           help="hold psi at 80%% of what the sample rate carries (heli_sim --limit)")
         if name == "bench":
             p.add_argument("--quick", action="store_true", help="few repetitions (smoke test)")
             p.add_argument("--out", help="report file (default BENCHMARKS.md)")

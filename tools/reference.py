@@ -160,7 +160,7 @@ def _stiff_funcs() -> tuple[ca.Function, ca.Function, ca.Function]:
     ref = function("heli_reference")
     ctrl = function("heli_ctrl_step")
     r = ref(t, refp)
-    outs = ctrl(t, x[0:4], r, x[4:11], pc, pp)
+    outs = ctrl(t, x[:signals.Z.size], r, x[signals.Z.size:], pc, pp)
     vmax = ca.vertcat(pp[signals.PP.index("V_max_p")], pp[signals.PP.index("V_max_y")])
     # Zero where a commanded voltage crosses its amplifier limit (|V_cmd| = V_max).
     g = ca.Function("heli_clip_events", [t, x, refp, pc, pp], [ca.fabs(outs[2]) - vmax])
@@ -267,9 +267,10 @@ def _diag_map(n: int) -> ca.Function:
     pc = ca.SX.sym("pc", signals.PC.size)
     pp = ca.SX.sym("pp", signals.PP.size)
     r = ref(t, refp)
-    u, hu, v_cmd, v, _est_dot, diag = ctrl(t, x[0:4], r, x[4:11], pc, pp)
-    row = ca.vertcat(t, x[0:4], r[signals.REF.index("zd1")], r[signals.REF.index("zd3")],
-                     diag, u, hu, v_cmd, v, x[4:11])
+    nz = signals.Z.size
+    u, hu, v_cmd, v, _est_dot, diag = ctrl(t, x[:nz], r, x[nz:], pc, pp)
+    row = ca.vertcat(*signals.csv_row({"t": t, "x": x, "r": r, "u": u, "hu": hu, "v_cmd": v_cmd, "v": v,
+                                       "diag": diag}))
     one = ca.Function("heli_csv_row", [t, x, refp, pc, pp], [row])
     return one.map(n)
 
@@ -443,3 +444,53 @@ def reference_rows(vec: Vectors, decimate: int = 1, n_steps: int | None = None) 
     xs = casadi_trajectory(vec, n)
     k = rows_for_steps(n, decimate)
     return diagnostics(vec, k.astype(float) * vec.dt, xs[k])
+
+
+def psi_held(vec: Vectors, ts: float) -> float:
+    """psi(t_s), the value at which the scenario's psi family is held from t_s on.
+
+    Evaluates the generated ``heli_psi`` (models/timing.py), the function the
+    C limit tool and the law use.
+
+    Parameters
+    ----------
+    vec : Vectors
+        Scenario vectors.
+    ts : float
+        Freeze time (s), 0 <= ts < t_p.
+
+    Returns
+    -------
+    float
+        psi(t_s).
+    """
+    pc = vec.pc.copy()
+    pc[signals.PC.index("ts")] = ts
+    return float(function("heli_psi")(ts, pc)[0])
+
+
+def ts_for_psi(vec: Vectors, psi: float) -> float:
+    """The freeze time at which psi is held at ``psi`` (inverse of :func:`psi_held`, by bisection).
+
+    Parameters
+    ----------
+    vec : Vectors
+        Scenario vectors (t_p and the psi family).
+    psi : float
+        Target held psi.
+
+    Returns
+    -------
+    float
+        t_s in [0, t_p) with psi(t_s) = psi to 1e-12 s; 0 when psi <= psi(0).
+    """
+    lo, hi = 0.0, float(vec.pc[signals.PC.index("tp")])
+    if psi <= psi_held(vec, 0.0):
+        return 0.0
+    while hi - lo > 1e-12 * max(1.0, hi):
+        mid = 0.5 * (lo + hi)
+        if psi_held(vec, mid) < psi:
+            lo = mid
+        else:
+            hi = mid
+    return lo

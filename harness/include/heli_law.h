@@ -1,13 +1,14 @@
 /*
  * The control law as a struct plus init/step functions (Crazyflie style): a
- * thin wrapper around the generated heli_reference and heli_ctrl_step with all
- * work memory inside the struct, so nothing is allocated after init.
+ * thin wrapper around the generated typed wrappers heli_reference_eval and
+ * heli_ctrl_step_eval (work arrays on their stack), so nothing is allocated.
  */
 #ifndef HELI_LAW_H
 #define HELI_LAW_H
 
 #include <stddef.h>
 
+#include "heli_api.h"
 #include "heli_layout.h"
 #include "heli_scenario.h"
 
@@ -20,25 +21,18 @@ enum {
   HELI_LAW_ERR_ESTIMATE = 5           /* rho_hat <= 0 reached during a run (SAFETY: the input sign would flip) */
 };
 
+/* The law's state is the generated typed boundary itself (generated/heli_api.h): whatever ports
+ * the model gives heli_reference and heli_ctrl_step are fields here, by name. */
 typedef struct {
-  /* parameters (copied from the scenario at init) */
-  double refp[HELI_NREFP];
-  double pc[HELI_NPC];
-  double pp[HELI_NPP];
-  /* adaptive estimates, integrated by heli_law_integrate */
-  double est[HELI_NEST];
-  /* outputs of the last heli_law_step */
-  double r[HELI_NREF];        /* reference at t */
-  double u[HELI_NU];          /* N m */
-  double hu[HELI_NHU];        /* N m */
-  double v_cmd[HELI_NV];      /* V, before the clip */
-  double v[HELI_NV];          /* V, clipped: what may be written */
-  double est_dot[HELI_NEST];
-  double diag[HELI_NDIAG];
+  heli_reference_in ref_in;   /* t, refp (copied from the scenario at init) */
+  heli_reference_out ref;     /* r: the reference at t of the last step */
+  heli_ctrl_step_in in;       /* t, z, r, est (integrated by heli_law_integrate), pc, pp */
+  heli_ctrl_step_out out;     /* outputs of the last heli_law_step: u, hu, v_cmd, v (clipped: what may be
+                                 written), est_dot, diag */
 } heli_law;
 
 /* Copy parameters and X(0)'s estimates from the scenario; verify the generated
- * code's layout (sparsity of every port) against heli_layout.h. Returns
+ * code's layout (heli_api_layout_check: every port of every export). Returns
  * HELI_LAW_OK or an error code; msg (if non-NULL) gets a description. */
 int heli_law_init(heli_law *law, const heli_scenario *sc, char *msg, size_t msglen);
 
@@ -49,11 +43,5 @@ int heli_law_step(heli_law *law, double t, const double z[HELI_NZ]);
 void heli_law_integrate(heli_law *law, double T);
 
 const char *heli_law_strerror(int code);
-
-/* Check every port of every generated function (CasADi sparsity: a dense
- * column of the heli_layout.h size) and the manifest's input hash against
- * heli_layout.h. Returns 0, or -1 with a message naming the port. Called by
- * heli_law_init; callable on its own at start-up. */
-int heli_layout_check(char *msg, size_t msglen);
 
 #endif /* HELI_LAW_H */

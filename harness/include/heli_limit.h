@@ -18,7 +18,7 @@
  *   Lyapunov: from k0 = ceil(t_s / T): d_{k+1} = J_k d_k / |J_k d_k|, the
  *          exponent = sum log|J_k d_k| / ((n - k0) T) (inf when diverged,
  *          when a J is non-finite, or when n <= k0); d_0 = the unit vector
- *          of HELI_LIMIT_SEED (numpy default_rng(0).standard_normal(8));
+ *          of the unit vector with equal entries;
  *   clip fraction: of the samples k < n with t_k > t_s + 0.5 s, those at
  *          which some |v_cmd| exceeds its amplifier limit (pp V_max_p/y);
  *   carried = not diverged and Lyapunov < 0 and clip fraction < 1 %.
@@ -34,6 +34,7 @@
 #ifndef HELI_LIMIT_H
 #define HELI_LIMIT_H
 
+#include "heli_layout.h"
 #include "heli_scenario.h"
 
 #define HELI_LIMIT_SENSING_IDEAL 0
@@ -42,12 +43,11 @@
 #define HELI_LIMIT_TOL 0.01       /* s: tools.sampling.ts_limit tol */
 #define HELI_LIMIT_CLIP_MAX 0.01  /* tools.sampling.carried: clip active on < 1 % of samples */
 #define HELI_LIMIT_SETTLE 0.5     /* s: clip fraction measured from t_s + 0.5 s (tools.sampling.chatter) */
-#define HELI_LIMIT_NFAST 8        /* size of the fast part (models/sampled.py FAST) */
+#define HELI_LIMIT_NFAST (HELI_NS - HELI_NEST) /* size of the fast part: z and the filter (models/sampled.py FAST) */
 
 /* The tangent start vector: numpy.random.default_rng(0).standard_normal(8),
  * the vector tools/sampling.py draws (tests/test_limit.py checks these
  * digits against numpy). Normalised before use. */
-extern const double HELI_LIMIT_SEED[HELI_LIMIT_NFAST];
 
 typedef struct {
   double ts;            /* s: freeze time of the run */
@@ -72,9 +72,6 @@ typedef struct {
 
 /* psi(t_s) for the scenario's psi family (pc psi_kind, psi_m, tp). */
 double heli_limit_psi_held(const double *pc, double ts);
-
-/* The t_s at which psi is held at psi (inverse of heli_limit_psi_held, 1e-12 s). */
-double heli_limit_ts_for_psi(const double *pc, double psi);
 
 /* One run of the sampled loop at period T with freeze time ts, simulated over
  * max(t_end, ts + t_after). Returns 0, or -1 on unusable arguments (T, t_end

@@ -1,12 +1,10 @@
 #include "common.h"
 
+#include "heli_api.h"
+
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
-
-/* The CSV layout computed from the vector sizes must be the generated one. */
-HELI_STATIC_ASSERT(HELI_CSV_NCOLS == HELI_NCSV, csv_columns_match_heli_ncsv);
-HELI_STATIC_ASSERT(HELI_NX == HELI_NZ + HELI_NEST, x_is_z_then_est);
 
 int heli_first_nonfinite(const double *v, int n) {
   int i;
@@ -16,34 +14,7 @@ int heli_first_nonfinite(const double *v, int n) {
   return -1;
 }
 
-const char *heli_x_slot_name(int i) {
-  /* Names of X: CSV columns HELI_CSV_COL_Z.. and HELI_CSV_COL_EST.. */
-  static char names[HELI_NX][32];
-  static int ready = 0;
-  if (i < 0 || i >= HELI_NX) return "?";
-  if (!ready) {
-    const char *h = HELI_CSV_HEADER;
-    int col = 0, k;
-    for (k = 0; k < HELI_NX; ++k) strcpy(names[k], "?");
-    while (*h) {
-      const char *e = strchr(h, ',');
-      size_t len = e ? (size_t)(e - h) : strlen(h);
-      int slot = -1;
-      if (col >= HELI_CSV_COL_Z && col < HELI_CSV_COL_Z + HELI_NZ) slot = col - HELI_CSV_COL_Z;
-      if (col >= HELI_CSV_COL_EST && col < HELI_CSV_COL_EST + HELI_NEST)
-        slot = HELI_NZ + col - HELI_CSV_COL_EST;
-      if (slot >= 0 && len < sizeof names[0]) {
-        memcpy(names[slot], h, len);
-        names[slot][len] = '\0';
-      }
-      ++col;
-      if (!e) break;
-      h = e + 1;
-    }
-    ready = 1;
-  }
-  return names[i];
-}
+const char *heli_x_slot_name(int i) { return (i >= 0 && i < HELI_NX) ? heli_names_X[i] : "?"; }
 
 void heli_fmt_repr(char *buf, size_t len, double x) {
   /* Python's repr of a float: the shortest digits that round-trip, in fixed

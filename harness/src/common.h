@@ -14,23 +14,11 @@
 /* C99 static assertion (negative array size when cond is false). */
 #define HELI_STATIC_ASSERT(cond, tag) typedef char heli_static_assert_##tag[(cond) ? 1 : -1]
 
-/* Column offsets of the trajectory CSV (models/signals.py CSV_COLUMNS):
- * t, Z, theta_ref, psi_ref, DIAG, U, HU, V_cmd, V, EST. */
-#define HELI_CSV_COL_T 0
-#define HELI_CSV_COL_Z 1
-#define HELI_CSV_COL_REF (HELI_CSV_COL_Z + HELI_NZ)
-#define HELI_CSV_COL_DIAG (HELI_CSV_COL_REF + 2)
-#define HELI_CSV_COL_U (HELI_CSV_COL_DIAG + HELI_NDIAG)
-#define HELI_CSV_COL_HU (HELI_CSV_COL_U + HELI_NU)
-#define HELI_CSV_COL_VCMD (HELI_CSV_COL_HU + HELI_NHU)
-#define HELI_CSV_COL_V (HELI_CSV_COL_VCMD + HELI_NV)
-#define HELI_CSV_COL_EST (HELI_CSV_COL_V + HELI_NV)
-#define HELI_CSV_NCOLS (HELI_CSV_COL_EST + HELI_NEST)
 
 /* Index of the first non-finite element of v[0..n), or -1. */
 int heli_first_nonfinite(const double *v, int n);
 
-/* Name of slot i of X (from HELI_CSV_HEADER), "?" if out of range. */
+/* Name of slot i of X (heli_names_X), "?" if out of range. */
 const char *heli_x_slot_name(int i);
 
 /* Shortest text that reads back as exactly x (like Python's repr of a float:

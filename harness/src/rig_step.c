@@ -102,7 +102,7 @@ int heli_rig_control(heli_law *law, double t, const double z[HELI_NZ], char *msg
     return rc == HELI_LAW_ERR_NONFINITE_INPUT || rc == HELI_LAW_ERR_NONFINITE_OUTPUT ? HELI_RIG_FAULT_NONFINITE
                                                                                        : HELI_RIG_FAULT_LAW;
   }
-  if (!isfinite(law->v[0]) || !isfinite(law->v[1])) { /* SAFETY: defensive, law.v should be finite here */
+  if (!isfinite(law->out.v[0]) || !isfinite(law->out.v[1])) { /* SAFETY: defensive, law.v should be finite here */
     snprintf(msg, msglen, "non-finite voltage at t = %.6g s", t);
     return HELI_RIG_FAULT_NONFINITE;
   }

@@ -25,7 +25,7 @@
 #include <cjson/cJSON.h>
 
 #include "common.h"
-#include "heli_params.h"
+#include "heli_api.h"
 #include "heli_scenario_schema.h"
 
 #define HELI_MAX_FILE_BYTES (16L * 1024L * 1024L)
@@ -38,11 +38,9 @@ static const double heli_deg2rad = HELI_PI / 180.0;
 
 static double rad(double deg) { return deg * heli_deg2rad; }
 
-/* Layout ties between the parameter table and the PP vector. */
-HELI_STATIC_ASSERT(HELI_PP_J_P == 0 && HELI_PP_G == 10, pp_starts_with_the_11_plant_params);
-HELI_STATIC_ASSERT(sizeof heli_param_sets[0] / sizeof heli_param_sets[0][0] == HELI_PP_G + 1,
-                   param_set_rows_are_pp_0_to_g);
-HELI_STATIC_ASSERT(HELI_NX == HELI_NZ + HELI_NEST, x_layout);
+/* The scenario's vectors are the ports of the generated conversion. */
+HELI_STATIC_ASSERT(sizeof(((heli_scenario *)0)->pp) == sizeof(((heli_scenario_vectors_out *)0)->pp), pp_port);
+HELI_STATIC_ASSERT(sizeof(((heli_scenario *)0)->x0) == sizeof(((heli_scenario_vectors_out *)0)->x0), x0_port);
 
 /* ------------------------------------------------------------------------ */
 
@@ -521,96 +519,32 @@ static int schema_self_check(char *err, size_t errlen) {
   return 0;
 }
 
-static int param_set_index(const char *name) {
-  int i;
-  for (i = 0; i < HELI_N_PARAM_SETS; ++i) {
-    if (strcmp(heli_param_set_names[i], name) == 0) return i;
-  }
-  return -1;
-}
-
-/* Python's models/scenario.py vectors(), line by line. */
+/* The vectors: every numeric key's value into KV (its offset in the generated schema table), then the
+ * generated heli_scenario_vectors (models/scenario.py to_vectors), the one conversion both readers run. */
 static int build_vectors(const value *v, heli_scenario *out, char *err, size_t errlen) {
-  const double *ps;
-  int i, j, pset;
-  double ml2, jt, m, l;
+  heli_scenario_vectors_in in;
+  heli_scenario_vectors_out o;
+  int k, i;
   memset(out, 0, sizeof *out);
+  memset(&in, 0, sizeof in);
   snprintf(out->name, sizeof out->name, "%s", v[HELI_KEY_NAME].str ? v[HELI_KEY_NAME].str : "");
-  pset = param_set_index(v[HELI_KEY_PLANT_PARAMETER_SET].str);
-  if (pset < 0) {
-    seterr(err, errlen, "plant.parameter_set: no set '%s' in heli_params.h; run make generate",
-           v[HELI_KEY_PLANT_PARAMETER_SET].str);
+  for (k = 0; k < HELI_SCENARIO_NKEYS; ++k) {
+    const heli_key *key = &heli_scenario_schema[k];
+    int n = key->kind == HELI_KEY_VECTOR ? key->n : key->kind == HELI_KEY_MATRIX ? key->n * key->n : 1;
+    if (key->kv < 0) continue; /* strings */
+    if (key->kind == HELI_KEY_ENUM) in.kv[key->kv] = (double)v[k].choice;
+    else
+      for (i = 0; i < n; ++i) in.kv[key->kv + i] = v[k].v[i];
+  }
+  if (heli_scenario_vectors_eval(&in, &o) != 0 || heli_scenario_vectors_out_nonfinite(&o) >= 0) {
+    seterr(err, errlen, "scenario: the generated conversion heli_scenario_vectors failed; run make generate");
     return -1;
   }
-  out->param_set = pset;
-  ps = heli_param_sets[pset];
-  for (i = 0; i <= HELI_PP_G; ++i) out->pp[i] = ps[i];
-  out->pp[HELI_PP_V_MAX_P] = HELI_RIG_V_MAX_P;
-  out->pp[HELI_PP_V_MAX_Y] = HELI_RIG_V_MAX_Y;
-  out->pp[HELI_PP_YAW_INERTIA] = (double)v[HELI_KEY_PLANT_YAW_INERTIA].choice;
-
-  out->refp[HELI_REFP_AMP_P] = rad(v[HELI_KEY_REFERENCE_PITCH_AMP_DEG].v[0]);
-  out->refp[HELI_REFP_FREQ_P] = v[HELI_KEY_REFERENCE_PITCH_FREQ_HZ].v[0];
-  out->refp[HELI_REFP_OFF_P] = rad(v[HELI_KEY_REFERENCE_PITCH_OFFSET_DEG].v[0]);
-  out->refp[HELI_REFP_AMP_Y] = rad(v[HELI_KEY_REFERENCE_YAW_AMP_DEG].v[0]);
-  out->refp[HELI_REFP_FREQ_Y] = v[HELI_KEY_REFERENCE_YAW_FREQ_HZ].v[0];
-  out->refp[HELI_REFP_OFF_Y] = rad(v[HELI_KEY_REFERENCE_YAW_OFFSET_DEG].v[0]);
-
-  out->pc[HELI_PC_GAMMA1] = v[HELI_KEY_GAINS_GAMMA1].v[0];
-  out->pc[HELI_PC_GAMMA2] = v[HELI_KEY_GAINS_GAMMA2].v[0];
-  out->pc[HELI_PC_GAMMA3] = v[HELI_KEY_GAINS_GAMMA3].v[0];
-  out->pc[HELI_PC_GAMMA4] = v[HELI_KEY_GAINS_GAMMA4].v[0];
-  out->pc[HELI_PC_A1] = v[HELI_KEY_GAINS_A1].v[0];
-  out->pc[HELI_PC_A2] = v[HELI_KEY_GAINS_A2].v[0];
-  out->pc[HELI_PC_UPS1] = v[HELI_KEY_GAINS_UPS1].v[0];
-  out->pc[HELI_PC_UPS2] = v[HELI_KEY_GAINS_UPS2].v[0];
-  for (i = 0; i < 3; ++i)
-    for (j = 0; j < 3; ++j) out->pc[HELI_PC_XI1_00 + 3 * i + j] = v[HELI_KEY_GAINS_XI1].v[3 * i + j];
-  for (i = 0; i < 2; ++i)
-    for (j = 0; j < 2; ++j) out->pc[HELI_PC_XI2_00 + 2 * i + j] = v[HELI_KEY_GAINS_XI2].v[2 * i + j];
-  out->pc[HELI_PC_Q1] = v[HELI_KEY_BOUNDS_Q1].v[0];
-  out->pc[HELI_PC_QP] = v[HELI_KEY_BOUNDS_QP].v[0];
-  out->pc[HELI_PC_Q2] = v[HELI_KEY_BOUNDS_Q2].v[0];
-  out->pc[HELI_PC_QY] = v[HELI_KEY_BOUNDS_QY].v[0];
-  out->pc[HELI_PC_TP] = v[HELI_KEY_TIMING_TP].v[0];
-  out->pc[HELI_PC_TS] = v[HELI_KEY_TIMING_TS].v[0];
-  out->pc[HELI_PC_PSI_KIND] = (double)v[HELI_KEY_TIMING_PSI_KIND].choice;
-  out->pc[HELI_PC_PSI_M] = v[HELI_KEY_TIMING_PSI_M].v[0];
-  out->pc[HELI_PC_INPUT_PATH] = (double)v[HELI_KEY_INPUT_PATH].choice;
-
-  /* estimates: params.nominal_phi / nominal_rho with the same expression order:
-   * ml2 = m_h * l_cm**2 (l**2 == l*l exactly), jt = J_p + ml2. */
-  m = ps[HELI_PP_M_H];
-  l = ps[HELI_PP_L_CM];
-  ml2 = m * (l * l);
-  jt = ps[HELI_PP_J_P] + ml2;
-  switch (v[HELI_KEY_ESTIMATES_PHI0].choice) {
-    case 0: /* zero */
-      for (i = 0; i < 5; ++i) out->x0[HELI_NZ + i] = 0.0;
-      break;
-    case 1: /* nominal */
-      out->x0[HELI_X_PHI1_0] = ps[HELI_PP_B_P] / jt;
-      out->x0[HELI_X_PHI1_1] = m * ps[HELI_PP_G] * l / jt;
-      out->x0[HELI_X_PHI1_2] = ml2 / jt;
-      out->x0[HELI_X_PHI2_0] = ps[HELI_PP_B_Y] / ps[HELI_PP_J_Y];
-      out->x0[HELI_X_PHI2_1] = 2.0 * ml2 / ps[HELI_PP_J_Y];
-      break;
-    default: /* given */
-      for (i = 0; i < 3; ++i) out->x0[HELI_X_PHI1_0 + i] = v[HELI_KEY_ESTIMATES_PHI1].v[i];
-      for (i = 0; i < 2; ++i) out->x0[HELI_X_PHI2_0 + i] = v[HELI_KEY_ESTIMATES_PHI2].v[i];
-      break;
-  }
-  if (v[HELI_KEY_ESTIMATES_RHO0].choice == 0) { /* nominal */
-    out->x0[HELI_X_RHO1] = jt;
-    out->x0[HELI_X_RHO2] = ps[HELI_PP_J_Y];
-  } else {
-    out->x0[HELI_X_RHO1] = v[HELI_KEY_ESTIMATES_RHO].v[0];
-    out->x0[HELI_X_RHO2] = v[HELI_KEY_ESTIMATES_RHO].v[1];
-  }
-  out->x0[HELI_X_THETA] = rad(v[HELI_KEY_INITIAL_THETA_DEG].v[0]);
-  out->x0[HELI_X_THETA_DOT] = rad(v[HELI_KEY_INITIAL_THETA_DOT_DEG_S].v[0]);
-  out->x0[HELI_X_PSI] = rad(v[HELI_KEY_INITIAL_PSI_DEG].v[0]);
-  out->x0[HELI_X_PSI_DOT] = rad(v[HELI_KEY_INITIAL_PSI_DOT_DEG_S].v[0]);
+  memcpy(out->refp, o.refp, sizeof out->refp);
+  memcpy(out->pc, o.pc, sizeof out->pc);
+  memcpy(out->pp, o.pp, sizeof out->pp);
+  memcpy(out->x0, o.x0, sizeof out->x0);
+  out->param_set = v[HELI_KEY_PLANT_PARAMETER_SET].choice;
 
   out->t_end = v[HELI_KEY_SIM_T_END].v[0];
   out->dt = v[HELI_KEY_SIM_DT].v[0];

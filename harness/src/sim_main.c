@@ -48,6 +48,8 @@
 #include "heli_scenario.h"
 #include "heli_scenario_schema.h"
 
+#include <cjson/cJSON.h>
+
 #define EXIT_RUNTIME 1
 #define EXIT_USAGE 2
 #define HELI_MAX1(n) ((n) > 0 ? (n) : 1)
@@ -93,17 +95,15 @@ static const char *usage_text =
 
 static char stdio_buf[1 << 16];
 
+/* One CSV row (heli_csv_fill, models/signals.py CSV): X = [z, the estimates the law used]. */
 static void write_row_open(FILE *f, double t, const double *z, const heli_law *law) {
+  double x[HELI_NX], row[HELI_NCSV];
   int i;
-  fprintf(f, "%.17g", t);
-  for (i = 0; i < HELI_NZ; ++i) fprintf(f, ",%.17g", z[i]);
-  fprintf(f, ",%.17g,%.17g", law->r[HELI_REF_ZD1], law->r[HELI_REF_ZD3]);
-  for (i = 0; i < HELI_NDIAG; ++i) fprintf(f, ",%.17g", law->diag[i]);
-  for (i = 0; i < HELI_NU; ++i) fprintf(f, ",%.17g", law->u[i]);
-  for (i = 0; i < HELI_NHU; ++i) fprintf(f, ",%.17g", law->hu[i]);
-  for (i = 0; i < HELI_NV; ++i) fprintf(f, ",%.17g", law->v_cmd[i]);
-  for (i = 0; i < HELI_NV; ++i) fprintf(f, ",%.17g", law->v[i]);
-  for (i = 0; i < HELI_NEST; ++i) fprintf(f, ",%.17g", law->est[i]);
+  memcpy(x, z, HELI_NZ * sizeof(double));
+  memcpy(x + HELI_NZ, law->in.est, sizeof law->in.est);
+  heli_csv_fill(row, t, x, &law->ref, &law->out);
+  fprintf(f, "%.17g", row[0]);
+  for (i = 1; i < HELI_NCSV; ++i) fprintf(f, ",%.17g", row[i]);
 }
 
 static void write_row(FILE *f, double t, const double *z, const heli_law *law) {
@@ -111,59 +111,69 @@ static void write_row(FILE *f, double t, const double *z, const heli_law *law) {
   fputc('\n', f);
 }
 
-static void json_array(FILE *f, const char *name, const double *v, int n, int last) {
+/* ---- JSON output: through cJSON, so every document parses (non-finite numbers print as null) ---- */
+
+/* A number that reads back bit for bit (%.17g; cJSON's own printer rounds to 15 digits when the
+ * difference is within its tolerance), null when not finite. */
+static cJSON *json_number(double x) {
+  char buf[40];
+  if (!isfinite(x)) return cJSON_CreateNull();
+  snprintf(buf, sizeof buf, "%.17g", x);
+  if (!strpbrk(buf, ".eE")) strcat(buf, ".0"); /* "-0" would read back as the integer 0 */
+  return cJSON_CreateRaw(buf);
+}
+
+static void json_add(cJSON *o, const char *name, double x) { cJSON_AddItemToObject(o, name, json_number(x)); }
+
+static void json_array(cJSON *o, const char *name, const double *v, int n) {
+  cJSON *a = cJSON_CreateArray();
   int i;
-  fprintf(f, "  \"%s\": [", name);
-  for (i = 0; i < n; ++i) {
-    if (i) fputs(", ", f);
-    heli_fprint_json_number(f, v[i]);
-  }
-  fprintf(f, "]%s\n", last ? "" : ",");
+  for (i = 0; i < n; ++i) cJSON_AddItemToArray(a, json_number(v[i]));
+  cJSON_AddItemToObject(o, name, a);
 }
 
-static void json_num(FILE *f, const char *indent, const char *name, double x, int last) {
-  fprintf(f, "%s\"%s\": ", indent, name);
-  heli_fprint_json_number(f, x);
-  fprintf(f, "%s\n", last ? "" : ",");
+/* Print and free a document; 0 when it was written whole. */
+static int json_emit(FILE *f, cJSON *doc) {
+  char *text = doc ? cJSON_PrintUnformatted(doc) : NULL;
+  int rc = (text && fputs(text, f) >= 0 && fputc('\n', f) != EOF) ? 0 : -1;
+  cJSON_free(text);
+  cJSON_Delete(doc);
+  return rc;
 }
 
-static void dump_vectors(FILE *f, const heli_scenario *sc) {
-  const char *p;
-  fputs("{\n  \"name\": \"", f);
-  for (p = sc->name; *p; ++p) {
-    unsigned char c = (unsigned char)*p;
-    if (c == '"' || c == '\\') fprintf(f, "\\%c", c);
-    else if (c < 0x20) fprintf(f, "\\u%04x", c);
-    else fputc(c, f);
-  }
-  fputs("\",\n", f);
-  fprintf(f, "  \"param_set\": %d,\n  \"sampled\": %d,\n  \"decimate\": %ld,\n", sc->param_set, sc->sampled,
-          sc->decimate);
-  json_num(f, "  ", "t_end", sc->t_end, 0);
-  json_num(f, "  ", "dt", sc->dt, 0);
-  json_array(f, "refp", sc->refp, HELI_NREFP, 0);
-  json_array(f, "pc", sc->pc, HELI_NPC, 0);
-  json_array(f, "pp", sc->pp, HELI_NPP, 0);
-  json_array(f, "x0", sc->x0, HELI_NX, 0);
-  fputs("  \"rig\": {\n", f);
-  json_num(f, "    ", "sample_rate_hz", sc->rig.sample_rate_hz, 0);
-  json_num(f, "    ", "run_time_s", sc->rig.run_time_s, 0);
-  fprintf(f, "    \"backend\": %d,\n", sc->rig.backend);
-  json_num(f, "    ", "theta_limit", sc->rig.theta_limit, 0);
-  json_num(f, "    ", "psi_limit", sc->rig.psi_limit, 0);
-  json_num(f, "    ", "rate_limit", sc->rig.rate_limit, 0);
-  json_num(f, "    ", "theta_rest", sc->rig.theta_rest, 0);
-  json_num(f, "    ", "enc_counts_p", sc->rig.enc_counts_p, 0);
-  json_num(f, "    ", "enc_counts_y", sc->rig.enc_counts_y, 0);
-  json_num(f, "    ", "enc_sign_p", sc->rig.enc_sign_p, 0);
-  json_num(f, "    ", "enc_sign_y", sc->rig.enc_sign_y, 0);
-  json_num(f, "    ", "vel_wc", sc->rig.vel_wc, 0);
-  json_num(f, "    ", "vel_zeta", sc->rig.vel_zeta, 0);
-  fprintf(f, "    \"udp_port\": %d,\n", sc->rig.udp_port);
-  json_num(f, "    ", "udp_timeout_s", sc->rig.udp_timeout_s, 0);
-  fprintf(f, "    \"udp_max_lost\": %d,\n    \"max_overrun_streak\": %d,\n", sc->rig.udp_max_lost,
-          sc->rig.max_overrun_streak);
-  fprintf(f, "    \"lock_memory\": %d,\n    \"realtime\": %d\n  }\n}\n", sc->rig.lock_memory, sc->rig.realtime);
+static int dump_vectors(FILE *f, const heli_scenario *sc) {
+  cJSON *o = cJSON_CreateObject(), *rig = cJSON_CreateObject();
+  cJSON_AddStringToObject(o, "name", sc->name);
+  json_add(o, "param_set", sc->param_set);
+  json_add(o, "sampled", sc->sampled);
+  json_add(o, "decimate", (double)sc->decimate);
+  json_add(o, "t_end", sc->t_end);
+  json_add(o, "dt", sc->dt);
+  json_array(o, "refp", sc->refp, HELI_NREFP);
+  json_array(o, "pc", sc->pc, HELI_NPC);
+  json_array(o, "pp", sc->pp, HELI_NPP);
+  json_array(o, "x0", sc->x0, HELI_NX);
+  json_add(rig, "sample_rate_hz", sc->rig.sample_rate_hz);
+  json_add(rig, "run_time_s", sc->rig.run_time_s);
+  json_add(rig, "backend", sc->rig.backend);
+  json_add(rig, "theta_limit", sc->rig.theta_limit);
+  json_add(rig, "psi_limit", sc->rig.psi_limit);
+  json_add(rig, "rate_limit", sc->rig.rate_limit);
+  json_add(rig, "theta_rest", sc->rig.theta_rest);
+  json_add(rig, "enc_counts_p", sc->rig.enc_counts_p);
+  json_add(rig, "enc_counts_y", sc->rig.enc_counts_y);
+  json_add(rig, "enc_sign_p", sc->rig.enc_sign_p);
+  json_add(rig, "enc_sign_y", sc->rig.enc_sign_y);
+  json_add(rig, "vel_wc", sc->rig.vel_wc);
+  json_add(rig, "vel_zeta", sc->rig.vel_zeta);
+  json_add(rig, "udp_port", sc->rig.udp_port);
+  json_add(rig, "udp_timeout_s", sc->rig.udp_timeout_s);
+  json_add(rig, "udp_max_lost", sc->rig.udp_max_lost);
+  json_add(rig, "max_overrun_streak", sc->rig.max_overrun_streak);
+  json_add(rig, "lock_memory", sc->rig.lock_memory);
+  json_add(rig, "realtime", sc->rig.realtime);
+  cJSON_AddItemToObject(o, "rig", rig);
+  return json_emit(f, o);
 }
 
 /* Report a non-finite state: name the time and the first bad slot. */
@@ -227,72 +237,62 @@ static void inject_fault(double t, double *z) {
 
 static int run_continuous(FILE *out, const heli_scenario *sc, heli_law *law, const heli_plan *p,
                           long decimate) {
-  double x[HELI_NX], xn[HELI_NX], t, dt = sc->dt;
-  const casadi_real *arg[HELI_MAX1(heli_cl_rk4_SZ_ARG)];
-  casadi_real *res[HELI_MAX1(heli_cl_rk4_SZ_RES)];
-  casadi_int iw[HELI_MAX1(heli_cl_rk4_SZ_IW)];
-  casadi_real w[HELI_MAX1(heli_cl_rk4_SZ_W)];
+  heli_cl_rk4_in in;
+  heli_cl_rk4_out o;
   long k, n = p->n;
   int rc;
-  memcpy(x, sc->x0, sizeof x);
-  arg[HELI_CL_RK4_IN_T] = &t;
-  arg[HELI_CL_RK4_IN_DT] = &dt;
-  arg[HELI_CL_RK4_IN_X] = x;
-  arg[HELI_CL_RK4_IN_REFP] = sc->refp;
-  arg[HELI_CL_RK4_IN_PC] = sc->pc;
-  arg[HELI_CL_RK4_IN_PP] = sc->pp;
-  res[HELI_CL_RK4_OUT_X_NEXT] = xn;
+  in.dt = sc->dt;
+  memcpy(in.x, sc->x0, sizeof in.x);
+  memcpy(in.refp, sc->refp, sizeof in.refp);
+  memcpy(in.pc, sc->pc, sizeof in.pc);
+  memcpy(in.pp, sc->pp, sizeof in.pp);
   for (k = 0;; ++k) {
-    t = (double)k * dt; /* t_k = k*dt, not accumulated */
+    in.t = (double)k * in.dt; /* t_k = k*dt, not accumulated */
     if (k % decimate == 0 || k == n) {
-      memcpy(law->est, x + HELI_NZ, sizeof law->est);
-      rc = heli_law_step(law, t, x);
-      if (rc != HELI_LAW_OK) return law_failed(rc, t);
-      write_row(out, t, x, law);
+      memcpy(law->in.est, in.x + HELI_NZ, sizeof law->in.est);
+      rc = heli_law_step(law, in.t, in.x);
+      if (rc != HELI_LAW_OK) return law_failed(rc, in.t);
+      write_row(out, in.t, in.x, law);
     }
     if (k == n) break;
-    if (heli_cl_rk4(arg, res, iw, w, 0) != 0) {
-      fprintf(stderr, "heli_sim: heli_cl_rk4 failed at t = %.17g s\n", t);
+    if (heli_cl_rk4_eval(&in, &o) != 0) {
+      fprintf(stderr, "heli_sim: heli_cl_rk4 failed at t = %.17g s\n", in.t);
       return EXIT_RUNTIME;
     }
-    inject_fault((double)(k + 1) * dt, xn);
-    if (check_state("the state", (double)(k + 1) * dt, xn, HELI_NX, 0) != 0) return EXIT_RUNTIME;
-    memcpy(x, xn, sizeof x);
+    inject_fault((double)(k + 1) * in.dt, o.x_next);
+    if (check_state("the state", (double)(k + 1) * in.dt, o.x_next, HELI_NX, 0) != 0) return EXIT_RUNTIME;
+    memcpy(in.x, o.x_next, sizeof in.x);
   }
   return 0;
 }
 
 static int run_sampled(FILE *out, const heli_scenario *sc, heli_law *law, const heli_plan *p, long decimate) {
-  double z[HELI_NZ], zn[HELI_NZ], dt = sc->dt, T = p->T;
-  const casadi_real *arg[HELI_MAX1(heli_plant_rk4_SZ_ARG)];
-  casadi_real *res[HELI_MAX1(heli_plant_rk4_SZ_RES)];
-  casadi_int iw[HELI_MAX1(heli_plant_rk4_SZ_IW)];
-  casadi_real w[HELI_MAX1(heli_plant_rk4_SZ_W)];
+  heli_plant_rk4_in in;
+  heli_plant_rk4_out o;
+  double T = p->T;
   long j, s, n = p->n, m = p->m;
   int rc;
-  memcpy(z, sc->x0, sizeof z);
-  arg[HELI_PLANT_RK4_IN_DT] = &dt;
-  arg[HELI_PLANT_RK4_IN_Z] = z;
-  arg[HELI_PLANT_RK4_IN_V] = law->v;
-  arg[HELI_PLANT_RK4_IN_PP] = sc->pp;
-  res[HELI_PLANT_RK4_OUT_Z_NEXT] = zn;
+  in.dt = sc->dt;
+  memcpy(in.z, sc->x0, sizeof in.z);
+  memcpy(in.pp, sc->pp, sizeof in.pp);
   for (j = 0;; ++j) {
     double t = (double)j * T; /* t_j = j*T, not accumulated */
-    rc = heli_law_step(law, t, z);
+    rc = heli_law_step(law, t, in.z);
     if (rc != HELI_LAW_OK) return law_failed(rc, t);
-    if (j % decimate == 0 || j == n) write_row(out, t, z, law);
+    if (j % decimate == 0 || j == n) write_row(out, t, in.z, law);
     if (j == n) break;
-    for (s = 0; s < m; ++s) { /* zero-order hold of law->v */
-      if (heli_plant_rk4(arg, res, iw, w, 0) != 0) {
+    memcpy(in.v, law->out.v, sizeof in.v); /* zero-order hold of the law's volts */
+    for (s = 0; s < m; ++s) {
+      if (heli_plant_rk4_eval(&in, &o) != 0) {
         fprintf(stderr, "heli_sim: heli_plant_rk4 failed at t = %.17g s\n", t);
         return EXIT_RUNTIME;
       }
-      inject_fault(t + (double)(s + 1) * dt, zn);
-      if (check_state("the plant state", t + (double)(s + 1) * dt, zn, HELI_NZ, 0) != 0) return EXIT_RUNTIME;
-      memcpy(z, zn, sizeof z);
+      inject_fault(t + (double)(s + 1) * in.dt, o.z_next);
+      if (check_state("the plant state", t + (double)(s + 1) * in.dt, o.z_next, HELI_NZ, 0) != 0) return EXIT_RUNTIME;
+      memcpy(in.z, o.z_next, sizeof in.z);
     }
     heli_law_integrate(law, T);
-    if (check_state("an estimate", (double)(j + 1) * T, law->est, HELI_NEST, HELI_NZ) != 0) return EXIT_RUNTIME;
+    if (check_state("an estimate", (double)(j + 1) * T, law->in.est, HELI_NEST, HELI_NZ) != 0) return EXIT_RUNTIME;
   }
   return 0;
 }
@@ -300,7 +300,8 @@ static int run_sampled(FILE *out, const heli_scenario *sc, heli_law *law, const 
 
 /* ---- rig-realistic mode ---------------------------------------------------- */
 
-#define RIG_EXTRA_COLUMNS ",theta_meas,theta_dot_meas,psi_meas,psi_dot_meas,count_p,count_y,dac_p,dac_y,motor_p,motor_y"
+/* rig mode: after the CSV columns, the measured state (<slot>_meas for every slot of Z) and then these */
+#define RIG_EXTRA_COLUMNS ",count_p,count_y,dac_p,dac_y,motor_p,motor_y"
 
 typedef struct {
   double noise_counts; /* sigma of the encoder noise, counts (0: none) */
@@ -381,21 +382,21 @@ static int run_rig(FILE *out, const heli_scenario *sc, heli_law *law, double T, 
     if (cause) break;
     if (k < n) {
       /* SAFETY: the rig's write path (clip, cable gain, DAC clip) */
-      const double *v = o->delay ? held : law->v;
+      const double *v = o->delay ? held : law->out.v;
       cause = heli_rig_write(&rig_io, t, v, msg, sizeof msg);
       if (cause) break;
-      held[0] = law->v[0];
-      held[1] = law->v[1];
+      held[0] = law->out.v[0];
+      held[1] = law->out.v[1];
     }
     if (k % decimate == 0 || k == n) {
       write_row_open(out, t, ztrue, law);
-      fprintf(out, ",%.17g,%.17g,%.17g,%.17g,%ld,%ld,%.17g,%.17g,%.17g,%.17g\n", zm[0], zm[1], zm[2], zm[3],
-              (long)counts[0], (long)counts[1], rig_io.last_dac[0], rig_io.last_dac[1], rig_io.last_motor[0],
-              rig_io.last_motor[1]);
+      for (i = 0; i < HELI_NZ; ++i) fprintf(out, ",%.17g", zm[i]);
+      fprintf(out, ",%ld,%ld,%.17g,%.17g,%.17g,%.17g\n", (long)counts[0], (long)counts[1], rig_io.last_dac[0],
+              rig_io.last_dac[1], rig_io.last_motor[0], rig_io.last_motor[1]);
     }
     if (k == n) break;
     heli_law_integrate(law, T);
-    if (check_state("an estimate", (double)(k + 1) * T, law->est, HELI_NEST, HELI_NZ) != 0) {
+    if (check_state("an estimate", (double)(k + 1) * T, law->in.est, HELI_NEST, HELI_NZ) != 0) {
       cause = -1;
       break;
     }
@@ -410,14 +411,36 @@ static int run_rig(FILE *out, const heli_scenario *sc, heli_law *law, double T, 
   return cause ? EXIT_RUNTIME : 0;
 }
 
-static void print_run_json(FILE *f, const heli_limit_run *r, double T, int sensing, const char *last) {
-  fprintf(f, "{\"T\": %.17g, \"rate_hz\": %.17g, \"sensing\": \"%s\", \"ts\": %.17g, \"psi\": %.17g, ", T, 1.0 / T,
-          sensing == HELI_LIMIT_SENSING_FILTER ? "filter" : "ideal", r->ts, r->psi);
-  fprintf(f, "\"horizon\": %.17g, \"n\": %ld, \"diverged\": %s, \"lyapunov\": ", r->horizon, r->n,
-          r->diverged ? "true" : "false");
-  heli_fprint_json_number(f, r->lyapunov);
-  fprintf(f, ", \"clip_fraction\": %.17g, \"carried\": %s%s}\n", r->clip_fraction, r->carried ? "true" : "false",
-          last ? last : "");
+static cJSON *limit_json(double T, int sensing) {
+  cJSON *o = cJSON_CreateObject();
+  json_add(o, "T", T);
+  json_add(o, "rate_hz", 1.0 / T);
+  cJSON_AddStringToObject(o, "sensing", sensing == HELI_LIMIT_SENSING_FILTER ? "filter" : "ideal");
+  return o;
+}
+
+static int print_run_json(FILE *f, const heli_limit_run *r, double T, int sensing) {
+  cJSON *o = limit_json(T, sensing);
+  json_add(o, "ts", r->ts);
+  json_add(o, "psi", r->psi);
+  json_add(o, "horizon", r->horizon);
+  json_add(o, "n", (double)r->n);
+  cJSON_AddBoolToObject(o, "diverged", r->diverged);
+  json_add(o, "lyapunov", r->lyapunov);
+  json_add(o, "clip_fraction", r->clip_fraction);
+  cJSON_AddBoolToObject(o, "carried", r->carried);
+  return json_emit(f, o);
+}
+
+static int print_limit_json(FILE *f, const heli_limit_result *lim, double T, int sensing, double cpu_s) {
+  cJSON *o = limit_json(T, sensing);
+  json_add(o, "ts_max", lim->ts_max);
+  json_add(o, "psi_max", lim->psi_max);
+  json_add(o, "lyapunov_at", lim->lyapunov_at);
+  json_add(o, "ts_unstable", lim->ts_unstable); /* inf (never unstable) prints as null */
+  json_add(o, "runs", lim->runs);
+  json_add(o, "cpu_s", cpu_s);
+  return json_emit(f, o);
 }
 
 static int parse_double(const char *s, double *out) {
@@ -554,8 +577,7 @@ int main(int argc, char **argv) {
     return EXIT_USAGE;
   }
   if (dump) {
-    dump_vectors(stdout, &sc);
-    return fflush(stdout) == 0 ? 0 : EXIT_RUNTIME;
+    return dump_vectors(stdout, &sc) == 0 && fflush(stdout) == 0 ? 0 : EXIT_RUNTIME;
   }
   rc = heli_law_init(&law, &sc, err, sizeof err);
   if (rc != HELI_LAW_OK) {
@@ -573,20 +595,13 @@ int main(int argc, char **argv) {
         fprintf(stderr, "heli_sim: --limit-at %g: unusable (t_s must be < timing.tp)\n", limit_at);
         return EXIT_USAGE;
       }
-      print_run_json(stdout, &run, T, sensing, NULL);
-      return fflush(stdout) == 0 ? 0 : EXIT_RUNTIME;
+      return print_run_json(stdout, &run, T, sensing) == 0 && fflush(stdout) == 0 ? 0 : EXIT_RUNTIME;
     }
     if (heli_limit_search(&sc, T, sc.t_end, HELI_LIMIT_T_AFTER, HELI_LIMIT_TOL, sensing, &lim) != 0) {
       fprintf(stderr, "heli_sim: --limit: the limit search failed\n");
       return EXIT_RUNTIME;
     }
-    printf("{\"T\": %.17g, \"rate_hz\": %.17g, \"sensing\": \"%s\", \"ts_max\": %.17g, \"psi_max\": %.17g, ", T,
-           1.0 / T, sensing == HELI_LIMIT_SENSING_FILTER ? "filter" : "ideal", lim.ts_max, lim.psi_max);
-    fputs("\"lyapunov_at\": ", stdout);
-    heli_fprint_json_number(stdout, lim.lyapunov_at);
-    fputs(", \"ts_unstable\": ", stdout);
-    heli_fprint_json_number(stdout, lim.ts_unstable);
-    printf(", \"runs\": %d, \"cpu_s\": %.6g}\n", lim.runs, (double)(clock() - c0) / CLOCKS_PER_SEC);
+    if (print_limit_json(stdout, &lim, T, sensing, (double)(clock() - c0) / CLOCKS_PER_SEC) != 0) return EXIT_RUNTIME;
     fprintf(stderr, "heli_sim: %.6g Hz with %s carries t_s <= %.4g s (held psi <= %.4g); not carried from t_s = %.4g s\n",
             1.0 / T, heli_limit_sensing_name(sensing), lim.ts_max, lim.psi_max, lim.ts_unstable);
     return fflush(stdout) == 0 ? 0 : EXIT_RUNTIME;
@@ -646,7 +661,12 @@ int main(int argc, char **argv) {
               "contains t_s integrates the live psi to its end (an error of order dt there)\n",
               sc.pc[HELI_PC_TS], sc.dt);
   }
-  fprintf(out, "%s%s\n", HELI_CSV_HEADER, rig_mode ? RIG_EXTRA_COLUMNS : "");
+  fputs(HELI_CSV_HEADER, out);
+  if (rig_mode) {
+    for (i = 0; i < HELI_NZ; ++i) fprintf(out, ",%s_meas", heli_names_Z[i]);
+    fputs(RIG_EXTRA_COLUMNS, out);
+  }
+  fputc('\n', out);
   if (rig_mode) rc = run_rig(out, &sc, &law, plan.T, plan.n, sc.decimate, &ro);
   else rc = sc.sampled ? run_sampled(out, &sc, &law, &plan, sc.decimate)
                        : run_continuous(out, &sc, &law, &plan, sc.decimate);

@@ -80,14 +80,14 @@ int main(int argc, char **argv) {
     double z[HELI_NZ];
     int rc;
     memcpy(z, sc.x0, sizeof z);
-    if (heli_law_step(&law, 0.0, z) != HELI_LAW_OK || law.v[HELI_V_V_P] == 0.0) {
+    if (heli_law_step(&law, 0.0, z) != HELI_LAW_OK || law.out.v[HELI_V_V_P] == 0.0) {
       printf("FAIL law step at x0\n");
       ++failures;
     }
     z[HELI_Z_PSI_DOT] = NAN;
     rc = heli_law_step(&law, 0.0, z);
-    if (rc != HELI_LAW_ERR_NONFINITE_INPUT || law.v[HELI_V_V_P] != 0.0 || law.v[HELI_V_V_Y] != 0.0) {
-      printf("FAIL NaN input: rc %d, v = (%g, %g)\n", rc, law.v[0], law.v[1]);
+    if (rc != HELI_LAW_ERR_NONFINITE_INPUT || law.out.v[HELI_V_V_P] != 0.0 || law.out.v[HELI_V_V_Y] != 0.0) {
+      printf("FAIL NaN input: rc %d, v = (%g, %g)\n", rc, law.out.v[0], law.out.v[1]);
       ++failures;
     }
     z[HELI_Z_PSI_DOT] = 0.0;
@@ -95,7 +95,7 @@ int main(int argc, char **argv) {
       printf("FAIL infinite t accepted\n");
       ++failures;
     }
-    law.est[HELI_EST_RHO1] = NAN;
+    law.in.est[HELI_EST_RHO1] = NAN;
     if (heli_law_step(&law, 0.0, z) != HELI_LAW_ERR_NONFINITE_INPUT) {
       printf("FAIL NaN estimate accepted\n");
       ++failures;

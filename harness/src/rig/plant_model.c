@@ -5,7 +5,7 @@
 #include <string.h>
 
 #include "heli_params.h"
-#include "heli_plant.h"
+#include "heli_api.h"
 
 int heli_plant_model_init(heli_plant_model *m, const double z0[HELI_NZ], const double pp[HELI_NPP],
                           double period, int substeps, const heli_encoder_cfg *enc) {
@@ -31,34 +31,26 @@ void heli_plant_model_set_dac(heli_plant_model *m, const double dac[2]) {
 }
 
 int heli_plant_model_advance_to(heli_plant_model *m, long k, long max_adv) {
-  double h = m->period / (double)m->substeps;
-  double znext[HELI_NZ];
-  const double *arg[heli_plant_rk4_SZ_ARG];
-  double *res[heli_plant_rk4_SZ_RES];
+  heli_plant_rk4_in in;
+  heli_plant_rk4_out o;
   long n;
-  int s, i;
+  int s;
   if (k <= m->k) return 0;
   n = k - m->k;
   if (n > max_adv) n = max_adv;
-  arg[0] = &h;
-  arg[1] = m->z;
-  arg[2] = m->motor;
-  arg[3] = m->pp;
-  res[0] = znext;
+  in.dt = m->period / (double)m->substeps;
+  memcpy(in.v, m->motor, sizeof in.v);
+  memcpy(in.pp, m->pp, sizeof in.pp);
+  memcpy(in.z, m->z, sizeof in.z);
   for (; n > 0; --n) {
     for (s = 0; s < m->substeps; ++s) {
-      if (heli_plant_rk4(arg, res, 0, 0, 0) != 0) {
+      if (heli_plant_rk4_eval(&in, &o) != 0 || heli_plant_rk4_out_nonfinite(&o) >= 0) {
         m->failed = 1;
         return -1;
       }
-      for (i = 0; i < HELI_NZ; ++i) {
-        if (!isfinite(znext[i])) {
-          m->failed = 1;
-          return -1;
-        }
-        m->z[i] = znext[i];
-      }
+      memcpy(in.z, o.z_next, sizeof in.z);
     }
+    memcpy(m->z, in.z, sizeof m->z);
     m->k++;
   }
   return 0;

@@ -31,7 +31,6 @@
 #define RIG_WRITER_PERIOD_NS 50000000L /* the writer drains every 50 ms */
 
 _Static_assert((RIG_RING & (RIG_RING - 1)) == 0, "ring size must be a power of two");
-_Static_assert(HELI_NCSV == 36, "log row layout assumes the 36 CSV columns of heli_layout.h");
 
 enum { ROW_CONTROL = 0, ROW_SAFE_STOP = 1 };
 
@@ -145,20 +144,18 @@ static heli_scenario sc;  /* static: large structs off the stack, no allocation 
 static heli_law law;
 static heli_io io;
 
+/* A log row: the CSV columns (generated heli_csv_fill) then the rig's extra columns; NaN where unknown. */
 static void fill_row(double *row, double t, const double z[HELI_NZ], const heli_law *l, int with_law) {
+  double x[HELI_NX];
   int i;
   for (i = 0; i < RIG_NCOL; ++i) row[i] = NAN;
-  row[0] = t;
-  for (i = 0; i < HELI_NZ; ++i) row[1 + i] = z[i];
-  if (!with_law) return;
-  row[5] = l->r[HELI_REF_ZD1];
-  row[6] = l->r[HELI_REF_ZD3];
-  for (i = 0; i < HELI_NDIAG; ++i) row[7 + i] = l->diag[i];
-  for (i = 0; i < HELI_NU; ++i) row[7 + HELI_NDIAG + i] = l->u[i];
-  for (i = 0; i < HELI_NHU; ++i) row[9 + HELI_NDIAG + i] = l->hu[i];
-  for (i = 0; i < HELI_NV; ++i) row[11 + HELI_NDIAG + i] = l->v_cmd[i];
-  for (i = 0; i < HELI_NV; ++i) row[13 + HELI_NDIAG + i] = l->v[i];
-  for (i = 0; i < HELI_NEST; ++i) row[15 + HELI_NDIAG + i] = l->est[i];
+  if (!with_law) {
+    heli_csv_fill_state(row, t, z);
+    return;
+  }
+  memcpy(x, z, HELI_NZ * sizeof(double));
+  memcpy(x + HELI_NZ, l->in.est, sizeof l->in.est);
+  heli_csv_fill(row, t, x, &l->ref, &l->out);
 }
 
 static void write_stats(const heli_rig_options *opt, const heli_rig_result *r) {
@@ -426,7 +423,7 @@ int heli_rig_run(const heli_rig_options *opt, heli_rig_result *res) {
     clock_gettime(CLOCK_MONOTONIC, &c1);
     t_ctrl = ts_s(&c1) - ts_s(&c0);
     if (cause != 0) break;
-    cause = heli_rig_write(&io, t, law.v, res->msg, sizeof res->msg); /* SAFETY: clip, cable gain, DAC clip */
+    cause = heli_rig_write(&io, t, law.out.v, res->msg, sizeof res->msg); /* SAFETY: clip, cable gain, DAC clip */
     if (cause != 0) break;
     cause = -1;
 
@@ -496,8 +493,8 @@ safe_stop:
   clock_gettime(CLOCK_MONOTONIC, &now);
   fill_row(row, (double)k * T, z, &law, 0);
   /* V_p, V_y: what was written -- 0 V, or NaN when the 0 V write failed (dac_* then keep the last values) */
-  row[13 + HELI_NDIAG + HELI_V_V_P] = res->safe_stop_rc == HELI_IO_OK ? 0.0 : NAN;
-  row[13 + HELI_NDIAG + HELI_V_V_Y] = res->safe_stop_rc == HELI_IO_OK ? 0.0 : NAN;
+  row[HELI_CSV_COL_V_P] = res->safe_stop_rc == HELI_IO_OK ? 0.0 : NAN;
+  row[HELI_CSV_COL_V_Y] = res->safe_stop_rc == HELI_IO_OK ? 0.0 : NAN;
   row[HELI_NCSV + 0] = ROW_SAFE_STOP;
   row[HELI_NCSV + 3] = io.last_dac[0];
   row[HELI_NCSV + 4] = io.last_dac[1];

@@ -3,6 +3,8 @@
 
 #include <math.h>
 
+#include "heli_api.h"
+
 static const double HELI_TWO_PI = 6.283185307179586476925286766559;
 
 int heli_encoder_cfg_init(heli_encoder_cfg *cfg, double counts_p, double sign_p, double theta_rest,
@@ -37,14 +39,18 @@ int32_t heli_rad_to_counts(const heli_encoder_cfg *cfg, int axis, double angle) 
 }
 
 int heli_velfilt_init(heli_velfilt *f, double wc, double zeta, double T) {
-  double K, a0;
+  heli_velfilt_coeffs_in in;
+  heli_velfilt_coeffs_out out;
   if (!(isfinite(wc) && wc > 0.0 && isfinite(zeta) && zeta > 0.0 && isfinite(T) && T > 0.0)) return -1;
-  K = 2.0 / T;
-  a0 = K * K + 2.0 * zeta * wc * K + wc * wc;
-  f->b0 = wc * wc * K / a0;
-  f->b2 = -f->b0;
-  f->a1 = 2.0 * (wc * wc - K * K) / a0;
-  f->a2 = (K * K - 2.0 * zeta * wc * K + wc * wc) / a0;
+  in.wc = wc;
+  in.zeta = zeta;
+  in.period = T;
+  /* the coefficients of models/sampled.py velfilt_coefficients, generated */
+  if (heli_velfilt_coeffs_eval(&in, &out) != 0 || heli_velfilt_coeffs_out_nonfinite(&out) >= 0) return -1;
+  f->b0 = out.fc[HELI_FC_B0];
+  f->b2 = out.fc[HELI_FC_B2];
+  f->a1 = out.fc[HELI_FC_A1];
+  f->a2 = out.fc[HELI_FC_A2];
   f->s1 = 0.0;
   f->s2 = 0.0;
   return 0;

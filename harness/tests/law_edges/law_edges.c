@@ -22,8 +22,8 @@ static heli_scenario base, sc;
 static heli_law law;
 
 static void report(const char *name, int init_rc, int step_rc, const char *msg) {
-  int fin = isfinite(law.v[0]) && isfinite(law.v[1]);
-  printf("CASE %s init=%d step=%d v=%.17g,%.17g finite=%d msg=%s\n", name, init_rc, step_rc, law.v[0], law.v[1], fin,
+  int fin = isfinite(law.out.v[0]) && isfinite(law.out.v[1]);
+  printf("CASE %s init=%d step=%d v=%.17g,%.17g finite=%d msg=%s\n", name, init_rc, step_rc, law.out.v[0], law.out.v[1], fin,
          msg ? msg : "");
 }
 
@@ -32,7 +32,7 @@ static void run_case(const char *name, double t, const double z[HELI_NZ], const 
   char msg[512] = "";
   int rc = heli_law_init(&law, &sc, msg, sizeof msg), src = -1;
   if (rc == HELI_LAW_OK) {
-    if (est) memcpy(law.est, est, sizeof law.est);
+    if (est) memcpy(law.in.est, est, sizeof law.in.est);
     src = heli_law_step(&law, t, z);
     if (src != HELI_LAW_OK) snprintf(msg, sizeof msg, "%s", heli_law_strerror(src));
   }

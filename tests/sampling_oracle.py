@@ -1,4 +1,6 @@
-"""What a sample period can carry: the sampled closed loop and its stability limit.
+"""Test oracle of the C limit tool (harness/src/limit.c): the same algorithm in Python/CasADi.
+
+What a sample period can carry: the sampled closed loop and its stability limit.
 
 The chapter's law is continuous-time. On the rig it runs at a sample period T
 with a zero-order hold on the motor voltages, the estimates integrated by
@@ -29,7 +31,7 @@ instants: the limit of the sample period alone) and ``filter`` (exact angles,
 rates from the rig's Tustin velocity filter, the same coefficients as
 ``harness/src/rig/sensing.c``: the limit of the deployed loop; encoder
 quantisation is not part of the smooth map). Measured on the paper scenario
-(``python -m tools.sampling scenarios/paper.json``): ideal sensing carries
+(the C limit tool: ``heli_sim scenarios/paper.json --limit``): ideal sensing carries
 t_s = 9.40 s (held psi 16.5) at 1 kHz, 9.70 s (33) at 2 kHz, 9.88 s (84) at
 5 kHz; with Quanser's 20 Hz velocity filter only t_s = 2.56 s (psi 1.34) at
 1 kHz and no more than psi 1.5 at any rate -- the filter, not the sample
@@ -47,12 +49,13 @@ import numpy as np
 from codegen.exports import build, by_name
 from models import sampled, signals
 from models.scenario import Vectors
+from tools import reference
 
 PC_TS = signals.PC.index("ts")
 PC_TP = signals.PC.index("tp")
 
 
-N_FILT = 4  # filter states of S (models/sampled.py)
+N_FILT = signals.S.size - signals.X.size  # filter states of S (models/sampled.py)
 SENSING = {"ideal": 0.0, "filter": 1.0}
 
 
@@ -157,7 +160,10 @@ def simulate(vec: Vectors, T: float, t_end: float | None = None,
     fc = velfilt_coefficients(vec.values["rig.vel_filter_wc"], vec.values["rig.vel_filter_zeta"], T)
     x0 = vec.x0.copy()
     # at rest at the initial angles: s1 = s2 = b2 * angle (heli_velfilt_reset)
-    x0 = np.concatenate([x0, [fc[1] * x0[0], fc[1] * x0[0], fc[1] * x0[2], fc[1] * x0[2]]])
+    filt = {n: 0.0 for n in signals.S.names[signals.X.size:]}
+    for ang, _rate, s1, s2 in sampled.FILTERED:
+        filt[s1] = filt[s2] = fc[signals.FC.index("b2")] * x0[signals.X.index(ang)]
+    x0 = np.concatenate([x0, [filt[n] for n in signals.S.names[signals.X.size:]]])
     t_end = vec.t_end if t_end is None else t_end
     n = int(round(t_end / T))
     tk = np.arange(n + 1) * T
@@ -201,8 +207,7 @@ def simulate(vec: Vectors, T: float, t_end: float | None = None,
         # time-varying loop (a frozen-time radius above 1 at some instants is
         # neither necessary nor sufficient).
         nf = len(sampled.FAST)
-        rng = np.random.default_rng(0)
-        d = rng.standard_normal(nf)
+        d = np.ones(nf)  # the unit vector with equal entries, as harness/src/limit.c
         d /= np.linalg.norm(d)
         logsum = 0.0
         chunk_j = 1000
@@ -250,27 +255,6 @@ def with_ts(vec: Vectors, ts: float) -> Vectors:
     return replace(vec, pc=pc)
 
 
-def psi_held(vec: Vectors, ts: float) -> float:
-    """The value psi(t_s) at which psi is held, for the scenario's psi family.
-
-    Parameters
-    ----------
-    vec : Vectors
-        Scenario vectors.
-    ts : float
-        Freeze time (s).
-
-    Returns
-    -------
-    float
-        psi(t_s).
-    """
-    tp = vec.pc[PC_TP]
-    kind = int(vec.pc[signals.PC.index("psi_kind")])
-    m = vec.pc[signals.PC.index("psi_m")]
-    return [tp / (tp - ts), 1.0 / (tp - ts), (tp / (tp - ts)) ** m][kind]
-
-
 def carried(vec: Vectors, run: SampledRun) -> bool:
     """Whether the sample period carries the run's gain.
 
@@ -294,33 +278,6 @@ def carried(vec: Vectors, run: SampledRun) -> bool:
         True if carried.
     """
     return (not run.diverged) and run.lyapunov < 0.0 and chatter(vec, run).clip_fraction < 0.01
-
-
-def ts_for_psi(vec: Vectors, psi: float) -> float:
-    """The freeze time at which psi is held at a given value (inverse of :func:`psi_held`).
-
-    Parameters
-    ----------
-    vec : Vectors
-        Scenario vectors (t_p and the psi family).
-    psi : float
-        Target held psi (>= psi(0)).
-
-    Returns
-    -------
-    float
-        t_s in [0, t_p) with psi(t_s) = psi (to 1e-12 s).
-    """
-    lo, hi = 0.0, vec.pc[PC_TP]
-    if psi <= psi_held(vec, 0.0):
-        return 0.0
-    while hi - lo > 1e-12 * max(1.0, hi):
-        mid = 0.5 * (lo + hi)
-        if psi_held(vec, mid) < psi:
-            lo = mid
-        else:
-            hi = mid
-    return lo
 
 
 @dataclass
@@ -381,10 +338,10 @@ def ts_limit(vec: Vectors, T: float, tol: float = 0.01,
     lo, hi = 0.0, tp * (1 - 1e-6)
     ok_lo, r_lo = stable(lo)
     if not ok_lo:
-        return Limit(T, 0.0, psi_held(vec, 0.0), r_lo, 0.0)
+        return Limit(T, 0.0, reference.psi_held(vec, 0.0), r_lo, 0.0)
     ok_hi, r_hi = stable(hi)
     if ok_hi:
-        return Limit(T, hi, psi_held(vec, hi), r_hi, math.inf)
+        return Limit(T, hi, reference.psi_held(vec, hi), r_hi, math.inf)
     r_at = r_lo
     # psi(ts) grows like 1/(tp - ts): bisect on log(tp - ts) so that the bracket
     # is tight in psi as well as in time.
@@ -395,7 +352,7 @@ def ts_limit(vec: Vectors, T: float, tol: float = 0.01,
             lo, r_at = mid, r
         else:
             hi = mid
-    return Limit(T, lo, psi_held(vec, lo), r_at, hi)
+    return Limit(T, lo, reference.psi_held(vec, lo), r_at, hi)
 
 
 @dataclass
@@ -451,68 +408,3 @@ def chatter(vec: Vectors, run: SampledRun, settle: float = 0.5) -> Chatter:
 
 
 RATES_HZ: tuple[float, ...] = (250.0, 500.0, 1000.0, 2000.0, 5000.0)
-
-
-def main(argv: list[str] | None = None) -> int:
-    """``python -m tools.sampling SCENARIO``: the psi limit per sample rate, validated.
-
-    Parameters
-    ----------
-    argv : list of str, optional
-        Command-line arguments.
-
-    Returns
-    -------
-    int
-        0, or 2 on bad input.
-    """
-    import argparse
-    import sys
-
-    from models.scenario import ScenarioError, load_vectors
-
-    ap = argparse.ArgumentParser(prog="python -m tools.sampling",
-                                 description="Latest freeze time t_s (largest held psi) each sample rate carries.")
-    ap.add_argument("scenario")
-    ap.add_argument("--rates", default=",".join(f"{r:g}" for r in RATES_HZ), help="comma-separated Hz")
-    ap.add_argument("--no-validate", action="store_true", help="skip the simulations below/above the limit")
-    ap.add_argument("--sensing", default="ideal,filter",
-                    help="comma-separated: ideal (exact state) and/or filter (the rig's velocity filter)")
-    ap.add_argument("--above", type=float, default=1.2,
-                    help="validate above the limit at this multiple of the largest stable psi")
-    a = ap.parse_args(argv)
-    try:
-        vec = load_vectors(a.scenario)
-        rates = [float(r) for r in a.rates.split(",")]
-        sensings = a.sensing.split(",")
-        for s in sensings:
-            if s not in ("ideal", "filter"):
-                raise ValueError(f"--sensing: expected ideal or filter, got {s!r}")
-    except (ScenarioError, ValueError) as e:
-        print(f"sampling: error: {e}", file=sys.stderr)
-        return 2
-    ts_cfg = vec.pc[PC_TS]
-    print(f"configured t_s = {ts_cfg:g} s -> held psi = {psi_held(vec, ts_cfg):.4g}")
-    print(f"| sensing | rate (Hz) | latest stable t_s (s) | largest held psi | configured psi / limit | "
-          f"at the limit: Lyapunov exp., voltages | at {a.above:g} x the limit: Lyapunov exp., voltages |")
-    print("|---|---|---|---|---|---|---|")
-    for sensing, hz in ((s, r) for s in sensings for r in rates):
-        T = 1.0 / hz
-        lim = ts_limit(vec, T, sensing=sensing)
-        ratio = psi_held(vec, ts_cfg) / lim.psi_max
-        below = above = "-"
-        if not a.no_validate and lim.ts_max > 0 and math.isfinite(lim.ts_unstable):
-            t_end = max(vec.t_end, ts_for_psi(vec, a.above * lim.psi_max) + 5.0)
-            for name, ts in (("below", lim.ts_max), ("above", ts_for_psi(vec, a.above * lim.psi_max))):
-                vv = with_ts(vec, ts)
-                run = simulate(vv, T, t_end=t_end, sensing=sensing)
-                ch = chatter(vv, run)
-                txt = (f"{run.lyapunov:+.3g}/s, {'CHATTER' if ch.chattering else 'smooth'} "
-                       f"(flips {ch.flip_fraction:.2f}, median step {ch.median_step:.2g} V)")
-                below, above = (txt, above) if name == "below" else (below, txt)
-        print(f"| {sensing} | {hz:g} | {lim.ts_max:.3f} | {lim.psi_max:.4g} | {ratio:.2f} | {below} | {above} |")
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())
