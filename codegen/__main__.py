@@ -8,9 +8,10 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+import traceback
+from pathlib import Path
 
 from codegen import generate as gen
-from models.scenario import ScenarioError
 
 
 def _generate(args: argparse.Namespace) -> int:
@@ -113,13 +114,57 @@ def main(argv: list[str] | None = None) -> int:
     sp = sub.add_parser("schema", help="print the scenario keys as a Markdown table")
     sp.add_argument("--update-readme", action="store_true", help="write the table into README.md")
     sp.set_defaults(fn=_schema)
+    ap.add_argument("--debug", action="store_true", help="show the Python traceback of a model error")
     args = ap.parse_args(argv)
     try:
         return int(args.fn(args))
-    except (gen.GenerateError, ScenarioError) as e:
-        print(f"codegen: error: {e}", file=sys.stderr)
-        print("codegen: nothing was written to generated/", file=sys.stderr)
+    except Exception as e:  # noqa: BLE001 -- every failure of the models becomes one line (exit 2)
+        if args.debug:
+            raise
+        print(f"codegen: error: {model_error_message(e)}", file=sys.stderr)
+        print("codegen: nothing was written to generated/ (--debug shows the traceback)", file=sys.stderr)
         return 2
+
+
+def model_error_message(e: BaseException) -> str:
+    """One line for an error raised while building the models: where under models/ and what.
+
+    Parameters
+    ----------
+    e : BaseException
+        The exception.
+
+    Returns
+    -------
+    str
+        ``models/<file>.py:<line>: <what>`` for an error raised in model code
+        (the innermost frame under models/ or codegen/), else the message.
+    """
+    from models import ModelError
+    from models.scenario import ScenarioError
+
+    what = str(e.args[0]) if isinstance(e, KeyError) and e.args else str(e)
+    if isinstance(e, ModelError | ScenarioError | gen.GenerateError):
+        return what
+    frames = []
+    for fr in traceback.extract_tb(e.__traceback__):
+        try:
+            rel = Path(fr.filename).resolve().relative_to(gen.ROOT).as_posix()
+        except ValueError:
+            continue
+        if rel.startswith("models/"):
+            frames.append(f"{rel}:{fr.lineno}: ")
+    # the model file that used the name, not the layout helper that looked it up
+    callers = [f for f in frames if not f.startswith(("models/signals.py", "models/backend.py"))]
+    where = (callers or frames or [""])[-1]
+    hint = ""
+    if isinstance(e, KeyError) and what.startswith("PP: no slot named"):
+        hint = " (a plant parameter: add a PlantParam row and its value in every set of models/params.py)"
+    elif isinstance(e, KeyError) and "no slot named" in what:
+        hint = " (add the slot to models/signals.py, or fix the name)"
+    elif isinstance(e, NameError | AttributeError):
+        hint = " (a name the model uses is not defined)"
+    return f"{where}{type(e).__name__}: {what}{hint}"
 
 
 if __name__ == "__main__":

@@ -290,7 +290,7 @@ def params_header(digest: str, default_scenario: str) -> str:
         raise GenerateError(f"default scenario {default_scenario}: {e}") from None
     lines = [_banner(digest), "#ifndef HELI_PARAMS_H", "#define HELI_PARAMS_H", "",
              "/* Every physical constant of the rig, from models/params.py (value, unit, source). */", ""]
-    lines.append("/* The plant parameter sets: selected and converted by heli_scenario_vectors (models/scenario.py). */")
+    lines.append("/* Parameter sets: selected and converted by heli_scenario_vectors (models/scenario.py). */")
     lines.append("")
     for k, p in params.RIG.items():
         lines.append(f"#define HELI_RIG_{k.upper()} {_c_double(p.value)}  /* {p.unit}: {p.source} */")
