@@ -41,8 +41,10 @@ if(HELI_FUZZ)
   set(HELI_FUZZ_INCLUDES "${HELI_GENERATED_DIR}" "${CMAKE_CURRENT_SOURCE_DIR}/include"
       "${CMAKE_CURRENT_SOURCE_DIR}/src" "${CJSON_INCLUDE_DIR}")
 
+  # the reader runs the generated conversion (heli_scenario_vectors) through the typed wrappers
   add_executable(fuzz_scenario ${HELI_FUZZ_DIR}/fuzz_scenario.c
-                 ${CMAKE_CURRENT_SOURCE_DIR}/src/scenario.c ${CMAKE_CURRENT_SOURCE_DIR}/src/common.c)
+                 ${CMAKE_CURRENT_SOURCE_DIR}/src/scenario.c ${CMAKE_CURRENT_SOURCE_DIR}/src/common.c
+                 ${HELI_GENERATED_SOURCES})
   target_include_directories(fuzz_scenario PRIVATE ${HELI_FUZZ_INCLUDES})
   target_compile_options(fuzz_scenario PRIVATE ${HELI_FUZZ_FLAGS} ${HELI_STRICT_FLAGS})
   target_link_options(fuzz_scenario PRIVATE -fsanitize=fuzzer,address,undefined)
