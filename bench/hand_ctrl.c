@@ -76,9 +76,11 @@ void hand_ctrl_step(double t, const double *z, const double *r, const double *es
   th2[0] = -z[HELI_Z_PSI_DOT];
   th2[1] = z[HELI_Z_THETA_DOT] * z[HELI_Z_PSI_DOT] * c * s;
   /* (5.23)-(5.24) */
-  up = -a1 * x1 - a1 * (th1[0] * est[0] + th1[1] * est[1] + th1[2] * est[2]) - g2 * psi * x2 + h1d +
+  up = -a1 * x1 -
+       a1 * (th1[0] * est[HELI_EST_PHI1_0] + th1[1] * est[HELI_EST_PHI1_1] + th1[2] * est[HELI_EST_PHI1_2]) -
+       g2 * psi * x2 + h1d +
        r[HELI_REF_ZD1_DDOT];
-  uy = -a2 * x3 - a2 * (th2[0] * est[3] + th2[1] * est[4]) - g4 * psi * x4 + h2d + r[HELI_REF_ZD3_DDOT];
+  uy = -a2 * x3 - a2 * (th2[0] * est[HELI_EST_PHI2_0] + th2[1] * est[HELI_EST_PHI2_1]) - g4 * psi * x4 + h2d + r[HELI_REF_ZD3_DDOT];
   o->u[0] = est[HELI_EST_RHO1] * up;
   o->u[1] = est[HELI_EST_RHO2] * uy;
   o->hu[0] = qp * tanh(o->u[0] / qp);
@@ -102,8 +104,8 @@ void hand_ctrl_step(double t, const double *z, const double *r, const double *es
   /* adaptive laws (5.25)-(5.28) */
   for (i = 0; i < 3; ++i) o->est_dot[i] = (xi1[3 * i] * th1[0] + xi1[3 * i + 1] * th1[1] + xi1[3 * i + 2] * th1[2]) * x2;
   for (i = 0; i < 2; ++i) o->est_dot[3 + i] = (xi2[2 * i] * th2[0] + xi2[2 * i + 1] * th2[1]) * x4;
-  o->est_dot[5] = -pc[HELI_PC_UPS1] * up * x2;
-  o->est_dot[6] = -pc[HELI_PC_UPS2] * uy * x4;
+  o->est_dot[HELI_EST_RHO1] = -pc[HELI_PC_UPS1] * up * x2;
+  o->est_dot[HELI_EST_RHO2] = -pc[HELI_PC_UPS2] * uy * x4;
   o->diag[HELI_DIAG_X1] = x1;
   o->diag[HELI_DIAG_X2] = x2;
   o->diag[HELI_DIAG_X3] = x3;

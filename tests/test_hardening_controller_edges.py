@@ -108,8 +108,9 @@ def base():
 
 
 def _theta(z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    s, c = math.sin(z[0]), math.cos(z[0])
-    return np.array([-z[1], -c, -z[3] ** 2 * c * s]), np.array([-z[3], z[1] * z[3] * c * s])
+    th, thd, psd = signals.Z.pick(z, "theta", "theta_dot", "psi_dot")
+    s, c = math.sin(th), math.cos(th)
+    return np.array([-thd, -c, -psd ** 2 * c * s]), np.array([-psd, thd * psd * c * s])
 
 
 finite = st.floats(allow_nan=False, allow_infinity=False, width=64)
@@ -129,8 +130,11 @@ def test_pointwise_invariants(clib, base, t: float, z: list[float], zw: float, e
     for i, n in enumerate(("q1", "qp", "q2", "qy")):
         pc[PC.index(n)] = q[i]
     pc[PC.index("ts")] = ts * pc[PC.index("tp")]
-    zz = np.array([z[0], z[1] * zw, z[2], z[3] * zw])
-    est = np.concatenate([base.x0[4:9] * est_scale + est_scale, rho])
+    zz = np.array(signals.Z.pack({"theta": z[0], "theta_dot": z[1] * zw, "psi": z[2], "psi_dot": z[3] * zw}))
+    phi = signals.X.pick(base.x0, "phi1_0", "phi1_1", "phi1_2", "phi2_0", "phi2_1")
+    est = np.array(signals.EST.pack({**{n: p * est_scale + est_scale for n, p in
+                                        zip(("phi1_0", "phi1_1", "phi1_2", "phi2_0", "phi2_1"), phi, strict=True)},
+                                     "rho1": rho[0], "rho2": rho[1]}))
     (r,) = clib.heli_reference(t, base.refp)
     u, hu, v_cmd, v, est_dot, diag = clib.heli_ctrl_step(t, zz, r, est, pc, base.pp)
     d = dict(zip(DIAG.names, diag, strict=True))

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 import sympy as sp
 
-from models import signals
+from models import params, signals
 
 D, PC = signals.DIAG, signals.PC
 I_H = (D.index("h1"), D.index("h2"))
@@ -25,12 +25,17 @@ def _trajectory(clib, paper, kind, t0, n, dt, offset):
     pc[PC.index("psi_m")] = 2.0
     r0 = clib.heli_reference(t0, paper.refp)[0]
     x = paper.x0.copy()
-    x[0], x[1], x[2], x[3] = r0[0] + offset[0], r0[1], r0[3] + offset[1], r0[4]
+    X, REF = signals.X, signals.REF
+    x[X.index("theta")] = r0[REF.index("zd1")] + offset[0]
+    x[X.index("theta_dot")] = r0[REF.index("zd1_dot")]
+    x[X.index("psi")] = r0[REF.index("zd3")] + offset[1]
+    x[X.index("psi_dot")] = r0[REF.index("zd3_dot")]
     h, hd = np.empty((n, 2)), np.empty((n, 2))
     t = t0
     for k in range(n):
         r = clib.heli_reference(t, paper.refp)[0]
-        diag = clib.heli_ctrl_step(t, x[:4], r, x[4:], pc, paper.pp)[5]
+        nz = signals.Z.size
+        diag = clib.heli_ctrl_step(t, x[:nz], r, x[nz:], pc, paper.pp)[5]
         h[k], hd[k] = diag[list(I_H)], diag[list(I_HD)]
         x = clib.heli_cl_rk4(t, dt, x, paper.refp, pc, paper.pp)[0]
         t = t0 + (k + 1) * dt
@@ -117,11 +122,13 @@ def test_symbolic_hdot_equals_independent_derivation(clib, kind):
         psi = {0: tp / (tp - min(t, ts)), 1: 1 / (tp - min(t, ts)), 2: (tp / (tp - min(t, ts))) ** m}[kind]
         r = clib.heli_reference(t, refp)[0]
         # errors of the size where tanh is not saturated
-        z = np.array([r[0] + rng.normal() / psi, rng.uniform(-3, 3), r[3] + rng.normal() / psi, rng.uniform(-3, 3)])
-        est = np.concatenate([rng.uniform(-5, 5, 5), [0.05, 0.04]])
-        pp = np.zeros(signals.PP.size)
-        pp[:11] = [0.0384, 0.0432, 0.8, 0.318, 0.204, 0.0068, 0.0219, 0.072, 1.3872, 0.186, 9.81]
-        pp[11:13] = [24.0, 15.0]
+        zd1, zd3 = signals.REF.pick(r, "zd1", "zd3")
+        z = np.array(signals.Z.pack({"theta": zd1 + rng.normal() / psi, "theta_dot": rng.uniform(-3, 3),
+                                     "psi": zd3 + rng.normal() / psi, "psi_dot": rng.uniform(-3, 3)}))
+        est = np.array(signals.EST.pack({**dict(zip(signals.EST.names[:5], rng.uniform(-5, 5, 5), strict=True)),
+                                         "rho1": 0.05, "rho2": 0.04}))
+        pp = np.array(signals.PP.pack({**params.plant_values("quanser"), "V_max_p": 24.0, "V_max_y": 15.0,
+                                       "yaw_inertia": 0.0}))
         with mpmath.workdps(50):
             mpv = [[mpmath.mpf(float(v)) for v in np.ravel(a)] for a in (t, z, est, pc, pp, refp)]
             r_mp = ref.function("heli_reference")([mpv[0], mpv[5]])[0]  # the exact reference, 50 digits
@@ -130,10 +137,14 @@ def test_symbolic_hdot_equals_independent_derivation(clib, kind):
         which = "live" if t < ts else "held"
         checked[which] += 1
         with mpmath.workdps(50):
-            for axis, (k_pos, k_ref, g, q) in enumerate(((0, 0, "gamma1", "q1"), (2, 3, "gamma3", "q2"))):
+            axes = ((("theta", "theta_dot"), ("amp_p", "freq_p", "off_p"), "gamma1", "q1"),
+                    (("psi", "psi_dot"), ("amp_y", "freq_y", "off_y"), "gamma3", "q2"))
+            for axis, (zn, rn, g, q) in enumerate(axes):
                 mp = lambda x: mpmath.mpf(float(x))  # noqa: E731
-                exp = ind[which](mp(t), mp(z[k_pos]), mp(z[k_pos + 1]), mp(refp[k_ref]), mp(refp[k_ref + 1]),
-                                 mp(refp[k_ref + 2]), mp(pc[PC.index(g)]), mp(pc[PC.index(q)]), mp(tp), mp(ts), mp(m))
+                zp, zv = signals.Z.pick(z, *zn)
+                amp, freq, off = signals.REFP.pick(refp, *rn)
+                exp = ind[which](mp(t), mp(zp), mp(zv), mp(amp), mp(freq), mp(off), mp(pc[PC.index(g)]),
+                                 mp(pc[PC.index(q)]), mp(tp), mp(ts), mp(m))
                 model = diag_mp[I_HD[axis]]
                 scale = max(abs(exp), mpmath.mpf(1e-3))
                 # both at 50 digits with the same inputs: agreement to 1e-40 relative

@@ -33,39 +33,56 @@ def chapter_law(t, z, r, est, pc, pp):
     q1, qp, q2, qy = (P(n) for n in ("q1", "qp", "q2", "qy"))
     xi1 = np.array([[P(f"xi1_{i}{j}") for j in range(3)] for i in range(3)])
     xi2 = np.array([[P(f"xi2_{i}{j}") for j in range(2)] for i in range(2)])
-    x1, x3 = z[0] - r[0], z[2] - r[3]                                   # (5.16), (5.18)
+    z = dict(zip(signals.Z.names, z, strict=True))
+    r = dict(zip(signals.REF.names, r, strict=True))
+    est = dict(zip(signals.EST.names, est, strict=True))
+    th, thd, ps, psd = z["theta"], z["theta_dot"], z["psi"], z["psi_dot"]
+    phi1 = np.array([est["phi1_0"], est["phi1_1"], est["phi1_2"]])
+    phi2 = np.array([est["phi2_0"], est["phi2_1"]])
+    x1, x3 = th - r["zd1"], ps - r["zd3"]                               # (5.16), (5.18)
     s1, s2 = -g1 * psi * x1, -g3 * psi * x3                             # (5.20), (5.21)
     h1, h2 = q1 * math.tanh(s1 / q1), q2 * math.tanh(s2 / q2)           # (5.5)
-    h1d = (1 - math.tanh(s1 / q1) ** 2) * (-g1 * (psid * x1 + psi * (z[1] - r[1])))
-    h2d = (1 - math.tanh(s2 / q2) ** 2) * (-g3 * (psid * x3 + psi * (z[3] - r[4])))
-    x2, x4 = z[1] - h1 - r[1], z[3] - h2 - r[4]                         # (5.17), (5.19)
-    c, s = math.cos(z[0]), math.sin(z[0])
-    T1 = np.array([-z[1], -c, -z[3] ** 2 * c * s])
-    T2 = np.array([-z[3], z[1] * z[3] * c * s])
-    ubp = -a1 * x1 - a1 * T1 @ est[:3] - g2 * psi * x2 + h1d + r[2]     # (5.23)
-    uby = -a2 * x3 - a2 * T2 @ est[3:5] - g4 * psi * x4 + h2d + r[5]    # (5.24)
-    up, uy = est[5] * ubp, est[6] * uby
+    h1d = (1 - math.tanh(s1 / q1) ** 2) * (-g1 * (psid * x1 + psi * (thd - r["zd1_dot"])))
+    h2d = (1 - math.tanh(s2 / q2) ** 2) * (-g3 * (psid * x3 + psi * (psd - r["zd3_dot"])))
+    x2, x4 = thd - h1 - r["zd1_dot"], psd - h2 - r["zd3_dot"]           # (5.17), (5.19)
+    c, s = math.cos(th), math.sin(th)
+    T1 = np.array([-thd, -c, -psd ** 2 * c * s])
+    T2 = np.array([-psd, thd * psd * c * s])
+    ubp = -a1 * x1 - a1 * T1 @ phi1 - g2 * psi * x2 + h1d + r["zd1_ddot"]   # (5.23)
+    uby = -a2 * x3 - a2 * T2 @ phi2 - g4 * psi * x4 + h2d + r["zd3_ddot"]   # (5.24)
+    up, uy = est["rho1"] * ubp, est["rho2"] * uby
     hp, hy = qp * math.tanh(up / qp), qy * math.tanh(uy / qy)
     K = np.array([[pp[PP.index("K_pp")], pp[PP.index("K_py")]], [pp[PP.index("K_yp")], pp[PP.index("K_yy")]]])
     V = np.linalg.solve(K, [hp, hy])                                    # (5.14)-(5.15) inverted
     lim = np.array([pp[PP.index("V_max_p")], pp[PP.index("V_max_y")]])
-    est_dot = np.concatenate([xi1 @ T1 * x2, xi2 @ T2 * x4,             # (5.25), (5.26)
-                              [-P("ups1") * ubp * x2, -P("ups2") * uby * x4]])  # (5.27), (5.28)
+    d1, d2 = xi1 @ T1 * x2, xi2 @ T2 * x4                                # (5.25), (5.26)
+    ed = {"phi1_0": d1[0], "phi1_1": d1[1], "phi1_2": d1[2], "phi2_0": d2[0], "phi2_1": d2[1],
+          "rho1": -P("ups1") * ubp * x2, "rho2": -P("ups2") * uby * x4}    # (5.27), (5.28)
+    est_dot = [ed[n] for n in signals.EST.names]
+    diag = {"x1": x1, "x2": x2, "x3": x3, "x4": x4, "sigma1": s1, "sigma2": s2, "h1": h1, "h2": h2, "h1_dot": h1d,
+            "h2_dot": h2d, "psi_t": psi, "psi_t_dot": psid, "ubar_p": ubp, "ubar_y": uby}
     return {"u": [up, uy], "hu": [hp, hy], "v_cmd": V, "v": np.clip(V, -lim, lim), "est_dot": est_dot,
-            "diag": [x1, x2, x3, x4, s1, s2, h1, h2, h1d, h2d, psi, psid, ubp, uby]}
+            "diag": [diag[n] for n in signals.DIAG.names]}
 
 
 def chapter_plant(z, V, pp):
     g = {n: pp[PP.index(n)] for n in ("J_p", "J_y", "B_p", "B_y", "m_h", "l_cm", "g", "K_pp", "K_py", "K_yp", "K_yy")}
     Jt = g["J_p"] + g["m_h"] * g["l_cm"] ** 2
     ml2 = g["m_h"] * g["l_cm"] ** 2
-    th, thd, _, psd = z
+    z = dict(zip(signals.Z.names, z, strict=True))
+    th, thd, psd = z["theta"], z["theta_dot"], z["psi_dot"]
     thdd = (-g["B_p"] * thd / Jt - ml2 * psd ** 2 * math.sin(th) * math.cos(th) / Jt
             - g["m_h"] * g["g"] * g["l_cm"] * math.cos(th) / Jt
             + g["K_pp"] * V[0] / Jt + g["K_py"] * V[1] / Jt)  # (5.9)
     psdd = (2 * ml2 * psd * math.sin(th) * math.cos(th) * thd / g["J_y"] - g["B_y"] * psd / g["J_y"]
             + g["K_yp"] * V[0] / g["J_y"] + g["K_yy"] * V[1] / g["J_y"])  # (5.10)
-    return [thd, thdd, psd, psdd]
+    d = {"theta": thd, "theta_dot": thdd, "psi": psd, "psi_dot": psdd}
+    return [d[n] for n in signals.Z.names]
+
+
+def _random_z(rng):
+    lim = {"theta": 1.0, "theta_dot": 3.0, "psi": 2.0, "psi_dot": 3.0}
+    return np.array(signals.Z.pack({n: rng.uniform(-lim[n], lim[n]) for n in signals.Z.names}))
 
 
 def test_generated_law_equals_the_chapter_typed_independently(root, clib):
@@ -76,8 +93,9 @@ def test_generated_law_equals_the_chapter_typed_independently(root, clib):
     worst = 0.0
     for it in range(3000):
         t = rng.uniform(0, 12)
-        z = rng.uniform([-1, -3, -2, -3], [1, 3, 2, 3])
-        est = np.concatenate([rng.uniform(-2, 2, 5), rng.uniform(0.01, 1, 2)])
+        z = _random_z(rng)
+        est = np.array(signals.EST.pack({**dict(zip(signals.EST.names[:5], rng.uniform(-2, 2, 5), strict=True)),
+                                         "rho1": rng.uniform(0.01, 1), "rho2": rng.uniform(0.01, 1)}))
         pc[PC.index("psi_kind")] = it % 3
         pc[PC.index("psi_m")] = 1.7
         (r,) = clib.heli_reference(t, vec.refp)
@@ -95,7 +113,7 @@ def test_generated_plant_equals_the_chapter_typed_independently(root, clib):
     vec = load_vectors(root / "scenarios" / "paper.json")
     rng = np.random.default_rng(12)
     for _ in range(500):
-        z = rng.uniform([-1, -3, -2, -3], [1, 3, 2, 3])
+        z = _random_z(rng)
         V = rng.uniform([-20, -12], [20, 12])
         (d,) = clib.heli_plant_rhs(z, V, vec.pp)
         np.testing.assert_allclose(d, chapter_plant(z, V, vec.pp), rtol=1e-12, atol=1e-12)

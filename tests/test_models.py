@@ -20,8 +20,8 @@ SETS = ("quanser", "seed-table")
 def _pp(name, yaw_inertia=0):
     pp = np.zeros(signals.PP.size)
     vals = params.plant_values(name)
-    for i, k in enumerate(params.PLANT_PARAM_NAMES):
-        pp[i] = vals[k]
+    for k in params.PLANT_PARAM_NAMES:
+        pp[signals.PP.index(k)] = vals[k]
     pp[signals.PP.index("V_max_p")] = params.RIG["V_max_p"].value
     pp[signals.PP.index("V_max_y")] = params.RIG["V_max_y"].value
     pp[signals.PP.index("yaw_inertia")] = yaw_inertia
@@ -58,7 +58,7 @@ def test_lagrangian_yaw_inertia_differs_only_in_yaw(plant_funcs):
     b = np.array(f59(z, v, _pp("quanser", 1))).ravel()
     np.testing.assert_array_equal(a[:3], b[:3])
     vals = params.plant_values("quanser")
-    ratio = vals["J_y"] / (vals["J_y"] + vals["m_h"] * vals["l_cm"] ** 2 * math.cos(z[0]) ** 2)
+    ratio = vals["J_y"] / (vals["J_y"] + vals["m_h"] * vals["l_cm"] ** 2 * math.cos(z[signals.Z.index("theta")]) ** 2)
     assert b[3] == pytest.approx(a[3] * ratio, rel=1e-12)
 
 

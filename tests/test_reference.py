@@ -72,9 +72,11 @@ def test_diagnostics_match_c_ctrl_step(clib, paper):
     c = R.COL
     for k in (0, 57, 200):
         (r,) = clib.heli_reference(t[k], paper.refp)
-        u, hu, v_cmd, v, _ed, diag = clib.heli_ctrl_step(t[k], x[k, :4], r, x[k, 4:], paper.pc, paper.pp)
+        nz = signals.Z.size
+        u, hu, v_cmd, v, _ed, diag = clib.heli_ctrl_step(t[k], x[k, :nz], r, x[k, nz:], paper.pc, paper.pp)
         assert rows[k, c["t"]] == t[k]
-        assert rows[k, c["theta_ref"]] == r[0] and rows[k, c["psi_ref"]] == r[3]
+        zd1, zd3 = signals.REF.pick(r, "zd1", "zd3")
+        assert rows[k, c["theta_ref"]] == zd1 and rows[k, c["psi_ref"]] == zd3
         assert np.array_equal(rows[k, c["x1"]:c["x1"] + signals.DIAG.size], diag)
         assert np.array_equal(rows[k, [c["u_p"], c["u_y"]]], u)
         assert np.array_equal(rows[k, [c["hu_p"], c["hu_y"]]], hu)

@@ -26,16 +26,15 @@ from typing import Any
 import numpy as np
 import pytest
 
-from models import scenario
+from models import scenario, signals
 from tools import harness
 from tools import reference as R
 
 ROOT = Path(__file__).resolve().parent.parent
 PAPER = ROOT / "scenarios" / "paper.json"
 C = R.COL
-X_COLS = [C[n] for n in ("theta", "theta_dot", "psi", "psi_dot", "phi1_0", "phi1_1", "phi1_2", "phi2_0",
-                         "phi2_1", "rho1", "rho2")]
-EST_NAMES = ("phi1_0", "phi1_1", "phi1_2", "phi2_0", "phi2_1", "rho1", "rho2")
+X_COLS = [C[n] for n in signals.X.names]
+EST_NAMES = tuple(signals.EST.names)
 
 
 @pytest.fixture(scope="module")
@@ -98,20 +97,40 @@ def test_decimation_writes_every_nth_row_and_the_last(bindir: Path, paper_run: n
     assert np.array_equal(d, paper_run[k])
 
 
-def test_against_stiff_reference(paper_run: np.ndarray, paper_vec: scenario.Vectors) -> None:
-    """RK4 at dt = 1e-4 vs Radau at rtol 1e-10: measured 6.7e-13 rad (angles), 4.5e-9 of a slot's range."""
+def test_against_stiff_reference(paper_run: np.ndarray, paper_vec: scenario.Vectors, bindir: Path,
+                                 tmp_path: Path) -> None:
+    """RK4 at dt = 1e-4 vs Radau at rtol 1e-10, within the error both methods state for themselves.
+
+    The bound per slot and report time t_k = k dt is 4 (e_RK4 + e_Radau) plus the round-off of k steps
+    (k ulps of the slot's range):
+    e_RK4 = |x_dt - x_2dt| / 15, Richardson's estimate of RK4's global error from a second C run at
+    twice the step (fourth order: the error at 2 dt is 16 times the one at dt); e_Radau = rtol |x| + atol,
+    the accuracy the solver is asked for. The factor 4 covers the asymptotic nature of the first and the
+    local nature of the second. (Measured on the paper scenario: 6.7e-13 rad in the angles.)
+    """
     k = np.arange(0, R.n_steps_of(paper_vec) + 1, 2500)
     t = k * paper_vec.dt
     ref = R.stiff_trajectory(paper_vec, t, rtol=1e-10, atol=1e-12)
+    assert ref.rtol == 1e-10 and ref.atol == 1e-12
+    raw = json.loads(Path(PAPER).read_text())
+    raw["sim"]["dt"] = 2 * paper_vec.dt
+    p2 = tmp_path / "paper_2dt.json"
+    p2.write_text(json.dumps(raw))
+    out2 = tmp_path / "paper_2dt.csv"
+    r = _sim(bindir, p2, "-o", out2, "--decimate", "1250")
+    assert r.returncode == 0, r.stderr
+    x2 = R.read_csv(out2)[:, X_COLS]
     x = paper_run[k][:, X_COLS]
-    assert np.all(np.isfinite(ref.x))
-    d = np.abs(x - ref.x)
-    angles = d[:, [0, 2]].max()
+    assert x2.shape == x.shape and np.all(np.isfinite(ref.x))
+    e_rk4 = np.abs(x - x2) / 15.0
+    e_rad = 1e-10 * np.abs(ref.x) + 1e-12
     scale = np.maximum(np.abs(ref.x).max(axis=0), 1e-3)
-    rel = (d / scale).max()
-    print(f"\nC RK4 vs Radau: max angle error {angles:.3g} rad, max error relative to slot range {rel:.3g}")
-    assert angles < 1e-10
-    assert rel < 1e-7  # ~8 digits (FACTS 4); RK4's O(dt^4) error plus the solver's rtol
+    d = np.abs(x - ref.x)
+    bound = 4.0 * (e_rk4 + e_rad) + (np.maximum(k, 1) * np.finfo(float).eps)[:, None] * scale
+    worst = np.unravel_index(np.argmax(d / bound), d.shape)
+    print(f"\nC RK4 vs Radau: max angle error {d[:, [0, 2]].max():.3g} rad; worst ratio to the stated bound "
+          f"{(d / bound).max():.3g} at t = {t[worst[0]]:g} s, {signals.X.names[worst[1]]}")
+    assert np.all(d <= bound), (t[worst[0]], signals.X.names[worst[1]], d[worst], bound[worst])
 
 
 def test_paper_scenario_tracks_within_constraints(paper_run: np.ndarray, paper_vec: scenario.Vectors) -> None:
@@ -128,7 +147,7 @@ def test_paper_scenario_tracks_within_constraints(paper_run: np.ndarray, paper_v
     assert np.degrees(np.abs(c[late, C["x3"]]).max()) < 1e-4
     q1, q2 = pc[scenario.signals.PC.index("q1")], pc[scenario.signals.PC.index("q2")]
     assert np.abs(c[:, C["h1"]]).max() < q1 and np.abs(c[:, C["h2"]]).max() < q2
-    vmax_p, vmax_y = paper_vec.pp[11], paper_vec.pp[12]
+    vmax_p, vmax_y = signals.PP.pick(paper_vec.pp, "V_max_p", "V_max_y")
     assert np.abs(c[:, C["V_p"]]).max() <= vmax_p and np.abs(c[:, C["V_y"]]).max() <= vmax_y
     # measured: |V_p| <= 16.1 V, |V_y| <= 11.8 V: the paper scenario never clips
     assert np.array_equal(c[:, C["V_p"]], c[:, C["V_cmd_p"]])

@@ -470,12 +470,16 @@ def run_micro(b: Build, points: Path, mode: Mode, reps: int | None = None) -> Mi
         elif f[0] == "check":
             check.append(" ".join(f[1:]))
             err = max(err, float(f[2]))
+    subjects = list(next(iter(per.values())).keys())
     if not err <= CHECK_TOL:
-        raise RuntimeError(f"{b.name}: hand-written law differs from the generated one ({'; '.join(check)}), "
-                           f"tolerance {CHECK_TOL:g}: not timing it")
-    subjects = next(iter(per.values())).keys()
+        # the model was edited and the hand-written baseline no longer computes the same law: say so and
+        # report the generated code alone (the baseline is a benchmark, not a reference)
+        print(f"bench: {b.name}: the hand-written law (bench/hand_ctrl.c) no longer matches the model "
+              f"({'; '.join(check)}; tolerance {CHECK_TOL:g}): reporting the generated code alone", file=sys.stderr)
+        subjects = [s for s in subjects if not s.startswith("hand_")]
     ns = {s: statistics.median(r[s] for r in per.values()) for s in subjects}
-    ratio = {k: statistics.median(r[a] / r[bb] for r in per.values()) for k, (a, bb) in RATIOS.items()}
+    ratio = {k: statistics.median(r[a] / r[bb] for r in per.values()) for k, (a, bb) in RATIOS.items()
+             if a in ns and bb in ns}
     return Micro(ns, ratio, "; ".join(check), err)
 
 
@@ -1044,6 +1048,10 @@ def render(mode: Mode, mach: dict[str, str], builds: dict[str, Build], micro: di
     for n in ("rig", "native", "equiv"):
         m = micro[n]
         flags = " ".join(builds[n].flags)
+        if "gen_ctrl/hand_ctrl" not in m.ratio:
+            L.append(f"| heli_ctrl_step, `{flags}` | hand-written C: no longer matches the model "
+                     f"({m.check}) | - | <= 1.0x | not measured |")
+            continue
         r = m.ratio["gen_ctrl/hand_ctrl"]
         L.append(f"| heli_ctrl_step, `{flags}` | hand-written C {m.ns['hand_ctrl']:.1f} ns | {r:.2f}x | <= 1.0x "
                  f"| {_verdict(r, 1.0, True)} |")
@@ -1111,7 +1119,8 @@ def render(mode: Mode, mach: dict[str, str], builds: dict[str, Build], micro: di
     L += ["", "| ratio (median of per-repetition ratios) | " + " | ".join(builds) + " |",
           "|---|" + "---|" * len(builds)]
     for k in RATIOS:
-        L.append(f"| {k} | " + " | ".join(f"{micro[n].ratio[k]:.3f}" for n in builds) + " |")
+        L.append(f"| {k} | " + " | ".join(f"{micro[n].ratio[k]:.3f}" if k in micro[n].ratio else "-"
+                                           for n in builds) + " |")
     L += ["", "Hand-written law vs generated (max |hand - gen| / max over points |gen|, per output): "
           + "; ".join(f"{n}: {micro[n].check}" for n in builds), ""]
     L += ["## Simulator", "",

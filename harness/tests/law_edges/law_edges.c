@@ -86,9 +86,9 @@ int main(int argc, char **argv) {
                            "huge_state", "extreme_state"};
     for (i = 0; i < 7; ++i) run_case(names[i], 1.0, zs[i], NULL);
     memcpy(z, z0, sizeof z);
-    z[0] = NAN;
+    z[HELI_Z_THETA] = NAN;
     run_case("nan_state", 1.0, z, NULL);
-    z[0] = inf;
+    z[HELI_Z_THETA] = inf;
     run_case("inf_state", 1.0, z, NULL);
     run_case("nan_time", NAN, z0, NULL);
   }
