@@ -83,33 +83,28 @@ endforeach()
 # Re-run this check whenever a generated file or the manifest changes.
 set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS ${_watch})
 
-# ---- cJSON (Debian libcjson-dev) ---------------------------------------------
-find_path(CJSON_INCLUDE_DIR cjson/cJSON.h)
-find_library(CJSON_LIBRARY NAMES cjson)
-if(NOT CJSON_INCLUDE_DIR OR NOT CJSON_LIBRARY)
-  message(FATAL_ERROR "cJSON not found: install libcjson-dev (tools/bootstrap.sh does)")
-endif()
-
 # ---- heli_core: generated C + scenario reader + law wrapper -------------------
+# The scenario reader parses JSON itself (src/json_reader.c: Python's json
+# grammar and error reports), so no JSON library is linked.
 file(GLOB HELI_GENERATED_SOURCES CONFIGURE_DEPENDS "${HELI_GENERATED_DIR}/*.c")
 set_source_files_properties(${HELI_GENERATED_SOURCES} PROPERTIES
   COMPILE_OPTIONS "-Wno-unused-parameter")
 add_library(heli_core STATIC
   ${HELI_GENERATED_SOURCES}
   src/scenario.c
+  src/json_reader.c
   src/law.c
   src/limit.c
   src/common.c)
 target_include_directories(heli_core PUBLIC
   "${HELI_GENERATED_DIR}"
   "${CMAKE_CURRENT_SOURCE_DIR}/include"
-  "${CMAKE_CURRENT_SOURCE_DIR}/src"
-  "${CJSON_INCLUDE_DIR}")
+  "${CMAKE_CURRENT_SOURCE_DIR}/src")
 target_compile_options(heli_core PUBLIC ${HELI_OPT_FLAGS} ${HELI_STRICT_FLAGS})
 target_compile_definitions(heli_core PUBLIC
   HELI_MANIFEST_INPUT_HASH="${HELI_MANIFEST_INPUT_HASH}"
   HELI_BUILD_NAME="${HELI_BUILD}")
-target_link_libraries(heli_core PUBLIC ${CJSON_LIBRARY} m)
+target_link_libraries(heli_core PUBLIC m)
 set_target_properties(heli_core PROPERTIES POSITION_INDEPENDENT_CODE ON)
 
 # ---- the closed-loop simulator and the reader's test program -----------------

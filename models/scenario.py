@@ -1,4 +1,4 @@
-"""The scenario format: one JSON file read by Python (``json``) and C (cJSON).
+"""The scenario format: one JSON file read by Python (``json``) and C (harness/src/scenario.c).
 
 The schema below is the single definition of every key: its type, unit,
 range, default and meaning. ``python -m codegen generate`` exports it to
@@ -7,14 +7,18 @@ the same rules; the README's key-by-key table is printed from it
 (``python -m codegen schema``).
 
 Keys are written in nested objects in the file and named by their dotted path
-(``gains.gamma1``). Angles are in degrees where people think in degrees
-(keys ending in ``_deg`` / ``_deg_s``); everything is converted to SI on load.
+(``gains.gamma1``); a dotted name in a file, or a name given twice, is an
+error. Both readers accept the same files and give the same message for the
+same file: :func:`read_json` and :func:`validate` list the checks in order.
+Angles are in degrees where people think in degrees (keys ending in ``_deg``
+/ ``_deg_s``); everything is converted to SI on load.
 """
 
 from __future__ import annotations
 
 import json
 import math
+import os
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -178,16 +182,76 @@ SCHEMA: tuple[Key, ...] = (
 SCHEMA_BY_PATH: dict[str, Key] = {k.path: k for k in SCHEMA}
 
 
-def _flatten(obj: dict[str, Any], prefix: str = "") -> dict[str, Any]:
+_SECTIONS = frozenset(p.split(".", 1)[0] for p in SCHEMA_BY_PATH if "." in p)
+
+#: A scenario file is at most this many bytes (harness/src/scenario.c HELI_MAX_FILE_BYTES).
+MAX_FILE_BYTES = 1 << 20
+#: Arrays/objects nest at most this deep (harness/src/json_reader.h HELI_JSON_MAX_DEPTH).
+MAX_DEPTH = 64
+#: sim.t_end / sim.dt is at most this (harness/src/scenario.c HELI_MAX_STEPS).
+MAX_STEPS = 1e9
+#: Texts from the file are cut to this many characters in messages (scenario.c HELI_SHOW_CHARS).
+SHOW_CHARS = 40
+
+
+def _text(s: str) -> str:
+    """A name or string from the file as messages show it (scenario.c put_text).
+
+    Each character escaped as ``json.dumps`` (ASCII only) escapes it, whole
+    escapes only, at most :data:`SHOW_CHARS` characters, then ``...`` if
+    anything was left out.
+    """
+    out: list[str] = []
+    used = 0
+    for ch in s:
+        e = json.dumps(ch)[1:-1]
+        if used + len(e) > SHOW_CHARS:
+            out.append("...")
+            break
+        out.append(e)
+        used += len(e)
+    return "".join(out)
+
+
+def _show(v: Any) -> str:
+    """A value in a "got ..." message (scenario.c show)."""
+    if v is True or v is False or v is None:
+        return json.dumps(v)
+    if isinstance(v, str):
+        return f'"{_text(v)}"'
+    if isinstance(v, dict):
+        return "an object"
+    if isinstance(v, list | tuple):
+        return "an array"
+    if isinstance(v, int | float):
+        try:
+            return repr(float(v))
+        except OverflowError:  # a Python int given as an override
+            return "a number too large for a double"
+    return type(v).__name__
+
+
+def _leaves(raw: dict[str, Any]) -> dict[str, Any]:
+    """The members in file order, as value by dotted path (scenario.c collect)."""
     out: dict[str, Any] = {}
-    for k, v in obj.items():
-        path = f"{prefix}{k}"
-        if isinstance(v, dict):
-            if not v:
-                raise ScenarioError(f"{path}: empty section")
-            out.update(_flatten(v, path + "."))
-        else:
-            out[path] = v
+    for k, v in raw.items():
+        if "." in k:
+            raise ScenarioError(f"{_text(k)}: dotted key name (write keys nested)")
+        if k in SCHEMA_BY_PATH:
+            out[k] = v
+            continue
+        if k not in _SECTIONS:
+            raise ScenarioError(f"{_text(k)}: unknown key")
+        if not isinstance(v, dict):
+            raise ScenarioError(f"{k}: expected an object, got {_show(v)}")
+        if not v:
+            raise ScenarioError(f"{k}: empty section")
+        for k2, v2 in v.items():
+            if "." in k2:
+                raise ScenarioError(f"{k}.{_text(k2)}: dotted key name (write keys nested)")
+            if f"{k}.{k2}" not in SCHEMA_BY_PATH:
+                raise ScenarioError(f"{k}.{_text(k2)}: unknown key")
+            out[f"{k}.{k2}"] = v2
     return out
 
 
@@ -198,7 +262,7 @@ def _is_num(v: Any) -> bool:
 def _as_float(key: Key, v: int | float) -> float:
     try:
         return float(v)
-    except OverflowError:
+    except OverflowError:  # a Python int given as an override (files give floats)
         raise ScenarioError(f"{key.path}: number too large") from None
 
 
@@ -214,31 +278,31 @@ def _check_range(key: Key, x: float) -> None:
 def _check_value(key: Key, v: Any) -> Any:
     if key.kind == "number":
         if not _is_num(v):
-            raise ScenarioError(f"{key.path}: expected a number, got {type(v).__name__}")
+            raise ScenarioError(f"{key.path}: expected a number, got {_show(v)}")
         x = _as_float(key, v)
         _check_range(key, x)
         return x
     if key.kind == "integer":
         if not _is_num(v):
-            raise ScenarioError(f"{key.path}: expected an integer, got {v!r}")
+            raise ScenarioError(f"{key.path}: expected an integer, got {_show(v)}")
         x = _as_float(key, v)
         if not math.isfinite(x) or x != math.floor(x):
-            raise ScenarioError(f"{key.path}: expected an integer, got {v!r}")
+            raise ScenarioError(f"{key.path}: expected an integer, got {_show(v)}")
         _check_range(key, x)
         return int(x)
     if key.kind == "bool":
         if not isinstance(v, bool):
-            raise ScenarioError(f"{key.path}: expected true or false, got {v!r}")
+            raise ScenarioError(f"{key.path}: expected true or false, got {_show(v)}")
         return v
     if key.kind == "string":
         if not isinstance(v, str):
-            raise ScenarioError(f"{key.path}: expected a string, got {type(v).__name__}")
-        if "\x00" in v:  # the C reader's strings end at a NUL: refuse it on both sides
+            raise ScenarioError(f"{key.path}: expected a string, got {_show(v)}")
+        if "\x00" in v:  # files cannot hold one (read_json); an override can
             raise ScenarioError(f"{key.path}: NUL character in a string")
         return v
     if key.kind == "enum":
         if not isinstance(v, str) or v not in key.choices:
-            raise ScenarioError(f"{key.path}: expected one of {', '.join(key.choices)}; got {v!r}")
+            raise ScenarioError(f"{key.path}: expected one of {', '.join(key.choices)}; got {_show(v)}")
         return v
     if key.kind == "vector":
         if not isinstance(v, list | tuple) or len(v) != key.n:
@@ -288,7 +352,8 @@ def validate(raw: dict[str, Any]) -> dict[str, Any]:
     Parameters
     ----------
     raw : dict
-        The parsed JSON object (nested sections).
+        The parsed JSON object (nested sections), as :func:`read_json`
+        returns it (or built by hand).
 
     Returns
     -------
@@ -298,16 +363,18 @@ def validate(raw: dict[str, Any]) -> dict[str, Any]:
     Raises
     ------
     ScenarioError
-        Unknown key, missing required key, wrong type, out-of-range value or
-        inconsistent pair (``timing.ts`` >= ``timing.tp``, non-SPD ``Xi``);
-        the message starts with the key's path.
+        In this order (the C reader's, harness/src/scenario.c): the top level
+        not an object; the members in file order: a dotted name, an unknown
+        key, a section that is not an object or is empty, then a section's
+        members (dotted name, unknown key); every key in schema order: wrong
+        type, out-of-range value, missing required key; then the pairs:
+        ``timing.ts`` >= ``timing.tp``, ``sim.dt`` > ``sim.t_end`` or more than
+        :data:`MAX_STEPS` steps, non-SPD ``Xi``, encoder signs. The message
+        starts with the key's path.
     """
     if not isinstance(raw, dict):
         raise ScenarioError("scenario: the top level must be a JSON object")
-    flat = _flatten(raw)
-    for path in flat:
-        if path not in SCHEMA_BY_PATH:
-            raise ScenarioError(f"{path}: unknown key")
+    flat = _leaves(raw)
     out: dict[str, Any] = {}
     for key in SCHEMA:
         if key.path in flat:
@@ -319,6 +386,12 @@ def validate(raw: dict[str, Any]) -> dict[str, Any]:
     if not out["timing.ts"] < out["timing.tp"]:
         raise ScenarioError(
             f"timing.ts: must be < timing.tp (got ts={out['timing.ts']!r}, tp={out['timing.tp']!r})")
+    t_end, dt = out["sim.t_end"], out["sim.dt"]
+    if not dt <= t_end:
+        raise ScenarioError(f"sim.dt: must be <= sim.t_end (got dt={dt!r}, t_end={t_end!r})")
+    if not t_end / dt <= MAX_STEPS:
+        raise ScenarioError(f"sim.dt: sim.t_end / sim.dt = {t_end / dt!r} steps, more than 1e9 "
+                            f"(got dt={dt!r}, t_end={t_end!r})")
     _check_spd("gains.xi1", out["gains.xi1"])
     _check_spd("gains.xi2", out["gains.xi2"])
     for s in ("rig.enc_sign_p", "rig.enc_sign_y"):
@@ -343,14 +416,24 @@ def load(path: str | Path) -> dict[str, Any]:
     Raises
     ------
     ScenarioError
-        Unreadable file, invalid JSON (with line and column), or any
-        :func:`validate` error.
+        Any :func:`read_json` or :func:`validate` error.
     """
     return validate(read_json(path))
 
 
 def read_json(path: str | Path) -> Any:
-    """Parse a JSON file strictly (no NaN/Infinity), errors as ScenarioError.
+    """Read a scenario file's JSON strictly, as the C reader does.
+
+    Checks, in this order (harness/src/scenario.c and json_reader.c make the
+    same ones, with the same messages): the file readable and at most
+    :data:`MAX_FILE_BYTES` bytes (``<file>: cannot read: ...``); UTF-8
+    (``<file>: not UTF-8 text``); JSON syntax as Python's ``json`` reads it,
+    with arrays/objects nested at most :data:`MAX_DEPTH` deep (the first error
+    in file order); then NaN/Infinity, an escaped NUL or a lone surrogate
+    escape (the first in file order) -- all as ``<file>: invalid JSON at line
+    L column C: <reason>`` (lines end at LF, CRLF or CR; columns count
+    characters); then a name given twice in the top object or in an object
+    directly in it (``<path>: duplicate key``, the first in file order).
 
     Parameters
     ----------
@@ -360,67 +443,147 @@ def read_json(path: str | Path) -> Any:
     Returns
     -------
     Any
-        The parsed document.
+        The parsed document, objects as dicts, every number as a float.
     """
-    p = Path(path)
+    src = os.fspath(path)
     try:
-        text = p.read_text(encoding="utf-8")
+        with open(src, "rb") as f:
+            data = f.read(MAX_FILE_BYTES + 1)
     except OSError as e:
-        raise ScenarioError(f"{p}: cannot read: {e.strerror}") from None
-    except UnicodeDecodeError:
-        raise ScenarioError(f"{p}: not UTF-8 text") from None
-    # Report the first problem in file order, as the C reader does: an escaped NUL (which the
-    # C reader's strings cannot hold) or a JSON error, whichever comes first.
-    nul = _escaped_nul(text)
-    err: tuple[int, str] | None = None
-    doc: Any = None
+        raise ScenarioError(f"{src}: cannot read: {e.strerror}") from None
+    if len(data) > MAX_FILE_BYTES:
+        raise ScenarioError(f"{src}: cannot read: larger than {MAX_FILE_BYTES} bytes")
     try:
-        doc = json.loads(text, parse_constant=_reject_constant)
+        text = data.decode("utf-8")
+    except UnicodeDecodeError:
+        raise ScenarioError(f"{src}: not UTF-8 text") from None
+    doc, problem = _parse(text)
+    if problem is not None:
+        pos, why = problem
+        line, col = _line_col(text, pos)
+        raise ScenarioError(f"{src}: invalid JSON at line {line} column {col}: {why}")
+    _check_duplicates(doc)
+    return _plain(doc)
+
+
+class _Pairs(list):  # type: ignore[type-arg]
+    """An object's members in file order, duplicates kept (object_pairs_hook)."""
+
+
+def _constant(name: str) -> float:
+    return math.nan  # reported by _soft_problem, with its position
+
+
+# json's own reasons, where they end in a position word ("... at"), without it.
+_REASONS = {
+    "Unterminated string starting at": "Unterminated string",
+    "Invalid control character at": "Invalid control character",
+    "Unexpected UTF-8 BOM (decode using utf-8-sig)": "Unexpected UTF-8 BOM",
+}
+_DEPTH_TOKENS = re.compile(r'"[^"\\]*(?:\\.[^"\\]*)*"?|[\[\]{}]', re.S)
+_SOFT_TOKENS = re.compile(r'"[^"\\]*(?:\\.[^"\\]*)*"|NaN|-?Infinity', re.S)
+_ESCAPE = re.compile(r"\\(?:u([0-9a-fA-F]{4})|.)", re.S)
+
+
+def _parse(text: str) -> tuple[Any, tuple[int, str] | None]:
+    """The document, or None and (position, reason) of the first problem."""
+    deep = _too_deep(text)
+    try:
+        # Parsing only the text before a level too deep, json never recurses more
+        # than MAX_DEPTH levels and still finds any syntax error before that level;
+        # the prefix then ends with "Expecting value" unless the bracket is itself
+        # misplaced (where a ':' or ',' or a name is expected), a syntax error.
+        doc = json.loads(text if deep < 0 else text[:deep], object_pairs_hook=_Pairs, parse_int=float,
+                         parse_constant=_constant)
     except json.JSONDecodeError as e:
-        err = (e.pos, e.msg)
-    except RecursionError:
-        raise ScenarioError(f"{p}: invalid JSON: nested too deeply") from None
-    except _ConstantError as e:
-        m = re.search(r"(?<![\w\"])" + re.escape(e.name) + r"(?![\w\"])", text)
-        err = (m.start() if m else 0, f"{e.name} is not valid JSON")
-    if nul >= 0 and (err is None or nul < err[0]):
-        err = (nul, "NUL character (\\u0000) in a string")
-    if err is not None:
-        pos, msg = err
-        line = text.count("\n", 0, pos) + 1
-        col = pos - (text.rfind("\n", 0, pos) + 1) + 1
-        raise ScenarioError(f"{p}: invalid JSON at line {line} column {col}: {msg}")
-    return doc
+        if deep < 0 or e.pos < deep or e.msg != "Expecting value":
+            return None, _reason(e)
+    if deep >= 0:
+        return None, (deep, f"Nested deeper than {MAX_DEPTH} levels")
+    return doc, _soft_problem(text)
 
 
-def _escaped_nul(text: str) -> int:
-    """Offset of the first escaped NUL (backslash-u0000) inside a JSON string, or -1."""
-    in_str = False
-    i, n = 0, len(text)
-    while i < n:
-        c = text[i]
-        if in_str:
-            if c == "\\":
-                if text.startswith("u0000", i + 1):
-                    return i
-                i += 2
-                continue
-            if c == '"':
-                in_str = False
-        elif c == '"':
-            in_str = True
-        i += 1
+def _reason(e: json.JSONDecodeError) -> tuple[int, str]:
+    """Position and reason of a json error; a trailing comma reported at the comma (as json >= 3.13 does)."""
+    pos, doc = e.pos, e.doc
+    closing = doc[pos:pos + 1]
+    if (e.msg, closing) in (("Expecting value", "]"), ("Expecting property name enclosed in double quotes", "}")):
+        comma = len(doc[:pos].rstrip(" \t\n\r")) - 1
+        if comma >= 0 and doc[comma] == ",":
+            return comma, "Illegal trailing comma before end of " + ("array" if closing == "]" else "object")
+    return pos, _REASONS.get(e.msg, e.msg)
+
+
+def _too_deep(text: str) -> int:
+    """Offset of the bracket that opens level MAX_DEPTH + 1, or -1.
+
+    Exact wherever the text before it is valid JSON so far (elsewhere json
+    reports an earlier error anyway).
+    """
+    depth = 0
+    for m in _DEPTH_TOKENS.finditer(text):
+        c = m.group()[0]
+        if c in "[{":
+            depth += 1
+            if depth > MAX_DEPTH:
+                return m.start()
+        elif c in "]}":
+            depth -= 1
     return -1
 
 
-class _ConstantError(Exception):
-    def __init__(self, name: str, pos: int) -> None:
-        self.name, self.pos = name, pos
+def _soft_problem(text: str) -> tuple[int, str] | None:
+    """The first NaN/Infinity, escaped NUL or lone surrogate escape of valid JSON text."""
+    for m in _SOFT_TOKENS.finditer(text):
+        tok = m.group()
+        if tok[0] != '"':
+            return m.start(), f"{tok} is not valid JSON"
+        if "\\u" not in tok:
+            continue
+        esc = [(e.start(), int(e.group(1), 16) if e.group(1) else -1, e.end()) for e in _ESCAPE.finditer(tok)]
+        i = 0
+        while i < len(esc):
+            at, u, end = esc[i]
+            i += 1
+            if 0xD800 <= u <= 0xDBFF and i < len(esc) and esc[i][0] == end and 0xDC00 <= esc[i][1] <= 0xDFFF:
+                i += 1  # a surrogate pair
+            elif u == 0:
+                return m.start() + at, "NUL character (\\u0000) in a string"
+            elif 0xD800 <= u <= 0xDFFF:
+                return m.start() + at, "Lone surrogate escape (\\ud800 to \\udfff) in a string"
+    return None
 
 
-def _reject_constant(name: str) -> float:
-    # json calls this for NaN, Infinity and -Infinity; the position is found by read_json.
-    raise _ConstantError(name, -1)
+def _line_col(text: str, pos: int) -> tuple[int, int]:
+    """Line and character column (from 1) of offset pos; a line ends at LF, CRLF or CR."""
+    head = text[:pos]
+    line = 1 + head.count("\n") + head.count("\r") - head.count("\r\n")
+    return line, pos - max(head.rfind("\n"), head.rfind("\r"))
+
+
+def _check_duplicates(doc: Any) -> None:
+    """A name given twice in the top object or in an object directly in it (the first in file order)."""
+    if not isinstance(doc, _Pairs):
+        return
+    seen: set[str] = set()
+    for k, v in doc:
+        if k in seen:
+            raise ScenarioError(f"{_text(k)}: duplicate key")
+        seen.add(k)
+        if isinstance(v, _Pairs):
+            inner: set[str] = set()
+            for k2, _ in v:
+                if k2 in inner:
+                    raise ScenarioError(f"{_text(k)}.{_text(k2)}: duplicate key")
+                inner.add(k2)
+
+
+def _plain(x: Any) -> Any:
+    if isinstance(x, _Pairs):
+        return {k: _plain(v) for k, v in x}
+    if isinstance(x, list):
+        return [_plain(v) for v in x]
+    return x
 
 
 @dataclass

@@ -39,14 +39,15 @@ if(HELI_FUZZ)
   set(HELI_FUZZ_DIR "${CMAKE_CURRENT_SOURCE_DIR}/../fuzz")
   set(HELI_FUZZ_FLAGS -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=all -fno-omit-frame-pointer -g -O1)
   set(HELI_FUZZ_INCLUDES "${HELI_GENERATED_DIR}" "${CMAKE_CURRENT_SOURCE_DIR}/include"
-      "${CMAKE_CURRENT_SOURCE_DIR}/src" "${CJSON_INCLUDE_DIR}")
+      "${CMAKE_CURRENT_SOURCE_DIR}/src")
 
   add_executable(fuzz_scenario ${HELI_FUZZ_DIR}/fuzz_scenario.c
-                 ${CMAKE_CURRENT_SOURCE_DIR}/src/scenario.c ${CMAKE_CURRENT_SOURCE_DIR}/src/common.c)
+                 ${CMAKE_CURRENT_SOURCE_DIR}/src/scenario.c ${CMAKE_CURRENT_SOURCE_DIR}/src/json_reader.c
+                 ${CMAKE_CURRENT_SOURCE_DIR}/src/common.c)
   target_include_directories(fuzz_scenario PRIVATE ${HELI_FUZZ_INCLUDES})
   target_compile_options(fuzz_scenario PRIVATE ${HELI_FUZZ_FLAGS} ${HELI_STRICT_FLAGS})
   target_link_options(fuzz_scenario PRIVATE -fsanitize=fuzzer,address,undefined)
-  target_link_libraries(fuzz_scenario PRIVATE ${CJSON_LIBRARY} m)
+  target_link_libraries(fuzz_scenario PRIVATE m)
 
   add_executable(fuzz_packet ${HELI_FUZZ_DIR}/fuzz_packet.c ${CMAKE_CURRENT_SOURCE_DIR}/src/rig/packet.c)
   target_include_directories(fuzz_packet PRIVATE ${HELI_FUZZ_INCLUDES})

@@ -1,7 +1,9 @@
 /*
  * Scenario reader: the one JSON scenario format (models/scenario.py), read
- * with cJSON and validated against the generated schema table
- * (generated/heli_scenario_schema.h), so C and Python apply the same rules.
+ * with harness/src/json_reader.c (Python's json grammar and error reports)
+ * and validated against the generated schema table
+ * (generated/heli_scenario_schema.h), so C and Python accept the same files
+ * and give the same message for the same file.
  */
 #ifndef HELI_SCENARIO_H
 #define HELI_SCENARIO_H

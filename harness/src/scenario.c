@@ -1,17 +1,28 @@
 /*
- * Scenario reader: JSON (cJSON) validated against the generated schema table
- * generated/heli_scenario_schema.h, then converted to the SI vectors exactly
- * as models/scenario.py vectors() does (same floating-point expressions, so
- * the vectors are bit-identical to Python's).
+ * Scenario reader: JSON (harness/src/json_reader.c, the grammar and the
+ * error reports of Python's json module) validated against the generated
+ * schema table generated/heli_scenario_schema.h, then converted to the SI
+ * vectors exactly as models/scenario.py vectors() does (same floating-point
+ * expressions, so the vectors are bit-identical to Python's).
  *
- * Order of checks (the same as models/scenario.py, so both readers report the
- * same first error): file readable and UTF-8, JSON syntax (strict: what
- * Python's json module accepts), top level an object, empty sections, unknown
- * keys, then every schema key in schema order (type, range, missing required),
- * then ts < tp, Xi1, Xi2 SPD, encoder signs.
+ * Order of checks (the same as models/scenario.py read_json and validate, so
+ * both readers give the same message for the same file):
+ *   1. the file: readable, at most HELI_MAX_FILE_BYTES, UTF-8;
+ *   2. JSON: syntax and nesting depth (first error in file order), then
+ *      NaN/Infinity, escaped NUL and lone surrogates (first in file order);
+ *   3. duplicate names in the top object or in an object directly in it
+ *      (first in file order);
+ *   4. top level an object; its members in file order: dotted names, unknown
+ *      keys, sections that are not objects or are empty, the members of each
+ *      section (dotted names, unknown keys);
+ *   5. every schema key in schema order (type, range, missing required);
+ *   6. ts < tp, sim.dt against sim.t_end (at least 1, at most
+ *      HELI_MAX_STEPS steps), Xi1, Xi2 SPD, encoder signs.
+ * Texts from the file (names, string values) appear in messages escaped as
+ * Python's json.dumps does (ASCII only) and cut to 40 characters.
  *
- * Heap: cJSON allocates the tree and the file text is read into a buffer, both
- * freed before returning; this runs once at start-up, never in a loop.
+ * Heap: the file text and the parsed tree, both freed before returning; this
+ * runs once at start-up, never in a loop.
  */
 #include "heli_scenario.h"
 
@@ -22,13 +33,14 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include <cjson/cJSON.h>
-
 #include "common.h"
 #include "heli_params.h"
 #include "heli_scenario_schema.h"
+#include "json_reader.h"
 
-#define HELI_MAX_FILE_BYTES (16L * 1024L * 1024L)
+#define HELI_MAX_FILE_BYTES (1L << 20) /* models/scenario.py MAX_FILE_BYTES */
+#define HELI_MAX_STEPS 1e9             /* models/scenario.py MAX_STEPS: sim.t_end / sim.dt */
+#define HELI_SHOW_CHARS 40             /* models/scenario.py _text */
 #define HELI_MAX_PATH 256
 
 /* pi as a double literal; radians() below is Python's math.radians:
@@ -54,198 +66,86 @@ static void seterr(char *err, size_t errlen, const char *fmt, ...) {
   va_end(ap);
 }
 
-/* Python's type(v).__name__ for a JSON value, for "got ..." messages. */
-static const char *pytype(const cJSON *v) {
-  if (cJSON_IsBool(v)) return "bool";
-  if (cJSON_IsNull(v)) return "NoneType";
-  if (cJSON_IsString(v)) return "str";
-  if (cJSON_IsArray(v)) return "list";
-  if (cJSON_IsObject(v)) return "dict";
-  if (cJSON_IsNumber(v)) {
-    double d = v->valuedouble;
-    return (isfinite(d) && d == floor(d)) ? "int" : "float";
-  }
-  return "?";
-}
+/* ---- texts from the file in messages (models/scenario.py _text, _show) ---- */
 
-/* Short Python-like repr of a JSON value for messages. */
-static void pyrepr(char *buf, size_t len, const cJSON *v) {
-  if (cJSON_IsNumber(v)) {
-    heli_fmt_repr(buf, len, v->valuedouble);
-  } else if (cJSON_IsString(v)) {
-    snprintf(buf, len, "'%.60s'", v->valuestring);
-  } else if (cJSON_IsBool(v)) {
-    snprintf(buf, len, "%s", cJSON_IsTrue(v) ? "True" : "False");
-  } else if (cJSON_IsNull(v)) {
-    snprintf(buf, len, "None");
-  } else {
-    snprintf(buf, len, "<%s>", pytype(v));
-  }
-}
-
-/* ---- strict JSON pre-check ----------------------------------------------
- * cJSON is more lenient than JSON (and Python's json): it accepts "+1", ".5",
- * "01", "1.", control characters as white space and in strings, a leading
- * BOM, and does not check UTF-8. Reject those here so C and Python accept
- * exactly the same files. Returns 0 or -1 with *off and *why set. */
-
-static int utf8_seq_len(const unsigned char *s, size_t n) {
-  unsigned c = s[0];
-  size_t len, i;
-  unsigned long cp;
-  if (c < 0x80) return 1;
-  if (c >= 0xC2 && c <= 0xDF) {
-    len = 2;
-    cp = c & 0x1F;
-  } else if (c >= 0xE0 && c <= 0xEF) {
-    len = 3;
-    cp = c & 0x0F;
-  } else if (c >= 0xF0 && c <= 0xF4) {
-    len = 4;
-    cp = c & 0x07;
-  } else {
-    return -1;
-  }
-  if (n < len) return -1;
-  for (i = 1; i < len; ++i) {
-    if ((s[i] & 0xC0) != 0x80) return -1;
-    cp = (cp << 6) | (s[i] & 0x3F);
-  }
-  if ((len == 3 && cp < 0x800) || (len == 4 && cp < 0x10000) || cp > 0x10FFFF ||
-      (cp >= 0xD800 && cp <= 0xDFFF))
-    return -1;
-  return (int)len;
-}
-
-static int json_number_ok(const char *s, size_t len) {
-  size_t i = 0;
-  if (i < len && s[i] == '-') ++i;
-  if (i >= len) return 0;
-  if (s[i] == '0') {
-    ++i;
-  } else if (s[i] >= '1' && s[i] <= '9') {
-    while (i < len && s[i] >= '0' && s[i] <= '9') ++i;
-  } else {
-    return 0;
-  }
-  if (i < len && s[i] == '.') {
-    size_t d0 = ++i;
-    while (i < len && s[i] >= '0' && s[i] <= '9') ++i;
-    if (i == d0) return 0;
-  }
-  if (i < len && (s[i] == 'e' || s[i] == 'E')) {
-    size_t d0;
-    ++i;
-    if (i < len && (s[i] == '+' || s[i] == '-')) ++i;
-    d0 = i;
-    while (i < len && s[i] >= '0' && s[i] <= '9') ++i;
-    if (i == d0) return 0;
-  }
-  return i == len;
-}
-
-static int strict_precheck(const char *text, size_t n, size_t *off, const char **why) {
-  size_t i = 0;
-  int in_str = 0;
-  const unsigned char *u = (const unsigned char *)text;
-  if (n >= 3 && u[0] == 0xEF && u[1] == 0xBB && u[2] == 0xBF) {
-    *off = 0;
-    *why = "unexpected UTF-8 BOM";
-    return -1;
-  }
-  while (i < n) {
-    unsigned c = u[i];
-    if (c >= 0x80) {
-      int l = utf8_seq_len(u + i, n - i);
-      if (l < 0) {
-        *off = i;
-        *why = "not UTF-8 text";
-        return -2;
-      }
-      if (!in_str) {
-        *off = i;
-        *why = "unexpected character";
-        return -1;
-      }
-      i += (size_t)l;
-      continue;
+/* s (valid UTF-8 without surrogates, as the JSON reader decodes it) escaped as
+ * json.dumps(ensure_ascii=True) escapes each character, whole escapes only,
+ * at most HELI_SHOW_CHARS characters, then "..." if anything was left out.
+ * buf: at least HELI_SHOW_CHARS + 4 bytes. */
+static void put_text(char *buf, const char *s, size_t slen) {
+  const unsigned char *u = (const unsigned char *)s;
+  size_t i = 0, used = 0;
+  buf[0] = '\0';
+  while (i < slen) {
+    char e[16];
+    unsigned long cp = u[i];
+    size_t cl = 1, el;
+    if (cp >= 0xF0) {
+      cp = ((cp & 0x07) << 18) | ((u[i + 1] & 0x3FUL) << 12) | ((u[i + 2] & 0x3FUL) << 6) | (u[i + 3] & 0x3FUL);
+      cl = 4;
+    } else if (cp >= 0xE0) {
+      cp = ((cp & 0x0F) << 12) | ((u[i + 1] & 0x3FUL) << 6) | (u[i + 2] & 0x3FUL);
+      cl = 3;
+    } else if (cp >= 0xC0) {
+      cp = ((cp & 0x1F) << 6) | (u[i + 1] & 0x3FUL);
+      cl = 2;
     }
-    if (c == 0) {
-      *off = i;
-      *why = "NUL byte";
-      return -1;
-    }
-    if (in_str) {
-      if (c < 0x20) {
-        *off = i;
-        *why = "control character in a string";
-        return -1;
-      }
-      if (c == '\\') {
-        /* cJSON strings end at a NUL: an escaped NUL would silently cut a key or value short */
-        if (i + 5 < n && u[i + 1] == 'u' && u[i + 2] == '0' && u[i + 3] == '0' && u[i + 4] == '0' &&
-            u[i + 5] == '0') {
-          *off = i;
-          *why = "NUL character (\\u0000) in a string";
-          return -1;
-        }
-        i += 2;
-        continue;
-      }
-      if (c == '"') in_str = 0;
-      ++i;
-      continue;
-    }
-    if (c == '"') {
-      in_str = 1;
-      ++i;
-      continue;
-    }
-    if (c < 0x20 && c != '\t' && c != '\n' && c != '\r') {
-      *off = i;
-      *why = "control character outside a string";
-      return -1;
-    }
-    if ((c == 'N' && n - i >= 3 && strncmp(text + i, "NaN", 3) == 0) ||
-        (c == 'I' && n - i >= 8 && strncmp(text + i, "Infinity", 8) == 0) ||
-        (c == '-' && n - i >= 9 && strncmp(text + i, "-Infinity", 9) == 0)) {
-      *off = i;
-      *why = c == 'N' ? "NaN is not valid JSON" : "Infinity is not valid JSON";
-      return -1;
-    }
-    if (c == '-' || c == '+' || c == '.' || (c >= '0' && c <= '9')) {
-      size_t j = i;
-      while (j < n && (u[j] == '-' || u[j] == '+' || u[j] == '.' || u[j] == 'e' || u[j] == 'E' ||
-                       (u[j] >= '0' && u[j] <= '9')))
-        ++j;
-      if (!json_number_ok(text + i, j - i)) {
-        *off = i;
-        *why = "invalid number";
-        return -1;
-      }
-      i = j;
-      continue;
-    }
-    ++i;
-  }
-  return 0;
-}
-
-static void line_col(const char *text, size_t off, long *line, long *col) {
-  size_t i;
-  *line = 1;
-  *col = 1;
-  for (i = 0; i < off && text[i]; ++i) {
-    if (text[i] == '\n') {
-      ++*line;
-      *col = 1;
+    if (cp >= ' ' && cp <= '~' && cp != '\\' && cp != '"') {
+      e[0] = (char)cp;
+      e[1] = '\0';
+    } else if (cp == '\\' || cp == '"') {
+      snprintf(e, sizeof e, "\\%c", (int)cp);
+    } else if (cp == '\b' || cp == '\f' || cp == '\n' || cp == '\r' || cp == '\t') {
+      snprintf(e, sizeof e, "\\%c", cp == '\b' ? 'b' : cp == '\f' ? 'f' : cp == '\n' ? 'n' : cp == '\r' ? 'r' : 't');
+    } else if (cp >= 0x10000) {
+      unsigned long v = cp - 0x10000;
+      snprintf(e, sizeof e, "\\u%04lx\\u%04lx", 0xD800 + (v >> 10), 0xDC00 + (v & 0x3FF));
     } else {
-      ++*col;
+      snprintf(e, sizeof e, "\\u%04lx", cp);
     }
+    el = strlen(e);
+    if (used + el > HELI_SHOW_CHARS) {
+      memcpy(buf + used, "...", 4);
+      return;
+    }
+    memcpy(buf + used, e, el + 1);
+    used += el;
+    i += cl;
   }
 }
 
-/* ---- the tree walk -------------------------------------------------------- */
+/* A JSON value in a "got ..." message: the number (Python repr), the string
+ * (quoted, put_text), true/false/null, "an array", "an object". */
+static void show(char *buf, size_t len, const heli_json *v) {
+  char t[HELI_SHOW_CHARS + 4];
+  switch (v->type) {
+    case HELI_JSON_NUMBER:
+      heli_fmt_repr(buf, len, v->num);
+      return;
+    case HELI_JSON_STRING:
+      put_text(t, v->str, v->len);
+      snprintf(buf, len, "\"%s\"", t);
+      return;
+    case HELI_JSON_TRUE:
+      snprintf(buf, len, "true");
+      return;
+    case HELI_JSON_FALSE:
+      snprintf(buf, len, "false");
+      return;
+    case HELI_JSON_NULL:
+      snprintf(buf, len, "null");
+      return;
+    case HELI_JSON_ARRAY:
+      snprintf(buf, len, "an array");
+      return;
+    case HELI_JSON_OBJECT:
+      snprintf(buf, len, "an object");
+      return;
+  }
+  snprintf(buf, len, "?");
+}
+
+/* ---- duplicates and the member walk -------------------------------------- */
 
 static int schema_index(const char *path) {
   int i;
@@ -255,43 +155,134 @@ static int schema_index(const char *path) {
   return -1;
 }
 
-/* JSON objects with duplicate names: Python's json keeps the last value;
- * skip every member that has a later sibling of the same name. */
-static int shadowed(const cJSON *item) {
-  const cJSON *s;
-  for (s = item->next; s; s = s->next) {
-    if (s->string && item->string && strcmp(s->string, item->string) == 0) return 1;
+/* name is a section: some schema path starts with "name." */
+static int is_section(const char *name, size_t len) {
+  int i;
+  for (i = 0; i < HELI_SCENARIO_NKEYS; ++i) {
+    const char *p = heli_scenario_schema[i].path;
+    if (strncmp(p, name, len) == 0 && p[len] == '.') return 1;
   }
   return 0;
 }
 
-/* pass 0: empty sections; pass 1: unknown keys and collect the leaves. */
-static int walk(const cJSON *obj, const char *prefix, int pass, const cJSON **found, char *err,
-                size_t errlen) {
-  const cJSON *c;
-  for (c = obj->child; c; c = c->next) {
-    char path[HELI_MAX_PATH];
-    if (shadowed(c)) continue;
-    snprintf(path, sizeof path, "%s%s", prefix, c->string ? c->string : "");
-    if (cJSON_IsObject(c)) {
-      size_t pl;
-      if (!c->child) {
-        if (pass == 0) {
-          seterr(err, errlen, "%s: empty section", path);
-          return -1;
-        }
-        continue;
+typedef struct {
+  const heli_json *m;
+  long i;
+} member_ref;
+
+static int by_name_then_order(const void *a, const void *b) {
+  const member_ref *x = (const member_ref *)a, *y = (const member_ref *)b;
+  size_t n = x->m->key_len < y->m->key_len ? x->m->key_len : y->m->key_len;
+  int c = memcmp(x->m->key, y->m->key, n);
+  if (c != 0) return c;
+  if (x->m->key_len != y->m->key_len) return x->m->key_len < y->m->key_len ? -1 : 1;
+  return x->i < y->i ? -1 : x->i > y->i;
+}
+
+/* The first member of obj (in file order) whose name an earlier member has;
+ * NULL if none. -1 in *oom when out of memory. */
+static const heli_json *first_duplicate(const heli_json *obj, int *oom) {
+  member_ref *r;
+  const heli_json *m, *best = NULL;
+  long i, n = obj->count, best_i = n;
+  if (n < 2) return NULL;
+  r = (member_ref *)malloc((size_t)n * sizeof *r);
+  if (!r) {
+    *oom = 1;
+    return NULL;
+  }
+  for (m = obj->child, i = 0; m; m = m->next, ++i) {
+    r[i].m = m;
+    r[i].i = i;
+  }
+  qsort(r, (size_t)n, sizeof *r, by_name_then_order);
+  for (i = 1; i < n; ++i) {
+    /* the second of a run of equal names is that name's first duplicate */
+    if (r[i].m->key_len == r[i - 1].m->key_len && memcmp(r[i].m->key, r[i - 1].m->key, r[i].m->key_len) == 0 &&
+        (i < 2 || r[i - 2].m->key_len != r[i].m->key_len ||
+         memcmp(r[i - 2].m->key, r[i].m->key, r[i].m->key_len) != 0) &&
+        r[i].i < best_i) {
+      best_i = r[i].i;
+      best = r[i].m;
+    }
+  }
+  free(r);
+  return best;
+}
+
+/* Duplicate names in the top object or in an object directly in it, the first
+ * in file order (models/scenario.py _check_duplicates). */
+static int check_duplicates(const heli_json *root, char *err, size_t errlen) {
+  const heli_json *d, *m;
+  char a[HELI_SHOW_CHARS + 4], b[HELI_SHOW_CHARS + 4];
+  int oom = 0;
+  d = first_duplicate(root, &oom);
+  for (m = root->child; m && !oom; m = m->next) {
+    put_text(a, m->key, m->key_len);
+    if (m == d) {
+      seterr(err, errlen, "%s: duplicate key", a);
+      return -1;
+    }
+    if (m->type == HELI_JSON_OBJECT) {
+      const heli_json *d2 = first_duplicate(m, &oom);
+      if (d2) {
+        put_text(b, d2->key, d2->key_len);
+        seterr(err, errlen, "%s.%s: duplicate key", a, b);
+        return -1;
       }
-      pl = strlen(path);
-      if (pl + 1 < sizeof path) {
-        path[pl] = '.';
-        path[pl + 1] = '\0';
+    }
+  }
+  if (oom) {
+    seterr(err, errlen, "scenario: out of memory");
+    return -1;
+  }
+  return 0;
+}
+
+/* The members in file order (models/scenario.py _leaves): each schema key
+ * found goes to found[]; dotted names, unknown keys and bad sections are
+ * errors. */
+static int collect(const heli_json *root, const heli_json **found, char *err, size_t errlen) {
+  const heli_json *m, *c;
+  char a[HELI_SHOW_CHARS + 4], b[HELI_SHOW_CHARS + 4], got[80], path[HELI_MAX_PATH];
+  for (m = root->child; m; m = m->next) {
+    int k;
+    put_text(a, m->key, m->key_len);
+    if (memchr(m->key, '.', m->key_len)) {
+      seterr(err, errlen, "%s: dotted key name (write keys nested)", a);
+      return -1;
+    }
+    k = schema_index(m->key);
+    if (k >= 0) {
+      found[k] = m;
+      continue;
+    }
+    if (!is_section(m->key, m->key_len)) {
+      seterr(err, errlen, "%s: unknown key", a);
+      return -1;
+    }
+    if (m->type != HELI_JSON_OBJECT) {
+      show(got, sizeof got, m);
+      seterr(err, errlen, "%s: expected an object, got %s", m->key, got);
+      return -1;
+    }
+    if (!m->child) {
+      seterr(err, errlen, "%s: empty section", m->key);
+      return -1;
+    }
+    for (c = m->child; c; c = c->next) {
+      put_text(b, c->key, c->key_len);
+      if (memchr(c->key, '.', c->key_len)) {
+        seterr(err, errlen, "%s.%s: dotted key name (write keys nested)", m->key, b);
+        return -1;
       }
-      if (walk(c, path, pass, found, err, errlen) != 0) return -1;
-    } else if (pass == 1) {
-      int k = schema_index(path);
+      k = -1;
+      if (m->key_len + 1 + c->key_len < sizeof path) {
+        snprintf(path, sizeof path, "%s.%s", m->key, c->key);
+        k = schema_index(path);
+      }
       if (k < 0) {
-        seterr(err, errlen, "%s: unknown key", path);
+        seterr(err, errlen, "%s.%s: unknown key", m->key, b);
         return -1;
       }
       found[k] = c;
@@ -304,7 +295,7 @@ static int walk(const cJSON *obj, const char *prefix, int pass, const cJSON **fo
 typedef struct {
   double v[9];
   int choice;            /* enum: index into the key's choices */
-  const char *str;       /* string: points into the cJSON tree or the schema */
+  const char *str;       /* string: points into the parsed tree or the schema */
 } value;
 
 /* i-th '|'-separated choice of an enum (the "=default" entry excluded). */
@@ -356,89 +347,88 @@ static int check_range(const heli_key *k, double x, char *err, size_t errlen) {
   return 0;
 }
 
-static int check_value(const heli_key *k, const cJSON *j, value *out, char *err, size_t errlen) {
-  char r[80];
+static int check_value(const heli_key *k, const heli_json *j, value *out, char *err, size_t errlen) {
+  char got[80];
   int i, n = k->n;
   switch (k->kind) {
     case HELI_KEY_NUMBER:
-      if (!cJSON_IsNumber(j)) {
-        seterr(err, errlen, "%s: expected a number, got %s", k->path, pytype(j));
+      if (j->type != HELI_JSON_NUMBER) {
+        show(got, sizeof got, j);
+        seterr(err, errlen, "%s: expected a number, got %s", k->path, got);
         return -1;
       }
-      out->v[0] = j->valuedouble;
+      out->v[0] = j->num;
       return check_range(k, out->v[0], err, errlen);
     case HELI_KEY_INTEGER:
-      if (!cJSON_IsNumber(j) || !isfinite(j->valuedouble) || j->valuedouble != floor(j->valuedouble)) {
-        pyrepr(r, sizeof r, j);
-        seterr(err, errlen, "%s: expected an integer, got %s", k->path, r);
+      if (j->type != HELI_JSON_NUMBER || !isfinite(j->num) || j->num != floor(j->num)) {
+        show(got, sizeof got, j);
+        seterr(err, errlen, "%s: expected an integer, got %s", k->path, got);
         return -1;
       }
-      out->v[0] = j->valuedouble;
+      out->v[0] = j->num;
       return check_range(k, out->v[0], err, errlen);
     case HELI_KEY_BOOL:
-      if (!cJSON_IsBool(j)) {
-        pyrepr(r, sizeof r, j);
-        seterr(err, errlen, "%s: expected true or false, got %s", k->path, r);
+      if (j->type != HELI_JSON_TRUE && j->type != HELI_JSON_FALSE) {
+        show(got, sizeof got, j);
+        seterr(err, errlen, "%s: expected true or false, got %s", k->path, got);
         return -1;
       }
-      out->v[0] = cJSON_IsTrue(j) ? 1.0 : 0.0;
+      out->v[0] = j->type == HELI_JSON_TRUE ? 1.0 : 0.0;
       return 0;
     case HELI_KEY_STRING:
-      if (!cJSON_IsString(j)) {
-        seterr(err, errlen, "%s: expected a string, got %s", k->path, pytype(j));
+      if (j->type != HELI_JSON_STRING) {
+        show(got, sizeof got, j);
+        seterr(err, errlen, "%s: expected a string, got %s", k->path, got);
         return -1;
       }
-      out->str = j->valuestring;
+      out->str = j->str;
       return 0;
     case HELI_KEY_ENUM:
-      out->choice = cJSON_IsString(j) ? choice_index(k->choices, j->valuestring, strlen(j->valuestring)) : -1;
+      out->choice = j->type == HELI_JSON_STRING ? choice_index(k->choices, j->str, j->len) : -1;
       if (out->choice < 0) {
         char ch[200];
         choices_text(k->choices, ch, sizeof ch);
-        pyrepr(r, sizeof r, j);
-        seterr(err, errlen, "%s: expected one of %s; got %s", k->path, ch, r);
+        show(got, sizeof got, j);
+        seterr(err, errlen, "%s: expected one of %s; got %s", k->path, ch, got);
         return -1;
       }
-      out->str = j->valuestring;
+      out->str = j->str;
       return 0;
     case HELI_KEY_VECTOR: {
-      const cJSON *e;
-      if (!cJSON_IsArray(j) || cJSON_GetArraySize(j) != n || n > 9) {
+      const heli_json *e;
+      if (j->type != HELI_JSON_ARRAY || j->count != n || n > 9) {
         seterr(err, errlen, "%s: expected an array of %d numbers", k->path, n);
         return -1;
       }
-      i = 0;
-      cJSON_ArrayForEach(e, j) {
-        if (!cJSON_IsNumber(e)) {
+      for (e = j->child, i = 0; e; e = e->next) {
+        if (e->type != HELI_JSON_NUMBER) {
           seterr(err, errlen, "%s: expected an array of %d numbers", k->path, n);
           return -1;
         }
-        if (check_range(k, e->valuedouble, err, errlen) != 0) return -1;
-        out->v[i++] = e->valuedouble;
+        if (check_range(k, e->num, err, errlen) != 0) return -1;
+        out->v[i++] = e->num;
       }
       return 0;
     }
     case HELI_KEY_MATRIX: {
-      const cJSON *row, *e;
-      int ok = cJSON_IsArray(j) && cJSON_GetArraySize(j) == n && n * n <= 9;
-      if (ok) {
-        cJSON_ArrayForEach(row, j) {
-          if (!cJSON_IsArray(row) || cJSON_GetArraySize(row) != n) ok = 0;
-        }
+      const heli_json *row, *e;
+      int ok = j->type == HELI_JSON_ARRAY && j->count == n && n * n <= 9;
+      for (row = ok ? j->child : NULL; row; row = row->next) {
+        if (row->type != HELI_JSON_ARRAY || row->count != n) ok = 0;
       }
       if (!ok) {
         seterr(err, errlen, "%s: expected a %dx%d array of arrays of numbers", k->path, n, n);
         return -1;
       }
       i = 0;
-      cJSON_ArrayForEach(row, j) {
-        cJSON_ArrayForEach(e, row) {
-          if (!cJSON_IsNumber(e)) {
+      for (row = j->child; row; row = row->next) {
+        for (e = row->child; e; e = e->next) {
+          if (e->type != HELI_JSON_NUMBER) {
             seterr(err, errlen, "%s: expected a %dx%d array of arrays of numbers", k->path, n, n);
             return -1;
           }
-          if (check_range(k, e->valuedouble, err, errlen) != 0) return -1;
-          out->v[i++] = e->valuedouble;
+          if (check_range(k, e->num, err, errlen) != 0) return -1;
+          out->v[i++] = e->num;
         }
       }
       return 0;
@@ -639,18 +629,19 @@ static int build_vectors(const value *v, heli_scenario *out, char *err, size_t e
   return 0;
 }
 
-static int validate_tree(const cJSON *root, heli_scenario *out, char *err, size_t errlen) {
-  const cJSON *found[HELI_SCENARIO_NKEYS];
+static int validate_tree(const heli_json *root, heli_scenario *out, char *err, size_t errlen) {
+  const heli_json *found[HELI_SCENARIO_NKEYS];
   value v[HELI_SCENARIO_NKEYS];
+  double t_end, dt;
   int i;
   if (schema_self_check(err, errlen) != 0) return -1;
-  if (!cJSON_IsObject(root)) {
+  if (root->type != HELI_JSON_OBJECT) {
     seterr(err, errlen, "scenario: the top level must be a JSON object");
     return -1;
   }
+  if (check_duplicates(root, err, errlen) != 0) return -1;
   for (i = 0; i < HELI_SCENARIO_NKEYS; ++i) found[i] = NULL;
-  if (walk(root, "", 0, found, err, errlen) != 0) return -1;
-  if (walk(root, "", 1, found, err, errlen) != 0) return -1;
+  if (collect(root, found, err, errlen) != 0) return -1;
   for (i = 0; i < HELI_SCENARIO_NKEYS; ++i) {
     const heli_key *k = &heli_scenario_schema[i];
     default_value(k, &v[i]);
@@ -668,6 +659,19 @@ static int validate_tree(const cJSON *root, heli_scenario *out, char *err, size_
     seterr(err, errlen, "timing.ts: must be < timing.tp (got ts=%s, tp=%s)", a, b);
     return -1;
   }
+  t_end = v[HELI_KEY_SIM_T_END].v[0];
+  dt = v[HELI_KEY_SIM_DT].v[0];
+  if (!(dt <= t_end) || !(t_end / dt <= HELI_MAX_STEPS)) {
+    char a[40], b[40], c[40];
+    heli_fmt_repr(a, sizeof a, dt);
+    heli_fmt_repr(b, sizeof b, t_end);
+    heli_fmt_repr(c, sizeof c, t_end / dt);
+    if (!(dt <= t_end))
+      seterr(err, errlen, "sim.dt: must be <= sim.t_end (got dt=%s, t_end=%s)", a, b);
+    else
+      seterr(err, errlen, "sim.dt: sim.t_end / sim.dt = %s steps, more than 1e9 (got dt=%s, t_end=%s)", c, a, b);
+    return -1;
+  }
   if (check_spd(&heli_scenario_schema[HELI_KEY_GAINS_XI1], v[HELI_KEY_GAINS_XI1].v, err, errlen) != 0) return -1;
   if (check_spd(&heli_scenario_schema[HELI_KEY_GAINS_XI2], v[HELI_KEY_GAINS_XI2].v, err, errlen) != 0) return -1;
   if (fabs(v[HELI_KEY_RIG_ENC_SIGN_P].v[0]) != 1.0) {
@@ -683,31 +687,27 @@ static int validate_tree(const cJSON *root, heli_scenario *out, char *err, size_
 
 static int parse_text(const char *text, size_t n, const char *src, heli_scenario *out, char *err,
                       size_t errlen) {
-  size_t off = 0;
+  heli_json_doc *doc = NULL;
+  size_t pos = 0;
   const char *why = NULL;
-  const char *end = NULL;
-  cJSON *root;
-  long line, col;
-  int rc = strict_precheck(text, n, &off, &why);
-  if (rc == -2) {
+  int rc;
+  if (!heli_json_utf8_ok(text, n)) {
     seterr(err, errlen, "%s: not UTF-8 text", src);
     return -1;
   }
+  rc = heli_json_parse(text, n, &doc, &pos, &why);
+  if (rc == -2) {
+    seterr(err, errlen, "%s: out of memory", src);
+    return -1;
+  }
   if (rc != 0) {
-    line_col(text, off, &line, &col);
+    long line, col;
+    heli_json_line_col(text, pos, &line, &col);
     seterr(err, errlen, "%s: invalid JSON at line %ld column %ld: %s", src, line, col, why);
     return -1;
   }
-  /* n + 1: cJSON wants the terminating NUL inside the buffer to check for trailing text. */
-  root = cJSON_ParseWithLengthOpts(text, n + 1, &end, 1);
-  if (!root) {
-    off = (end && end >= text) ? (size_t)(end - text) : 0;
-    line_col(text, off, &line, &col);
-    seterr(err, errlen, "%s: invalid JSON at line %ld column %ld", src, line, col);
-    return -1;
-  }
-  rc = validate_tree(root, out, err, errlen);
-  cJSON_Delete(root);
+  rc = validate_tree(heli_json_root(doc), out, err, errlen);
+  heli_json_free(doc);
   return rc;
 }
 
@@ -734,18 +734,14 @@ int heli_scenario_load(const char *path, heli_scenario *out, char *err, size_t e
     seterr(err, errlen, "%s: cannot read: %s", path, strerror(errno));
     return -1;
   }
+  /* read at most HELI_MAX_FILE_BYTES + 1 bytes: one more says the file is too large */
   for (;;) {
-    size_t got;
-    if (n + 4096 + 1 > cap) {
+    size_t got, want;
+    if (n == cap) {
       size_t ncap = cap ? 2 * cap : 8192;
       char *nb;
-      if ((long)ncap > HELI_MAX_FILE_BYTES + 8192) {
-        seterr(err, errlen, "%s: cannot read: larger than %ld bytes", path, HELI_MAX_FILE_BYTES);
-        free(buf);
-        fclose(f);
-        return -1;
-      }
-      nb = (char *)realloc(buf, ncap);
+      if (ncap > (size_t)HELI_MAX_FILE_BYTES + 1) ncap = (size_t)HELI_MAX_FILE_BYTES + 1;
+      nb = (char *)realloc(buf, ncap + 1);
       if (!nb) {
         seterr(err, errlen, "%s: cannot read: out of memory", path);
         free(buf);
@@ -755,10 +751,17 @@ int heli_scenario_load(const char *path, heli_scenario *out, char *err, size_t e
       buf = nb;
       cap = ncap;
     }
+    want = cap - n;
     errno = 0;
-    got = fread(buf + n, 1, cap - n - 1, f);
+    got = fread(buf + n, 1, want, f);
     n += got;
-    if (got == 0) {
+    if (n > (size_t)HELI_MAX_FILE_BYTES) {
+      seterr(err, errlen, "%s: cannot read: larger than %ld bytes", path, HELI_MAX_FILE_BYTES);
+      free(buf);
+      fclose(f);
+      return -1;
+    }
+    if (got < want) {
       if (ferror(f)) {
         seterr(err, errlen, "%s: cannot read: %s", path, strerror(errno ? errno : EIO));
         free(buf);
