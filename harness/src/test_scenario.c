@@ -7,8 +7,14 @@
  *
  * heli_test_scenario --repr X...: print heli_fmt_repr of each number (one a
  * line), compared with Python's repr by tests/test_scenario_c.py.
+ *
+ * heli_test_scenario --batch: read scenario file names from standard input,
+ * one a line; for each, print one line: "err MESSAGE" (heli_scenario_load's
+ * message) or "ok" and the bits of refp, pc, pp, x0, t_end, dt as 16 hex
+ * digits each, then sampled and decimate (tests/test_reader_agreement.py).
  */
 #include <math.h>
+#include <stdint.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -43,6 +49,37 @@ static void rejects(const char *json, const char *prefix) {
   }
 }
 
+static void print_bits(const double *x, int n) {
+  int i;
+  for (i = 0; i < n; ++i) {
+    uint64_t u;
+    memcpy(&u, &x[i], sizeof u);
+    printf(" %016llx", (unsigned long long)u);
+  }
+}
+
+static int batch(void) {
+  static heli_scenario sc;
+  char path[4096], err[512];
+  while (fgets(path, sizeof path, stdin)) {
+    size_t len = strlen(path);
+    if (len > 0 && path[len - 1] == '\n') path[--len] = '\0';
+    if (heli_scenario_load(path, &sc, err, sizeof err) != 0) {
+      printf("err %s\n", err);
+      continue;
+    }
+    printf("ok");
+    print_bits(sc.refp, HELI_NREFP);
+    print_bits(sc.pc, HELI_NPC);
+    print_bits(sc.pp, HELI_NPP);
+    print_bits(sc.x0, HELI_NX);
+    print_bits(&sc.t_end, 1);
+    print_bits(&sc.dt, 1);
+    printf(" %d %ld\n", sc.sampled, sc.decimate);
+  }
+  return 0;
+}
+
 int main(int argc, char **argv) {
   static heli_scenario sc;
   static heli_law law;
@@ -57,6 +94,7 @@ int main(int argc, char **argv) {
     }
     return 0;
   }
+  if (argc == 2 && strcmp(argv[1], "--batch") == 0) return batch();
   if (argc != 2) {
     fprintf(stderr, "usage: heli_test_scenario scenarios/paper.json\n");
     return 2;
