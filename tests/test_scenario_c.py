@@ -6,7 +6,8 @@
   random degree values) ``heli_sim --dump-vectors`` equals
   ``scenario.load_vectors`` bit for bit.
 * Bad files: both readers reject the same set, the C reader exits 2 and its
-  message names the same key (the text before the first ``": "``) as Python's.
+  message is Python's, word for word (tests/test_reader_agreement.py does the
+  same on a generated corpus of several hundred files).
 """
 
 from __future__ import annotations
@@ -167,6 +168,18 @@ def _bad_files(base: dict[str, Any]) -> dict[str, str]:
         "empty_section": j(_with(base, rig={})),
         "section_as_leaf": j(_with(base, gains=7.0)),
         "leaf_as_section": j(_with(base, name={"x": 1})),
+        # a name given twice, or once dotted and once nested (issue 11)
+        "duplicate_key": j(base).replace('"gains": {', '"gains": {"gamma1": 99.0, '),
+        "duplicate_section": j(base)[:-1] + ', "bounds": {"q1": 5.0, "qp": 24.0, "q2": 8.0, "qy": 15.0}}',
+        "dotted_and_nested": j(base)[:-1] + ', "timing.ts": 0.5}',
+        "dotted_only": j(_with(base, timing=_DELETE, **{"timing.ts": 9.9, "timing.tp": 10.0})),
+        "invalid_u_escape_in_key": text.replace('"ts": 9.9', '"ts": 9.9, "ts\\u00zz": 0.5'),
+        "lone_surrogate": text.replace('"paper:', '"\\ud800paper:'),
+        "huge_integer_literal": text.replace('"gamma1": 7.0', '"gamma1": ' + "1" * 5000),
+        "tiny_dt": j(_with(base, sim__dt=3e-18)),
+        "dt_above_t_end": j(_with(base, sim__dt=0.01, sim__t_end=0.005)),
+        "too_deep": text.replace('"gamma1": 7.0', '"gamma1": ' + "[" * 100 + "]" * 100),
+        "cr_line_endings": text.replace("\n", "\r").replace('"qy": 15.0', '"qy": 15.0 x'),
         "top_array": "[1, 2]",
         "top_string": '"paper"',
         "empty_file": "",
@@ -188,7 +201,7 @@ def _bad_files(base: dict[str, Any]) -> dict[str, str]:
         "control_char_in_string": text.replace('"paper:', '"pa\x01per:'),
         "control_char_outside": text.replace('"gains": {', '"gains":\x0b{'),
         "bom": "\ufeff" + text,
-        # an escaped NUL: cJSON would cut the string short there (review finding)
+        # an escaped NUL: a C string would end there (review finding)
         "nul_escape_in_enum": text.replace('"tp_over"', '"tp_over\\u0000junk"'),
         "nul_escape_in_key": text.replace('"gamma1"', '"gamma1\\u0000x"'),
         "nul_escape_in_name": text.replace('"paper:', '"pa\\u0000per:'),
@@ -215,21 +228,21 @@ def test_bad_files_rejected_by_both_with_the_same_key(bindir: Path, base: dict[s
         assert r.stdout == "", name
         c_msg = r.stderr.strip().removeprefix("heli_sim: ")
         assert "\n" not in c_msg, name
-        if py_msg.startswith("scenario: ") and py_msg.endswith("is not valid JSON"):
-            # Python names neither file nor position for NaN/Infinity; C names both
-            assert c_msg.startswith(f"{p}: invalid JSON at line ") and c_msg.endswith(py_msg[10:]), c_msg
-            continue
-        assert _prefix(c_msg) == _prefix(py_msg), f"{name}: C '{c_msg}' vs Python '{py_msg}'"
+        assert c_msg == py_msg, f"{name}: C '{c_msg}' vs Python '{py_msg}'"
         # the message names the offending key (or the file for I/O and syntax errors)
         assert _prefix(c_msg) in {k.path for k in scenario.SCHEMA} | {str(p), "scenario", "gains.gamma9",
-                                                                         "bogus", "rig", "name.x", "gains"}, c_msg
+                                                                         "bogus", "rig", "gains", "bounds"}, c_msg
 
 
 def test_message_texts(bindir: Path, base: dict[str, Any], tmp_path: Path) -> None:
     expect = {
         "unknown_nested": "gains.gamma9: unknown key",
         "missing_required": "timing.tp: required key is missing",
-        "string_for_number": "gains.gamma1: expected a number, got str",
+        "string_for_number": 'gains.gamma1: expected a number, got "7"',
+        "bool_for_number": "gains.gamma1: expected a number, got true",
+        "fractional_integer": "sim.decimate: expected an integer, got 2.5",
+        "leaf_as_section": "name: expected a string, got an object",
+        "section_as_leaf": "gains: expected an object, got 7.0",
         "out_of_range": "initial.theta_deg: 95.0 is out of range [-90, 90]",
         "open_lower_bound": "gains.gamma1: 0.0 is out of range (0, 1e+06]",
         "ts_equals_tp": "timing.ts: must be < timing.tp (got ts=10.0, tp=10.0)",
@@ -238,7 +251,13 @@ def test_message_texts(bindir: Path, base: dict[str, Any], tmp_path: Path) -> No
         "enc_sign_half": "rig.enc_sign_p: must be +1 or -1",
         "empty_section": "rig: empty section",
         "huge_number_is_inf": "gains.gamma1: must be finite, got inf",
-        "enum_unknown": "timing.psi_kind: expected one of tp_over, inverse, power; got 'exp'",
+        "enum_unknown": 'timing.psi_kind: expected one of tp_over, inverse, power; got "exp"',
+        "duplicate_key": "gains.gamma1: duplicate key",
+        "duplicate_section": "bounds: duplicate key",
+        "dotted_and_nested": "timing.ts: dotted key name (write keys nested)",
+        "huge_integer_literal": "gains.gamma1: must be finite, got inf",
+        "tiny_dt": "sim.dt: sim.t_end / sim.dt = 1e+19 steps, more than 1e9 (got dt=3e-18, t_end=30.0)",
+        "dt_above_t_end": "sim.dt: must be <= sim.t_end (got dt=0.01, t_end=0.005)",
     }
     bad = _bad_files(base)
     for name, msg in expect.items():
@@ -247,23 +266,24 @@ def test_message_texts(bindir: Path, base: dict[str, Any], tmp_path: Path) -> No
         r = _dump(bindir, p)
         assert r.returncode == 2
         assert r.stderr.strip() == f"heli_sim: {msg}", name
-        with pytest.raises(scenario.ScenarioError, match="^" + msg.replace("(", r"\(").replace(")", r"\)")
-                           .replace("[", r"\[").replace("+", r"\+")):
+        with pytest.raises(scenario.ScenarioError) as ei:
             scenario.load_vectors(p)
+        assert str(ei.value) == msg, name
 
 
 def test_edge_files_accepted_by_both(bindir: Path, base: dict[str, Any], tmp_path: Path) -> None:
     text = json.dumps(base)
     cases = {
-        # duplicate names: the last one wins, as in Python's json
-        "duplicate_key": text.replace('"gains": {', '"gains": {"gamma1": 99.0, '),
-        "duplicate_section": text[:-1] + ', "bounds": {"q1": 5.0, "qp": 24.0, "q2": 8.0, "qy": 15.0}}',
         "exponent_forms": text.replace('"gamma1": 7.0', '"gamma1": 0.7E+1').replace('"ups1": 0.02', '"ups1": 2e-2'),
         "integer_literals": text.replace('"gamma1": 7.0', '"gamma1": 7'),
         "utf8_name": text.replace("paper:", "paper \u00e9\u4e2d\U0001f681:"),
         "crlf_whitespace": json.dumps(base, indent=2).replace("\n", "\r\n"),
         # an escaped backslash followed by the text u0000 is not a NUL
         "escaped_backslash_u0000": text.replace('"paper:', '"pa\\\\u0000per:'),
+        "cr_line_endings": json.dumps(base, indent=2).replace("\n", "\r"),
+        "surrogate_pair_escape": text.replace('"paper:', '"\\ud83d\\ude81 paper:'),
+        "escaped_key": text.replace('"gamma1"', '"\\u0067amma1"'),
+        "dt_at_the_step_limit": json.dumps(_with(base, sim__dt=3e-8, sim__t_end=30.0 * (1 - 2 ** -52))),
     }
     for name, t in cases.items():
         p = tmp_path / f"{name}.json"
@@ -274,9 +294,6 @@ def test_edge_files_accepted_by_both(bindir: Path, base: dict[str, Any], tmp_pat
         c = json.loads(r.stdout)
         for field in ("refp", "pc", "pp", "x0"):
             assert np.array_equal(_bits(c[field]), _bits(getattr(py, field))), (name, field)
-    # the last duplicate won
-    assert json.loads(_dump(bindir, tmp_path / "duplicate_key.json").stdout)["pc"][0] == 7.0
-    assert json.loads(_dump(bindir, tmp_path / "duplicate_section.json").stdout)["pc"][21] == 5.0
 
 
 def test_missing_file_and_directory(bindir: Path, tmp_path: Path) -> None:
