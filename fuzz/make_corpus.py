@@ -2,7 +2,8 @@
 
 ``python fuzz/make_corpus.py`` rewrites them deterministically: the paper
 scenario, variants of it (every enum value, the rig keys, given estimates,
-typical mistakes: truncation, a missing key, wrong types, NaN, duplicates),
+typical mistakes: truncation, a missing key, wrong types, NaN, duplicate and
+dotted names, bad escapes, lone surrogates, a tiny dt), valid escapes and CRLF,
 and one valid packet of every type plus a few near misses. The files are
 committed; the fuzz runs add their findings to a scratch copy, never here.
 """
@@ -98,7 +99,16 @@ def scenario_seeds() -> dict[str, bytes]:
     out["bad_truncated.json"] = paper_text[: len(paper_text) // 2].encode()
     out["bad_nan.json"] = paper_text.replace('"gamma1": 7.0', '"gamma1": NaN').encode()
     out["bad_huge.json"] = paper_text.replace('"gamma1": 7.0', '"gamma1": 1e999').encode()
-    out["dup_key_last_wins.json"] = paper_text.replace('"gamma1": 7.0', '"gamma1": 7.0, "gamma1": 8.0').encode()
+    out["bad_dup_key.json"] = paper_text.replace('"gamma1": 7.0', '"gamma1": 7.0, "gamma1": 8.0').encode()
+    out["bad_dotted_key.json"] = paper_text.replace('"timing"', '"timing.ts": 0.5, "timing"').encode()
+    out["bad_u_escape.json"] = paper_text.replace('"ts": 9.9', '"ts": 9.9, "ts\\u00zz": 0.5').encode()
+    out["bad_lone_surrogate.json"] = paper_text.replace('"paper:', '"\\ud800paper:').encode()
+    out["bad_nul_escape.json"] = paper_text.replace('"tp_over"', '"tp_over\\u0000"').encode()
+    out["bad_trailing_comma.json"] = paper_text.replace('"rho0": "nominal"}', '"rho0": "nominal",}').encode()
+    out["bad_tiny_dt.json"] = paper_text.replace('"dt": 0.0001', '"dt": 3e-18').encode()
+    out["bad_long_integer.json"] = paper_text.replace('"gamma1": 7.0', '"gamma1": ' + "1" * 5000).encode()
+    out["escapes_crlf.json"] = (paper_text.replace('"paper:', '"\\u0070\\ud83d\\ude81 \\"p\\" \u00e9:')
+                                .replace('"tp"', '"\\u0074p"').replace("\n", "\r\n").encode())
     missing = dict(paper)
     del missing["timing"]
     out["bad_missing.json"] = json.dumps(missing).encode()
