@@ -9,7 +9,7 @@
 
 /* Every physical constant of the rig, from models/params.py (value, unit, source). */
 
-/* The plant parameter sets: selected and converted by heli_scenario_vectors (models/scenario.py). */
+/* Parameter sets: selected and converted by heli_scenario_vectors (models/scenario.py). */
 
 #define HELI_RIG_V_MAX_P 24.0  /* V: UPM-2405 amplifier, pitch motor */
 #define HELI_RIG_V_MAX_Y 15.0  /* V: UPM-1503 amplifier, yaw motor */
