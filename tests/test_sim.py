@@ -292,30 +292,32 @@ def test_truncated_generated_file_fails_configure(tmp_path: Path) -> None:
     assert bdir is None and "generated/heli_layout.h does not match manifest.json" in err
 
 
-def test_layout_size_disagreeing_with_ports_fails_to_compile(tmp_path: Path) -> None:
-    """HELI_NPC changed alone (manifest updated): the static layout ties stop the build."""
+def test_port_size_disagreeing_with_the_scenario_fails_to_compile(tmp_path: Path) -> None:
+    """The law's pc port resized alone in heli_api.h (manifest updated): the static layout ties stop the build."""
+    g = _gen_copy(tmp_path)
+    p = g / "heli_api.h"
+    text = p.read_text()
+    i = text.index("} heli_ctrl_step_in;")
+    j = text.rindex("double pc[HELI_NPC];", 0, i)
+    p.write_text(text[:j] + "double pc[31];" + text[j + len("double pc[HELI_NPC];"):])
+    _rehash(g, "heli_api.h")
+    bdir, err = _build_copy(tmp_path, g)
+    assert bdir is None
+    assert "static_assert" in err and "scenario_pc_is_the_law_port" in err
+
+
+def test_layout_disagreeing_with_generated_code_is_refused(tmp_path: Path) -> None:
+    """heli_layout.h says 31 controller parameters, the generated C takes 30: refused at start-up."""
     g = _gen_copy(tmp_path)
     p = g / "heli_layout.h"
     p.write_text(p.read_text().replace("#define HELI_NPC 30\n", "#define HELI_NPC 31\n"))
     _rehash(g, "heli_layout.h")
     bdir, err = _build_copy(tmp_path, g)
-    assert bdir is None
-    assert "static_assert" in err and "npc" in err
-
-
-def test_layout_disagreeing_with_generated_code_is_refused(tmp_path: Path) -> None:
-    """heli_layout.h says 31 controller parameters everywhere, the generated C takes 30: refused at start-up."""
-    g = _gen_copy(tmp_path)
-    p = g / "heli_layout.h"
-    text = re.sub(r"(#define HELI_NPC|#define HELI_\w+_SIZE_IN_PC) 30\n", r"\1 31\n", p.read_text())
-    p.write_text(text)
-    _rehash(g, "heli_layout.h")
-    bdir, err = _build_copy(tmp_path, g)
     assert bdir is not None, err
     r = _sim(bdir, PAPER, "-o", tmp_path / "x.csv")
     assert r.returncode == 2
-    assert "layout mismatch: heli_ctrl_step input 4 (pc) is 30x1 in the generated C but heli_layout.h says 31" \
-        in r.stderr
+    assert "layout mismatch: heli_ctrl_step input 4 is 'pc' 30x1 in the generated C, heli_api.h says 'pc' [31]" \
+        in r.stderr, r.stderr
 
 
 def test_editing_a_generated_file_after_configure_fails_the_next_build(tmp_path: Path) -> None:
