@@ -22,6 +22,7 @@ help:
 	@echo "make harness   build the C harness (equivalence and rig builds) under build/"
 	@echo "make lint      ruff over the Python sources"
 	@echo "make bench     benchmarks -> BENCHMARKS.md"
+	@echo "make clean     remove build/ and out/"
 
 bootstrap:
 	@tools/bootstrap.sh

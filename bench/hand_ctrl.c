@@ -81,26 +81,26 @@ void hand_ctrl_step(double t, const double *z, const double *r, const double *es
        g2 * psi * x2 + h1d +
        r[HELI_REF_ZD1_DDOT];
   uy = -a2 * x3 - a2 * (th2[0] * est[HELI_EST_PHI2_0] + th2[1] * est[HELI_EST_PHI2_1]) - g4 * psi * x4 + h2d + r[HELI_REF_ZD3_DDOT];
-  o->u[0] = est[HELI_EST_RHO1] * up;
-  o->u[1] = est[HELI_EST_RHO2] * uy;
-  o->hu[0] = qp * tanh(o->u[0] / qp);
-  o->hu[1] = qy * tanh(o->u[1] / qy);
+  o->u[HELI_U_U_P] = est[HELI_EST_RHO1] * up;
+  o->u[HELI_U_U_Y] = est[HELI_EST_RHO2] * uy;
+  o->hu[HELI_HU_HU_P] = qp * tanh(o->u[HELI_U_U_P] / qp);
+  o->hu[HELI_HU_HU_Y] = qy * tanh(o->u[HELI_U_U_Y] / qy);
   /* input path (5.11): V = K^-1 h(u), then the amplifier clip */
   det = kpp * kyy - kpy * kyp;
   if (path == HELI_INPUT_PATH_TORQUE) {
-    vp = (kyy * o->hu[0] - kpy * o->hu[1]) / det;
-    vy = (kpp * o->hu[1] - kyp * o->hu[0]) / det;
+    vp = (kyy * o->hu[HELI_HU_HU_P] - kpy * o->hu[HELI_HU_HU_Y]) / det;
+    vy = (kpp * o->hu[HELI_HU_HU_Y] - kyp * o->hu[HELI_HU_HU_P]) / det;
   } else if (path == HELI_INPUT_PATH_TANH_VOLTS) {
-    vp = qp * tanh((kyy * o->u[0] - kpy * o->u[1]) / det / qp);
-    vy = qy * tanh((kpp * o->u[1] - kyp * o->u[0]) / det / qy);
+    vp = qp * tanh((kyy * o->u[HELI_U_U_P] - kpy * o->u[HELI_U_U_Y]) / det / qp);
+    vy = qy * tanh((kpp * o->u[HELI_U_U_Y] - kyp * o->u[HELI_U_U_P]) / det / qy);
   } else {
-    vp = o->hu[0];
-    vy = o->hu[1];
+    vp = o->hu[HELI_HU_HU_P];
+    vy = o->hu[HELI_HU_HU_Y];
   }
-  o->v_cmd[0] = vp;
-  o->v_cmd[1] = vy;
-  o->v[0] = clip(vp, pp[HELI_PP_V_MAX_P]);
-  o->v[1] = clip(vy, pp[HELI_PP_V_MAX_Y]);
+  o->v_cmd[HELI_V_V_P] = vp;
+  o->v_cmd[HELI_V_V_Y] = vy;
+  o->v[HELI_V_V_P] = clip(vp, pp[HELI_PP_V_MAX_P]);
+  o->v[HELI_V_V_Y] = clip(vy, pp[HELI_PP_V_MAX_Y]);
   /* adaptive laws (5.25)-(5.28) */
   for (i = 0; i < 3; ++i) o->est_dot[i] = (xi1[3 * i] * th1[0] + xi1[3 * i + 1] * th1[1] + xi1[3 * i + 2] * th1[2]) * x2;
   for (i = 0; i < 2; ++i) o->est_dot[3 + i] = (xi2[2 * i] * th2[0] + xi2[2 * i + 1] * th2[1]) * x4;

@@ -117,12 +117,12 @@ finite = st.floats(allow_nan=False, allow_infinity=False, width=64)
 
 
 @SETTINGS
-@given(t=st.floats(0.0, 30.0), z=st.lists(st.floats(-3.0, 3.0), min_size=4, max_size=4),
+@given(t=st.floats(0.0, 30.0), zin=st.lists(st.floats(-3.0, 3.0), min_size=4, max_size=4),
        zw=st.floats(-50.0, 50.0), est_scale=st.floats(-3.0, 3.0),
        rho=st.lists(st.floats(1e-3, 1.0), min_size=2, max_size=2),
        gains=st.lists(st.floats(0.1, 100.0), min_size=4, max_size=4),
        q=st.lists(st.floats(0.01, 50.0), min_size=4, max_size=4), ts=st.floats(0.0, 0.999))
-def test_pointwise_invariants(clib, base, t: float, z: list[float], zw: float, est_scale: float,
+def test_pointwise_invariants(clib, base, t: float, zin: list[float], zw: float, est_scale: float,
                               rho: list[float], gains: list[float], q: list[float], ts: float) -> None:
     pc = base.pc.copy()
     for i, n in enumerate(("gamma1", "gamma2", "gamma3", "gamma4")):
@@ -130,7 +130,8 @@ def test_pointwise_invariants(clib, base, t: float, z: list[float], zw: float, e
     for i, n in enumerate(("q1", "qp", "q2", "qy")):
         pc[PC.index(n)] = q[i]
     pc[PC.index("ts")] = ts * pc[PC.index("tp")]
-    zz = np.array(signals.Z.pack({"theta": z[0], "theta_dot": z[1] * zw, "psi": z[2], "psi_dot": z[3] * zw}))
+    th, thd, ps, psd = zin
+    zz = np.array(signals.Z.pack({"theta": th, "theta_dot": thd * zw, "psi": ps, "psi_dot": psd * zw}))
     phi = signals.X.pick(base.x0, "phi1_0", "phi1_1", "phi1_2", "phi2_0", "phi2_1")
     est = np.array(signals.EST.pack({**{n: p * est_scale + est_scale for n, p in
                                         zip(("phi1_0", "phi1_1", "phi1_2", "phi2_0", "phi2_1"), phi, strict=True)},

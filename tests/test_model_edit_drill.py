@@ -227,4 +227,8 @@ def test_model_edit_drill(name: str, pristine: Path, tmp_path: Path) -> None:
     outside = [p for p in paths if not p.startswith(("models/", "generated/"))]
     assert not outside, f"{name}: edits outside models/ and generated/: {outside}"
     assert any(p.startswith("models/") for p in paths)
+    if name == "a_param_value":
+        # per-file hashes: a value edit rewrites only the files whose content depends on it
+        assert sorted(p for p in paths if p.startswith("generated/")) == [
+            "generated/heli_params.h", "generated/heli_scenario_vectors.c", "generated/manifest.json"], paths
     print(f"{name}: generate {t_gen:.2f} s, heli_sim build {t_build:.1f} s")

@@ -81,7 +81,7 @@ def test_parameter_sets_and_provenance():
     q, t = params.parameter_set("quanser"), params.parameter_set("seed-table")
     assert all("Quanser" in p.source or k == "g" for k, p in q.items())
     assert all("Table 5.1" in p.source for p in t.values())
-    # the table shifts three K by one row (FACTS.md section 1)
+    # the table shifts three K by one row (docs/rig-facts.md)
     assert (q["K_pp"].value, q["K_yy"].value, q["K_py"].value) == (0.204, 0.072, 0.0068)
     assert (t["K_pp"].value, t["K_yy"].value, t["K_py"].value) == (0.072, 0.0068, 0.204)
     assert q["K_yp"].value == t["K_yp"].value == 0.0219

@@ -299,8 +299,9 @@ def _sigma_dot_floor(inputs, diag):
     D = signals.DIAG
     psi, psi_dot = diag[:, D.index("psi_t")], diag[:, D.index("psi_t_dot")]
     out = np.zeros_like(diag)
-    for slot, g, x, vel, ref_dot in (("h1_dot", "gamma1", "x1", z[:, 1], r[:, 1]),
-                                     ("h2_dot", "gamma3", "x3", z[:, 3], r[:, 4])):
+    Z, R = signals.Z, signals.REF
+    for slot, g, x, vel, ref_dot in (("h1_dot", "gamma1", "x1", z[:, Z.index("theta_dot")], r[:, R.index("zd1_dot")]),
+                                     ("h2_dot", "gamma3", "x3", z[:, Z.index("psi_dot")], r[:, R.index("zd3_dot")])):
         out[:, D.index(slot)] = pc[:, PC.index(g)] * (
             np.abs(psi_dot * diag[:, D.index(x)]) + np.abs(psi * (vel - ref_dot)))
     return out

@@ -41,7 +41,7 @@ def test_chunk_size_irrelevant(paper):
 
 def test_stiff_agrees_with_rk4_short_horizon(root):
     # 0.1 ms RK4 vs Radau at rtol 1e-10: RK4's global error on the first second
-    # is ~1e-10 (FACTS: about 8 digits); stated tolerance 1e-8 absolute in SI units.
+    # is ~1e-10 (measured: about 8 digits); stated tolerance 1e-8 absolute in SI units.
     vec = scenario.load_vectors(root / "scenarios" / "paper.json", {"sim.t_end": 1.0})
     t_eval = np.linspace(0.0, 1.0, 11)
     s = R.stiff_trajectory(vec, t_eval)
@@ -82,7 +82,7 @@ def test_diagnostics_match_c_ctrl_step(clib, paper):
         assert np.array_equal(rows[k, [c["hu_p"], c["hu_y"]]], hu)
         assert np.array_equal(rows[k, [c["V_cmd_p"], c["V_cmd_y"]]], v_cmd)
         assert np.array_equal(rows[k, [c["V_p"], c["V_y"]]], v)
-        assert np.array_equal(rows[k, c["phi1_0"]:], x[k, 4:])
+        assert np.array_equal(rows[k, [c[n] for n in signals.EST.names]], x[k, nz:])
 
 
 def test_csv_round_trip(tmp_path, paper):

@@ -76,7 +76,7 @@ def test_numbers_agree_with_csv(paper_report):
     assert f"{s['h1_peak']:.4g} rad/s vs 10 rad/s" in text
     m = re.search(r"time with the clip active \| ([0-9.]+) %", text)
     assert m and float(m.group(1)) == 0.0
-    # tracking is achieved by t_p in the default reading (FACTS section 4)
+    # tracking is achieved by t_p in the default reading (README, Findings)
     assert s["x1_max_after_tp"] < math.radians(0.01) and s["x3_max_after_tp"] < math.radians(0.01)
 
 

@@ -3,7 +3,7 @@
 Scenario used for the closed-loop runs: ``scenarios/paper.json`` with
 ``timing.ts = 0.5`` s and ``rig.run_time_s = 5``. Why ts = 0.5: the chapter's
 t_s = 9.9 s holds psi at 100, which a 1 kHz loop with the rig's 20 Hz velocity
-filter cannot carry (FACTS.md section 4; ``heli_sim --limit`` / ``tests/sampling_oracle.py``
+filter cannot carry (README, Findings; ``heli_sim --limit`` / ``tests/sampling_oracle.py``
 put the limit at t_s = 2.56 s, psi = 1.34, for this scenario over 30 s, less for
 longer runs). 0.5 s (psi = 1.05) keeps a margin for the encoder quantisation,
 which the smooth analysis leaves out; the 60 s signal tests use ts = 0.

@@ -51,7 +51,7 @@ def test_faster_sampling_carries_more_gain(vec):
 
 
 def test_the_paper_freeze_time_is_beyond_what_1khz_carries(vec):
-    """FACTS.md section 4: at 1 kHz the voltages chatter well before t_s = 9.9 s."""
+    """README, Findings: at 1 kHz the voltages chatter well before t_s = 9.9 s."""
     lim = sampling.ts_limit(vec, 1e-3, tol=0.05)
     assert reference.psi_held(vec, 9.9) > lim.psi_max
     run = sampling.simulate(sampling.with_ts(vec, 9.9), 1e-3, t_end=15.0)

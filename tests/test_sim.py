@@ -8,7 +8,7 @@
   restarted at t_s): RK4 at dt = 1e-4 agrees to about 8-9 digits.
 * The paper scenario tracks by t_p within the constraints and voltage limits.
 * Sampled mode (ZOH at 1 kHz) carries t_s = 9.0; at t_s = 9.9 the voltages
-  chatter from clip to clip while the angles still look fine (FACTS 4).
+  chatter from clip to clip while the angles still look fine (README, Findings).
 * Exit codes and messages: non-finite state (1), bad usage/input (2).
 * Build integrity: a hand-edited generated file, or a generated/ whose layout
   disagrees with the harness, fails to build or is refused at start-up.
@@ -154,9 +154,10 @@ def test_paper_scenario_tracks_within_constraints(paper_run: np.ndarray, paper_v
     est = c[:, [C[n] for n in EST_NAMES]]
     assert np.all(np.isfinite(est))
     # measured: |Phi_hat| < 0.33, rho1 in [0.086, 0.594], rho2 in [0.0432, 0.0596]
-    assert np.abs(est[:, :5]).max() < 1.0
-    assert est[:, 5].min() > 0.0 and est[:, 5].max() < 1.0
-    assert est[:, 6].min() > 0.0 and est[:, 6].max() < 0.1
+    e = {n: est[:, i] for i, n in enumerate(EST_NAMES)}
+    assert max(np.abs(e[n]).max() for n in ("phi1_0", "phi1_1", "phi1_2", "phi2_0", "phi2_1")) < 1.0
+    assert e["rho1"].min() > 0.0 and e["rho1"].max() < 1.0
+    assert e["rho2"].min() > 0.0 and e["rho2"].max() < 0.1
 
 
 def _sampled(bindir: Path, tmp: Path, ts: float) -> np.ndarray:

@@ -703,7 +703,8 @@ def cmd_demo(args: argparse.Namespace) -> int:
         wall = run_c_sim(run, csv)
         d.extras.update(sim_wall_s=wall, source="the C simulator heli_sim (equivalence build)")
         d.check("C simulation", True, f"{run.rel(csv)}, {run.vec.t_end:g} s simulated in {wall:.2f} s "
-                f"(real-time factor {run.vec.t_end / wall:.0f}x)")
+                f"(real-time factor {run.vec.t_end / wall:.0f}x, process start and CSV writing included; "
+                "the simulator alone: BENCHMARKS.md)")
     except StepFailed as e:
         d.check("C simulation", False, str(e))
         return _finish(d, None)

@@ -169,7 +169,8 @@ READINGS: tuple[Reading, ...] = (
             "cannot enforce the amplifier limit)", "`--input-path tanh_volts` or `--input-path u_volts`"),
     Reading("a1*, a2* (not stated)", "gains.a1", "1", "satisfies a* >= 1/h* for h* = 1",
             "`--set gains.a1=2 --set gains.a2=2`"),
-    Reading("Phi_hat(0) (not stated)", "estimates.phi0", "zero", "nominal values command about 32 V",
+    Reading("Phi_hat(0) (not stated)", "estimates.phi0", "zero",
+            "nominal values command 37.5 V (measured, paper scenario)",
             "`--phi0 nominal`"),
     Reading("rho_hat(0) (not stated)", "estimates.rho0", "nominal",
             "nominal 1/b = (J_p + m l^2, J_y); rho_hat(0) = 1 commands over 90 V", "`--rho0-given 1,1`"),
@@ -446,7 +447,7 @@ def write_report(csv_path: str | Path, vec: Vectors, out_dir: str | Path,
     L.append("")
 
     L += ["## Readings we had to choose", "",
-          "Where the chapter is silent or inconsistent (see README and FACTS section 3), this run used:", "",
+          "Where the chapter is silent or inconsistent (see README and docs/rig-facts.md), this run used:", "",
           "| where | scenario key | default | this run | why | alternative |", "|---|---|---|---|---|---|"]
     for rd in READINGS:
         this = _value_str(vec, rd.key)

@@ -1,6 +1,6 @@
 /*
  * What a sample rate carries: the stability limit of the rig's sampled loop
- * in C, the same algorithm as tools/sampling.py, on the same generated map.
+ * in C, the same algorithm as tests/sampling_oracle.py (its Python oracle), on the same generated map.
  *
  * The sampled closed loop (models/sampled.py) is a discrete map of
  * S = [z (4), estimates (7), velocity-filter states (4)], exported to C as
@@ -13,7 +13,7 @@
  *   S_{k+1} = heli_sampled_step(k T, T, S_k, ...),  k = 0 .. n-1,
  *          n = round(horizon / T);
  *   diverged: non-finite, or at the end of every 500 samples (and the last)
- *          |theta| > pi or |theta_dot| > 1e3 (tools/sampling.py's chunked
+ *          |theta| > pi or |theta_dot| > 1e3 (tests/sampling_oracle.py (its Python oracle)'s chunked
  *          check, mirrored exactly);
  *   Lyapunov: from k0 = ceil(t_s / T): d_{k+1} = J_k d_k / |J_k d_k|, the
  *          exponent = sum log|J_k d_k| / ((n - k0) T) (inf when diverged,
@@ -24,29 +24,38 @@
  *   carried = not diverged and Lyapunov < 0 and clip fraction < 1 %.
  *
  * The horizon of a candidate t_s is max(t_end, t_s + t_after) (t_after =
- * HELI_LIMIT_T_AFTER = 5 s), as tools.sampling.ts_limit. The bisection
+ * HELI_LIMIT_T_AFTER = 5 s), as the oracle's ts_limit. The bisection
  * (heli_limit_search) brackets t_s in [0, t_p (1 - 1e-6)], bisecting on
  * log(t_p - t_s), to a bracket width tol (HELI_LIMIT_TOL = 0.01 s).
  *
  * No allocation: each run keeps a fixed-size state on the stack; the cost of
  * one run is n sampled steps and n - k0 Jacobians.
+ *
+ * Bounded (SAFETY: a start-up check must end): every run of a check or a
+ * search draws on one heli_limit_budget, at most HELI_LIMIT_MAX_SAMPLES
+ * sampled steps in all and HELI_LIMIT_MAX_SECONDS of wall time, and stops
+ * within 1000 samples when its stop flag (set by a signal handler) is set;
+ * an exhausted or stopped budget is an error (HELI_LIMIT_ERR_BUDGET,
+ * HELI_LIMIT_ERR_STOPPED), and the rig refuses to run on it.
  */
 #ifndef HELI_LIMIT_H
 #define HELI_LIMIT_H
+
+#include <signal.h>
 
 #include "heli_layout.h"
 #include "heli_scenario.h"
 
 #define HELI_LIMIT_SENSING_IDEAL 0
 #define HELI_LIMIT_SENSING_FILTER 1
-#define HELI_LIMIT_T_AFTER 5.0    /* s: tools.sampling.ts_limit t_after */
-#define HELI_LIMIT_TOL 0.01       /* s: tools.sampling.ts_limit tol */
-#define HELI_LIMIT_CLIP_MAX 0.01  /* tools.sampling.carried: clip active on < 1 % of samples */
-#define HELI_LIMIT_SETTLE 0.5     /* s: clip fraction measured from t_s + 0.5 s (tools.sampling.chatter) */
+#define HELI_LIMIT_T_AFTER 5.0    /* s: the oracle's ts_limit t_after */
+#define HELI_LIMIT_TOL 0.01       /* s: the oracle's ts_limit tol */
+#define HELI_LIMIT_CLIP_MAX 0.01  /* the oracle's carried: clip active on < 1 % of samples */
+#define HELI_LIMIT_SETTLE 0.5     /* s: clip fraction measured from t_s + 0.5 s (the oracle's chatter) */
 #define HELI_LIMIT_NFAST (HELI_NS - HELI_NEST) /* size of the fast part: z and the filter (models/sampled.py FAST) */
 
 /* The tangent start vector: numpy.random.default_rng(0).standard_normal(8),
- * the vector tools/sampling.py draws (tests/test_limit.py checks these
+ * the vector tests/sampling_oracle.py (its Python oracle) draws (tests/test_limit.py checks these
  * digits against numpy). Normalised before use. */
 
 typedef struct {
@@ -70,6 +79,25 @@ typedef struct {
   int runs;            /* simulations made */
 } heli_limit_result;
 
+#define HELI_LIMIT_MAX_SAMPLES 20000000L /* sampled steps of one check or search, all runs together */
+#define HELI_LIMIT_MAX_SECONDS 60.0      /* s of wall time of one check or search */
+
+enum { HELI_LIMIT_OK = 0, HELI_LIMIT_ERR_ARGS = -1, HELI_LIMIT_ERR_BUDGET = -2, HELI_LIMIT_ERR_STOPPED = -3 };
+
+typedef struct {
+  const volatile sig_atomic_t *stop; /* nonzero: stop (checked every 1000 samples); may be NULL */
+  long max_samples;                  /* HELI_LIMIT_MAX_SAMPLES unless set smaller */
+  double max_seconds;                /* HELI_LIMIT_MAX_SECONDS unless set smaller */
+  long samples;                      /* spent so far */
+  double start;                      /* monotonic clock at init, s */
+} heli_limit_budget;
+
+/* A fresh budget with the default bounds and the given stop flag (may be NULL). */
+void heli_limit_budget_init(heli_limit_budget *b, const volatile sig_atomic_t *stop);
+
+/* "the gain check exceeded its budget of ..." / "interrupted by a signal" / "unusable arguments". */
+const char *heli_limit_strerror(int code);
+
 /* psi(t_s) for the scenario's psi family (pc psi_kind, psi_m, tp). */
 double heli_limit_psi_held(const double *pc, double ts);
 
@@ -78,12 +106,12 @@ double heli_limit_psi_held(const double *pc, double ts);
  * not finite positive, ts outside [0, tp), sensing unknown, filter
  * coefficients unusable) or if a generated function fails. */
 int heli_limit_simulate(const heli_scenario *sc, double T, double ts, double t_end, double t_after, int sensing,
-                        heli_limit_run *out);
+                        heli_limit_run *out, heli_limit_budget *budget);
 
-/* Bisection for the latest carried t_s (tools.sampling.ts_limit). Returns 0
+/* Bisection for the latest carried t_s (the oracle's ts_limit). Returns 0
  * or -1 as heli_limit_simulate. */
 int heli_limit_search(const heli_scenario *sc, double T, double t_end, double t_after, double tol, int sensing,
-                      heli_limit_result *out);
+                      heli_limit_result *out, heli_limit_budget *budget);
 
 /* The start-up gain check of heli_rig and heli_sim --mode rig. SAFETY: it
  * decides whether a configuration may drive the motors. One run at the
@@ -97,9 +125,9 @@ typedef struct {
 
 /* Returns 0 if the configured t_s is carried at period T with the given
  * sensing over the horizon rule above (msg: a one-line summary), 1 if not
- * (msg: the refusal, naming the limit and the override), -1 on error (msg). */
+ * (msg: the refusal, naming the limit and the override), < 0 on error (msg; HELI_LIMIT_ERR_*). */
 int heli_limit_check(const heli_scenario *sc, double T, double t_end, int sensing, heli_limit_check_result *out,
-                     char *msg, size_t msglen);
+                     char *msg, size_t msglen, heli_limit_budget *budget);
 
 /* "ideal sensing" / "the velocity filter" (for messages). */
 const char *heli_limit_sensing_name(int sensing);

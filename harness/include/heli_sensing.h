@@ -9,7 +9,7 @@
  *
  * Angles: pitch theta = count * sign_p * 2 pi / counts_p + theta_rest,
  *         yaw   psi   = count * sign_y * 2 pi / counts_y.
- * (FACTS.md section 2: pitch -2 pi/4096 rad/count, yaw +2 pi/8192; pitch is
+ * (docs/rig-facts.md: pitch -2 pi/4096 rad/count, yaw +2 pi/8192; pitch is
  * zeroed with the nose resting down at theta_rest.)
  *
  * Quantisation of the inverse (simulated encoder): ROUND to the nearest

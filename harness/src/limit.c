@@ -1,9 +1,11 @@
-/* The sample-rate limit of the sampled loop: see heli_limit.h (mirrors tools/sampling.py). */
+/* The sample-rate limit of the sampled loop: see heli_limit.h (its Python oracle: tests/sampling_oracle.py). */
+#define _POSIX_C_SOURCE 200809L /* clock_gettime */
 #include "heli_limit.h"
 
 #include <math.h>
 #include <stdio.h>
 #include <string.h>
+#include <time.h>
 
 #include "common.h"
 #include "heli_api.h"
@@ -14,6 +16,42 @@
 /* The tangent start vector: all slots equal, unit norm (tests/sampling_oracle.py uses the same). */
 #define HELI_NFILT (HELI_NS - HELI_NX) /* velocity filter states of S */
 HELI_STATIC_ASSERT(HELI_LIMIT_NFAST * HELI_LIMIT_NFAST == HELI_SAMPLED_JAC_SIZE_OUT_JAC, jac_is_nfast_squared);
+
+static double now_s(void) {
+  struct timespec ts;
+  clock_gettime(CLOCK_MONOTONIC, &ts);
+  return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+}
+
+void heli_limit_budget_init(heli_limit_budget *b, const volatile sig_atomic_t *stop) {
+  b->stop = stop;
+  b->max_samples = HELI_LIMIT_MAX_SAMPLES;
+  b->max_seconds = HELI_LIMIT_MAX_SECONDS;
+  b->samples = 0;
+  b->start = now_s();
+}
+
+const char *heli_limit_strerror(int code) {
+  switch (code) {
+    case HELI_LIMIT_ERR_BUDGET:
+      return "the gain check exceeded its budget of sampled steps or wall time (heli_limit.h: at most "
+             "HELI_LIMIT_MAX_SAMPLES = 2e7 steps and HELI_LIMIT_MAX_SECONDS = 60 s; refused, as not shown safe)";
+    case HELI_LIMIT_ERR_STOPPED:
+      return "the gain check was interrupted by a signal";
+    default:
+      return "the gain check could not run on these arguments";
+  }
+}
+
+/* SAFETY: a start-up check must end: every 1000 samples, the stop flag and the budget. */
+static int budget_spend(heli_limit_budget *b, long k) {
+  if (!b) return HELI_LIMIT_OK;
+  b->samples++;
+  if (k % 1000 != 0) return HELI_LIMIT_OK;
+  if (b->stop && *b->stop) return HELI_LIMIT_ERR_STOPPED;
+  if (b->samples > b->max_samples || now_s() - b->start > b->max_seconds) return HELI_LIMIT_ERR_BUDGET;
+  return HELI_LIMIT_OK;
+}
 
 const char *heli_limit_sensing_name(int sensing) {
   return sensing == HELI_LIMIT_SENSING_FILTER ? "the velocity filter" : "ideal sensing";
@@ -66,7 +104,7 @@ static double tangent_step(const double *jac, double d[HELI_LIMIT_NFAST]) {
 }
 
 int heli_limit_simulate(const heli_scenario *sc, double T, double ts, double t_end, double t_after, int sensing,
-                        heli_limit_run *out) {
+                        heli_limit_run *out, heli_limit_budget *budget) {
   heli_sampled_step_in in;
   heli_sampled_step_out o;
   heli_sampled_jac_in jin;
@@ -75,7 +113,7 @@ int heli_limit_simulate(const heli_scenario *sc, double T, double ts, double t_e
   heli_velfilt_coeffs_out fout;
   double d[HELI_LIMIT_NFAST], horizon, logsum = 0.0, lim_p, lim_y;
   long n, k, k0, n_clip_window = 0, n_clip = 0;
-  int i, jac_bad = 0;
+  int i, jac_bad = 0, brc;
 
   memset(out, 0, sizeof *out);
   if (!(isfinite(T) && T > 0.0 && isfinite(t_end) && t_end > 0.0 && isfinite(t_after) && t_after >= 0.0))
@@ -110,6 +148,7 @@ int heli_limit_simulate(const heli_scenario *sc, double T, double ts, double t_e
   for (i = 0; i < HELI_LIMIT_NFAST; ++i) d[i] = 1.0 / sqrt((double)HELI_LIMIT_NFAST);
 
   for (k = 0; k < n; ++k) {
+    if ((brc = budget_spend(budget, k)) != HELI_LIMIT_OK) return brc;
     in.t = (double)k * T; /* t_k = k T */
     if (k >= k0 && !jac_bad) {
       /* tangent dynamics at (t_k, S_k), estimates held */
@@ -142,14 +181,15 @@ int heli_limit_simulate(const heli_scenario *sc, double T, double ts, double t_e
 }
 
 int heli_limit_search(const heli_scenario *sc, double T, double t_end, double t_after, double tol, int sensing,
-                      heli_limit_result *out) {
+                      heli_limit_result *out, heli_limit_budget *budget) {
   double tp = sc->pc[HELI_PC_TP], lo = 0.0, hi = tp * (1.0 - 1e-6), r_at;
   heli_limit_run run;
+  int rc;
   memset(out, 0, sizeof *out);
   out->T = T;
   out->sensing = sensing;
   if (!(isfinite(tol) && tol > 0.0)) return -1;
-  if (heli_limit_simulate(sc, T, lo, t_end, t_after, sensing, &run) != 0) return -1;
+  if ((rc = heli_limit_simulate(sc, T, lo, t_end, t_after, sensing, &run, budget)) != 0) return rc;
   out->runs++;
   if (!run.carried) {
     out->ts_max = 0.0;
@@ -159,7 +199,7 @@ int heli_limit_search(const heli_scenario *sc, double T, double t_end, double t_
     return 0;
   }
   r_at = run.lyapunov;
-  if (heli_limit_simulate(sc, T, hi, t_end, t_after, sensing, &run) != 0) return -1;
+  if ((rc = heli_limit_simulate(sc, T, hi, t_end, t_after, sensing, &run, budget)) != 0) return rc;
   out->runs++;
   if (run.carried) {
     out->ts_max = hi;
@@ -171,7 +211,7 @@ int heli_limit_search(const heli_scenario *sc, double T, double t_end, double t_
   /* psi grows like 1/(tp - ts): bisect on log(tp - ts) (tight in psi as well as in time) */
   while (hi - lo > tol) {
     double mid = tp - sqrt((tp - lo) * (tp - hi));
-    if (heli_limit_simulate(sc, T, mid, t_end, t_after, sensing, &run) != 0) return -1;
+    if ((rc = heli_limit_simulate(sc, T, mid, t_end, t_after, sensing, &run, budget)) != 0) return rc;
     out->runs++;
     if (run.carried) {
       lo = mid;
@@ -188,13 +228,15 @@ int heli_limit_search(const heli_scenario *sc, double T, double t_end, double t_
 }
 
 int heli_limit_check(const heli_scenario *sc, double T, double t_end, int sensing, heli_limit_check_result *out,
-                     char *msg, size_t msglen) {
+                     char *msg, size_t msglen, heli_limit_budget *budget) {
   double ts = sc->pc[HELI_PC_TS];
   const heli_limit_run *r = &out->run;
+  int rc;
   memset(out, 0, sizeof *out);
-  if (heli_limit_simulate(sc, T, ts, t_end, HELI_LIMIT_T_AFTER, sensing, &out->run) != 0) {
-    snprintf(msg, msglen, "gain check: the sampled-loop simulation failed (T = %g s, timing.ts = %g s)", T, ts);
-    return -1;
+  rc = heli_limit_simulate(sc, T, ts, t_end, HELI_LIMIT_T_AFTER, sensing, &out->run, budget);
+  if (rc != 0) {
+    snprintf(msg, msglen, "gain check at timing.ts = %g s, %.6g Hz: %s", ts, 1.0 / T, heli_limit_strerror(rc));
+    return rc;
   }
   if (r->carried) {
     snprintf(msg, msglen,
@@ -204,9 +246,19 @@ int heli_limit_check(const heli_scenario *sc, double T, double t_end, int sensin
     return 0;
   }
   /* SAFETY: refusing: find the limit so that the message names it */
-  if (heli_limit_search(sc, T, t_end, HELI_LIMIT_T_AFTER, HELI_LIMIT_TOL, sensing, &out->limit) != 0) {
-    snprintf(msg, msglen, "gain check: the limit search failed (T = %g s)", T);
-    return -1;
+  rc = heli_limit_search(sc, T, t_end, HELI_LIMIT_T_AFTER, HELI_LIMIT_TOL, sensing, &out->limit, budget);
+  if (rc == HELI_LIMIT_ERR_STOPPED) {
+    snprintf(msg, msglen, "gain check: %s", heli_limit_strerror(rc));
+    return rc;
+  }
+  if (rc != 0) { /* the configured t_s is not carried: refuse, without the limit */
+    snprintf(msg, msglen,
+             "timing.ts = %.4g s holds psi = %.4g, not carried at %.6g Hz with %s (%s, Lyapunov exponent %.3g/s, clip "
+             "on %.2f %% of samples); the search for the limit stopped: %s; lower timing.ts or raise "
+             "rig.sample_rate_hz; --allow-unsafe-gain overrides",
+             ts, r->psi, 1.0 / T, heli_limit_sensing_name(sensing), r->diverged ? "diverged" : "not diverged",
+             r->lyapunov, 100.0 * r->clip_fraction, heli_limit_strerror(rc));
+    return 1;
   }
   out->searched = 1;
   if (out->limit.ts_max <= 0.0 && out->limit.ts_unstable <= 0.0) {

@@ -86,6 +86,8 @@ static const char *usage_text =
     "  --limit-at TS       print one sampled-loop stability run at t_s = TS as JSON\n"
     "  --sensing S         for --limit/--limit-at: filter (default) or ideal\n"
     "  --rate HZ           sample rate for --limit/--limit-at/rig (default rig.sample_rate_hz)\n"
+    "  --gain-check-seconds S  wall-time budget of the gain check / --limit (default and maximum 60 s;\n"
+    "                      also at most 2e7 sampled steps): exhausted, the check refuses (exit 2)\n"
     "  --dump-vectors      print the scenario's SI vectors as JSON and exit\n"
     "  --fault-nan-at T    testing: make theta NaN from time T on (exercises the\n"
     "                      non-finite exit, status 1)\n"
@@ -452,7 +454,7 @@ static int parse_double(const char *s, double *out) {
 
 int main(int argc, char **argv) {
   const char *scen = NULL, *outpath = "-", *mode = NULL;
-  double t_end = -1.0, rate = -1.0, limit_at = -1.0;
+  double t_end = -1.0, rate = -1.0, limit_at = -1.0, check_seconds = -1.0;
   long decimate = 0;
   int dump = 0, i, rc, rig_mode = 0, want_limit = 0, sensing = HELI_LIMIT_SENSING_FILTER, allow_unsafe = 0;
   heli_rig_sim_opts ro = {0.0, 0, 1ULL};
@@ -541,6 +543,13 @@ int main(int argc, char **argv) {
         fprintf(stderr, "heli_sim: --rate: expected a sample rate in Hz in (0, 1e6], got '%s'\n", argv[i]);
         return EXIT_USAGE;
       }
+    } else if (strcmp(a, "--gain-check-seconds") == 0) {
+      if (++i >= argc) goto usage;
+      if (parse_double(argv[i], &check_seconds) != 0 || check_seconds <= 0.0 || check_seconds > HELI_LIMIT_MAX_SECONDS) {
+        fprintf(stderr, "heli_sim: --gain-check-seconds: expected seconds in (0, %g], got '%s'\n",
+                HELI_LIMIT_MAX_SECONDS, argv[i]);
+        return EXIT_USAGE;
+      }
     } else if (strcmp(a, "--fault-nan-at") == 0) {
       if (++i >= argc) goto usage;
       if (parse_double(argv[i], &fault_t) != 0 || fault_t < 0.0) {
@@ -588,17 +597,21 @@ int main(int argc, char **argv) {
     double T = 1.0 / sc.rig.sample_rate_hz;
     heli_limit_result lim;
     heli_limit_run run;
+    heli_limit_budget budget;
+    int lrc;
     clock_t c0 = clock();
+    heli_limit_budget_init(&budget, NULL);
+    if (check_seconds > 0.0) budget.max_seconds = check_seconds;
     if (limit_at >= 0.0) {
       if (limit_at >= sc.pc[HELI_PC_TP] ||
-          heli_limit_simulate(&sc, T, limit_at, sc.t_end, HELI_LIMIT_T_AFTER, sensing, &run) != 0) {
+          heli_limit_simulate(&sc, T, limit_at, sc.t_end, HELI_LIMIT_T_AFTER, sensing, &run, &budget) != 0) {
         fprintf(stderr, "heli_sim: --limit-at %g: unusable (t_s must be < timing.tp)\n", limit_at);
         return EXIT_USAGE;
       }
       return print_run_json(stdout, &run, T, sensing) == 0 && fflush(stdout) == 0 ? 0 : EXIT_RUNTIME;
     }
-    if (heli_limit_search(&sc, T, sc.t_end, HELI_LIMIT_T_AFTER, HELI_LIMIT_TOL, sensing, &lim) != 0) {
-      fprintf(stderr, "heli_sim: --limit: the limit search failed\n");
+    if ((lrc = heli_limit_search(&sc, T, sc.t_end, HELI_LIMIT_T_AFTER, HELI_LIMIT_TOL, sensing, &lim, &budget)) != 0) {
+      fprintf(stderr, "heli_sim: --limit: %s\n", heli_limit_strerror(lrc));
       return EXIT_RUNTIME;
     }
     if (print_limit_json(stdout, &lim, T, sensing, (double)(clock() - c0) / CLOCKS_PER_SEC) != 0) return EXIT_RUNTIME;
@@ -612,7 +625,11 @@ int main(int argc, char **argv) {
     char cmsg[1024];
     double T = 1.0 / sc.rig.sample_rate_hz;
     clock_t c0 = clock();
-    int crc = heli_limit_check(&sc, T, sc.t_end, HELI_LIMIT_SENSING_FILTER, &chk, cmsg, sizeof cmsg);
+    heli_limit_budget budget;
+    int crc;
+    heli_limit_budget_init(&budget, NULL);
+    if (check_seconds > 0.0) budget.max_seconds = check_seconds;
+    crc = heli_limit_check(&sc, T, sc.t_end, HELI_LIMIT_SENSING_FILTER, &chk, cmsg, sizeof cmsg, &budget);
     double cpu = (double)(clock() - c0) / CLOCKS_PER_SEC;
     if (crc < 0) {
       fprintf(stderr, "heli_sim: %s\n", cmsg);

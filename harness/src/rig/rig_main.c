@@ -165,6 +165,7 @@ int main(int argc, char **argv) {
    * A configuration the reader rejects is left to heli_rig_run (same message). */
   if (heli_scenario_load(opt.config, &check_sc, err, sizeof err) == 0) {
     struct timespec c0, c1;
+    heli_limit_budget budget;
     double T = 1.0 / check_sc.rig.sample_rate_hz;
     double run_time = opt.run_time >= 0.0 ? opt.run_time : check_sc.rig.run_time_s;
     int backend = opt.backend >= 0 ? opt.backend : check_sc.rig.backend;
@@ -179,7 +180,8 @@ int main(int argc, char **argv) {
               check_sc.rig.theta_rest * 57.29577951308232);
     }
     clock_gettime(CLOCK_MONOTONIC, &c0);
-    crc = heli_limit_check(&check_sc, T, run_time, HELI_LIMIT_SENSING_FILTER, &check_res, cmsg, sizeof cmsg);
+    heli_limit_budget_init(&budget, NULL);
+    crc = heli_limit_check(&check_sc, T, run_time, HELI_LIMIT_SENSING_FILTER, &check_res, cmsg, sizeof cmsg, &budget);
     clock_gettime(CLOCK_MONOTONIC, &c1);
     check_s = (double)(c1.tv_sec - c0.tv_sec) + 1e-9 * (double)(c1.tv_nsec - c0.tv_nsec);
     if (crc < 0) {
