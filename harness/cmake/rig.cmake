@@ -16,6 +16,7 @@ add_library(heli_rig_common STATIC
   ${HELI_RIG_DIR}/io_common.c
   ${HELI_RIG_DIR}/io_sim.c
   ${HELI_RIG_DIR}/io_udp.c
+  ${HELI_RIG_DIR}/json_out.c
   ${CMAKE_CURRENT_SOURCE_DIR}/src/rig_step.c)
 target_link_libraries(heli_rig_common PUBLIC heli_core Threads::Threads m)
 set_target_properties(heli_rig_common PROPERTIES C_STANDARD 11 C_STANDARD_REQUIRED ON C_EXTENSIONS OFF)
