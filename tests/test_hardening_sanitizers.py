@@ -113,7 +113,8 @@ def test_valgrind_rig_and_plant_server(rigbin: Path, scenario: Path, tmp_path: P
                         "--no-realtime", "--run-time", "0.5"], capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr[-4000:]
     assert "definitely lost" not in r.stderr and "Invalid" not in r.stderr
-    srv = subprocess.Popen([*VALGRIND, str(rigbin / "heli_plant_server"), str(scenario), "--port", "0", "--once"],
+    srv = subprocess.Popen([*VALGRIND, str(rigbin / "heli_plant_server"), str(scenario), "--port", "0", "--once",
+                            "--watchdog-periods", "100000"],  # valgrind slows the rig far below 1 kHz
                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         line = srv.stdout.readline()

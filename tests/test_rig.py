@@ -143,10 +143,20 @@ def run(cmd: list[str], timeout: float = 60.0, env: dict | None = None) -> subpr
                           env={**os.environ, **(env or {})})
 
 
-def start_server(bindir: Path, scenario: Path, *extra: str) -> tuple[subprocess.Popen[str], int]:
-    """Start heli_plant_server on a free loopback port; return the process and the port."""
-    p = subprocess.Popen([str(bindir / "heli_plant_server"), str(scenario), "--port", "0", *extra],
-                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+#: The plant server's watchdog for tests that are not about it: 2000 periods (2 s at 1 kHz). A loaded
+#: 2-core CI machine can stall even a SCHED_FIFO rig for 10 ms (the default, like the Quanser card's),
+#: which ends the run; tests/test_rig_signals.py tests the watchdog at its default.
+TEST_WATCHDOG = ("--watchdog-periods", "2000")
+
+
+def start_server(bindir: Path, scenario: Path, *extra: str, **popen: object) -> tuple[subprocess.Popen[str], int]:
+    """Start heli_plant_server on a free loopback port; return the process and the port.
+
+    Unless ``extra`` sets ``--watchdog-periods``, the server gets the generous :data:`TEST_WATCHDOG`.
+    """
+    wd = () if "--watchdog-periods" in extra else TEST_WATCHDOG
+    p = subprocess.Popen([str(bindir / "heli_plant_server"), str(scenario), "--port", "0", *wd, *extra],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **popen)
     line = p.stdout.readline()
     m = re.search(r"127\.0\.0\.1:(\d+)", line)
     assert m, f"server did not start: {line!r} {p.stderr.read() if p.poll() is not None else ''}"

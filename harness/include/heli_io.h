@@ -40,15 +40,24 @@
  *       HELLO  (client->server): f64 period T (s), u32 substeps, u32 0.
  *              Server resets its plant to the scenario's initial state,
  *              sample index 0, held volts 0; replies COUNTS for sample 0.
+ *              The run is bound to the HELLO's sender (address and port):
+ *              until BYE or the server's watchdog, packets from any other
+ *              sender are ignored and counted. The server refuses (no reply)
+ *              a period outside [HELI_SRV_MIN_PERIOD, 1] s or more than
+ *              HELI_SRV_MAX_SUBSTEPS substeps.
  *       SAMPLE (client->server): i64 sample index k, 8 bytes 0. Server
  *              advances its plant (volts held) to t = k T and replies
- *              COUNTS. (k never goes back; at most HELI_PKT_MAX_ADVANCE
- *              periods per request.)
+ *              COUNTS. (k never goes back; one request advances at most
+ *              HELI_SRV_MAX_STEPS / substeps periods: a bounded cost.)
  *       VOLTS  (client->server): f64 dac_p, f64 dac_y (DAC volts; the server
  *              multiplies by the cable gain, i.e. models the amplifier).
  *              No reply (fire and forget, like a DAC write).
  *       BYE    (client->server): end of run; server writes its summary and
  *              waits for the next HELLO. No reply.
+ *   The server's watchdog: no valid VOLTS from the run's peer for N periods
+ *   (heli_plant_server --watchdog-periods N, default 10, at least 10 ms)
+ *   zeroes the held volts and ends the run (the peer's later packets get no
+ *   reply: the client sees lost replies and stops).
  *       COUNTS (server->client): i32 count_p, i32 count_y, i64 sample index.
  *
  * A read is SAMPLE(k) then waiting up to rig.udp_timeout_ms for COUNTS with
@@ -147,7 +156,14 @@ void heli_io_close(heli_io *io);
 #define HELI_PKT_MAGIC 0x494C4548u
 #define HELI_PKT_VERSION 1u
 #define HELI_PKT_SIZE 32
-#define HELI_PKT_MAX_ADVANCE 100000L
+#define HELI_PKT_MAX_ADVANCE 100000L /* sim backend: periods one read may advance */
+/* heli_plant_server's bounds on one request (SAFETY: one packet cannot hold
+ * the server up for long): HELLO period in [HELI_SRV_MIN_PERIOD, 1] s, at
+ * most HELI_SRV_MAX_SUBSTEPS substeps; a SAMPLE advances at most
+ * HELI_SRV_MAX_STEPS plant sub-steps (harness/README-rig.md: the measured cost). */
+#define HELI_SRV_MIN_PERIOD 1e-6
+#define HELI_SRV_MAX_SUBSTEPS 1000u
+#define HELI_SRV_MAX_STEPS 200000L
 enum { HELI_PKT_HELLO = 1, HELI_PKT_SAMPLE = 2, HELI_PKT_VOLTS = 3, HELI_PKT_BYE = 4, HELI_PKT_COUNTS = 5 };
 enum {
   HELI_PKT_OK = 0,

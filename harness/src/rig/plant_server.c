@@ -2,13 +2,37 @@
  * heli_plant_server: the simulated rig behind a UDP socket on 127.0.0.1, for
  * the rig loop's udp backend (packet format: harness/include/heli_io.h).
  *
- *   heli_plant_server CONFIG [--port P] [--once] [--drop-every N]
+ *   heli_plant_server CONFIG [--port P] [--once] [--watchdog-periods N]
+ *                     [--report FILE.json] [test hooks]
  *
  * CONFIG is a scenario file (plant parameters, initial state, rig.enc_*).
  * --port P      UDP port (default rig.udp_port; 0 = any free port).
- * --once        exit after the first run (BYE), exit code 0.
- * --drop-every N  test hook: do not answer every N-th SAMPLE (lost replies).
- * Fault hooks (issue 5; TEST HOOKS, never for the rig), K is a sample index:
+ * --once        exit (code 0) after the first run that took samples; a
+ *               HELLO + BYE without samples (heli_rig's start-up probe) is
+ *               not such a run.
+ * --watchdog-periods N  SAFETY, like the Quanser card's hardware watchdog:
+ *               when no valid VOLTS from the run's peer arrives for N sample
+ *               periods (at least HELI_SRV_WATCHDOG_MIN_S = 10 ms; the timer
+ *               starts at the HELLO), the held volts become 0 V and the run
+ *               ends (later packets of that peer get no reply). Default 10,
+ *               1 .. 1000000.
+ * --report FILE the server's record as JSON (through cJSON; non-finite
+ *               numbers as null), rewritten atomically at every run end and
+ *               at exit: the last run (peer, samples, last DAC volts
+ *               received, volts applied, watchdog: fired, when, after how
+ *               much silence -- CLOCK_MONOTONIC seconds) and the totals
+ *               (packets from other senders ignored, refused HELLOs, ...).
+ * Peer binding: a run belongs to the address and port of the HELLO that
+ * started it; until it ends (BYE, watchdog), packets from any other sender
+ * are ignored and counted ("from other senders"), reported at every run end
+ * and at exit.
+ * Bounds (SAFETY: one request cannot hold the server up): a HELLO with a
+ * period outside [HELI_SRV_MIN_PERIOD, 1] s or more than HELI_SRV_MAX_SUBSTEPS
+ * substeps is refused (no reply, counted, printed); a SAMPLE advances the
+ * plant at most HELI_SRV_MAX_STEPS sub-steps (the reply then carries the
+ * sample reached, which the client rejects).
+ * Test hooks (issue 5; never for the rig), K is a sample index:
+ * --drop-every N           do not answer every N-th SAMPLE (lost replies).
  * --fault-jump-at K[:DC]   from sample K on, the pitch count reads DC counts
  *                          more (default 200 = 17.6 deg: more than the rig
  *                          can move in one period; the loop must stop).
@@ -16,26 +40,34 @@
  *                          and BYE are still received and recorded.
  * --die-at K               the server kills itself (SIGKILL) on SAMPLE K: a
  *                          plant process that dies at a known period.
- * At every BYE and at exit it prints the last DAC volts it received
+ * At every run end and at exit it prints the last DAC volts it received
  * ("last DAC volts P Y"): the backend's record of the final write.
  * Prints "heli_plant_server: listening on 127.0.0.1:PORT" on stdout when ready.
- * SIGINT/SIGTERM: exit 0.
+ * SIGINT/SIGTERM: exit 0. SIGPIPE is ignored (a closed stdout/stderr).
  */
 #define _POSIX_C_SOURCE 200809L
 #include <arpa/inet.h>
 #include <errno.h>
-#include <stdint.h>
+#include <fcntl.h>
+#include <math.h>
 #include <netinet/in.h>
+#include <poll.h>
 #include <signal.h>
+#include <stdint.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 #include <sys/socket.h>
+#include <time.h>
 #include <unistd.h>
 
 #include "heli_io.h"
+#include "heli_json_out.h"
 #include "heli_plant_model.h"
 #include "heli_scenario.h"
+
+#define HELI_SRV_WATCHDOG_MIN_S 0.010 /* the watchdog's shortest timeout, as the quanser backend's */
+#define HELI_SRV_WATCHDOG_DEFAULT 10L /* periods */
 
 static volatile sig_atomic_t stop_flag = 0;
 static void on_signal(int sig) {
@@ -43,73 +75,329 @@ static void on_signal(int sig) {
   stop_flag = 1;
 }
 
+typedef struct {
+  const char *cfg, *report;
+  long port, drop_every, jump_at, jump_counts, mute_at, die_at, wd_periods;
+  int once;
+} srv_opts;
+
+typedef struct {
+  int running;                  /* a run is bound to peer */
+  int have_peer;                /* peer: the run's, or the last run's */
+  struct sockaddr_in peer;
+  double period;
+  unsigned substeps;
+  long samples, volts_pkts, dropped, foreign, stale;
+  double last_dac[2];           /* the last valid VOLTS received from the peer */
+  double applied[2];            /* the DAC volts the plant holds */
+  double wd_timeout;            /* s */
+  double started_at, last_volts_at; /* CLOCK_MONOTONIC s (the watchdog runs from the later) */
+  int wd_fired;
+  double wd_fired_at, wd_silence;
+  const char *ended_by;         /* NULL while running */
+} srv_run;
+
+typedef struct {
+  long runs, bad, foreign, refused_hellos, wd_fired, stale;
+} srv_totals;
+
 static heli_scenario sc;
 static heli_plant_model plant;
+static heli_encoder_cfg enc;
+static srv_opts O;
+static srv_run run;
+static srv_totals tot;
+static int sock = -1;
+static unsigned port_bound;
 
-static void usage(void) {
-  fprintf(stderr, "usage: heli_plant_server CONFIG [--port P] [--once] [--drop-every N]\n"
-                  "       [--fault-jump-at K[:DC]] [--stop-answering-at K] [--die-at K]   (test hooks)\n");
+static double mono_s(void) {
+  struct timespec t;
+  clock_gettime(CLOCK_MONOTONIC, &t);
+  return (double)t.tv_sec + 1e-9 * (double)t.tv_nsec;
 }
 
-int main(int argc, char **argv) {
+static void usage(void) {
+  fprintf(stderr, "usage: heli_plant_server CONFIG [--port P] [--once] [--watchdog-periods N] [--report FILE]\n"
+                  "       [--drop-every N] [--fault-jump-at K[:DC]] [--stop-answering-at K] [--die-at K]"
+                  "   (test hooks)\n");
+}
+
+/* ------------------------------------------------------------ arguments */
+
+static int parse_num(const char *opt, const char *s, long lo, long hi, long *out) {
+  char *end;
+  long v;
+  errno = 0;
+  v = strtol(s, &end, 10);
+  if (errno || end == s || *end || v < lo || v > hi) {
+    fprintf(stderr, "heli_plant_server: bad %s '%s' (expected %ld..%ld)\n", opt, s, lo, hi);
+    return -1;
+  }
+  *out = v;
+  return 0;
+}
+
+static int parse_jump(const char *s) {
+  char *end;
+  O.jump_at = strtol(s, &end, 10);
+  if (*end == ':') O.jump_counts = strtol(end + 1, &end, 10);
+  if (*end || O.jump_at < 0) {
+    fprintf(stderr, "heli_plant_server: bad --fault-jump-at '%s' (K[:DC])\n", s);
+    return -1;
+  }
+  return 0;
+}
+
+static int parse_args(int argc, char **argv) {
+  int i;
+  memset(&O, 0, sizeof O);
+  O.port = O.jump_at = O.mute_at = O.die_at = -1;
+  O.jump_counts = 200;
+  O.wd_periods = HELI_SRV_WATCHDOG_DEFAULT;
+  for (i = 1; i < argc; ++i) {
+    const char *a = argv[i], *v = i + 1 < argc ? argv[i + 1] : NULL;
+    int rc = 0;
+    if (!strcmp(a, "--once")) O.once = 1;
+    else if (!strcmp(a, "--port") && v) rc = parse_num(a, argv[++i], 0, 65535, &O.port);
+    else if (!strcmp(a, "--drop-every") && v) rc = parse_num(a, argv[++i], 0, 1000000000L, &O.drop_every);
+    else if (!strcmp(a, "--watchdog-periods") && v) rc = parse_num(a, argv[++i], 1, 1000000L, &O.wd_periods);
+    else if (!strcmp(a, "--stop-answering-at") && v) rc = parse_num(a, argv[++i], 0, 1000000000L, &O.mute_at);
+    else if (!strcmp(a, "--die-at") && v) rc = parse_num(a, argv[++i], 0, 1000000000L, &O.die_at);
+    else if (!strcmp(a, "--fault-jump-at") && v) rc = parse_jump(argv[++i]);
+    else if (!strcmp(a, "--report") && v) O.report = argv[++i];
+    else if (a[0] != '-' && !O.cfg) O.cfg = a;
+    else {
+      usage();
+      rc = -1;
+    }
+    if (rc != 0) return -1;
+  }
+  if (!O.cfg) {
+    usage();
+    return -1;
+  }
+  return 0;
+}
+
+/* --------------------------------------------------------------- report */
+
+static cJSON *run_object(void) {
+  char peer[64];
+  cJSON *r = cJSON_CreateObject();
+  if (!r) return NULL;
+  snprintf(peer, sizeof peer, "%s:%u", inet_ntoa(run.peer.sin_addr), (unsigned)ntohs(run.peer.sin_port));
+  heli_json_add_string(r, "peer", run.have_peer ? peer : NULL);
+  heli_json_add_number(r, "period_s", run.period);
+  heli_json_add_int(r, "substeps", (long)run.substeps);
+  heli_json_add_int(r, "samples", run.samples);
+  heli_json_add_int(r, "dropped", run.dropped);
+  heli_json_add_int(r, "volts_packets", run.volts_pkts);
+  heli_json_add_int(r, "from_other_senders", run.foreign);
+  heli_json_add_int(r, "stale", run.stale);
+  heli_json_add_string(r, "ended_by", run.ended_by);
+  heli_json_add_numbers(r, "last_dac", run.last_dac, 2);
+  heli_json_add_numbers(r, "applied_dac", run.applied, 2);
+  heli_json_add_number(r, "watchdog_timeout_s", run.wd_timeout);
+  cJSON_AddBoolToObject(r, "watchdog_fired", run.wd_fired);
+  heli_json_add_number(r, "watchdog_fired_at_s", run.wd_fired ? run.wd_fired_at : NAN);
+  heli_json_add_number(r, "watchdog_silence_s", run.wd_fired ? run.wd_silence : NAN);
+  heli_json_add_number(r, "started_at_s", run.started_at);
+  heli_json_add_number(r, "last_volts_at_s", run.last_volts_at);
+  return r;
+}
+
+static void write_report(void) {
+  char err[4400];
+  cJSON *o, *r;
+  if (!O.report) return;
+  o = cJSON_CreateObject();
+  if (!o) return;
+  heli_json_add_int(o, "port", (long)port_bound);
+  heli_json_add_int(o, "watchdog_periods", O.wd_periods);
+  heli_json_add_number(o, "watchdog_min_s", HELI_SRV_WATCHDOG_MIN_S);
+  heli_json_add_int(o, "runs", tot.runs);
+  heli_json_add_int(o, "bad_packets", tot.bad);
+  heli_json_add_int(o, "from_other_senders", tot.foreign);
+  heli_json_add_int(o, "refused_hellos", tot.refused_hellos);
+  heli_json_add_int(o, "stale_packets", tot.stale);
+  heli_json_add_int(o, "watchdog_fired", tot.wd_fired);
+  heli_json_add_number(o, "written_at_s", mono_s());
+  r = run_object();
+  if (r) cJSON_AddItemToObject(o, "last_run", r);
+  else cJSON_AddNullToObject(o, "last_run");
+  if (heli_json_write_file(O.report, o, err, sizeof err) != 0) fprintf(stderr, "heli_plant_server: %s\n", err);
+  cJSON_Delete(o);
+}
+
+/* ------------------------------------------------------------------ runs */
+
+static int same_peer(const struct sockaddr_in *a) {
+  return run.have_peer && a->sin_addr.s_addr == run.peer.sin_addr.s_addr && a->sin_port == run.peer.sin_port;
+}
+
+static void end_run(const char *why) {
+  run.running = 0;
+  run.ended_by = why;
+  fprintf(stderr,
+          "heli_plant_server: run ended (%s): %ld samples (%ld dropped), %ld volts packets, %ld bad, "
+          "%ld from other senders ignored, applied DAC volts %g %g, last DAC volts %g %g\n",
+          why, run.samples, run.dropped, run.volts_pkts, tot.bad, run.foreign, run.applied[0], run.applied[1],
+          run.last_dac[0], run.last_dac[1]);
+  write_report();
+  if (O.once && run.samples > 0) stop_flag = 1;
+}
+
+/* SAFETY: the plant-side watchdog: no valid VOLTS for its timeout -> 0 V, the run ends. */
+static void watchdog_fire(double now) {
+  static const double zero[2] = {0.0, 0.0};
+  heli_plant_model_set_dac(&plant, zero);
+  run.applied[0] = run.applied[1] = 0.0;
+  run.wd_fired = 1;
+  run.wd_fired_at = now;
+  run.wd_silence = now - run.last_volts_at;
+  tot.wd_fired++;
+  fprintf(stderr,
+          "heli_plant_server: WATCHDOG: no valid VOLTS for %.2f ms (timeout %.2f ms: %ld periods of %g s, at "
+          "least %g ms): applied volts set to 0 V\n",
+          run.wd_silence * 1e3, run.wd_timeout * 1e3, O.wd_periods, run.period, HELI_SRV_WATCHDOG_MIN_S * 1e3);
+  end_run("watchdog");
+}
+
+/* ms until the watchdog is due (-1: not armed); fires it when due. */
+static int watchdog_poll_ms(void) {
+  double now, left;
+  if (!run.running) return -1;
+  now = mono_s();
+  left = run.last_volts_at + run.wd_timeout - now;
+  if (left <= 0.0) {
+    watchdog_fire(now);
+    return -1;
+  }
+  return (int)ceil(left * 1e3);
+}
+
+/* A HELLO within bounds starts a run bound to its sender. 0: reply, -1: no reply. */
+static int on_hello(const heli_packet *p, const struct sockaddr_in *from) {
+  double T = p->u.hello.period;
+  unsigned n = p->u.hello.substeps;
+  if (!(T >= HELI_SRV_MIN_PERIOD && T <= 1.0) || n < 1u || n > HELI_SRV_MAX_SUBSTEPS) { /* SAFETY: bounded cost */
+    tot.refused_hellos++;
+    fprintf(stderr, "heli_plant_server: HELLO refused: period %g s, %u substeps (allowed: %g..1 s, 1..%u)\n", T, n,
+            HELI_SRV_MIN_PERIOD, HELI_SRV_MAX_SUBSTEPS);
+    return -1;
+  }
+  if (heli_plant_model_init(&plant, sc.x0, sc.pp, T, (int)n, &enc) != 0) {
+    tot.bad++;
+    return -1;
+  }
+  if (run.running) end_run("hello"); /* the same peer started over */
+  memset(&run, 0, sizeof run);
+  run.running = run.have_peer = 1;
+  run.peer = *from;
+  run.period = T;
+  run.substeps = n;
+  run.wd_timeout = fmax((double)O.wd_periods * T, HELI_SRV_WATCHDOG_MIN_S);
+  run.started_at = run.last_volts_at = mono_s(); /* the watchdog runs from the HELLO */
+  tot.runs++;
+  return 0;
+}
+
+/* 0: reply with the plant's counts, -1: no reply. */
+static int on_sample(const heli_packet *p) {
+  long k = (long)p->u.sample.k, max_adv = HELI_SRV_MAX_STEPS / (long)run.substeps;
+  run.samples++;
+  if (O.die_at >= 0 && k >= O.die_at) { /* TEST HOOK: a plant process that dies */
+    fprintf(stderr, "heli_plant_server: TEST HOOK --die-at: killing myself at sample %ld\n", k);
+    raise(SIGKILL);
+  }
+  if ((O.mute_at >= 0 && k >= O.mute_at) || (O.drop_every > 0 && run.samples % O.drop_every == 0)) {
+    run.dropped++; /* TEST HOOKS: stops answering (I/O timeout), lost replies */
+    return -1;
+  }
+  if (max_adv > HELI_PKT_MAX_ADVANCE) max_adv = HELI_PKT_MAX_ADVANCE;
+  if (heli_plant_model_advance_to(&plant, k, max_adv) != 0) { /* SAFETY: at most HELI_SRV_MAX_STEPS sub-steps */
+    fprintf(stderr, "heli_plant_server: plant integration failed at sample %ld\n", plant.k);
+    return -1; /* no reply: the client counts it lost and stops */
+  }
+  return 0;
+}
+
+static void count_stale(void) {
+  run.stale++;
+  tot.stale++;
+}
+
+static void on_volts(const heli_packet *p) {
+  run.last_dac[0] = p->u.volts.dac[0];
+  run.last_dac[1] = p->u.volts.dac[1];
+  if (!run.running) { /* after the watchdog: recorded, not applied */
+    count_stale();
+    return;
+  }
+  heli_plant_model_set_dac(&plant, p->u.volts.dac);
+  run.applied[0] = p->u.volts.dac[0];
+  run.applied[1] = p->u.volts.dac[1];
+  run.last_volts_at = mono_s(); /* SAFETY: the watchdog is reloaded by valid VOLTS only */
+  run.volts_pkts++;
+}
+
+static void reply_counts(const heli_packet *p, const struct sockaddr_in *to) {
+  unsigned char out[HELI_PKT_SIZE];
+  heli_packet r;
+  memset(&r, 0, sizeof r);
+  r.type = HELI_PKT_COUNTS;
+  r.seq = p->seq;
+  heli_plant_model_counts(&plant, r.u.counts.count);
+  if (O.jump_at >= 0 && plant.k >= O.jump_at) { /* TEST HOOK: encoder jump, saturated to the int32 range */
+    long long c = (long long)r.u.counts.count[0] + O.jump_counts;
+    if (c > INT32_MAX) c = INT32_MAX;
+    if (c < INT32_MIN) c = INT32_MIN;
+    r.u.counts.count[0] = (int32_t)c;
+  }
+  r.u.counts.k = plant.k;
+  heli_packet_encode(&r, out);
+  if (sendto(sock, out, sizeof out, 0, (const struct sockaddr *)to, sizeof *to) < 0)
+    fprintf(stderr, "heli_plant_server: sendto: %s\n", strerror(errno));
+}
+
+static void on_packet(const unsigned char *buf, size_t n, const struct sockaddr_in *from) {
+  heli_packet p;
+  int reply = -1;
+  if (heli_packet_decode(buf, n, &p) != HELI_PKT_OK) {
+    tot.bad++;
+    return;
+  }
+  if (run.running && !same_peer(from)) { /* SAFETY: the run belongs to its HELLO's sender */
+    run.foreign++;
+    tot.foreign++;
+    return;
+  }
+  switch (p.type) {
+    case HELI_PKT_HELLO: reply = on_hello(&p, from); break;
+    case HELI_PKT_SAMPLE:
+      if (run.running) reply = on_sample(&p);
+      else if (same_peer(from)) count_stale(); /* the run ended (watchdog): no reply */
+      else tot.bad++;
+      break;
+    case HELI_PKT_VOLTS:
+      if (same_peer(from)) on_volts(&p);
+      else tot.bad++;
+      break;
+    case HELI_PKT_BYE:
+      if (run.running) end_run("bye");
+      break;
+    default: tot.bad++; break;
+  }
+  if (reply == 0) reply_counts(&p, from);
+}
+
+/* ------------------------------------------------------------------ main */
+
+static int setup(void) {
   char err[512];
-  const char *cfg = NULL;
-  long port = -1, drop_every = 0, jump_at = -1, jump_counts = 200, mute_at = -1, die_at = -1;
-  int once = 0, i, fd, running = 0;
-  long samples = 0, volts_pkts = 0, bad = 0, dropped = 0;
-  double last_dac[2] = {0.0, 0.0};
   struct sockaddr_in a;
   socklen_t alen = sizeof a;
-  heli_encoder_cfg enc;
-  struct sigaction sa;
-
-  for (i = 1; i < argc; ++i) {
-    if (!strcmp(argv[i], "--port") && i + 1 < argc) {
-      char *end;
-      port = strtol(argv[++i], &end, 10);
-      if (*end || port < 0 || port > 65535) {
-        fprintf(stderr, "heli_plant_server: bad --port '%s'\n", argv[i]);
-        return 2;
-      }
-    } else if (!strcmp(argv[i], "--once")) {
-      once = 1;
-    } else if (!strcmp(argv[i], "--drop-every") && i + 1 < argc) {
-      char *end;
-      drop_every = strtol(argv[++i], &end, 10);
-      if (*end || drop_every < 0) {
-        fprintf(stderr, "heli_plant_server: bad --drop-every '%s'\n", argv[i]);
-        return 2;
-      }
-    } else if (!strcmp(argv[i], "--fault-jump-at") && i + 1 < argc) {
-      char *end;
-      jump_at = strtol(argv[++i], &end, 10);
-      if (*end == ':') jump_counts = strtol(end + 1, &end, 10);
-      if (*end || jump_at < 0) {
-        fprintf(stderr, "heli_plant_server: bad --fault-jump-at '%s' (K[:DC])\n", argv[i]);
-        return 2;
-      }
-    } else if ((!strcmp(argv[i], "--stop-answering-at") || !strcmp(argv[i], "--die-at")) && i + 1 < argc) {
-      char *end;
-      long v = strtol(argv[i + 1], &end, 10);
-      if (*end || v < 0) {
-        fprintf(stderr, "heli_plant_server: bad %s '%s'\n", argv[i], argv[i + 1]);
-        return 2;
-      }
-      if (!strcmp(argv[i], "--die-at")) die_at = v;
-      else mute_at = v;
-      ++i;
-    } else if (argv[i][0] == '-' || cfg) {
-      usage();
-      return 2;
-    } else {
-      cfg = argv[i];
-    }
-  }
-  if (!cfg) {
-    usage();
-    return 2;
-  }
-  if (heli_scenario_load(cfg, &sc, err, sizeof err) != 0) {
+  if (heli_scenario_load(O.cfg, &sc, err, sizeof err) != 0) {
     fprintf(stderr, "heli_plant_server: %s\n", err);
     return 2;
   }
@@ -118,110 +406,85 @@ int main(int argc, char **argv) {
     fprintf(stderr, "heli_plant_server: rig.enc_*: unusable encoder configuration (sign must be +1 or -1)\n");
     return 2;
   }
-  if (port < 0) port = sc.rig.udp_port;
-
-  memset(&sa, 0, sizeof sa);
-  sa.sa_handler = on_signal; /* no SA_RESTART: recv returns EINTR */
-  sigaction(SIGINT, &sa, NULL);
-  sigaction(SIGTERM, &sa, NULL);
-
-  fd = socket(AF_INET, SOCK_DGRAM, 0);
+  if (O.port < 0) O.port = sc.rig.udp_port;
+  sock = socket(AF_INET, SOCK_DGRAM, 0);
   memset(&a, 0, sizeof a);
   a.sin_family = AF_INET;
-  a.sin_port = htons((uint16_t)port);
+  a.sin_port = htons((uint16_t)O.port);
   a.sin_addr.s_addr = htonl(INADDR_LOOPBACK); /* loopback only */
-  if (fd < 0 || bind(fd, (struct sockaddr *)&a, sizeof a) != 0 ||
-      getsockname(fd, (struct sockaddr *)&a, &alen) != 0) {
-    fprintf(stderr, "heli_plant_server: bind 127.0.0.1:%ld: %s\n", port, strerror(errno));
+  if (sock < 0 || bind(sock, (struct sockaddr *)&a, sizeof a) != 0 ||
+      getsockname(sock, (struct sockaddr *)&a, &alen) != 0) {
+    fprintf(stderr, "heli_plant_server: bind 127.0.0.1:%ld: %s\n", O.port, strerror(errno));
     return 1;
   }
-  printf("heli_plant_server: listening on 127.0.0.1:%u\n", (unsigned)ntohs(a.sin_port));
-  fflush(stdout);
+  port_bound = (unsigned)ntohs(a.sin_port);
+  return 0;
+}
 
+static void install_signals(void) {
+  struct sigaction sa;
+  int fd;
+  memset(&sa, 0, sizeof sa);
+  sa.sa_handler = on_signal; /* no SA_RESTART: poll returns EINTR */
+  sigaction(SIGINT, &sa, NULL);
+  sigaction(SIGTERM, &sa, NULL);
+  sa.sa_handler = SIG_IGN;
+  sigaction(SIGPIPE, &sa, NULL);
+  do { /* fds 0..2 stay taken, so that the socket never becomes "stderr" */
+    fd = open("/dev/null", O_RDWR);
+  } while (fd >= 0 && fd <= 2);
+  if (fd > 2) close(fd);
+}
+
+static int serve(void) {
   while (!stop_flag) {
-    unsigned char buf[64], out[HELI_PKT_SIZE];
+    unsigned char buf[64];
     struct sockaddr_in from;
     socklen_t flen = sizeof from;
-    heli_packet p, r;
-    ssize_t n = recvfrom(fd, buf, sizeof buf, 0, (struct sockaddr *)&from, &flen);
+    struct pollfd pfd;
+    ssize_t n;
     int rc;
+    pfd.fd = sock;
+    pfd.events = POLLIN;
+    pfd.revents = 0;
+    rc = poll(&pfd, 1, watchdog_poll_ms());
+    if (rc < 0 && errno == EINTR) continue;
+    if (rc < 0) {
+      fprintf(stderr, "heli_plant_server: poll: %s\n", strerror(errno));
+      return 1;
+    }
+    (void)watchdog_poll_ms(); /* a packet after the deadline comes after the watchdog */
+    if (rc == 0) continue;
+    n = recvfrom(sock, buf, sizeof buf, 0, (struct sockaddr *)&from, &flen);
+    if (n < 0 && (errno == EINTR || errno == EAGAIN)) continue;
     if (n < 0) {
-      if (errno == EINTR) continue;
       fprintf(stderr, "heli_plant_server: recvfrom: %s\n", strerror(errno));
       return 1;
     }
-    rc = heli_packet_decode(buf, (size_t)n, &p);
-    if (rc != HELI_PKT_OK) {
-      bad++;
-      continue;
-    }
-    memset(&r, 0, sizeof r);
-    r.type = HELI_PKT_COUNTS;
-    r.seq = p.seq;
-    switch (p.type) {
-      case HELI_PKT_HELLO:
-        if (heli_plant_model_init(&plant, sc.x0, sc.pp, p.u.hello.period, (int)p.u.hello.substeps, &enc) != 0) {
-          bad++;
-          continue;
-        }
-        running = 1;
-        samples = volts_pkts = dropped = 0;
-        last_dac[0] = last_dac[1] = 0.0;
-        break;
-      case HELI_PKT_SAMPLE:
-        if (!running) {
-          bad++;
-          continue;
-        }
-        samples++;
-        if (die_at >= 0 && p.u.sample.k >= die_at) { /* TEST HOOK: a plant process that dies */
-          fprintf(stderr, "heli_plant_server: TEST HOOK --die-at: killing myself at sample %ld\n",
-                  (long)p.u.sample.k);
-          raise(SIGKILL);
-        }
-        if (mute_at >= 0 && p.u.sample.k >= mute_at) { /* TEST HOOK: stops answering (I/O timeout) */
-          dropped++;
-          continue;
-        }
-        if (drop_every > 0 && samples % drop_every == 0) {
-          dropped++;
-          continue;
-        }
-        if (heli_plant_model_advance_to(&plant, (long)p.u.sample.k, HELI_PKT_MAX_ADVANCE) != 0) {
-          fprintf(stderr, "heli_plant_server: plant integration failed at sample %ld\n", plant.k);
-          continue; /* no reply: the client counts it lost and stops */
-        }
-        break;
-      case HELI_PKT_VOLTS:
-        if (running) heli_plant_model_set_dac(&plant, p.u.volts.dac);
-        last_dac[0] = p.u.volts.dac[0];
-        last_dac[1] = p.u.volts.dac[1];
-        volts_pkts++;
-        continue;
-      case HELI_PKT_BYE:
-        fprintf(stderr,
-                "heli_plant_server: run ended: %ld samples (%ld dropped), %ld volts packets, %ld bad, "
-                "last DAC volts %g %g\n",
-                samples, dropped, volts_pkts, bad, last_dac[0], last_dac[1]);
-        running = 0;
-        if (once) stop_flag = 1;
-        continue;
-      default: bad++; continue;
-    }
-    heli_plant_model_counts(&plant, r.u.counts.count);
-    if (jump_at >= 0 && plant.k >= jump_at) { /* TEST HOOK: encoder jump, saturated to the int32 range */
-      long long c = (long long)r.u.counts.count[0] + jump_counts;
-      if (c > INT32_MAX) c = INT32_MAX;
-      if (c < INT32_MIN) c = INT32_MIN;
-      r.u.counts.count[0] = (int32_t)c;
-    }
-    r.u.counts.k = plant.k;
-    heli_packet_encode(&r, out);
-    if (sendto(fd, out, sizeof out, 0, (struct sockaddr *)&from, flen) < 0)
-      fprintf(stderr, "heli_plant_server: sendto: %s\n", strerror(errno));
+    if (flen != sizeof from || from.sin_family != AF_INET) continue;
+    on_packet(buf, (size_t)n, &from);
   }
-  fprintf(stderr, "heli_plant_server: exit: last DAC volts %g %g (%ld volts packets)\n", last_dac[0], last_dac[1],
-          volts_pkts);
-  close(fd);
   return 0;
+}
+
+int main(int argc, char **argv) {
+  int rc;
+  install_signals();
+  if (parse_args(argc, argv) != 0) return 2;
+  if ((rc = setup()) != 0) return rc;
+  printf("heli_plant_server: listening on 127.0.0.1:%u\n", port_bound);
+  fflush(stdout);
+  rc = serve();
+  if (run.running) {
+    run.running = 0;
+    run.ended_by = "exit";
+  }
+  write_report();
+  fprintf(stderr,
+          "heli_plant_server: exit: %ld runs, %ld bad, %ld from other senders ignored, %ld refused HELLOs, "
+          "watchdog fired %ld times, last DAC volts %g %g (%ld volts packets)\n",
+          tot.runs, tot.bad, tot.foreign, tot.refused_hellos, tot.wd_fired, run.last_dac[0], run.last_dac[1],
+          run.volts_pkts);
+  close(sock);
+  return rc;
 }
