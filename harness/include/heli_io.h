@@ -13,9 +13,12 @@
  *            board's hardware clock (hil_task_read_encoder), the loop does not
  *            sleep. NOT RUN ON HARDWARE.
  *
- * Calls, in this order: open -> { read_encoders(k) -> write_dac }* ->
- * safe_stop -> close. Every function returns HELI_IO_OK (0) or a negative
- * HELI_IO_ERR_* code and leaves a description in io->msg.
+ * Calls, in this order: open -> [start] -> { read_encoders(k) -> write_dac }*
+ * -> safe_stop -> close. open reaches the device without driving it (the
+ * fail-fast start-up check; heli_rig runs its gain check between open and
+ * start); start (optional, NULL: nothing to do) arms it right before the
+ * loop. Every function returns HELI_IO_OK (0) or a negative HELI_IO_ERR_*
+ * code and leaves a description in io->msg.
  *
  * Units: read_encoders gives raw counts (encoder 0 = pitch, 1 = yaw);
  * heli_io_write_volts takes MOTOR volts (channel 0 = pitch motor, 1 = yaw
@@ -48,7 +51,8 @@
  *       SAMPLE (client->server): i64 sample index k, 8 bytes 0. Server
  *              advances its plant (volts held) to t = k T and replies
  *              COUNTS. (k never goes back; one request advances at most
- *              HELI_SRV_MAX_STEPS / substeps periods: a bounded cost.)
+ *              HELI_SRV_MAX_STEPS / substeps periods: a bounded cost. A
+ *              COUNTS whose k is not the requested one is a protocol error.)
  *       VOLTS  (client->server): f64 dac_p, f64 dac_y (DAC volts; the server
  *              multiplies by the cable gain, i.e. models the amplifier).
  *              No reply (fire and forget, like a DAC write).
@@ -61,7 +65,11 @@
  *       COUNTS (server->client): i32 count_p, i32 count_y, i64 sample index.
  *
  * A read is SAMPLE(k) then waiting up to rig.udp_timeout_ms for COUNTS with
- * the same seq. Counted by the client: lost (no matching reply in time, or
+ * the same seq and, SAFETY, the requested k (a matching seq with another k,
+ * or a HELLO reply with k != 0, fails the read/open: the server is not
+ * the plant of this run or skipped samples). The socket is connect()ed, so
+ * the kernel drops datagrams from any other sender. Counted by the client:
+ * lost (no matching reply in time, or
  * the peer refused: ECONNREFUSED), late (a reply with an older seq), out of
  * sequence (a reply with a newer seq or an unexpected type), bad (fails to
  * decode: size, magic, version, layout, type, non-finite volts). On a lost
@@ -72,6 +80,7 @@
 #ifndef HELI_IO_H
 #define HELI_IO_H
 
+#include <signal.h> /* sig_atomic_t */
 #include <stddef.h>
 #include <stdint.h>
 
@@ -102,6 +111,9 @@ typedef struct {
   int sim_substeps;        /* sub-steps of heli_plant_rk4 per period */
   const char *card_type;   /* quanser: e.g. "q8_usb" */
   const char *card_id;     /* quanser: e.g. "0" */
+  /* heli_rig's stop flag (NULL: none): start-up waits (the udp HELLO
+   * retries) give up when it is set, so a stop signal is not held up. */
+  const volatile sig_atomic_t *stop;
 } heli_io_config;
 
 /* Counters every backend keeps (zero where not applicable). */
@@ -121,6 +133,8 @@ typedef struct {
   int (*write_dac)(heli_io *io, const double dac[2]);
   int (*safe_stop)(heli_io *io); /* writes 0 V (DAC) on every motor channel */
   void (*close)(heli_io *io);
+  int (*start)(heli_io *io, const heli_io_config *cfg); /* NULL: nothing to arm. On an error the
+                                                          * backend has written 0 V and closed itself */
 } heli_io_ops;
 
 struct heli_io {
@@ -147,6 +161,7 @@ void heli_io_motor_to_dac(const double motor[2], double dac[2]);
 
 /* Thin wrappers that keep io->last_* and io->stats.reads/writes. */
 int heli_io_open(heli_io *io, const heli_io_ops *ops, const heli_io_config *cfg);
+int heli_io_start(heli_io *io, const heli_io_config *cfg); /* on an error: io is closed (opened = 0) */
 int heli_io_read(heli_io *io, long k, int32_t counts[2]);
 int heli_io_write_volts(heli_io *io, const double motor[2]);
 int heli_io_safe_stop(heli_io *io);

@@ -43,6 +43,14 @@ int heli_io_open(heli_io *io, const heli_io_ops *ops, const heli_io_config *cfg)
   return rc;
 }
 
+int heli_io_start(heli_io *io, const heli_io_config *cfg) {
+  int rc;
+  if (!io->opened || !io->ops->start) return HELI_IO_OK;
+  rc = io->ops->start(io, cfg);
+  if (rc != HELI_IO_OK) io->opened = 0; /* the backend wrote 0 V and closed itself */
+  return rc;
+}
+
 int heli_io_read(heli_io *io, long k, int32_t counts[2]) {
   int rc = io->ops->read_encoders(io, k, counts);
   if (rc == HELI_IO_OK) io->stats.reads++;

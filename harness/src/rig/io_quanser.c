@@ -15,7 +15,10 @@
  *          hil_set_analog_output_ranges(ao 0,1: +-HELI_RIG_DAC_MAX)
  *          hil_write_analog(ao 0,1: 0 V)
  *          hil_watchdog_set_analog_expiration_state(ao 0,1: 0 V)   SAFETY
- *          hil_watchdog_start(timeout)                             SAFETY
+ *   (heli_rig's start-up gain check runs here: the card is open, at 0 V,
+ *    nothing armed, so a long check cannot expire the watchdog or overflow
+ *    the task buffer)
+ *   start: hil_watchdog_start(timeout)                             SAFETY
  *          hil_task_create_encoder_reader(buffer, enc 0,1)
  *          hil_task_start(task, HARDWARE_CLOCK_0, rate, -1 = run until stopped)
  *   loop:  hil_task_read_encoder(task, 1 sample)   blocks until the next sample
@@ -23,7 +26,7 @@
  *          hil_watchdog_reload                     0 = expired -> fault
  *   safe_stop: hil_write_analog(ao 0,1: 0 V)       SAFETY: the last write
  *   close: hil_task_stop, hil_task_delete, hil_watchdog_stop, hil_watchdog_clear, hil_close
- * A failure inside open runs the same teardown for what was set up.
+ * A failure inside open or start runs the same teardown for what was set up.
  *
  * Choices: watchdog timeout = 10 sample periods, at least 10 ms (the outputs
  * go to 0 V if the loop stalls for that long); task buffer = 1 % of a second
@@ -91,6 +94,15 @@ static void q_teardown(void) {
   memset(&qctx, 0, sizeof qctx);
 }
 
+static int q_fail(heli_io *io, const char *what, t_error e) {
+  static const t_double zero_v[2] = {0.0, 0.0};
+  q_msg(io, what, e);
+  if (qctx.card_open) hil_write_analog(qctx.card, q_ao, 2, zero_v); /* SAFETY: 0 V */
+  q_teardown();
+  io->ctx = NULL;
+  return HELI_IO_ERR_OPEN;
+}
+
 static int q_open(heli_io *io, const heli_io_config *cfg) {
   const t_encoder_quadrature_mode quad[2] = {ENCODER_QUADRATURE_4X, ENCODER_QUADRATURE_4X};
   const t_int32 zero_counts[2] = {0, 0};
@@ -98,48 +110,44 @@ static int q_open(heli_io *io, const heli_io_config *cfg) {
   const t_double hi[2] = {HELI_RIG_DAC_MAX, HELI_RIG_DAC_MAX};
   const t_double zero_v[2] = {0.0, 0.0};
   const t_uint wd_ch[2] = {0, 1};
-  double rate = 1.0 / cfg->period;
   double wd_timeout = 10.0 * cfg->period;
-  t_uint32 buffer = (t_uint32)(rate * 0.01);
   t_error e;
-  const char *what;
   if (wd_timeout < 0.01) wd_timeout = 0.01;
-  if (buffer < 2) buffer = 2;
   memset(&qctx, 0, sizeof qctx);
   qctx.wd_timeout_s = wd_timeout; /* after the memset (review) */
   io->ctx = &qctx;
 
-  what = "hil_open";
   e = hil_open(cfg->card_type ? cfg->card_type : "q8_usb", cfg->card_id ? cfg->card_id : "0", &qctx.card);
-  if (e < 0) goto fail;
+  if (e < 0) return q_fail(io, "hil_open", e);
   qctx.card_open = 1;
-  what = "hil_set_encoder_quadrature_mode";
-  if ((e = hil_set_encoder_quadrature_mode(qctx.card, q_enc, 2, quad)) < 0) goto fail;
-  what = "hil_set_encoder_counts";
-  if ((e = hil_set_encoder_counts(qctx.card, q_enc, 2, zero_counts)) < 0) goto fail;
-  what = "hil_set_analog_output_ranges";
-  if ((e = hil_set_analog_output_ranges(qctx.card, q_ao, 2, lo, hi)) < 0) goto fail;
-  what = "hil_write_analog";
-  if ((e = hil_write_analog(qctx.card, q_ao, 2, zero_v)) < 0) goto fail;
+  if ((e = hil_set_encoder_quadrature_mode(qctx.card, q_enc, 2, quad)) < 0)
+    return q_fail(io, "hil_set_encoder_quadrature_mode", e);
+  if ((e = hil_set_encoder_counts(qctx.card, q_enc, 2, zero_counts)) < 0)
+    return q_fail(io, "hil_set_encoder_counts", e);
+  if ((e = hil_set_analog_output_ranges(qctx.card, q_ao, 2, lo, hi)) < 0)
+    return q_fail(io, "hil_set_analog_output_ranges", e);
+  if ((e = hil_write_analog(qctx.card, q_ao, 2, zero_v)) < 0) return q_fail(io, "hil_write_analog", e);
   /* SAFETY: the board forces 0 V when the loop stops reloading the watchdog */
-  what = "hil_watchdog_set_analog_expiration_state";
-  if ((e = hil_watchdog_set_analog_expiration_state(qctx.card, wd_ch, 2, zero_v)) < 0) goto fail;
-  what = "hil_watchdog_start";
-  if ((e = hil_watchdog_start(qctx.card, wd_timeout)) < 0) goto fail;
+  if ((e = hil_watchdog_set_analog_expiration_state(qctx.card, wd_ch, 2, zero_v)) < 0)
+    return q_fail(io, "hil_watchdog_set_analog_expiration_state", e);
+  return HELI_IO_OK;
+}
+
+/* Arm the watchdog and start the clock: right before the loop's first read. */
+static int q_start(heli_io *io, const heli_io_config *cfg) {
+  double rate = 1.0 / cfg->period;
+  t_uint32 buffer = (t_uint32)(rate * 0.01);
+  t_error e;
+  if (buffer < 2) buffer = 2;
+  if ((e = hil_watchdog_start(qctx.card, qctx.wd_timeout_s)) < 0) return q_fail(io, "hil_watchdog_start", e);
   qctx.watchdog_started = 1;
-  what = "hil_task_create_encoder_reader";
-  if ((e = hil_task_create_encoder_reader(qctx.card, buffer, q_enc, 2, &qctx.task)) < 0) goto fail;
+  if ((e = hil_task_create_encoder_reader(qctx.card, buffer, q_enc, 2, &qctx.task)) < 0)
+    return q_fail(io, "hil_task_create_encoder_reader", e);
   qctx.task_created = 1;
-  what = "hil_task_start";
-  if ((e = hil_task_start(qctx.task, HARDWARE_CLOCK_0, rate, (t_uint32)-1)) < 0) goto fail;
+  if ((e = hil_task_start(qctx.task, HARDWARE_CLOCK_0, rate, (t_uint32)-1)) < 0)
+    return q_fail(io, "hil_task_start", e);
   qctx.task_started = 1;
   return HELI_IO_OK;
-fail:
-  q_msg(io, what, e);
-  if (qctx.card_open) hil_write_analog(qctx.card, q_ao, 2, zero_v); /* SAFETY: 0 V */
-  q_teardown();
-  io->ctx = NULL;
-  return HELI_IO_ERR_OPEN;
 }
 
 static int q_read(heli_io *io, long k, int32_t counts[2]) {
@@ -196,7 +204,7 @@ static void q_close(heli_io *io) {
   io->ctx = NULL;
 }
 
-static const heli_io_ops q_ops = {"quanser", 1, q_open, q_read, q_write, q_safe_stop, q_close};
+static const heli_io_ops q_ops = {"quanser", 1, q_open, q_read, q_write, q_safe_stop, q_close, q_start};
 
 const heli_io_ops *heli_io_quanser_ops(void) { return &q_ops; }
 

@@ -45,4 +45,4 @@ static int sim_safe_stop(heli_io *io) {
 
 static void sim_close(heli_io *io) { io->ctx = NULL; }
 
-const heli_io_ops heli_io_sim_ops = {"sim", 0, sim_open, sim_read, sim_write, sim_safe_stop, sim_close};
+const heli_io_ops heli_io_sim_ops = {"sim", 0, sim_open, sim_read, sim_write, sim_safe_stop, sim_close, NULL};

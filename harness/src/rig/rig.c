@@ -302,6 +302,7 @@ int heli_rig_run(const heli_rig_options *opt, heli_rig_result *res) {
   cfg.sim_substeps = HELI_IO_SIM_SUBSTEPS;
   cfg.card_type = opt->card_type;
   cfg.card_id = opt->card_id;
+  cfg.stop = &stop_signal; /* the udp HELLO retries give up on a stop signal */
 
   if (opt->log_path) {
     log_file = fopen(opt->log_path, "w");
@@ -354,6 +355,12 @@ int heli_rig_run(const heli_rig_options *opt, heli_rig_result *res) {
   if (rc != HELI_IO_OK) {
     cause = HELI_RIG_FAULT_OPEN;
     snprintf(res->msg, sizeof res->msg, "backend %s: %s", ops->name, io.msg);
+    goto safe_stop;
+  }
+  rc = heli_io_start(&io, &cfg); /* udp: the run's HELLO; quanser: watchdog and clock */
+  if (rc != HELI_IO_OK) {
+    cause = stop_signal ? HELI_RIG_END_SIGNAL : HELI_RIG_FAULT_OPEN;
+    snprintf(res->msg, sizeof res->msg, "backend %s: start: %s", ops->name, io.msg);
     goto safe_stop;
   }
   fprintf(stderr, "heli_rig: backend %s, %.6g Hz, run time %.6g s\n", ops->name, 1.0 / T, run_time);
