@@ -163,6 +163,16 @@ def start_server(bindir: Path, scenario: Path, *extra: str, **popen: object) -> 
     return p, int(m.group(1))
 
 
+def wait_for_rows(log: Path, proc: subprocess.Popen[str], rows: int = 100, limit_s: float = 60.0) -> None:
+    """Wait until the loop has logged some periods (a signal then hits the loop, not the start-up)."""
+    t_end = time.monotonic() + limit_s
+    while time.monotonic() < t_end and proc.poll() is None:
+        if log.exists() and log.read_bytes().count(b"\n") > rows:
+            return
+        time.sleep(0.05)
+    raise AssertionError(f"heli_rig logged fewer than {rows} rows in {limit_s} s (exit {proc.poll()})")
+
+
 # ------------------------------------------------------------------ closed loop
 
 def test_sim_backend_tracks_5s(bindir: Path, scenario: Path, tmp_path: Path) -> None:
@@ -272,7 +282,7 @@ def test_sigint_makes_a_safe_stop_and_flushes_the_log(bindir: Path, tmp_path: Pa
     rig = subprocess.Popen([str(bindir / "heli_rig"), str(scenario), "--log", str(log)],
                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
-        time.sleep(1.2)
+        wait_for_rows(log, rig, rows=600)
         rig.send_signal(signal.SIGINT)
         _, err = rig.communicate(timeout=20)
     finally:
@@ -295,7 +305,7 @@ def test_sigterm_sighup_make_a_safe_stop(bindir: Path, tmp_path: Path, sig: int)
     rig = subprocess.Popen([str(bindir / "heli_rig"), str(scenario), "--log", str(log)],
                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
-        time.sleep(0.5)
+        wait_for_rows(log, rig)
         rig.send_signal(sig)
         rig.communicate(timeout=20)
     finally:

@@ -162,7 +162,10 @@ def test_refusal_and_override_heli_rig(rig: Path, tmp_path: Path) -> None:
     assert r.returncode == EXIT_USAGE
     assert "heli_rig: refusing: timing.ts = 9.9 s holds psi = 100, but 1000 Hz with the velocity filter" in r.stderr
     assert "carries at most psi = 1.3" in r.stderr and "--allow-unsafe-gain overrides" in r.stderr
-    assert not log.exists() and "backend" not in r.stderr  # nothing opened, no log, no motor driven
+    # the log and the backend are opened first (they fail fast, the check can take seconds); on the refusal the
+    # backend is closed at 0 V before any period ran and the log heli_rig created is removed: nothing started
+    assert not log.exists() and not Path(str(log) + ".stats.json").exists()
+    assert "safe stop (0 V written, no period run): refused" in r.stderr and "backend sim, 1000 Hz" not in r.stderr
     r = run([rig, paper, "--run-time", "0.5", "--no-realtime", "--log", log, "--allow-unsafe-gain"])
     assert r.returncode == EXIT_OK, r.stderr
     assert "WARNING: unsafe gain override" in r.stderr

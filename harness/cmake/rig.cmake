@@ -25,7 +25,8 @@ set(QUANSER_SDK_DIR "" CACHE PATH "Quanser HIL SDK / QUARC directory holding hil
 
 function(heli_rig_executable name)
   # heli_rig_executable(<name> <quanser: ON|OFF> [include dir] [extra sources/libs...])
-  add_executable(${name} ${HELI_RIG_DIR}/rig_main.c ${HELI_RIG_DIR}/rig.c ${HELI_RIG_DIR}/io_quanser.c ${ARGN})
+  add_executable(${name} ${HELI_RIG_DIR}/rig_main.c ${HELI_RIG_DIR}/rig.c ${HELI_RIG_DIR}/rig_log.c
+                 ${HELI_RIG_DIR}/rig_stats.c ${HELI_RIG_DIR}/rig_signals.c ${HELI_RIG_DIR}/io_quanser.c ${ARGN})
   target_link_libraries(${name} PRIVATE heli_rig_common)
   set_target_properties(${name} PROPERTIES C_STANDARD 11 C_STANDARD_REQUIRED ON C_EXTENSIONS OFF)
 endfunction()

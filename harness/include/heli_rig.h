@@ -13,18 +13,30 @@
  *   heli_law_integrate(T * periods until the next sample)
  *   log row -> ring
  * Exit (any cause): write 0 V (the last write), log that write as a row
- * (row_kind 1), stop the backend, flush the log, print the cause and the
- * timing statistics.
+ * (row_kind 1), stop the backend, flush the log, write <log>.stats.json,
+ * then print the cause and the timing statistics (a failing stderr cannot
+ * change the outcome).
+ *
+ * Start-up, in this order (each phase is named in the stats as "phase"):
+ * configuration -> log opened and its header written -> log writer thread ->
+ * backend opened (udp: the server answered a HELLO; quanser: card opened,
+ * 0 V written, watchdog not yet armed) -> the gain check (heli_rig_gate, in
+ * its own thread: a stop signal ends the wait at once) -> mlockall/SCHED_FIFO
+ * -> backend started (udp: the run's HELLO; quanser: watchdog and clock) ->
+ * the loop. A stop signal at any point leads to the same safe stop.
  */
 #ifndef HELI_RIG_H
 #define HELI_RIG_H
+
+#include <signal.h> /* sig_atomic_t */
+#include <stddef.h>
 
 #include "heli_io.h"
 
 /* Why the loop ended. */
 enum {
   HELI_RIG_END_RUN_TIME = 0,  /* normal: rig.run_time_s reached (exit 0) */
-  HELI_RIG_END_SIGNAL = 1,    /* SIGINT / SIGTERM / SIGHUP (exit 128 + signal) */
+  HELI_RIG_END_SIGNAL = 1,    /* a stop signal (heli_rig_install_signals; exit 128 + signal) */
   HELI_RIG_FAULT_NONFINITE = 2, /* a reading or the law's output is NaN/Inf */
   HELI_RIG_FAULT_ANGLE = 3,   /* |theta| or |psi| beyond rig.*_limit_deg */
   HELI_RIG_FAULT_RATE = 4,    /* a rate beyond rig.rate_limit_deg_s */
@@ -33,7 +45,19 @@ enum {
   HELI_RIG_FAULT_LAW = 7,     /* heli_law_step returned an error */
   HELI_RIG_FAULT_OPEN = 8,    /* the backend could not be opened (no motor was driven) */
   HELI_RIG_FAULT_JUMP = 9,    /* an encoder moved farther in one period than the rig physically can */
-  HELI_RIG_FAULT_LOG = 10     /* the log file could not be written (disk full, I/O error) */
+  HELI_RIG_FAULT_LOG = 10,    /* the log could not be written (disk full, EFBIG, EPIPE, I/O error) */
+  HELI_RIG_REFUSED = 11       /* a start-up check refused to run (the gain check; exit 2, no period run) */
+};
+
+/* Where heli_rig_run was when it stopped (stats "phase"). */
+enum {
+  HELI_RIG_PHASE_CONFIG = 0,
+  HELI_RIG_PHASE_LOG = 1,           /* opening the log, starting its writer */
+  HELI_RIG_PHASE_BACKEND_OPEN = 2,
+  HELI_RIG_PHASE_GAIN_CHECK = 3,
+  HELI_RIG_PHASE_REALTIME = 4,      /* mlockall, SCHED_FIFO */
+  HELI_RIG_PHASE_BACKEND_START = 5,
+  HELI_RIG_PHASE_LOOP = 6
 };
 
 /* Process exit codes of heli_rig. */
@@ -41,6 +65,21 @@ enum {
 #define HELI_RIG_EXIT_FAULT 1    /* a fault ended the run, safe stop done */
 #define HELI_RIG_EXIT_USAGE 2    /* bad command line or configuration, nothing started */
 #define HELI_RIG_EXIT_SIGNAL_BASE 128 /* + signal number: stopped by a signal, safe stop done */
+
+struct cJSON;
+
+/* SAFETY: the start-up gain check (heli_limit.h), supplied by the caller
+ * (rig_main.c). heli_rig_run calls check after the fail-fast start-up checks
+ * (log, backend open) and before the loop, in a thread of its own with the
+ * stop signals blocked: a stop signal ends the wait at once (the abandoned
+ * check ends with the process). check returns 0 to run, 1 to refuse (exit 2),
+ * -1 on an error (exit 2), and prints its own messages. stats adds the check's
+ * record to <log>.stats.json (completed = 0: the check did not finish). */
+typedef struct {
+  int (*check)(void *ctx, const heli_scenario *sc, int backend, double period, double run_time);
+  void (*stats)(void *ctx, struct cJSON *root, int completed);
+  void *ctx;
+} heli_rig_gate;
 
 typedef struct {
   const char *config;    /* scenario JSON */
@@ -52,11 +91,15 @@ typedef struct {
   int no_realtime;       /* 1: skip mlockall and SCHED_FIFO whatever the scenario says */
   const char *card_type; /* quanser */
   const char *card_id;
+  const heli_rig_gate *gate; /* the start-up gain check; NULL: none */
 } heli_rig_options;
 
 typedef struct {
   int cause;                /* HELI_RIG_END_* / HELI_RIG_FAULT_* */
   int signal;               /* the signal number for HELI_RIG_END_SIGNAL */
+  int phase;                /* HELI_RIG_PHASE_* at the stop */
+  int exit_code;            /* what heli_rig_run returned */
+  int gate_completed;       /* 1: the gain check ran to its end */
   char msg[512];            /* human-readable cause */
   long periods;             /* control periods executed */
   long overruns;            /* missed periods (skipped) */
@@ -74,11 +117,33 @@ typedef struct {
 
 const char *heli_rig_cause_name(int cause);
 
-/* SAFETY: SIGINT/SIGTERM/SIGHUP set a flag that the loop turns into a safe stop.
- * Call first thing in main (before the start-up checks) so that a signal that
- * arrives during start-up is not lost: the loop then stops at its first period,
- * writing 0 V. heli_rig_run installs them too. */
+const char *heli_rig_phase_name(int phase);
+
+/* ---- signals (rig_signals.c; the policy is in harness/README-rig.md) ----
+ * SAFETY: every catchable signal whose default action ends the process
+ * (SIGHUP, SIGINT, SIGQUIT, SIGTERM, SIGUSR1, SIGUSR2, SIGALRM, SIGVTALRM,
+ * SIGPROF, SIGXCPU, SIGIO (= SIGPOLL), SIGPWR, SIGSTKFLT, SIGRTMIN..SIGRTMAX) sets a
+ * flag (the first signal wins) that heli_rig_run turns into its safe stop;
+ * SIGPIPE and SIGXFSZ are ignored (EPIPE / EFBIG are handled as log faults);
+ * the stop signals are unblocked. Call first thing in main, so that a signal
+ * during start-up is not lost; heli_rig_run installs them too. */
 void heli_rig_install_signals(void);
+
+/* 0, or the first stop signal received. */
+int heli_rig_stop_signal(void);
+
+/* The flag itself (for a backend's interruptible start-up waits). */
+const volatile sig_atomic_t *heli_rig_stop_flag(void);
+
+/* 1 if sig is one of the caught stop signals. */
+int heli_rig_is_stop_signal(int sig);
+
+/* Keep fds 0, 1, 2 open (on /dev/null when closed), so that a log file is
+ * never opened as "stderr". */
+void heli_rig_guard_std_fds(void);
+
+/* "SIGINT", "SIGRTMIN+3", "signal 99" (into buf). */
+const char *heli_rig_signal_name(int sig, char *buf, size_t len);
 
 /* Run the loop. Returns the process exit code (HELI_RIG_EXIT_*); res gets
  * the details. Prints the cause and the statistics on stderr. */

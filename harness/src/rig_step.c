@@ -133,6 +133,7 @@ const char *heli_rig_cause_name(int cause) {
     case HELI_RIG_FAULT_OPEN: return "open";
     case HELI_RIG_FAULT_JUMP: return "encoder_jump";
     case HELI_RIG_FAULT_LOG: return "log";
+    case HELI_RIG_REFUSED: return "refused";
     default: return "unknown";
   }
 }
