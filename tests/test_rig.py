@@ -143,14 +143,34 @@ def run(cmd: list[str], timeout: float = 60.0, env: dict | None = None) -> subpr
                           env={**os.environ, **(env or {})})
 
 
-def start_server(bindir: Path, scenario: Path, *extra: str) -> tuple[subprocess.Popen[str], int]:
-    """Start heli_plant_server on a free loopback port; return the process and the port."""
-    p = subprocess.Popen([str(bindir / "heli_plant_server"), str(scenario), "--port", "0", *extra],
-                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+#: The plant server's watchdog for tests that are not about it: 2000 periods (2 s at 1 kHz). A loaded
+#: 2-core CI machine can stall even a SCHED_FIFO rig for 10 ms (the default, like the Quanser card's),
+#: which ends the run; tests/test_rig_signals.py tests the watchdog at its default.
+TEST_WATCHDOG = ("--watchdog-periods", "2000")
+
+
+def start_server(bindir: Path, scenario: Path, *extra: str, **popen: object) -> tuple[subprocess.Popen[str], int]:
+    """Start heli_plant_server on a free loopback port; return the process and the port.
+
+    Unless ``extra`` sets ``--watchdog-periods``, the server gets the generous :data:`TEST_WATCHDOG`.
+    """
+    wd = () if "--watchdog-periods" in extra else TEST_WATCHDOG
+    p = subprocess.Popen([str(bindir / "heli_plant_server"), str(scenario), "--port", "0", *wd, *extra],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **popen)
     line = p.stdout.readline()
     m = re.search(r"127\.0\.0\.1:(\d+)", line)
     assert m, f"server did not start: {line!r} {p.stderr.read() if p.poll() is not None else ''}"
     return p, int(m.group(1))
+
+
+def wait_for_rows(log: Path, proc: subprocess.Popen[str], rows: int = 100, limit_s: float = 60.0) -> None:
+    """Wait until the loop has logged some periods (a signal then hits the loop, not the start-up)."""
+    t_end = time.monotonic() + limit_s
+    while time.monotonic() < t_end and proc.poll() is None:
+        if log.exists() and log.read_bytes().count(b"\n") > rows:
+            return
+        time.sleep(0.05)
+    raise AssertionError(f"heli_rig logged fewer than {rows} rows in {limit_s} s (exit {proc.poll()})")
 
 
 # ------------------------------------------------------------------ closed loop
@@ -262,7 +282,7 @@ def test_sigint_makes_a_safe_stop_and_flushes_the_log(bindir: Path, tmp_path: Pa
     rig = subprocess.Popen([str(bindir / "heli_rig"), str(scenario), "--log", str(log)],
                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
-        time.sleep(1.2)
+        wait_for_rows(log, rig, rows=600)
         rig.send_signal(signal.SIGINT)
         _, err = rig.communicate(timeout=20)
     finally:
@@ -285,7 +305,7 @@ def test_sigterm_sighup_make_a_safe_stop(bindir: Path, tmp_path: Path, sig: int)
     rig = subprocess.Popen([str(bindir / "heli_rig"), str(scenario), "--log", str(log)],
                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
-        time.sleep(0.5)
+        wait_for_rows(log, rig)
         rig.send_signal(sig)
         rig.communicate(timeout=20)
     finally:

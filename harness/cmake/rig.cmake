@@ -16,15 +16,17 @@ add_library(heli_rig_common STATIC
   ${HELI_RIG_DIR}/io_common.c
   ${HELI_RIG_DIR}/io_sim.c
   ${HELI_RIG_DIR}/io_udp.c
+  ${HELI_RIG_DIR}/json_out.c
   ${CMAKE_CURRENT_SOURCE_DIR}/src/rig_step.c)
-target_link_libraries(heli_rig_common PUBLIC heli_core Threads::Threads m)
+target_link_libraries(heli_rig_common PUBLIC heli_core heli_cjson Threads::Threads m)
 set_target_properties(heli_rig_common PROPERTIES C_STANDARD 11 C_STANDARD_REQUIRED ON C_EXTENSIONS OFF)
 
 set(QUANSER_SDK_DIR "" CACHE PATH "Quanser HIL SDK / QUARC directory holding hil.h (empty: no quanser backend)")
 
 function(heli_rig_executable name)
   # heli_rig_executable(<name> <quanser: ON|OFF> [include dir] [extra sources/libs...])
-  add_executable(${name} ${HELI_RIG_DIR}/rig_main.c ${HELI_RIG_DIR}/rig.c ${HELI_RIG_DIR}/io_quanser.c ${ARGN})
+  add_executable(${name} ${HELI_RIG_DIR}/rig_main.c ${HELI_RIG_DIR}/rig.c ${HELI_RIG_DIR}/rig_log.c
+                 ${HELI_RIG_DIR}/rig_stats.c ${HELI_RIG_DIR}/rig_signals.c ${HELI_RIG_DIR}/io_quanser.c ${ARGN})
   target_link_libraries(${name} PRIVATE heli_rig_common)
   set_target_properties(${name} PROPERTIES C_STANDARD 11 C_STANDARD_REQUIRED ON C_EXTENSIONS OFF)
 endfunction()

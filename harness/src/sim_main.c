@@ -50,6 +50,8 @@
 
 #include <cjson/cJSON.h>
 
+#include "heli_json_out.h"
+
 #define EXIT_RUNTIME 1
 #define EXIT_USAGE 2
 #define HELI_MAX1(n) ((n) > 0 ? (n) : 1)
@@ -115,23 +117,11 @@ static void write_row(FILE *f, double t, const double *z, const heli_law *law) {
 
 /* ---- JSON output: through cJSON, so every document parses (non-finite numbers print as null) ---- */
 
-/* A number that reads back bit for bit (%.17g; cJSON's own printer rounds to 15 digits when the
- * difference is within its tolerance), null when not finite. */
-static cJSON *json_number(double x) {
-  char buf[40];
-  if (!isfinite(x)) return cJSON_CreateNull();
-  snprintf(buf, sizeof buf, "%.17g", x);
-  if (!strpbrk(buf, ".eE")) strcat(buf, ".0"); /* "-0" would read back as the integer 0 */
-  return cJSON_CreateRaw(buf);
-}
-
-static void json_add(cJSON *o, const char *name, double x) { cJSON_AddItemToObject(o, name, json_number(x)); }
+/* Numbers through heli_json_out.h: the shortest exact text, null when not finite. */
+static void json_add(cJSON *o, const char *name, double x) { (void)heli_json_add_number(o, name, x); }
 
 static void json_array(cJSON *o, const char *name, const double *v, int n) {
-  cJSON *a = cJSON_CreateArray();
-  int i;
-  for (i = 0; i < n; ++i) cJSON_AddItemToArray(a, json_number(v[i]));
-  cJSON_AddItemToObject(o, name, a);
+  (void)heli_json_add_numbers(o, name, v, n);
 }
 
 /* Print and free a document; 0 when it was written whole. */
