@@ -11,11 +11,18 @@ import time
 import traceback
 from pathlib import Path
 
-from codegen import generate as gen
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def _gen():  # noqa: ANN202 -- the module, imported late so that an error in models/ is a message too
+    from codegen import generate
+
+    return generate
 
 
 def _generate(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
+    gen = _gen()
     opts = gen.load_options()
     files, manifest = gen.render(opts)
     gen.write(files, manifest, gen.GENERATED)
@@ -26,6 +33,7 @@ def _generate(args: argparse.Namespace) -> int:
 
 
 def _check(args: argparse.Namespace) -> int:
+    gen = _gen()
     problems = gen.check(gen.GENERATED)
     if problems:
         print("codegen check: generated/ does NOT match models/:", file=sys.stderr)
@@ -85,7 +93,7 @@ def readme_with_schema(text: str) -> str:
 
 def _schema(args: argparse.Namespace) -> int:
     if args.update_readme:
-        p = gen.ROOT / "README.md"
+        p = ROOT / "README.md"
         p.write_text(readme_with_schema(p.read_text(encoding="utf-8")), encoding="utf-8")
         print(f"codegen: updated the scenario table in {p.name}")
         return 0
@@ -140,16 +148,13 @@ def model_error_message(e: BaseException) -> str:
         ``models/<file>.py:<line>: <what>`` for an error raised in model code
         (the innermost frame under models/ or codegen/), else the message.
     """
-    from models import ModelError
-    from models.scenario import ScenarioError
-
     what = str(e.args[0]) if isinstance(e, KeyError) and e.args else str(e)
-    if isinstance(e, ModelError | ScenarioError | gen.GenerateError):
+    if type(e).__name__ in ("ModelError", "ScenarioError", "GenerateError"):
         return what
     frames = []
     for fr in traceback.extract_tb(e.__traceback__):
         try:
-            rel = Path(fr.filename).resolve().relative_to(gen.ROOT).as_posix()
+            rel = Path(fr.filename).resolve().relative_to(ROOT).as_posix()
         except ValueError:
             continue
         if rel.startswith("models/"):

@@ -195,3 +195,45 @@ def test_reader_rejects_overflowing_number_naming_the_key(root, tmp_path):
     with pytest.raises(scenario.ScenarioError) as e:
         _load(tmp_path, text=text)
     assert "gamma1" in str(e.value)
+
+
+MODEL_ERRORS = [
+    # (file, old, new, what the one-line message must say)
+    ("models/plant.py", '    tau = torques(v, pp)\n',
+     '    (fy,) = _pp(pp, "F_y")\n    tau = torques(v, pp)\n',
+     ["models/plant.py:", "PP: no slot named 'F_y'", "models/params.py"]),
+    ("models/params.py", '"B_p": Param(0.800,', '"B_p": Param(float("nan"),',
+     ["models/params.py", "B_p", "not a finite"]),
+    ("models/params.py", '"J_y": Param(0.0432, "kg m^2", _QUANSER', '"J_y": Param(-0.0432, "kg m^2", _QUANSER',
+     ["models/params.py", "J_y", "must be > 0"]),
+    ("models/controller.py", '    ups1, ups2, q1, qp, q2, qy = (p(n) for n in',
+     '    bogus = undefined_gain\n    ups1, ups2, q1, qp, q2, qy = (p(n) for n in',
+     ["models/controller.py:", "NameError"]),
+    ("models/signals.py", '    ("ubar_y", "rad/s^2", "u_bar_y of (5.24)"),\n)',
+     '    ("ubar_y", "rad/s^2", "u_bar_y of (5.24)"),\n    ("V1", "1", "a slot the controller does not fill"),\n)',
+     ["models/controller.py:", "DIAG: no value for V1"]),
+    ("models/scenario.py", 'to=("PC.gamma1",)', 'to=("PC.gamma_one",)',
+     ["models/scenario.py", "PC has no slot 'gamma_one'"]),
+]
+
+
+@pytest.mark.parametrize("case", MODEL_ERRORS, ids=[c[3][1] for c in MODEL_ERRORS])
+def test_model_errors_are_one_line_messages(repo_copy, case):
+    """A mistake in models/ is exit 2 with one line naming the file and what to do; nothing is written."""
+    rel, old, new, want = case
+    p = repo_copy / rel
+    text = p.read_text()
+    assert old in text
+    p.write_text(text.replace(old, new, 1))
+    before = {f.name: f.read_bytes() for f in (repo_copy / "generated").iterdir()}
+    r = _run(repo_copy, "generate")
+    assert r.returncode == 2, r.stderr
+    assert "Traceback" not in r.stderr
+    first = r.stderr.splitlines()[0]
+    for w in want:
+        assert w in first, (w, first)
+    assert {f.name: f.read_bytes() for f in (repo_copy / "generated").iterdir()} == before
+    env = dict(os.environ, PYTHONPATH=str(repo_copy))
+    r = subprocess.run([sys.executable, "-m", "codegen", "--debug", "generate"], cwd=repo_copy, env=env,
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode != 0 and "Traceback" in r.stderr

@@ -286,6 +286,9 @@ ULP_BOUND = {
     "heli_cl_rk4": 4,
     "heli_sampled_step": 4,
     "heli_sampled_jac": 4,
+    "heli_psi": 4,
+    "heli_velfilt_coeffs": 4,
+    "heli_scenario_vectors": 2,
 }
 
 #: Fewer 50-digit points where the reference is slow (lazy numeric SymPy, ~0.2 s a point; the

@@ -29,7 +29,7 @@ import numpy as np
 import sympy as sp
 
 from codegen.exports import EXPORTS, Export, by_name
-from models import closedloop, controller, plant, reference, sampled
+from models import closedloop, controller, plant, reference, sampled, scenario, signals, timing
 from models.backend import SympyBackend
 
 #: Working precision of the reference (decimal digits).
@@ -209,6 +209,15 @@ class MpReference:
         elif name == "heli_cl_rhs":
             t, x, refp, pc, pp = args
             outs = closedloop.rhs(S, t[0], x, refp, pc, pp)
+        elif name == "heli_psi":
+            t, pc = args
+            outs = list(timing.psi_frozen(S, t[0], *signals.PC.pick(pc, "tp", "ts", "psi_kind", "psi_m")))
+        elif name == "heli_velfilt_coeffs":
+            (wc,), (zeta,), (period,) = args
+            outs = sampled.velfilt_coefficients(wc, zeta, period)
+        elif name == "heli_scenario_vectors":
+            o = scenario.to_vectors(S, args[0])
+            outs = [x for k in scenario.TARGETS for x in o[k]]
         else:
             raise KeyError(name)
         fn = _lambdify(args, [sp.sympify(o) for o in outs])

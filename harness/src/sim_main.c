@@ -190,17 +190,30 @@ typedef struct {
   double T; /* sampled: sample period, s */
 } heli_plan;
 
+/* Steps of t_end / h, or -1 when that is below one or above HELI_SIM_MAX_STEPS (the readers' bound on
+ * sim.t_end / sim.dt, which --t-end could otherwise bypass). Every message names the key to change. */
+#define HELI_SIM_MAX_STEPS 1e9
+static long count_steps(double t_end, double h, const char *what) {
+  double n = t_end / h;
+  if (!(n >= 0.5)) {
+    fprintf(stderr, "heli_sim: sim.t_end (or --t-end) = %g s is shorter than one %s of %g s\n", t_end, what, h);
+    return -1;
+  }
+  if (n > HELI_SIM_MAX_STEPS) {
+    fprintf(stderr, "heli_sim: sim.dt: t_end / %s = %.3g steps, more than %g; raise sim.dt or lower --t-end\n", what,
+            n, HELI_SIM_MAX_STEPS);
+    return -1;
+  }
+  return (long)llround(n);
+}
+
 static int make_plan(const heli_scenario *sc, double t_end, heli_plan *p) {
   double dt = sc->dt;
   p->m = 1;
   p->T = dt;
   if (!sc->sampled) {
-    p->n = (long)llround(t_end / dt);
-    if (p->n < 1) {
-      fprintf(stderr, "heli_sim: t_end = %g s is shorter than one step dt = %g s\n", t_end, dt);
-      return -1;
-    }
-    return 0;
+    p->n = count_steps(t_end, dt, "step sim.dt");
+    return p->n < 1 ? -1 : 0;
   }
   p->T = 1.0 / sc->rig.sample_rate_hz;
   p->m = (long)llround(p->T / dt);
@@ -211,12 +224,8 @@ static int make_plan(const heli_scenario *sc, double t_end, heli_plan *p) {
             sc->rig.sample_rate_hz, dt);
     return -1;
   }
-  p->n = (long)llround(t_end / p->T);
-  if (p->n < 1) {
-    fprintf(stderr, "heli_sim: t_end = %g s is shorter than one sample period %g s\n", t_end, p->T);
-    return -1;
-  }
-  return 0;
+  p->n = count_steps(t_end, p->T, "sample period 1/rig.sample_rate_hz");
+  return p->n < 1 ? -1 : 0;
 }
 
 /* Test hook (--fault-nan-at T): overwrite theta with NaN at the first state
@@ -639,12 +648,9 @@ int main(int argc, char **argv) {
       fprintf(stderr, "heli_sim: rig mode: encoder noise %g counts (seed %llu), delay %d sample%s\n", ro.noise_counts,
               ro.seed, ro.delay, ro.delay == 1 ? "" : "s");
     plan.T = T;
-    plan.n = (long)llround(sc.t_end / T);
+    plan.n = count_steps(sc.t_end, T, "sample period 1/rig.sample_rate_hz");
     plan.m = HELI_IO_SIM_SUBSTEPS;
-    if (plan.n < 1) {
-      fprintf(stderr, "heli_sim: t_end = %g s is shorter than one sample period %g s\n", sc.t_end, T);
-      return EXIT_USAGE;
-    }
+    if (plan.n < 1) return EXIT_USAGE;
   } else if (make_plan(&sc, sc.t_end, &plan) != 0) {
     return EXIT_USAGE;
   }
