@@ -268,32 +268,48 @@ def schema_header(digest: str) -> str:
     return "\n".join(lines) + "\n"
 
 
-def params_header(digest: str, default_scenario: str) -> str:
-    """``heli_params.h``: the parameter sets and rig facts, from models/params.py.
+def params_header(digest: str) -> str:
+    """``heli_params.h``: the rig facts of models/params.py (value, unit, source).
 
     Parameters
     ----------
     digest : str
         Input hash.
-    default_scenario : str
-        Path of the default scenario (validated here: bad values stop the
-        generation before anything is written).
 
     Returns
     -------
     str
         Header text.
     """
-    try:
-        vec = scenario.load_vectors(ROOT / default_scenario)
-    except scenario.ScenarioError as e:
-        raise GenerateError(f"default scenario {default_scenario}: {e}") from None
     lines = [_banner(digest), "#ifndef HELI_PARAMS_H", "#define HELI_PARAMS_H", "",
              "/* Every physical constant of the rig, from models/params.py (value, unit, source). */", ""]
     lines.append("/* Parameter sets: selected and converted by heli_scenario_vectors (models/scenario.py). */")
     lines.append("")
     for k, p in params.RIG.items():
         lines.append(f"#define HELI_RIG_{k.upper()} {_c_double(p.value)}  /* {p.unit}: {p.source} */")
+    lines += ["", "#endif /* HELI_PARAMS_H */"]
+    return "\n".join(lines) + "\n"
+
+
+def default_scenario_header(digest: str, vec: scenario.Vectors, default_scenario: str) -> str:
+    """``heli_default_scenario.h``: the default scenario's vectors as Python reads them (a test fixture).
+
+    Parameters
+    ----------
+    digest : str
+        Input hash.
+    vec : Vectors
+        The default scenario, read by :func:`models.scenario.load_vectors`.
+    default_scenario : str
+        Its path (for the comment).
+
+    Returns
+    -------
+    str
+        Header text; only the C reader's test program includes it, so that a parameter edit
+        recompiles nothing else.
+    """
+    lines = [_banner(digest), "#ifndef HELI_DEFAULT_SCENARIO_H", "#define HELI_DEFAULT_SCENARIO_H"]
     lines += ["", f"/* The default scenario ({default_scenario}) as read by models/scenario.py:",
               " * the C scenario reader is tested against these. */"]
     for name, arr in (("refp", vec.refp), ("pc", vec.pc), ("pp", vec.pp), ("x0", vec.x0)):
@@ -301,7 +317,7 @@ def params_header(digest: str, default_scenario: str) -> str:
                      + ", ".join(_c_double(x) for x in arr) + "};")
     lines.append(f"#define HELI_DEFAULT_T_END {_c_double(vec.t_end)}")
     lines.append(f"#define HELI_DEFAULT_DT {_c_double(vec.dt)}")
-    lines += ["", "#endif /* HELI_PARAMS_H */"]
+    lines += ["", "#endif /* HELI_DEFAULT_SCENARIO_H */"]
     return "\n".join(lines) + "\n"
 
 
@@ -321,7 +337,11 @@ def render(opts: dict[str, Any]) -> tuple[dict[str, str], dict[str, Any]]:
         The manifest (without the output hashes).
     """
     digest, per_file = input_hash(opts)
-    params_h = params_header(digest, opts["default_scenario"])  # validates before any C is built
+    try:  # the default scenario is validated before any C is built
+        default_vec = scenario.load_vectors(ROOT / opts["default_scenario"])
+    except scenario.ScenarioError as e:
+        raise GenerateError(f"default scenario {opts['default_scenario']}: {e}") from None
+    params_h = params_header(digest)
     funcs = {e.name: build(e, opts["casadi_options"]) for e in EXPORTS}
     files: dict[str, str] = {}
     groups: dict[str, list[Export]] = {}
@@ -344,6 +364,7 @@ def render(opts: dict[str, Any]) -> tuple[dict[str, str], dict[str, Any]]:
     files["heli_api.c"] = api.source(_banner(digest))
     files["heli_scenario_schema.h"] = schema_header(digest)
     files["heli_params.h"] = params_h
+    files["heli_default_scenario.h"] = default_scenario_header(digest, default_vec, opts["default_scenario"])
     manifest = {
         "generator": GENERATOR,
         "input_hash": digest,
@@ -369,7 +390,8 @@ def write(files: dict[str, str], manifest: dict[str, Any], out: Path = GENERATED
     manifest : dict
         Manifest without output hashes; ``outputs`` (sha256 by file) is added.
     out : Path
-        Target directory (replaced whole).
+        Target directory (replaced whole; a file whose content is unchanged keeps its time stamp, so
+        builds recompile only what changed).
     """
     out = out.resolve()
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -379,7 +401,11 @@ def write(files: dict[str, str], manifest: dict[str, Any], out: Path = GENERATED
         outputs = {}
         for name, text in sorted(files.items()):
             data = text.encode()
-            (tmp / name).write_bytes(data)
+            old_file = out / name
+            if old_file.is_file() and old_file.read_bytes() == data:
+                shutil.copy2(old_file, tmp / name)  # unchanged: keep its time stamp (no rebuild of it)
+            else:
+                (tmp / name).write_bytes(data)
             outputs[name] = hashlib.sha256(data).hexdigest()
         m = dict(manifest, outputs=outputs)
         (tmp / "manifest.json").write_text(json.dumps(m, indent=2, sort_keys=True) + "\n")

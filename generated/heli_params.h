@@ -25,13 +25,4 @@
 #define HELI_RIG_VEL_FILTER_WC 125.66370614359172  /* rad/s: Quanser derivative filter */
 #define HELI_RIG_VEL_FILTER_ZETA 0.85  /* 1: Quanser derivative filter */
 
-/* The default scenario (scenarios/paper.json) as read by models/scenario.py:
- * the C scenario reader is tested against these. */
-static const double heli_default_refp[6] = {0.2617993877991494, 0.05, 0.0, 0.17453292519943295, 0.05, 0.0};
-static const double heli_default_pc[30] = {7.0, 10.0, 7.0, 10.0, 1.0, 1.0, 0.1, 0.0, 0.0, 0.0, 0.1, 0.0, 0.0, 0.0, 0.1, 0.1, 0.0, 0.0, 0.1, 0.02, 0.02, 10.0, 24.0, 8.0, 15.0, 10.0, 9.9, 0.0, 1.0, 0.0};
-static const double heli_default_pp[14] = {0.0384, 0.0432, 0.8, 0.318, 0.204, 0.0068, 0.0219, 0.072, 1.3872, 0.186, 9.81, 24.0, 15.0, 0.0};
-static const double heli_default_x0[11] = {-0.3490658503988659, 0.0, 0.20943951023931956, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.08639157119999999, 0.0432};
-#define HELI_DEFAULT_T_END 30.0
-#define HELI_DEFAULT_DT 0.0001
-
 #endif /* HELI_PARAMS_H */

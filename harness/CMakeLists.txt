@@ -101,9 +101,8 @@ target_include_directories(heli_core PUBLIC
   "${CMAKE_CURRENT_SOURCE_DIR}/include"
   "${CMAKE_CURRENT_SOURCE_DIR}/src")
 target_compile_options(heli_core PUBLIC ${HELI_OPT_FLAGS} ${HELI_STRICT_FLAGS})
-target_compile_definitions(heli_core PUBLIC
-  HELI_MANIFEST_INPUT_HASH="${HELI_MANIFEST_INPUT_HASH}"
-  HELI_BUILD_NAME="${HELI_BUILD}")
+# (no per-edit value such as the input hash goes into the compile flags: they would rebuild everything)
+target_compile_definitions(heli_core PUBLIC HELI_BUILD_NAME="${HELI_BUILD}")
 target_link_libraries(heli_core PUBLIC m)
 set_target_properties(heli_core PROPERTIES POSITION_INDEPENDENT_CODE ON)
 

@@ -101,7 +101,7 @@ def test_drift_detected_and_fixed_by_generate(repo_copy):
     assert "models/params.py" in r.stderr
     r = _run(repo_copy, "generate")
     assert r.returncode == 0, r.stderr
-    assert "0.81" in (repo_copy / "generated" / "heli_params.h").read_text()
+    assert "0.81" in (repo_copy / "generated" / "heli_default_scenario.h").read_text()
     assert _run(repo_copy, "check").returncode == 0
 
 

@@ -230,5 +230,29 @@ def test_model_edit_drill(name: str, pristine: Path, tmp_path: Path) -> None:
     if name == "a_param_value":
         # per-file hashes: a value edit rewrites only the files whose content depends on it
         assert sorted(p for p in paths if p.startswith("generated/")) == [
-            "generated/heli_params.h", "generated/heli_scenario_vectors.c", "generated/manifest.json"], paths
+            "generated/heli_default_scenario.h", "generated/heli_scenario_vectors.c", "generated/manifest.json"], paths
     print(f"{name}: generate {t_gen:.2f} s, heli_sim build {t_build:.1f} s")
+
+
+def test_param_edit_recompiles_only_what_changed(pristine: Path, tmp_path: Path) -> None:
+    """Per-file hashes end to end: after a value edit, make generate touches only the files whose content changed
+    (the rest keep their time stamps), so the incremental build compiles only what uses the value."""
+    repo = tmp_path / "repo"
+    subprocess.run(["git", "clone", "-q", str(pristine), str(repo)], check=True, capture_output=True)
+    build = repo / "build" / "equiv"
+    for cmd in (["cmake", "-S", "harness", "-B", str(build), "-DHELI_BUILD=equiv"], ["cmake", "--build", str(build),
+                                                                                     "-j2"]):
+        r = _run(cmd, repo)
+        assert r.returncode == 0, r.stdout + r.stderr
+    edit_param_value(repo)
+    assert _run([PY, "-m", "codegen", "generate"], repo).returncode == 0
+    t0 = time.perf_counter()
+    r = _run(["cmake", "--build", str(build), "-j2"], repo)
+    took = time.perf_counter() - t0
+    assert r.returncode == 0, r.stdout + r.stderr
+    compiled = sorted({ln.rsplit("/", 1)[-1].removesuffix(".o") for ln in r.stdout.splitlines()
+                       if "Building C object" in ln})
+    print(f"incremental rebuild after a value edit: {took:.1f} s, compiled {compiled}")
+    # the conversion that holds the value, and the two test programs that include the default scenario
+    assert set(compiled) <= {"heli_scenario_vectors.c", "test_scenario.c", "hil_double.c"}, compiled
+    assert "heli_scenario_vectors.c" in compiled

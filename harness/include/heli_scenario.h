@@ -16,7 +16,7 @@ enum { HELI_BACKEND_SIM = 0, HELI_BACKEND_UDP = 1, HELI_BACKEND_QUANSER = 2 };
 
 typedef struct {
   char name[128];
-  int param_set;                 /* index into heli_param_set_names (heli_params.h) */
+  int param_set;                 /* index of the plant.parameter_set choice (heli_scenario_schema.h) */
   double refp[HELI_NREFP];       /* REFP, SI */
   double pc[HELI_NPC];           /* PC */
   double pp[HELI_NPP];           /* PP */

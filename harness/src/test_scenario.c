@@ -1,7 +1,7 @@
 /*
  * heli_test_scenario PAPER.json: the C reader on the default scenario gives
  * vectors bit-identical to the ones Python computed (heli_default_* of
- * generated/heli_params.h), and heli_scenario_parse rejects bad text with a
+ * generated/heli_default_scenario.h), and heli_scenario_parse rejects bad text with a
  * message naming the key; the law refuses non-finite input and leaves 0 V.
  * Exit 0 when every check passes.
  *
@@ -22,6 +22,7 @@
 #include "common.h"
 
 #include "heli_law.h"
+#include "heli_default_scenario.h"
 #include "heli_params.h"
 #include "heli_scenario.h"
 

@@ -25,6 +25,7 @@
 #include <time.h>
 
 #include "heli_layout.h"
+#include "heli_default_scenario.h"
 #include "heli_params.h"
 #include "heli_plant_model.h"
 #include "hil.h"
