@@ -221,8 +221,7 @@ def nominal_estimates(pp: Expr) -> list[Expr]:
         Values in the layout of :data:`models.signals.EST`: Phi1 (3), Phi2 (2),
         rho1 = J_p + m l^2, rho2 = J_y.
     """
-    jp, jy, bp, by, m, lc, g = _pp(pp, "J_p", "J_y", "B_p", "B_y", "m_h", "l_cm", "g")
-    ml2 = m * lc * lc
-    jt = jp + ml2
-    return signals.EST.pack({"phi1_0": bp / jt, "phi1_1": m * g * lc / jt, "phi1_2": ml2 / jt,
-                             "phi2_0": by / jy, "phi2_1": 2 * ml2 / jy, "rho1": jt, "rho2": jy})
+    phi1, phi2, _, _ = true_parameters(pp)
+    jp, jy, m, lc = _pp(pp, "J_p", "J_y", "m_h", "l_cm")
+    return signals.EST.pack({"phi1_0": phi1[0], "phi1_1": phi1[1], "phi1_2": phi1[2], "phi2_0": phi2[0],
+                             "phi2_1": phi2[1], "rho1": jp + m * lc * lc, "rho2": jy})
