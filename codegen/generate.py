@@ -229,7 +229,7 @@ def schema_header(digest: str) -> str:
              "typedef struct {",
              "  const char *path;        /* dotted path in the JSON file */",
              "  heli_key_kind kind;",
-             "  int required;            /* 1: no default */",
+             "  int required;            /* 1: no default (an optional key may be absent: required 0) */",
              "  double lo, hi;           /* allowed range of every element */",
              "  int lo_open;             /* 1: lo itself excluded */",
              "  int n;                   /* vector length, matrix order */",
@@ -237,7 +237,8 @@ def schema_header(digest: str) -> str:
              "  double def[9];           /* default of number/integer/bool/vector/matrix */",
              "  const char *unit;",
              "  const char *doc;",
-             "  int kv;                  /* first slot in the KV vector (HELI_KV_*), -1 for strings */",
+             "  int kv;                  /* first value slot in the KV vector (HELI_KV_*), -1 for strings */",
+             "  int kv_given;            /* optional key: its 0/1 'given' slot in KV; -1 otherwise */",
              "} heli_key;", "",
              f'#define HELI_SCENARIO_SCHEMA_ID "{scenario.SCHEMA_ID}"',
              f"#define HELI_SCENARIO_NKEYS {len(scenario.SCHEMA)}", ""]
@@ -261,9 +262,9 @@ def schema_header(digest: str) -> str:
             d = [float(x) for row in k.default for x in row]
         dtxt = "{" + ", ".join(_c_double(x) for x in d or [0.0]) + "}"
         lines.append(
-            f"  {{{_c_str(k.path)}, {_KIND_C[k.kind]}, {1 if k.default is None else 0}, {lo}, {hi}, "
+            f"  {{{_c_str(k.path)}, {_KIND_C[k.kind]}, {1 if k.default is None and not k.optional else 0}, {lo}, {hi}, "
             f"{int(k.lo_open)}, {k.n}, {_c_str(choices)}, {dtxt}, {_c_str(k.unit)}, {_c_str(k.doc)}, "
-            f"{scenario.KV_OFFSET[k.path]}}},")
+            f"{scenario.KV_OFFSET[k.path]}, {scenario.KV_GIVEN[k.path]}}},")
     lines += ["};", "", "#endif /* HELI_SCENARIO_SCHEMA_H */"]
     return "\n".join(lines) + "\n"
 

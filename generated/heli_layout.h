@@ -164,82 +164,104 @@
 #define HELI_FC_A2 3  /* 1: denominator coefficient a2 */
 
 /* KV: scenario values (models/scenario.py SCHEMA order; enum = choice index) */
-#define HELI_NKV 75
+#define HELI_NKV 97
 #define HELI_KV_SCHEMA 0  /* enum: schema */
 #define HELI_KV_PLANT__PARAMETER_SET 1  /* enum: plant.parameter_set */
 #define HELI_KV_PLANT__YAW_INERTIA 2  /* enum: plant.yaw_inertia */
-#define HELI_KV_INITIAL__THETA_DEG 3  /* deg: initial.theta_deg */
-#define HELI_KV_INITIAL__THETA_DOT_DEG_S 4  /* deg/s: initial.theta_dot_deg_s */
-#define HELI_KV_INITIAL__PSI_DEG 5  /* deg: initial.psi_deg */
-#define HELI_KV_INITIAL__PSI_DOT_DEG_S 6  /* deg/s: initial.psi_dot_deg_s */
-#define HELI_KV_REFERENCE__PITCH_AMP_DEG 7  /* deg: reference.pitch_amp_deg */
-#define HELI_KV_REFERENCE__PITCH_FREQ_HZ 8  /* Hz: reference.pitch_freq_hz */
-#define HELI_KV_REFERENCE__PITCH_OFFSET_DEG 9  /* deg: reference.pitch_offset_deg */
-#define HELI_KV_REFERENCE__YAW_AMP_DEG 10  /* deg: reference.yaw_amp_deg */
-#define HELI_KV_REFERENCE__YAW_FREQ_HZ 11  /* Hz: reference.yaw_freq_hz */
-#define HELI_KV_REFERENCE__YAW_OFFSET_DEG 12  /* deg: reference.yaw_offset_deg */
-#define HELI_KV_TIMING__TP 13  /* s: timing.tp */
-#define HELI_KV_TIMING__TS 14  /* s: timing.ts */
-#define HELI_KV_TIMING__PSI_KIND 15  /* enum: timing.psi_kind */
-#define HELI_KV_TIMING__PSI_M 16  /* 1: timing.psi_m */
-#define HELI_KV_GAINS__GAMMA1 17  /* 1: gains.gamma1 */
-#define HELI_KV_GAINS__GAMMA2 18  /* 1: gains.gamma2 */
-#define HELI_KV_GAINS__GAMMA3 19  /* 1: gains.gamma3 */
-#define HELI_KV_GAINS__GAMMA4 20  /* 1: gains.gamma4 */
-#define HELI_KV_GAINS__A1 21  /* 1: gains.a1 */
-#define HELI_KV_GAINS__A2 22  /* 1: gains.a2 */
-#define HELI_KV_GAINS__XI1_0 23  /* 1: gains.xi1 */
-#define HELI_KV_GAINS__XI1_1 24  /* 1: gains.xi1 */
-#define HELI_KV_GAINS__XI1_2 25  /* 1: gains.xi1 */
-#define HELI_KV_GAINS__XI1_3 26  /* 1: gains.xi1 */
-#define HELI_KV_GAINS__XI1_4 27  /* 1: gains.xi1 */
-#define HELI_KV_GAINS__XI1_5 28  /* 1: gains.xi1 */
-#define HELI_KV_GAINS__XI1_6 29  /* 1: gains.xi1 */
-#define HELI_KV_GAINS__XI1_7 30  /* 1: gains.xi1 */
-#define HELI_KV_GAINS__XI1_8 31  /* 1: gains.xi1 */
-#define HELI_KV_GAINS__XI2_0 32  /* 1: gains.xi2 */
-#define HELI_KV_GAINS__XI2_1 33  /* 1: gains.xi2 */
-#define HELI_KV_GAINS__XI2_2 34  /* 1: gains.xi2 */
-#define HELI_KV_GAINS__XI2_3 35  /* 1: gains.xi2 */
-#define HELI_KV_GAINS__UPS1 36  /* 1: gains.ups1 */
-#define HELI_KV_GAINS__UPS2 37  /* 1: gains.ups2 */
-#define HELI_KV_BOUNDS__Q1 38  /* rad/s: bounds.q1 */
-#define HELI_KV_BOUNDS__QP 39  /* N m: bounds.qp */
-#define HELI_KV_BOUNDS__Q2 40  /* rad/s: bounds.q2 */
-#define HELI_KV_BOUNDS__QY 41  /* N m: bounds.qy */
-#define HELI_KV_INPUT_PATH 42  /* enum: input_path */
-#define HELI_KV_ESTIMATES__PHI0 43  /* enum: estimates.phi0 */
-#define HELI_KV_ESTIMATES__PHI1_0 44  /* 1: estimates.phi1 */
-#define HELI_KV_ESTIMATES__PHI1_1 45  /* 1: estimates.phi1 */
-#define HELI_KV_ESTIMATES__PHI1_2 46  /* 1: estimates.phi1 */
-#define HELI_KV_ESTIMATES__PHI2_0 47  /* 1: estimates.phi2 */
-#define HELI_KV_ESTIMATES__PHI2_1 48  /* 1: estimates.phi2 */
-#define HELI_KV_ESTIMATES__RHO0 49  /* enum: estimates.rho0 */
-#define HELI_KV_ESTIMATES__RHO_0 50  /* kg m^2: estimates.rho */
-#define HELI_KV_ESTIMATES__RHO_1 51  /* kg m^2: estimates.rho */
-#define HELI_KV_SIM__T_END 52  /* s: sim.t_end */
-#define HELI_KV_SIM__DT 53  /* s: sim.dt */
-#define HELI_KV_SIM__MODE 54  /* enum: sim.mode */
-#define HELI_KV_SIM__DECIMATE 55  /* 1: sim.decimate */
-#define HELI_KV_RIG__SAMPLE_RATE_HZ 56  /* Hz: rig.sample_rate_hz */
-#define HELI_KV_RIG__RUN_TIME_S 57  /* s: rig.run_time_s */
-#define HELI_KV_RIG__BACKEND 58  /* enum: rig.backend */
-#define HELI_KV_RIG__THETA_LIMIT_DEG 59  /* deg: rig.theta_limit_deg */
-#define HELI_KV_RIG__PSI_LIMIT_DEG 60  /* deg: rig.psi_limit_deg */
-#define HELI_KV_RIG__RATE_LIMIT_DEG_S 61  /* deg/s: rig.rate_limit_deg_s */
-#define HELI_KV_RIG__THETA_REST_DEG 62  /* deg: rig.theta_rest_deg */
-#define HELI_KV_RIG__ENC_COUNTS_P 63  /* counts/rev: rig.enc_counts_p */
-#define HELI_KV_RIG__ENC_COUNTS_Y 64  /* counts/rev: rig.enc_counts_y */
-#define HELI_KV_RIG__ENC_SIGN_P 65  /* 1: rig.enc_sign_p */
-#define HELI_KV_RIG__ENC_SIGN_Y 66  /* 1: rig.enc_sign_y */
-#define HELI_KV_RIG__VEL_FILTER_WC 67  /* rad/s: rig.vel_filter_wc */
-#define HELI_KV_RIG__VEL_FILTER_ZETA 68  /* 1: rig.vel_filter_zeta */
-#define HELI_KV_RIG__UDP_PORT 69  /* 1: rig.udp_port */
-#define HELI_KV_RIG__UDP_TIMEOUT_MS 70  /* ms: rig.udp_timeout_ms */
-#define HELI_KV_RIG__UDP_MAX_LOST 71  /* 1: rig.udp_max_lost */
-#define HELI_KV_RIG__MAX_OVERRUN_STREAK 72  /* 1: rig.max_overrun_streak */
-#define HELI_KV_RIG__LOCK_MEMORY 73  /* 1: rig.lock_memory */
-#define HELI_KV_RIG__REALTIME 74  /* 1: rig.realtime */
+#define HELI_KV_PLANT__J_P__GIVEN 3  /* 1: plant.J_p */
+#define HELI_KV_PLANT__J_P 4  /* kg m^2: plant.J_p */
+#define HELI_KV_PLANT__J_Y__GIVEN 5  /* 1: plant.J_y */
+#define HELI_KV_PLANT__J_Y 6  /* kg m^2: plant.J_y */
+#define HELI_KV_PLANT__B_P__GIVEN 7  /* 1: plant.B_p */
+#define HELI_KV_PLANT__B_P 8  /* N m s/rad: plant.B_p */
+#define HELI_KV_PLANT__B_Y__GIVEN 9  /* 1: plant.B_y */
+#define HELI_KV_PLANT__B_Y 10  /* N m s/rad: plant.B_y */
+#define HELI_KV_PLANT__K_PP__GIVEN 11  /* 1: plant.K_pp */
+#define HELI_KV_PLANT__K_PP 12  /* N m/V: plant.K_pp */
+#define HELI_KV_PLANT__K_PY__GIVEN 13  /* 1: plant.K_py */
+#define HELI_KV_PLANT__K_PY 14  /* N m/V: plant.K_py */
+#define HELI_KV_PLANT__K_YP__GIVEN 15  /* 1: plant.K_yp */
+#define HELI_KV_PLANT__K_YP 16  /* N m/V: plant.K_yp */
+#define HELI_KV_PLANT__K_YY__GIVEN 17  /* 1: plant.K_yy */
+#define HELI_KV_PLANT__K_YY 18  /* N m/V: plant.K_yy */
+#define HELI_KV_PLANT__M_H__GIVEN 19  /* 1: plant.m_h */
+#define HELI_KV_PLANT__M_H 20  /* kg: plant.m_h */
+#define HELI_KV_PLANT__L_CM__GIVEN 21  /* 1: plant.l_cm */
+#define HELI_KV_PLANT__L_CM 22  /* m: plant.l_cm */
+#define HELI_KV_PLANT__G__GIVEN 23  /* 1: plant.g */
+#define HELI_KV_PLANT__G 24  /* m/s^2: plant.g */
+#define HELI_KV_INITIAL__THETA_DEG 25  /* deg: initial.theta_deg */
+#define HELI_KV_INITIAL__THETA_DOT_DEG_S 26  /* deg/s: initial.theta_dot_deg_s */
+#define HELI_KV_INITIAL__PSI_DEG 27  /* deg: initial.psi_deg */
+#define HELI_KV_INITIAL__PSI_DOT_DEG_S 28  /* deg/s: initial.psi_dot_deg_s */
+#define HELI_KV_REFERENCE__PITCH_AMP_DEG 29  /* deg: reference.pitch_amp_deg */
+#define HELI_KV_REFERENCE__PITCH_FREQ_HZ 30  /* Hz: reference.pitch_freq_hz */
+#define HELI_KV_REFERENCE__PITCH_OFFSET_DEG 31  /* deg: reference.pitch_offset_deg */
+#define HELI_KV_REFERENCE__YAW_AMP_DEG 32  /* deg: reference.yaw_amp_deg */
+#define HELI_KV_REFERENCE__YAW_FREQ_HZ 33  /* Hz: reference.yaw_freq_hz */
+#define HELI_KV_REFERENCE__YAW_OFFSET_DEG 34  /* deg: reference.yaw_offset_deg */
+#define HELI_KV_TIMING__TP 35  /* s: timing.tp */
+#define HELI_KV_TIMING__TS 36  /* s: timing.ts */
+#define HELI_KV_TIMING__PSI_KIND 37  /* enum: timing.psi_kind */
+#define HELI_KV_TIMING__PSI_M 38  /* 1: timing.psi_m */
+#define HELI_KV_GAINS__GAMMA1 39  /* 1: gains.gamma1 */
+#define HELI_KV_GAINS__GAMMA2 40  /* 1: gains.gamma2 */
+#define HELI_KV_GAINS__GAMMA3 41  /* 1: gains.gamma3 */
+#define HELI_KV_GAINS__GAMMA4 42  /* 1: gains.gamma4 */
+#define HELI_KV_GAINS__A1 43  /* 1: gains.a1 */
+#define HELI_KV_GAINS__A2 44  /* 1: gains.a2 */
+#define HELI_KV_GAINS__XI1_0 45  /* 1: gains.xi1 */
+#define HELI_KV_GAINS__XI1_1 46  /* 1: gains.xi1 */
+#define HELI_KV_GAINS__XI1_2 47  /* 1: gains.xi1 */
+#define HELI_KV_GAINS__XI1_3 48  /* 1: gains.xi1 */
+#define HELI_KV_GAINS__XI1_4 49  /* 1: gains.xi1 */
+#define HELI_KV_GAINS__XI1_5 50  /* 1: gains.xi1 */
+#define HELI_KV_GAINS__XI1_6 51  /* 1: gains.xi1 */
+#define HELI_KV_GAINS__XI1_7 52  /* 1: gains.xi1 */
+#define HELI_KV_GAINS__XI1_8 53  /* 1: gains.xi1 */
+#define HELI_KV_GAINS__XI2_0 54  /* 1: gains.xi2 */
+#define HELI_KV_GAINS__XI2_1 55  /* 1: gains.xi2 */
+#define HELI_KV_GAINS__XI2_2 56  /* 1: gains.xi2 */
+#define HELI_KV_GAINS__XI2_3 57  /* 1: gains.xi2 */
+#define HELI_KV_GAINS__UPS1 58  /* 1: gains.ups1 */
+#define HELI_KV_GAINS__UPS2 59  /* 1: gains.ups2 */
+#define HELI_KV_BOUNDS__Q1 60  /* rad/s: bounds.q1 */
+#define HELI_KV_BOUNDS__QP 61  /* N m: bounds.qp */
+#define HELI_KV_BOUNDS__Q2 62  /* rad/s: bounds.q2 */
+#define HELI_KV_BOUNDS__QY 63  /* N m: bounds.qy */
+#define HELI_KV_INPUT_PATH 64  /* enum: input_path */
+#define HELI_KV_ESTIMATES__PHI0 65  /* enum: estimates.phi0 */
+#define HELI_KV_ESTIMATES__PHI1_0 66  /* 1: estimates.phi1 */
+#define HELI_KV_ESTIMATES__PHI1_1 67  /* 1: estimates.phi1 */
+#define HELI_KV_ESTIMATES__PHI1_2 68  /* 1: estimates.phi1 */
+#define HELI_KV_ESTIMATES__PHI2_0 69  /* 1: estimates.phi2 */
+#define HELI_KV_ESTIMATES__PHI2_1 70  /* 1: estimates.phi2 */
+#define HELI_KV_ESTIMATES__RHO0 71  /* enum: estimates.rho0 */
+#define HELI_KV_ESTIMATES__RHO_0 72  /* kg m^2: estimates.rho */
+#define HELI_KV_ESTIMATES__RHO_1 73  /* kg m^2: estimates.rho */
+#define HELI_KV_SIM__T_END 74  /* s: sim.t_end */
+#define HELI_KV_SIM__DT 75  /* s: sim.dt */
+#define HELI_KV_SIM__MODE 76  /* enum: sim.mode */
+#define HELI_KV_SIM__DECIMATE 77  /* 1: sim.decimate */
+#define HELI_KV_RIG__SAMPLE_RATE_HZ 78  /* Hz: rig.sample_rate_hz */
+#define HELI_KV_RIG__RUN_TIME_S 79  /* s: rig.run_time_s */
+#define HELI_KV_RIG__BACKEND 80  /* enum: rig.backend */
+#define HELI_KV_RIG__THETA_LIMIT_DEG 81  /* deg: rig.theta_limit_deg */
+#define HELI_KV_RIG__PSI_LIMIT_DEG 82  /* deg: rig.psi_limit_deg */
+#define HELI_KV_RIG__RATE_LIMIT_DEG_S 83  /* deg/s: rig.rate_limit_deg_s */
+#define HELI_KV_RIG__THETA_REST_DEG 84  /* deg: rig.theta_rest_deg */
+#define HELI_KV_RIG__ENC_COUNTS_P 85  /* counts/rev: rig.enc_counts_p */
+#define HELI_KV_RIG__ENC_COUNTS_Y 86  /* counts/rev: rig.enc_counts_y */
+#define HELI_KV_RIG__ENC_SIGN_P 87  /* 1: rig.enc_sign_p */
+#define HELI_KV_RIG__ENC_SIGN_Y 88  /* 1: rig.enc_sign_y */
+#define HELI_KV_RIG__VEL_FILTER_WC 89  /* rad/s: rig.vel_filter_wc */
+#define HELI_KV_RIG__VEL_FILTER_ZETA 90  /* 1: rig.vel_filter_zeta */
+#define HELI_KV_RIG__UDP_PORT 91  /* 1: rig.udp_port */
+#define HELI_KV_RIG__UDP_TIMEOUT_MS 92  /* ms: rig.udp_timeout_ms */
+#define HELI_KV_RIG__UDP_MAX_LOST 93  /* 1: rig.udp_max_lost */
+#define HELI_KV_RIG__MAX_OVERRUN_STREAK 94  /* 1: rig.max_overrun_streak */
+#define HELI_KV_RIG__LOCK_MEMORY 95  /* 1: rig.lock_memory */
+#define HELI_KV_RIG__REALTIME 96  /* 1: rig.realtime */
 
 #define HELI_PSI_KIND_TP_OVER 0
 #define HELI_PSI_KIND_INVERSE 1
@@ -505,7 +527,7 @@
 /* work array sizes: heli_velfilt_coeffs_SZ_ARG/RES/IW/W in heli_velfilt.h */
 
 /* heli_scenario_vectors: a scenario's parameter vectors and X(0) from its values (models/scenario.py to_vectors)
- *   arg[0] kv[75] (KV): scenario values (models/scenario.py KV)
+ *   arg[0] kv[97] (KV): scenario values (models/scenario.py KV)
  *   res[0] refp[6] (REFP): reference parameters
  *   res[1] pc[30] (PC): controller parameters
  *   res[2] pp[14] (PP): plant parameters
@@ -514,7 +536,7 @@
 #define HELI_SCENARIO_VECTORS_N_IN 1
 #define HELI_SCENARIO_VECTORS_N_OUT 4
 #define HELI_SCENARIO_VECTORS_IN_KV 0
-#define HELI_SCENARIO_VECTORS_SIZE_IN_KV 75
+#define HELI_SCENARIO_VECTORS_SIZE_IN_KV 97
 #define HELI_SCENARIO_VECTORS_OUT_REFP 0
 #define HELI_SCENARIO_VECTORS_SIZE_OUT_REFP 6
 #define HELI_SCENARIO_VECTORS_OUT_PC 1
@@ -566,8 +588,8 @@
 #define HELI_CSV_COL_RHO2 35
 
 /* Hash of the layout above: the harness checks it at build time and start-up. */
-#define HELI_LAYOUT_HASH "b5387592d12475d6b041519f1da8ca169d6bdf7aa928418e1a9f5dc3bd865381"
-#define HELI_LAYOUT_HASH32 0xb5387592u
+#define HELI_LAYOUT_HASH "9d7efd621c2b0b9c115fc66bf74c56e7f46c7726ccdb74b22a82d9e4ab134094"
+#define HELI_LAYOUT_HASH32 0x9d7efd62u
 #define HELI_CASADI_VERSION "3.8.2"
 #define HELI_SYMPY_VERSION "1.14.0"
 

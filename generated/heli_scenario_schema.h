@@ -15,7 +15,7 @@ typedef enum { HELI_KEY_NUMBER, HELI_KEY_INTEGER, HELI_KEY_BOOL, HELI_KEY_STRING
 typedef struct {
   const char *path;        /* dotted path in the JSON file */
   heli_key_kind kind;
-  int required;            /* 1: no default */
+  int required;            /* 1: no default (an optional key may be absent: required 0) */
   double lo, hi;           /* allowed range of every element */
   int lo_open;             /* 1: lo itself excluded */
   int n;                   /* vector length, matrix order */
@@ -23,136 +23,159 @@ typedef struct {
   double def[9];           /* default of number/integer/bool/vector/matrix */
   const char *unit;
   const char *doc;
-  int kv;                  /* first slot in the KV vector (HELI_KV_*), -1 for strings */
+  int kv;                  /* first value slot in the KV vector (HELI_KV_*), -1 for strings */
+  int kv_given;            /* optional key: its 0/1 'given' slot in KV; -1 otherwise */
 } heli_key;
 
 #define HELI_SCENARIO_SCHEMA_ID "heli-scenario/1"
-#define HELI_SCENARIO_NKEYS 61
+#define HELI_SCENARIO_NKEYS 72
 
 #define HELI_KEY_SCHEMA 0
 #define HELI_KEY_NAME 1
 #define HELI_KEY_PLANT_PARAMETER_SET 2
 #define HELI_KEY_PLANT_YAW_INERTIA 3
-#define HELI_KEY_INITIAL_THETA_DEG 4
-#define HELI_KEY_INITIAL_THETA_DOT_DEG_S 5
-#define HELI_KEY_INITIAL_PSI_DEG 6
-#define HELI_KEY_INITIAL_PSI_DOT_DEG_S 7
-#define HELI_KEY_REFERENCE_PITCH_AMP_DEG 8
-#define HELI_KEY_REFERENCE_PITCH_FREQ_HZ 9
-#define HELI_KEY_REFERENCE_PITCH_OFFSET_DEG 10
-#define HELI_KEY_REFERENCE_YAW_AMP_DEG 11
-#define HELI_KEY_REFERENCE_YAW_FREQ_HZ 12
-#define HELI_KEY_REFERENCE_YAW_OFFSET_DEG 13
-#define HELI_KEY_TIMING_TP 14
-#define HELI_KEY_TIMING_TS 15
-#define HELI_KEY_TIMING_PSI_KIND 16
-#define HELI_KEY_TIMING_PSI_M 17
-#define HELI_KEY_GAINS_GAMMA1 18
-#define HELI_KEY_GAINS_GAMMA2 19
-#define HELI_KEY_GAINS_GAMMA3 20
-#define HELI_KEY_GAINS_GAMMA4 21
-#define HELI_KEY_GAINS_A1 22
-#define HELI_KEY_GAINS_A2 23
-#define HELI_KEY_GAINS_XI1 24
-#define HELI_KEY_GAINS_XI2 25
-#define HELI_KEY_GAINS_UPS1 26
-#define HELI_KEY_GAINS_UPS2 27
-#define HELI_KEY_BOUNDS_Q1 28
-#define HELI_KEY_BOUNDS_QP 29
-#define HELI_KEY_BOUNDS_Q2 30
-#define HELI_KEY_BOUNDS_QY 31
-#define HELI_KEY_INPUT_PATH 32
-#define HELI_KEY_ESTIMATES_PHI0 33
-#define HELI_KEY_ESTIMATES_PHI1 34
-#define HELI_KEY_ESTIMATES_PHI2 35
-#define HELI_KEY_ESTIMATES_RHO0 36
-#define HELI_KEY_ESTIMATES_RHO 37
-#define HELI_KEY_SIM_T_END 38
-#define HELI_KEY_SIM_DT 39
-#define HELI_KEY_SIM_MODE 40
-#define HELI_KEY_SIM_DECIMATE 41
-#define HELI_KEY_RIG_SAMPLE_RATE_HZ 42
-#define HELI_KEY_RIG_RUN_TIME_S 43
-#define HELI_KEY_RIG_BACKEND 44
-#define HELI_KEY_RIG_THETA_LIMIT_DEG 45
-#define HELI_KEY_RIG_PSI_LIMIT_DEG 46
-#define HELI_KEY_RIG_RATE_LIMIT_DEG_S 47
-#define HELI_KEY_RIG_THETA_REST_DEG 48
-#define HELI_KEY_RIG_ENC_COUNTS_P 49
-#define HELI_KEY_RIG_ENC_COUNTS_Y 50
-#define HELI_KEY_RIG_ENC_SIGN_P 51
-#define HELI_KEY_RIG_ENC_SIGN_Y 52
-#define HELI_KEY_RIG_VEL_FILTER_WC 53
-#define HELI_KEY_RIG_VEL_FILTER_ZETA 54
-#define HELI_KEY_RIG_UDP_PORT 55
-#define HELI_KEY_RIG_UDP_TIMEOUT_MS 56
-#define HELI_KEY_RIG_UDP_MAX_LOST 57
-#define HELI_KEY_RIG_MAX_OVERRUN_STREAK 58
-#define HELI_KEY_RIG_LOCK_MEMORY 59
-#define HELI_KEY_RIG_REALTIME 60
+#define HELI_KEY_PLANT_J_P 4
+#define HELI_KEY_PLANT_J_Y 5
+#define HELI_KEY_PLANT_B_P 6
+#define HELI_KEY_PLANT_B_Y 7
+#define HELI_KEY_PLANT_K_PP 8
+#define HELI_KEY_PLANT_K_PY 9
+#define HELI_KEY_PLANT_K_YP 10
+#define HELI_KEY_PLANT_K_YY 11
+#define HELI_KEY_PLANT_M_H 12
+#define HELI_KEY_PLANT_L_CM 13
+#define HELI_KEY_PLANT_G 14
+#define HELI_KEY_INITIAL_THETA_DEG 15
+#define HELI_KEY_INITIAL_THETA_DOT_DEG_S 16
+#define HELI_KEY_INITIAL_PSI_DEG 17
+#define HELI_KEY_INITIAL_PSI_DOT_DEG_S 18
+#define HELI_KEY_REFERENCE_PITCH_AMP_DEG 19
+#define HELI_KEY_REFERENCE_PITCH_FREQ_HZ 20
+#define HELI_KEY_REFERENCE_PITCH_OFFSET_DEG 21
+#define HELI_KEY_REFERENCE_YAW_AMP_DEG 22
+#define HELI_KEY_REFERENCE_YAW_FREQ_HZ 23
+#define HELI_KEY_REFERENCE_YAW_OFFSET_DEG 24
+#define HELI_KEY_TIMING_TP 25
+#define HELI_KEY_TIMING_TS 26
+#define HELI_KEY_TIMING_PSI_KIND 27
+#define HELI_KEY_TIMING_PSI_M 28
+#define HELI_KEY_GAINS_GAMMA1 29
+#define HELI_KEY_GAINS_GAMMA2 30
+#define HELI_KEY_GAINS_GAMMA3 31
+#define HELI_KEY_GAINS_GAMMA4 32
+#define HELI_KEY_GAINS_A1 33
+#define HELI_KEY_GAINS_A2 34
+#define HELI_KEY_GAINS_XI1 35
+#define HELI_KEY_GAINS_XI2 36
+#define HELI_KEY_GAINS_UPS1 37
+#define HELI_KEY_GAINS_UPS2 38
+#define HELI_KEY_BOUNDS_Q1 39
+#define HELI_KEY_BOUNDS_QP 40
+#define HELI_KEY_BOUNDS_Q2 41
+#define HELI_KEY_BOUNDS_QY 42
+#define HELI_KEY_INPUT_PATH 43
+#define HELI_KEY_ESTIMATES_PHI0 44
+#define HELI_KEY_ESTIMATES_PHI1 45
+#define HELI_KEY_ESTIMATES_PHI2 46
+#define HELI_KEY_ESTIMATES_RHO0 47
+#define HELI_KEY_ESTIMATES_RHO 48
+#define HELI_KEY_SIM_T_END 49
+#define HELI_KEY_SIM_DT 50
+#define HELI_KEY_SIM_MODE 51
+#define HELI_KEY_SIM_DECIMATE 52
+#define HELI_KEY_RIG_SAMPLE_RATE_HZ 53
+#define HELI_KEY_RIG_RUN_TIME_S 54
+#define HELI_KEY_RIG_BACKEND 55
+#define HELI_KEY_RIG_THETA_LIMIT_DEG 56
+#define HELI_KEY_RIG_PSI_LIMIT_DEG 57
+#define HELI_KEY_RIG_RATE_LIMIT_DEG_S 58
+#define HELI_KEY_RIG_THETA_REST_DEG 59
+#define HELI_KEY_RIG_ENC_COUNTS_P 60
+#define HELI_KEY_RIG_ENC_COUNTS_Y 61
+#define HELI_KEY_RIG_ENC_SIGN_P 62
+#define HELI_KEY_RIG_ENC_SIGN_Y 63
+#define HELI_KEY_RIG_VEL_FILTER_WC 64
+#define HELI_KEY_RIG_VEL_FILTER_ZETA 65
+#define HELI_KEY_RIG_UDP_PORT 66
+#define HELI_KEY_RIG_UDP_TIMEOUT_MS 67
+#define HELI_KEY_RIG_UDP_MAX_LOST 68
+#define HELI_KEY_RIG_MAX_OVERRUN_STREAK 69
+#define HELI_KEY_RIG_LOCK_MEMORY 70
+#define HELI_KEY_RIG_REALTIME 71
 
 static const heli_key heli_scenario_schema[HELI_SCENARIO_NKEYS] = {
-  {"schema", HELI_KEY_ENUM, 1, -HUGE_VAL, HUGE_VAL, 0, 0, "heli-scenario/1", {0.0}, "", "format identifier", 0},
-  {"name", HELI_KEY_STRING, 0, -HUGE_VAL, HUGE_VAL, 0, 0, "", {0.0}, "", "free-text scenario name", -1},
-  {"plant.parameter_set", HELI_KEY_ENUM, 1, -HUGE_VAL, HUGE_VAL, 0, 0, "quanser|seed-table", {0.0}, "", "physical parameter set (models/params.py)", 1},
-  {"plant.yaw_inertia", HELI_KEY_ENUM, 0, -HUGE_VAL, HUGE_VAL, 0, 0, "seed|lagrangian|=seed", {0.0}, "", "plant yaw inertia: J_y as in (5.10), or J_y + m l^2 cos^2 theta", 2},
-  {"initial.theta_deg", HELI_KEY_NUMBER, 1, -90.0, 90.0, 0, 0, "", {0.0}, "deg", "z1(0), pitch angle", 3},
-  {"initial.theta_dot_deg_s", HELI_KEY_NUMBER, 1, -1000.0, 1000.0, 0, 0, "", {0.0}, "deg/s", "z2(0), pitch rate", 4},
-  {"initial.psi_deg", HELI_KEY_NUMBER, 1, -3600.0, 3600.0, 0, 0, "", {0.0}, "deg", "z3(0), yaw angle", 5},
-  {"initial.psi_dot_deg_s", HELI_KEY_NUMBER, 1, -1000.0, 1000.0, 0, 0, "", {0.0}, "deg/s", "z4(0), yaw rate", 6},
-  {"reference.pitch_amp_deg", HELI_KEY_NUMBER, 1, -90.0, 90.0, 0, 0, "", {0.0}, "deg", "pitch reference amplitude", 7},
-  {"reference.pitch_freq_hz", HELI_KEY_NUMBER, 1, 0.0, 50.0, 0, 0, "", {0.0}, "Hz", "pitch reference frequency", 8},
-  {"reference.pitch_offset_deg", HELI_KEY_NUMBER, 0, -90.0, 90.0, 0, 0, "", {0.0}, "deg", "pitch reference offset", 9},
-  {"reference.yaw_amp_deg", HELI_KEY_NUMBER, 1, -3600.0, 3600.0, 0, 0, "", {0.0}, "deg", "yaw reference amplitude", 10},
-  {"reference.yaw_freq_hz", HELI_KEY_NUMBER, 1, 0.0, 50.0, 0, 0, "", {0.0}, "Hz", "yaw reference frequency", 11},
-  {"reference.yaw_offset_deg", HELI_KEY_NUMBER, 0, -3600.0, 3600.0, 0, 0, "", {0.0}, "deg", "yaw reference offset", 12},
-  {"timing.tp", HELI_KEY_NUMBER, 1, 0.0, 1000000.0, 1, 0, "", {0.0}, "s", "prescribed time t_p", 13},
-  {"timing.ts", HELI_KEY_NUMBER, 1, 0.0, 1000000.0, 0, 0, "", {0.0}, "s", "freeze time t_s (0 <= t_s < t_p): psi held at psi(t_s) from t_s on", 14},
-  {"timing.psi_kind", HELI_KEY_ENUM, 0, -HUGE_VAL, HUGE_VAL, 0, 0, "tp_over|inverse|power|=tp_over", {0.0}, "", "psi(t, t_p): tp_over = t_p/(t_p-t), inverse = 1/(t_p-t), power = (t_p/(t_p-t))^m", 15},
-  {"timing.psi_m", HELI_KEY_NUMBER, 0, 1.0, 20.0, 0, 0, "", {1.0}, "1", "exponent m of psi_kind power (m >= 1, Definition 5.3)", 16},
-  {"gains.gamma1", HELI_KEY_NUMBER, 1, 0.0, 1000000.0, 1, 0, "", {0.0}, "1", "gamma_1 of (5.20)", 17},
-  {"gains.gamma2", HELI_KEY_NUMBER, 1, 0.0, 1000000.0, 1, 0, "", {0.0}, "1", "gamma_2 of (5.23)", 18},
-  {"gains.gamma3", HELI_KEY_NUMBER, 1, 0.0, 1000000.0, 1, 0, "", {0.0}, "1", "gamma_3 of (5.21)", 19},
-  {"gains.gamma4", HELI_KEY_NUMBER, 1, 0.0, 1000000.0, 1, 0, "", {0.0}, "1", "gamma_4 of (5.24)", 20},
-  {"gains.a1", HELI_KEY_NUMBER, 1, 0.0, 1000000.0, 1, 0, "", {0.0}, "1", "a_1* of (5.23)", 21},
-  {"gains.a2", HELI_KEY_NUMBER, 1, 0.0, 1000000.0, 1, 0, "", {0.0}, "1", "a_2* of (5.24)", 22},
-  {"gains.xi1", HELI_KEY_MATRIX, 1, -1000000.0, 1000000.0, 0, 3, "", {0.0}, "1", "Xi_1 of (5.25), symmetric positive definite 3x3", 23},
-  {"gains.xi2", HELI_KEY_MATRIX, 1, -1000000.0, 1000000.0, 0, 2, "", {0.0}, "1", "Xi_2 of (5.26), symmetric positive definite 2x2", 32},
-  {"gains.ups1", HELI_KEY_NUMBER, 1, 0.0, 1000000.0, 1, 0, "", {0.0}, "1", "Upsilon_1 of (5.27)", 36},
-  {"gains.ups2", HELI_KEY_NUMBER, 1, 0.0, 1000000.0, 1, 0, "", {0.0}, "1", "Upsilon_2 of (5.28)", 37},
-  {"bounds.q1", HELI_KEY_NUMBER, 1, 0.0, 1000000.0, 1, 0, "", {0.0}, "rad/s", "bound of h_1(sigma_1)", 38},
-  {"bounds.qp", HELI_KEY_NUMBER, 1, 0.0, 1000000.0, 1, 0, "", {0.0}, "N m", "bound of h_p(u_p)", 39},
-  {"bounds.q2", HELI_KEY_NUMBER, 1, 0.0, 1000000.0, 1, 0, "", {0.0}, "rad/s", "bound of h_2(sigma_2)", 40},
-  {"bounds.qy", HELI_KEY_NUMBER, 1, 0.0, 1000000.0, 1, 0, "", {0.0}, "N m", "bound of h_y(u_y)", 41},
-  {"input_path", HELI_KEY_ENUM, 0, -HUGE_VAL, HUGE_VAL, 0, 0, "torque|tanh_volts|u_volts|=torque", {0.0}, "", "reading of the (5.11) input path (models/signals.py INPUT_PATHS)", 42},
-  {"estimates.phi0", HELI_KEY_ENUM, 0, -HUGE_VAL, HUGE_VAL, 0, 0, "zero|nominal|given|=zero", {0.0}, "", "Phi_hat(0): zero, nominal (true values of the set) or given", 43},
-  {"estimates.phi1", HELI_KEY_VECTOR, 0, -1000000.0, 1000000.0, 0, 3, "", {0.0, 0.0, 0.0}, "", "Phi1_hat(0) when phi0 = given", 44},
-  {"estimates.phi2", HELI_KEY_VECTOR, 0, -1000000.0, 1000000.0, 0, 2, "", {0.0, 0.0}, "", "Phi2_hat(0) when phi0 = given", 47},
-  {"estimates.rho0", HELI_KEY_ENUM, 0, -HUGE_VAL, HUGE_VAL, 0, 0, "nominal|given|=nominal", {0.0}, "", "rho_hat(0): nominal (1/b of the set) or given", 49},
-  {"estimates.rho", HELI_KEY_VECTOR, 0, 0.0, 1000000.0, 1, 2, "", {1.0, 1.0}, "kg m^2", "rho_hat(0) when rho0 = given", 50},
-  {"sim.t_end", HELI_KEY_NUMBER, 1, 0.0, 3600.0, 1, 0, "", {0.0}, "s", "end time", 52},
-  {"sim.dt", HELI_KEY_NUMBER, 1, 0.0, 0.01, 1, 0, "", {0.0}, "s", "integration step (continuous mode) or plant sub-step (sampled)", 53},
-  {"sim.mode", HELI_KEY_ENUM, 0, -HUGE_VAL, HUGE_VAL, 0, 0, "continuous|sampled|=continuous", {0.0}, "", "continuous (controller in every RK4 stage) or sampled (ZOH)", 54},
-  {"sim.decimate", HELI_KEY_INTEGER, 0, 1.0, 1000000000.0, 0, 0, "", {10.0}, "1", "write every n-th step to the CSV", 55},
-  {"rig.sample_rate_hz", HELI_KEY_NUMBER, 0, 10.0, 100000.0, 0, 0, "", {1000.0}, "Hz", "controller sample rate", 56},
-  {"rig.run_time_s", HELI_KEY_NUMBER, 0, 0.0, 3600.0, 1, 0, "", {30.0}, "s", "rig loop stops (safely) after this time", 57},
-  {"rig.backend", HELI_KEY_ENUM, 0, -HUGE_VAL, HUGE_VAL, 0, 0, "sim|udp|quanser|=sim", {0.0}, "", "I/O backend of the rig loop", 58},
-  {"rig.theta_limit_deg", HELI_KEY_NUMBER, 0, 0.0, 90.0, 1, 0, "", {60.0}, "deg", "safe stop if |pitch| exceeds this", 59},
-  {"rig.psi_limit_deg", HELI_KEY_NUMBER, 0, 0.0, 3600.0, 1, 0, "", {180.0}, "deg", "safe stop if |yaw| exceeds this", 60},
-  {"rig.rate_limit_deg_s", HELI_KEY_NUMBER, 0, 0.0, 100000.0, 1, 0, "", {400.0}, "deg/s", "safe stop if a rate exceeds this", 61},
-  {"rig.theta_rest_deg", HELI_KEY_NUMBER, 0, -90.0, 90.0, 0, 0, "", {-40.5}, "deg", "pitch angle at encoder zero (nose resting down)", 62},
-  {"rig.enc_counts_p", HELI_KEY_NUMBER, 0, 0.0, 1000000000.0, 1, 0, "", {4096.0}, "counts/rev", "pitch encoder resolution", 63},
-  {"rig.enc_counts_y", HELI_KEY_NUMBER, 0, 0.0, 1000000000.0, 1, 0, "", {8192.0}, "counts/rev", "yaw encoder resolution", 64},
-  {"rig.enc_sign_p", HELI_KEY_NUMBER, 0, -1.0, 1.0, 0, 0, "", {-1.0}, "1", "pitch encoder sign (+1 or -1)", 65},
-  {"rig.enc_sign_y", HELI_KEY_NUMBER, 0, -1.0, 1.0, 0, 0, "", {1.0}, "1", "yaw encoder sign (+1 or -1)", 66},
-  {"rig.vel_filter_wc", HELI_KEY_NUMBER, 0, 0.0, 100000.0, 1, 0, "", {125.66370614359172}, "rad/s", "velocity filter cut-off", 67},
-  {"rig.vel_filter_zeta", HELI_KEY_NUMBER, 0, 0.0, 10.0, 1, 0, "", {0.85}, "1", "velocity filter damping", 68},
-  {"rig.udp_port", HELI_KEY_INTEGER, 0, 1024.0, 65535.0, 0, 0, "", {47555.0}, "1", "UDP plant server port on 127.0.0.1", 69},
-  {"rig.udp_timeout_ms", HELI_KEY_NUMBER, 0, 0.0, 1000.0, 1, 0, "", {5.0}, "ms", "receive timeout of one UDP reply", 70},
-  {"rig.udp_max_lost", HELI_KEY_INTEGER, 0, 1.0, 1000.0, 0, 0, "", {5.0}, "1", "lost/late packets in a row before a safe stop", 71},
-  {"rig.max_overrun_streak", HELI_KEY_INTEGER, 0, 1.0, 100000.0, 0, 0, "", {10.0}, "1", "missed deadlines in a row before a safe stop", 72},
-  {"rig.lock_memory", HELI_KEY_BOOL, 0, -HUGE_VAL, HUGE_VAL, 0, 0, "", {1.0}, "", "mlockall before the loop (if permitted)", 73},
-  {"rig.realtime", HELI_KEY_BOOL, 0, -HUGE_VAL, HUGE_VAL, 0, 0, "", {1.0}, "", "SCHED_FIFO (if permitted)", 74},
+  {"schema", HELI_KEY_ENUM, 1, -HUGE_VAL, HUGE_VAL, 0, 0, "heli-scenario/1", {0.0}, "", "format identifier", 0, -1},
+  {"name", HELI_KEY_STRING, 0, -HUGE_VAL, HUGE_VAL, 0, 0, "", {0.0}, "", "free-text scenario name", -1, -1},
+  {"plant.parameter_set", HELI_KEY_ENUM, 1, -HUGE_VAL, HUGE_VAL, 0, 0, "quanser|seed-table", {0.0}, "", "physical parameter set (models/params.py)", 1, -1},
+  {"plant.yaw_inertia", HELI_KEY_ENUM, 0, -HUGE_VAL, HUGE_VAL, 0, 0, "seed|lagrangian|=seed", {0.0}, "", "plant yaw inertia: J_y as in (5.10), or J_y + m l^2 cos^2 theta", 2, -1},
+  {"plant.J_p", HELI_KEY_NUMBER, 0, 0.0, 1000.0, 1, 0, "", {0.0}, "kg m^2", "override of J_p (pitch inertia about the pivot (without m l^2)); absent: the set's value", 4, 3},
+  {"plant.J_y", HELI_KEY_NUMBER, 0, 0.0, 1000.0, 1, 0, "", {0.0}, "kg m^2", "override of J_y (yaw inertia); absent: the set's value", 6, 5},
+  {"plant.B_p", HELI_KEY_NUMBER, 0, 0.0, 1000.0, 1, 0, "", {0.0}, "N m s/rad", "override of B_p (pitch viscous damping); absent: the set's value", 8, 7},
+  {"plant.B_y", HELI_KEY_NUMBER, 0, 0.0, 1000.0, 1, 0, "", {0.0}, "N m s/rad", "override of B_y (yaw viscous damping); absent: the set's value", 10, 9},
+  {"plant.K_pp", HELI_KEY_NUMBER, 0, -1000.0, 1000.0, 0, 0, "", {0.0}, "N m/V", "override of K_pp (pitch torque from pitch motor); absent: the set's value", 12, 11},
+  {"plant.K_py", HELI_KEY_NUMBER, 0, -1000.0, 1000.0, 0, 0, "", {0.0}, "N m/V", "override of K_py (pitch torque from yaw motor); absent: the set's value", 14, 13},
+  {"plant.K_yp", HELI_KEY_NUMBER, 0, -1000.0, 1000.0, 0, 0, "", {0.0}, "N m/V", "override of K_yp (yaw torque from pitch motor); absent: the set's value", 16, 15},
+  {"plant.K_yy", HELI_KEY_NUMBER, 0, -1000.0, 1000.0, 0, 0, "", {0.0}, "N m/V", "override of K_yy (yaw torque from yaw motor); absent: the set's value", 18, 17},
+  {"plant.m_h", HELI_KEY_NUMBER, 0, 0.0, 1000.0, 1, 0, "", {0.0}, "kg", "override of m_h (moving mass); absent: the set's value", 20, 19},
+  {"plant.l_cm", HELI_KEY_NUMBER, 0, 0.0, 1000.0, 1, 0, "", {0.0}, "m", "override of l_cm (centre-of-mass distance from the pitch axis); absent: the set's value", 22, 21},
+  {"plant.g", HELI_KEY_NUMBER, 0, 0.0, 1000.0, 1, 0, "", {0.0}, "m/s^2", "override of g (gravitational acceleration); absent: the set's value", 24, 23},
+  {"initial.theta_deg", HELI_KEY_NUMBER, 1, -90.0, 90.0, 0, 0, "", {0.0}, "deg", "z1(0), pitch angle", 25, -1},
+  {"initial.theta_dot_deg_s", HELI_KEY_NUMBER, 1, -1000.0, 1000.0, 0, 0, "", {0.0}, "deg/s", "z2(0), pitch rate", 26, -1},
+  {"initial.psi_deg", HELI_KEY_NUMBER, 1, -3600.0, 3600.0, 0, 0, "", {0.0}, "deg", "z3(0), yaw angle", 27, -1},
+  {"initial.psi_dot_deg_s", HELI_KEY_NUMBER, 1, -1000.0, 1000.0, 0, 0, "", {0.0}, "deg/s", "z4(0), yaw rate", 28, -1},
+  {"reference.pitch_amp_deg", HELI_KEY_NUMBER, 1, -90.0, 90.0, 0, 0, "", {0.0}, "deg", "pitch reference amplitude", 29, -1},
+  {"reference.pitch_freq_hz", HELI_KEY_NUMBER, 1, 0.0, 50.0, 0, 0, "", {0.0}, "Hz", "pitch reference frequency", 30, -1},
+  {"reference.pitch_offset_deg", HELI_KEY_NUMBER, 0, -90.0, 90.0, 0, 0, "", {0.0}, "deg", "pitch reference offset", 31, -1},
+  {"reference.yaw_amp_deg", HELI_KEY_NUMBER, 1, -3600.0, 3600.0, 0, 0, "", {0.0}, "deg", "yaw reference amplitude", 32, -1},
+  {"reference.yaw_freq_hz", HELI_KEY_NUMBER, 1, 0.0, 50.0, 0, 0, "", {0.0}, "Hz", "yaw reference frequency", 33, -1},
+  {"reference.yaw_offset_deg", HELI_KEY_NUMBER, 0, -3600.0, 3600.0, 0, 0, "", {0.0}, "deg", "yaw reference offset", 34, -1},
+  {"timing.tp", HELI_KEY_NUMBER, 1, 0.0, 1000000.0, 1, 0, "", {0.0}, "s", "prescribed time t_p", 35, -1},
+  {"timing.ts", HELI_KEY_NUMBER, 1, 0.0, 1000000.0, 0, 0, "", {0.0}, "s", "freeze time t_s (0 <= t_s < t_p): psi held at psi(t_s) from t_s on", 36, -1},
+  {"timing.psi_kind", HELI_KEY_ENUM, 0, -HUGE_VAL, HUGE_VAL, 0, 0, "tp_over|inverse|power|=tp_over", {0.0}, "", "psi(t, t_p): tp_over = t_p/(t_p-t), inverse = 1/(t_p-t), power = (t_p/(t_p-t))^m", 37, -1},
+  {"timing.psi_m", HELI_KEY_NUMBER, 0, 1.0, 20.0, 0, 0, "", {1.0}, "1", "exponent m of psi_kind power (m >= 1, Definition 5.3)", 38, -1},
+  {"gains.gamma1", HELI_KEY_NUMBER, 1, 0.0, 1000000.0, 1, 0, "", {0.0}, "1", "gamma_1 of (5.20)", 39, -1},
+  {"gains.gamma2", HELI_KEY_NUMBER, 1, 0.0, 1000000.0, 1, 0, "", {0.0}, "1", "gamma_2 of (5.23)", 40, -1},
+  {"gains.gamma3", HELI_KEY_NUMBER, 1, 0.0, 1000000.0, 1, 0, "", {0.0}, "1", "gamma_3 of (5.21)", 41, -1},
+  {"gains.gamma4", HELI_KEY_NUMBER, 1, 0.0, 1000000.0, 1, 0, "", {0.0}, "1", "gamma_4 of (5.24)", 42, -1},
+  {"gains.a1", HELI_KEY_NUMBER, 1, 0.0, 1000000.0, 1, 0, "", {0.0}, "1", "a_1* of (5.23)", 43, -1},
+  {"gains.a2", HELI_KEY_NUMBER, 1, 0.0, 1000000.0, 1, 0, "", {0.0}, "1", "a_2* of (5.24)", 44, -1},
+  {"gains.xi1", HELI_KEY_MATRIX, 1, -1000000.0, 1000000.0, 0, 3, "", {0.0}, "1", "Xi_1 of (5.25), symmetric positive definite 3x3", 45, -1},
+  {"gains.xi2", HELI_KEY_MATRIX, 1, -1000000.0, 1000000.0, 0, 2, "", {0.0}, "1", "Xi_2 of (5.26), symmetric positive definite 2x2", 54, -1},
+  {"gains.ups1", HELI_KEY_NUMBER, 1, 0.0, 1000000.0, 1, 0, "", {0.0}, "1", "Upsilon_1 of (5.27)", 58, -1},
+  {"gains.ups2", HELI_KEY_NUMBER, 1, 0.0, 1000000.0, 1, 0, "", {0.0}, "1", "Upsilon_2 of (5.28)", 59, -1},
+  {"bounds.q1", HELI_KEY_NUMBER, 1, 0.0, 1000000.0, 1, 0, "", {0.0}, "rad/s", "bound of h_1(sigma_1)", 60, -1},
+  {"bounds.qp", HELI_KEY_NUMBER, 1, 0.0, 1000000.0, 1, 0, "", {0.0}, "N m", "bound of h_p(u_p)", 61, -1},
+  {"bounds.q2", HELI_KEY_NUMBER, 1, 0.0, 1000000.0, 1, 0, "", {0.0}, "rad/s", "bound of h_2(sigma_2)", 62, -1},
+  {"bounds.qy", HELI_KEY_NUMBER, 1, 0.0, 1000000.0, 1, 0, "", {0.0}, "N m", "bound of h_y(u_y)", 63, -1},
+  {"input_path", HELI_KEY_ENUM, 0, -HUGE_VAL, HUGE_VAL, 0, 0, "torque|tanh_volts|u_volts|=torque", {0.0}, "", "reading of the (5.11) input path (models/signals.py INPUT_PATHS)", 64, -1},
+  {"estimates.phi0", HELI_KEY_ENUM, 0, -HUGE_VAL, HUGE_VAL, 0, 0, "zero|nominal|given|=zero", {0.0}, "", "Phi_hat(0): zero, nominal (true values of the set) or given", 65, -1},
+  {"estimates.phi1", HELI_KEY_VECTOR, 0, -1000000.0, 1000000.0, 0, 3, "", {0.0, 0.0, 0.0}, "", "Phi1_hat(0) when phi0 = given", 66, -1},
+  {"estimates.phi2", HELI_KEY_VECTOR, 0, -1000000.0, 1000000.0, 0, 2, "", {0.0, 0.0}, "", "Phi2_hat(0) when phi0 = given", 69, -1},
+  {"estimates.rho0", HELI_KEY_ENUM, 0, -HUGE_VAL, HUGE_VAL, 0, 0, "nominal|given|=nominal", {0.0}, "", "rho_hat(0): nominal (1/b of the set) or given", 71, -1},
+  {"estimates.rho", HELI_KEY_VECTOR, 0, 0.0, 1000000.0, 1, 2, "", {1.0, 1.0}, "kg m^2", "rho_hat(0) when rho0 = given", 72, -1},
+  {"sim.t_end", HELI_KEY_NUMBER, 1, 0.0, 3600.0, 1, 0, "", {0.0}, "s", "end time", 74, -1},
+  {"sim.dt", HELI_KEY_NUMBER, 1, 0.0, 0.01, 1, 0, "", {0.0}, "s", "integration step (continuous mode) or plant sub-step (sampled)", 75, -1},
+  {"sim.mode", HELI_KEY_ENUM, 0, -HUGE_VAL, HUGE_VAL, 0, 0, "continuous|sampled|=continuous", {0.0}, "", "continuous (controller in every RK4 stage) or sampled (ZOH)", 76, -1},
+  {"sim.decimate", HELI_KEY_INTEGER, 0, 1.0, 1000000000.0, 0, 0, "", {10.0}, "1", "write every n-th step to the CSV", 77, -1},
+  {"rig.sample_rate_hz", HELI_KEY_NUMBER, 0, 10.0, 100000.0, 0, 0, "", {1000.0}, "Hz", "controller sample rate", 78, -1},
+  {"rig.run_time_s", HELI_KEY_NUMBER, 0, 0.0, 3600.0, 1, 0, "", {30.0}, "s", "rig loop stops (safely) after this time", 79, -1},
+  {"rig.backend", HELI_KEY_ENUM, 0, -HUGE_VAL, HUGE_VAL, 0, 0, "sim|udp|quanser|=sim", {0.0}, "", "I/O backend of the rig loop", 80, -1},
+  {"rig.theta_limit_deg", HELI_KEY_NUMBER, 0, 0.0, 90.0, 1, 0, "", {60.0}, "deg", "safe stop if |pitch| exceeds this", 81, -1},
+  {"rig.psi_limit_deg", HELI_KEY_NUMBER, 0, 0.0, 3600.0, 1, 0, "", {180.0}, "deg", "safe stop if |yaw| exceeds this", 82, -1},
+  {"rig.rate_limit_deg_s", HELI_KEY_NUMBER, 0, 0.0, 100000.0, 1, 0, "", {400.0}, "deg/s", "safe stop if a rate exceeds this", 83, -1},
+  {"rig.theta_rest_deg", HELI_KEY_NUMBER, 0, -90.0, 90.0, 0, 0, "", {-40.5}, "deg", "pitch angle at encoder zero (nose resting down)", 84, -1},
+  {"rig.enc_counts_p", HELI_KEY_NUMBER, 0, 0.0, 1000000000.0, 1, 0, "", {4096.0}, "counts/rev", "pitch encoder resolution", 85, -1},
+  {"rig.enc_counts_y", HELI_KEY_NUMBER, 0, 0.0, 1000000000.0, 1, 0, "", {8192.0}, "counts/rev", "yaw encoder resolution", 86, -1},
+  {"rig.enc_sign_p", HELI_KEY_NUMBER, 0, -1.0, 1.0, 0, 0, "", {-1.0}, "1", "pitch encoder sign (+1 or -1)", 87, -1},
+  {"rig.enc_sign_y", HELI_KEY_NUMBER, 0, -1.0, 1.0, 0, 0, "", {1.0}, "1", "yaw encoder sign (+1 or -1)", 88, -1},
+  {"rig.vel_filter_wc", HELI_KEY_NUMBER, 0, 0.0, 100000.0, 1, 0, "", {125.66370614359172}, "rad/s", "velocity filter cut-off", 89, -1},
+  {"rig.vel_filter_zeta", HELI_KEY_NUMBER, 0, 0.0, 10.0, 1, 0, "", {0.85}, "1", "velocity filter damping", 90, -1},
+  {"rig.udp_port", HELI_KEY_INTEGER, 0, 1024.0, 65535.0, 0, 0, "", {47555.0}, "1", "UDP plant server port on 127.0.0.1", 91, -1},
+  {"rig.udp_timeout_ms", HELI_KEY_NUMBER, 0, 0.0, 1000.0, 1, 0, "", {5.0}, "ms", "receive timeout of one UDP reply", 92, -1},
+  {"rig.udp_max_lost", HELI_KEY_INTEGER, 0, 1.0, 1000.0, 0, 0, "", {5.0}, "1", "lost/late packets in a row before a safe stop", 93, -1},
+  {"rig.max_overrun_streak", HELI_KEY_INTEGER, 0, 1.0, 100000.0, 0, 0, "", {10.0}, "1", "missed deadlines in a row before a safe stop", 94, -1},
+  {"rig.lock_memory", HELI_KEY_BOOL, 0, -HUGE_VAL, HUGE_VAL, 0, 0, "", {1.0}, "", "mlockall before the loop (if permitted)", 95, -1},
+  {"rig.realtime", HELI_KEY_BOOL, 0, -HUGE_VAL, HUGE_VAL, 0, 0, "", {1.0}, "", "SCHED_FIFO (if permitted)", 96, -1},
 };
 
 #endif /* HELI_SCENARIO_SCHEMA_H */

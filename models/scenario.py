@@ -68,6 +68,9 @@ class Key:
         ``deg`` or ``deg/s`` are converted to radians. Empty: the key is read by
         the harness itself (``sim.*``, ``rig.*``) or by :func:`to_vectors`
         (``plant.parameter_set``, ``estimates.*``).
+    optional : bool
+        The key may be absent and then has no value (``default`` must be
+        ``None``); :data:`KV` holds a 0/1 "given" slot before its value.
     """
 
     path: str
@@ -81,9 +84,11 @@ class Key:
     choices: tuple[str, ...] = ()
     n: int = 0
     to: tuple[str, ...] = ()
+    optional: bool = False
 
 
 _POS = {"lo": 0.0, "lo_open": True}
+_PLANT_HI = 1e3  # the largest plant-parameter override accepted, in its SI unit
 
 
 def _matrix_slots(vec: str, stem: str, n: int) -> tuple[str, ...]:
@@ -101,6 +106,10 @@ SCHEMA: tuple[Key, ...] = (
         choices=tuple(params.PARAMETER_SETS)),
     Key("plant.yaw_inertia", "enum", "", "plant yaw inertia: J_y as in (5.10), or J_y + m l^2 cos^2 theta",
         default="seed", choices=signals.YAW_INERTIA_MODELS, to=("PP.yaw_inertia",)),
+    # per-parameter overrides of the chosen set (your rig's numbers); absent: the set's value
+    *(Key(f"plant.{p.name}", "number", p.unit, f"override of {p.name} ({p.doc}); absent: the set's value",
+          optional=True, hi=_PLANT_HI, **(_POS if p.positive else {"lo": -_PLANT_HI}))
+      for p in params.PLANT_PARAMS),
     # initial state
     Key("initial.theta_deg", "number", "deg", "z1(0), pitch angle", lo=-90.0, hi=90.0, to=("X.theta",)),
     Key("initial.theta_dot_deg_s", "number", "deg/s", "z2(0), pitch rate", lo=-1000.0, hi=1000.0, to=("X.theta_dot",)),
@@ -400,6 +409,8 @@ def validate(raw: dict[str, Any]) -> dict[str, Any]:
     for key in SCHEMA:
         if key.path in flat:
             out[key.path] = _check_value(key, flat[key.path])
+        elif key.optional:
+            out[key.path] = None
         elif key.default is None:
             raise ScenarioError(f"{key.path}: required key is missing")
         else:
@@ -642,7 +653,7 @@ DEGREE_UNITS = ("deg", "deg/s")
 
 
 def _n_elem(key: Key) -> int:
-    """Number of numeric elements a key contributes to :data:`KV` (0 for strings)."""
+    """Number of numeric values a key has (0 for strings)."""
     if key.kind == "string":
         return 0
     if key.kind == "vector":
@@ -655,24 +666,32 @@ def _n_elem(key: Key) -> int:
 def _kv_names(key: Key) -> list[str]:
     stem = key.path.replace(".", "__")
     n = _n_elem(key)
-    return [stem] if n == 1 and key.kind not in ("vector", "matrix") else [f"{stem}_{i}" for i in range(n)]
+    names = [stem] if n == 1 and key.kind not in ("vector", "matrix") else [f"{stem}_{i}" for i in range(n)]
+    return ([f"{stem}__given"] if key.optional and n else []) + names
 
 
 #: The numeric scenario values in one vector, one slot per element of every
-#: non-string key (enum: index of the choice; bool: 0/1), in schema order.
+#: non-string key (enum: index of the choice; bool: 0/1; an optional key: a
+#: 0/1 "given" slot, then its value, 0 when absent), in schema order.
 #: Both readers validate a file into this vector and then evaluate the
 #: generated ``heli_scenario_vectors`` on it (:func:`to_vectors`).
 KV = signals.Vector("KV", "scenario values (models/scenario.py SCHEMA order; enum = choice index)", tuple(
-    signals.Entry(name, k.unit or ("enum" if k.kind == "enum" else "1"), k.path)
+    signals.Entry(name, "1" if name.endswith("__given") else (k.unit or ("enum" if k.kind == "enum" else "1")),
+                  k.path)
     for k in SCHEMA for name in _kv_names(k)))
 
-#: First slot in :data:`KV` of each key (-1 for strings), by dotted path.
+#: First value slot in :data:`KV` of each key (-1 for strings), by dotted path.
 KV_OFFSET: dict[str, int] = {}
+#: The "given" slot of each optional key (-1 for the others).
+KV_GIVEN: dict[str, int] = {}
 _off = 0
 for _k in SCHEMA:
+    _given = _k.optional and _n_elem(_k) > 0
+    KV_GIVEN[_k.path] = _off if _given else -1
+    _off += int(_given)
     KV_OFFSET[_k.path] = _off if _n_elem(_k) else -1
     _off += _n_elem(_k)
-del _off, _k
+del _off, _k, _given
 
 
 def _check_targets() -> None:
@@ -716,6 +735,10 @@ def kv_values(v: dict[str, Any]) -> np.ndarray:
         off, x = KV_OFFSET[k.path], v[k.path]
         if k.kind == "string":
             continue
+        if k.optional:
+            kv[KV_GIVEN[k.path]] = 0.0 if x is None else 1.0
+            if x is None:
+                continue
         if k.kind == "enum":
             kv[off] = k.choices.index(x)
         elif k.kind == "vector":
@@ -758,6 +781,9 @@ def to_vectors(b: Backend, kv: Expr) -> dict[str, list[Expr]]:
         e: Expr = params.PARAMETER_SETS[sets[-1]][p.name].value
         for name in reversed(sets[:-1]):
             e = b.if_else(choice_is("plant.parameter_set", name), params.PARAMETER_SETS[name][p.name].value, e)
+        over = f"plant.{p.name}"
+        if over in SCHEMA_BY_PATH:  # the scenario's own value, when it gives one
+            e = b.if_else(b.eq(kv[KV_GIVEN[over]], 1), val(over), e)
         out["PP"][p.name] = e
     out["PP"]["V_max_p"] = params.RIG["V_max_p"].value
     out["PP"]["V_max_y"] = params.RIG["V_max_y"].value
@@ -809,6 +835,9 @@ def vectors(v: dict[str, Any]) -> Vectors:
     """
     res = _vectors_function()(kv_values(v))
     refp, pc, pp, x0 = (np.array(r, dtype=float).ravel() for r in res)
+    kpp, kpy, kyp, kyy = signals.PP.pick(pp, "K_pp", "K_py", "K_yp", "K_yy")
+    if not kpp * kyy - kpy * kyp != 0.0:  # the plant's K after the overrides (as harness/src/scenario.c)
+        raise ScenarioError("plant: det K = K_pp K_yy - K_py K_yp must not be 0 (the input path inverts K)")
     return Vectors(refp, pc, pp, x0, v["sim.t_end"], v["sim.dt"], v)
 
 

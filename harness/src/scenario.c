@@ -294,6 +294,7 @@ typedef struct {
   double v[9];
   int choice;            /* enum: index into the key's choices */
   const char *str;       /* string: points into the parsed tree or the schema */
+  int given;             /* 1: the key is in the file (what an optional key's KV 'given' slot holds) */
 } value;
 
 /* i-th '|'-separated choice of an enum (the "=default" entry excluded). */
@@ -522,6 +523,10 @@ static int build_vectors(const value *v, heli_scenario *out, char *err, size_t e
     const heli_key *key = &heli_scenario_schema[k];
     int n = key->kind == HELI_KEY_VECTOR ? key->n : key->kind == HELI_KEY_MATRIX ? key->n * key->n : 1;
     if (key->kv < 0) continue; /* strings */
+    if (key->kv_given >= 0) {  /* optional: absent leaves its value 0 and 'given' 0 */
+      in.kv[key->kv_given] = v[k].given ? 1.0 : 0.0;
+      if (!v[k].given) continue;
+    }
     if (key->kind == HELI_KEY_ENUM) in.kv[key->kv] = (double)v[k].choice;
     else
       for (i = 0; i < n; ++i) in.kv[key->kv + i] = v[k].v[i];
@@ -534,6 +539,15 @@ static int build_vectors(const value *v, heli_scenario *out, char *err, size_t e
   memcpy(out->pc, o.pc, sizeof out->pc);
   memcpy(out->pp, o.pp, sizeof out->pp);
   memcpy(out->x0, o.x0, sizeof out->x0);
+  /* the plant's K after the overrides (models/scenario.py vectors(): the same check, same order) */
+  {
+    const double *pp = out->pp;
+    double det = pp[HELI_PP_K_PP] * pp[HELI_PP_K_YY] - pp[HELI_PP_K_PY] * pp[HELI_PP_K_YP];
+    if (!(det != 0.0)) {
+      seterr(err, errlen, "plant: det K = K_pp K_yy - K_py K_yp must not be 0 (the input path inverts K)");
+      return -1;
+    }
+  }
   out->param_set = v[HELI_KEY_PLANT_PARAMETER_SET].choice;
 
   out->t_end = v[HELI_KEY_SIM_T_END].v[0];
@@ -579,6 +593,7 @@ static int validate_tree(const heli_json *root, heli_scenario *out, char *err, s
   for (i = 0; i < HELI_SCENARIO_NKEYS; ++i) {
     const heli_key *k = &heli_scenario_schema[i];
     default_value(k, &v[i]);
+    v[i].given = found[i] != NULL;
     if (found[i]) {
       if (check_value(k, found[i], &v[i], err, errlen) != 0) return -1;
     } else if (k->required) {
