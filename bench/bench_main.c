@@ -116,7 +116,7 @@ static double time_subject(ctx *c, const subject *s, long calls) {
     for (p = 0; p < c->P->n && k < calls; ++p, ++k) s->fn(c, p);
   }
   t1 = now();
-  acc = c->out.v[0] + c->out.est_dot[HELI_NEST - 1] + c->fout[0] + c->fout[64] + c->xn[HELI_X_THETA] + c->r_scratch[0];
+  acc = c->out.v[HELI_V_V_P] + c->out.est_dot[HELI_NEST - 1] + c->fout[0] + c->fout[64] + c->xn[HELI_X_THETA] + c->r_scratch[0];
   sink = acc;
   return (t1 - t0) * 1e9 / (double)calls;
 }

@@ -89,6 +89,10 @@ set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS ${_watch})
 file(GLOB HELI_GENERATED_SOURCES CONFIGURE_DEPENDS "${HELI_GENERATED_DIR}/*.c")
 set_source_files_properties(${HELI_GENERATED_SOURCES} PROPERTIES
   COMPILE_OPTIONS "-Wno-unused-parameter")
+# Reading a scenario is bit-identical to Python's in every build: no fused multiply-adds in the
+# conversion and the reader's checks, even in a rig build with -march (review finding).
+set_property(SOURCE src/scenario.c "${HELI_GENERATED_DIR}/heli_scenario_vectors.c" APPEND PROPERTY
+             COMPILE_OPTIONS -ffp-contract=off)
 add_library(heli_core STATIC
   ${HELI_GENERATED_SOURCES}
   src/scenario.c

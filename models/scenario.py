@@ -489,6 +489,11 @@ def read_json(path: str | Path) -> Any:
         text = data.decode("utf-8")
     except UnicodeDecodeError:
         raise ScenarioError(f"{src}: not UTF-8 text") from None
+    return _parse_text(text, src)
+
+
+def _parse_text(text: str, src: str) -> Any:
+    """The JSON checks of :func:`read_json` on decoded text (``src`` names it in messages)."""
     doc, problem = _parse(text)
     if problem is not None:
         pos, why = problem
@@ -841,6 +846,52 @@ def vectors(v: dict[str, Any]) -> Vectors:
     return Vectors(refp, pc, pp, x0, v["sim.t_end"], v["sim.dt"], v)
 
 
+def with_overrides(raw: Any, overrides: dict[str, Any], src: str = "overrides") -> Any:
+    """A parsed scenario with dotted-path overrides applied, read again as the C reader reads a file.
+
+    The document is written as JSON text and parsed by the same checks as a file (:func:`read_json`),
+    so that an override the C reader would refuse in the written file (a lone surrogate, NaN) is
+    refused here too, with the same message.
+
+    Parameters
+    ----------
+    raw : Any
+        The parsed scenario (:func:`read_json`).
+    overrides : dict
+        Value by dotted path (e.g. ``{"timing.ts": 9.0}``).
+    src : str
+        What messages call the text.
+
+    Returns
+    -------
+    Any
+        The new document.
+
+    Raises
+    ------
+    ScenarioError
+        An unknown key, a path through a value that is not an object, or any check of :func:`read_json`.
+    """
+    if not isinstance(raw, dict):
+        raise ScenarioError("scenario: the top level must be a JSON object")
+    doc = json.loads(json.dumps(raw))  # a copy
+    for dotted, val in overrides.items():
+        if dotted not in SCHEMA_BY_PATH:
+            raise ScenarioError(f"{dotted}: unknown key")
+        node = doc
+        parts = dotted.split(".")
+        for i, part in enumerate(parts[:-1]):
+            node = node.setdefault(part, {})
+            if not isinstance(node, dict):  # the message the readers give for such a file
+                raise ScenarioError(f"{'.'.join(parts[:i + 1])}: expected an object, got {_show(node)}")
+        node[parts[-1]] = val
+    try:
+        text = json.dumps(doc, allow_nan=True)
+    except (TypeError, ValueError) as e:
+        raise ScenarioError(f"{src}: cannot be written as JSON: {e}") from None
+    return _parse_text(text, src)
+
+
 def load_vectors(path: str | Path, overrides: dict[str, Any] | None = None) -> Vectors:
     """Load a scenario file, apply dotted-path overrides, validate, convert.
 
@@ -858,14 +909,6 @@ def load_vectors(path: str | Path, overrides: dict[str, Any] | None = None) -> V
         The numeric vectors.
     """
     raw = read_json(path)
-    if not isinstance(raw, dict):
-        raise ScenarioError("scenario: the top level must be a JSON object")
-    for dotted, val in (overrides or {}).items():
-        if dotted not in SCHEMA_BY_PATH:
-            raise ScenarioError(f"{dotted}: unknown key")
-        node = raw
-        parts = dotted.split(".")
-        for part in parts[:-1]:
-            node = node.setdefault(part, {})
-        node[parts[-1]] = val
+    if overrides:
+        raw = with_overrides(raw, overrides)
     return vectors(validate(raw))

@@ -1,5 +1,6 @@
 """The start-up gain check is bounded (issue 11): a configuration whose check would run for hours is refused
-within the stated budget (heli_limit.h: 2e7 sampled steps, 60 s of wall time, or less on request)."""
+within the stated budget (heli_limit.h: 2e7 sampled steps; 120 s of wall time as a backstop, or less on request),
+like an uncarried gain: --allow-unsafe-gain overrides it, with a WARNING."""
 
 from __future__ import annotations
 
@@ -50,7 +51,16 @@ def test_limit_search_is_bounded_too(bindir: Path, tmp_path: Path) -> None:
 
 
 def test_budget_option_is_validated(bindir: Path) -> None:
-    for bad in ("0", "-1", "61", "nan", "x"):
+    for bad in ("0", "-1", "121", "nan", "x"):
         r = subprocess.run([str(bindir / "heli_sim"), str(PAPER), "--limit", "--gain-check-seconds", bad],
                            capture_output=True, text=True, timeout=60)
         assert r.returncode == 2 and "--gain-check-seconds" in r.stderr, (bad, r.stderr)
+
+
+def test_a_budget_refusal_is_overridden_like_an_uncarried_gain(bindir: Path, tmp_path: Path) -> None:
+    p = _scenario(tmp_path, tp=1e6, ts=999990.0)
+    r = subprocess.run([str(bindir / "heli_sim"), str(p), "--mode", "rig", "--gain-check-seconds", "1",
+                        "--allow-unsafe-gain", "--t-end", "0.5", "-o", str(tmp_path / "x.csv")],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert "WARNING: unsafe gain override" in r.stderr and "exceeded its budget" in r.stderr

@@ -125,7 +125,8 @@ def test_symbolic_hdot_equals_independent_derivation(clib, kind):
         zd1, zd3 = signals.REF.pick(r, "zd1", "zd3")
         z = np.array(signals.Z.pack({"theta": zd1 + rng.normal() / psi, "theta_dot": rng.uniform(-3, 3),
                                      "psi": zd3 + rng.normal() / psi, "psi_dot": rng.uniform(-3, 3)}))
-        est = np.array(signals.EST.pack({**dict(zip(signals.EST.names[:5], rng.uniform(-5, 5, 5), strict=True)),
+        phi_names = ("phi1_0", "phi1_1", "phi1_2", "phi2_0", "phi2_1")
+        est = np.array(signals.EST.pack({**dict(zip(phi_names, rng.uniform(-5, 5, 5), strict=True)),
                                          "rho1": 0.05, "rho2": 0.04}))
         pp = np.array(signals.PP.pack({**params.plant_values("quanser"), "V_max_p": 24.0, "V_max_y": 15.0,
                                        "yaw_inertia": 0.0}))

@@ -19,6 +19,7 @@ from models import signals
 from models.scenario import load_vectors
 
 PC, PP = signals.PC, signals.PP
+PHI_NAMES = ("phi1_0", "phi1_1", "phi1_2", "phi2_0", "phi2_1")
 
 
 def chapter_law(t, z, r, est, pc, pp):
@@ -94,7 +95,7 @@ def test_generated_law_equals_the_chapter_typed_independently(root, clib):
     for it in range(3000):
         t = rng.uniform(0, 12)
         z = _random_z(rng)
-        est = np.array(signals.EST.pack({**dict(zip(signals.EST.names[:5], rng.uniform(-2, 2, 5), strict=True)),
+        est = np.array(signals.EST.pack({**dict(zip(PHI_NAMES, rng.uniform(-2, 2, 5), strict=True)),
                                          "rho1": rng.uniform(0.01, 1), "rho2": rng.uniform(0.01, 1)}))
         pc[PC.index("psi_kind")] = it % 3
         pc[PC.index("psi_m")] = 1.7

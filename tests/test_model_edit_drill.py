@@ -178,6 +178,13 @@ CHECK = textwrap.dedent(r'''
 ''')
 
 
+def signals_csv(repo: Path) -> list[str]:
+    """The CSV columns of the edited model (models/signals.py of the copy)."""
+    r = _run([PY, "-c", "from models import signals; print(','.join(signals.CSV_COLUMNS))"], repo)
+    assert r.returncode == 0, r.stderr
+    return r.stdout.strip().split(",")
+
+
 def _run(cmd: list[str], cwd: Path, timeout: float = 600) -> subprocess.CompletedProcess[str]:
     env = dict(os.environ, PYTHONPATH=str(cwd))
     return subprocess.run(cmd, cwd=cwd, env=env, capture_output=True, text=True, timeout=timeout)
@@ -221,9 +228,21 @@ def test_model_edit_drill(name: str, pristine: Path, tmp_path: Path) -> None:
         r = _run([str(build / "heli_sim"), "scenarios/paper.json", "--t-end", "1", "-o", f"{mode}.csv"]
                  + (["--mode", mode]), repo)
         assert r.returncode == 0, (mode, r.stderr)
+    # the rig's own period code too: rig-realistic heli_sim and a short heli_rig run (sim backend); the gain
+    # check's verdict is not what the drill is about (an edited plant may carry less), so it is overridden
+    r = _run([str(build / "heli_sim"), "scenarios/rig.json", "--mode", "rig", "--t-end", "0.5", "--allow-unsafe-gain",
+              "-o", "rigmode.csv"], repo)
+    assert r.returncode == 0, r.stderr
+    r = _run(["cmake", "--build", str(build), "-j2", "--target", "heli_rig"], repo)
+    assert r.returncode == 0, r.stdout + r.stderr
+    r = _run([str(build / "heli_rig"), "scenarios/rig.json", "--backend", "sim", "--run-time", "0.3",
+              "--no-realtime", "--allow-unsafe-gain", "--log", "riglog.csv"], repo)
+    assert r.returncode == 0, r.stderr
+    header = (repo / "riglog.csv").read_text().splitlines()[0].split(",")
+    assert header[:len(signals_csv(repo))] == signals_csv(repo), "the rig log's columns are the model's CSV"
     changed = _run(["git", "status", "--porcelain", "--untracked-files=all"], repo).stdout.splitlines()
     paths = [ln[3:] for ln in changed if not ln[3:].startswith(("build/", "drill.csv", "continuous.csv",
-                                                                   "sampled.csv"))]
+                                                                   "sampled.csv", "rigmode.csv", "riglog.csv"))]
     outside = [p for p in paths if not p.startswith(("models/", "generated/"))]
     assert not outside, f"{name}: edits outside models/ and generated/: {outside}"
     assert any(p.startswith("models/") for p in paths)

@@ -14,7 +14,8 @@ ROOT = Path(__file__).resolve().parent.parent
 
 #: Names the C uses for model vectors (ports of the exports and their usual local names).
 C_NAMES = r"(?:pp|pc|x0|refp|est|est_dot|diag|kv|z|zm|ztrue|x|xn|s|sn|s_next|x_next|z_next|fc|hu|u|v_cmd)"
-C_POSITIONAL = re.compile(r"(?<![\w])(?:->|\.)?" + C_NAMES + r"\[\s*[0-9]+\s*\]")
+C_POSITIONAL = re.compile(r"(?<![\w])(?:->|\.)?" + C_NAMES + r"\[\s*[0-9]+\s*\]"
+                          r"|(?:out\.|\bl->|law->)v\[\s*[0-9]+\s*\]")  # the law's volts (not a reader value's v[0])
 #: In Python the same names also hold batches of points ((n, size) arrays, ``pc[0]`` = the first point), so
 #: what is flagged is what only a slot index can be: an integer >= 1 or a slice with a nonzero bound, in
 #: the last (or only) position: ``pp[11]``, ``pp[11:13]``, ``x[0:4]``, ``x[:, 4:11]``.
@@ -67,6 +68,6 @@ def test_the_patterns_catch_what_the_issue_found() -> None:
         assert PY_POSITIONAL.search(bad.replace("rows", "x")), bad
     for ok in ("pc[0]", "refp[:1]", "pp[signals.PP.index('g')]", "x[:nz]", "'pp[14]'"):
         assert not PY_POSITIONAL.search(re.sub(r"'[^']*'", "''", ok)), ok
-    for bad in ("out->pp[11] = 24.0;", "law->diag[3]", "z[0] = NAN;", "s.x0[4] = 1.0;"):
+    for bad in ("out->pp[11] = 24.0;", "law->diag[3]", "z[0] = NAN;", "s.x0[4] = 1.0;", "law->out.v[0]", "l->v[1]"):
         assert C_POSITIONAL.search(bad), bad
     assert not C_POSITIONAL.search("law->out.v[HELI_V_V_P]")

@@ -85,3 +85,31 @@ def test_bad_overrides_are_refused_alike(bindir: Path, tmp_path: Path, over: dic
     assert r.returncode == 2
     assert msg in str(e.value), str(e.value)
     assert r.stderr.strip().endswith(str(e.value)), (r.stderr, str(e.value))
+
+
+def test_overrides_are_read_as_the_c_reader_reads_the_written_file() -> None:
+    """Review finding: overrides went around the text checks (a lone surrogate passed Python, C refused the file)."""
+    for ov, msg in (({"name": "\ud800"}, "Lone surrogate escape"), ({"timing.ts": float("nan")}, "NaN is not valid")):
+        with pytest.raises(scenario.ScenarioError, match=msg):
+            scenario.load_vectors(PAPER, ov)
+
+
+def test_an_override_through_a_non_object_is_a_message(tmp_path: Path) -> None:
+    d = json.loads(PAPER.read_text())
+    d["timing"] = 5
+    p = tmp_path / "t.json"
+    p.write_text(json.dumps(d))
+    with pytest.raises(scenario.ScenarioError, match=r"^timing: expected an object, got 5"):
+        scenario.load_vectors(p, {"timing.ts": 1.0})
+
+
+def test_a_long_name_is_cut_at_a_character_boundary(bindir: Path, tmp_path: Path) -> None:
+    """Review finding: the C reader's 128-byte name cut a UTF-8 character; --dump-vectors must stay JSON."""
+    d = json.loads(PAPER.read_text())
+    d["name"] = "\u00e9" * 100
+    p = tmp_path / "n.json"
+    p.write_text(json.dumps(d, ensure_ascii=False), encoding="utf-8")
+    r = _c(bindir, p)
+    assert r.returncode == 0, r.stderr
+    name = json.loads(r.stdout)["name"]
+    assert name == "\u00e9" * len(name) and len(name) == 63

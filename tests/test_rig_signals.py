@@ -479,6 +479,26 @@ def test_log_fifo_whose_reader_leaves_makes_a_safe_stop(bindir: Path, long_sc: P
     assert_plant_saw_0V(rep)
 
 
+def test_log_fifo_whose_reader_stalls_makes_a_safe_stop_and_the_exit_is_bounded(bindir: Path, long_sc: Path,
+                                                                                tmp_path: Path) -> None:
+    """A reader that keeps the FIFO open but stops reading: the ring fills (8192 rows), then
+    RIG_LOG_MAX_DROP_STREAK dropped rows make a log fault and the safe stop; the exit waits at most
+    RIG_LOG_JOIN_MS for the blocked writer instead of hanging (review finding)."""
+    fifo = tmp_path / "stall.fifo"
+    os.mkfifo(fifo)
+    rfd = os.open(fifo, os.O_RDONLY | os.O_NONBLOCK)  # opened, never read
+    try:
+        rig = start_rig(rig_cmd(bindir, long_sc, fifo))
+        err = reap(rig, timeout=120)
+    finally:
+        os.close(rfd)
+    assert rig.returncode == 1, err[-2000:]
+    assert "safe stop (0 V written): log" in err, err[-2000:]
+    st = stats(fifo)
+    assert st["cause"] == "log" and st["last_dac"] == [0.0, 0.0], st
+    assert st["log_dropped"] >= 1000
+
+
 def test_log_fifo_without_a_reader_fails_fast(bindir: Path, slow_check_sc: Path, tmp_path: Path) -> None:
     """open() does not block on it: exit 2 at once, before the (here: hours long) gain check."""
     fifo = tmp_path / "lonely.fifo"

@@ -182,13 +182,8 @@ class Run:
         from models import scenario as sc
 
         raw = sc.read_json(self.scenario)
-        for dotted, val in {**self.overrides, **(extra or {})}.items():
-            node = raw
-            parts = dotted.split(".")
-            for part in parts[:-1]:
-                node = node.setdefault(part, {})
-            node[parts[-1]] = val
         try:
+            raw = sc.with_overrides(raw, {**self.overrides, **(extra or {})})
             sc.validate(raw)
         except sc.ScenarioError as e:
             raise UsageError(str(e)) from None

@@ -34,9 +34,12 @@
  * Bounded (SAFETY: a start-up check must end): every run of a check or a
  * search draws on one heli_limit_budget, at most HELI_LIMIT_MAX_SAMPLES
  * sampled steps in all and HELI_LIMIT_MAX_SECONDS of wall time, and stops
- * within 1000 samples when its stop flag (set by a signal handler) is set;
- * an exhausted or stopped budget is an error (HELI_LIMIT_ERR_BUDGET,
- * HELI_LIMIT_ERR_STOPPED), and the rig refuses to run on it.
+ * within 1000 samples when its stop flag (set by a signal handler) is set.
+ * The step count is the deterministic bound; the wall time only a backstop
+ * (on a heavily loaded machine it can bind first). A check that exhausts it
+ * refuses the configuration like an uncarried gain (heli_limit_check returns
+ * 1; --allow-unsafe-gain overrides, logged); a stopped one is an error
+ * (HELI_LIMIT_ERR_STOPPED).
  */
 #ifndef HELI_LIMIT_H
 #define HELI_LIMIT_H
@@ -54,9 +57,7 @@
 #define HELI_LIMIT_SETTLE 0.5     /* s: clip fraction measured from t_s + 0.5 s (the oracle's chatter) */
 #define HELI_LIMIT_NFAST (HELI_NS - HELI_NEST) /* size of the fast part: z and the filter (models/sampled.py FAST) */
 
-/* The tangent start vector: numpy.random.default_rng(0).standard_normal(8),
- * the vector tests/sampling_oracle.py (its Python oracle) draws (tests/test_limit.py checks these
- * digits against numpy). Normalised before use. */
+/* The tangent start vector: the unit vector with equal entries (limit.c; tests/sampling_oracle.py uses the same). */
 
 typedef struct {
   double ts;            /* s: freeze time of the run */
@@ -79,8 +80,8 @@ typedef struct {
   int runs;            /* simulations made */
 } heli_limit_result;
 
-#define HELI_LIMIT_MAX_SAMPLES 20000000L /* sampled steps of one check or search, all runs together */
-#define HELI_LIMIT_MAX_SECONDS 60.0      /* s of wall time of one check or search */
+#define HELI_LIMIT_MAX_SAMPLES 20000000L /* sampled steps of one check or search, all runs together: the bound */
+#define HELI_LIMIT_MAX_SECONDS 120.0     /* s of wall time: a backstop (about 4-17 us a step on the 2-core VM) */
 
 enum { HELI_LIMIT_OK = 0, HELI_LIMIT_ERR_ARGS = -1, HELI_LIMIT_ERR_BUDGET = -2, HELI_LIMIT_ERR_STOPPED = -3 };
 

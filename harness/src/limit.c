@@ -34,8 +34,8 @@ void heli_limit_budget_init(heli_limit_budget *b, const volatile sig_atomic_t *s
 const char *heli_limit_strerror(int code) {
   switch (code) {
     case HELI_LIMIT_ERR_BUDGET:
-      return "the gain check exceeded its budget of sampled steps or wall time (heli_limit.h: at most "
-             "HELI_LIMIT_MAX_SAMPLES = 2e7 steps and HELI_LIMIT_MAX_SECONDS = 60 s; refused, as not shown safe)";
+      return "the gain check exceeded its budget (heli_limit.h: at most HELI_LIMIT_MAX_SAMPLES = 2e7 sampled "
+             "steps, and HELI_LIMIT_MAX_SECONDS = 120 s of wall time as a backstop): not shown to be carried";
     case HELI_LIMIT_ERR_STOPPED:
       return "the gain check was interrupted by a signal";
     default:
@@ -234,6 +234,11 @@ int heli_limit_check(const heli_scenario *sc, double T, double t_end, int sensin
   int rc;
   memset(out, 0, sizeof *out);
   rc = heli_limit_simulate(sc, T, ts, t_end, HELI_LIMIT_T_AFTER, sensing, &out->run, budget);
+  if (rc == HELI_LIMIT_ERR_BUDGET) { /* SAFETY: not shown to be carried: refused like an uncarried gain */
+    snprintf(msg, msglen, "gain check at timing.ts = %g s, %.6g Hz: %s; lower timing.tp/timing.ts or the run "
+             "time, or --allow-unsafe-gain overrides", ts, 1.0 / T, heli_limit_strerror(rc));
+    return 1;
+  }
   if (rc != 0) {
     snprintf(msg, msglen, "gain check at timing.ts = %g s, %.6g Hz: %s", ts, 1.0 / T, heli_limit_strerror(rc));
     return rc;

@@ -95,6 +95,13 @@ int heli_rig_check(const heli_rig_sensor *s, double t, long k, const double z[HE
   return 0;
 }
 
+/* SAFETY: the law's volts go to the I/O layer as its motor channels [pitch (AO0), yaw (AO1)]: the V
+ * layout of models/signals.py must be that channel order, or a model edit would drive the pitch voltage
+ * into the yaw amplifier. A reordered or extended V stops the build here. */
+typedef char heli_v_is_the_channel_order[(HELI_NV == 2 && HELI_V_V_P == HELI_AXIS_PITCH && HELI_V_V_Y == HELI_AXIS_YAW)
+                                             ? 1
+                                             : -1];
+
 int heli_rig_control(heli_law *law, double t, const double z[HELI_NZ], char *msg, size_t msglen) {
   int rc = heli_law_step(law, t, z);
   if (rc != HELI_LAW_OK) { /* SAFETY: never write what the law could not compute */
@@ -102,7 +109,7 @@ int heli_rig_control(heli_law *law, double t, const double z[HELI_NZ], char *msg
     return rc == HELI_LAW_ERR_NONFINITE_INPUT || rc == HELI_LAW_ERR_NONFINITE_OUTPUT ? HELI_RIG_FAULT_NONFINITE
                                                                                        : HELI_RIG_FAULT_LAW;
   }
-  if (!isfinite(law->out.v[0]) || !isfinite(law->out.v[1])) { /* SAFETY: defensive, law.v should be finite here */
+  if (!isfinite(law->out.v[HELI_V_V_P]) || !isfinite(law->out.v[HELI_V_V_Y])) { /* SAFETY: defensive */
     snprintf(msg, msglen, "non-finite voltage at t = %.6g s", t);
     return HELI_RIG_FAULT_NONFINITE;
   }

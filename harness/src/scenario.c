@@ -510,6 +510,17 @@ static int schema_self_check(char *err, size_t errlen) {
   return 0;
 }
 
+/* Copy a UTF-8 string into buf, cut (when too long) at a character boundary, so the copy stays UTF-8. */
+static void copy_utf8(char *buf, size_t len, const char *s) {
+  size_t n = strlen(s);
+  if (n >= len) {
+    n = len - 1;
+    while (n > 0 && ((unsigned char)s[n] & 0xC0) == 0x80) --n; /* s[n] would start the cut character */
+  }
+  memcpy(buf, s, n);
+  buf[n] = '\0';
+}
+
 /* The vectors: every numeric key's value into KV (its offset in the generated schema table), then the
  * generated heli_scenario_vectors (models/scenario.py to_vectors), the one conversion both readers run. */
 static int build_vectors(const value *v, heli_scenario *out, char *err, size_t errlen) {
@@ -518,7 +529,7 @@ static int build_vectors(const value *v, heli_scenario *out, char *err, size_t e
   int k, i;
   memset(out, 0, sizeof *out);
   memset(&in, 0, sizeof in);
-  snprintf(out->name, sizeof out->name, "%s", v[HELI_KEY_NAME].str ? v[HELI_KEY_NAME].str : "");
+  copy_utf8(out->name, sizeof out->name, v[HELI_KEY_NAME].str ? v[HELI_KEY_NAME].str : "");
   for (k = 0; k < HELI_SCENARIO_NKEYS; ++k) {
     const heli_key *key = &heli_scenario_schema[k];
     int n = key->kind == HELI_KEY_VECTOR ? key->n : key->kind == HELI_KEY_MATRIX ? key->n * key->n : 1;

@@ -88,8 +88,8 @@ static const char *usage_text =
     "  --limit-at TS       print one sampled-loop stability run at t_s = TS as JSON\n"
     "  --sensing S         for --limit/--limit-at: filter (default) or ideal\n"
     "  --rate HZ           sample rate for --limit/--limit-at/rig (default rig.sample_rate_hz)\n"
-    "  --gain-check-seconds S  wall-time budget of the gain check / --limit (default and maximum 60 s;\n"
-    "                      also at most 2e7 sampled steps): exhausted, the check refuses (exit 2)\n"
+    "  --gain-check-seconds S  wall-time backstop of the gain check / --limit (default and maximum 120 s;\n"
+    "                      the bound is 2e7 sampled steps): exhausted, the check refuses (exit 2)\n"
     "  --dump-vectors      print the scenario's SI vectors as JSON and exit\n"
     "  --fault-nan-at T    testing: make theta NaN from time T on (exercises the\n"
     "                      non-finite exit, status 1)\n"
@@ -386,8 +386,8 @@ static int run_rig(FILE *out, const heli_scenario *sc, heli_law *law, double T, 
       const double *v = o->delay ? held : law->out.v;
       cause = heli_rig_write(&rig_io, t, v, msg, sizeof msg);
       if (cause) break;
-      held[0] = law->out.v[0];
-      held[1] = law->out.v[1];
+      held[HELI_V_V_P] = law->out.v[HELI_V_V_P];
+      held[HELI_V_V_Y] = law->out.v[HELI_V_V_Y];
     }
     if (k % decimate == 0 || k == n) {
       write_row_open(out, t, ztrue, law);

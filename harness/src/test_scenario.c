@@ -126,7 +126,7 @@ int main(int argc, char **argv) {
     z[HELI_Z_PSI_DOT] = NAN;
     rc = heli_law_step(&law, 0.0, z);
     if (rc != HELI_LAW_ERR_NONFINITE_INPUT || law.out.v[HELI_V_V_P] != 0.0 || law.out.v[HELI_V_V_Y] != 0.0) {
-      printf("FAIL NaN input: rc %d, v = (%g, %g)\n", rc, law.out.v[0], law.out.v[1]);
+      printf("FAIL NaN input: rc %d, v = (%g, %g)\n", rc, law.out.v[HELI_V_V_P], law.out.v[HELI_V_V_Y]);
       ++failures;
     }
     z[HELI_Z_PSI_DOT] = 0.0;

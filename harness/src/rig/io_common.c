@@ -25,7 +25,7 @@ static double clip(double x, double lim) {
 
 void heli_io_motor_to_dac(const double motor[2], double dac[2]) {
   /* SAFETY: saturate in motor volts first, then divide by the cable gain,
-   * then saturate to the DAC range (FACTS.md section 2). */
+   * then saturate to the DAC range (docs/rig-facts.md: UPM-2405 / UPM-1503, cable gains 5 and 3). */
   dac[0] = clip(clip(motor[0], HELI_RIG_V_MAX_P) / HELI_RIG_CABLE_GAIN_P, HELI_RIG_DAC_MAX);
   dac[1] = clip(clip(motor[1], HELI_RIG_V_MAX_Y) / HELI_RIG_CABLE_GAIN_Y, HELI_RIG_DAC_MAX);
 }

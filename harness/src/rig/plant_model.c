@@ -39,7 +39,8 @@ int heli_plant_model_advance_to(heli_plant_model *m, long k, long max_adv) {
   n = k - m->k;
   if (n > max_adv) n = max_adv;
   in.dt = m->period / (double)m->substeps;
-  memcpy(in.v, m->motor, sizeof in.v);
+  in.v[HELI_V_V_P] = m->motor[HELI_AXIS_PITCH]; /* the model's V layout, from the motor channels */
+  in.v[HELI_V_V_Y] = m->motor[HELI_AXIS_YAW];
   memcpy(in.pp, m->pp, sizeof in.pp);
   memcpy(in.z, m->z, sizeof in.z);
   for (; n > 0; --n) {

@@ -45,6 +45,11 @@ int rig_log_start_writer(void);
 /* Loop thread: copy a row into the ring; never blocks (a full ring drops the
  * row and counts it). Returns 0, or -1 when dropped. */
 int rig_log_push(const double row[RIG_NCOL]);
+/* SAFETY: this many rows dropped in a row (the writer stuck for the ring's 8 s and then 1 s more at
+ * 1 kHz) make a log fault (ENOBUFS), and the loop stops safely; the end of a run waits at most
+ * RIG_LOG_JOIN_MS for the writer, then records the log as incomplete (ETIMEDOUT). */
+#define RIG_LOG_MAX_DROP_STREAK 1000
+#define RIG_LOG_JOIN_MS 2000
 
 /* After the loop: push the safe-stop row, waiting up to about 1 s for room. */
 void rig_log_push_final(const double row[RIG_NCOL]);

@@ -34,6 +34,8 @@ static double ring[RIG_RING][RIG_NCOL]; /* static: no allocation in the loop */
 static atomic_long ring_head;            /* next row to write (loop thread) */
 static atomic_long ring_tail;            /* next row to drain (writer thread) */
 static atomic_int writer_done;
+static atomic_int writer_exited; /* set by the writer thread as its last act */
+static long drop_streak;         /* rows dropped in a row by a full ring (loop thread) */
 static atomic_int log_err; /* SAFETY: nonzero once a log write failed (the loop then stops) */
 static long ring_dropped;
 static pthread_t writer;
@@ -52,6 +54,8 @@ void rig_log_reset(void) {
   atomic_store(&ring_head, 0);
   atomic_store(&ring_tail, 0);
   atomic_store(&writer_done, 0);
+  atomic_store(&writer_exited, 0);
+  drop_streak = 0;
   atomic_store(&log_err, 0);
   ring_dropped = 0;
   writer_started = 0;
@@ -142,6 +146,7 @@ static void *writer_main(void *arg) {
     for (i = 0; i < 10 && !atomic_load(&writer_done); ++i) nanosleep(&d, NULL);
   }
   ring_drain();
+  atomic_store(&writer_exited, 1);
   return NULL;
 }
 
@@ -193,8 +198,12 @@ int rig_log_push(const double row[RIG_NCOL]) {
   long t = atomic_load_explicit(&ring_tail, memory_order_acquire);
   if (h - t >= RIG_RING) {
     ring_dropped++; /* never block the loop */
+    /* SAFETY: a writer that stays stuck (a log reader that stopped reading) is a log fault: the loop
+     * makes its safe stop instead of running on without its log */
+    if (++drop_streak >= RIG_LOG_MAX_DROP_STREAK && !atomic_load(&log_err)) atomic_store(&log_err, ENOBUFS);
     return -1;
   }
+  drop_streak = 0;
   memcpy(ring[h & (RIG_RING - 1)], row, sizeof ring[0]);
   atomic_store_explicit(&ring_head, h + 1, memory_order_release);
   return 0;
@@ -214,8 +223,22 @@ int rig_log_errno(void) { return atomic_load(&log_err); }
 
 void rig_log_finish(void) {
   atomic_store(&writer_done, 1);
-  if (writer_started) pthread_join(writer, NULL);
-  else ring_drain();
+  if (writer_started) {
+    /* a writer blocked in write() on a stalled reader must not hang the exit: wait a bounded time */
+    int waited;
+    struct timespec d = {0, 10000000L};
+    for (waited = 0; !atomic_load(&writer_exited) && waited < RIG_LOG_JOIN_MS / 10; ++waited) nanosleep(&d, NULL);
+    if (atomic_load(&writer_exited)) {
+      pthread_join(writer, NULL);
+    } else {
+      pthread_detach(writer); /* still blocked: the record is incomplete (a log fault), the exit goes on */
+      if (!atomic_load(&log_err)) atomic_store(&log_err, ETIMEDOUT);
+      writer_started = 0;
+      return; /* the fd stays with the blocked writer; the process exit closes it */
+    }
+  } else {
+    ring_drain();
+  }
   writer_started = 0;
   if (log_fd >= 0) {
     if (close(log_fd) != 0 && !atomic_load(&log_err)) atomic_store(&log_err, errno ? errno : EIO);

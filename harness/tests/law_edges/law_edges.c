@@ -22,8 +22,8 @@ static heli_scenario base, sc;
 static heli_law law;
 
 static void report(const char *name, int init_rc, int step_rc, const char *msg) {
-  int fin = isfinite(law.out.v[0]) && isfinite(law.out.v[1]);
-  printf("CASE %s init=%d step=%d v=%.17g,%.17g finite=%d msg=%s\n", name, init_rc, step_rc, law.out.v[0], law.out.v[1], fin,
+  int fin = isfinite(law.out.v[HELI_V_V_P]) && isfinite(law.out.v[HELI_V_V_Y]);
+  printf("CASE %s init=%d step=%d v=%.17g,%.17g finite=%d msg=%s\n", name, init_rc, step_rc, law.out.v[HELI_V_V_P], law.out.v[HELI_V_V_Y], fin,
          msg ? msg : "");
 }
 
