@@ -614,6 +614,33 @@ def cmd_rig(args: argparse.Namespace) -> int:
     return 0 if rc == 0 else 1
 
 
+def cmd_identify(args: argparse.Namespace) -> int:
+    """Identify the plant's parameters from a rig log (tools/identify.py); print the plant.<name> overrides."""
+    from tools import identify as ident
+
+    log = resolve_input(args.log)
+    scenario = resolve_input(args.scenario) if args.scenario else ROOT / "scenarios" / "identify.json"
+    out = Path(args.output).resolve() if args.output else None
+    fig = Path(args.plot).resolve() if args.plot else None
+    try:
+        res = ident.run(log, scenario, args.hold or (), out, fig, args.window, args.skip)
+    except ident.IdentifyError as e:
+        raise UsageError(str(e)) from None
+    held = ", ".join(f"{h['name']} = {h['value']:.6g}" for h in res.info["hold"].values())
+    say(f"identify: {rel(log)} with {rel(scenario)} ({res.info['yaw_inertia']} yaw inertia, "
+        f"SG window {res.info['savgol']['window_s']:g} s order {res.info['savgol']['order']}, "
+        f"held: {held})")
+    say(ident.summary(res))
+    if not res.info["ml2_resolved"]:
+        say(f"identify: {res.sources['J_p']}")
+    plant = ident.overrides(res, res.info["parameter_set"]) | {"yaw_inertia": res.info["yaw_inertia"]}
+    say('identify: paste as the scenario\'s plant section (plant.<name> overrides): "plant": ' + json.dumps(plant))
+    for what, p in (("parameter file", out), ("figure", fig)):
+        if p is not None:
+            say(f"identify: wrote {what} {rel(p)}")
+    return 0
+
+
 def cmd_bench(args: argparse.Namespace) -> int:
     """Benchmarks: delegates to ``python -m tools.bench`` (issue 6) when it is present."""
     try:
@@ -929,6 +956,7 @@ def make_parser() -> argparse.ArgumentParser:
         "rig": (cmd_rig, "run the rig loop heli_rig"),
         "demo": (cmd_demo, "the main job: check/regenerate, build, simulate, compare, rig loop, report"),
         "bench": (cmd_bench, "benchmarks -> BENCHMARKS.md (python -m tools.bench)"),
+        "identify": (cmd_identify, "identify the plant's parameters from a rig log (tools/identify.py)"),
     }
     for name, (fn, hlp) in cmds.items():
         p = sub.add_parser(name, help=hlp, description=hlp)
@@ -953,6 +981,22 @@ def make_parser() -> argparse.ArgumentParser:
         if name == "bench":
             p.add_argument("--quick", action="store_true", help="few repetitions (smoke test)")
             p.add_argument("--out", help="report file (default BENCHMARKS.md)")
+        if name == "identify":
+            from tools import identify as ident
+
+            p.add_argument("log", help="rig log: heli_rig --log, or heli_sim --mode rig -o (CSV)")
+            p.add_argument("--scenario", help="scenario of the run: encoders, rest angle, yaw inertia model, the "
+                           "parameter set of the held values (default: scenarios/identify.json)")
+            p.add_argument("--hold", action="append", metavar="NAME[=VALUE]",
+                           help="fix one parameter per axis (the scale motion cannot see); VALUE default: the "
+                           f"scenario's set (default: {' and '.join(ident.DEFAULT_HOLD)}; pitch: "
+                           f"{', '.join(ident.HOLDABLE['pitch'])}; yaw: {', '.join(ident.HOLDABLE['yaw'])})")
+            p.add_argument("-o", "--output", help="parameter file (JSON) to write")
+            p.add_argument("--plot", help="figure (PNG) of measured vs predicted accelerations")
+            p.add_argument("--window", type=float, default=ident.SG_WINDOW_S,
+                           help=f"Savitzky-Golay window of the accelerations, s (default {ident.SG_WINDOW_S:g})")
+            p.add_argument("--skip", type=float, default=ident.SKIP_S,
+                           help=f"seconds skipped at the start of the log (default {ident.SKIP_S:g})")
         if name == "demo":
             p.add_argument("--frozen", action="store_true",
                            help="stop (exit 1) instead of regenerating when generated/ is stale")
