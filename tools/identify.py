@@ -14,17 +14,20 @@ Measurements
 Derivatives (zero phase)
     Savitzky-Golay (:func:`scipy.signal.savgol_coeffs`), polynomial order 3,
     window ``window_s`` (default 0.401 s, 401 samples at 1 kHz; odd), centred:
-    theta, theta_dot from the order-0 and order-1 filters; the acceleration
-    from the order-2 filter h2. h2 annihilates constants and ramps, so it
+    the acceleration from the order-2 filter h2. h2 annihilates constants and ramps, so it
     factors exactly as h2 = K * D2 with D2 = [1, -2, 1] / T^2 the second
     difference: D2 theta at t_k is the triangle-weighted mean of the true
     acceleration over [t_(k-1), t_(k+1)], which for the held volts is exactly
     the input (V_(k-1) + V_k) / 2. Every other column of the regression is
     passed through the same K (*parallel filtering*), so both sides of the
     equation see one zero-phase low-pass and the SG filter's pass-band droop
-    cancels instead of biasing the fit. ``(window - 1) / 2`` samples are
-    trimmed at each end of every uniformly sampled segment (a ``heli_rig``
-    log's skipped periods split it into segments).
+    cancels instead of biasing the fit. The rate columns of the dampings are
+    central differences (what D2 sees), smoothed by K. About one window is
+    trimmed at each end of every uniformly sampled segment (``heli_rig``'s
+    skipped periods are filled first when short, :func:`fill_gaps`; longer gaps
+    split the log). The 0.401 s window was chosen by measurement: at 0.101 s
+    the controller's reaction to encoder noise (volts chattering near 20 Hz)
+    biases J_t by 1.6 % with 0.5-count noise; at 0.801 s nothing changes.
 
 Regression (each axis divided by its inertia)
     pitch, J_t = J_p + m l^2:
@@ -32,10 +35,11 @@ Regression (each axis divided by its inertia)
     + K_pp/J_t V_p + K_py/J_t V_y;
     yaw, (5.10) (``plant.yaw_inertia`` ``seed``):
     psi_ddot = B_y/J_y (-psi_dot) + ml2/J_y (2 psi_dot theta_dot sin cos) + K_yp/J_y V_p + K_yy/J_y V_y;
-    yaw, Lagrangian (``lagrangian``, J_y + m l^2 cos^2 theta): the ml2 column is
-    2 psi_dot theta_dot sin cos - cos^2 psi_ddot (its measured psi_ddot makes that
-    column noisy: an errors-in-variables bias, small when the acceleration's
-    noise is, see the README's measured numbers).
+    yaw, Lagrangian (``lagrangian``, J_y + m l^2 cos^2 theta): the same columns each divided by
+    1 + r cos^2 theta, r = ml2 / J_y, fitted by variable projection (linear in the rest for a fixed r,
+    a bounded scalar search over r), so that the measured acceleration never enters a regressor.
+    The angles and rates inside the nonlinear columns come from a shorter SG window
+    (:data:`STATE_WINDOW_S`, 0.051 s): a long one biases cos theta and the products.
 
 Scale
     Motion alone fixes each axis's coefficients, i.e. its parameters up to a
