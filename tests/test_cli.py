@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
-COMMANDS = ("generate", "check", "build", "sim", "report", "rig", "demo", "bench")
+COMMANDS = ("generate", "check", "build", "sim", "report", "rig", "demo", "bench", "identify")
 
 
 def heli(*args: str, cwd: Path | None = None, root: Path = ROOT, timeout: float = 300):
