@@ -64,3 +64,23 @@ def test_a_budget_refusal_is_overridden_like_an_uncarried_gain(bindir: Path, tmp
                        capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
     assert "WARNING: unsafe gain override" in r.stderr and "exceeded its budget" in r.stderr
+
+
+def _strict(text: str) -> dict:
+    def no_constants(name: str) -> None:
+        raise AssertionError(f"bare {name} in a C program's JSON")
+    return json.loads(text, parse_constant=no_constants)
+
+
+def test_every_json_heli_sim_prints_is_strict_json(bindir: Path, tmp_path: Path) -> None:
+    """--limit, --limit-at and --dump-vectors print through cJSON (heli_json_out.h): a non-finite number
+    is null (issue 10 item 8: `"ts_unstable": inf.0` crashed the demo's reader)."""
+    tv = tmp_path / "tv.json"
+    d = json.loads(PAPER.read_text())
+    d["input_path"] = "tanh_volts"
+    tv.write_text(json.dumps(d))
+    for args in (["--limit", "--rate", "250"], ["--limit-at", "9.95"], ["--dump-vectors"]):
+        for sc in (PAPER, tv):
+            r = subprocess.run([str(bindir / "heli_sim"), str(sc), *args], capture_output=True, text=True, timeout=300)
+            assert r.returncode == 0, r.stderr
+            _strict(r.stdout)
