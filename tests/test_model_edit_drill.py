@@ -275,3 +275,20 @@ def test_param_edit_recompiles_only_what_changed(pristine: Path, tmp_path: Path)
     # the conversion that holds the value, and the two test programs that include the default scenario
     assert set(compiled) <= {"heli_scenario_vectors.c", "test_scenario.c", "hil_double.c"}, compiled
     assert "heli_scenario_vectors.c" in compiled
+
+
+def test_bench_reports_the_generated_code_alone_when_the_hand_written_law_no_longer_matches(
+        pristine: Path, tmp_path: Path) -> None:
+    """Issue 10 item 6: after a controller-side edit, bench/hand_ctrl.c (a benchmark baseline, not a reference)
+    computes another law: `make bench` says so and reports the generated code alone instead of failing."""
+    repo = tmp_path / "repo"
+    subprocess.run(["git", "clone", "-q", str(pristine), str(repo)], check=True, capture_output=True)
+    edit_lagrangian_u_y(repo)
+    assert _run([PY, "-m", "codegen", "generate"], repo).returncode == 0
+    out = repo / "B.md"
+    r = _run([PY, "-m", "tools.bench", "--quick", "--out", str(out)], repo, timeout=900)
+    assert r.returncode == 0, r.stderr[-3000:]
+    assert "no longer matches the model" in r.stderr
+    text = out.read_text()
+    assert "hand-written C: no longer matches the model" in text
+    assert "gen_ctrl/floor_ctrl" in text  # the generated code is still measured
