@@ -11,6 +11,7 @@ from dataclasses import dataclass
 import casadi as ca
 
 from models import closedloop, controller, plant, reference, sampled, scenario, signals, timing
+from models import estimator as kf
 from models.backend import CasadiBackend as B
 
 
@@ -128,6 +129,38 @@ EXPORTS: tuple[Export, ...] = (
            "a scenario's parameter vectors and X(0) from its values (models/scenario.py to_vectors)",
            (KVp,), (_vp("refp", signals.REFP, "reference parameters"), _vp("pc", signals.PC, "controller parameters"),
                     _vp("pp", signals.PP, "plant parameters"), _vp("x0", signals.X, "X(0)"))),
+    # the state estimator (models/estimator.py): the gain's model and Riccati step, correct, predict
+    Export("heli_kf_setup", "heli_kf",
+           "the estimator's linearised model at period T: ZOH A_d, Van Loan Q_d, quantisation R",
+           (PPp, _sp("period", "s", "sample period T"),
+            _sp("q_acc", "(rad/s^2)^2/Hz", "white acceleration noise density on theta_ddot, psi_ddot"),
+            _sp("q_dist", "(rad/s^3)^2/Hz", "random-walk density of the disturbances d_p, d_y"),
+            _sp("counts_p", "counts/rev", "pitch encoder resolution"),
+            _sp("counts_y", "counts/rev", "yaw encoder resolution")),
+           (Port("ad", kf.NX * kf.NX, "6x6 column-major", "A_d = exp(A T) (XH x XH)"),
+            Port("qdisc", kf.NX * kf.NX, "6x6 column-major", "discrete process noise Q_d (XH x XH)"),
+            Port("r", signals.YM.size, "YM", "measurement variances q^2/12 (rad^2)"))),
+    Export("heli_kf_riccati", "heli_kf",
+           "one Riccati step of the prior covariance, the gain from it and the convergence test",
+           (Port("p", kf.NX * kf.NX, "6x6 column-major", "prior covariance P"),
+            Port("ad", kf.NX * kf.NX, "6x6 column-major", "A_d (heli_kf_setup)"),
+            Port("qdisc", kf.NX * kf.NX, "6x6 column-major", "Q_d (heli_kf_setup)"),
+            Port("r", signals.YM.size, "YM", "measurement variances (heli_kf_setup)")),
+           (Port("p_next", kf.NX * kf.NX, "6x6 column-major", "P after one period"),
+            _vp("l", signals.KL, "gain L = P C^T (C P C^T + R)^-1"),
+            _sp("delta", "1", "max |P_next - P| / sqrt(P_next_ii P_next_jj)"),
+            _sp("converged", "bool", "1 if delta <= models/estimator.py GAIN_TOL"))),
+    Export("heli_kf_correct", "heli_kf",
+           "the estimator's measurement update x_post = x_prior + L (y - C x_prior)",
+           (_vp("xh", signals.XH, "prior estimate"), _vp("y", signals.YM, "measured angles"),
+            _vp("l", signals.KL, "gain L")),
+           (Port("xh_post", signals.XH.size, "XH", "posterior estimate"),
+            Port("innov", signals.YM.size, "YM", "innovation y - C x_prior (rad)"))),
+    Export("heli_kf_predict", "heli_kf",
+           "one RK4 sub-step of the estimator's model (nominal plant + disturbances) with the written volts held",
+           (_sp("h", "s", "sub-step T / estimator.substeps"), _vp("xh", signals.XH, "estimate"),
+            _vp("v", signals.V, "volts written (clipped)"), PPp),
+           (Port("xh_next", signals.XH.size, "XH", "estimate after h"),)),
 )
 
 
@@ -185,6 +218,20 @@ def build(e: Export, options: dict[str, object]) -> ca.Function:
     elif e.name == "heli_scenario_vectors":
         o = scenario.to_vectors(B, a[0])
         out = [ca.vertcat(*o[k]) for k in scenario.TARGETS]
+    elif e.name == "heli_kf_setup":
+        pp, period, q_acc, q_dist, counts_p, counts_y = a
+        ad, qdisc = kf.discretise(B, pp, period, q_acc, q_dist)
+        out = [ca.vertcat(*kf.flat(ad)), ca.vertcat(*kf.flat(qdisc)),
+               ca.vertcat(*kf.measurement_noise(counts_p, counts_y))]
+    elif e.name == "heli_kf_riccati":
+        p_next, gain, delta, conv = kf.riccati_step(B, *a)
+        out = [ca.vertcat(*p_next), ca.vertcat(*gain), delta, conv]
+    elif e.name == "heli_kf_correct":
+        xpost, innov = kf.correct(*a)
+        out = [ca.vertcat(*xpost), ca.vertcat(*innov)]
+    elif e.name == "heli_kf_predict":
+        h, xh, v, pp = a
+        out = [ca.vertcat(*kf.predict_substep(B, xh, v, pp, h))]
     else:
         raise KeyError(e.name)
     return ca.Function(e.name, a, out, [p.name for p in e.inputs], [p.name for p in e.outputs],

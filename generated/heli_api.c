@@ -12,6 +12,7 @@
 
 #include "heli_cl.h"
 #include "heli_ctrl.h"
+#include "heli_kf.h"
 #include "heli_plant.h"
 #include "heli_reference.h"
 #include "heli_sampled.h"
@@ -251,6 +252,91 @@ int heli_scenario_vectors_out_nonfinite(const heli_scenario_vectors_out *out) {
   return -1;
 }
 
+int heli_kf_setup_eval(const heli_kf_setup_in *in, heli_kf_setup_out *out) {
+  const casadi_real *arg[HELI_API_MAX1(heli_kf_setup_SZ_ARG)];
+  casadi_real *res[HELI_API_MAX1(heli_kf_setup_SZ_RES)];
+  casadi_int iw[HELI_API_MAX1(heli_kf_setup_SZ_IW)];
+  casadi_real w[HELI_API_MAX1(heli_kf_setup_SZ_W)];
+  arg[0] = in->pp;
+  arg[1] = &in->period;
+  arg[2] = &in->q_acc;
+  arg[3] = &in->q_dist;
+  arg[4] = &in->counts_p;
+  arg[5] = &in->counts_y;
+  res[0] = out->ad;
+  res[1] = out->qdisc;
+  res[2] = out->r;
+  return heli_kf_setup(arg, res, iw, w, 0);
+}
+
+int heli_kf_setup_out_nonfinite(const heli_kf_setup_out *out) {
+  if (heli_api_nonfinite(out->ad, sizeof out->ad / sizeof(double))) return 0;
+  if (heli_api_nonfinite(out->qdisc, sizeof out->qdisc / sizeof(double))) return 1;
+  if (heli_api_nonfinite(out->r, sizeof out->r / sizeof(double))) return 2;
+  return -1;
+}
+
+int heli_kf_riccati_eval(const heli_kf_riccati_in *in, heli_kf_riccati_out *out) {
+  const casadi_real *arg[HELI_API_MAX1(heli_kf_riccati_SZ_ARG)];
+  casadi_real *res[HELI_API_MAX1(heli_kf_riccati_SZ_RES)];
+  casadi_int iw[HELI_API_MAX1(heli_kf_riccati_SZ_IW)];
+  casadi_real w[HELI_API_MAX1(heli_kf_riccati_SZ_W)];
+  arg[0] = in->p;
+  arg[1] = in->ad;
+  arg[2] = in->qdisc;
+  arg[3] = in->r;
+  res[0] = out->p_next;
+  res[1] = out->l;
+  res[2] = &out->delta;
+  res[3] = &out->converged;
+  return heli_kf_riccati(arg, res, iw, w, 0);
+}
+
+int heli_kf_riccati_out_nonfinite(const heli_kf_riccati_out *out) {
+  if (heli_api_nonfinite(out->p_next, sizeof out->p_next / sizeof(double))) return 0;
+  if (heli_api_nonfinite(out->l, sizeof out->l / sizeof(double))) return 1;
+  if (!isfinite(out->delta)) return 2;
+  if (!isfinite(out->converged)) return 3;
+  return -1;
+}
+
+int heli_kf_correct_eval(const heli_kf_correct_in *in, heli_kf_correct_out *out) {
+  const casadi_real *arg[HELI_API_MAX1(heli_kf_correct_SZ_ARG)];
+  casadi_real *res[HELI_API_MAX1(heli_kf_correct_SZ_RES)];
+  casadi_int iw[HELI_API_MAX1(heli_kf_correct_SZ_IW)];
+  casadi_real w[HELI_API_MAX1(heli_kf_correct_SZ_W)];
+  arg[0] = in->xh;
+  arg[1] = in->y;
+  arg[2] = in->l;
+  res[0] = out->xh_post;
+  res[1] = out->innov;
+  return heli_kf_correct(arg, res, iw, w, 0);
+}
+
+int heli_kf_correct_out_nonfinite(const heli_kf_correct_out *out) {
+  if (heli_api_nonfinite(out->xh_post, sizeof out->xh_post / sizeof(double))) return 0;
+  if (heli_api_nonfinite(out->innov, sizeof out->innov / sizeof(double))) return 1;
+  return -1;
+}
+
+int heli_kf_predict_eval(const heli_kf_predict_in *in, heli_kf_predict_out *out) {
+  const casadi_real *arg[HELI_API_MAX1(heli_kf_predict_SZ_ARG)];
+  casadi_real *res[HELI_API_MAX1(heli_kf_predict_SZ_RES)];
+  casadi_int iw[HELI_API_MAX1(heli_kf_predict_SZ_IW)];
+  casadi_real w[HELI_API_MAX1(heli_kf_predict_SZ_W)];
+  arg[0] = &in->h;
+  arg[1] = in->xh;
+  arg[2] = in->v;
+  arg[3] = in->pp;
+  res[0] = out->xh_next;
+  return heli_kf_predict(arg, res, iw, w, 0);
+}
+
+int heli_kf_predict_out_nonfinite(const heli_kf_predict_out *out) {
+  if (heli_api_nonfinite(out->xh_next, sizeof out->xh_next / sizeof(double))) return 0;
+  return -1;
+}
+
 typedef struct {
   const char *name;
   casadi_int (*n_in)(void), (*n_out)(void);
@@ -307,6 +393,22 @@ static const int heli_scenario_vectors_in_sizes[1] = {(int)(sizeof ((heli_scenar
 static const char *const heli_scenario_vectors_in_names[1] = {"kv"};
 static const int heli_scenario_vectors_out_sizes[4] = {(int)(sizeof ((heli_scenario_vectors_out *)0)->refp / sizeof(double)), (int)(sizeof ((heli_scenario_vectors_out *)0)->pc / sizeof(double)), (int)(sizeof ((heli_scenario_vectors_out *)0)->pp / sizeof(double)), (int)(sizeof ((heli_scenario_vectors_out *)0)->x0 / sizeof(double))};
 static const char *const heli_scenario_vectors_out_names[4] = {"refp", "pc", "pp", "x0"};
+static const int heli_kf_setup_in_sizes[6] = {(int)(sizeof ((heli_kf_setup_in *)0)->pp / sizeof(double)), (int)(sizeof ((heli_kf_setup_in *)0)->period / sizeof(double)), (int)(sizeof ((heli_kf_setup_in *)0)->q_acc / sizeof(double)), (int)(sizeof ((heli_kf_setup_in *)0)->q_dist / sizeof(double)), (int)(sizeof ((heli_kf_setup_in *)0)->counts_p / sizeof(double)), (int)(sizeof ((heli_kf_setup_in *)0)->counts_y / sizeof(double))};
+static const char *const heli_kf_setup_in_names[6] = {"pp", "period", "q_acc", "q_dist", "counts_p", "counts_y"};
+static const int heli_kf_setup_out_sizes[3] = {(int)(sizeof ((heli_kf_setup_out *)0)->ad / sizeof(double)), (int)(sizeof ((heli_kf_setup_out *)0)->qdisc / sizeof(double)), (int)(sizeof ((heli_kf_setup_out *)0)->r / sizeof(double))};
+static const char *const heli_kf_setup_out_names[3] = {"ad", "qdisc", "r"};
+static const int heli_kf_riccati_in_sizes[4] = {(int)(sizeof ((heli_kf_riccati_in *)0)->p / sizeof(double)), (int)(sizeof ((heli_kf_riccati_in *)0)->ad / sizeof(double)), (int)(sizeof ((heli_kf_riccati_in *)0)->qdisc / sizeof(double)), (int)(sizeof ((heli_kf_riccati_in *)0)->r / sizeof(double))};
+static const char *const heli_kf_riccati_in_names[4] = {"p", "ad", "qdisc", "r"};
+static const int heli_kf_riccati_out_sizes[4] = {(int)(sizeof ((heli_kf_riccati_out *)0)->p_next / sizeof(double)), (int)(sizeof ((heli_kf_riccati_out *)0)->l / sizeof(double)), (int)(sizeof ((heli_kf_riccati_out *)0)->delta / sizeof(double)), (int)(sizeof ((heli_kf_riccati_out *)0)->converged / sizeof(double))};
+static const char *const heli_kf_riccati_out_names[4] = {"p_next", "l", "delta", "converged"};
+static const int heli_kf_correct_in_sizes[3] = {(int)(sizeof ((heli_kf_correct_in *)0)->xh / sizeof(double)), (int)(sizeof ((heli_kf_correct_in *)0)->y / sizeof(double)), (int)(sizeof ((heli_kf_correct_in *)0)->l / sizeof(double))};
+static const char *const heli_kf_correct_in_names[3] = {"xh", "y", "l"};
+static const int heli_kf_correct_out_sizes[2] = {(int)(sizeof ((heli_kf_correct_out *)0)->xh_post / sizeof(double)), (int)(sizeof ((heli_kf_correct_out *)0)->innov / sizeof(double))};
+static const char *const heli_kf_correct_out_names[2] = {"xh_post", "innov"};
+static const int heli_kf_predict_in_sizes[4] = {(int)(sizeof ((heli_kf_predict_in *)0)->h / sizeof(double)), (int)(sizeof ((heli_kf_predict_in *)0)->xh / sizeof(double)), (int)(sizeof ((heli_kf_predict_in *)0)->v / sizeof(double)), (int)(sizeof ((heli_kf_predict_in *)0)->pp / sizeof(double))};
+static const char *const heli_kf_predict_in_names[4] = {"h", "xh", "v", "pp"};
+static const int heli_kf_predict_out_sizes[1] = {(int)(sizeof ((heli_kf_predict_out *)0)->xh_next / sizeof(double))};
+static const char *const heli_kf_predict_out_names[1] = {"xh_next"};
 
 static const heli_api_fn heli_api_fns[] = {
   {"heli_reference", heli_reference_n_in, heli_reference_n_out, heli_reference_sparsity_in, heli_reference_sparsity_out, heli_reference_name_in, heli_reference_name_out, heli_reference_work, {heli_reference_SZ_ARG, heli_reference_SZ_RES, heli_reference_SZ_IW, heli_reference_SZ_W}, 2, 1, heli_reference_in_names, heli_reference_out_names, heli_reference_in_sizes, heli_reference_out_sizes},
@@ -320,6 +422,10 @@ static const heli_api_fn heli_api_fns[] = {
   {"heli_psi", heli_psi_n_in, heli_psi_n_out, heli_psi_sparsity_in, heli_psi_sparsity_out, heli_psi_name_in, heli_psi_name_out, heli_psi_work, {heli_psi_SZ_ARG, heli_psi_SZ_RES, heli_psi_SZ_IW, heli_psi_SZ_W}, 2, 2, heli_psi_in_names, heli_psi_out_names, heli_psi_in_sizes, heli_psi_out_sizes},
   {"heli_velfilt_coeffs", heli_velfilt_coeffs_n_in, heli_velfilt_coeffs_n_out, heli_velfilt_coeffs_sparsity_in, heli_velfilt_coeffs_sparsity_out, heli_velfilt_coeffs_name_in, heli_velfilt_coeffs_name_out, heli_velfilt_coeffs_work, {heli_velfilt_coeffs_SZ_ARG, heli_velfilt_coeffs_SZ_RES, heli_velfilt_coeffs_SZ_IW, heli_velfilt_coeffs_SZ_W}, 3, 1, heli_velfilt_coeffs_in_names, heli_velfilt_coeffs_out_names, heli_velfilt_coeffs_in_sizes, heli_velfilt_coeffs_out_sizes},
   {"heli_scenario_vectors", heli_scenario_vectors_n_in, heli_scenario_vectors_n_out, heli_scenario_vectors_sparsity_in, heli_scenario_vectors_sparsity_out, heli_scenario_vectors_name_in, heli_scenario_vectors_name_out, heli_scenario_vectors_work, {heli_scenario_vectors_SZ_ARG, heli_scenario_vectors_SZ_RES, heli_scenario_vectors_SZ_IW, heli_scenario_vectors_SZ_W}, 1, 4, heli_scenario_vectors_in_names, heli_scenario_vectors_out_names, heli_scenario_vectors_in_sizes, heli_scenario_vectors_out_sizes},
+  {"heli_kf_setup", heli_kf_setup_n_in, heli_kf_setup_n_out, heli_kf_setup_sparsity_in, heli_kf_setup_sparsity_out, heli_kf_setup_name_in, heli_kf_setup_name_out, heli_kf_setup_work, {heli_kf_setup_SZ_ARG, heli_kf_setup_SZ_RES, heli_kf_setup_SZ_IW, heli_kf_setup_SZ_W}, 6, 3, heli_kf_setup_in_names, heli_kf_setup_out_names, heli_kf_setup_in_sizes, heli_kf_setup_out_sizes},
+  {"heli_kf_riccati", heli_kf_riccati_n_in, heli_kf_riccati_n_out, heli_kf_riccati_sparsity_in, heli_kf_riccati_sparsity_out, heli_kf_riccati_name_in, heli_kf_riccati_name_out, heli_kf_riccati_work, {heli_kf_riccati_SZ_ARG, heli_kf_riccati_SZ_RES, heli_kf_riccati_SZ_IW, heli_kf_riccati_SZ_W}, 4, 4, heli_kf_riccati_in_names, heli_kf_riccati_out_names, heli_kf_riccati_in_sizes, heli_kf_riccati_out_sizes},
+  {"heli_kf_correct", heli_kf_correct_n_in, heli_kf_correct_n_out, heli_kf_correct_sparsity_in, heli_kf_correct_sparsity_out, heli_kf_correct_name_in, heli_kf_correct_name_out, heli_kf_correct_work, {heli_kf_correct_SZ_ARG, heli_kf_correct_SZ_RES, heli_kf_correct_SZ_IW, heli_kf_correct_SZ_W}, 3, 2, heli_kf_correct_in_names, heli_kf_correct_out_names, heli_kf_correct_in_sizes, heli_kf_correct_out_sizes},
+  {"heli_kf_predict", heli_kf_predict_n_in, heli_kf_predict_n_out, heli_kf_predict_sparsity_in, heli_kf_predict_sparsity_out, heli_kf_predict_name_in, heli_kf_predict_name_out, heli_kf_predict_work, {heli_kf_predict_SZ_ARG, heli_kf_predict_SZ_RES, heli_kf_predict_SZ_IW, heli_kf_predict_SZ_W}, 4, 1, heli_kf_predict_in_names, heli_kf_predict_out_names, heli_kf_predict_in_sizes, heli_kf_predict_out_sizes},
 };
 
 static int heli_api_port_ok(const heli_api_fn *f, const char *io, int i, const char *want_name,
@@ -381,7 +487,10 @@ const char *const heli_names_DIAG[HELI_NDIAG] = {"x1", "x2", "x3", "x4", "sigma1
 const char *const heli_names_X[HELI_NX] = {"theta", "theta_dot", "psi", "psi_dot", "phi1_0", "phi1_1", "phi1_2", "phi2_0", "phi2_1", "rho1", "rho2"};
 const char *const heli_names_S[HELI_NS] = {"theta", "theta_dot", "psi", "psi_dot", "phi1_0", "phi1_1", "phi1_2", "phi2_0", "phi2_1", "rho1", "rho2", "filt_p_s1", "filt_p_s2", "filt_y_s1", "filt_y_s2"};
 const char *const heli_names_FC[HELI_NFC] = {"b0", "b2", "a1", "a2"};
-const char *const heli_names_KV[HELI_NKV] = {"schema", "plant__parameter_set", "plant__yaw_inertia", "initial__theta_deg", "initial__theta_dot_deg_s", "initial__psi_deg", "initial__psi_dot_deg_s", "reference__pitch_amp_deg", "reference__pitch_freq_hz", "reference__pitch_offset_deg", "reference__yaw_amp_deg", "reference__yaw_freq_hz", "reference__yaw_offset_deg", "timing__tp", "timing__ts", "timing__psi_kind", "timing__psi_m", "gains__gamma1", "gains__gamma2", "gains__gamma3", "gains__gamma4", "gains__a1", "gains__a2", "gains__xi1_0", "gains__xi1_1", "gains__xi1_2", "gains__xi1_3", "gains__xi1_4", "gains__xi1_5", "gains__xi1_6", "gains__xi1_7", "gains__xi1_8", "gains__xi2_0", "gains__xi2_1", "gains__xi2_2", "gains__xi2_3", "gains__ups1", "gains__ups2", "bounds__q1", "bounds__qp", "bounds__q2", "bounds__qy", "input_path", "estimates__phi0", "estimates__phi1_0", "estimates__phi1_1", "estimates__phi1_2", "estimates__phi2_0", "estimates__phi2_1", "estimates__rho0", "estimates__rho_0", "estimates__rho_1", "sim__t_end", "sim__dt", "sim__mode", "sim__decimate", "rig__sample_rate_hz", "rig__run_time_s", "rig__backend", "rig__theta_limit_deg", "rig__psi_limit_deg", "rig__rate_limit_deg_s", "rig__theta_rest_deg", "rig__enc_counts_p", "rig__enc_counts_y", "rig__enc_sign_p", "rig__enc_sign_y", "rig__vel_filter_wc", "rig__vel_filter_zeta", "rig__udp_port", "rig__udp_timeout_ms", "rig__udp_max_lost", "rig__max_overrun_streak", "rig__lock_memory", "rig__realtime"};
+const char *const heli_names_XH[HELI_NXH] = {"theta", "theta_dot", "psi", "psi_dot", "d_p", "d_y"};
+const char *const heli_names_YM[HELI_NYM] = {"theta", "psi"};
+const char *const heli_names_KL[HELI_NKL] = {"theta_by_theta", "theta_by_psi", "theta_dot_by_theta", "theta_dot_by_psi", "psi_by_theta", "psi_by_psi", "psi_dot_by_theta", "psi_dot_by_psi", "d_p_by_theta", "d_p_by_psi", "d_y_by_theta", "d_y_by_psi"};
+const char *const heli_names_KV[HELI_NKV] = {"schema", "plant__parameter_set", "plant__yaw_inertia", "initial__theta_deg", "initial__theta_dot_deg_s", "initial__psi_deg", "initial__psi_dot_deg_s", "reference__pitch_amp_deg", "reference__pitch_freq_hz", "reference__pitch_offset_deg", "reference__yaw_amp_deg", "reference__yaw_freq_hz", "reference__yaw_offset_deg", "timing__tp", "timing__ts", "timing__psi_kind", "timing__psi_m", "gains__gamma1", "gains__gamma2", "gains__gamma3", "gains__gamma4", "gains__a1", "gains__a2", "gains__xi1_0", "gains__xi1_1", "gains__xi1_2", "gains__xi1_3", "gains__xi1_4", "gains__xi1_5", "gains__xi1_6", "gains__xi1_7", "gains__xi1_8", "gains__xi2_0", "gains__xi2_1", "gains__xi2_2", "gains__xi2_3", "gains__ups1", "gains__ups2", "bounds__q1", "bounds__qp", "bounds__q2", "bounds__qy", "input_path", "estimates__phi0", "estimates__phi1_0", "estimates__phi1_1", "estimates__phi1_2", "estimates__phi2_0", "estimates__phi2_1", "estimates__rho0", "estimates__rho_0", "estimates__rho_1", "sim__t_end", "sim__dt", "sim__mode", "sim__decimate", "rig__sample_rate_hz", "rig__run_time_s", "rig__backend", "rig__theta_limit_deg", "rig__psi_limit_deg", "rig__rate_limit_deg_s", "rig__theta_rest_deg", "rig__enc_counts_p", "rig__enc_counts_y", "rig__enc_sign_p", "rig__enc_sign_y", "rig__vel_filter_wc", "rig__vel_filter_zeta", "rig__udp_port", "rig__udp_timeout_ms", "rig__udp_max_lost", "rig__max_overrun_streak", "rig__lock_memory", "rig__realtime", "rig__estimator", "estimator__q_acc", "estimator__q_dist", "estimator__substeps", "estimator__innov_limit_counts", "estimator__innov_periods"};
 
 void heli_csv_fill(double row[HELI_NCSV], double t, const double x[HELI_NX], const heli_reference_out *ref, const heli_ctrl_step_out *ctrl) {
   row[0] = t;  /* t */

@@ -201,6 +201,77 @@ int heli_scenario_vectors_eval(const heli_scenario_vectors_in *in, heli_scenario
 /* Index of the first output port holding a NaN or Inf, or -1 (SAFETY checks). */
 int heli_scenario_vectors_out_nonfinite(const heli_scenario_vectors_out *out);
 
+/* heli_kf_setup ins: the estimator's linearised model at period T: ZOH A_d, Van Loan Q_d, quantisation R */
+typedef struct {
+  double pp[HELI_NPP];         /* PP: plant parameters */
+  double period;               /* s: sample period T */
+  double q_acc;                /* (rad/s^2)^2/Hz: white acceleration noise density on theta_ddot, psi_ddot */
+  double q_dist;               /* (rad/s^3)^2/Hz: random-walk density of the disturbances d_p, d_y */
+  double counts_p;             /* counts/rev: pitch encoder resolution */
+  double counts_y;             /* counts/rev: yaw encoder resolution */
+} heli_kf_setup_in;
+/* heli_kf_setup outs: the estimator's linearised model at period T: ZOH A_d, Van Loan Q_d, quantisation R */
+typedef struct {
+  double ad[36];               /* 6x6 column-major: A_d = exp(A T) (XH x XH) */
+  double qdisc[36];            /* 6x6 column-major: discrete process noise Q_d (XH x XH) */
+  double r[HELI_NYM];          /* YM: measurement variances q^2/12 (rad^2) */
+} heli_kf_setup_out;
+/* heli_kf_setup: the estimator's linearised model at period T: ZOH A_d, Van Loan Q_d, quantisation R. Returns 0 on success (CasADi's status otherwise). */
+int heli_kf_setup_eval(const heli_kf_setup_in *in, heli_kf_setup_out *out);
+/* Index of the first output port holding a NaN or Inf, or -1 (SAFETY checks). */
+int heli_kf_setup_out_nonfinite(const heli_kf_setup_out *out);
+
+/* heli_kf_riccati ins: one Riccati step of the prior covariance, the gain from it and the convergence test */
+typedef struct {
+  double p[36];                /* 6x6 column-major: prior covariance P */
+  double ad[36];               /* 6x6 column-major: A_d (heli_kf_setup) */
+  double qdisc[36];            /* 6x6 column-major: Q_d (heli_kf_setup) */
+  double r[HELI_NYM];          /* YM: measurement variances (heli_kf_setup) */
+} heli_kf_riccati_in;
+/* heli_kf_riccati outs: one Riccati step of the prior covariance, the gain from it and the convergence test */
+typedef struct {
+  double p_next[36];           /* 6x6 column-major: P after one period */
+  double l[HELI_NKL];          /* KL: gain L = P C^T (C P C^T + R)^-1 */
+  double delta;                /* 1: max |P_next - P| / sqrt(P_next_ii P_next_jj) */
+  double converged;            /* bool: 1 if delta <= models/estimator.py GAIN_TOL */
+} heli_kf_riccati_out;
+/* heli_kf_riccati: one Riccati step of the prior covariance, the gain from it and the convergence test. Returns 0 on success (CasADi's status otherwise). */
+int heli_kf_riccati_eval(const heli_kf_riccati_in *in, heli_kf_riccati_out *out);
+/* Index of the first output port holding a NaN or Inf, or -1 (SAFETY checks). */
+int heli_kf_riccati_out_nonfinite(const heli_kf_riccati_out *out);
+
+/* heli_kf_correct ins: the estimator's measurement update x_post = x_prior + L (y - C x_prior) */
+typedef struct {
+  double xh[HELI_NXH];         /* XH: prior estimate */
+  double y[HELI_NYM];          /* YM: measured angles */
+  double l[HELI_NKL];          /* KL: gain L */
+} heli_kf_correct_in;
+/* heli_kf_correct outs: the estimator's measurement update x_post = x_prior + L (y - C x_prior) */
+typedef struct {
+  double xh_post[HELI_NXH];    /* XH: posterior estimate */
+  double innov[HELI_NYM];      /* YM: innovation y - C x_prior (rad) */
+} heli_kf_correct_out;
+/* heli_kf_correct: the estimator's measurement update x_post = x_prior + L (y - C x_prior). Returns 0 on success (CasADi's status otherwise). */
+int heli_kf_correct_eval(const heli_kf_correct_in *in, heli_kf_correct_out *out);
+/* Index of the first output port holding a NaN or Inf, or -1 (SAFETY checks). */
+int heli_kf_correct_out_nonfinite(const heli_kf_correct_out *out);
+
+/* heli_kf_predict ins: one RK4 sub-step of the estimator's model (nominal plant + disturbances) with the written volts held */
+typedef struct {
+  double h;                    /* s: sub-step T / estimator.substeps */
+  double xh[HELI_NXH];         /* XH: estimate */
+  double v[HELI_NV];           /* V: volts written (clipped) */
+  double pp[HELI_NPP];         /* PP: plant parameters */
+} heli_kf_predict_in;
+/* heli_kf_predict outs: one RK4 sub-step of the estimator's model (nominal plant + disturbances) with the written volts held */
+typedef struct {
+  double xh_next[HELI_NXH];    /* XH: estimate after h */
+} heli_kf_predict_out;
+/* heli_kf_predict: one RK4 sub-step of the estimator's model (nominal plant + disturbances) with the written volts held. Returns 0 on success (CasADi's status otherwise). */
+int heli_kf_predict_eval(const heli_kf_predict_in *in, heli_kf_predict_out *out);
+/* Index of the first output port holding a NaN or Inf, or -1 (SAFETY checks). */
+int heli_kf_predict_out_nonfinite(const heli_kf_predict_out *out);
+
 /* Check every port of every generated function against the structs above (dense column of the
  * field's size, the port's name) and the work sizes against CasADi's _work query. Returns 0, or -1
  * with a message naming the function, the port and what to run. */
@@ -220,6 +291,9 @@ extern const char *const heli_names_DIAG[HELI_NDIAG];
 extern const char *const heli_names_X[HELI_NX];
 extern const char *const heli_names_S[HELI_NS];
 extern const char *const heli_names_FC[HELI_NFC];
+extern const char *const heli_names_XH[HELI_NXH];
+extern const char *const heli_names_YM[HELI_NYM];
+extern const char *const heli_names_KL[HELI_NKL];
 extern const char *const heli_names_KV[HELI_NKV];
 
 /* One trajectory CSV row (models/signals.py CSV, header HELI_CSV_HEADER) from its sources:

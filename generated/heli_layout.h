@@ -163,8 +163,37 @@
 #define HELI_FC_A1 2  /* 1: denominator coefficient a1 */
 #define HELI_FC_A2 3  /* 1: denominator coefficient a2 */
 
+/* XH: state estimator (models/estimator.py): the plant state and an acceleration disturbance per axis */
+#define HELI_NXH 6
+#define HELI_XH_THETA 0  /* rad: pitch angle */
+#define HELI_XH_THETA_DOT 1  /* rad/s: pitch rate */
+#define HELI_XH_PSI 2  /* rad: yaw angle */
+#define HELI_XH_PSI_DOT 3  /* rad/s: yaw rate */
+#define HELI_XH_D_P 4  /* rad/s^2: pitch acceleration disturbance (random walk) */
+#define HELI_XH_D_Y 5  /* rad/s^2: yaw acceleration disturbance (random walk) */
+
+/* YM: measured angles (encoders) */
+#define HELI_NYM 2
+#define HELI_YM_THETA 0  /* rad: pitch angle from the pitch encoder */
+#define HELI_YM_PSI 1  /* rad: yaw angle from the yaw encoder */
+
+/* KL: estimator gain L[state, measured] (models/estimator.py correct) */
+#define HELI_NKL 12
+#define HELI_KL_THETA_BY_THETA 0  /* (rad)/(rad): gain from the theta innovation to theta */
+#define HELI_KL_THETA_BY_PSI 1  /* (rad)/(rad): gain from the psi innovation to theta */
+#define HELI_KL_THETA_DOT_BY_THETA 2  /* (rad/s)/(rad): gain from the theta innovation to theta_dot */
+#define HELI_KL_THETA_DOT_BY_PSI 3  /* (rad/s)/(rad): gain from the psi innovation to theta_dot */
+#define HELI_KL_PSI_BY_THETA 4  /* (rad)/(rad): gain from the theta innovation to psi */
+#define HELI_KL_PSI_BY_PSI 5  /* (rad)/(rad): gain from the psi innovation to psi */
+#define HELI_KL_PSI_DOT_BY_THETA 6  /* (rad/s)/(rad): gain from the theta innovation to psi_dot */
+#define HELI_KL_PSI_DOT_BY_PSI 7  /* (rad/s)/(rad): gain from the psi innovation to psi_dot */
+#define HELI_KL_D_P_BY_THETA 8  /* (rad/s^2)/(rad): gain from the theta innovation to d_p */
+#define HELI_KL_D_P_BY_PSI 9  /* (rad/s^2)/(rad): gain from the psi innovation to d_p */
+#define HELI_KL_D_Y_BY_THETA 10  /* (rad/s^2)/(rad): gain from the theta innovation to d_y */
+#define HELI_KL_D_Y_BY_PSI 11  /* (rad/s^2)/(rad): gain from the psi innovation to d_y */
+
 /* KV: scenario values (models/scenario.py SCHEMA order; enum = choice index) */
-#define HELI_NKV 75
+#define HELI_NKV 81
 #define HELI_KV_SCHEMA 0  /* enum: schema */
 #define HELI_KV_PLANT__PARAMETER_SET 1  /* enum: plant.parameter_set */
 #define HELI_KV_PLANT__YAW_INERTIA 2  /* enum: plant.yaw_inertia */
@@ -240,6 +269,12 @@
 #define HELI_KV_RIG__MAX_OVERRUN_STREAK 72  /* 1: rig.max_overrun_streak */
 #define HELI_KV_RIG__LOCK_MEMORY 73  /* 1: rig.lock_memory */
 #define HELI_KV_RIG__REALTIME 74  /* 1: rig.realtime */
+#define HELI_KV_RIG__ESTIMATOR 75  /* enum: rig.estimator */
+#define HELI_KV_ESTIMATOR__Q_ACC 76  /* (rad/s^2)^2/Hz: estimator.q_acc */
+#define HELI_KV_ESTIMATOR__Q_DIST 77  /* (rad/s^3)^2/Hz: estimator.q_dist */
+#define HELI_KV_ESTIMATOR__SUBSTEPS 78  /* 1: estimator.substeps */
+#define HELI_KV_ESTIMATOR__INNOV_LIMIT_COUNTS 79  /* counts: estimator.innov_limit_counts */
+#define HELI_KV_ESTIMATOR__INNOV_PERIODS 80  /* 1: estimator.innov_periods */
 
 #define HELI_PSI_KIND_TP_OVER 0
 #define HELI_PSI_KIND_INVERSE 1
@@ -505,7 +540,7 @@
 /* work array sizes: heli_velfilt_coeffs_SZ_ARG/RES/IW/W in heli_velfilt.h */
 
 /* heli_scenario_vectors: a scenario's parameter vectors and X(0) from its values (models/scenario.py to_vectors)
- *   arg[0] kv[75] (KV): scenario values (models/scenario.py KV)
+ *   arg[0] kv[81] (KV): scenario values (models/scenario.py KV)
  *   res[0] refp[6] (REFP): reference parameters
  *   res[1] pc[30] (PC): controller parameters
  *   res[2] pp[14] (PP): plant parameters
@@ -514,7 +549,7 @@
 #define HELI_SCENARIO_VECTORS_N_IN 1
 #define HELI_SCENARIO_VECTORS_N_OUT 4
 #define HELI_SCENARIO_VECTORS_IN_KV 0
-#define HELI_SCENARIO_VECTORS_SIZE_IN_KV 75
+#define HELI_SCENARIO_VECTORS_SIZE_IN_KV 81
 #define HELI_SCENARIO_VECTORS_OUT_REFP 0
 #define HELI_SCENARIO_VECTORS_SIZE_OUT_REFP 6
 #define HELI_SCENARIO_VECTORS_OUT_PC 1
@@ -524,6 +559,111 @@
 #define HELI_SCENARIO_VECTORS_OUT_X0 3
 #define HELI_SCENARIO_VECTORS_SIZE_OUT_X0 11
 /* work array sizes: heli_scenario_vectors_SZ_ARG/RES/IW/W in heli_scenario_vectors.h */
+
+/* heli_kf_setup: the estimator's linearised model at period T: ZOH A_d, Van Loan Q_d, quantisation R
+ *   arg[0] pp[14] (PP): plant parameters
+ *   arg[1] period[1] (s): sample period T
+ *   arg[2] q_acc[1] ((rad/s^2)^2/Hz): white acceleration noise density on theta_ddot, psi_ddot
+ *   arg[3] q_dist[1] ((rad/s^3)^2/Hz): random-walk density of the disturbances d_p, d_y
+ *   arg[4] counts_p[1] (counts/rev): pitch encoder resolution
+ *   arg[5] counts_y[1] (counts/rev): yaw encoder resolution
+ *   res[0] ad[36] (6x6 column-major): A_d = exp(A T) (XH x XH)
+ *   res[1] qdisc[36] (6x6 column-major): discrete process noise Q_d (XH x XH)
+ *   res[2] r[2] (YM): measurement variances q^2/12 (rad^2)
+ */
+#define HELI_KF_SETUP_N_IN 6
+#define HELI_KF_SETUP_N_OUT 3
+#define HELI_KF_SETUP_IN_PP 0
+#define HELI_KF_SETUP_SIZE_IN_PP 14
+#define HELI_KF_SETUP_IN_PERIOD 1
+#define HELI_KF_SETUP_SIZE_IN_PERIOD 1
+#define HELI_KF_SETUP_IN_Q_ACC 2
+#define HELI_KF_SETUP_SIZE_IN_Q_ACC 1
+#define HELI_KF_SETUP_IN_Q_DIST 3
+#define HELI_KF_SETUP_SIZE_IN_Q_DIST 1
+#define HELI_KF_SETUP_IN_COUNTS_P 4
+#define HELI_KF_SETUP_SIZE_IN_COUNTS_P 1
+#define HELI_KF_SETUP_IN_COUNTS_Y 5
+#define HELI_KF_SETUP_SIZE_IN_COUNTS_Y 1
+#define HELI_KF_SETUP_OUT_AD 0
+#define HELI_KF_SETUP_SIZE_OUT_AD 36
+#define HELI_KF_SETUP_OUT_QDISC 1
+#define HELI_KF_SETUP_SIZE_OUT_QDISC 36
+#define HELI_KF_SETUP_OUT_R 2
+#define HELI_KF_SETUP_SIZE_OUT_R 2
+/* work array sizes: heli_kf_setup_SZ_ARG/RES/IW/W in heli_kf.h */
+
+/* heli_kf_riccati: one Riccati step of the prior covariance, the gain from it and the convergence test
+ *   arg[0] p[36] (6x6 column-major): prior covariance P
+ *   arg[1] ad[36] (6x6 column-major): A_d (heli_kf_setup)
+ *   arg[2] qdisc[36] (6x6 column-major): Q_d (heli_kf_setup)
+ *   arg[3] r[2] (YM): measurement variances (heli_kf_setup)
+ *   res[0] p_next[36] (6x6 column-major): P after one period
+ *   res[1] l[12] (KL): gain L = P C^T (C P C^T + R)^-1
+ *   res[2] delta[1] (1): max |P_next - P| / sqrt(P_next_ii P_next_jj)
+ *   res[3] converged[1] (bool): 1 if delta <= models/estimator.py GAIN_TOL
+ */
+#define HELI_KF_RICCATI_N_IN 4
+#define HELI_KF_RICCATI_N_OUT 4
+#define HELI_KF_RICCATI_IN_P 0
+#define HELI_KF_RICCATI_SIZE_IN_P 36
+#define HELI_KF_RICCATI_IN_AD 1
+#define HELI_KF_RICCATI_SIZE_IN_AD 36
+#define HELI_KF_RICCATI_IN_QDISC 2
+#define HELI_KF_RICCATI_SIZE_IN_QDISC 36
+#define HELI_KF_RICCATI_IN_R 3
+#define HELI_KF_RICCATI_SIZE_IN_R 2
+#define HELI_KF_RICCATI_OUT_P_NEXT 0
+#define HELI_KF_RICCATI_SIZE_OUT_P_NEXT 36
+#define HELI_KF_RICCATI_OUT_L 1
+#define HELI_KF_RICCATI_SIZE_OUT_L 12
+#define HELI_KF_RICCATI_OUT_DELTA 2
+#define HELI_KF_RICCATI_SIZE_OUT_DELTA 1
+#define HELI_KF_RICCATI_OUT_CONVERGED 3
+#define HELI_KF_RICCATI_SIZE_OUT_CONVERGED 1
+/* work array sizes: heli_kf_riccati_SZ_ARG/RES/IW/W in heli_kf.h */
+
+/* heli_kf_correct: the estimator's measurement update x_post = x_prior + L (y - C x_prior)
+ *   arg[0] xh[6] (XH): prior estimate
+ *   arg[1] y[2] (YM): measured angles
+ *   arg[2] l[12] (KL): gain L
+ *   res[0] xh_post[6] (XH): posterior estimate
+ *   res[1] innov[2] (YM): innovation y - C x_prior (rad)
+ */
+#define HELI_KF_CORRECT_N_IN 3
+#define HELI_KF_CORRECT_N_OUT 2
+#define HELI_KF_CORRECT_IN_XH 0
+#define HELI_KF_CORRECT_SIZE_IN_XH 6
+#define HELI_KF_CORRECT_IN_Y 1
+#define HELI_KF_CORRECT_SIZE_IN_Y 2
+#define HELI_KF_CORRECT_IN_L 2
+#define HELI_KF_CORRECT_SIZE_IN_L 12
+#define HELI_KF_CORRECT_OUT_XH_POST 0
+#define HELI_KF_CORRECT_SIZE_OUT_XH_POST 6
+#define HELI_KF_CORRECT_OUT_INNOV 1
+#define HELI_KF_CORRECT_SIZE_OUT_INNOV 2
+/* work array sizes: heli_kf_correct_SZ_ARG/RES/IW/W in heli_kf.h */
+
+/* heli_kf_predict: one RK4 sub-step of the estimator's model (nominal plant + disturbances) with the written volts held
+ *   arg[0] h[1] (s): sub-step T / estimator.substeps
+ *   arg[1] xh[6] (XH): estimate
+ *   arg[2] v[2] (V): volts written (clipped)
+ *   arg[3] pp[14] (PP): plant parameters
+ *   res[0] xh_next[6] (XH): estimate after h
+ */
+#define HELI_KF_PREDICT_N_IN 4
+#define HELI_KF_PREDICT_N_OUT 1
+#define HELI_KF_PREDICT_IN_H 0
+#define HELI_KF_PREDICT_SIZE_IN_H 1
+#define HELI_KF_PREDICT_IN_XH 1
+#define HELI_KF_PREDICT_SIZE_IN_XH 6
+#define HELI_KF_PREDICT_IN_V 2
+#define HELI_KF_PREDICT_SIZE_IN_V 2
+#define HELI_KF_PREDICT_IN_PP 3
+#define HELI_KF_PREDICT_SIZE_IN_PP 14
+#define HELI_KF_PREDICT_OUT_XH_NEXT 0
+#define HELI_KF_PREDICT_SIZE_OUT_XH_NEXT 6
+/* work array sizes: heli_kf_predict_SZ_ARG/RES/IW/W in heli_kf.h */
 
 /* Trajectory CSV header (models/signals.py CSV), SI units; rows by heli_csv_fill (heli_api.h). */
 #define HELI_NCSV 36
@@ -566,8 +706,8 @@
 #define HELI_CSV_COL_RHO2 35
 
 /* Hash of the layout above: the harness checks it at build time and start-up. */
-#define HELI_LAYOUT_HASH "b5387592d12475d6b041519f1da8ca169d6bdf7aa928418e1a9f5dc3bd865381"
-#define HELI_LAYOUT_HASH32 0xb5387592u
+#define HELI_LAYOUT_HASH "b533d3eda4b9e1464b408c8662bdf63fd3ef5f2ea67bb58ed697b9da37c40a98"
+#define HELI_LAYOUT_HASH32 0xb533d3edu
 #define HELI_CASADI_VERSION "3.8.2"
 #define HELI_SYMPY_VERSION "1.14.0"
 

@@ -27,7 +27,7 @@ typedef struct {
 } heli_key;
 
 #define HELI_SCENARIO_SCHEMA_ID "heli-scenario/1"
-#define HELI_SCENARIO_NKEYS 61
+#define HELI_SCENARIO_NKEYS 67
 
 #define HELI_KEY_SCHEMA 0
 #define HELI_KEY_NAME 1
@@ -90,6 +90,12 @@ typedef struct {
 #define HELI_KEY_RIG_MAX_OVERRUN_STREAK 58
 #define HELI_KEY_RIG_LOCK_MEMORY 59
 #define HELI_KEY_RIG_REALTIME 60
+#define HELI_KEY_RIG_ESTIMATOR 61
+#define HELI_KEY_ESTIMATOR_Q_ACC 62
+#define HELI_KEY_ESTIMATOR_Q_DIST 63
+#define HELI_KEY_ESTIMATOR_SUBSTEPS 64
+#define HELI_KEY_ESTIMATOR_INNOV_LIMIT_COUNTS 65
+#define HELI_KEY_ESTIMATOR_INNOV_PERIODS 66
 
 static const heli_key heli_scenario_schema[HELI_SCENARIO_NKEYS] = {
   {"schema", HELI_KEY_ENUM, 1, -HUGE_VAL, HUGE_VAL, 0, 0, "heli-scenario/1", {0.0}, "", "format identifier", 0},
@@ -153,6 +159,12 @@ static const heli_key heli_scenario_schema[HELI_SCENARIO_NKEYS] = {
   {"rig.max_overrun_streak", HELI_KEY_INTEGER, 0, 1.0, 100000.0, 0, 0, "", {10.0}, "1", "missed deadlines in a row before a safe stop", 72},
   {"rig.lock_memory", HELI_KEY_BOOL, 0, -HUGE_VAL, HUGE_VAL, 0, 0, "", {1.0}, "", "mlockall before the loop (if permitted)", 73},
   {"rig.realtime", HELI_KEY_BOOL, 0, -HUGE_VAL, HUGE_VAL, 0, 0, "", {1.0}, "", "SCHED_FIFO (if permitted)", 74},
+  {"rig.estimator", HELI_KEY_ENUM, 0, -HUGE_VAL, HUGE_VAL, 0, 0, "filter|kalman|=filter", {0.0}, "", "what the law sees: filter = encoder angles + the velocity filter (today's rig), kalman = the model-based estimator (models/estimator.py)", 75},
+  {"estimator.q_acc", HELI_KEY_NUMBER, 0, 0.0, 1000.0, 1, 0, "", {1e-06}, "(rad/s^2)^2/Hz", "kalman: white acceleration noise density on theta_ddot, psi_ddot (larger: faster, noisier rates)", 76},
+  {"estimator.q_dist", HELI_KEY_NUMBER, 0, 0.0, 1000000.0, 1, 0, "", {0.0001}, "(rad/s^3)^2/Hz", "kalman: random-walk density of the acceleration disturbances d_p, d_y (larger: model error absorbed faster)", 77},
+  {"estimator.substeps", HELI_KEY_INTEGER, 0, 1.0, 4.0, 0, 0, "", {2.0}, "1", "kalman: RK4 sub-steps of the prediction per sample period", 78},
+  {"estimator.innov_limit_counts", HELI_KEY_NUMBER, 0, 1.0, 1000000.0, 0, 0, "", {6.0}, "counts", "kalman, SAFETY: an innovation |measured - predicted angle| above this many counts of that axis's encoder, estimator.innov_periods periods in a row, is a safe stop (cause estimator_innovation)", 79},
+  {"estimator.innov_periods", HELI_KEY_INTEGER, 0, 1.0, 100000.0, 0, 0, "", {20.0}, "1", "kalman, SAFETY: periods in a row beyond estimator.innov_limit_counts before that safe stop", 80},
 };
 
 #endif /* HELI_SCENARIO_SCHEMA_H */

@@ -27,7 +27,7 @@ from typing import Any
 
 import numpy as np
 
-from models import ModelError, params, plant, signals
+from models import ModelError, estimator, params, plant, signals
 from models.backend import Backend, Expr
 
 SCHEMA_ID = "heli-scenario/1"
@@ -198,6 +198,21 @@ SCHEMA: tuple[Key, ...] = (
         default=10, lo=1, hi=100000),
     Key("rig.lock_memory", "bool", "", "mlockall before the loop (if permitted)", default=True),
     Key("rig.realtime", "bool", "", "SCHED_FIFO (if permitted)", default=True),
+    # the rig's state estimate (models/estimator.py)
+    Key("rig.estimator", "enum", "", "what the law sees: filter = encoder angles + the velocity filter (today's "
+        "rig), kalman = the model-based estimator (models/estimator.py)", default="filter",
+        choices=("filter", "kalman")),
+    Key("estimator.q_acc", "number", "(rad/s^2)^2/Hz", "kalman: white acceleration noise density on theta_ddot, "
+        "psi_ddot (larger: faster, noisier rates)", default=1e-6, hi=1e3, **_POS),
+    Key("estimator.q_dist", "number", "(rad/s^3)^2/Hz", "kalman: random-walk density of the acceleration "
+        "disturbances d_p, d_y (larger: model error absorbed faster)", default=1e-4, hi=1e6, **_POS),
+    Key("estimator.substeps", "integer", "1", "kalman: RK4 sub-steps of the prediction per sample period",
+        default=2, lo=1, hi=estimator.MAX_SUBSTEPS),
+    Key("estimator.innov_limit_counts", "number", "counts", "kalman, SAFETY: an innovation |measured - predicted "
+        "angle| above this many counts of that axis's encoder, estimator.innov_periods periods in a row, is a safe "
+        "stop (cause estimator_innovation)", default=6.0, lo=1.0, hi=1e6),
+    Key("estimator.innov_periods", "integer", "1", "kalman, SAFETY: periods in a row beyond "
+        "estimator.innov_limit_counts before that safe stop", default=20, lo=1, hi=100000),
 )
 
 SCHEMA_BY_PATH: dict[str, Key] = {k.path: k for k in SCHEMA}

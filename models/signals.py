@@ -284,7 +284,27 @@ FC = _v(
     ("a2", "1", "denominator coefficient a2"),
 )
 
-ALL: tuple[Vector, ...] = (Z, EST, REF, REFP, PC, PP, U, HU, V, DIAG, X, S, FC)
+XH = _v(
+    "XH", "state estimator (models/estimator.py): the plant state and an acceleration disturbance per axis",
+    ("theta", "rad", "pitch angle"),
+    ("theta_dot", "rad/s", "pitch rate"),
+    ("psi", "rad", "yaw angle"),
+    ("psi_dot", "rad/s", "yaw rate"),
+    ("d_p", "rad/s^2", "pitch acceleration disturbance (random walk)"),
+    ("d_y", "rad/s^2", "yaw acceleration disturbance (random walk)"),
+)
+
+YM = _v(
+    "YM", "measured angles (encoders)",
+    ("theta", "rad", "pitch angle from the pitch encoder"),
+    ("psi", "rad", "yaw angle from the yaw encoder"),
+)
+
+KL = Vector("KL", "estimator gain L[state, measured] (models/estimator.py correct)", tuple(
+    Entry(f"{s.name}_by_{m.name}", f"({s.unit})/({m.unit})", f"gain from the {m.name} innovation to {s.name}")
+    for s in XH.entries for m in YM.entries))
+
+ALL: tuple[Vector, ...] = (Z, EST, REF, REFP, PC, PP, U, HU, V, DIAG, X, S, FC, XH, YM, KL)
 
 #: Where each CSV column comes from: a port of the row's sources (``t``; ``x`` = X(t_k), the state the
 #: law saw and the estimates it used; ``r`` = the reference; ``u``, ``hu``, ``v_cmd``, ``v``, ``diag`` =

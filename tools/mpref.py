@@ -30,6 +30,7 @@ import sympy as sp
 
 from codegen.exports import EXPORTS, Export, by_name
 from models import closedloop, controller, plant, reference, sampled, scenario, signals, timing
+from models import estimator as kf
 from models.backend import SympyBackend
 
 #: Working precision of the reference (decimal digits).
@@ -193,6 +194,18 @@ class MpReference:
                 return [_rk4(lambda tt, xx: list(rfn(tt, *xx, *refp, *pc, *pp, t)), t, dt, x)]
 
             return cl_rk4
+        if name == "heli_kf_predict":
+            rhs_e = _symbols(by_name("heli_kf_predict"))
+            _h, xh_s, v_s, pp_s = rhs_e
+            kf_rhs = _lambdify([xh_s, v_s, pp_s], [sp.sympify(o) for o in kf.model_rhs(S, xh_s, v_s, pp_s)])
+
+            def kf_predict(a: list[list[Any]]) -> list[list[Any]]:
+                (h,), xh, v, pp = a
+                return [_rk4(lambda _t, xx: list(kf_rhs(*xx, *v, *pp)), mpmath.mpf(0), h, xh)]
+
+            return kf_predict
+        if name in ("heli_kf_setup", "heli_kf_riccati"):
+            return lambda a: self._kf_lazy(name, a)
         if name == "heli_sampled_step":
             return self._sampled_step
         if name == "heli_sampled_jac":
@@ -215,6 +228,9 @@ class MpReference:
         elif name == "heli_velfilt_coeffs":
             (wc,), (zeta,), (period,) = args
             outs = sampled.velfilt_coefficients(wc, zeta, period)
+        elif name == "heli_kf_correct":
+            xpost, innov = kf.correct(*args)
+            outs = xpost + innov
         elif name == "heli_scenario_vectors":
             o = scenario.to_vectors(S, args[0])
             outs = [x for k in scenario.TARGETS for x in o[k]]
@@ -231,6 +247,22 @@ class MpReference:
             return res
 
         return evaluate
+
+    def _kf_lazy(self, name: str, a: list[list[Any]]) -> list[list[Any]]:
+        """heli_kf_setup / heli_kf_riccati by lazy numeric SymPy at ``dps`` digits.
+
+        The 12x12 Van Loan exponential is far too big as one expression; the linearisation is
+        still differentiated symbolically.
+        """
+        fl = [[sp.Float(x, self.dps) for x in port] for port in a]
+        if name == "heli_kf_setup":
+            pp, (period,), (q_acc,), (q_dist,), (cp,), (cy,) = fl
+            ad, qdisc = kf.discretise(S, pp, period, q_acc, q_dist)
+            outs = [kf.flat(ad), kf.flat(qdisc), kf.measurement_noise(cp, cy)]
+        else:
+            p_next, gain, delta, conv = kf.riccati_step(S, *fl)
+            outs = [p_next, gain, [delta], [conv]]
+        return [[_to_mpf(x, self.dps) for x in o] for o in outs]
 
     def _sampled_step(self, a: list[list[Any]]) -> list[list[Any]]:
         """heli_sampled_step by lazy numeric SymPy at ``dps`` digits.
