@@ -95,6 +95,7 @@ add_library(heli_core STATIC
   src/json_reader.c
   src/law.c
   src/limit.c
+  src/estimator.c
   src/common.c)
 target_include_directories(heli_core PUBLIC
   "${HELI_GENERATED_DIR}"

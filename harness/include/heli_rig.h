@@ -46,7 +46,9 @@ enum {
   HELI_RIG_FAULT_OPEN = 8,    /* the backend could not be opened (no motor was driven) */
   HELI_RIG_FAULT_JUMP = 9,    /* an encoder moved farther in one period than the rig physically can */
   HELI_RIG_FAULT_LOG = 10,    /* the log could not be written (disk full, EFBIG, EPIPE, I/O error) */
-  HELI_RIG_REFUSED = 11       /* a start-up check refused to run (the gain check; exit 2, no period run) */
+  HELI_RIG_REFUSED = 11,      /* a start-up check refused to run (the gain check; exit 2, no period run) */
+  HELI_RIG_FAULT_INNOVATION = 12 /* the estimator's innovation beyond estimator.innov_limit_counts for
+                                    estimator.innov_periods periods in a row (encoder or model fault) */
 };
 
 /* Where heli_rig_run was when it stopped (stats "phase"). */

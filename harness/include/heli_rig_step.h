@@ -14,6 +14,7 @@
 #include <stddef.h>
 #include <stdint.h>
 
+#include "heli_estimator.h"
 #include "heli_io.h"
 #include "heli_law.h"
 #include "heli_scenario.h"
@@ -28,6 +29,9 @@ typedef struct {
   long k_prev;                               /* its period, -1 before the first */
   double ang_sensed[HELI_NAXES];             /* angles of the last sensed period */
   long k_sensed;                             /* that period, -1 before the first */
+  int estimator;                             /* HELI_ESTIMATOR_* (rig.estimator) */
+  heli_kf kf;                                /* rig.estimator = kalman: the state estimator */
+  int kf_failed;                             /* 1: the estimator's generated step failed (non-finite) */
 } heli_rig_sensor;
 
 /* SAFETY: an encoder step larger than rig.rate_limit * T * (periods since the
@@ -45,7 +49,13 @@ int heli_rig_sensor_init(heli_rig_sensor *s, const heli_scenario *sc, double T, 
  * HELI_RIG_FAULT_JUMP with msg. */
 int heli_rig_check_jump(heli_rig_sensor *s, double t, long k, const int32_t counts[2], char *msg, size_t msglen);
 
-/* Counts of period k -> z = [theta, theta_dot, psi, psi_dot]: angles from the
+/* Counts of period k -> z = [theta, theta_dot, psi, psi_dot].
+ * rig.estimator = kalman: y = the angles from the counts; the estimator's
+ * prior (predicted after the last write, heli_rig_written; moved on with the
+ * held volts through skipped periods) corrected with y (heli_estimator.h);
+ * z = the posterior's plant part; the innovation streak for heli_rig_check.
+ * Started at rest at the first reading.
+ * rig.estimator = filter: angles from the
  * counts, rates from the velocity filter (reset at rest at k = 0). When periods
  * were skipped (an overrun), the filter is first stepped through them with the
  * angle interpolated linearly between the two readings, so that its state
@@ -54,7 +64,10 @@ int heli_rig_check_jump(heli_rig_sensor *s, double t, long k, const int32_t coun
 void heli_rig_sense(heli_rig_sensor *s, long k, const int32_t counts[2], double z[HELI_NZ]);
 
 /* SAFETY: the measured state must be finite and within rig.theta/psi/rate
- * limits. Returns 0, or the HELI_RIG_FAULT_* cause (heli_rig.h) with msg. */
+ * limits; with the estimator, its innovation must not have exceeded
+ * estimator.innov_limit_counts for estimator.innov_periods periods in a row
+ * (HELI_RIG_FAULT_INNOVATION). Returns 0, or the HELI_RIG_FAULT_* cause
+ * (heli_rig.h) with msg. */
 int heli_rig_check(const heli_rig_sensor *s, double t, long k, const double z[HELI_NZ], char *msg, size_t msglen);
 
 /* The law at (t, z). Returns 0, or the HELI_RIG_FAULT_* cause with msg;
@@ -64,5 +77,10 @@ int heli_rig_control(heli_law *law, double t, const double z[HELI_NZ], char *msg
 /* SAFETY: write motor volts through heli_io_write_volts (clip, cable gain,
  * DAC clip). Returns 0, or HELI_RIG_FAULT_IO with msg. */
 int heli_rig_write(heli_io *io, double t, const double motor[2], char *msg, size_t msglen);
+
+/* After a successful write: the estimator's prior of the next period from the
+ * volts actually written (io->last_motor: clipped, through the cable/DAC path).
+ * No-op with the velocity filter. Returns 0, or HELI_RIG_FAULT_NONFINITE with msg. */
+int heli_rig_written(heli_rig_sensor *s, const heli_io *io, double t, char *msg, size_t msglen);
 
 #endif /* HELI_RIG_STEP_H */

@@ -13,6 +13,7 @@
 #include "heli_layout.h"
 
 enum { HELI_BACKEND_SIM = 0, HELI_BACKEND_UDP = 1, HELI_BACKEND_QUANSER = 2 };
+enum { HELI_ESTIMATOR_FILTER = 0, HELI_ESTIMATOR_KALMAN = 1 }; /* rig.estimator, in its choices' order */
 
 typedef struct {
   char name[128];
@@ -43,7 +44,15 @@ typedef struct {
     int max_overrun_streak;
     int lock_memory;             /* bool */
     int realtime;                /* bool */
+    int estimator;               /* HELI_ESTIMATOR_* (rig.estimator) */
   } rig;
+  struct {                       /* estimator.* (models/estimator.py), used when rig.estimator = kalman */
+    double q_acc;                /* (rad/s^2)^2/Hz */
+    double q_dist;               /* (rad/s^3)^2/Hz */
+    int substeps;                /* RK4 sub-steps of the prediction per period */
+    double innov_limit_counts;   /* SAFETY: innovation bound, counts of each axis */
+    int innov_periods;           /* SAFETY: periods in a row beyond it before the safe stop */
+  } est;
 } heli_scenario;
 
 /* Read and validate a scenario file. Returns 0 on success; otherwise -1 and a

@@ -3,6 +3,7 @@
 
 #include <math.h>
 #include <stdio.h>
+#include <string.h>
 
 #include "heli_rig.h"
 
@@ -27,6 +28,48 @@ int heli_rig_sensor_init(heli_rig_sensor *s, const heli_scenario *sc, double T, 
   s->k_prev = -1;
   s->ang_sensed[0] = s->ang_sensed[1] = 0.0;
   s->k_sensed = -1;
+  s->estimator = sc->rig.estimator;
+  s->kf_failed = 0;
+  memset(&s->kf, 0, sizeof s->kf);
+  if (s->estimator == HELI_ESTIMATOR_KALMAN) {
+    double rpc[HELI_NYM];
+    rpc[HELI_YM_THETA] = fabs(heli_encoder_gain(&s->enc, HELI_AXIS_PITCH));
+    rpc[HELI_YM_PSI] = fabs(heli_encoder_gain(&s->enc, HELI_AXIS_YAW));
+    if (heli_kf_init(&s->kf, sc, T, rpc, msg, msglen) != 0) return -1;
+  }
+  return 0;
+}
+
+/* rig.estimator = kalman: see heli_rig_sense. */
+static void sense_kalman(heli_rig_sensor *s, long k, double z[HELI_NZ]) {
+  double y[HELI_NYM];
+  y[HELI_YM_THETA] = z[HELI_Z_THETA];
+  y[HELI_YM_PSI] = z[HELI_Z_PSI];
+  if (k == 0 || s->k_sensed < 0 || !s->kf.started) {
+    heli_kf_start(&s->kf, y);
+  } else if (k - s->k_sensed > 1 && heli_kf_coast(&s->kf, k - s->k_sensed - 1) != 0) {
+    s->kf_failed = 1;
+  }
+  s->k_sensed = k;
+  if (!s->kf_failed && heli_kf_update(&s->kf, y) < 0) s->kf_failed = 1;
+  if (s->kf_failed) { /* SAFETY: heli_rig_check refuses a non-finite state */
+    z[HELI_Z_THETA_DOT] = z[HELI_Z_PSI_DOT] = NAN;
+    return;
+  }
+  z[HELI_Z_THETA] = s->kf.x_post[HELI_XH_THETA];
+  z[HELI_Z_THETA_DOT] = s->kf.x_post[HELI_XH_THETA_DOT];
+  z[HELI_Z_PSI] = s->kf.x_post[HELI_XH_PSI];
+  z[HELI_Z_PSI_DOT] = s->kf.x_post[HELI_XH_PSI_DOT];
+}
+
+int heli_rig_written(heli_rig_sensor *s, const heli_io *io, double t, char *msg, size_t msglen) {
+  if (s->estimator != HELI_ESTIMATOR_KALMAN) return 0;
+  /* the volts that really act: what the write path sent to the motors (clipped, cable gain, DAC) */
+  if (heli_kf_advance(&s->kf, io->last_motor, 1) != 0) {
+    s->kf_failed = 1;
+    snprintf(msg, msglen, "estimator: non-finite prediction at t = %.6g s", t);
+    return HELI_RIG_FAULT_NONFINITE;
+  }
   return 0;
 }
 
@@ -55,6 +98,10 @@ int heli_rig_check_jump(heli_rig_sensor *s, double t, long k, const int32_t coun
 void heli_rig_sense(heli_rig_sensor *s, long k, const int32_t counts[2], double z[HELI_NZ]) {
   z[HELI_Z_THETA] = heli_counts_to_rad(&s->enc, HELI_AXIS_PITCH, counts[0]);
   z[HELI_Z_PSI] = heli_counts_to_rad(&s->enc, HELI_AXIS_YAW, counts[1]);
+  if (s->estimator == HELI_ESTIMATOR_KALMAN) {
+    sense_kalman(s, k, z);
+    return;
+  }
   if (k == 0 || s->k_sensed < 0) { /* start at rest: no filter transient */
     heli_velfilt_reset(&s->vf[HELI_AXIS_PITCH], z[HELI_Z_THETA]);
     heli_velfilt_reset(&s->vf[HELI_AXIS_YAW], z[HELI_Z_PSI]);
@@ -82,6 +129,17 @@ int heli_rig_check(const heli_rig_sensor *s, double t, long k, const double z[HE
       snprintf(msg, msglen, "non-finite state z[%d] at t = %.6g s (period %ld)", i, t, k);
       return HELI_RIG_FAULT_NONFINITE;
     }
+  /* SAFETY: the estimator's innovation streak (heli_estimator.h), before the limits it may explain */
+  if (s->estimator == HELI_ESTIMATOR_KALMAN && s->kf.innov_streak >= s->kf.innov_periods) {
+    snprintf(msg, msglen,
+             "estimator innovation at t = %.6g s (period %ld): measured - predicted theta %.4g deg, psi %.4g deg, "
+             "beyond estimator.innov_limit_counts (%.4g / %.4g deg) for %ld periods in a row "
+             "(estimator.innov_periods): an encoder or model fault",
+             t, k, s->kf.innov[HELI_YM_THETA] * 57.29577951308232, s->kf.innov[HELI_YM_PSI] * 57.29577951308232,
+             s->kf.innov_lim[HELI_YM_THETA] * 57.29577951308232, s->kf.innov_lim[HELI_YM_PSI] * 57.29577951308232,
+             s->kf.innov_streak);
+    return HELI_RIG_FAULT_INNOVATION;
+  }
   if (fabs(z[HELI_Z_THETA]) > s->theta_limit || fabs(z[HELI_Z_PSI]) > s->psi_limit) {
     snprintf(msg, msglen, "angle limit at t = %.6g s: theta %.4g deg, psi %.4g deg", t,
              z[HELI_Z_THETA] * 57.29577951308232, z[HELI_Z_PSI] * 57.29577951308232);
@@ -134,6 +192,7 @@ const char *heli_rig_cause_name(int cause) {
     case HELI_RIG_FAULT_JUMP: return "encoder_jump";
     case HELI_RIG_FAULT_LOG: return "log";
     case HELI_RIG_REFUSED: return "refused";
+    case HELI_RIG_FAULT_INNOVATION: return "estimator_innovation";
     default: return "unknown";
   }
 }

@@ -560,6 +560,12 @@ static int build_vectors(const value *v, heli_scenario *out, char *err, size_t e
   out->rig.max_overrun_streak = (int)v[HELI_KEY_RIG_MAX_OVERRUN_STREAK].v[0];
   out->rig.lock_memory = v[HELI_KEY_RIG_LOCK_MEMORY].v[0] != 0.0;
   out->rig.realtime = v[HELI_KEY_RIG_REALTIME].v[0] != 0.0;
+  out->rig.estimator = v[HELI_KEY_RIG_ESTIMATOR].choice;
+  out->est.q_acc = v[HELI_KEY_ESTIMATOR_Q_ACC].v[0];
+  out->est.q_dist = v[HELI_KEY_ESTIMATOR_Q_DIST].v[0];
+  out->est.substeps = (int)v[HELI_KEY_ESTIMATOR_SUBSTEPS].v[0];
+  out->est.innov_limit_counts = v[HELI_KEY_ESTIMATOR_INNOV_LIMIT_COUNTS].v[0];
+  out->est.innov_periods = (int)v[HELI_KEY_ESTIMATOR_INNOV_PERIODS].v[0];
   return 0;
 }
 

@@ -386,6 +386,8 @@ static int run_rig(FILE *out, const heli_scenario *sc, heli_law *law, double T, 
       const double *v = o->delay ? held : law->out.v;
       cause = heli_rig_write(&rig_io, t, v, msg, sizeof msg);
       if (cause) break;
+      cause = heli_rig_written(&sens, &rig_io, t, msg, sizeof msg); /* the estimator's prediction */
+      if (cause) break;
       held[0] = law->out.v[0];
       held[1] = law->out.v[1];
     }

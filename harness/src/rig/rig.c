@@ -369,7 +369,9 @@ static int rig_control(rig_state *s, double t, int32_t counts[2], double *t_ctrl
   clock_gettime(CLOCK_MONOTONIC, &c1);
   *t_ctrl = ts_s(&c1) - ts_s(&c0);
   if (cause != 0) return cause;
-  return heli_rig_write(&io, t, law.out.v, s->res->msg, sizeof s->res->msg); /* SAFETY: clip, cable gain, DAC clip */
+  cause = heli_rig_write(&io, t, law.out.v, s->res->msg, sizeof s->res->msg); /* SAFETY: clip, cable gain, DAC clip */
+  if (cause != 0) return cause;
+  return heli_rig_written(&sens, &io, t, s->res->msg, sizeof s->res->msg); /* the estimator's prediction */
 }
 
 /* The next period after this one (missed deadlines skipped, cyclictest style), and the overrun streak. */
