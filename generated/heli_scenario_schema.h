@@ -163,7 +163,7 @@ static const heli_key heli_scenario_schema[HELI_SCENARIO_NKEYS] = {
   {"estimator.q_acc", HELI_KEY_NUMBER, 0, 0.0, 1000.0, 1, 0, "", {1e-06}, "(rad/s^2)^2/Hz", "kalman: white acceleration noise density on theta_ddot, psi_ddot (larger: faster, noisier rates)", 76},
   {"estimator.q_dist", HELI_KEY_NUMBER, 0, 0.0, 1000000.0, 1, 0, "", {0.0001}, "(rad/s^3)^2/Hz", "kalman: random-walk density of the acceleration disturbances d_p, d_y (larger: model error absorbed faster)", 77},
   {"estimator.substeps", HELI_KEY_INTEGER, 0, 1.0, 4.0, 0, 0, "", {2.0}, "1", "kalman: RK4 sub-steps of the prediction per sample period", 78},
-  {"estimator.innov_limit_counts", HELI_KEY_NUMBER, 0, 1.0, 1000000.0, 0, 0, "", {6.0}, "counts", "kalman, SAFETY: an innovation |measured - predicted angle| above this many counts of that axis's encoder, estimator.innov_periods periods in a row, is a safe stop (cause estimator_innovation)", 79},
+  {"estimator.innov_limit_counts", HELI_KEY_NUMBER, 0, 1.0, 1000000.0, 0, 0, "", {4.0}, "counts", "kalman, SAFETY: an innovation |measured - predicted angle| above this many counts of that axis's encoder, estimator.innov_periods periods in a row, is a safe stop (cause estimator_innovation)", 79},
   {"estimator.innov_periods", HELI_KEY_INTEGER, 0, 1.0, 100000.0, 0, 0, "", {20.0}, "1", "kalman, SAFETY: periods in a row beyond estimator.innov_limit_counts before that safe stop", 80},
 };
 

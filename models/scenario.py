@@ -210,7 +210,7 @@ SCHEMA: tuple[Key, ...] = (
         default=2, lo=1, hi=estimator.MAX_SUBSTEPS),
     Key("estimator.innov_limit_counts", "number", "counts", "kalman, SAFETY: an innovation |measured - predicted "
         "angle| above this many counts of that axis's encoder, estimator.innov_periods periods in a row, is a safe "
-        "stop (cause estimator_innovation)", default=6.0, lo=1.0, hi=1e6),
+        "stop (cause estimator_innovation)", default=4.0, lo=1.0, hi=1e6),
     Key("estimator.innov_periods", "integer", "1", "kalman, SAFETY: periods in a row beyond "
         "estimator.innov_limit_counts before that safe stop", default=20, lo=1, hi=100000),
 )

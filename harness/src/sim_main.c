@@ -91,6 +91,9 @@ static const char *usage_text =
     "  --gain-check-seconds S  wall-time budget of the gain check / --limit (default and maximum 60 s;\n"
     "                      also at most 2e7 sampled steps): exhausted, the check refuses (exit 2)\n"
     "  --dump-vectors      print the scenario's SI vectors as JSON and exit\n"
+    "  --fault-encoder F   testing, rig mode: jump:T:N | stuck:T | sign:T, the pitch\n"
+    "                      encoder wrong from time T on (the estimator's innovation stop)\n"
+    "  --dump-estimator-gain  print the estimator's gain at rig.sample_rate_hz (JSON)\n"
     "  --fault-nan-at T    testing: make theta NaN from time T on (exercises the\n"
     "                      non-finite exit, status 1)\n"
     "  --help              this text\n"
@@ -236,6 +239,45 @@ static void inject_fault(double t, double *z) {
   if (fault_t >= 0.0 && t >= fault_t) z[HELI_Z_THETA] = NAN;
 }
 
+/* Test hook (--fault-encoder KIND:T[:N], rig mode): from time T on the pitch encoder reads wrong:
+ * jump = N counts added (a slipped encoder), stuck = the reading at T held, sign = mirrored about the
+ * reading at T (counting the wrong way). Exercises the estimator's innovation safe stop. */
+enum { ENC_FAULT_NONE = 0, ENC_FAULT_JUMP, ENC_FAULT_STUCK, ENC_FAULT_SIGN };
+static int enc_fault = ENC_FAULT_NONE;
+static double enc_fault_t = 0.0;
+static long enc_fault_n = 0;
+
+static int parse_enc_fault(const char *s) {
+  char kind[8];
+  int used = 0;
+  if (sscanf(s, "%7[a-z]:%lf%n", kind, &enc_fault_t, &used) != 2 || !(enc_fault_t >= 0.0)) return -1;
+  if (s[used] == ':') {
+    char *end;
+    enc_fault_n = strtol(s + used + 1, &end, 10);
+    if (*end != '\0' || end == s + used + 1) return -1;
+  } else if (s[used] != '\0') {
+    return -1;
+  }
+  if (strcmp(kind, "jump") == 0 && enc_fault_n != 0) enc_fault = ENC_FAULT_JUMP;
+  else if (strcmp(kind, "stuck") == 0) enc_fault = ENC_FAULT_STUCK;
+  else if (strcmp(kind, "sign") == 0) enc_fault = ENC_FAULT_SIGN;
+  else return -1;
+  return 0;
+}
+
+static void inject_enc_fault(double t, int32_t counts[2]) {
+  static int32_t at_fault;
+  static int armed = 0;
+  if (enc_fault == ENC_FAULT_NONE || t < enc_fault_t) return;
+  if (!armed) {
+    at_fault = counts[0];
+    armed = 1;
+  }
+  if (enc_fault == ENC_FAULT_JUMP) counts[0] = (int32_t)(counts[0] + enc_fault_n);
+  else if (enc_fault == ENC_FAULT_STUCK) counts[0] = at_fault;
+  else counts[0] = (int32_t)(2 * (long)at_fault - (long)counts[0]);
+}
+
 static int run_continuous(FILE *out, const heli_scenario *sc, heli_law *law, const heli_plan *p,
                           long decimate) {
   heli_cl_rk4_in in;
@@ -373,6 +415,7 @@ static int run_rig(FILE *out, const heli_scenario *sc, heli_law *law, double T, 
     memcpy(ztrue, plant->z, sizeof ztrue);
     if (o->noise_counts > 0.0)
       for (i = 0; i < 2; ++i) counts[i] = add_noise(counts[i], o->noise_counts);
+    inject_enc_fault(t, counts); /* test hook (--fault-encoder) */
     cause = heli_rig_check_jump(&sens, t, k, counts, msg, sizeof msg); /* SAFETY: as the rig loop */
     if (cause) break;
     heli_rig_sense(&sens, k, counts, zm);
@@ -408,7 +451,8 @@ static int run_rig(FILE *out, const heli_scenario *sc, heli_law *law, double T, 
   heli_io_safe_stop(&rig_io);
   heli_io_close(&rig_io);
   if (cause > 0) {
-    fprintf(stderr, "heli_sim: rig mode: safe stop (%s): %s\n", heli_rig_cause_name(cause), msg);
+    fprintf(stderr, "heli_sim: rig mode: safe stop (%s): %s; last write: dac %.17g / %.17g V\n",
+            heli_rig_cause_name(cause), msg, rig_io.last_dac[0], rig_io.last_dac[1]);
     return EXIT_RUNTIME;
   }
   return cause ? EXIT_RUNTIME : 0;
@@ -444,6 +488,23 @@ static int print_limit_json(FILE *f, const heli_limit_result *lim, double T, int
   json_add(o, "runs", lim->runs);
   json_add(o, "cpu_s", cpu_s);
   return json_emit(f, o);
+}
+
+/* --dump-estimator-gain: the estimator's gain at 1/rig.sample_rate_hz as heli_rig computes it (JSON). */
+static int dump_estimator_gain(FILE *f, const heli_scenario *sc) {
+  double l[HELI_NKL], T = 1.0 / sc->rig.sample_rate_hz;
+  long iters;
+  char msg[256];
+  cJSON *o;
+  if (heli_kf_gain(sc, T, l, &iters, msg, sizeof msg) != 0) {
+    fprintf(stderr, "heli_sim: %s\n", msg);
+    return EXIT_RUNTIME;
+  }
+  o = cJSON_CreateObject();
+  json_add(o, "T", T);
+  json_add(o, "iterations", (double)iters);
+  json_array(o, "l", l, HELI_NKL);
+  return json_emit(f, o) == 0 && fflush(f) == 0 ? 0 : EXIT_RUNTIME;
 }
 
 static int parse_double(const char *s, double *out) {
@@ -557,6 +618,15 @@ int main(int argc, char **argv) {
         fprintf(stderr, "heli_sim: --fault-nan-at: expected a time >= 0, got '%s'\n", argv[i]);
         return EXIT_USAGE;
       }
+    } else if (strcmp(a, "--fault-encoder") == 0) {
+      if (++i >= argc) goto usage;
+      if (parse_enc_fault(argv[i]) != 0) {
+        fprintf(stderr, "heli_sim: --fault-encoder: expected jump:T:N (N != 0), stuck:T or sign:T, got '%s'\n",
+                argv[i]);
+        return EXIT_USAGE;
+      }
+    } else if (strcmp(a, "--dump-estimator-gain") == 0) {
+      dump = 2;
     } else if (strcmp(a, "--dump-vectors") == 0) {
       dump = 1;
     } else if (a[0] == '-' && a[1] != '\0') {
@@ -586,6 +656,7 @@ int main(int argc, char **argv) {
     fprintf(stderr, "heli_sim: --noise-counts, --delay and --allow-unsafe-gain need --mode rig\n");
     return EXIT_USAGE;
   }
+  if (dump == 2) return dump_estimator_gain(stdout, &sc);
   if (dump) {
     return dump_vectors(stdout, &sc) == 0 && fflush(stdout) == 0 ? 0 : EXIT_RUNTIME;
   }
