@@ -93,6 +93,8 @@ static const char *usage_text =
     "  --dump-vectors      print the scenario's SI vectors as JSON and exit\n"
     "  --fault-encoder F   testing, rig mode: jump:T:N | stuck:T | sign:T, the pitch\n"
     "                      encoder wrong from time T on (the estimator's innovation stop)\n"
+    "  --plant-scale S     rig mode: NAME=F,... the simulated plant's PP slot NAME (or K:\n"
+    "                      all four K_*) times F; the law and estimator keep the scenario's\n"
     "  --dump-estimator-gain  print the estimator's gain at rig.sample_rate_hz (JSON)\n"
     "  --fault-nan-at T    testing: make theta NaN from time T on (exercises the\n"
     "                      non-finite exit, status 1)\n"
@@ -375,6 +377,46 @@ static int32_t add_noise(int32_t c, double sigma) {
   return (int32_t)x;
 }
 
+/* --plant-scale NAME=F[,NAME=F...] (rig mode): the simulated plant's parameters differ from the
+ * scenario's, which the law and the estimator keep (model mismatch); NAME is a PP slot, or K for all
+ * four of K_pp, K_py, K_yp, K_yy. */
+#define MAX_PLANT_SCALES 16
+static int n_plant_scales = 0;
+static int plant_scale_slot[MAX_PLANT_SCALES];
+static double plant_scale_f[MAX_PLANT_SCALES];
+
+static int add_plant_scale(const char *name, size_t len, double f) {
+  int j;
+  if (len == 1 && name[0] == 'K') {
+    static const int ks[4] = {HELI_PP_K_PP, HELI_PP_K_PY, HELI_PP_K_YP, HELI_PP_K_YY};
+    for (j = 0; j < 4; ++j)
+      if (add_plant_scale(heli_names_PP[ks[j]], strlen(heli_names_PP[ks[j]]), f) != 0) return -1;
+    return 0;
+  }
+  for (j = 0; j < HELI_NPP; ++j)
+    if (strlen(heli_names_PP[j]) == len && strncmp(heli_names_PP[j], name, len) == 0) {
+      if (n_plant_scales >= MAX_PLANT_SCALES) return -1;
+      plant_scale_slot[n_plant_scales] = j;
+      plant_scale_f[n_plant_scales++] = f;
+      return 0;
+    }
+  return -1;
+}
+
+static int parse_plant_scales(const char *s) {
+  while (*s) {
+    const char *eq = strchr(s, '=');
+    char *end;
+    double f;
+    if (!eq) return -1;
+    f = strtod(eq + 1, &end);
+    if (end == eq + 1 || !(isfinite(f) && f > 0.0) || (*end != ',' && *end != '\0')) return -1;
+    if (add_plant_scale(s, (size_t)(eq - s), f) != 0) return -1;
+    s = *end == ',' ? end + 1 : end;
+  }
+  return 0;
+}
+
 static heli_io rig_io; /* static: no allocation */
 
 static int run_rig(FILE *out, const heli_scenario *sc, heli_law *law, double T, long n, long decimate,
@@ -392,7 +434,12 @@ static int run_rig(FILE *out, const heli_scenario *sc, heli_law *law, double T, 
     return EXIT_USAGE;
   }
   memset(&cfg, 0, sizeof cfg);
-  cfg.sc = sc;
+  {
+    static heli_scenario plant_sc; /* the simulated plant: the scenario, with --plant-scale applied */
+    plant_sc = *sc;
+    for (i = 0; i < n_plant_scales; ++i) plant_sc.pp[plant_scale_slot[i]] *= plant_scale_f[i];
+    cfg.sc = &plant_sc;
+  }
   cfg.period = T;
   cfg.sim_substeps = HELI_IO_SIM_SUBSTEPS;
   rc = heli_io_open(&rig_io, &heli_io_sim_ops, &cfg);
@@ -625,6 +672,13 @@ int main(int argc, char **argv) {
                 argv[i]);
         return EXIT_USAGE;
       }
+    } else if (strcmp(a, "--plant-scale") == 0) {
+      if (++i >= argc) goto usage;
+      if (parse_plant_scales(argv[i]) != 0) {
+        fprintf(stderr, "heli_sim: --plant-scale: expected NAME=F[,NAME=F...] (a PP slot or K, F > 0), got '%s'\n",
+                argv[i]);
+        return EXIT_USAGE;
+      }
     } else if (strcmp(a, "--dump-estimator-gain") == 0) {
       dump = 2;
     } else if (strcmp(a, "--dump-vectors") == 0) {
@@ -652,8 +706,9 @@ int main(int argc, char **argv) {
     sc.sampled = strcmp(mode, "sampled") == 0 || rig_mode;
   }
   if (rate > 0.0) sc.rig.sample_rate_hz = rate;
-  if ((ro.noise_counts > 0.0 || ro.delay || allow_unsafe) && !rig_mode) {
-    fprintf(stderr, "heli_sim: --noise-counts, --delay and --allow-unsafe-gain need --mode rig\n");
+  if ((ro.noise_counts > 0.0 || ro.delay || allow_unsafe || n_plant_scales || enc_fault) && !rig_mode) {
+    fprintf(stderr, "heli_sim: --noise-counts, --delay, --allow-unsafe-gain, --plant-scale and --fault-encoder "
+                    "need --mode rig\n");
     return EXIT_USAGE;
   }
   if (dump == 2) return dump_estimator_gain(stdout, &sc);

@@ -1,0 +1,104 @@
+"""Rig-realistic validation of the state estimator (``heli_sim --mode rig``, rig.estimator = kalman).
+
+The paper scenario with the rig's values (scenarios/rig.json) at 1 kHz, 0.5-count encoder noise.
+The gain check does not model the estimator yet (it checks the velocity filter, which carries only
+t_s <= 2.57 s), so the runs at t_s = 9 s use --allow-unsafe-gain: simulation only.
+
+Measured (this machine, seed 1): t_s = 9.0 (psi = 10): max |x1| 0.083 deg, |x3| 0.021 deg after t_p,
+peak 16.2 / 12.4 V, clip 0 %, median |dV| per sample 0.11 V. Under a 20 % K mismatch the start-up
+transient (volts at the clip) gives innovations up to 22 counts for 0.5 s: the default innovation
+bound (4 counts, 20 periods) stops it at 0.08 s; with the bound opened the run tracks to 0.082 deg.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from tools import harness
+
+ROOT = Path(__file__).resolve().parent.parent
+RIG = ROOT / "scenarios" / "rig.json"
+EXIT_OK, EXIT_RUNTIME = 0, 1
+
+
+@pytest.fixture(scope="module")
+def sim() -> Path:
+    return harness.build("equiv", targets=("heli_sim",)) / "heli_sim"
+
+
+def scen(tmp: Path, **dotted: object) -> Path:
+    d = json.loads(RIG.read_text())
+    d["rig"]["estimator"] = "kalman"
+    for key, val in dotted.items():
+        sec, _, k = key.partition("__")
+        d.setdefault(sec, {})[k] = val
+    p = tmp / f"s{len(list(tmp.iterdir()))}.json"
+    p.write_text(json.dumps(d))
+    return p
+
+
+def run(sim: Path, s: Path, out: Path, *extra: object) -> subprocess.CompletedProcess:
+    cmd = [sim, s, "--mode", "rig", "--noise-counts", "0.5", "--decimate", "1", "-o", out, *extra]
+    return subprocess.run([str(c) for c in cmd], capture_output=True, text=True, timeout=300)
+
+
+def test_converges_from_a_wrong_initial_state(sim, tmp_path) -> None:
+    """The plant starts at 30 deg/s pitch and -20 deg/s yaw; the estimator assumes rest: its rate
+    errors fall below 1 deg/s within 1 s and stay there (measured: 0.57 s;
+    5 deg/s at 0.38 s: the estimator's poles are at 1.4-2 Hz). The innovation bound is opened: with the
+    default (4 counts, 20 periods) a start this far from rest is itself stopped, at 0.033 s."""
+    out = tmp_path / "c.csv"
+    r = run(sim, scen(tmp_path, initial__theta_dot_deg_s=30.0, initial__psi_dot_deg_s=-20.0, sim__t_end=3.0,
+                      estimator__innov_limit_counts=1e6), out)
+    assert r.returncode == EXIT_OK, r.stderr
+    d = np.genfromtxt(out, delimiter=",", names=True)
+    err = np.degrees(np.maximum(np.abs(d["theta_dot"] - d["theta_dot_meas"]), np.abs(d["psi_dot"] - d["psi_dot_meas"])))
+    assert err[0] > 15.0  # it really started wrong
+    assert np.max(err[d["t"] >= 1.0]) < 1.0
+
+
+def _metrics(d: np.ndarray, tp: float) -> dict[str, float]:
+    k = d["t"] >= tp
+    v = np.column_stack([d["V_cmd_p"], d["V_cmd_y"]])
+    return {"x1": float(np.degrees(np.max(np.abs(d["theta"][k] - d["theta_ref"][k])))),
+            "x3": float(np.degrees(np.max(np.abs(d["psi"][k] - d["psi_ref"][k])))),
+            "vp": float(np.max(np.abs(d["V_p"]))), "vy": float(np.max(np.abs(d["V_y"]))),
+            "clip": float(np.mean((np.abs(v[:, 0]) > 24.0) | (np.abs(v[:, 1]) > 15.0)))}
+
+
+def test_paper_scenario_at_ts_9_within_the_amplifiers(sim, tmp_path) -> None:
+    """t_s = 9.0 s (psi = 10) at 1 kHz: volts within +-24 / +-15 V, clip < 1 %, tracking after t_p
+    below 0.15 / 0.05 deg (the issue's goal 0.05 / 0.02 deg is NOT met: measured 0.083 / 0.021)."""
+    out = tmp_path / "p.csv"
+    r = run(sim, scen(tmp_path, timing__ts=9.0), out, "--allow-unsafe-gain")
+    assert r.returncode == EXIT_OK, r.stderr
+    m = _metrics(np.genfromtxt(out, delimiter=",", names=True), 10.0)
+    assert m["vp"] <= 24.0 and m["vy"] <= 15.0 and m["clip"] < 0.01, m
+    assert m["x1"] < 0.15 and m["x3"] < 0.05, m
+
+
+@pytest.mark.parametrize("scale", ["J_p=1.2,J_y=0.8", "B_p=0.8,B_y=1.2", "K=0.8",
+                                   "J_p=0.8,J_y=1.2,B_p=1.2,B_y=0.8,K=1.2"])
+def test_mismatch_with_the_bound_opened_tracks_to_0p1_deg(sim, tmp_path, scale) -> None:
+    """+-20 % plant mismatch (the estimator and the law keep the scenario's values), innovation bound
+    opened: stays within 0.1 deg after t_p (measured 0.081-0.084 / 0.018-0.026 deg)."""
+    out = tmp_path / "m.csv"
+    r = run(sim, scen(tmp_path, timing__ts=9.0, estimator__innov_limit_counts=1e6), out, "--allow-unsafe-gain",
+            "--plant-scale", scale)
+    assert r.returncode == EXIT_OK, r.stderr
+    m = _metrics(np.genfromtxt(out, delimiter=",", names=True), 10.0)
+    assert m["x1"] <= 0.1 and m["x3"] <= 0.1, m
+
+
+def test_k_mismatch_trips_the_default_innovation_bound(sim, tmp_path) -> None:
+    """K 20 % low: the default bound (4 counts, 20 periods) stops safely in the start-up transient."""
+    r = run(sim, scen(tmp_path, timing__ts=9.0), tmp_path / "k.csv", "--allow-unsafe-gain", "--plant-scale", "K=0.8")
+    assert r.returncode == EXIT_RUNTIME
+    m = re.search(r"safe stop \(([a-z_]+)\).*last write: dac (\S+) / (\S+) V", r.stderr)
+    assert m and m.group(1) == "estimator_innovation" and float(m.group(2)) == 0.0 and float(m.group(3)) == 0.0
