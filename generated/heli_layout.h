@@ -163,12 +163,12 @@
 #define HELI_FC_A1 2  /* 1: denominator coefficient a1 */
 #define HELI_FC_A2 3  /* 1: denominator coefficient a2 */
 
-/* XH: state estimator (models/estimator.py): the plant state and an acceleration disturbance per axis */
+/* XH: state estimator (models/estimator.py): the plant state z, then an acceleration disturbance per axis */
 #define HELI_NXH 6
-#define HELI_XH_THETA 0  /* rad: pitch angle */
-#define HELI_XH_THETA_DOT 1  /* rad/s: pitch rate */
-#define HELI_XH_PSI 2  /* rad: yaw angle */
-#define HELI_XH_PSI_DOT 3  /* rad/s: yaw rate */
+#define HELI_XH_THETA 0  /* rad: pitch angle z1 (0 = level, positive nose up) */
+#define HELI_XH_THETA_DOT 1  /* rad/s: pitch rate z2 */
+#define HELI_XH_PSI 2  /* rad: yaw angle z3 */
+#define HELI_XH_PSI_DOT 3  /* rad/s: yaw rate z4 */
 #define HELI_XH_D_P 4  /* rad/s^2: pitch acceleration disturbance (random walk) */
 #define HELI_XH_D_Y 5  /* rad/s^2: yaw acceleration disturbance (random walk) */
 

@@ -284,15 +284,9 @@ FC = _v(
     ("a2", "1", "denominator coefficient a2"),
 )
 
-XH = _v(
-    "XH", "state estimator (models/estimator.py): the plant state and an acceleration disturbance per axis",
-    ("theta", "rad", "pitch angle"),
-    ("theta_dot", "rad/s", "pitch rate"),
-    ("psi", "rad", "yaw angle"),
-    ("psi_dot", "rad/s", "yaw rate"),
-    ("d_p", "rad/s^2", "pitch acceleration disturbance (random walk)"),
-    ("d_y", "rad/s^2", "yaw acceleration disturbance (random walk)"),
-)
+XH = Vector("XH", "state estimator (models/estimator.py): the plant state z, then an acceleration disturbance per axis",
+            Z.entries + (Entry("d_p", "rad/s^2", "pitch acceleration disturbance (random walk)"),
+                         Entry("d_y", "rad/s^2", "yaw acceleration disturbance (random walk)")))
 
 YM = _v(
     "YM", "measured angles (encoders)",

@@ -31,7 +31,7 @@ int heli_kf_gain(const heli_scenario *sc, double T, double l[HELI_NKL], long *it
   memcpy(rin.qdisc, sout.qdisc, sizeof rin.qdisc);
   memcpy(rin.r, sout.r, sizeof rin.r);
   for (k = 0; k < HELI_KF_GAIN_MAX_ITER; ++k) {
-    if (heli_kf_riccati_eval(&rin, &rout) != 0 || heli_first_nonfinite(rout.p_next, 36) >= 0 ||
+    if (heli_kf_riccati_eval(&rin, &rout) != 0 || heli_first_nonfinite(rout.p_next, HELI_NXH * HELI_NXH) >= 0 ||
         heli_first_nonfinite(rout.l, HELI_NKL) >= 0) {
       snprintf(msg, msglen, "estimator gain: non-finite Riccati iterate at step %ld", k + 1);
       return -1;
