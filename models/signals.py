@@ -284,7 +284,21 @@ FC = _v(
     ("a2", "1", "denominator coefficient a2"),
 )
 
-ALL: tuple[Vector, ...] = (Z, EST, REF, REFP, PC, PP, U, HU, V, DIAG, X, S, FC)
+XH = Vector("XH", "state estimator (models/estimator.py): the plant state z, then an acceleration disturbance per axis",
+            Z.entries + (Entry("d_p", "rad/s^2", "pitch acceleration disturbance (random walk)"),
+                         Entry("d_y", "rad/s^2", "yaw acceleration disturbance (random walk)")))
+
+YM = _v(
+    "YM", "measured angles (encoders)",
+    ("theta", "rad", "pitch angle from the pitch encoder"),
+    ("psi", "rad", "yaw angle from the yaw encoder"),
+)
+
+KL = Vector("KL", "estimator gain L[state, measured] (models/estimator.py correct)", tuple(
+    Entry(f"{s.name}_by_{m.name}", f"({s.unit})/({m.unit})", f"gain from the {m.name} innovation to {s.name}")
+    for s in XH.entries for m in YM.entries))
+
+ALL: tuple[Vector, ...] = (Z, EST, REF, REFP, PC, PP, U, HU, V, DIAG, X, S, FC, XH, YM, KL)
 
 #: Where each CSV column comes from: a port of the row's sources (``t``; ``x`` = X(t_k), the state the
 #: law saw and the estimates it used; ``r`` = the reference; ``u``, ``hu``, ``v_cmd``, ``v``, ``diag`` =
