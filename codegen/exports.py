@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 import casadi as ca
 
-from models import closedloop, controller, plant, reference, sampled, scenario, signals, timing
+from models import closedloop, controller, plant, reference, rosenbrock, sampled, scenario, signals, timing
 from models.backend import CasadiBackend as B
 
 
@@ -128,6 +128,16 @@ EXPORTS: tuple[Export, ...] = (
            "a scenario's parameter vectors and X(0) from its values (models/scenario.py to_vectors)",
            (KVp,), (_vp("refp", signals.REFP, "reference parameters"), _vp("pc", signals.PC, "controller parameters"),
                     _vp("pp", signals.PP, "plant parameters"), _vp("x0", signals.X, "X(0)"))),
+    Export("heli_cl_rodas5p", "heli_ros",
+           "one RODAS5P step (linearly implicit, order 5, embedded order 4) of the continuous closed loop, "
+           "LU of I/(gamma h) - J inside (models/rosenbrock.py)",
+           (T, _sp("h", "s", "step"), Xp, Port("f0", signals.X.size, "X", "dX/dt at (t, x)"), REFPp, PCp, PPp),
+           (Port("x_next", signals.X.size, "X", "X at t + h (order 5)"),
+            Port("err", signals.X.size, "X", "x_next minus the embedded order-4 solution"),
+            Port("f_next", signals.X.size, "X", "dX/dt at (t + h, x_next), regime of the step's start"),
+            *(Port(f"dense{m}", signals.X.size, "X", f"dense-output vector K_{m} (models/rosenbrock.py Tableau)")
+              for m in range(len(rosenbrock.METHOD.dense))),
+            _sp("pivot", "1", "smallest LU pivot relative to its row of I/(gamma h) - J"))),
 )
 
 
@@ -182,6 +192,8 @@ def build(e: Export, options: dict[str, object]) -> ca.Function:
         out = list(timing.psi_frozen(B, t, tp, ts, kind, m))
     elif e.name == "heli_velfilt_coeffs":
         out = [ca.vertcat(*sampled.velfilt_coefficients(*a))]
+    elif e.name == "heli_cl_rodas5p":
+        out = rosenbrock.closed_loop_step(rosenbrock.METHOD, *a)
     elif e.name == "heli_scenario_vectors":
         o = scenario.to_vectors(B, a[0])
         out = [ca.vertcat(*o[k]) for k in scenario.TARGETS]

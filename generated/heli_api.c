@@ -14,6 +14,7 @@
 #include "heli_ctrl.h"
 #include "heli_plant.h"
 #include "heli_reference.h"
+#include "heli_ros.h"
 #include "heli_sampled.h"
 #include "heli_scenario_vectors.h"
 #include "heli_timing.h"
@@ -251,6 +252,39 @@ int heli_scenario_vectors_out_nonfinite(const heli_scenario_vectors_out *out) {
   return -1;
 }
 
+int heli_cl_rodas5p_eval(const heli_cl_rodas5p_in *in, heli_cl_rodas5p_out *out) {
+  const casadi_real *arg[HELI_API_MAX1(heli_cl_rodas5p_SZ_ARG)];
+  casadi_real *res[HELI_API_MAX1(heli_cl_rodas5p_SZ_RES)];
+  casadi_int iw[HELI_API_MAX1(heli_cl_rodas5p_SZ_IW)];
+  casadi_real w[HELI_API_MAX1(heli_cl_rodas5p_SZ_W)];
+  arg[0] = &in->t;
+  arg[1] = &in->h;
+  arg[2] = in->x;
+  arg[3] = in->f0;
+  arg[4] = in->refp;
+  arg[5] = in->pc;
+  arg[6] = in->pp;
+  res[0] = out->x_next;
+  res[1] = out->err;
+  res[2] = out->f_next;
+  res[3] = out->dense0;
+  res[4] = out->dense1;
+  res[5] = out->dense2;
+  res[6] = &out->pivot;
+  return heli_cl_rodas5p(arg, res, iw, w, 0);
+}
+
+int heli_cl_rodas5p_out_nonfinite(const heli_cl_rodas5p_out *out) {
+  if (heli_api_nonfinite(out->x_next, sizeof out->x_next / sizeof(double))) return 0;
+  if (heli_api_nonfinite(out->err, sizeof out->err / sizeof(double))) return 1;
+  if (heli_api_nonfinite(out->f_next, sizeof out->f_next / sizeof(double))) return 2;
+  if (heli_api_nonfinite(out->dense0, sizeof out->dense0 / sizeof(double))) return 3;
+  if (heli_api_nonfinite(out->dense1, sizeof out->dense1 / sizeof(double))) return 4;
+  if (heli_api_nonfinite(out->dense2, sizeof out->dense2 / sizeof(double))) return 5;
+  if (!isfinite(out->pivot)) return 6;
+  return -1;
+}
+
 typedef struct {
   const char *name;
   casadi_int (*n_in)(void), (*n_out)(void);
@@ -307,6 +341,10 @@ static const int heli_scenario_vectors_in_sizes[1] = {(int)(sizeof ((heli_scenar
 static const char *const heli_scenario_vectors_in_names[1] = {"kv"};
 static const int heli_scenario_vectors_out_sizes[4] = {(int)(sizeof ((heli_scenario_vectors_out *)0)->refp / sizeof(double)), (int)(sizeof ((heli_scenario_vectors_out *)0)->pc / sizeof(double)), (int)(sizeof ((heli_scenario_vectors_out *)0)->pp / sizeof(double)), (int)(sizeof ((heli_scenario_vectors_out *)0)->x0 / sizeof(double))};
 static const char *const heli_scenario_vectors_out_names[4] = {"refp", "pc", "pp", "x0"};
+static const int heli_cl_rodas5p_in_sizes[7] = {(int)(sizeof ((heli_cl_rodas5p_in *)0)->t / sizeof(double)), (int)(sizeof ((heli_cl_rodas5p_in *)0)->h / sizeof(double)), (int)(sizeof ((heli_cl_rodas5p_in *)0)->x / sizeof(double)), (int)(sizeof ((heli_cl_rodas5p_in *)0)->f0 / sizeof(double)), (int)(sizeof ((heli_cl_rodas5p_in *)0)->refp / sizeof(double)), (int)(sizeof ((heli_cl_rodas5p_in *)0)->pc / sizeof(double)), (int)(sizeof ((heli_cl_rodas5p_in *)0)->pp / sizeof(double))};
+static const char *const heli_cl_rodas5p_in_names[7] = {"t", "h", "x", "f0", "refp", "pc", "pp"};
+static const int heli_cl_rodas5p_out_sizes[7] = {(int)(sizeof ((heli_cl_rodas5p_out *)0)->x_next / sizeof(double)), (int)(sizeof ((heli_cl_rodas5p_out *)0)->err / sizeof(double)), (int)(sizeof ((heli_cl_rodas5p_out *)0)->f_next / sizeof(double)), (int)(sizeof ((heli_cl_rodas5p_out *)0)->dense0 / sizeof(double)), (int)(sizeof ((heli_cl_rodas5p_out *)0)->dense1 / sizeof(double)), (int)(sizeof ((heli_cl_rodas5p_out *)0)->dense2 / sizeof(double)), (int)(sizeof ((heli_cl_rodas5p_out *)0)->pivot / sizeof(double))};
+static const char *const heli_cl_rodas5p_out_names[7] = {"x_next", "err", "f_next", "dense0", "dense1", "dense2", "pivot"};
 
 static const heli_api_fn heli_api_fns[] = {
   {"heli_reference", heli_reference_n_in, heli_reference_n_out, heli_reference_sparsity_in, heli_reference_sparsity_out, heli_reference_name_in, heli_reference_name_out, heli_reference_work, {heli_reference_SZ_ARG, heli_reference_SZ_RES, heli_reference_SZ_IW, heli_reference_SZ_W}, 2, 1, heli_reference_in_names, heli_reference_out_names, heli_reference_in_sizes, heli_reference_out_sizes},
@@ -320,6 +358,7 @@ static const heli_api_fn heli_api_fns[] = {
   {"heli_psi", heli_psi_n_in, heli_psi_n_out, heli_psi_sparsity_in, heli_psi_sparsity_out, heli_psi_name_in, heli_psi_name_out, heli_psi_work, {heli_psi_SZ_ARG, heli_psi_SZ_RES, heli_psi_SZ_IW, heli_psi_SZ_W}, 2, 2, heli_psi_in_names, heli_psi_out_names, heli_psi_in_sizes, heli_psi_out_sizes},
   {"heli_velfilt_coeffs", heli_velfilt_coeffs_n_in, heli_velfilt_coeffs_n_out, heli_velfilt_coeffs_sparsity_in, heli_velfilt_coeffs_sparsity_out, heli_velfilt_coeffs_name_in, heli_velfilt_coeffs_name_out, heli_velfilt_coeffs_work, {heli_velfilt_coeffs_SZ_ARG, heli_velfilt_coeffs_SZ_RES, heli_velfilt_coeffs_SZ_IW, heli_velfilt_coeffs_SZ_W}, 3, 1, heli_velfilt_coeffs_in_names, heli_velfilt_coeffs_out_names, heli_velfilt_coeffs_in_sizes, heli_velfilt_coeffs_out_sizes},
   {"heli_scenario_vectors", heli_scenario_vectors_n_in, heli_scenario_vectors_n_out, heli_scenario_vectors_sparsity_in, heli_scenario_vectors_sparsity_out, heli_scenario_vectors_name_in, heli_scenario_vectors_name_out, heli_scenario_vectors_work, {heli_scenario_vectors_SZ_ARG, heli_scenario_vectors_SZ_RES, heli_scenario_vectors_SZ_IW, heli_scenario_vectors_SZ_W}, 1, 4, heli_scenario_vectors_in_names, heli_scenario_vectors_out_names, heli_scenario_vectors_in_sizes, heli_scenario_vectors_out_sizes},
+  {"heli_cl_rodas5p", heli_cl_rodas5p_n_in, heli_cl_rodas5p_n_out, heli_cl_rodas5p_sparsity_in, heli_cl_rodas5p_sparsity_out, heli_cl_rodas5p_name_in, heli_cl_rodas5p_name_out, heli_cl_rodas5p_work, {heli_cl_rodas5p_SZ_ARG, heli_cl_rodas5p_SZ_RES, heli_cl_rodas5p_SZ_IW, heli_cl_rodas5p_SZ_W}, 7, 7, heli_cl_rodas5p_in_names, heli_cl_rodas5p_out_names, heli_cl_rodas5p_in_sizes, heli_cl_rodas5p_out_sizes},
 };
 
 static int heli_api_port_ok(const heli_api_fn *f, const char *io, int i, const char *want_name,

@@ -201,6 +201,31 @@ int heli_scenario_vectors_eval(const heli_scenario_vectors_in *in, heli_scenario
 /* Index of the first output port holding a NaN or Inf, or -1 (SAFETY checks). */
 int heli_scenario_vectors_out_nonfinite(const heli_scenario_vectors_out *out);
 
+/* heli_cl_rodas5p ins: one RODAS5P step (linearly implicit, order 5, embedded order 4) of the continuous closed loop, LU of I/(gamma h) - J inside (models/rosenbrock.py) */
+typedef struct {
+  double t;                    /* s: time */
+  double h;                    /* s: step */
+  double x[HELI_NX];           /* X: closed-loop state [z, est] */
+  double f0[HELI_NX];          /* X: dX/dt at (t, x) */
+  double refp[HELI_NREFP];     /* REFP: reference parameters */
+  double pc[HELI_NPC];         /* PC: controller parameters */
+  double pp[HELI_NPP];         /* PP: plant parameters */
+} heli_cl_rodas5p_in;
+/* heli_cl_rodas5p outs: one RODAS5P step (linearly implicit, order 5, embedded order 4) of the continuous closed loop, LU of I/(gamma h) - J inside (models/rosenbrock.py) */
+typedef struct {
+  double x_next[HELI_NX];      /* X: X at t + h (order 5) */
+  double err[HELI_NX];         /* X: x_next minus the embedded order-4 solution */
+  double f_next[HELI_NX];      /* X: dX/dt at (t + h, x_next), regime of the step's start */
+  double dense0[HELI_NX];      /* X: dense-output vector K_0 (models/rosenbrock.py Tableau) */
+  double dense1[HELI_NX];      /* X: dense-output vector K_1 (models/rosenbrock.py Tableau) */
+  double dense2[HELI_NX];      /* X: dense-output vector K_2 (models/rosenbrock.py Tableau) */
+  double pivot;                /* 1: smallest LU pivot relative to its row of I/(gamma h) - J */
+} heli_cl_rodas5p_out;
+/* heli_cl_rodas5p: one RODAS5P step (linearly implicit, order 5, embedded order 4) of the continuous closed loop, LU of I/(gamma h) - J inside (models/rosenbrock.py). Returns 0 on success (CasADi's status otherwise). */
+int heli_cl_rodas5p_eval(const heli_cl_rodas5p_in *in, heli_cl_rodas5p_out *out);
+/* Index of the first output port holding a NaN or Inf, or -1 (SAFETY checks). */
+int heli_cl_rodas5p_out_nonfinite(const heli_cl_rodas5p_out *out);
+
 /* Check every port of every generated function against the structs above (dense column of the
  * field's size, the port's name) and the work sizes against CasADi's _work query. Returns 0, or -1
  * with a message naming the function, the port and what to run. */

@@ -525,6 +525,54 @@
 #define HELI_SCENARIO_VECTORS_SIZE_OUT_X0 11
 /* work array sizes: heli_scenario_vectors_SZ_ARG/RES/IW/W in heli_scenario_vectors.h */
 
+/* heli_cl_rodas5p: one RODAS5P step (linearly implicit, order 5, embedded order 4) of the continuous closed loop, LU of I/(gamma h) - J inside (models/rosenbrock.py)
+ *   arg[0] t[1] (s): time
+ *   arg[1] h[1] (s): step
+ *   arg[2] x[11] (X): closed-loop state [z, est]
+ *   arg[3] f0[11] (X): dX/dt at (t, x)
+ *   arg[4] refp[6] (REFP): reference parameters
+ *   arg[5] pc[30] (PC): controller parameters
+ *   arg[6] pp[14] (PP): plant parameters
+ *   res[0] x_next[11] (X): X at t + h (order 5)
+ *   res[1] err[11] (X): x_next minus the embedded order-4 solution
+ *   res[2] f_next[11] (X): dX/dt at (t + h, x_next), regime of the step's start
+ *   res[3] dense0[11] (X): dense-output vector K_0 (models/rosenbrock.py Tableau)
+ *   res[4] dense1[11] (X): dense-output vector K_1 (models/rosenbrock.py Tableau)
+ *   res[5] dense2[11] (X): dense-output vector K_2 (models/rosenbrock.py Tableau)
+ *   res[6] pivot[1] (1): smallest LU pivot relative to its row of I/(gamma h) - J
+ */
+#define HELI_CL_RODAS5P_N_IN 7
+#define HELI_CL_RODAS5P_N_OUT 7
+#define HELI_CL_RODAS5P_IN_T 0
+#define HELI_CL_RODAS5P_SIZE_IN_T 1
+#define HELI_CL_RODAS5P_IN_H 1
+#define HELI_CL_RODAS5P_SIZE_IN_H 1
+#define HELI_CL_RODAS5P_IN_X 2
+#define HELI_CL_RODAS5P_SIZE_IN_X 11
+#define HELI_CL_RODAS5P_IN_F0 3
+#define HELI_CL_RODAS5P_SIZE_IN_F0 11
+#define HELI_CL_RODAS5P_IN_REFP 4
+#define HELI_CL_RODAS5P_SIZE_IN_REFP 6
+#define HELI_CL_RODAS5P_IN_PC 5
+#define HELI_CL_RODAS5P_SIZE_IN_PC 30
+#define HELI_CL_RODAS5P_IN_PP 6
+#define HELI_CL_RODAS5P_SIZE_IN_PP 14
+#define HELI_CL_RODAS5P_OUT_X_NEXT 0
+#define HELI_CL_RODAS5P_SIZE_OUT_X_NEXT 11
+#define HELI_CL_RODAS5P_OUT_ERR 1
+#define HELI_CL_RODAS5P_SIZE_OUT_ERR 11
+#define HELI_CL_RODAS5P_OUT_F_NEXT 2
+#define HELI_CL_RODAS5P_SIZE_OUT_F_NEXT 11
+#define HELI_CL_RODAS5P_OUT_DENSE0 3
+#define HELI_CL_RODAS5P_SIZE_OUT_DENSE0 11
+#define HELI_CL_RODAS5P_OUT_DENSE1 4
+#define HELI_CL_RODAS5P_SIZE_OUT_DENSE1 11
+#define HELI_CL_RODAS5P_OUT_DENSE2 5
+#define HELI_CL_RODAS5P_SIZE_OUT_DENSE2 11
+#define HELI_CL_RODAS5P_OUT_PIVOT 6
+#define HELI_CL_RODAS5P_SIZE_OUT_PIVOT 1
+/* work array sizes: heli_cl_rodas5p_SZ_ARG/RES/IW/W in heli_ros.h */
+
 /* Trajectory CSV header (models/signals.py CSV), SI units; rows by heli_csv_fill (heli_api.h). */
 #define HELI_NCSV 36
 #define HELI_CSV_HEADER "t,theta,theta_dot,psi,psi_dot,theta_ref,psi_ref,x1,x2,x3,x4,sigma1,sigma2,h1,h2,h1_dot,h2_dot,psi_t,psi_t_dot,ubar_p,ubar_y,u_p,u_y,hu_p,hu_y,V_cmd_p,V_cmd_y,V_p,V_y,phi1_0,phi1_1,phi1_2,phi2_0,phi2_1,rho1,rho2"
@@ -566,8 +614,8 @@
 #define HELI_CSV_COL_RHO2 35
 
 /* Hash of the layout above: the harness checks it at build time and start-up. */
-#define HELI_LAYOUT_HASH "b5387592d12475d6b041519f1da8ca169d6bdf7aa928418e1a9f5dc3bd865381"
-#define HELI_LAYOUT_HASH32 0xb5387592u
+#define HELI_LAYOUT_HASH "d0f21f726ce6d5ee6ffc248536a30d882c754b2800d38f424433204bc0ea956e"
+#define HELI_LAYOUT_HASH32 0xd0f21f72u
 #define HELI_CASADI_VERSION "3.8.2"
 #define HELI_SYMPY_VERSION "1.14.0"
 

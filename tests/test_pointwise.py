@@ -137,6 +137,8 @@ def make_points(name, n, seed=SEED):
     gen = {
         "t": lambda: _times(rng, pc),
         "dt": lambda: 10.0 ** rng.uniform(-5, -2, n),
+        "h": lambda: 10.0 ** rng.uniform(-6, -2, n),  # a RODAS5P step (larger h: the driver rejects blow-ups)
+        "f0": lambda: rng.uniform(-50, 50, (n, signals.X.size)),
         "T": lambda: period,
         "period": lambda: period,
         "z": lambda: z,

@@ -1,0 +1,364 @@
+"""Linearly implicit steps of the continuous closed loop: Rosenbrock methods (RODAS family).
+
+A Rosenbrock step with ``E = I/(gamma h) - J``, ``J = df/dx`` and ``f_t = df/dt``
+at the step's start solves, stage by stage (Hairer & Wanner, *Solving ODEs
+II*, section IV.7, transformed form),
+
+    E k_i = f(t + c_i h, x + sum_j a_ij k_j) + sum_j (c_ij / h) k_j + d_i h f_t.
+
+The methods here are stiffly accurate: the last stages' arguments are partial
+sums (see :class:`Tableau`), the solution is the last argument plus the last
+k, and the last k is the error estimate. Three tableaus are kept: RODAS4
+(Hairer's ``rodas.f``), RODAS4P and RODAS5P (Steinebach), checked for their
+orders in ``tests/test_rosenbrock.py``. RODAS4 loses its order on stiff
+problems with slowly varying forcing (the Prothero-Robinson order reduction,
+measured: order 1 on the test problem; on the paper scenario it needed 91,000
+steps for a 7e-9 error), which is exactly this closed loop after the freeze
+(eigenvalues to -11,000 1/s along a 0.05 Hz trajectory); RODAS4P and RODAS5P
+satisfy the Prothero-Robinson conditions. :data:`METHOD` (RODAS5P) is the one
+generated (``heli_cl_rodas5p``), with its continuous extension for output.
+
+The linear solves use one LU factorisation of ``E`` per step
+(:func:`lu_solver`): Doolittle elimination in the natural pivot order, written
+out symbolically so that CasADi drops the structural zeros (the closed loop's
+Jacobian has 53 of 121 entries; the whole generated step is about 7,000 SX
+instructions). No pivoting: every diagonal entry of ``E`` starts at
+``1/(gamma h) - J_kk`` with ``J_kk <= 0`` here (kinematic rows have a zero
+diagonal, velocity rows friction and feedback), and the generated step returns
+the smallest pivot relative to its row of ``E``; the driver rejects a step
+whose pivot ratio is below ``HELI_ROS_MIN_PIVOT`` (harness/include/heli_simulate.h)
+and retries with h / 4 (measured on the paper scenario: smallest ratio 3.4e-3).
+The regime of the freeze (t_s) is decided by the step's start, as
+:func:`models.closedloop.rk4` does.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class Tableau:
+    """A stiffly accurate Rosenbrock method in Hairer & Wanner's transformed form.
+
+    Stages 1..m have explicit arguments ``x + sum_j a_ij k_j``; every later
+    stage's argument is the previous argument plus the previous k; the
+    solution is the last argument plus the last k, and the last k is the
+    error estimate (the embedded solution is the last stage's argument).
+
+    Attributes
+    ----------
+    name : str
+        Method name.
+    order : int
+        Order of the solution (the estimate is of order ``order - 1``).
+    gamma : float
+        Diagonal coefficient.
+    a : tuple of tuples
+        ``a[i][j]`` for stages i = 0..m-1 (row 0 empty).
+    cc : tuple of tuples
+        ``c_ij`` (coefficients of k_j / h) for stages i = 0..s-1 (row 0 empty).
+    c : tuple of float
+        Stage times (fractions of h), length s.
+    d : tuple of float
+        Coefficients of ``h f_t``, length s.
+    dense : tuple of tuples
+        Dense output: ``K_m = sum_j dense[m][j] k_j`` and, for theta in [0, 1],
+        ``x(t + theta h) = (1 - theta) x + theta (x_next + (1 - theta) (K_0 + theta (K_1 + theta K_2 ...)))``
+        (Steinebach's continuous extensions, as OrdinaryDiffEq.jl evaluates them).
+    """
+
+    name: str
+    order: int
+    gamma: float
+    a: tuple[tuple[float, ...], ...]
+    cc: tuple[tuple[float, ...], ...]
+    c: tuple[float, ...]
+    d: tuple[float, ...]
+    dense: tuple[tuple[float, ...], ...] = ()
+
+    @property
+    def stages(self) -> int:
+        """Number of stages s (one linear solve each)."""
+        return len(self.cc)
+
+
+#: RODAS4 (Hairer & Wanner, rodas.f METH = 1).
+RODAS4 = Tableau(
+    "rodas4", 4, 0.25,
+    a=((),
+       (0.1544000000000000e+01,),
+       (0.9466785280815826e+00, 0.2557011698983284e+00),
+       (0.3314825187068521e+01, 0.2896124015972201e+01, 0.9986419139977817e+00),
+       (0.1221224509226641e+01, 0.6019134481288629e+01, 0.1253708332932087e+02, -0.6878860361058950e+00)),
+    cc=((),
+        (-0.5668800000000000e+01,),
+        (-0.2430093356833875e+01, -0.2063599157091915e+00),
+        (-0.1073529058151375e+00, -0.9594562251023355e+01, -0.2047028614809616e+02),
+        (0.7496443313967647e+01, -0.1024680431464352e+02, -0.3399990352819905e+02, 0.1170890893206160e+02),
+        (0.8083246795921522e+01, -0.7981132988064893e+01, -0.3152159432874371e+02, 0.1631930543123136e+02,
+         -0.6058818238834054e+01)),
+    c=(0.0, 0.386, 0.21, 0.63, 1.0, 1.0),
+    d=(0.25, -0.1043, 0.1035, -0.3620000000000023e-01, 0.0, 0.0))
+
+#: RODAS4P (Steinebach 1995: RODAS4 satisfying the Prothero-Robinson conditions).
+RODAS4P = Tableau(
+    "rodas4p", 4, 0.25,
+    a=((),
+       (3.0,),
+       (1.831036793486759, 0.4955183967433795),
+       (2.304376582692669, -0.05249275245743001, -1.176798761832782),
+       (-7.170454962423024, -4.741636671481785, -16.31002631330971, -1.062004044111401)),
+    cc=((),
+        (-12.0,),
+        (-8.791795173947035, -2.207865586973518),
+        (10.81793056857153, 6.780270611428266, 19.53485944642410),
+        (34.19095006749676, 15.49671153725963, 54.74760875964130, 14.16005392148534),
+        (34.62605830930532, 15.30084976114473, 56.99955578662667, 18.40807009793095, -5.714285714285717)),
+    c=(0.0, 0.75, 0.21, 0.63, 1.0, 1.0),
+    d=(0.25, -0.5, -0.023504, -0.0362, 0.0, 0.0),
+    dense=((25.09876703708589, 11.62013104361867, 28.49148307714626, -5.664021568594133, 0.0),
+           (1.638054557396973, -0.7373619806678748, 8.477918219238990, 15.99253148779520, -1.882352941176471)))
+
+#: RODAS5P (Steinebach 2023: order 5(4), 8 stages, Prothero-Robinson conditions).
+RODAS5P = Tableau(
+    "rodas5p", 5, 0.21193756319429014,
+    a=((),
+       (3.0,),
+       (2.849394379747939, 0.45842242204463923),
+       (-6.954028509809101, 2.489845061869568, -10.358996098473584),
+       (2.8029986275628964, 0.5072464736228206, -0.3988312541770524, -0.04721187230404641),
+       (-7.502846399306121, 2.561846144803919, -11.627539656261098, -0.18268767659942256,
+        0.030198172008377946)),
+    cc=((),
+        (-14.155112264123755,),
+        (-17.97296035885952, -2.859693295451294),
+        (147.12150275711716, -1.41221402718213, 71.68940251302358),
+        (165.43517024871676, -0.4592823456491126, 42.90938336958603, -5.961986721573306),
+        (24.854864614690072, -3.0009227002832186, 47.4931110020768, 5.5814197821558125, -0.6610691825249471),
+        (30.91273214028599, -3.1208243349937974, 77.79954646070892, 34.28646028294783, -19.097331116725623,
+         -28.087943162872662),
+        (37.80277123390563, -3.2571969029072276, 112.26918849496327, 66.9347231244047, -40.06618937091002,
+         -54.66780262877968, -9.48861652309627)),
+    c=(0.0, 0.6358126895828704, 0.4095798393397535, 0.9769306725060716, 0.4288403609558664, 1.0, 1.0, 1.0),
+    d=(0.21193756319429014, -0.42387512638858027, -0.3384627126235924, 1.8046452872882734, 2.325825639765069,
+       0.0, 0.0, 0.0),
+    dense=((25.948786856663858, -2.5579724845846235, 10.433815404888879, -2.3679251022685204, 0.524948541321073,
+            1.1241088310450404, 0.4272876194431874, -0.17202221070155493),
+           (-9.91568850695171, -0.9689944594115154, 3.0438037242978453, -24.495224566215796, 20.176138334709044,
+            15.98066361424651, -6.789040303419874, -6.710236069923372),
+           (11.419903575922262, 2.8879645146136994, 72.92137995996029, 80.12511834622643, -52.072871366152654,
+            -59.78993625266729, -0.15582684282751913, 4.883087185713722)))
+
+METHODS: dict[str, Tableau] = {m.name: m for m in (RODAS4, RODAS4P, RODAS5P)}
+
+
+def lu_solver(m: Sequence[Sequence[object]]) -> tuple[Callable[[list[object]], list[object]], object]:
+    """LU factorisation (Doolittle, natural pivot order) of a dense n x n matrix, and its solve.
+
+    Parameters
+    ----------
+    m : sequence of sequences
+        The matrix, ``m[i][j]``, entries numbers or symbolic expressions.
+
+    Returns
+    -------
+    solve : callable
+        ``solve(b) -> x`` with ``m x = b`` (forward then back substitution).
+    pivot_ratio : expression
+        ``min_k |u_kk| / max_j |u_kj|`` over the rows of U: small when a pivot
+        became small relative to its row during elimination (a step the driver
+        should not trust). Computed with the ``abs``/``min``/``max`` of the
+        entries' type (``fabs``/``fmin``/``fmax`` for CasADi SX).
+    """
+    n = len(m)
+    u = [list(row) for row in m]
+    low = [[0.0] * n for _ in range(n)]
+    for k in range(n):
+        for i in range(k + 1, n):
+            low[i][k] = u[i][k] / u[k][k]
+            for j in range(k + 1, n):
+                u[i][j] = u[i][j] - low[i][k] * u[k][j]
+
+    def solve(b: list[object]) -> list[object]:
+        y = list(b)
+        for i in range(n):
+            for k in range(i):
+                y[i] = y[i] - low[i][k] * y[k]
+        x: list[object] = [0.0] * n
+        for i in reversed(range(n)):
+            s = y[i]
+            for j in range(i + 1, n):
+                s = s - u[i][j] * x[j]
+            x[i] = s / u[i][i]
+        return x
+
+    return solve, u
+
+
+def step(tab: Tableau, f: Callable[[object, list[object]], list[object]], f_t: Sequence[object],
+         f0: Sequence[object], t: object, h: object, x: Sequence[object],
+         solve: Callable[[list[object]], list[object]]) -> tuple[list, list, list]:
+    """One step of a Rosenbrock method given the factorised ``E = I/(gamma h) - J``.
+
+    Parameters
+    ----------
+    tab : Tableau
+        The method.
+    f : callable
+        ``f(t, x) -> list``: the right-hand side (every stage in the regime of the step's start).
+    f_t : sequence
+        df/dt at (t, x).
+    f0 : sequence
+        f(t, x).
+    t, h : scalar
+        Step start and size.
+    x : sequence
+        State at t.
+    solve : callable
+        ``solve(b)`` with ``E k = b``.
+
+    Returns
+    -------
+    x_next : list
+        Solution at t + h (order ``tab.order``).
+    err : list
+        The last k = x_next - (embedded solution).
+    stages : list of list
+        k_1 .. k_s.
+    """
+    n = len(x)
+    ks: list[list[object]] = []
+    arg: list[object] = list(x)
+    for i in range(tab.stages):
+        if i == 0:
+            fi = list(f0)
+        else:
+            if i < len(tab.a):
+                arg = [x[q] + sum((tab.a[i][j] * ks[j][q] for j in range(i)), 0.0) for q in range(n)]
+            else:  # a later stage: the previous argument plus the previous k
+                arg = [arg[q] + ks[i - 1][q] for q in range(n)]
+            fi = f(t + tab.c[i] * h, arg)
+        b = [fi[q] + sum((tab.cc[i][j] / h * ks[j][q] for j in range(i)), 0.0) for q in range(n)]
+        if tab.d[i] != 0.0:
+            b = [b[q] + tab.d[i] * h * f_t[q] for q in range(n)]
+        ks.append(solve(b))
+    x_next = [arg[q] + ks[-1][q] for q in range(n)]
+    return x_next, list(ks[-1]), ks
+
+
+def dense_terms(tab: Tableau, ks: Sequence[Sequence[object]]) -> list[list[object]]:
+    """The dense-output vectors K_m = sum_j tab.dense[m][j] k_j of a step.
+
+    Parameters
+    ----------
+    tab : Tableau
+        The method.
+    ks : sequence of sequences
+        The step's stages k_1 .. k_s.
+
+    Returns
+    -------
+    list of list
+        One vector per row of ``tab.dense``.
+    """
+    n = len(ks[0])
+    return [[sum((row[j] * ks[j][q] for j in range(len(row)) if row[j] != 0.0), 0.0) for q in range(n)]
+            for row in tab.dense]
+
+
+def dense_eval(theta: float, x: Sequence[float], x_next: Sequence[float],
+               terms: Sequence[Sequence[float]]) -> list[float]:
+    """The dense output at ``t + theta h`` (see :class:`Tableau`), numerically.
+
+    Parameters
+    ----------
+    theta : float
+        Fraction of the step, in [0, 1].
+    x, x_next : sequence of float
+        The state at the step's ends.
+    terms : sequence of sequences
+        :func:`dense_terms` of the step.
+
+    Returns
+    -------
+    list of float
+        The interpolated state.
+    """
+    out = []
+    for q in range(len(x)):
+        acc = 0.0
+        for m in reversed(range(len(terms))):
+            acc = terms[m][q] + theta * acc if m < len(terms) - 1 else terms[m][q]
+        out.append((1 - theta) * x[q] + theta * (x_next[q] + (1 - theta) * acc))
+    return out
+
+
+#: The method generated as ``heli_cl_rodas5p`` (harness/src/simulate.c).
+METHOD = RODAS5P
+
+
+def closed_loop_step(tab: Tableau, t: object, h: object, x: object, f0: object, refp: object, pc: object,
+                     pp: object) -> list[object]:
+    """One step of a Rosenbrock method on the continuous closed loop, symbolic (CasADi SX).
+
+    Every stage, the Jacobian and f_t use the regime of the freeze time decided
+    by the step's start ``t`` (``t_regime = t``, as :func:`models.closedloop.rk4`):
+    a step that ends at t_s integrates the live psi up to t_s.
+
+    Parameters
+    ----------
+    tab : Tableau
+        The method.
+    t, h : casadi.SX
+        Step start and size (s), scalars.
+    x : casadi.SX
+        Closed-loop state X at t, shape (11,).
+    f0 : casadi.SX
+        dX/dt at (t, x) (the caller has it: ``heli_cl_rhs`` at a start or
+        restart, ``f_next`` of the previous step otherwise).
+    refp, pc, pp : casadi.SX
+        Parameters.
+
+    Returns
+    -------
+    list of casadi.SX
+        ``x_next`` (11), ``err`` (11, the last stage k), ``f_next`` (11, dX/dt
+        at (t + h, x_next) in the step's regime), the dense-output vectors
+        (11 each, :func:`dense_terms`), ``pivot`` (scalar: min over rows of
+        |u_kk| / max_j |E_kj|, the smallest pivot of the LU relative to its
+        row of E).
+    """
+    import casadi as ca
+
+    from models import closedloop, signals
+    from models.backend import CasadiBackend
+
+    n = signals.X.size
+    tt = ca.SX.sym("tt")
+    xx = ca.SX.sym("xx", n)
+    rhs = ca.vertcat(*closedloop.rhs(CasadiBackend, tt, xx, refp, pc, pp, t_regime=t))
+    jx = ca.densify(ca.jacobian(rhs, xx))
+    jt = ca.jacobian(rhs, tt)
+    fun = ca.Function("f", [tt, xx, t, refp, pc, pp], [rhs, jx, jt])
+    _, jac, f_t = fun(t, x, t, refp, pc, pp)
+    e = [[(1.0 / (tab.gamma * h) if i == j else 0.0) - jac[i, j] for j in range(n)] for i in range(n)]
+    solve, u = lu_solver(e)
+
+    def f(ti: object, xi: list[object]) -> list[object]:
+        v = fun(ti, ca.vertcat(*xi), t, refp, pc, pp)[0]
+        return [v[q] for q in range(n)]
+
+    xs = [x[q] for q in range(n)]
+    x_next, err, ks = step(tab, f, [f_t[q] for q in range(n)], [f0[q] for q in range(n)], t, h, xs, solve)
+    f_next = f(t + h, x_next)
+    pivot = None
+    for k in range(n):
+        row = ca.fabs(e[k][0])
+        for j in range(1, n):
+            row = ca.fmax(row, ca.fabs(e[k][j]))
+        r = ca.fabs(u[k][k]) / row
+        pivot = r if pivot is None else ca.fmin(pivot, r)
+    dense = [ca.vertcat(*d) for d in dense_terms(tab, ks)]
+    return [ca.vertcat(*x_next), ca.vertcat(*err), ca.vertcat(*f_next), *dense, pivot]
