@@ -164,7 +164,7 @@
 #define HELI_FC_A2 3  /* 1: denominator coefficient a2 */
 
 /* KV: scenario values (models/scenario.py SCHEMA order; enum = choice index) */
-#define HELI_NKV 75
+#define HELI_NKV 78
 #define HELI_KV_SCHEMA 0  /* enum: schema */
 #define HELI_KV_PLANT__PARAMETER_SET 1  /* enum: plant.parameter_set */
 #define HELI_KV_PLANT__YAW_INERTIA 2  /* enum: plant.yaw_inertia */
@@ -221,25 +221,28 @@
 #define HELI_KV_SIM__DT 53  /* s: sim.dt */
 #define HELI_KV_SIM__MODE 54  /* enum: sim.mode */
 #define HELI_KV_SIM__DECIMATE 55  /* 1: sim.decimate */
-#define HELI_KV_RIG__SAMPLE_RATE_HZ 56  /* Hz: rig.sample_rate_hz */
-#define HELI_KV_RIG__RUN_TIME_S 57  /* s: rig.run_time_s */
-#define HELI_KV_RIG__BACKEND 58  /* enum: rig.backend */
-#define HELI_KV_RIG__THETA_LIMIT_DEG 59  /* deg: rig.theta_limit_deg */
-#define HELI_KV_RIG__PSI_LIMIT_DEG 60  /* deg: rig.psi_limit_deg */
-#define HELI_KV_RIG__RATE_LIMIT_DEG_S 61  /* deg/s: rig.rate_limit_deg_s */
-#define HELI_KV_RIG__THETA_REST_DEG 62  /* deg: rig.theta_rest_deg */
-#define HELI_KV_RIG__ENC_COUNTS_P 63  /* counts/rev: rig.enc_counts_p */
-#define HELI_KV_RIG__ENC_COUNTS_Y 64  /* counts/rev: rig.enc_counts_y */
-#define HELI_KV_RIG__ENC_SIGN_P 65  /* 1: rig.enc_sign_p */
-#define HELI_KV_RIG__ENC_SIGN_Y 66  /* 1: rig.enc_sign_y */
-#define HELI_KV_RIG__VEL_FILTER_WC 67  /* rad/s: rig.vel_filter_wc */
-#define HELI_KV_RIG__VEL_FILTER_ZETA 68  /* 1: rig.vel_filter_zeta */
-#define HELI_KV_RIG__UDP_PORT 69  /* 1: rig.udp_port */
-#define HELI_KV_RIG__UDP_TIMEOUT_MS 70  /* ms: rig.udp_timeout_ms */
-#define HELI_KV_RIG__UDP_MAX_LOST 71  /* 1: rig.udp_max_lost */
-#define HELI_KV_RIG__MAX_OVERRUN_STREAK 72  /* 1: rig.max_overrun_streak */
-#define HELI_KV_RIG__LOCK_MEMORY 73  /* 1: rig.lock_memory */
-#define HELI_KV_RIG__REALTIME 74  /* 1: rig.realtime */
+#define HELI_KV_SIM__INTEGRATOR 56  /* enum: sim.integrator */
+#define HELI_KV_SIM__RTOL 57  /* 1: sim.rtol */
+#define HELI_KV_SIM__ATOL 58  /* 1: sim.atol */
+#define HELI_KV_RIG__SAMPLE_RATE_HZ 59  /* Hz: rig.sample_rate_hz */
+#define HELI_KV_RIG__RUN_TIME_S 60  /* s: rig.run_time_s */
+#define HELI_KV_RIG__BACKEND 61  /* enum: rig.backend */
+#define HELI_KV_RIG__THETA_LIMIT_DEG 62  /* deg: rig.theta_limit_deg */
+#define HELI_KV_RIG__PSI_LIMIT_DEG 63  /* deg: rig.psi_limit_deg */
+#define HELI_KV_RIG__RATE_LIMIT_DEG_S 64  /* deg/s: rig.rate_limit_deg_s */
+#define HELI_KV_RIG__THETA_REST_DEG 65  /* deg: rig.theta_rest_deg */
+#define HELI_KV_RIG__ENC_COUNTS_P 66  /* counts/rev: rig.enc_counts_p */
+#define HELI_KV_RIG__ENC_COUNTS_Y 67  /* counts/rev: rig.enc_counts_y */
+#define HELI_KV_RIG__ENC_SIGN_P 68  /* 1: rig.enc_sign_p */
+#define HELI_KV_RIG__ENC_SIGN_Y 69  /* 1: rig.enc_sign_y */
+#define HELI_KV_RIG__VEL_FILTER_WC 70  /* rad/s: rig.vel_filter_wc */
+#define HELI_KV_RIG__VEL_FILTER_ZETA 71  /* 1: rig.vel_filter_zeta */
+#define HELI_KV_RIG__UDP_PORT 72  /* 1: rig.udp_port */
+#define HELI_KV_RIG__UDP_TIMEOUT_MS 73  /* ms: rig.udp_timeout_ms */
+#define HELI_KV_RIG__UDP_MAX_LOST 74  /* 1: rig.udp_max_lost */
+#define HELI_KV_RIG__MAX_OVERRUN_STREAK 75  /* 1: rig.max_overrun_streak */
+#define HELI_KV_RIG__LOCK_MEMORY 76  /* 1: rig.lock_memory */
+#define HELI_KV_RIG__REALTIME 77  /* 1: rig.realtime */
 
 #define HELI_PSI_KIND_TP_OVER 0
 #define HELI_PSI_KIND_INVERSE 1
@@ -505,7 +508,7 @@
 /* work array sizes: heli_velfilt_coeffs_SZ_ARG/RES/IW/W in heli_velfilt.h */
 
 /* heli_scenario_vectors: a scenario's parameter vectors and X(0) from its values (models/scenario.py to_vectors)
- *   arg[0] kv[75] (KV): scenario values (models/scenario.py KV)
+ *   arg[0] kv[78] (KV): scenario values (models/scenario.py KV)
  *   res[0] refp[6] (REFP): reference parameters
  *   res[1] pc[30] (PC): controller parameters
  *   res[2] pp[14] (PP): plant parameters
@@ -514,7 +517,7 @@
 #define HELI_SCENARIO_VECTORS_N_IN 1
 #define HELI_SCENARIO_VECTORS_N_OUT 4
 #define HELI_SCENARIO_VECTORS_IN_KV 0
-#define HELI_SCENARIO_VECTORS_SIZE_IN_KV 75
+#define HELI_SCENARIO_VECTORS_SIZE_IN_KV 78
 #define HELI_SCENARIO_VECTORS_OUT_REFP 0
 #define HELI_SCENARIO_VECTORS_SIZE_OUT_REFP 6
 #define HELI_SCENARIO_VECTORS_OUT_PC 1
@@ -614,8 +617,8 @@
 #define HELI_CSV_COL_RHO2 35
 
 /* Hash of the layout above: the harness checks it at build time and start-up. */
-#define HELI_LAYOUT_HASH "d0f21f726ce6d5ee6ffc248536a30d882c754b2800d38f424433204bc0ea956e"
-#define HELI_LAYOUT_HASH32 0xd0f21f72u
+#define HELI_LAYOUT_HASH "f7161f20253007cf30d6a1b3b9eed62465d0a77510941ab4eaee87fd8812bbf4"
+#define HELI_LAYOUT_HASH32 0xf7161f20u
 #define HELI_CASADI_VERSION "3.8.2"
 #define HELI_SYMPY_VERSION "1.14.0"
 

@@ -27,7 +27,7 @@ typedef struct {
 } heli_key;
 
 #define HELI_SCENARIO_SCHEMA_ID "heli-scenario/1"
-#define HELI_SCENARIO_NKEYS 61
+#define HELI_SCENARIO_NKEYS 64
 
 #define HELI_KEY_SCHEMA 0
 #define HELI_KEY_NAME 1
@@ -71,25 +71,28 @@ typedef struct {
 #define HELI_KEY_SIM_DT 39
 #define HELI_KEY_SIM_MODE 40
 #define HELI_KEY_SIM_DECIMATE 41
-#define HELI_KEY_RIG_SAMPLE_RATE_HZ 42
-#define HELI_KEY_RIG_RUN_TIME_S 43
-#define HELI_KEY_RIG_BACKEND 44
-#define HELI_KEY_RIG_THETA_LIMIT_DEG 45
-#define HELI_KEY_RIG_PSI_LIMIT_DEG 46
-#define HELI_KEY_RIG_RATE_LIMIT_DEG_S 47
-#define HELI_KEY_RIG_THETA_REST_DEG 48
-#define HELI_KEY_RIG_ENC_COUNTS_P 49
-#define HELI_KEY_RIG_ENC_COUNTS_Y 50
-#define HELI_KEY_RIG_ENC_SIGN_P 51
-#define HELI_KEY_RIG_ENC_SIGN_Y 52
-#define HELI_KEY_RIG_VEL_FILTER_WC 53
-#define HELI_KEY_RIG_VEL_FILTER_ZETA 54
-#define HELI_KEY_RIG_UDP_PORT 55
-#define HELI_KEY_RIG_UDP_TIMEOUT_MS 56
-#define HELI_KEY_RIG_UDP_MAX_LOST 57
-#define HELI_KEY_RIG_MAX_OVERRUN_STREAK 58
-#define HELI_KEY_RIG_LOCK_MEMORY 59
-#define HELI_KEY_RIG_REALTIME 60
+#define HELI_KEY_SIM_INTEGRATOR 42
+#define HELI_KEY_SIM_RTOL 43
+#define HELI_KEY_SIM_ATOL 44
+#define HELI_KEY_RIG_SAMPLE_RATE_HZ 45
+#define HELI_KEY_RIG_RUN_TIME_S 46
+#define HELI_KEY_RIG_BACKEND 47
+#define HELI_KEY_RIG_THETA_LIMIT_DEG 48
+#define HELI_KEY_RIG_PSI_LIMIT_DEG 49
+#define HELI_KEY_RIG_RATE_LIMIT_DEG_S 50
+#define HELI_KEY_RIG_THETA_REST_DEG 51
+#define HELI_KEY_RIG_ENC_COUNTS_P 52
+#define HELI_KEY_RIG_ENC_COUNTS_Y 53
+#define HELI_KEY_RIG_ENC_SIGN_P 54
+#define HELI_KEY_RIG_ENC_SIGN_Y 55
+#define HELI_KEY_RIG_VEL_FILTER_WC 56
+#define HELI_KEY_RIG_VEL_FILTER_ZETA 57
+#define HELI_KEY_RIG_UDP_PORT 58
+#define HELI_KEY_RIG_UDP_TIMEOUT_MS 59
+#define HELI_KEY_RIG_UDP_MAX_LOST 60
+#define HELI_KEY_RIG_MAX_OVERRUN_STREAK 61
+#define HELI_KEY_RIG_LOCK_MEMORY 62
+#define HELI_KEY_RIG_REALTIME 63
 
 static const heli_key heli_scenario_schema[HELI_SCENARIO_NKEYS] = {
   {"schema", HELI_KEY_ENUM, 1, -HUGE_VAL, HUGE_VAL, 0, 0, "heli-scenario/1", {0.0}, "", "format identifier", 0},
@@ -134,25 +137,28 @@ static const heli_key heli_scenario_schema[HELI_SCENARIO_NKEYS] = {
   {"sim.dt", HELI_KEY_NUMBER, 1, 0.0, 0.01, 1, 0, "", {0.0}, "s", "integration step (continuous mode) or plant sub-step (sampled)", 53},
   {"sim.mode", HELI_KEY_ENUM, 0, -HUGE_VAL, HUGE_VAL, 0, 0, "continuous|sampled|=continuous", {0.0}, "", "continuous (controller in every RK4 stage) or sampled (ZOH)", 54},
   {"sim.decimate", HELI_KEY_INTEGER, 0, 1.0, 1000000000.0, 0, 0, "", {10.0}, "1", "write every n-th step to the CSV", 55},
-  {"rig.sample_rate_hz", HELI_KEY_NUMBER, 0, 10.0, 100000.0, 0, 0, "", {1000.0}, "Hz", "controller sample rate", 56},
-  {"rig.run_time_s", HELI_KEY_NUMBER, 0, 0.0, 3600.0, 1, 0, "", {30.0}, "s", "rig loop stops (safely) after this time", 57},
-  {"rig.backend", HELI_KEY_ENUM, 0, -HUGE_VAL, HUGE_VAL, 0, 0, "sim|udp|quanser|=sim", {0.0}, "", "I/O backend of the rig loop", 58},
-  {"rig.theta_limit_deg", HELI_KEY_NUMBER, 0, 0.0, 90.0, 1, 0, "", {60.0}, "deg", "safe stop if |pitch| exceeds this", 59},
-  {"rig.psi_limit_deg", HELI_KEY_NUMBER, 0, 0.0, 3600.0, 1, 0, "", {180.0}, "deg", "safe stop if |yaw| exceeds this", 60},
-  {"rig.rate_limit_deg_s", HELI_KEY_NUMBER, 0, 0.0, 100000.0, 1, 0, "", {400.0}, "deg/s", "safe stop if a rate exceeds this", 61},
-  {"rig.theta_rest_deg", HELI_KEY_NUMBER, 0, -90.0, 90.0, 0, 0, "", {-40.5}, "deg", "pitch angle at encoder zero (nose resting down)", 62},
-  {"rig.enc_counts_p", HELI_KEY_NUMBER, 0, 0.0, 1000000000.0, 1, 0, "", {4096.0}, "counts/rev", "pitch encoder resolution", 63},
-  {"rig.enc_counts_y", HELI_KEY_NUMBER, 0, 0.0, 1000000000.0, 1, 0, "", {8192.0}, "counts/rev", "yaw encoder resolution", 64},
-  {"rig.enc_sign_p", HELI_KEY_NUMBER, 0, -1.0, 1.0, 0, 0, "", {-1.0}, "1", "pitch encoder sign (+1 or -1)", 65},
-  {"rig.enc_sign_y", HELI_KEY_NUMBER, 0, -1.0, 1.0, 0, 0, "", {1.0}, "1", "yaw encoder sign (+1 or -1)", 66},
-  {"rig.vel_filter_wc", HELI_KEY_NUMBER, 0, 0.0, 100000.0, 1, 0, "", {125.66370614359172}, "rad/s", "velocity filter cut-off", 67},
-  {"rig.vel_filter_zeta", HELI_KEY_NUMBER, 0, 0.0, 10.0, 1, 0, "", {0.85}, "1", "velocity filter damping", 68},
-  {"rig.udp_port", HELI_KEY_INTEGER, 0, 1024.0, 65535.0, 0, 0, "", {47555.0}, "1", "UDP plant server port on 127.0.0.1", 69},
-  {"rig.udp_timeout_ms", HELI_KEY_NUMBER, 0, 0.0, 1000.0, 1, 0, "", {5.0}, "ms", "receive timeout of one UDP reply", 70},
-  {"rig.udp_max_lost", HELI_KEY_INTEGER, 0, 1.0, 1000.0, 0, 0, "", {5.0}, "1", "lost/late packets in a row before a safe stop", 71},
-  {"rig.max_overrun_streak", HELI_KEY_INTEGER, 0, 1.0, 100000.0, 0, 0, "", {10.0}, "1", "missed deadlines in a row before a safe stop", 72},
-  {"rig.lock_memory", HELI_KEY_BOOL, 0, -HUGE_VAL, HUGE_VAL, 0, 0, "", {1.0}, "", "mlockall before the loop (if permitted)", 73},
-  {"rig.realtime", HELI_KEY_BOOL, 0, -HUGE_VAL, HUGE_VAL, 0, 0, "", {1.0}, "", "SCHED_FIFO (if permitted)", 74},
+  {"sim.integrator", HELI_KEY_ENUM, 0, -HUGE_VAL, HUGE_VAL, 0, 0, "rk4|rodas5p|=rk4", {0.0}, "", "continuous mode: rk4 (fixed step sim.dt, the bit-exact path) or rodas5p (variable-step linearly implicit, sim.rtol/sim.atol; sim.dt then only sets the output grid)", 56},
+  {"sim.rtol", HELI_KEY_NUMBER, 0, 1e-14, 0.1, 0, 0, "", {1e-08}, "1", "rodas5p: relative tolerance of the local error estimate", 57},
+  {"sim.atol", HELI_KEY_NUMBER, 0, 1e-16, 1.0, 0, 0, "", {1e-10}, "1", "rodas5p: absolute tolerance (SI units of each state)", 58},
+  {"rig.sample_rate_hz", HELI_KEY_NUMBER, 0, 10.0, 100000.0, 0, 0, "", {1000.0}, "Hz", "controller sample rate", 59},
+  {"rig.run_time_s", HELI_KEY_NUMBER, 0, 0.0, 3600.0, 1, 0, "", {30.0}, "s", "rig loop stops (safely) after this time", 60},
+  {"rig.backend", HELI_KEY_ENUM, 0, -HUGE_VAL, HUGE_VAL, 0, 0, "sim|udp|quanser|=sim", {0.0}, "", "I/O backend of the rig loop", 61},
+  {"rig.theta_limit_deg", HELI_KEY_NUMBER, 0, 0.0, 90.0, 1, 0, "", {60.0}, "deg", "safe stop if |pitch| exceeds this", 62},
+  {"rig.psi_limit_deg", HELI_KEY_NUMBER, 0, 0.0, 3600.0, 1, 0, "", {180.0}, "deg", "safe stop if |yaw| exceeds this", 63},
+  {"rig.rate_limit_deg_s", HELI_KEY_NUMBER, 0, 0.0, 100000.0, 1, 0, "", {400.0}, "deg/s", "safe stop if a rate exceeds this", 64},
+  {"rig.theta_rest_deg", HELI_KEY_NUMBER, 0, -90.0, 90.0, 0, 0, "", {-40.5}, "deg", "pitch angle at encoder zero (nose resting down)", 65},
+  {"rig.enc_counts_p", HELI_KEY_NUMBER, 0, 0.0, 1000000000.0, 1, 0, "", {4096.0}, "counts/rev", "pitch encoder resolution", 66},
+  {"rig.enc_counts_y", HELI_KEY_NUMBER, 0, 0.0, 1000000000.0, 1, 0, "", {8192.0}, "counts/rev", "yaw encoder resolution", 67},
+  {"rig.enc_sign_p", HELI_KEY_NUMBER, 0, -1.0, 1.0, 0, 0, "", {-1.0}, "1", "pitch encoder sign (+1 or -1)", 68},
+  {"rig.enc_sign_y", HELI_KEY_NUMBER, 0, -1.0, 1.0, 0, 0, "", {1.0}, "1", "yaw encoder sign (+1 or -1)", 69},
+  {"rig.vel_filter_wc", HELI_KEY_NUMBER, 0, 0.0, 100000.0, 1, 0, "", {125.66370614359172}, "rad/s", "velocity filter cut-off", 70},
+  {"rig.vel_filter_zeta", HELI_KEY_NUMBER, 0, 0.0, 10.0, 1, 0, "", {0.85}, "1", "velocity filter damping", 71},
+  {"rig.udp_port", HELI_KEY_INTEGER, 0, 1024.0, 65535.0, 0, 0, "", {47555.0}, "1", "UDP plant server port on 127.0.0.1", 72},
+  {"rig.udp_timeout_ms", HELI_KEY_NUMBER, 0, 0.0, 1000.0, 1, 0, "", {5.0}, "ms", "receive timeout of one UDP reply", 73},
+  {"rig.udp_max_lost", HELI_KEY_INTEGER, 0, 1.0, 1000.0, 0, 0, "", {5.0}, "1", "lost/late packets in a row before a safe stop", 74},
+  {"rig.max_overrun_streak", HELI_KEY_INTEGER, 0, 1.0, 100000.0, 0, 0, "", {10.0}, "1", "missed deadlines in a row before a safe stop", 75},
+  {"rig.lock_memory", HELI_KEY_BOOL, 0, -HUGE_VAL, HUGE_VAL, 0, 0, "", {1.0}, "", "mlockall before the loop (if permitted)", 76},
+  {"rig.realtime", HELI_KEY_BOOL, 0, -HUGE_VAL, HUGE_VAL, 0, 0, "", {1.0}, "", "SCHED_FIFO (if permitted)", 77},
 };
 
 #endif /* HELI_SCENARIO_SCHEMA_H */

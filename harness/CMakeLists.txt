@@ -119,8 +119,12 @@ target_include_directories(heli_cjson INTERFACE "${CJSON_INCLUDE_DIR}")
 target_link_libraries(heli_cjson INTERFACE ${CJSON_LIBRARY})
 
 # ---- the closed-loop simulator and the reader's test program -----------------
-add_executable(heli_sim src/sim_main.c)
+add_executable(heli_sim src/sim_main.c src/simulate.c)
 target_link_libraries(heli_sim PRIVATE heli_core heli_cjson)
+
+# ---- the continuous-mode simulator as a shared library (tools/sim_api.py) ------
+add_library(heli_simulate SHARED src/simulate.c)
+target_link_libraries(heli_simulate PRIVATE heli_core)
 
 add_executable(heli_test_scenario src/test_scenario.c)
 target_link_libraries(heli_test_scenario PRIVATE heli_core)

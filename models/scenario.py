@@ -161,6 +161,13 @@ SCHEMA: tuple[Key, ...] = (
     Key("sim.mode", "enum", "", "continuous (controller in every RK4 stage) or sampled (ZOH)",
         default="continuous", choices=("continuous", "sampled")),
     Key("sim.decimate", "integer", "1", "write every n-th step to the CSV", default=10, lo=1, hi=1e9),
+    Key("sim.integrator", "enum", "", "continuous mode: rk4 (fixed step sim.dt, the bit-exact path) or rodas5p "
+        "(variable-step linearly implicit, sim.rtol/sim.atol; sim.dt then only sets the output grid)",
+        default="rk4", choices=("rk4", "rodas5p")),
+    Key("sim.rtol", "number", "1", "rodas5p: relative tolerance of the local error estimate", default=1e-8,
+        lo=1e-14, hi=0.1),
+    Key("sim.atol", "number", "1", "rodas5p: absolute tolerance (SI units of each state)", default=1e-10,
+        lo=1e-16, hi=1.0),
     # rig (sampled mode of the simulator and the rig loop)
     Key("rig.sample_rate_hz", "number", "Hz", "controller sample rate", default=_R["sample_rate"].value,
         lo=10.0, hi=100000.0),

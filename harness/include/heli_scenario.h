@@ -25,6 +25,8 @@ typedef struct {
   double dt;                     /* s: RK4 step (continuous) or plant sub-step (sampled) */
   int sampled;                   /* 0 continuous, 1 sampled (ZOH at rig.sample_rate_hz) */
   long decimate;                 /* CSV: every n-th step */
+  int integrator;                /* continuous mode: HELI_INTEGRATOR_RK4 (0) or _RODAS5P (1), heli_simulate.h */
+  double rtol, atol;             /* rodas5p tolerances */
   struct {
     double sample_rate_hz;       /* Hz */
     double run_time_s;           /* s */

@@ -540,6 +540,9 @@ static int build_vectors(const value *v, heli_scenario *out, char *err, size_t e
   out->dt = v[HELI_KEY_SIM_DT].v[0];
   out->sampled = v[HELI_KEY_SIM_MODE].choice == 1;
   out->decimate = (long)v[HELI_KEY_SIM_DECIMATE].v[0];
+  out->integrator = v[HELI_KEY_SIM_INTEGRATOR].choice;
+  out->rtol = v[HELI_KEY_SIM_RTOL].v[0];
+  out->atol = v[HELI_KEY_SIM_ATOL].v[0];
 
   out->rig.sample_rate_hz = v[HELI_KEY_RIG_SAMPLE_RATE_HZ].v[0];
   out->rig.run_time_s = v[HELI_KEY_RIG_RUN_TIME_S].v[0];

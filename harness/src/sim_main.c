@@ -47,6 +47,7 @@
 #include "heli_rig_step.h"
 #include "heli_scenario.h"
 #include "heli_scenario_schema.h"
+#include "heli_simulate.h"
 
 #include <cjson/cJSON.h>
 
@@ -90,6 +91,10 @@ static const char *usage_text =
     "  --rate HZ           sample rate for --limit/--limit-at/rig (default rig.sample_rate_hz)\n"
     "  --gain-check-seconds S  wall-time budget of the gain check / --limit (default and maximum 60 s;\n"
     "                      also at most 2e7 sampled steps): exhausted, the check refuses (exit 2)\n"
+    "  --integrator I      continuous mode: rk4 (fixed step sim.dt) or rodas5p (variable\n"
+    "                      step, sim.rtol/sim.atol; rows on the same grid, heli_simulate.h)\n"
+    "                      (default: sim.integrator)\n"
+    "  --stats             continuous mode: print the integrator's counts to stderr\n"
     "  --dump-vectors      print the scenario's SI vectors as JSON and exit\n"
     "  --fault-nan-at T    testing: make theta NaN from time T on (exercises the\n"
     "                      non-finite exit, status 1)\n"
@@ -265,6 +270,52 @@ static int run_continuous(FILE *out, const heli_scenario *sc, heli_law *law, con
     memcpy(in.x, o.x_next, sizeof in.x);
   }
   return 0;
+}
+
+/* continuous mode through the simulator core (heli_simulate.h): one CSV row per output row */
+typedef struct {
+  FILE *out;
+  heli_law *law;
+} heli_row_sink;
+
+static int emit_row(void *ctx, long row, double t, const double x[HELI_NX]) {
+  heli_row_sink *k = (heli_row_sink *)ctx;
+  int rc;
+  (void)row;
+  memcpy(k->law->in.est, x + HELI_NZ, sizeof k->law->in.est);
+  rc = heli_law_step(k->law, t, x);
+  if (rc != HELI_LAW_OK) return law_failed(rc, t);
+  write_row(k->out, t, x, k->law);
+  return 0;
+}
+
+static int run_core(FILE *out, const heli_scenario *sc, heli_law *law, long decimate, int integrator, int stats) {
+  heli_sim_options o;
+  heli_sim_stats st;
+  heli_row_sink sink;
+  char msg[512];
+  int rc;
+  memset(&o, 0, sizeof o);
+  o.integrator = integrator;
+  o.t_end = sc->t_end;
+  o.dt = sc->dt;
+  o.decimate = decimate;
+  o.rtol = sc->rtol;
+  o.atol = sc->atol;
+  sink.out = out;
+  sink.law = law;
+  rc = heli_sim_run(sc->refp, sc->pc, sc->pp, sc->x0, &o, emit_row, &sink, &st, msg, sizeof msg);
+  if (rc == HELI_SIM_ERR_INPUT || rc == HELI_SIM_ERR_RUNTIME) {
+    fprintf(stderr, "heli_sim: %s\n", msg);
+    return rc == HELI_SIM_ERR_INPUT ? EXIT_USAGE : EXIT_RUNTIME;
+  }
+  if (stats)
+    fprintf(stderr,
+            "heli_sim: %s: steps %ld, rejected %ld (+%ld failed), rhs evaluations %ld, Jacobians %ld, "
+            "LU factorisations %ld, h in [%.3g, %.3g] s, smallest pivot %.3g\n",
+            integrator == HELI_INTEGRATOR_RODAS5P ? "rodas5p" : "rk4", st.steps, st.rejected, st.failed,
+            st.rhs_evals, st.jac_evals, st.lu, st.h_min, st.h_max, st.min_pivot);
+  return rc;
 }
 
 static int run_sampled(FILE *out, const heli_scenario *sc, heli_law *law, const heli_plan *p, long decimate) {
@@ -455,6 +506,7 @@ int main(int argc, char **argv) {
   const char *scen = NULL, *outpath = "-", *mode = NULL;
   double t_end = -1.0, rate = -1.0, limit_at = -1.0, check_seconds = -1.0;
   long decimate = 0;
+  int integrator = -1, want_stats = 0;
   int dump = 0, i, rc, rig_mode = 0, want_limit = 0, sensing = HELI_LIMIT_SENSING_FILTER, allow_unsafe = 0;
   heli_rig_sim_opts ro = {0.0, 0, 1ULL};
   static heli_scenario sc;
@@ -555,6 +607,16 @@ int main(int argc, char **argv) {
         fprintf(stderr, "heli_sim: --fault-nan-at: expected a time >= 0, got '%s'\n", argv[i]);
         return EXIT_USAGE;
       }
+    } else if (strcmp(a, "--integrator") == 0) {
+      if (++i >= argc) goto usage;
+      if (strcmp(argv[i], "rk4") == 0) integrator = HELI_INTEGRATOR_RK4;
+      else if (strcmp(argv[i], "rodas5p") == 0) integrator = HELI_INTEGRATOR_RODAS5P;
+      else {
+        fprintf(stderr, "heli_sim: --integrator: expected rk4 or rodas5p, got '%s'\n", argv[i]);
+        return EXIT_USAGE;
+      }
+    } else if (strcmp(a, "--stats") == 0) {
+      want_stats = 1;
     } else if (strcmp(a, "--dump-vectors") == 0) {
       dump = 1;
     } else if (a[0] == '-' && a[1] != '\0') {
@@ -580,6 +642,7 @@ int main(int argc, char **argv) {
     sc.sampled = strcmp(mode, "sampled") == 0 || rig_mode;
   }
   if (rate > 0.0) sc.rig.sample_rate_hz = rate;
+  if (integrator >= 0) sc.integrator = integrator;
   if ((ro.noise_counts > 0.0 || ro.delay || allow_unsafe) && !rig_mode) {
     fprintf(stderr, "heli_sim: --noise-counts, --delay and --allow-unsafe-gain need --mode rig\n");
     return EXIT_USAGE;
@@ -664,7 +727,7 @@ int main(int argc, char **argv) {
     }
   }
   setvbuf(out, stdio_buf, _IOFBF, sizeof stdio_buf);
-  if (!rig_mode && !sc.sampled) {
+  if (!rig_mode && !sc.sampled && sc.integrator == HELI_INTEGRATOR_RK4) {
     /* heli_cl_rk4 decides the side of t_s by the start of each step (a breakpoint at t_s): exact
      * only when t_s is on the time grid k*dt. Say so when it is not. */
     double q = sc.pc[HELI_PC_TS] / sc.dt;
@@ -682,7 +745,9 @@ int main(int argc, char **argv) {
   fputc('\n', out);
   if (rig_mode) rc = run_rig(out, &sc, &law, plan.T, plan.n, sc.decimate, &ro);
   else rc = sc.sampled ? run_sampled(out, &sc, &law, &plan, sc.decimate)
-                       : run_continuous(out, &sc, &law, &plan, sc.decimate);
+                       : (sc.integrator == HELI_INTEGRATOR_RK4 && !want_stats)
+                             ? run_continuous(out, &sc, &law, &plan, sc.decimate)
+                             : run_core(out, &sc, &law, sc.decimate, sc.integrator, want_stats);
   if (fflush(out) != 0 || ferror(out)) {
     fprintf(stderr, "heli_sim: %s: write error\n", outpath);
     rc = rc ? rc : EXIT_RUNTIME;

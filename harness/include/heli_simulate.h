@@ -1,0 +1,98 @@
+/*
+ * The continuous-mode closed-loop simulator as a library (heli_sim's
+ * continuous mode, and libheli_simulate.so for tools/sim_api.py).
+ *
+ * Integrators (heli_sim_options.integrator, scenario key sim.integrator):
+ *
+ * HELI_INTEGRATOR_RK4: X_{k+1} = heli_cl_rk4(t_k, dt, X_k), t_k = k dt (a
+ *   product, never accumulated), k = 0..N-1, N = round(t_end / dt): the same
+ *   arithmetic as heli_sim's continuous mode (bit for bit).
+ *
+ * HELI_INTEGRATOR_RODAS5P: variable-step RODAS5P (Steinebach 2023: order 5,
+ *   embedded order 4, stiffly accurate, L-stable, free of the Prothero-Robinson
+ *   order reduction that costs RODAS5P its order on this stiff loop;
+ *   models/rosenbrock.py), one generated call heli_cl_rodas5p per attempted
+ *   step (Jacobian and df/dt by CasADi's AD, the LU of I/(gamma h) - J and the
+ *   eight stages inside it; no heap anywhere).
+ *   Error control: err = RMS_i(k6_i / (atol + rtol max(|x_i|, |x_next_i|)));
+ *   accept when err <= 1; h_new = h min(HELI_ROS_FAC_MAX, max(HELI_ROS_FAC_MIN,
+ *   HELI_ROS_SAFETY err^(-1/5))), not growing right after a rejection. A step
+ *   with a non-finite result or an LU pivot below HELI_ROS_MIN_PIVOT (relative
+ *   to its row) is rejected and h divided by 4.
+ *   Breakpoints: t_s (when 0 < t_s < N dt): a step ends exactly at t_s, the
+ *   regime of every step is decided by its start (as heli_cl_rk4), and the
+ *   integration restarts at t_s with f = heli_cl_rhs(t_s, x) (frozen psi). The
+ *   reference is a sum of sinusoids: no other non-smooth point in time. The
+ *   amplifier clip (a kink of the right-hand side in x) is handled by the
+ *   error control (step rejection), not by event location.
+ *   Output: rows at t_k = k dt for k % decimate == 0 and k = N (the RK4 rows);
+ *   inside a step by the method's own dense output (Steinebach's continuous
+ *   extension, three vectors from the stages, generated with the step); a row
+ *   at a step's end is the step's x exactly.
+ */
+#ifndef HELI_SIMULATE_H
+#define HELI_SIMULATE_H
+
+#include <stddef.h>
+
+#include "heli_layout.h"
+
+enum { HELI_INTEGRATOR_RK4 = 0, HELI_INTEGRATOR_RODAS5P = 1 };
+
+enum { HELI_SIM_OK = 0, HELI_SIM_ERR_RUNTIME = 1, HELI_SIM_ERR_INPUT = 2 };
+
+#define HELI_ROS_EXP 0.2          /* 1 / (order of the error estimate + 1) */
+#define HELI_ROS_RHS_PER_STEP 8   /* right-hand sides per attempted step: stages 2..8 and f_next */
+#define HELI_ROS_SAFETY 0.9
+#define HELI_ROS_FAC_MIN 0.2
+#define HELI_ROS_FAC_MAX 6.0
+#define HELI_ROS_MIN_PIVOT 1e-8
+#define HELI_ROS_MAX_STEPS_DEFAULT 10000000L
+
+typedef struct {
+  int integrator;  /* HELI_INTEGRATOR_* */
+  double t_end;    /* s; the run ends at N dt, N = round(t_end / dt) */
+  double dt;       /* s: RK4 step; output grid unit for both */
+  long decimate;   /* a row every decimate-th grid point, and the last */
+  double rtol;     /* rodas5p */
+  double atol;     /* rodas5p */
+  double h0;       /* rodas5p: first step, s (0: automatic) */
+  double h_max;    /* rodas5p: largest step, s (0: none) */
+  long max_steps;  /* rodas5p: cap on attempted steps (0: HELI_ROS_MAX_STEPS_DEFAULT) */
+} heli_sim_options;
+
+typedef struct {
+  long steps;          /* accepted steps (RK4: N) */
+  long rejected;       /* rodas5p: rejected by the error test */
+  long failed;         /* rodas5p: rejected for a non-finite result or a small pivot */
+  long rhs_evals;      /* right-hand side evaluations (RK4: 4 per step) */
+  long jac_evals;      /* rodas5p: Jacobian evaluations (one per attempted step) */
+  long lu;             /* rodas5p: LU factorisations (one per attempted step) */
+  double h_min, h_max; /* rodas5p: smallest and largest accepted step, s */
+  double min_pivot;    /* rodas5p: smallest relative LU pivot of an accepted step */
+} heli_sim_stats;
+
+/* Called for every output row (row = 0, 1, ...): t and X(t). Nonzero stops the run (returned). */
+typedef int (*heli_sim_emit)(void *ctx, long row, double t, const double x[HELI_NX]);
+
+/* Rows a run writes (N / decimate + 1, plus the last when N % decimate != 0); -1 if the options are invalid
+ * (msg says why). */
+long heli_sim_rows(const heli_sim_options *o, char *msg, size_t len);
+
+/* Run the closed loop from x0; every row goes to emit. Returns HELI_SIM_OK, HELI_SIM_ERR_INPUT (invalid
+ * options) or HELI_SIM_ERR_RUNTIME (non-finite state, step size underflow, too many steps), or emit's
+ * nonzero value; msg (if non-NULL) says what happened. stats may be NULL. */
+int heli_sim_run(const double refp[HELI_NREFP], const double pc[HELI_NPC], const double pp[HELI_NPP],
+                 const double x0[HELI_NX], const heli_sim_options *o, heli_sim_emit emit, void *ctx,
+                 heli_sim_stats *stats, char *msg, size_t len);
+
+/* Same, into arrays: t_out[n_out], x_out[n_out * HELI_NX] (row-major); n_out must equal heli_sim_rows. */
+int heli_simulate(const double refp[HELI_NREFP], const double pc[HELI_NPC], const double pp[HELI_NPP],
+                  const double x0[HELI_NX], const heli_sim_options *o, double *t_out, double *x_out, size_t n_out,
+                  heli_sim_stats *stats, char *msg, size_t len);
+
+/* Layout facts for a foreign-function caller: 0 sizeof(heli_sim_options), 1 sizeof(heli_sim_stats),
+ * 2 HELI_NX, 3 HELI_NREFP, 4 HELI_NPC, 5 HELI_NPP; -1 otherwise. */
+long heli_sim_abi(int what);
+
+#endif /* HELI_SIMULATE_H */

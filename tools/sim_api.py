@@ -1,0 +1,198 @@
+"""In-process closed-loop simulation: the C simulator core as a shared library, through ctypes.
+
+``simulate(vectors)`` runs the continuous-mode simulator of ``heli_sim``
+(harness/src/simulate.c, ``heli_simulate``) inside this process and returns
+NumPy arrays: no subprocess, no CSV. Both integrators of heli_sim are
+available: ``"rk4"`` (fixed step ``sim.dt``, bit-identical to heli_sim's RK4
+rows) and ``"rodas5p"`` (variable step, ``rtol``/``atol``; the rows on the
+same output grid ``k * dt`` for ``k % decimate == 0`` and the last).
+
+The library is ``libheli_simulate.so`` of the harness's equivalence build
+(``tools.harness.build("equiv")``, built on first use). Its ABI (struct sizes
+and vector lengths) is checked against :mod:`models.signals` when it is loaded.
+
+>>> from models import scenario                                  # doctest: +SKIP
+>>> v = scenario.load_vectors("scenarios/paper.json")             # doctest: +SKIP
+>>> r = simulate(v, integrator="rodas5p", rtol=5e-8, atol=5e-10)  # doctest: +SKIP
+>>> r.t.shape, r.x.shape, r.stats["steps"]                        # doctest: +SKIP
+"""
+
+from __future__ import annotations
+
+import ctypes
+import threading
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from models import signals
+from models.scenario import Vectors
+
+#: Integrator names, in the order of the C enum (heli_simulate.h HELI_INTEGRATOR_*) and of sim.integrator.
+INTEGRATORS: tuple[str, ...] = ("rk4", "rodas5p")
+
+
+class SimulationError(RuntimeError):
+    """The C simulator failed at run time (non-finite state, step size underflow, too many steps)."""
+
+
+class _Options(ctypes.Structure):
+    _fields_ = [("integrator", ctypes.c_int), ("t_end", ctypes.c_double), ("dt", ctypes.c_double),
+                ("decimate", ctypes.c_long), ("rtol", ctypes.c_double), ("atol", ctypes.c_double),
+                ("h0", ctypes.c_double), ("h_max", ctypes.c_double), ("max_steps", ctypes.c_long)]
+
+
+class _Stats(ctypes.Structure):
+    _fields_ = [("steps", ctypes.c_long), ("rejected", ctypes.c_long), ("failed", ctypes.c_long),
+                ("rhs_evals", ctypes.c_long), ("jac_evals", ctypes.c_long), ("lu", ctypes.c_long),
+                ("h_min", ctypes.c_double), ("h_max", ctypes.c_double), ("min_pivot", ctypes.c_double)]
+
+
+@dataclass
+class Result:
+    """A simulated trajectory.
+
+    Attributes
+    ----------
+    t : ndarray, shape (M,)
+        Output times ``k * dt`` (s).
+    x : ndarray, shape (M, 11)
+        Closed-loop state X at those times (layout :data:`models.signals.X`).
+    stats : dict of str to float
+        Integrator counts: ``steps``, ``rejected``, ``failed``, ``rhs_evals``,
+        ``jac_evals``, ``lu``, ``h_min``, ``h_max``, ``min_pivot``.
+    """
+
+    t: np.ndarray
+    x: np.ndarray
+    stats: dict[str, float] = field(default_factory=dict)
+
+
+_LOCK = threading.Lock()
+_LIB: ctypes.CDLL | None = None
+
+
+def library_path() -> Path:
+    """Path of ``libheli_simulate.so`` (building the equivalence harness if needed).
+
+    Returns
+    -------
+    Path
+        The shared library.
+    """
+    from tools import harness
+
+    return harness.build("equiv", targets=("heli_simulate",)) / "libheli_simulate.so"
+
+
+def _lib() -> ctypes.CDLL:
+    global _LIB
+    with _LOCK:
+        if _LIB is None:
+            lib = ctypes.CDLL(str(library_path()))
+            lib.heli_sim_abi.argtypes = [ctypes.c_int]
+            lib.heli_sim_abi.restype = ctypes.c_long
+            want = {0: ctypes.sizeof(_Options), 1: ctypes.sizeof(_Stats), 2: signals.X.size,
+                    3: signals.REFP.size, 4: signals.PC.size, 5: signals.PP.size}
+            got = {k: lib.heli_sim_abi(k) for k in want}
+            if got != want:
+                raise RuntimeError(f"libheli_simulate.so ABI {got} differs from tools/sim_api.py {want}: "
+                                   "rebuild the harness (make harness) against the current generated/")
+            dp = ctypes.POINTER(ctypes.c_double)
+            lib.heli_sim_rows.argtypes = [ctypes.POINTER(_Options), ctypes.c_char_p, ctypes.c_size_t]
+            lib.heli_sim_rows.restype = ctypes.c_long
+            lib.heli_simulate.argtypes = [dp, dp, dp, dp, ctypes.POINTER(_Options), dp, dp, ctypes.c_size_t,
+                                          ctypes.POINTER(_Stats), ctypes.c_char_p, ctypes.c_size_t]
+            lib.heli_simulate.restype = ctypes.c_int
+            _LIB = lib
+        return _LIB
+
+
+def _vec(a: np.ndarray | None, size: int, name: str) -> np.ndarray:
+    v = np.ascontiguousarray(np.asarray(a, dtype=np.float64))
+    if v.shape != (size,):
+        raise ValueError(f"{name}: expected shape ({size},), got {v.shape}")
+    if not np.all(np.isfinite(v)):
+        raise ValueError(f"{name}: not finite")
+    return v
+
+
+def _ptr(a: np.ndarray) -> ctypes._Pointer:  # type: ignore[type-arg]
+    return a.ctypes.data_as(ctypes.POINTER(ctypes.c_double))
+
+
+def simulate(vectors: Vectors, integrator: str | None = None, *, x0: np.ndarray | None = None,
+             t_end: float | None = None, dt: float | None = None, decimate: int | None = None,
+             rtol: float | None = None, atol: float | None = None, h0: float = 0.0, h_max: float = 0.0,
+             max_steps: int = 0) -> Result:
+    """Simulate the continuous closed loop in C, in this process.
+
+    Parameters
+    ----------
+    vectors : Vectors
+        The scenario (:func:`models.scenario.load_vectors`): ``refp``, ``pc``,
+        ``pp``, ``x0``, ``t_end``, ``dt`` and, in ``values``, ``sim.decimate``,
+        ``sim.integrator``, ``sim.rtol``, ``sim.atol`` (the defaults below).
+    integrator : {"rk4", "rodas5p"}, optional
+        Default: the scenario's ``sim.integrator``.
+    x0 : ndarray, shape (11,), optional
+        Initial state instead of ``vectors.x0`` (perturbed runs).
+    t_end, dt : float, optional
+        End time and output grid step (RK4: the step), s.
+    decimate : int, optional
+        A row every ``decimate``-th grid point, and the last.
+    rtol, atol : float, optional
+        RODAS5P tolerances.
+    h0, h_max : float
+        RODAS5P first and largest step (0: automatic, none).
+    max_steps : int
+        RODAS5P cap on attempted steps (0: the C default, 1e7).
+
+    Returns
+    -------
+    Result
+        Times, states and integrator counts.
+
+    Raises
+    ------
+    ValueError
+        Invalid input (the C library's message for the options).
+    SimulationError
+        The run failed (the C library's message).
+    """
+    vals = vectors.values or {}
+    name = integrator if integrator is not None else vals.get("sim.integrator", "rk4")
+    if name not in INTEGRATORS:
+        raise ValueError(f"integrator: expected one of {', '.join(INTEGRATORS)}, got {name!r}")
+    opt = _Options()
+    opt.integrator = INTEGRATORS.index(name)
+    opt.t_end = float(vectors.t_end if t_end is None else t_end)
+    opt.dt = float(vectors.dt if dt is None else dt)
+    dec = vals.get("sim.decimate", 10) if decimate is None else decimate
+    if isinstance(dec, bool) or int(dec) != dec:
+        raise ValueError(f"decimate: expected an integer, got {dec!r}")
+    opt.decimate = int(dec)
+    opt.rtol = float(vals.get("sim.rtol", 1e-8) if rtol is None else rtol)
+    opt.atol = float(vals.get("sim.atol", 1e-10) if atol is None else atol)
+    opt.h0, opt.h_max, opt.max_steps = float(h0), float(h_max), int(max_steps)
+    refp = _vec(vectors.refp, signals.REFP.size, "refp")
+    pc = _vec(vectors.pc, signals.PC.size, "pc")
+    pp = _vec(vectors.pp, signals.PP.size, "pp")
+    x = _vec(vectors.x0 if x0 is None else x0, signals.X.size, "x0")
+    lib = _lib()
+    msg = ctypes.create_string_buffer(512)
+    rows = lib.heli_sim_rows(ctypes.byref(opt), msg, len(msg))
+    if rows < 0:
+        raise ValueError(msg.value.decode())
+    t_out = np.empty(rows)
+    x_out = np.empty((rows, signals.X.size))
+    st = _Stats()
+    rc = lib.heli_simulate(_ptr(refp), _ptr(pc), _ptr(pp), _ptr(x), ctypes.byref(opt), _ptr(t_out), _ptr(x_out),
+                           rows, ctypes.byref(st), msg, len(msg))
+    if rc == 2:
+        raise ValueError(msg.value.decode())
+    if rc != 0:
+        raise SimulationError(msg.value.decode())
+    stats = {k: getattr(st, k) for k, _ in _Stats._fields_}
+    return Result(t_out, x_out, stats)
