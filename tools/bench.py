@@ -943,6 +943,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         log("SciPy Radau at matched accuracy")
         radau = radau_comparison(sim, mode, sim_t, tmp)
 
+        log("variable-step simulator (issue 13)")
+        from tools import bench_sim
+        integ = bench_sim.run(sim, tmp, mode.quick, log)
+
         log("codegen and harness rebuild in a temp copy")
         repo = copy_repo(tmp / "repo")
         cg = codegen_times(repo, 1 if mode.quick else 3)
@@ -976,7 +980,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     report = render(mode, mach, builds, micro, {
         "sim": sim_t, "sim_rig": sim_rt, "cas": cas_t, "step": step_t, "ratio_cas": statistics.median(ratios_cas),
         "n_steps": n_steps, "cas_diff": cas_diff}, radau, cg, (rb_equiv, rb_rig), rig, rig_rc,
-        f"{rig_time:g} s{rig_note}", lev, time.perf_counter() - t_start)
+        f"{rig_time:g} s{rig_note}", lev, time.perf_counter() - t_start, integ)
     Path(args.out).write_text(report)
     print(report)
     log(f"wrote {args.out}")
@@ -986,7 +990,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 def render(mode: Mode, mach: dict[str, str], builds: dict[str, Build], micro: dict[str, Micro],
            sim: dict[str, float], radau: dict[str, object], cg: dict[str, float], rebuild: tuple[float, float],
            rig: dict[str, float], rig_rc: int, rig_time: str, lev: list[dict[str, object]],
-           total: float) -> str:
+           total: float, integ: dict[str, object] | None = None) -> str:
     """The Markdown report.
 
     Parameters
@@ -1097,6 +1101,9 @@ def render(mode: Mode, mach: dict[str, str], builds: dict[str, Build], micro: di
     L.append(f"| code size of the generated controller (heli_ctrl.o, -O2) | — | .text {b.text_bytes} bytes "
              "| report | — |")
     L.append(f"| stack use (-fstack-usage, -O2) | — | {b.stack or 'n/a'} | report | — |")
+    if integ is not None:
+        from tools import bench_sim
+        L += bench_sim.summary_rows(integ, _verdict)
     L += ["", "## Floors: what they call", "",
           "libm call counts are those the compiled generated objects make in one evaluation, counted "
           "per build by linking them with `-Wl,--wrap=sin,...` (`bench/count.c`; so GCC's own sin/cos -> "
@@ -1138,6 +1145,9 @@ def render(mode: Mode, mach: dict[str, str], builds: dict[str, Build], micro: di
           + f"; timed at rtol {radau['rtol']:g}.",
           "- heli_sim's error by time window (where its accuracy is lost; t_s = freeze time, psi_dot jumps "
           "there): " + ", ".join(f"{n}: {e:.1e}" for n, e in radau["e_windows"]) + ".", ""]  # type: ignore[attr-defined]
+    if integ is not None:
+        from tools import bench_sim
+        L += bench_sim.render(integ)
     if lev:
         L += ["## Levers (temp copies; rig -O2; alternating processes, medians)", "",
               "| lever | heli_ctrl_step ns (base -> variant) | ref+ctrl ns | heli_cl_rk4 ns | ctrl calls "
