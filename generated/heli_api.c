@@ -15,6 +15,7 @@
 #include "heli_kf.h"
 #include "heli_plant.h"
 #include "heli_reference.h"
+#include "heli_ros.h"
 #include "heli_sampled.h"
 #include "heli_scenario_vectors.h"
 #include "heli_timing.h"
@@ -337,6 +338,39 @@ int heli_kf_predict_out_nonfinite(const heli_kf_predict_out *out) {
   return -1;
 }
 
+int heli_cl_rodas5p_eval(const heli_cl_rodas5p_in *in, heli_cl_rodas5p_out *out) {
+  const casadi_real *arg[HELI_API_MAX1(heli_cl_rodas5p_SZ_ARG)];
+  casadi_real *res[HELI_API_MAX1(heli_cl_rodas5p_SZ_RES)];
+  casadi_int iw[HELI_API_MAX1(heli_cl_rodas5p_SZ_IW)];
+  casadi_real w[HELI_API_MAX1(heli_cl_rodas5p_SZ_W)];
+  arg[0] = &in->t;
+  arg[1] = &in->h;
+  arg[2] = in->x;
+  arg[3] = in->f0;
+  arg[4] = in->refp;
+  arg[5] = in->pc;
+  arg[6] = in->pp;
+  res[0] = out->x_next;
+  res[1] = out->err;
+  res[2] = out->f_next;
+  res[3] = out->dense0;
+  res[4] = out->dense1;
+  res[5] = out->dense2;
+  res[6] = &out->pivot;
+  return heli_cl_rodas5p(arg, res, iw, w, 0);
+}
+
+int heli_cl_rodas5p_out_nonfinite(const heli_cl_rodas5p_out *out) {
+  if (heli_api_nonfinite(out->x_next, sizeof out->x_next / sizeof(double))) return 0;
+  if (heli_api_nonfinite(out->err, sizeof out->err / sizeof(double))) return 1;
+  if (heli_api_nonfinite(out->f_next, sizeof out->f_next / sizeof(double))) return 2;
+  if (heli_api_nonfinite(out->dense0, sizeof out->dense0 / sizeof(double))) return 3;
+  if (heli_api_nonfinite(out->dense1, sizeof out->dense1 / sizeof(double))) return 4;
+  if (heli_api_nonfinite(out->dense2, sizeof out->dense2 / sizeof(double))) return 5;
+  if (!isfinite(out->pivot)) return 6;
+  return -1;
+}
+
 typedef struct {
   const char *name;
   casadi_int (*n_in)(void), (*n_out)(void);
@@ -409,6 +443,10 @@ static const int heli_kf_predict_in_sizes[4] = {(int)(sizeof ((heli_kf_predict_i
 static const char *const heli_kf_predict_in_names[4] = {"h", "xh", "v", "pp"};
 static const int heli_kf_predict_out_sizes[1] = {(int)(sizeof ((heli_kf_predict_out *)0)->xh_next / sizeof(double))};
 static const char *const heli_kf_predict_out_names[1] = {"xh_next"};
+static const int heli_cl_rodas5p_in_sizes[7] = {(int)(sizeof ((heli_cl_rodas5p_in *)0)->t / sizeof(double)), (int)(sizeof ((heli_cl_rodas5p_in *)0)->h / sizeof(double)), (int)(sizeof ((heli_cl_rodas5p_in *)0)->x / sizeof(double)), (int)(sizeof ((heli_cl_rodas5p_in *)0)->f0 / sizeof(double)), (int)(sizeof ((heli_cl_rodas5p_in *)0)->refp / sizeof(double)), (int)(sizeof ((heli_cl_rodas5p_in *)0)->pc / sizeof(double)), (int)(sizeof ((heli_cl_rodas5p_in *)0)->pp / sizeof(double))};
+static const char *const heli_cl_rodas5p_in_names[7] = {"t", "h", "x", "f0", "refp", "pc", "pp"};
+static const int heli_cl_rodas5p_out_sizes[7] = {(int)(sizeof ((heli_cl_rodas5p_out *)0)->x_next / sizeof(double)), (int)(sizeof ((heli_cl_rodas5p_out *)0)->err / sizeof(double)), (int)(sizeof ((heli_cl_rodas5p_out *)0)->f_next / sizeof(double)), (int)(sizeof ((heli_cl_rodas5p_out *)0)->dense0 / sizeof(double)), (int)(sizeof ((heli_cl_rodas5p_out *)0)->dense1 / sizeof(double)), (int)(sizeof ((heli_cl_rodas5p_out *)0)->dense2 / sizeof(double)), (int)(sizeof ((heli_cl_rodas5p_out *)0)->pivot / sizeof(double))};
+static const char *const heli_cl_rodas5p_out_names[7] = {"x_next", "err", "f_next", "dense0", "dense1", "dense2", "pivot"};
 
 static const heli_api_fn heli_api_fns[] = {
   {"heli_reference", heli_reference_n_in, heli_reference_n_out, heli_reference_sparsity_in, heli_reference_sparsity_out, heli_reference_name_in, heli_reference_name_out, heli_reference_work, {heli_reference_SZ_ARG, heli_reference_SZ_RES, heli_reference_SZ_IW, heli_reference_SZ_W}, 2, 1, heli_reference_in_names, heli_reference_out_names, heli_reference_in_sizes, heli_reference_out_sizes},
@@ -426,6 +464,7 @@ static const heli_api_fn heli_api_fns[] = {
   {"heli_kf_riccati", heli_kf_riccati_n_in, heli_kf_riccati_n_out, heli_kf_riccati_sparsity_in, heli_kf_riccati_sparsity_out, heli_kf_riccati_name_in, heli_kf_riccati_name_out, heli_kf_riccati_work, {heli_kf_riccati_SZ_ARG, heli_kf_riccati_SZ_RES, heli_kf_riccati_SZ_IW, heli_kf_riccati_SZ_W}, 4, 4, heli_kf_riccati_in_names, heli_kf_riccati_out_names, heli_kf_riccati_in_sizes, heli_kf_riccati_out_sizes},
   {"heli_kf_correct", heli_kf_correct_n_in, heli_kf_correct_n_out, heli_kf_correct_sparsity_in, heli_kf_correct_sparsity_out, heli_kf_correct_name_in, heli_kf_correct_name_out, heli_kf_correct_work, {heli_kf_correct_SZ_ARG, heli_kf_correct_SZ_RES, heli_kf_correct_SZ_IW, heli_kf_correct_SZ_W}, 3, 2, heli_kf_correct_in_names, heli_kf_correct_out_names, heli_kf_correct_in_sizes, heli_kf_correct_out_sizes},
   {"heli_kf_predict", heli_kf_predict_n_in, heli_kf_predict_n_out, heli_kf_predict_sparsity_in, heli_kf_predict_sparsity_out, heli_kf_predict_name_in, heli_kf_predict_name_out, heli_kf_predict_work, {heli_kf_predict_SZ_ARG, heli_kf_predict_SZ_RES, heli_kf_predict_SZ_IW, heli_kf_predict_SZ_W}, 4, 1, heli_kf_predict_in_names, heli_kf_predict_out_names, heli_kf_predict_in_sizes, heli_kf_predict_out_sizes},
+  {"heli_cl_rodas5p", heli_cl_rodas5p_n_in, heli_cl_rodas5p_n_out, heli_cl_rodas5p_sparsity_in, heli_cl_rodas5p_sparsity_out, heli_cl_rodas5p_name_in, heli_cl_rodas5p_name_out, heli_cl_rodas5p_work, {heli_cl_rodas5p_SZ_ARG, heli_cl_rodas5p_SZ_RES, heli_cl_rodas5p_SZ_IW, heli_cl_rodas5p_SZ_W}, 7, 7, heli_cl_rodas5p_in_names, heli_cl_rodas5p_out_names, heli_cl_rodas5p_in_sizes, heli_cl_rodas5p_out_sizes},
 };
 
 static int heli_api_port_ok(const heli_api_fn *f, const char *io, int i, const char *want_name,
@@ -490,7 +529,7 @@ const char *const heli_names_FC[HELI_NFC] = {"b0", "b2", "a1", "a2"};
 const char *const heli_names_XH[HELI_NXH] = {"theta", "theta_dot", "psi", "psi_dot", "d_p", "d_y"};
 const char *const heli_names_YM[HELI_NYM] = {"theta", "psi"};
 const char *const heli_names_KL[HELI_NKL] = {"theta_by_theta", "theta_by_psi", "theta_dot_by_theta", "theta_dot_by_psi", "psi_by_theta", "psi_by_psi", "psi_dot_by_theta", "psi_dot_by_psi", "d_p_by_theta", "d_p_by_psi", "d_y_by_theta", "d_y_by_psi"};
-const char *const heli_names_KV[HELI_NKV] = {"schema", "plant__parameter_set", "plant__yaw_inertia", "plant__J_p__given", "plant__J_p", "plant__J_y__given", "plant__J_y", "plant__B_p__given", "plant__B_p", "plant__B_y__given", "plant__B_y", "plant__K_pp__given", "plant__K_pp", "plant__K_py__given", "plant__K_py", "plant__K_yp__given", "plant__K_yp", "plant__K_yy__given", "plant__K_yy", "plant__m_h__given", "plant__m_h", "plant__l_cm__given", "plant__l_cm", "plant__g__given", "plant__g", "initial__theta_deg", "initial__theta_dot_deg_s", "initial__psi_deg", "initial__psi_dot_deg_s", "reference__pitch_amp_deg", "reference__pitch_freq_hz", "reference__pitch_offset_deg", "reference__yaw_amp_deg", "reference__yaw_freq_hz", "reference__yaw_offset_deg", "timing__tp", "timing__ts", "timing__psi_kind", "timing__psi_m", "gains__gamma1", "gains__gamma2", "gains__gamma3", "gains__gamma4", "gains__a1", "gains__a2", "gains__xi1_0", "gains__xi1_1", "gains__xi1_2", "gains__xi1_3", "gains__xi1_4", "gains__xi1_5", "gains__xi1_6", "gains__xi1_7", "gains__xi1_8", "gains__xi2_0", "gains__xi2_1", "gains__xi2_2", "gains__xi2_3", "gains__ups1", "gains__ups2", "bounds__q1", "bounds__qp", "bounds__q2", "bounds__qy", "input_path", "estimates__phi0", "estimates__phi1_0", "estimates__phi1_1", "estimates__phi1_2", "estimates__phi2_0", "estimates__phi2_1", "estimates__rho0", "estimates__rho_0", "estimates__rho_1", "sim__t_end", "sim__dt", "sim__mode", "sim__decimate", "rig__sample_rate_hz", "rig__run_time_s", "rig__backend", "rig__theta_limit_deg", "rig__psi_limit_deg", "rig__rate_limit_deg_s", "rig__theta_rest_deg", "rig__enc_counts_p", "rig__enc_counts_y", "rig__enc_sign_p", "rig__enc_sign_y", "rig__vel_filter_wc", "rig__vel_filter_zeta", "rig__udp_port", "rig__udp_timeout_ms", "rig__udp_max_lost", "rig__max_overrun_streak", "rig__lock_memory", "rig__realtime", "rig__estimator", "estimator__q_acc", "estimator__q_dist", "estimator__substeps", "estimator__innov_limit_counts", "estimator__innov_periods"};
+const char *const heli_names_KV[HELI_NKV] = {"schema", "plant__parameter_set", "plant__yaw_inertia", "plant__J_p__given", "plant__J_p", "plant__J_y__given", "plant__J_y", "plant__B_p__given", "plant__B_p", "plant__B_y__given", "plant__B_y", "plant__K_pp__given", "plant__K_pp", "plant__K_py__given", "plant__K_py", "plant__K_yp__given", "plant__K_yp", "plant__K_yy__given", "plant__K_yy", "plant__m_h__given", "plant__m_h", "plant__l_cm__given", "plant__l_cm", "plant__g__given", "plant__g", "initial__theta_deg", "initial__theta_dot_deg_s", "initial__psi_deg", "initial__psi_dot_deg_s", "reference__pitch_amp_deg", "reference__pitch_freq_hz", "reference__pitch_offset_deg", "reference__yaw_amp_deg", "reference__yaw_freq_hz", "reference__yaw_offset_deg", "timing__tp", "timing__ts", "timing__psi_kind", "timing__psi_m", "gains__gamma1", "gains__gamma2", "gains__gamma3", "gains__gamma4", "gains__a1", "gains__a2", "gains__xi1_0", "gains__xi1_1", "gains__xi1_2", "gains__xi1_3", "gains__xi1_4", "gains__xi1_5", "gains__xi1_6", "gains__xi1_7", "gains__xi1_8", "gains__xi2_0", "gains__xi2_1", "gains__xi2_2", "gains__xi2_3", "gains__ups1", "gains__ups2", "bounds__q1", "bounds__qp", "bounds__q2", "bounds__qy", "input_path", "estimates__phi0", "estimates__phi1_0", "estimates__phi1_1", "estimates__phi1_2", "estimates__phi2_0", "estimates__phi2_1", "estimates__rho0", "estimates__rho_0", "estimates__rho_1", "sim__t_end", "sim__dt", "sim__mode", "sim__decimate", "sim__integrator", "sim__rtol", "sim__atol", "rig__sample_rate_hz", "rig__run_time_s", "rig__backend", "rig__theta_limit_deg", "rig__psi_limit_deg", "rig__rate_limit_deg_s", "rig__theta_rest_deg", "rig__enc_counts_p", "rig__enc_counts_y", "rig__enc_sign_p", "rig__enc_sign_y", "rig__vel_filter_wc", "rig__vel_filter_zeta", "rig__udp_port", "rig__udp_timeout_ms", "rig__udp_max_lost", "rig__max_overrun_streak", "rig__lock_memory", "rig__realtime", "rig__estimator", "estimator__q_acc", "estimator__q_dist", "estimator__substeps", "estimator__innov_limit_counts", "estimator__innov_periods"};
 
 void heli_csv_fill(double row[HELI_NCSV], double t, const double x[HELI_NX], const heli_reference_out *ref, const heli_ctrl_step_out *ctrl) {
   row[0] = t;  /* t */

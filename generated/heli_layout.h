@@ -193,7 +193,7 @@
 #define HELI_KL_D_Y_BY_PSI 11  /* (rad/s^2)/(rad): gain from the psi innovation to d_y */
 
 /* KV: scenario values (models/scenario.py SCHEMA order; enum = choice index) */
-#define HELI_NKV 103
+#define HELI_NKV 106
 #define HELI_KV_SCHEMA 0  /* enum: schema */
 #define HELI_KV_PLANT__PARAMETER_SET 1  /* enum: plant.parameter_set */
 #define HELI_KV_PLANT__YAW_INERTIA 2  /* enum: plant.yaw_inertia */
@@ -272,31 +272,34 @@
 #define HELI_KV_SIM__DT 75  /* s: sim.dt */
 #define HELI_KV_SIM__MODE 76  /* enum: sim.mode */
 #define HELI_KV_SIM__DECIMATE 77  /* 1: sim.decimate */
-#define HELI_KV_RIG__SAMPLE_RATE_HZ 78  /* Hz: rig.sample_rate_hz */
-#define HELI_KV_RIG__RUN_TIME_S 79  /* s: rig.run_time_s */
-#define HELI_KV_RIG__BACKEND 80  /* enum: rig.backend */
-#define HELI_KV_RIG__THETA_LIMIT_DEG 81  /* deg: rig.theta_limit_deg */
-#define HELI_KV_RIG__PSI_LIMIT_DEG 82  /* deg: rig.psi_limit_deg */
-#define HELI_KV_RIG__RATE_LIMIT_DEG_S 83  /* deg/s: rig.rate_limit_deg_s */
-#define HELI_KV_RIG__THETA_REST_DEG 84  /* deg: rig.theta_rest_deg */
-#define HELI_KV_RIG__ENC_COUNTS_P 85  /* counts/rev: rig.enc_counts_p */
-#define HELI_KV_RIG__ENC_COUNTS_Y 86  /* counts/rev: rig.enc_counts_y */
-#define HELI_KV_RIG__ENC_SIGN_P 87  /* 1: rig.enc_sign_p */
-#define HELI_KV_RIG__ENC_SIGN_Y 88  /* 1: rig.enc_sign_y */
-#define HELI_KV_RIG__VEL_FILTER_WC 89  /* rad/s: rig.vel_filter_wc */
-#define HELI_KV_RIG__VEL_FILTER_ZETA 90  /* 1: rig.vel_filter_zeta */
-#define HELI_KV_RIG__UDP_PORT 91  /* 1: rig.udp_port */
-#define HELI_KV_RIG__UDP_TIMEOUT_MS 92  /* ms: rig.udp_timeout_ms */
-#define HELI_KV_RIG__UDP_MAX_LOST 93  /* 1: rig.udp_max_lost */
-#define HELI_KV_RIG__MAX_OVERRUN_STREAK 94  /* 1: rig.max_overrun_streak */
-#define HELI_KV_RIG__LOCK_MEMORY 95  /* 1: rig.lock_memory */
-#define HELI_KV_RIG__REALTIME 96  /* 1: rig.realtime */
-#define HELI_KV_RIG__ESTIMATOR 97  /* enum: rig.estimator */
-#define HELI_KV_ESTIMATOR__Q_ACC 98  /* (rad/s^2)^2/Hz: estimator.q_acc */
-#define HELI_KV_ESTIMATOR__Q_DIST 99  /* (rad/s^3)^2/Hz: estimator.q_dist */
-#define HELI_KV_ESTIMATOR__SUBSTEPS 100  /* 1: estimator.substeps */
-#define HELI_KV_ESTIMATOR__INNOV_LIMIT_COUNTS 101  /* counts: estimator.innov_limit_counts */
-#define HELI_KV_ESTIMATOR__INNOV_PERIODS 102  /* 1: estimator.innov_periods */
+#define HELI_KV_SIM__INTEGRATOR 78  /* enum: sim.integrator */
+#define HELI_KV_SIM__RTOL 79  /* 1: sim.rtol */
+#define HELI_KV_SIM__ATOL 80  /* 1: sim.atol */
+#define HELI_KV_RIG__SAMPLE_RATE_HZ 81  /* Hz: rig.sample_rate_hz */
+#define HELI_KV_RIG__RUN_TIME_S 82  /* s: rig.run_time_s */
+#define HELI_KV_RIG__BACKEND 83  /* enum: rig.backend */
+#define HELI_KV_RIG__THETA_LIMIT_DEG 84  /* deg: rig.theta_limit_deg */
+#define HELI_KV_RIG__PSI_LIMIT_DEG 85  /* deg: rig.psi_limit_deg */
+#define HELI_KV_RIG__RATE_LIMIT_DEG_S 86  /* deg/s: rig.rate_limit_deg_s */
+#define HELI_KV_RIG__THETA_REST_DEG 87  /* deg: rig.theta_rest_deg */
+#define HELI_KV_RIG__ENC_COUNTS_P 88  /* counts/rev: rig.enc_counts_p */
+#define HELI_KV_RIG__ENC_COUNTS_Y 89  /* counts/rev: rig.enc_counts_y */
+#define HELI_KV_RIG__ENC_SIGN_P 90  /* 1: rig.enc_sign_p */
+#define HELI_KV_RIG__ENC_SIGN_Y 91  /* 1: rig.enc_sign_y */
+#define HELI_KV_RIG__VEL_FILTER_WC 92  /* rad/s: rig.vel_filter_wc */
+#define HELI_KV_RIG__VEL_FILTER_ZETA 93  /* 1: rig.vel_filter_zeta */
+#define HELI_KV_RIG__UDP_PORT 94  /* 1: rig.udp_port */
+#define HELI_KV_RIG__UDP_TIMEOUT_MS 95  /* ms: rig.udp_timeout_ms */
+#define HELI_KV_RIG__UDP_MAX_LOST 96  /* 1: rig.udp_max_lost */
+#define HELI_KV_RIG__MAX_OVERRUN_STREAK 97  /* 1: rig.max_overrun_streak */
+#define HELI_KV_RIG__LOCK_MEMORY 98  /* 1: rig.lock_memory */
+#define HELI_KV_RIG__REALTIME 99  /* 1: rig.realtime */
+#define HELI_KV_RIG__ESTIMATOR 100  /* enum: rig.estimator */
+#define HELI_KV_ESTIMATOR__Q_ACC 101  /* (rad/s^2)^2/Hz: estimator.q_acc */
+#define HELI_KV_ESTIMATOR__Q_DIST 102  /* (rad/s^3)^2/Hz: estimator.q_dist */
+#define HELI_KV_ESTIMATOR__SUBSTEPS 103  /* 1: estimator.substeps */
+#define HELI_KV_ESTIMATOR__INNOV_LIMIT_COUNTS 104  /* counts: estimator.innov_limit_counts */
+#define HELI_KV_ESTIMATOR__INNOV_PERIODS 105  /* 1: estimator.innov_periods */
 
 #define HELI_PSI_KIND_TP_OVER 0
 #define HELI_PSI_KIND_INVERSE 1
@@ -562,7 +565,7 @@
 /* work array sizes: heli_velfilt_coeffs_SZ_ARG/RES/IW/W in heli_velfilt.h */
 
 /* heli_scenario_vectors: a scenario's parameter vectors and X(0) from its values (models/scenario.py to_vectors)
- *   arg[0] kv[103] (KV): scenario values (models/scenario.py KV)
+ *   arg[0] kv[106] (KV): scenario values (models/scenario.py KV)
  *   res[0] refp[6] (REFP): reference parameters
  *   res[1] pc[30] (PC): controller parameters
  *   res[2] pp[14] (PP): plant parameters
@@ -571,7 +574,7 @@
 #define HELI_SCENARIO_VECTORS_N_IN 1
 #define HELI_SCENARIO_VECTORS_N_OUT 4
 #define HELI_SCENARIO_VECTORS_IN_KV 0
-#define HELI_SCENARIO_VECTORS_SIZE_IN_KV 103
+#define HELI_SCENARIO_VECTORS_SIZE_IN_KV 106
 #define HELI_SCENARIO_VECTORS_OUT_REFP 0
 #define HELI_SCENARIO_VECTORS_SIZE_OUT_REFP 6
 #define HELI_SCENARIO_VECTORS_OUT_PC 1
@@ -687,6 +690,54 @@
 #define HELI_KF_PREDICT_SIZE_OUT_XH_NEXT 6
 /* work array sizes: heli_kf_predict_SZ_ARG/RES/IW/W in heli_kf.h */
 
+/* heli_cl_rodas5p: one RODAS5P step (linearly implicit, order 5, embedded order 4) of the continuous closed loop, LU of I/(gamma h) - J inside (models/rosenbrock.py)
+ *   arg[0] t[1] (s): time
+ *   arg[1] h[1] (s): step
+ *   arg[2] x[11] (X): closed-loop state [z, est]
+ *   arg[3] f0[11] (X): dX/dt at (t, x)
+ *   arg[4] refp[6] (REFP): reference parameters
+ *   arg[5] pc[30] (PC): controller parameters
+ *   arg[6] pp[14] (PP): plant parameters
+ *   res[0] x_next[11] (X): X at t + h (order 5)
+ *   res[1] err[11] (X): x_next minus the embedded order-4 solution
+ *   res[2] f_next[11] (X): dX/dt at (t + h, x_next), regime of the step's start
+ *   res[3] dense0[11] (X): dense-output vector K_0 (models/rosenbrock.py Tableau)
+ *   res[4] dense1[11] (X): dense-output vector K_1 (models/rosenbrock.py Tableau)
+ *   res[5] dense2[11] (X): dense-output vector K_2 (models/rosenbrock.py Tableau)
+ *   res[6] pivot[1] (1): smallest LU pivot relative to its row of I/(gamma h) - J
+ */
+#define HELI_CL_RODAS5P_N_IN 7
+#define HELI_CL_RODAS5P_N_OUT 7
+#define HELI_CL_RODAS5P_IN_T 0
+#define HELI_CL_RODAS5P_SIZE_IN_T 1
+#define HELI_CL_RODAS5P_IN_H 1
+#define HELI_CL_RODAS5P_SIZE_IN_H 1
+#define HELI_CL_RODAS5P_IN_X 2
+#define HELI_CL_RODAS5P_SIZE_IN_X 11
+#define HELI_CL_RODAS5P_IN_F0 3
+#define HELI_CL_RODAS5P_SIZE_IN_F0 11
+#define HELI_CL_RODAS5P_IN_REFP 4
+#define HELI_CL_RODAS5P_SIZE_IN_REFP 6
+#define HELI_CL_RODAS5P_IN_PC 5
+#define HELI_CL_RODAS5P_SIZE_IN_PC 30
+#define HELI_CL_RODAS5P_IN_PP 6
+#define HELI_CL_RODAS5P_SIZE_IN_PP 14
+#define HELI_CL_RODAS5P_OUT_X_NEXT 0
+#define HELI_CL_RODAS5P_SIZE_OUT_X_NEXT 11
+#define HELI_CL_RODAS5P_OUT_ERR 1
+#define HELI_CL_RODAS5P_SIZE_OUT_ERR 11
+#define HELI_CL_RODAS5P_OUT_F_NEXT 2
+#define HELI_CL_RODAS5P_SIZE_OUT_F_NEXT 11
+#define HELI_CL_RODAS5P_OUT_DENSE0 3
+#define HELI_CL_RODAS5P_SIZE_OUT_DENSE0 11
+#define HELI_CL_RODAS5P_OUT_DENSE1 4
+#define HELI_CL_RODAS5P_SIZE_OUT_DENSE1 11
+#define HELI_CL_RODAS5P_OUT_DENSE2 5
+#define HELI_CL_RODAS5P_SIZE_OUT_DENSE2 11
+#define HELI_CL_RODAS5P_OUT_PIVOT 6
+#define HELI_CL_RODAS5P_SIZE_OUT_PIVOT 1
+/* work array sizes: heli_cl_rodas5p_SZ_ARG/RES/IW/W in heli_ros.h */
+
 /* Trajectory CSV header (models/signals.py CSV), SI units; rows by heli_csv_fill (heli_api.h). */
 #define HELI_NCSV 36
 #define HELI_CSV_HEADER "t,theta,theta_dot,psi,psi_dot,theta_ref,psi_ref,x1,x2,x3,x4,sigma1,sigma2,h1,h2,h1_dot,h2_dot,psi_t,psi_t_dot,ubar_p,ubar_y,u_p,u_y,hu_p,hu_y,V_cmd_p,V_cmd_y,V_p,V_y,phi1_0,phi1_1,phi1_2,phi2_0,phi2_1,rho1,rho2"
@@ -728,8 +779,8 @@
 #define HELI_CSV_COL_RHO2 35
 
 /* Hash of the layout above: the harness checks it at build time and start-up. */
-#define HELI_LAYOUT_HASH "0833fc068762eeed285327bc5ce3067fbe689a595f24c3ddd42132aa12121944"
-#define HELI_LAYOUT_HASH32 0x0833fc06u
+#define HELI_LAYOUT_HASH "f07c253238516e5d66d634f53a27f911d7e436a68a23e07898ce56c95cca4511"
+#define HELI_LAYOUT_HASH32 0xf07c2532u
 #define HELI_CASADI_VERSION "3.8.2"
 #define HELI_SYMPY_VERSION "1.14.0"
 

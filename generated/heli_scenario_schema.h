@@ -28,7 +28,7 @@ typedef struct {
 } heli_key;
 
 #define HELI_SCENARIO_SCHEMA_ID "heli-scenario/1"
-#define HELI_SCENARIO_NKEYS 78
+#define HELI_SCENARIO_NKEYS 81
 
 #define HELI_KEY_SCHEMA 0
 #define HELI_KEY_NAME 1
@@ -83,31 +83,34 @@ typedef struct {
 #define HELI_KEY_SIM_DT 50
 #define HELI_KEY_SIM_MODE 51
 #define HELI_KEY_SIM_DECIMATE 52
-#define HELI_KEY_RIG_SAMPLE_RATE_HZ 53
-#define HELI_KEY_RIG_RUN_TIME_S 54
-#define HELI_KEY_RIG_BACKEND 55
-#define HELI_KEY_RIG_THETA_LIMIT_DEG 56
-#define HELI_KEY_RIG_PSI_LIMIT_DEG 57
-#define HELI_KEY_RIG_RATE_LIMIT_DEG_S 58
-#define HELI_KEY_RIG_THETA_REST_DEG 59
-#define HELI_KEY_RIG_ENC_COUNTS_P 60
-#define HELI_KEY_RIG_ENC_COUNTS_Y 61
-#define HELI_KEY_RIG_ENC_SIGN_P 62
-#define HELI_KEY_RIG_ENC_SIGN_Y 63
-#define HELI_KEY_RIG_VEL_FILTER_WC 64
-#define HELI_KEY_RIG_VEL_FILTER_ZETA 65
-#define HELI_KEY_RIG_UDP_PORT 66
-#define HELI_KEY_RIG_UDP_TIMEOUT_MS 67
-#define HELI_KEY_RIG_UDP_MAX_LOST 68
-#define HELI_KEY_RIG_MAX_OVERRUN_STREAK 69
-#define HELI_KEY_RIG_LOCK_MEMORY 70
-#define HELI_KEY_RIG_REALTIME 71
-#define HELI_KEY_RIG_ESTIMATOR 72
-#define HELI_KEY_ESTIMATOR_Q_ACC 73
-#define HELI_KEY_ESTIMATOR_Q_DIST 74
-#define HELI_KEY_ESTIMATOR_SUBSTEPS 75
-#define HELI_KEY_ESTIMATOR_INNOV_LIMIT_COUNTS 76
-#define HELI_KEY_ESTIMATOR_INNOV_PERIODS 77
+#define HELI_KEY_SIM_INTEGRATOR 53
+#define HELI_KEY_SIM_RTOL 54
+#define HELI_KEY_SIM_ATOL 55
+#define HELI_KEY_RIG_SAMPLE_RATE_HZ 56
+#define HELI_KEY_RIG_RUN_TIME_S 57
+#define HELI_KEY_RIG_BACKEND 58
+#define HELI_KEY_RIG_THETA_LIMIT_DEG 59
+#define HELI_KEY_RIG_PSI_LIMIT_DEG 60
+#define HELI_KEY_RIG_RATE_LIMIT_DEG_S 61
+#define HELI_KEY_RIG_THETA_REST_DEG 62
+#define HELI_KEY_RIG_ENC_COUNTS_P 63
+#define HELI_KEY_RIG_ENC_COUNTS_Y 64
+#define HELI_KEY_RIG_ENC_SIGN_P 65
+#define HELI_KEY_RIG_ENC_SIGN_Y 66
+#define HELI_KEY_RIG_VEL_FILTER_WC 67
+#define HELI_KEY_RIG_VEL_FILTER_ZETA 68
+#define HELI_KEY_RIG_UDP_PORT 69
+#define HELI_KEY_RIG_UDP_TIMEOUT_MS 70
+#define HELI_KEY_RIG_UDP_MAX_LOST 71
+#define HELI_KEY_RIG_MAX_OVERRUN_STREAK 72
+#define HELI_KEY_RIG_LOCK_MEMORY 73
+#define HELI_KEY_RIG_REALTIME 74
+#define HELI_KEY_RIG_ESTIMATOR 75
+#define HELI_KEY_ESTIMATOR_Q_ACC 76
+#define HELI_KEY_ESTIMATOR_Q_DIST 77
+#define HELI_KEY_ESTIMATOR_SUBSTEPS 78
+#define HELI_KEY_ESTIMATOR_INNOV_LIMIT_COUNTS 79
+#define HELI_KEY_ESTIMATOR_INNOV_PERIODS 80
 
 static const heli_key heli_scenario_schema[HELI_SCENARIO_NKEYS] = {
   {"schema", HELI_KEY_ENUM, 1, -HUGE_VAL, HUGE_VAL, 0, 0, "heli-scenario/1", {0.0}, "", "format identifier", 0, -1},
@@ -163,31 +166,34 @@ static const heli_key heli_scenario_schema[HELI_SCENARIO_NKEYS] = {
   {"sim.dt", HELI_KEY_NUMBER, 1, 0.0, 0.01, 1, 0, "", {0.0}, "s", "integration step (continuous mode) or plant sub-step (sampled)", 75, -1},
   {"sim.mode", HELI_KEY_ENUM, 0, -HUGE_VAL, HUGE_VAL, 0, 0, "continuous|sampled|=continuous", {0.0}, "", "continuous (controller in every RK4 stage) or sampled (ZOH)", 76, -1},
   {"sim.decimate", HELI_KEY_INTEGER, 0, 1.0, 1000000000.0, 0, 0, "", {10.0}, "1", "write every n-th step to the CSV", 77, -1},
-  {"rig.sample_rate_hz", HELI_KEY_NUMBER, 0, 10.0, 100000.0, 0, 0, "", {1000.0}, "Hz", "controller sample rate", 78, -1},
-  {"rig.run_time_s", HELI_KEY_NUMBER, 0, 0.0, 3600.0, 1, 0, "", {30.0}, "s", "rig loop stops (safely) after this time", 79, -1},
-  {"rig.backend", HELI_KEY_ENUM, 0, -HUGE_VAL, HUGE_VAL, 0, 0, "sim|udp|quanser|=sim", {0.0}, "", "I/O backend of the rig loop", 80, -1},
-  {"rig.theta_limit_deg", HELI_KEY_NUMBER, 0, 0.0, 90.0, 1, 0, "", {60.0}, "deg", "safe stop if |pitch| exceeds this", 81, -1},
-  {"rig.psi_limit_deg", HELI_KEY_NUMBER, 0, 0.0, 3600.0, 1, 0, "", {180.0}, "deg", "safe stop if |yaw| exceeds this", 82, -1},
-  {"rig.rate_limit_deg_s", HELI_KEY_NUMBER, 0, 0.0, 100000.0, 1, 0, "", {400.0}, "deg/s", "safe stop if a rate exceeds this", 83, -1},
-  {"rig.theta_rest_deg", HELI_KEY_NUMBER, 0, -90.0, 90.0, 0, 0, "", {-40.5}, "deg", "pitch angle at encoder zero (nose resting down)", 84, -1},
-  {"rig.enc_counts_p", HELI_KEY_NUMBER, 0, 0.0, 1000000000.0, 1, 0, "", {4096.0}, "counts/rev", "pitch encoder resolution", 85, -1},
-  {"rig.enc_counts_y", HELI_KEY_NUMBER, 0, 0.0, 1000000000.0, 1, 0, "", {8192.0}, "counts/rev", "yaw encoder resolution", 86, -1},
-  {"rig.enc_sign_p", HELI_KEY_NUMBER, 0, -1.0, 1.0, 0, 0, "", {-1.0}, "1", "pitch encoder sign (+1 or -1)", 87, -1},
-  {"rig.enc_sign_y", HELI_KEY_NUMBER, 0, -1.0, 1.0, 0, 0, "", {1.0}, "1", "yaw encoder sign (+1 or -1)", 88, -1},
-  {"rig.vel_filter_wc", HELI_KEY_NUMBER, 0, 0.0, 100000.0, 1, 0, "", {125.66370614359172}, "rad/s", "velocity filter cut-off", 89, -1},
-  {"rig.vel_filter_zeta", HELI_KEY_NUMBER, 0, 0.0, 10.0, 1, 0, "", {0.85}, "1", "velocity filter damping", 90, -1},
-  {"rig.udp_port", HELI_KEY_INTEGER, 0, 1024.0, 65535.0, 0, 0, "", {47555.0}, "1", "UDP plant server port on 127.0.0.1", 91, -1},
-  {"rig.udp_timeout_ms", HELI_KEY_NUMBER, 0, 0.0, 1000.0, 1, 0, "", {5.0}, "ms", "receive timeout of one UDP reply", 92, -1},
-  {"rig.udp_max_lost", HELI_KEY_INTEGER, 0, 1.0, 1000.0, 0, 0, "", {5.0}, "1", "lost/late packets in a row before a safe stop", 93, -1},
-  {"rig.max_overrun_streak", HELI_KEY_INTEGER, 0, 1.0, 100000.0, 0, 0, "", {10.0}, "1", "missed deadlines in a row before a safe stop", 94, -1},
-  {"rig.lock_memory", HELI_KEY_BOOL, 0, -HUGE_VAL, HUGE_VAL, 0, 0, "", {1.0}, "", "mlockall before the loop (if permitted)", 95, -1},
-  {"rig.realtime", HELI_KEY_BOOL, 0, -HUGE_VAL, HUGE_VAL, 0, 0, "", {1.0}, "", "SCHED_FIFO (if permitted)", 96, -1},
-  {"rig.estimator", HELI_KEY_ENUM, 0, -HUGE_VAL, HUGE_VAL, 0, 0, "filter|kalman|=filter", {0.0}, "", "what the law sees: filter = encoder angles + the velocity filter (today's rig), kalman = the model-based estimator (models/estimator.py)", 97, -1},
-  {"estimator.q_acc", HELI_KEY_NUMBER, 0, 0.0, 1000.0, 1, 0, "", {1e-06}, "(rad/s^2)^2/Hz", "kalman: white acceleration noise density on theta_ddot, psi_ddot (larger: faster, noisier rates)", 98, -1},
-  {"estimator.q_dist", HELI_KEY_NUMBER, 0, 0.0, 1000000.0, 1, 0, "", {0.0001}, "(rad/s^3)^2/Hz", "kalman: random-walk density of the acceleration disturbances d_p, d_y (larger: model error absorbed faster)", 99, -1},
-  {"estimator.substeps", HELI_KEY_INTEGER, 0, 1.0, 4.0, 0, 0, "", {2.0}, "1", "kalman: RK4 sub-steps of the prediction per sample period", 100, -1},
-  {"estimator.innov_limit_counts", HELI_KEY_NUMBER, 0, 1.0, 1000000.0, 0, 0, "", {4.0}, "counts", "kalman, SAFETY: an innovation |measured - predicted angle| above this many counts of that axis's encoder, estimator.innov_periods periods in a row, is a safe stop (cause estimator_innovation)", 101, -1},
-  {"estimator.innov_periods", HELI_KEY_INTEGER, 0, 1.0, 100000.0, 0, 0, "", {20.0}, "1", "kalman, SAFETY: periods in a row beyond estimator.innov_limit_counts before that safe stop", 102, -1},
+  {"sim.integrator", HELI_KEY_ENUM, 0, -HUGE_VAL, HUGE_VAL, 0, 0, "rk4|rodas5p|=rk4", {0.0}, "", "continuous mode: rk4 (fixed step sim.dt, the bit-exact path) or rodas5p (variable-step linearly implicit, sim.rtol/sim.atol; sim.dt then only sets the output grid)", 78, -1},
+  {"sim.rtol", HELI_KEY_NUMBER, 0, 1e-14, 0.1, 0, 0, "", {1e-08}, "1", "rodas5p: relative tolerance of the local error estimate", 79, -1},
+  {"sim.atol", HELI_KEY_NUMBER, 0, 1e-16, 1.0, 0, 0, "", {1e-10}, "1", "rodas5p: absolute tolerance (SI units of each state)", 80, -1},
+  {"rig.sample_rate_hz", HELI_KEY_NUMBER, 0, 10.0, 100000.0, 0, 0, "", {1000.0}, "Hz", "controller sample rate", 81, -1},
+  {"rig.run_time_s", HELI_KEY_NUMBER, 0, 0.0, 3600.0, 1, 0, "", {30.0}, "s", "rig loop stops (safely) after this time", 82, -1},
+  {"rig.backend", HELI_KEY_ENUM, 0, -HUGE_VAL, HUGE_VAL, 0, 0, "sim|udp|quanser|=sim", {0.0}, "", "I/O backend of the rig loop", 83, -1},
+  {"rig.theta_limit_deg", HELI_KEY_NUMBER, 0, 0.0, 90.0, 1, 0, "", {60.0}, "deg", "safe stop if |pitch| exceeds this", 84, -1},
+  {"rig.psi_limit_deg", HELI_KEY_NUMBER, 0, 0.0, 3600.0, 1, 0, "", {180.0}, "deg", "safe stop if |yaw| exceeds this", 85, -1},
+  {"rig.rate_limit_deg_s", HELI_KEY_NUMBER, 0, 0.0, 100000.0, 1, 0, "", {400.0}, "deg/s", "safe stop if a rate exceeds this", 86, -1},
+  {"rig.theta_rest_deg", HELI_KEY_NUMBER, 0, -90.0, 90.0, 0, 0, "", {-40.5}, "deg", "pitch angle at encoder zero (nose resting down)", 87, -1},
+  {"rig.enc_counts_p", HELI_KEY_NUMBER, 0, 0.0, 1000000000.0, 1, 0, "", {4096.0}, "counts/rev", "pitch encoder resolution", 88, -1},
+  {"rig.enc_counts_y", HELI_KEY_NUMBER, 0, 0.0, 1000000000.0, 1, 0, "", {8192.0}, "counts/rev", "yaw encoder resolution", 89, -1},
+  {"rig.enc_sign_p", HELI_KEY_NUMBER, 0, -1.0, 1.0, 0, 0, "", {-1.0}, "1", "pitch encoder sign (+1 or -1)", 90, -1},
+  {"rig.enc_sign_y", HELI_KEY_NUMBER, 0, -1.0, 1.0, 0, 0, "", {1.0}, "1", "yaw encoder sign (+1 or -1)", 91, -1},
+  {"rig.vel_filter_wc", HELI_KEY_NUMBER, 0, 0.0, 100000.0, 1, 0, "", {125.66370614359172}, "rad/s", "velocity filter cut-off", 92, -1},
+  {"rig.vel_filter_zeta", HELI_KEY_NUMBER, 0, 0.0, 10.0, 1, 0, "", {0.85}, "1", "velocity filter damping", 93, -1},
+  {"rig.udp_port", HELI_KEY_INTEGER, 0, 1024.0, 65535.0, 0, 0, "", {47555.0}, "1", "UDP plant server port on 127.0.0.1", 94, -1},
+  {"rig.udp_timeout_ms", HELI_KEY_NUMBER, 0, 0.0, 1000.0, 1, 0, "", {5.0}, "ms", "receive timeout of one UDP reply", 95, -1},
+  {"rig.udp_max_lost", HELI_KEY_INTEGER, 0, 1.0, 1000.0, 0, 0, "", {5.0}, "1", "lost/late packets in a row before a safe stop", 96, -1},
+  {"rig.max_overrun_streak", HELI_KEY_INTEGER, 0, 1.0, 100000.0, 0, 0, "", {10.0}, "1", "missed deadlines in a row before a safe stop", 97, -1},
+  {"rig.lock_memory", HELI_KEY_BOOL, 0, -HUGE_VAL, HUGE_VAL, 0, 0, "", {1.0}, "", "mlockall before the loop (if permitted)", 98, -1},
+  {"rig.realtime", HELI_KEY_BOOL, 0, -HUGE_VAL, HUGE_VAL, 0, 0, "", {1.0}, "", "SCHED_FIFO (if permitted)", 99, -1},
+  {"rig.estimator", HELI_KEY_ENUM, 0, -HUGE_VAL, HUGE_VAL, 0, 0, "filter|kalman|=filter", {0.0}, "", "what the law sees: filter = encoder angles + the velocity filter (today's rig), kalman = the model-based estimator (models/estimator.py)", 100, -1},
+  {"estimator.q_acc", HELI_KEY_NUMBER, 0, 0.0, 1000.0, 1, 0, "", {1e-06}, "(rad/s^2)^2/Hz", "kalman: white acceleration noise density on theta_ddot, psi_ddot (larger: faster, noisier rates)", 101, -1},
+  {"estimator.q_dist", HELI_KEY_NUMBER, 0, 0.0, 1000000.0, 1, 0, "", {0.0001}, "(rad/s^3)^2/Hz", "kalman: random-walk density of the acceleration disturbances d_p, d_y (larger: model error absorbed faster)", 102, -1},
+  {"estimator.substeps", HELI_KEY_INTEGER, 0, 1.0, 4.0, 0, 0, "", {2.0}, "1", "kalman: RK4 sub-steps of the prediction per sample period", 103, -1},
+  {"estimator.innov_limit_counts", HELI_KEY_NUMBER, 0, 1.0, 1000000.0, 0, 0, "", {4.0}, "counts", "kalman, SAFETY: an innovation |measured - predicted angle| above this many counts of that axis's encoder, estimator.innov_periods periods in a row, is a safe stop (cause estimator_innovation)", 104, -1},
+  {"estimator.innov_periods", HELI_KEY_INTEGER, 0, 1.0, 100000.0, 0, 0, "", {20.0}, "1", "kalman, SAFETY: periods in a row beyond estimator.innov_limit_counts before that safe stop", 105, -1},
 };
 
 #endif /* HELI_SCENARIO_SCHEMA_H */

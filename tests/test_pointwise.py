@@ -169,6 +169,8 @@ def make_points(name, n, seed=SEED):
     gen = {
         "t": lambda: _times(rng, pc),
         "dt": lambda: 10.0 ** rng.uniform(-5, -2, n),
+        "h": lambda: 10.0 ** rng.uniform(-6, -2, n),  # a RODAS5P step, an estimator sub-step
+        "f0": lambda: rng.uniform(-50, 50, (n, signals.X.size)),
         "T": lambda: period,
         "period": lambda: period,
         "z": lambda: z,
@@ -198,7 +200,6 @@ def make_points(name, n, seed=SEED):
         "xh": lambda: np.column_stack([z, rng.uniform(-50, 50, (n, 2))]),
         "y": lambda: np.column_stack([rng.uniform(-1.5, 1.5, n), rng.uniform(-7, 7, n)]),
         "l": lambda: rng.uniform(-2, 2, (n, signals.KL.size)) * 10.0 ** rng.uniform(-3, 1, (n, 1)),
-        "h": lambda: 10.0 ** rng.uniform(-5, -2, n),
     }
     if name == "heli_kf_riccati":
         kfp = _kf_riccati_points(rng, pp, n)
