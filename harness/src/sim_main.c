@@ -612,220 +612,211 @@ static int parse_double(const char *s, double *out) {
   return (end != s && *end == '\0' && errno == 0 && isfinite(*out)) ? 0 : -1;
 }
 
-int main(int argc, char **argv) {
-  const char *scen = NULL, *outpath = "-", *mode = NULL;
-  double t_end = -1.0, rate = -1.0, limit_at = -1.0, check_seconds = -1.0;
-  long decimate = 0;
-  int integrator = -1, want_stats = 0;
-  int dump = 0, i, rc, rig_mode = 0, want_limit = 0, sensing = HELI_LIMIT_SENSING_FILTER, allow_unsafe = 0;
-  heli_rig_sim_opts ro = {0.0, 0, 1ULL};
-  static heli_scenario sc;
-  static heli_law law;
-  char err[512];
-  heli_plan plan;
-  FILE *out;
+/* Command-line options of heli_sim (defaults: the scenario's). */
+typedef struct {
+  const char *scen, *outpath, *mode;
+  double t_end, rate, limit_at, check_seconds; /* <= 0 / < 0: not given */
+  long decimate;                               /* 0: not given */
+  int integrator;                              /* -1: not given */
+  int want_stats, dump, want_limit, sensing, allow_unsafe;
+  heli_rig_sim_opts ro;
+} sim_args;
 
+static int usage_error(void) {
+  fputs(usage_text, stderr);
+  return EXIT_USAGE;
+}
+
+/* Parse argv into a; -1 to go on, else the exit status (0 after --help). */
+static int parse_args(int argc, char **argv, sim_args *a) {
+  static const heli_rig_sim_opts ro0 = {0.0, 0, 1ULL};
+  int i;
+  memset(a, 0, sizeof *a);
+  a->outpath = "-";
+  a->t_end = a->rate = a->limit_at = a->check_seconds = -1.0;
+  a->integrator = -1;
+  a->sensing = HELI_LIMIT_SENSING_FILTER;
+  a->ro = ro0;
   for (i = 1; i < argc; ++i) {
-    const char *a = argv[i];
-    if (strcmp(a, "--help") == 0 || strcmp(a, "-h") == 0) {
+    const char *opt = argv[i];
+    if (strcmp(opt, "--help") == 0 || strcmp(opt, "-h") == 0) {
       fputs(usage_text, stdout);
       return 0;
-    } else if (strcmp(a, "-o") == 0 || strcmp(a, "--output") == 0) {
-      if (++i >= argc) goto usage;
-      outpath = argv[i];
-    } else if (strcmp(a, "--decimate") == 0) {
+    } else if (strcmp(opt, "-o") == 0 || strcmp(opt, "--output") == 0) {
+      if (++i >= argc) return usage_error();
+      a->outpath = argv[i];
+    } else if (strcmp(opt, "--decimate") == 0) {
       char *end;
-      if (++i >= argc) goto usage;
+      if (++i >= argc) return usage_error();
       errno = 0;
-      decimate = strtol(argv[i], &end, 10);
-      if (end == argv[i] || *end || errno || decimate < 1) {
+      a->decimate = strtol(argv[i], &end, 10);
+      if (end == argv[i] || *end || errno || a->decimate < 1) {
         fprintf(stderr, "heli_sim: --decimate: expected a positive integer, got '%s'\n", argv[i]);
         return EXIT_USAGE;
       }
-    } else if (strcmp(a, "--t-end") == 0) {
+    } else if (strcmp(opt, "--t-end") == 0) {
       const heli_key *k = &heli_scenario_schema[HELI_KEY_SIM_T_END];
-      if (++i >= argc) goto usage;
-      if (parse_double(argv[i], &t_end) != 0 || !(t_end > k->lo) || t_end > k->hi) {
+      if (++i >= argc) return usage_error();
+      if (parse_double(argv[i], &a->t_end) != 0 || !(a->t_end > k->lo) || a->t_end > k->hi) {
         fprintf(stderr, "heli_sim: --t-end: expected a number in (%g, %g], got '%s'\n", k->lo, k->hi, argv[i]);
         return EXIT_USAGE;
       }
-    } else if (strcmp(a, "--mode") == 0) {
-      if (++i >= argc) goto usage;
-      mode = argv[i];
-      if (strcmp(mode, "continuous") != 0 && strcmp(mode, "sampled") != 0 && strcmp(mode, "rig") != 0) {
-        fprintf(stderr, "heli_sim: --mode: expected continuous, sampled or rig, got '%s'\n", mode);
+    } else if (strcmp(opt, "--mode") == 0) {
+      if (++i >= argc) return usage_error();
+      a->mode = argv[i];
+      if (strcmp(a->mode, "continuous") != 0 && strcmp(a->mode, "sampled") != 0 && strcmp(a->mode, "rig") != 0) {
+        fprintf(stderr, "heli_sim: --mode: expected continuous, sampled or rig, got '%s'\n", a->mode);
         return EXIT_USAGE;
       }
-    } else if (strcmp(a, "--noise-counts") == 0) {
-      if (++i >= argc) goto usage;
-      if (parse_double(argv[i], &ro.noise_counts) != 0 || ro.noise_counts < 0.0 || ro.noise_counts > 1e6) {
+    } else if (strcmp(opt, "--noise-counts") == 0) {
+      if (++i >= argc) return usage_error();
+      if (parse_double(argv[i], &a->ro.noise_counts) != 0 || a->ro.noise_counts < 0.0 || a->ro.noise_counts > 1e6) {
         fprintf(stderr, "heli_sim: --noise-counts: expected a standard deviation in counts >= 0, got '%s'\n", argv[i]);
         return EXIT_USAGE;
       }
-    } else if (strcmp(a, "--delay") == 0) {
-      if (++i >= argc) goto usage;
+    } else if (strcmp(opt, "--delay") == 0) {
+      if (++i >= argc) return usage_error();
       if (strcmp(argv[i], "0") != 0 && strcmp(argv[i], "1") != 0) {
         fprintf(stderr, "heli_sim: --delay: expected 0 or 1 (samples), got '%s'\n", argv[i]);
         return EXIT_USAGE;
       }
-      ro.delay = argv[i][0] == '1';
-    } else if (strcmp(a, "--seed") == 0) {
+      a->ro.delay = argv[i][0] == '1';
+    } else if (strcmp(opt, "--seed") == 0) {
       char *end;
       unsigned long long v;
-      if (++i >= argc) goto usage;
+      if (++i >= argc) return usage_error();
       errno = 0;
       v = strtoull(argv[i], &end, 10);
       if (end == argv[i] || *end || errno || argv[i][0] == '-') {
         fprintf(stderr, "heli_sim: --seed: expected a non-negative integer, got '%s'\n", argv[i]);
         return EXIT_USAGE;
       }
-      ro.seed = v;
-    } else if (strcmp(a, "--allow-unsafe-gain") == 0) {
-      allow_unsafe = 1;
-    } else if (strcmp(a, "--limit") == 0) {
-      want_limit = 1;
-    } else if (strcmp(a, "--limit-at") == 0) {
-      if (++i >= argc) goto usage;
-      if (parse_double(argv[i], &limit_at) != 0 || limit_at < 0.0) {
+      a->ro.seed = v;
+    } else if (strcmp(opt, "--allow-unsafe-gain") == 0) {
+      a->allow_unsafe = 1;
+    } else if (strcmp(opt, "--limit") == 0) {
+      a->want_limit = 1;
+    } else if (strcmp(opt, "--limit-at") == 0) {
+      if (++i >= argc) return usage_error();
+      if (parse_double(argv[i], &a->limit_at) != 0 || a->limit_at < 0.0) {
         fprintf(stderr, "heli_sim: --limit-at: expected a freeze time >= 0, got '%s'\n", argv[i]);
         return EXIT_USAGE;
       }
-    } else if (strcmp(a, "--sensing") == 0) {
-      if (++i >= argc) goto usage;
-      if (strcmp(argv[i], "filter") == 0) sensing = HELI_LIMIT_SENSING_FILTER;
-      else if (strcmp(argv[i], "ideal") == 0) sensing = HELI_LIMIT_SENSING_IDEAL;
+    } else if (strcmp(opt, "--sensing") == 0) {
+      if (++i >= argc) return usage_error();
+      if (strcmp(argv[i], "filter") == 0) a->sensing = HELI_LIMIT_SENSING_FILTER;
+      else if (strcmp(argv[i], "ideal") == 0) a->sensing = HELI_LIMIT_SENSING_IDEAL;
       else {
         fprintf(stderr, "heli_sim: --sensing: expected filter or ideal, got '%s'\n", argv[i]);
         return EXIT_USAGE;
       }
-    } else if (strcmp(a, "--rate") == 0) {
-      if (++i >= argc) goto usage;
-      if (parse_double(argv[i], &rate) != 0 || rate <= 0.0 || rate > 1e6) {
+    } else if (strcmp(opt, "--rate") == 0) {
+      if (++i >= argc) return usage_error();
+      if (parse_double(argv[i], &a->rate) != 0 || a->rate <= 0.0 || a->rate > 1e6) {
         fprintf(stderr, "heli_sim: --rate: expected a sample rate in Hz in (0, 1e6], got '%s'\n", argv[i]);
         return EXIT_USAGE;
       }
-    } else if (strcmp(a, "--gain-check-seconds") == 0) {
-      if (++i >= argc) goto usage;
-      if (parse_double(argv[i], &check_seconds) != 0 || check_seconds <= 0.0 || check_seconds > HELI_LIMIT_MAX_SECONDS) {
+    } else if (strcmp(opt, "--gain-check-seconds") == 0) {
+      if (++i >= argc) return usage_error();
+      if (parse_double(argv[i], &a->check_seconds) != 0 || a->check_seconds <= 0.0 || a->check_seconds > HELI_LIMIT_MAX_SECONDS) {
         fprintf(stderr, "heli_sim: --gain-check-seconds: expected seconds in (0, %g], got '%s'\n",
                 HELI_LIMIT_MAX_SECONDS, argv[i]);
         return EXIT_USAGE;
       }
-    } else if (strcmp(a, "--fault-nan-at") == 0) {
-      if (++i >= argc) goto usage;
+    } else if (strcmp(opt, "--fault-nan-at") == 0) {
+      if (++i >= argc) return usage_error();
       if (parse_double(argv[i], &fault_t) != 0 || fault_t < 0.0) {
         fprintf(stderr, "heli_sim: --fault-nan-at: expected a time >= 0, got '%s'\n", argv[i]);
         return EXIT_USAGE;
       }
-    } else if (strcmp(a, "--fault-encoder") == 0) {
-      if (++i >= argc) goto usage;
+    } else if (strcmp(opt, "--fault-encoder") == 0) {
+      if (++i >= argc) return usage_error();
       if (parse_enc_fault(argv[i]) != 0) {
         fprintf(stderr, "heli_sim: --fault-encoder: expected jump:T:N (N != 0), stuck:T or sign:T, got '%s'\n",
                 argv[i]);
         return EXIT_USAGE;
       }
-    } else if (strcmp(a, "--plant-scale") == 0) {
-      if (++i >= argc) goto usage;
+    } else if (strcmp(opt, "--plant-scale") == 0) {
+      if (++i >= argc) return usage_error();
       if (parse_plant_scales(argv[i]) != 0) {
         fprintf(stderr, "heli_sim: --plant-scale: expected NAME=F[,NAME=F...] (a PP slot or K, F > 0), got '%s'\n",
                 argv[i]);
         return EXIT_USAGE;
       }
-    } else if (strcmp(a, "--dump-estimator-gain") == 0) {
-      dump = 2;
-    } else if (strcmp(a, "--integrator") == 0) {
-      if (++i >= argc) goto usage;
-      if (strcmp(argv[i], "rk4") == 0) integrator = HELI_INTEGRATOR_RK4;
-      else if (strcmp(argv[i], "rodas5p") == 0) integrator = HELI_INTEGRATOR_RODAS5P;
+    } else if (strcmp(opt, "--dump-estimator-gain") == 0) {
+      a->dump = 2;
+    } else if (strcmp(opt, "--integrator") == 0) {
+      if (++i >= argc) return usage_error();
+      if (strcmp(argv[i], "rk4") == 0) a->integrator = HELI_INTEGRATOR_RK4;
+      else if (strcmp(argv[i], "rodas5p") == 0) a->integrator = HELI_INTEGRATOR_RODAS5P;
       else {
         fprintf(stderr, "heli_sim: --integrator: expected rk4 or rodas5p, got '%s'\n", argv[i]);
         return EXIT_USAGE;
       }
-    } else if (strcmp(a, "--stats") == 0) {
-      want_stats = 1;
-    } else if (strcmp(a, "--dump-vectors") == 0) {
-      dump = 1;
-    } else if (a[0] == '-' && a[1] != '\0') {
-      fprintf(stderr, "heli_sim: unknown option '%s'\n", a);
-      goto usage;
-    } else if (!scen) {
-      scen = a;
+    } else if (strcmp(opt, "--stats") == 0) {
+      a->want_stats = 1;
+    } else if (strcmp(opt, "--dump-vectors") == 0) {
+      a->dump = 1;
+    } else if (opt[0] == '-' && opt[1] != '\0') {
+      fprintf(stderr, "heli_sim: unknown option '%s'\n", opt);
+      return usage_error();
+    } else if (!a->scen) {
+      a->scen = opt;
     } else {
       fprintf(stderr, "heli_sim: more than one scenario given\n");
-      goto usage;
+      return usage_error();
     }
   }
-  if (!scen) goto usage;
+  if (!a->scen) return usage_error();
+  return -1;
+}
 
-  if (heli_scenario_load(scen, &sc, err, sizeof err) != 0) {
-    fprintf(stderr, "heli_sim: %s\n", err);
-    return EXIT_USAGE;
-  }
-  if (t_end > 0.0) sc.t_end = t_end;
-  if (decimate > 0) sc.decimate = decimate;
-  if (mode) {
-    rig_mode = strcmp(mode, "rig") == 0;
-    sc.sampled = strcmp(mode, "sampled") == 0 || rig_mode;
-  }
-  if (rate > 0.0) sc.rig.sample_rate_hz = rate;
-  if (integrator >= 0) sc.integrator = integrator;
-  if ((ro.noise_counts > 0.0 || ro.delay || allow_unsafe || n_plant_scales || enc_fault) && !rig_mode) {
-    fprintf(stderr, "heli_sim: --noise-counts, --delay, --allow-unsafe-gain, --plant-scale and --fault-encoder "
-                    "need --mode rig\n");
-    return EXIT_USAGE;
-  }
-  if (dump == 2) return dump_estimator_gain(stdout, &sc);
-  if (dump) {
-    return dump_vectors(stdout, &sc) == 0 && fflush(stdout) == 0 ? 0 : EXIT_RUNTIME;
-  }
-  rc = heli_law_init(&law, &sc, err, sizeof err);
-  if (rc != HELI_LAW_OK) {
-    fprintf(stderr, "heli_sim: %s\n", err[0] ? err : heli_law_strerror(rc));
-    return EXIT_USAGE;
-  }
-  if (want_limit || limit_at >= 0.0) {
-    double T = 1.0 / sc.rig.sample_rate_hz;
+/* --limit / --limit-at: what the sample rate carries, as JSON on stdout. */
+static int run_limit(const heli_scenario *sc, const sim_args *a) {
+    double T = 1.0 / sc->rig.sample_rate_hz;
     heli_limit_result lim;
     heli_limit_run run;
     heli_limit_budget budget;
     int lrc;
     clock_t c0 = clock();
     heli_limit_budget_init(&budget, NULL);
-    if (check_seconds > 0.0) budget.max_seconds = check_seconds;
-    if (limit_at >= 0.0) {
-      if (limit_at >= sc.pc[HELI_PC_TP] ||
-          heli_limit_simulate(&sc, T, limit_at, sc.t_end, HELI_LIMIT_T_AFTER, sensing, &run, &budget) != 0) {
-        fprintf(stderr, "heli_sim: --limit-at %g: unusable (t_s must be < timing.tp)\n", limit_at);
+    if (a->check_seconds > 0.0) budget.max_seconds = a->check_seconds;
+    if (a->limit_at >= 0.0) {
+      if (a->limit_at >= sc->pc[HELI_PC_TP] ||
+          heli_limit_simulate(sc, T, a->limit_at, sc->t_end, HELI_LIMIT_T_AFTER, a->sensing, &run, &budget) != 0) {
+        fprintf(stderr, "heli_sim: --limit-at %g: unusable (t_s must be < timing.tp)\n", a->limit_at);
         return EXIT_USAGE;
       }
-      return print_run_json(stdout, &run, T, sensing) == 0 && fflush(stdout) == 0 ? 0 : EXIT_RUNTIME;
+      return print_run_json(stdout, &run, T, a->sensing) == 0 && fflush(stdout) == 0 ? 0 : EXIT_RUNTIME;
     }
-    if ((lrc = heli_limit_search(&sc, T, sc.t_end, HELI_LIMIT_T_AFTER, HELI_LIMIT_TOL, sensing, &lim, &budget)) != 0) {
+    if ((lrc = heli_limit_search(sc, T, sc->t_end, HELI_LIMIT_T_AFTER, HELI_LIMIT_TOL, a->sensing, &lim, &budget)) != 0) {
       fprintf(stderr, "heli_sim: --limit: %s\n", heli_limit_strerror(lrc));
       return EXIT_RUNTIME;
     }
-    if (print_limit_json(stdout, &lim, T, sensing, (double)(clock() - c0) / CLOCKS_PER_SEC) != 0) return EXIT_RUNTIME;
+    if (print_limit_json(stdout, &lim, T, a->sensing, (double)(clock() - c0) / CLOCKS_PER_SEC) != 0) return EXIT_RUNTIME;
     fprintf(stderr, "heli_sim: %.6g Hz with %s carries t_s <= %.4g s (held psi <= %.4g); not carried from t_s = %.4g s\n",
-            1.0 / T, heli_limit_sensing_name(sensing), lim.ts_max, lim.psi_max, lim.ts_unstable);
+            1.0 / T, heli_limit_sensing_name(a->sensing), lim.ts_max, lim.psi_max, lim.ts_unstable);
     return fflush(stdout) == 0 ? 0 : EXIT_RUNTIME;
-  }
-  if (rig_mode) {
+}
+
+/* SAFETY: rig mode's gain check (the check heli_rig applies) and its plan; -1 to go on, else the exit status. */
+static int rig_mode_check(const heli_scenario *sc, const sim_args *a, heli_plan *plan) {
     /* SAFETY: the rig's gain check, before anything runs (heli_limit.h) */
     static heli_limit_check_result chk;
     char cmsg[1024];
-    double T = 1.0 / sc.rig.sample_rate_hz;
+    double T = 1.0 / sc->rig.sample_rate_hz;
     clock_t c0 = clock();
     heli_limit_budget budget;
     int crc;
     heli_limit_budget_init(&budget, NULL);
-    if (check_seconds > 0.0) budget.max_seconds = check_seconds;
-    crc = heli_limit_check(&sc, T, sc.t_end, HELI_LIMIT_SENSING_FILTER, &chk, cmsg, sizeof cmsg, &budget);
+    if (a->check_seconds > 0.0) budget.max_seconds = a->check_seconds;
+    crc = heli_limit_check(sc, T, sc->t_end, HELI_LIMIT_SENSING_FILTER, &chk, cmsg, sizeof cmsg, &budget);
     double cpu = (double)(clock() - c0) / CLOCKS_PER_SEC;
     if (crc < 0) {
       fprintf(stderr, "heli_sim: %s\n", cmsg);
       return EXIT_USAGE;
     }
-    if (crc > 0 && !allow_unsafe) {
+    if (crc > 0 && !a->allow_unsafe) {
       fprintf(stderr, "heli_sim: refusing: %s\n", cmsg);
       return EXIT_USAGE;
     }
@@ -835,22 +826,63 @@ int main(int argc, char **argv) {
       fprintf(stderr, "heli_sim: gain check: %s\n", cmsg);
     fprintf(stderr, "heli_sim: gain check took %.3f s CPU (%d simulation%s)\n", cpu,
             1 + (chk.searched ? chk.limit.runs : 0), chk.searched ? "s" : "");
-    if (ro.noise_counts > 0.0 || ro.delay)
-      fprintf(stderr, "heli_sim: rig mode: encoder noise %g counts (seed %llu), delay %d sample%s\n", ro.noise_counts,
-              ro.seed, ro.delay, ro.delay == 1 ? "" : "s");
-    plan.T = T;
-    plan.n = count_steps(sc.t_end, T, "sample period 1/rig.sample_rate_hz");
-    plan.m = HELI_IO_SIM_SUBSTEPS;
-    if (plan.n < 1) return EXIT_USAGE;
+    if (a->ro.noise_counts > 0.0 || a->ro.delay)
+      fprintf(stderr, "heli_sim: rig mode: encoder noise %g counts (seed %llu), delay %d sample%s\n", a->ro.noise_counts,
+              a->ro.seed, a->ro.delay, a->ro.delay == 1 ? "" : "s");
+    plan->T = T;
+    plan->n = count_steps(sc->t_end, T, "sample period 1/rig.sample_rate_hz");
+    plan->m = HELI_IO_SIM_SUBSTEPS;
+    return plan->n < 1 ? EXIT_USAGE : -1;
+}
+
+int main(int argc, char **argv) {
+  sim_args A;
+  static heli_scenario sc;
+  static heli_law law;
+  char err[512];
+  heli_plan plan;
+  FILE *out;
+  int i, rc, rig_mode = 0;
+
+  if ((rc = parse_args(argc, argv, &A)) >= 0) return rc;
+  if (heli_scenario_load(A.scen, &sc, err, sizeof err) != 0) {
+    fprintf(stderr, "heli_sim: %s\n", err);
+    return EXIT_USAGE;
+  }
+  if (A.t_end > 0.0) sc.t_end = A.t_end;
+  if (A.decimate > 0) sc.decimate = A.decimate;
+  if (A.mode) {
+    rig_mode = strcmp(A.mode, "rig") == 0;
+    sc.sampled = strcmp(A.mode, "sampled") == 0 || rig_mode;
+  }
+  if (A.rate > 0.0) sc.rig.sample_rate_hz = A.rate;
+  if (A.integrator >= 0) sc.integrator = A.integrator;
+  if ((A.ro.noise_counts > 0.0 || A.ro.delay || A.allow_unsafe || n_plant_scales || enc_fault) && !rig_mode) {
+    fprintf(stderr, "heli_sim: --noise-counts, --delay, --allow-unsafe-gain, --plant-scale and --fault-encoder "
+                    "need --mode rig\n");
+    return EXIT_USAGE;
+  }
+  if (A.dump == 2) return dump_estimator_gain(stdout, &sc);
+  if (A.dump) {
+    return dump_vectors(stdout, &sc) == 0 && fflush(stdout) == 0 ? 0 : EXIT_RUNTIME;
+  }
+  rc = heli_law_init(&law, &sc, err, sizeof err);
+  if (rc != HELI_LAW_OK) {
+    fprintf(stderr, "heli_sim: %s\n", err[0] ? err : heli_law_strerror(rc));
+    return EXIT_USAGE;
+  }
+  if (A.want_limit || A.limit_at >= 0.0) return run_limit(&sc, &A);
+  if (rig_mode) {
+    if ((rc = rig_mode_check(&sc, &A, &plan)) >= 0) return rc;
   } else if (make_plan(&sc, sc.t_end, &plan) != 0) {
     return EXIT_USAGE;
   }
-  if (strcmp(outpath, "-") == 0) {
+  if (strcmp(A.outpath, "-") == 0) {
     out = stdout;
   } else {
-    out = fopen(outpath, "w");
+    out = fopen(A.outpath, "w");
     if (!out) {
-      fprintf(stderr, "heli_sim: %s: cannot write: %s\n", outpath, strerror(errno));
+      fprintf(stderr, "heli_sim: %s: cannot write: %s\n", A.outpath, strerror(errno));
       return EXIT_USAGE;
     }
   }
@@ -871,22 +903,18 @@ int main(int argc, char **argv) {
     fputs(RIG_EXTRA_COLUMNS, out);
   }
   fputc('\n', out);
-  if (rig_mode) rc = run_rig(out, &sc, &law, plan.T, plan.n, sc.decimate, &ro);
+  if (rig_mode) rc = run_rig(out, &sc, &law, plan.T, plan.n, sc.decimate, &A.ro);
   else rc = sc.sampled ? run_sampled(out, &sc, &law, &plan, sc.decimate)
-                       : (sc.integrator == HELI_INTEGRATOR_RK4 && !want_stats)
+                       : (sc.integrator == HELI_INTEGRATOR_RK4 && !A.want_stats)
                              ? run_continuous(out, &sc, &law, &plan, sc.decimate)
-                             : run_core(out, &sc, &law, sc.decimate, sc.integrator, want_stats);
+                             : run_core(out, &sc, &law, sc.decimate, sc.integrator, A.want_stats);
   if (fflush(out) != 0 || ferror(out)) {
-    fprintf(stderr, "heli_sim: %s: write error\n", outpath);
+    fprintf(stderr, "heli_sim: %s: write error\n", A.outpath);
     rc = rc ? rc : EXIT_RUNTIME;
   }
   if (out != stdout && fclose(out) != 0) {
-    fprintf(stderr, "heli_sim: %s: write error\n", outpath);
+    fprintf(stderr, "heli_sim: %s: write error\n", A.outpath);
     rc = rc ? rc : EXIT_RUNTIME;
   }
   return rc;
-
-usage:
-  fputs(usage_text, stderr);
-  return EXIT_USAGE;
 }
