@@ -68,13 +68,3 @@ void heli_fmt_repr(char *buf, size_t len, double x) {
   }
   snprintf(buf, len, "%s", out);
 }
-
-void heli_fprint_json_number(FILE *f, double x) {
-  char buf[40];
-  snprintf(buf, sizeof buf, "%.17g", x);
-  if (!strpbrk(buf, ".eE")) {
-    fprintf(f, "%s.0", buf);
-  } else {
-    fputs(buf, f);
-  }
-}

@@ -25,8 +25,5 @@ const char *heli_x_slot_name(int i);
  * "10.0", "0.1", "inf"). */
 void heli_fmt_repr(char *buf, size_t len, double x);
 
-/* x as a JSON number that reads back bit-exactly (always has '.' or 'e', so
- * -0.0 survives JSON readers that turn "-0" into an integer). */
-void heli_fprint_json_number(FILE *f, double x);
 
 #endif /* HELI_COMMON_H */
