@@ -28,25 +28,25 @@ bootstrap:
 	@tools/bootstrap.sh
 
 generate: bootstrap
-	$(PY) -m codegen generate
+	$(PY) -m heli_ptc.codegen generate
 
 check: bootstrap
-	$(PY) -m codegen check
+	$(PY) -m heli_ptc.codegen check
 
 harness: bootstrap
-	$(PY) -m tools.heli build
+	$(PY) -m heli_ptc.tools.heli build
 
 lint: bootstrap
-	$(VENV)/bin/ruff check models codegen tools tests
+	$(VENV)/bin/ruff check heli_ptc models codegen tools tests
 
 test: bootstrap
 	$(PY) -m pytest
 
 demo: bootstrap
-	$(PY) -m tools.heli demo $(if $(filter 1,$(FROZEN)),--frozen,)
+	$(PY) -m heli_ptc.tools.heli demo $(if $(filter 1,$(FROZEN)),--frozen,)
 
 bench: bootstrap
-	$(PY) -m tools.heli bench
+	$(PY) -m heli_ptc.tools.heli bench
 
 clean:
 	rm -rf $(BUILD) out

@@ -1,4 +1,4 @@
-"""Command line: ``python -m codegen {generate,check,schema}``.
+"""Command line: ``python -m heli_ptc.codegen {generate,check,schema}``.
 
 Exit codes: 0 success, 1 check found drift, 2 bad input or usage.
 """
@@ -11,11 +11,11 @@ import time
 import traceback
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parent.parent
+from heli_ptc import ROOT
 
 
 def _gen():  # noqa: ANN202 -- the module, imported late so that an error in models/ is a message too
-    from codegen import generate
+    from heli_ptc.codegen import generate
 
     return generate
 
@@ -57,7 +57,7 @@ def schema_table() -> str:
     str
         The table, one line per key of :data:`models.scenario.SCHEMA`.
     """
-    from models.scenario import SCHEMA
+    from heli_ptc.models.scenario import SCHEMA
 
     lines = ["| key | type | unit | default | range / choices | meaning |", "|---|---|---|---|---|---|"]
     for k in SCHEMA:
@@ -114,7 +114,7 @@ def main(argv: list[str] | None = None) -> int:
     int
         Exit code.
     """
-    ap = argparse.ArgumentParser(prog="python -m codegen",
+    ap = argparse.ArgumentParser(prog="python -m heli_ptc.codegen",
                                  description="Generate C from models/ into generated/, or check for drift.")
     sub = ap.add_subparsers(dest="cmd", required=True)
     sub.add_parser("generate", help="regenerate generated/ from models/").set_defaults(fn=_generate)

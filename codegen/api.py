@@ -19,8 +19,8 @@ sources, :data:`models.signals.CSV`). The harness calls only these.
 
 from __future__ import annotations
 
-from codegen.exports import EXPORTS, Export, Port
-from models import scenario, signals
+from heli_ptc.codegen.exports import EXPORTS, Export, Port
+from heli_ptc.models import scenario, signals
 
 #: Every vector layout with a size macro in heli_layout.h.
 VECTORS: tuple[signals.Vector, ...] = signals.ALL + (scenario.KV,)

@@ -9,10 +9,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import casadi as ca
-
-from models import closedloop, controller, plant, reference, rosenbrock, sampled, scenario, signals, timing
-from models import estimator as kf
-from models.backend import CasadiBackend as B
+from heli_ptc.models import closedloop, controller, plant, reference, rosenbrock, sampled, scenario, signals, timing
+from heli_ptc.models import estimator as kf
+from heli_ptc.models.backend import CasadiBackend as B
 
 
 @dataclass(frozen=True)
@@ -26,7 +25,7 @@ class Port:
     size : int
         Number of doubles.
     layout : str
-        Name of the :mod:`models.signals` vector giving the slot layout, or a
+        Name of the :mod:`heli_ptc.models.signals` vector giving the slot layout, or a
         unit for scalars.
     doc : str
         Meaning.

@@ -19,16 +19,16 @@ from typing import Any
 
 import casadi as ca
 import sympy
+from heli_ptc.codegen import api
+from heli_ptc.codegen.exports import EXPORTS, Export, build
+from heli_ptc.models import params, scenario, signals
 
-from codegen import api
-from codegen.exports import EXPORTS, Export, build
-from models import params, scenario, signals
+from heli_ptc import ROOT
 
-ROOT = Path(__file__).resolve().parent.parent
 GENERATED = ROOT / "generated"
 OPTIONS_FILE = ROOT / "codegen" / "options.json"
-GENERATOR = "heli codegen (python -m codegen generate)"
-FIX_COMMAND = "make generate   (or: .venv/bin/python -m codegen generate)"
+GENERATOR = "heli codegen (python -m heli_ptc.codegen generate)"
+FIX_COMMAND = "make generate   (or: .venv/bin/python -m heli_ptc.codegen generate)"
 
 #: Files whose contents shape the generated output (relative to ROOT). The
 #: command line (codegen/__main__.py) and the ctypes loader do not.

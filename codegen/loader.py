@@ -31,11 +31,11 @@ from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
+from heli_ptc.codegen.exports import EXPORTS, Export
 from numpy.typing import ArrayLike
 
-from codegen.exports import EXPORTS, Export
+from heli_ptc import ROOT
 
-ROOT = Path(__file__).resolve().parent.parent
 GENERATED = ROOT / "generated"
 CACHE = ROOT / "build" / "pyext"
 

@@ -30,7 +30,7 @@ if(NOT HELI_BUILD MATCHES "^(equiv|rig)$")
 endif()
 set(HELI_MARCH "" CACHE STRING "rig build only: value of -march= (empty: none)")
 set(HELI_GENERATED_DIR "${CMAKE_CURRENT_SOURCE_DIR}/../generated" CACHE PATH
-    "directory of the generated C (python -m codegen generate)")
+    "directory of the generated C (python -m heli_ptc.codegen generate)")
 get_filename_component(HELI_GENERATED_DIR "${HELI_GENERATED_DIR}" ABSOLUTE)
 
 # Our flags replace CMake's per-build-type defaults.

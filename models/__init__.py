@@ -1,9 +1,9 @@
 """Symbolic models of the Quanser 2-DOF helicopter and the chapter's controller.
 
-One source of truth: :mod:`models.params` (numbers), :mod:`models.signals`
-(vector layouts), :mod:`models.plant`, :mod:`models.timing`,
-:mod:`models.reference`, :mod:`models.controller`, :mod:`models.closedloop`
-(equations), :mod:`models.scenario` (run-time parameter vectors).
+One source of truth: :mod:`heli_ptc.models.params` (numbers), :mod:`heli_ptc.models.signals`
+(vector layouts), :mod:`heli_ptc.models.plant`, :mod:`heli_ptc.models.timing`,
+:mod:`heli_ptc.models.reference`, :mod:`heli_ptc.models.controller`, :mod:`heli_ptc.models.closedloop`
+(equations), :mod:`heli_ptc.models.scenario` (run-time parameter vectors).
 """
 
 

@@ -7,10 +7,10 @@ integrates the continuous-time loop of the chapter, not a sampled one.
 
 from __future__ import annotations
 
-from models import plant, signals
-from models.backend import Backend, Expr
-from models.controller import controller
-from models.reference import reference
+from heli_ptc.models import plant, signals
+from heli_ptc.models.backend import Backend, Expr
+from heli_ptc.models.controller import controller
+from heli_ptc.models.reference import reference
 
 
 def rhs(b: Backend, t: Expr, x: Expr, refp: Expr, pc: Expr, pp: Expr,

@@ -7,7 +7,7 @@ laws (5.25)-(5.28), and the input path of (5.11).
 h_dot_i is the total time derivative of h_i(sigma_i(psi(t), z, z_d(t))),
 obtained by the backend's symbolic differentiation with respect to the three
 time-varying quantities it depends on, each multiplied by its known rate:
-psi -> psi_dot (from :mod:`models.timing`), z1 -> z2 (measured; this is
+psi -> psi_dot (from :mod:`heli_ptc.models.timing`), z1 -> z2 (measured; this is
 dx1/dt = z2 - dz_d1), z_d1 -> dz_d1 (from the reference). Nothing is typed by
 hand.
 
@@ -17,9 +17,9 @@ and Theta_1^T Phi1_hat in u_bar_p (likewise a2*).
 
 from __future__ import annotations
 
-from models import plant, signals
-from models.backend import Backend, Expr
-from models.timing import psi_frozen
+from heli_ptc.models import plant, signals
+from heli_ptc.models.backend import Backend, Expr
+from heli_ptc.models.timing import psi_frozen
 
 
 def bound(b: Backend, sigma: Expr, q: Expr) -> Expr:

@@ -42,8 +42,8 @@ import math
 from collections.abc import Callable, Sequence
 from typing import Any
 
-from models import closedloop, plant, signals
-from models.backend import Backend, Expr
+from heli_ptc.models import closedloop, plant, signals
+from heli_ptc.models.backend import Backend, Expr
 
 #: Stop the Riccati iteration when the covariance changes by at most this (in standard deviations).
 GAIN_TOL = 1e-12

@@ -21,7 +21,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from models import ModelError
+from heli_ptc.models import ModelError
 
 
 @dataclass(frozen=True)

@@ -9,8 +9,8 @@ prescribed-time function is ``psi_t`` everywhere in code.
 
 from __future__ import annotations
 
-from models import signals
-from models.backend import Backend, Expr
+from heli_ptc.models import signals
+from heli_ptc.models.backend import Backend, Expr
 
 
 def _pp(pp: Expr, *names: str) -> list[Expr]:

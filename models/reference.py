@@ -9,8 +9,8 @@ from __future__ import annotations
 
 import math
 
-from models import signals
-from models.backend import Backend, Expr
+from heli_ptc.models import signals
+from heli_ptc.models.backend import Backend, Expr
 
 
 def sine(b: Backend, t: Expr, amp: Expr, freq: Expr, off: Expr) -> Expr:

@@ -331,9 +331,8 @@ def closed_loop_step(tab: Tableau, t: object, h: object, x: object, f0: object, 
         row of E).
     """
     import casadi as ca
-
-    from models import closedloop, signals
-    from models.backend import CasadiBackend
+    from heli_ptc.models import closedloop, signals
+    from heli_ptc.models.backend import CasadiBackend
 
     n = signals.X.size
     tt = ca.SX.sym("tt")

@@ -20,8 +20,8 @@ own sensing code.
 
 from __future__ import annotations
 
-from models import closedloop, controller, plant, reference, signals
-from models.backend import Backend, Expr
+from heli_ptc.models import closedloop, controller, plant, reference, signals
+from heli_ptc.models.backend import Backend, Expr
 
 #: Plant RK4 sub-steps per sample period in the sampled map.
 N_SUB = 10

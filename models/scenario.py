@@ -1,10 +1,10 @@
 """The scenario format: one JSON file read by Python (``json``) and C (harness/src/scenario.c).
 
 The schema below is the single definition of every key: its type, unit,
-range, default and meaning. ``python -m codegen generate`` exports it to
+range, default and meaning. ``python -m heli_ptc.codegen generate`` exports it to
 ``generated/heli_scenario_schema.h`` so that the C reader validates exactly
 the same rules; the README's key-by-key table is printed from it
-(``python -m codegen schema``).
+(``python -m heli_ptc.codegen schema``).
 
 Keys are written in nested objects in the file and named by their dotted path
 (``gains.gamma1``); a dotted name in a file, or a name given twice, is an
@@ -26,9 +26,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-
-from models import ModelError, estimator, params, plant, signals
-from models.backend import Backend, Expr
+from heli_ptc.models import ModelError, estimator, params, plant, signals
+from heli_ptc.models.backend import Backend, Expr
 
 SCHEMA_ID = "heli-scenario/1"
 
@@ -63,7 +62,7 @@ class Key:
         Length of a ``vector``; rows = cols of a ``matrix``.
     to : tuple of str
         The vector slots the value goes to, as ``"VEC.slot"`` of
-        :mod:`models.signals` (``REFP``, ``PC``, ``PP``, ``X``), one per element
+        :mod:`heli_ptc.models.signals` (``REFP``, ``PC``, ``PP``, ``X``), one per element
         (a matrix row by row); an enum gives the index of its choice. Values in
         ``deg`` or ``deg/s`` are converted to radians. Empty: the key is read by
         the harness itself (``sim.*``, ``rig.*``) or by :func:`to_vectors`
@@ -836,8 +835,7 @@ def to_vectors(b: Backend, kv: Expr) -> dict[str, list[Expr]]:
 @functools.cache
 def _vectors_function() -> Any:
     import casadi as ca
-
-    from models.backend import CasadiBackend
+    from heli_ptc.models.backend import CasadiBackend
     kv = ca.SX.sym("kv", KV.size)
     o = to_vectors(CasadiBackend, kv)
     return ca.Function("heli_scenario_vectors", [kv], [ca.vertcat(*o[v]) for v in TARGETS],

@@ -12,7 +12,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
-from models import params
+from heli_ptc.models import params
 
 
 @dataclass(frozen=True)

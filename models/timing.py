@@ -18,7 +18,7 @@ The derivative is obtained by symbolic differentiation of the chosen family.
 
 from __future__ import annotations
 
-from models.backend import Backend, Expr
+from heli_ptc.models.backend import Backend, Expr
 
 
 def psi_family(b: Backend, tau: Expr, tp: Expr, kind: Expr, m: Expr) -> Expr:

@@ -17,7 +17,7 @@ def root() -> Path:
 @pytest.fixture(scope="session")
 def clib():
     """The generated C compiled with the strict equivalence flags, loaded via ctypes."""
-    from codegen.loader import GeneratedLib
+    from heli_ptc.codegen.loader import GeneratedLib
 
     return GeneratedLib()
 
@@ -25,8 +25,8 @@ def clib():
 @pytest.fixture(scope="session")
 def cfuncs():
     """The CasADi Functions of every export, built from models/ with the codegen options."""
-    from codegen.exports import EXPORTS, build
-    from codegen.generate import load_options
+    from heli_ptc.codegen.exports import EXPORTS, build
+    from heli_ptc.codegen.generate import load_options
 
     opts = load_options()
     return {e.name: build(e, opts["casadi_options"]) for e in EXPORTS}
@@ -35,6 +35,6 @@ def cfuncs():
 @pytest.fixture(scope="session")
 def paper():
     """The paper scenario as numeric vectors."""
-    from models import scenario
+    from heli_ptc.models import scenario
 
     return scenario.load_vectors(ROOT / "scenarios" / "paper.json")

@@ -45,11 +45,10 @@ from dataclasses import dataclass, replace
 
 import casadi as ca
 import numpy as np
-
-from codegen.exports import build, by_name
-from models import sampled, signals
-from models.scenario import Vectors
-from tools import reference
+from heli_ptc.codegen.exports import build, by_name
+from heli_ptc.models import sampled, signals
+from heli_ptc.models.scenario import Vectors
+from heli_ptc.tools import reference
 
 PC_TS = signals.PC.index("ts")
 PC_TP = signals.PC.index("tp")
@@ -121,7 +120,7 @@ _CACHE: dict[str, ca.Function] = {}
 def _functions() -> tuple[ca.Function, ca.Function]:
     """The exported heli_sampled_step and heli_sampled_jac (as generated to C)."""
     if not _CACHE:
-        from codegen.generate import load_options
+        from heli_ptc.codegen.generate import load_options
 
         opts = load_options()["casadi_options"]
         _CACHE["f"] = build(by_name("heli_sampled_step"), opts)
@@ -144,7 +143,7 @@ def simulate(vec: Vectors, T: float, t_end: float | None = None,
     jac_every : int
         Evaluate the Jacobian every this many samples from t_s on.
     sensing : {"ideal", "filter"}
-        See :mod:`models.sampled`. The filter coefficients come from the
+        See :mod:`heli_ptc.models.sampled`. The filter coefficients come from the
         scenario's ``rig.vel_filter_wc/zeta``; the filter starts at rest at
         the initial angles (``heli_velfilt_reset``).
 
@@ -321,7 +320,7 @@ def ts_limit(vec: Vectors, T: float, tol: float = 0.01,
         How long after t_s each candidate is simulated (s) (at least to the
         scenario's end time when that is later).
     sensing : {"ideal", "filter"}
-        See :mod:`models.sampled`.
+        See :mod:`heli_ptc.models.sampled`.
 
     Returns
     -------

@@ -26,8 +26,8 @@ ROWS = (
     "| heli_sim real-time factor",
     "| pure stepping",
     "| heli_sim (equiv) | SciPy Radau",
-    "| `python -m codegen generate`",
-    "| `python -m codegen check`",
+    "| `python -m heli_ptc.codegen generate`",
+    "| `python -m heli_ptc.codegen check`",
     "| harness rebuild after regeneration",
     "| heli_rig, 1 kHz",
     "| code size of the generated controller",
@@ -38,9 +38,9 @@ ROWS = (
 @pytest.mark.skipif(shutil.which("cmake") is None or shutil.which("objdump") is None,
                     reason="needs cmake and binutils")
 def test_bench_quick_writes_every_row(tmp_path: Path) -> None:
-    """``python -m tools.bench --quick`` exits 0 and its report has every row and a verdict."""
+    """``python -m heli_ptc.tools.bench --quick`` exits 0 and its report has every row and a verdict."""
     out = tmp_path / "BENCH.md"
-    r = subprocess.run([sys.executable, "-m", "tools.bench", "--quick", "--out", str(out)],
+    r = subprocess.run([sys.executable, "-m", "heli_ptc.tools.bench", "--quick", "--out", str(out)],
                        cwd=ROOT, capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr[-3000:]
     text = out.read_text()

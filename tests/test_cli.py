@@ -17,7 +17,7 @@ COMMANDS = ("generate", "check", "build", "sim", "report", "rig", "demo", "bench
 
 def heli(*args: str, cwd: Path | None = None, root: Path = ROOT, timeout: float = 300):
     env = dict(os.environ, PYTHONPATH=str(root), MPLBACKEND="Agg")
-    return subprocess.run([sys.executable, "-m", "tools.heli", *args], cwd=cwd or root, env=env,
+    return subprocess.run([sys.executable, "-m", "heli_ptc.tools.heli", *args], cwd=cwd or root, env=env,
                           capture_output=True, text=True, timeout=timeout)
 
 
@@ -62,7 +62,7 @@ def test_scenario_path_relative_to_cwd(tmp_path):
 def test_demo_frozen_stops_on_drift_before_simulating(tmp_path):
     copy = tmp_path / "repo"
     copy.mkdir()
-    for d in ("models", "codegen", "tools", "scenarios", "generated", "harness"):
+    for d in ("heli_ptc", "models", "codegen", "tools", "scenarios", "generated", "harness"):
         shutil.copytree(ROOT / d, copy / d, ignore=shutil.ignore_patterns("__pycache__"))
     shutil.copy(ROOT / "pyproject.toml", copy / "pyproject.toml")
     params = copy / "models" / "params.py"

@@ -12,9 +12,8 @@ import time
 from pathlib import Path
 
 import pytest
-
-from codegen import generate as gen
-from models import scenario
+from heli_ptc.codegen import generate as gen
+from heli_ptc.models import scenario
 
 
 def _tree_bytes(d: Path) -> dict[str, bytes]:
@@ -62,7 +61,9 @@ def test_manifest_records_versions_and_hash(rendered, tmp_path):
     assert m["casadi"] == casadi.__version__ and m["sympy"] == sympy.__version__
     assert m["input_hash"] == manifest["input_hash"]
     assert set(m["outputs"]) == set(files)
-    assert {e["name"] for e in m["exports"]} == {e.name for e in __import__("codegen.exports").exports.EXPORTS}
+    from heli_ptc.codegen.exports import EXPORTS
+
+    assert {e["name"] for e in m["exports"]} == {e.name for e in EXPORTS}
 
 
 # --- drift and bad input, in a temporary copy of the repository ------------------------------
@@ -71,7 +72,7 @@ def test_manifest_records_versions_and_hash(rendered, tmp_path):
 def repo_copy(root, tmp_path):
     dst = tmp_path / "repo"
     dst.mkdir()
-    for d in ("models", "codegen", "scenarios", "generated"):
+    for d in ("heli_ptc", "models", "codegen", "scenarios", "generated"):
         shutil.copytree(root / d, dst / d, ignore=shutil.ignore_patterns("__pycache__"))
     shutil.copy2(root / "pyproject.toml", dst / "pyproject.toml")
     # start from a copy that is in sync whatever the state of the checkout
@@ -84,9 +85,9 @@ def repo_copy(root, tmp_path):
 def _run(cwd: Path, cmd: str) -> subprocess.CompletedProcess:
     env = dict(os.environ, PYTHONPATH=str(cwd))
     t0 = time.perf_counter()
-    r = subprocess.run([sys.executable, "-m", "codegen", cmd], cwd=cwd, env=env, capture_output=True,
+    r = subprocess.run([sys.executable, "-m", "heli_ptc.codegen", cmd], cwd=cwd, env=env, capture_output=True,
                        text=True, timeout=300)
-    print(f"python -m codegen {cmd}: exit {r.returncode} in {time.perf_counter() - t0:.2f} s")
+    print(f"python -m heli_ptc.codegen {cmd}: exit {r.returncode} in {time.perf_counter() - t0:.2f} s")
     return r
 
 
@@ -234,6 +235,6 @@ def test_model_errors_are_one_line_messages(repo_copy, case):
         assert w in first, (w, first)
     assert {f.name: f.read_bytes() for f in (repo_copy / "generated").iterdir()} == before
     env = dict(os.environ, PYTHONPATH=str(repo_copy))
-    r = subprocess.run([sys.executable, "-m", "codegen", "--debug", "generate"], cwd=repo_copy, env=env,
+    r = subprocess.run([sys.executable, "-m", "heli_ptc.codegen", "--debug", "generate"], cwd=repo_copy, env=env,
                        capture_output=True, text=True, timeout=300)
     assert r.returncode != 0 and "Traceback" in r.stderr

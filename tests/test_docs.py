@@ -2,14 +2,14 @@
 
 from __future__ import annotations
 
-from codegen.__main__ import README_BEGIN, README_END, readme_with_schema
-from models.scenario import SCHEMA
+from heli_ptc.codegen.__main__ import README_BEGIN, README_END, readme_with_schema
+from heli_ptc.models.scenario import SCHEMA
 
 
 def test_readme_scenario_table_is_current(root):
     text = (root / "README.md").read_text(encoding="utf-8")
     assert README_BEGIN in text and README_END in text
-    assert readme_with_schema(text) == text, "run: .venv/bin/python -m codegen schema --update-readme"
+    assert readme_with_schema(text) == text, "run: .venv/bin/python -m heli_ptc.codegen schema --update-readme"
     for k in SCHEMA:
         assert f"| `{k.path}` |" in text
 

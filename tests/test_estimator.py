@@ -11,10 +11,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import scipy.linalg as sla
-
-from codegen.exports import build, by_name
-from models import estimator, signals
-from models.scenario import load_vectors
+from heli_ptc.codegen.exports import build, by_name
+from heli_ptc.models import estimator, signals
+from heli_ptc.models.scenario import load_vectors
 
 XH, KL = signals.XH, signals.KL
 
@@ -31,8 +30,7 @@ def _setup(fns, pp, rate, qa, qd, cp=4096.0, cy=8192.0):
 def _a(pp):
     """A = d model_rhs/d x_hat at 0: CasADi's jacobian, checked against central differences (|error| < 1e-7)."""
     import casadi as ca
-
-    from models.backend import CasadiBackend as B
+    from heli_ptc.models.backend import CasadiBackend as B
     x = ca.SX.sym("x", XH.size)
     rhs = ca.vertcat(*estimator.model_rhs(B, x, [0.0, 0.0], ca.DM(pp)))
     f = ca.Function("f", [x], [rhs])

@@ -12,9 +12,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
-from models import estimator, signals
-from tools import harness
+from heli_ptc.models import estimator, signals
+from heli_ptc.tools import harness
 
 ROOT = Path(__file__).resolve().parent.parent
 RIG = ROOT / "scenarios" / "rig.json"

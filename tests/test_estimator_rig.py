@@ -19,8 +19,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
-from tools import harness
+from heli_ptc.tools import harness
 
 ROOT = Path(__file__).resolve().parent.parent
 RIG = ROOT / "scenarios" / "rig.json"

@@ -10,8 +10,7 @@ import time
 from pathlib import Path
 
 import pytest
-
-from tools import harness
+from heli_ptc.tools import harness
 
 ROOT = Path(__file__).resolve().parent.parent
 PAPER = ROOT / "scenarios" / "paper.json"

@@ -24,12 +24,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from heli_ptc.models import signals
+from heli_ptc.models.scenario import load_vectors
+from heli_ptc.tools import harness
 from hypothesis import given, settings
 from hypothesis import strategies as st
-
-from models import signals
-from models.scenario import load_vectors
-from tools import harness
 
 ROOT = Path(__file__).resolve().parent.parent
 PAPER = ROOT / "scenarios" / "paper.json"

@@ -36,10 +36,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 import test_rig as tr
+from heli_ptc.tools import harness
 from hypothesis import given, settings
 from hypothesis import strategies as st
-
-from tools import harness
 
 T = 1e-3  # rig.sample_rate_hz = 1000 in every scenario below
 PROPERTY = settings(max_examples=3, deadline=None, derandomize=True)

@@ -13,7 +13,7 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-from tools import lyapunov
+from heli_ptc.tools import lyapunov
 
 
 def test_lyapunov_report(tmp_path: Path) -> None:

@@ -26,8 +26,7 @@ from pathlib import Path
 
 import pytest
 import test_rig as tr
-
-from tools import harness
+from heli_ptc.tools import harness
 
 ROOT = Path(__file__).resolve().parent.parent
 PAPER = ROOT / "scenarios" / "paper.json"

@@ -10,8 +10,7 @@ import math
 import numpy as np
 import pytest
 import sympy as sp
-
-from models import params, signals
+from heli_ptc.models import params, signals
 
 D, PC = signals.DIAG, signals.PC
 I_H = (D.index("h1"), D.index("h2"))
@@ -96,8 +95,7 @@ def _independent_hdot(kind):
 @pytest.mark.parametrize("kind", [0, 1, 2])
 def test_symbolic_hdot_equals_independent_derivation(clib, kind):
     import mpmath
-
-    from tools.mpref import MpReference
+    from heli_ptc.tools.mpref import MpReference
 
     ref = MpReference()
     ind = _independent_hdot(kind)

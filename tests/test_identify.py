@@ -24,11 +24,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
-from models import params
-from models import scenario as S
-from tools import harness
-from tools import identify as ident
+from heli_ptc.models import params
+from heli_ptc.models import scenario as S
+from heli_ptc.tools import harness
+from heli_ptc.tools import identify as ident
 
 ROOT = Path(__file__).resolve().parent.parent
 SCENARIO = ROOT / "scenarios" / "identify.json"
@@ -156,7 +155,7 @@ def test_rejects_a_log_without_excitation(sim: Path, tmp_path: Path) -> None:
                    t_end=20.0)
     with pytest.raises(ident.IdentifyError, match="not enough excitation"):
         ident.run(log, SCENARIO)
-    r = subprocess.run([sys.executable, "-m", "tools.heli", "identify", str(log)], cwd=ROOT,
+    r = subprocess.run([sys.executable, "-m", "heli_ptc.tools.heli", "identify", str(log)], cwd=ROOT,
                        capture_output=True, text=True, timeout=120)
     assert r.returncode == 2
     err = r.stderr.strip().splitlines()
@@ -165,7 +164,7 @@ def test_rejects_a_log_without_excitation(sim: Path, tmp_path: Path) -> None:
 
 def test_cli_writes_parameter_file_and_figure(logs: dict[str, Path], tmp_path: Path) -> None:
     out, fig = tmp_path / "params.json", tmp_path / "fit.png"
-    r = subprocess.run([sys.executable, "-m", "tools.heli", "identify", str(logs["quantised"]),
+    r = subprocess.run([sys.executable, "-m", "heli_ptc.tools.heli", "identify", str(logs["quantised"]),
                         "--scenario", str(SCENARIO), "-o", str(out), "--plot", str(fig)],
                        cwd=ROOT, capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
@@ -183,6 +182,6 @@ def test_cli_writes_parameter_file_and_figure(logs: dict[str, Path], tmp_path: P
     assert vec.values["plant.B_y"] == pytest.approx(BASE["B_y"] * 1.20, rel=0.10)
     assert fig.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     # bad input: an unknown held name is exit 2 with one line
-    r = subprocess.run([sys.executable, "-m", "tools.heli", "identify", str(logs["quantised"]), "--hold", "bogus"],
-                       cwd=ROOT, capture_output=True, text=True, timeout=120)
+    r = subprocess.run([sys.executable, "-m", "heli_ptc.tools.heli", "identify", str(logs["quantised"]),
+                        "--hold", "bogus"], cwd=ROOT, capture_output=True, text=True, timeout=120)
     assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1, r.stderr

@@ -14,9 +14,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-
-from models import signals
-from models.scenario import load_vectors
+from heli_ptc.models import signals
+from heli_ptc.models.scenario import load_vectors
 
 PC, PP = signals.PC, signals.PP
 PHI_NAMES = ("phi1_0", "phi1_1", "phi1_2", "phi2_0", "phi2_1")

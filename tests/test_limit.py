@@ -23,8 +23,7 @@ from pathlib import Path
 
 import pytest
 import sampling_oracle as sampling
-
-from tools import harness, reference
+from heli_ptc.tools import harness, reference
 
 ROOT = Path(__file__).resolve().parent.parent
 PAPER = ROOT / "scenarios" / "paper.json"

@@ -17,11 +17,10 @@ from decimal import Decimal
 
 import numpy as np
 import pytest
+from heli_ptc.codegen.exports import EXPORTS, by_name
 
 # helpers of the pointwise test (tests/ is on sys.path under pytest's default import mode)
 from test_pointwise import eval_casadi, make_points
-
-from codegen.exports import EXPORTS, by_name
 
 NAMES = [e.name for e in EXPORTS]
 N = 300

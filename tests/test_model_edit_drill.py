@@ -2,7 +2,7 @@
 
 Each drill runs in a temporary copy of the repository (a git repository of
 its own, so that ``git status`` shows what the edit and the regeneration
-touched): edit the model -> ``python -m codegen generate`` -> build the
+touched): edit the model -> ``python -m heli_ptc.codegen generate`` -> build the
 harness (equivalence build) -> every export's generated C equals the CasADi
 evaluator of the edited model bit for bit at seeded points -> the C
 simulator equals CasADi iterating the same RK4 step bit for bit over a short
@@ -130,11 +130,11 @@ DRILLS: dict[str, Callable[[Path], None]] = {
 CHECK = textwrap.dedent(r'''
     import subprocess, sys
     import numpy as np
-    from codegen.exports import EXPORTS, build
-    from codegen.generate import load_options
-    from codegen.loader import GeneratedLib
-    from models import scenario, signals
-    from tools import reference as R
+    from heli_ptc.codegen.exports import EXPORTS, build
+    from heli_ptc.codegen.generate import load_options
+    from heli_ptc.codegen.loader import GeneratedLib
+    from heli_ptc.models import scenario, signals
+    from heli_ptc.tools import reference as R
     rng = np.random.default_rng(7)
     lib = GeneratedLib()
     opts = load_options()["casadi_options"]
@@ -180,7 +180,7 @@ CHECK = textwrap.dedent(r'''
 
 def signals_csv(repo: Path) -> list[str]:
     """The CSV columns of the edited model (models/signals.py of the copy)."""
-    r = _run([PY, "-c", "from models import signals; print(','.join(signals.CSV_COLUMNS))"], repo)
+    r = _run([PY, "-c", "from heli_ptc.models import signals; print(','.join(signals.CSV_COLUMNS))"], repo)
     assert r.returncode == 0, r.stderr
     return r.stdout.strip().split(",")
 
@@ -212,7 +212,7 @@ def test_model_edit_drill(name: str, pristine: Path, tmp_path: Path) -> None:
     subprocess.run(["git", "clone", "-q", str(pristine), str(repo)], check=True, capture_output=True)
     DRILLS[name](repo)
     t0 = time.perf_counter()
-    r = _run([PY, "-m", "codegen", "generate"], repo)
+    r = _run([PY, "-m", "heli_ptc.codegen", "generate"], repo)
     t_gen = time.perf_counter() - t0
     assert r.returncode == 0, r.stderr
     build = repo / "build" / "equiv"
@@ -264,7 +264,7 @@ def test_param_edit_recompiles_only_what_changed(pristine: Path, tmp_path: Path)
         r = _run(cmd, repo)
         assert r.returncode == 0, r.stdout + r.stderr
     edit_param_value(repo)
-    assert _run([PY, "-m", "codegen", "generate"], repo).returncode == 0
+    assert _run([PY, "-m", "heli_ptc.codegen", "generate"], repo).returncode == 0
     t0 = time.perf_counter()
     r = _run(["cmake", "--build", str(build), "-j2"], repo)
     took = time.perf_counter() - t0
@@ -284,9 +284,9 @@ def test_bench_reports_the_generated_code_alone_when_the_hand_written_law_no_lon
     repo = tmp_path / "repo"
     subprocess.run(["git", "clone", "-q", str(pristine), str(repo)], check=True, capture_output=True)
     edit_lagrangian_u_y(repo)
-    assert _run([PY, "-m", "codegen", "generate"], repo).returncode == 0
+    assert _run([PY, "-m", "heli_ptc.codegen", "generate"], repo).returncode == 0
     out = repo / "B.md"
-    r = _run([PY, "-m", "tools.bench", "--quick", "--out", str(out)], repo, timeout=900)
+    r = _run([PY, "-m", "heli_ptc.tools.bench", "--quick", "--out", str(out)], repo, timeout=900)
     assert r.returncode == 0, r.stderr[-3000:]
     assert "no longer matches the model" in r.stderr
     text = out.read_text()

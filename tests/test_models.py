@@ -9,10 +9,9 @@ import casadi as ca
 import numpy as np
 import pytest
 import sympy as sp
-
-from models import params, plant, reference, signals
-from models.backend import CasadiBackend as B
-from models.timing import psi_frozen
+from heli_ptc.models import params, plant, reference, signals
+from heli_ptc.models.backend import CasadiBackend as B
+from heli_ptc.models.timing import psi_frozen
 
 SETS = ("quanser", "seed-table")
 

@@ -12,9 +12,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
-from models import params, scenario, signals
-from tools import harness
+from heli_ptc.models import params, scenario, signals
+from heli_ptc.tools import harness
 
 ROOT = Path(__file__).resolve().parent.parent
 PAPER = ROOT / "scenarios" / "paper.json"

@@ -4,9 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
-from models import scenario, signals
-from tools import reference as R
+from heli_ptc.models import scenario, signals
+from heli_ptc.tools import reference as R
 
 
 def _c_iterate(clib, vec, n):

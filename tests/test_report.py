@@ -7,10 +7,9 @@ import re
 
 import numpy as np
 import pytest
-
-from models import scenario, signals
-from tools import reference as R
-from tools import report
+from heli_ptc.models import scenario, signals
+from heli_ptc.tools import reference as R
+from heli_ptc.tools import report
 
 FIGURES = ("fig5_3_pitch_tracking.png", "fig5_4_yaw_tracking.png", "fig5_5_pitch_error.png",
            "fig5_6_yaw_error.png", "fig5_7_phi1_hat.png", "fig5_8_phi2_hat.png", "fig5_9_control_inputs.png",

@@ -24,8 +24,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
-from tools import harness
+from heli_ptc.tools import harness
 
 ROOT = Path(__file__).resolve().parent.parent
 TARGETS = ("heli_rig", "heli_plant_server", "heli_rig_qdouble")

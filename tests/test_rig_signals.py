@@ -27,8 +27,7 @@ import numpy as np
 import pytest
 import rig_proto as rp
 import test_rig as tr
-
-from tools import harness
+from heli_ptc.tools import harness
 
 ROOT = Path(__file__).resolve().parent.parent
 

@@ -10,8 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
-from models import rosenbrock as R
+from heli_ptc.models import rosenbrock as R
 
 
 def _problem(lam: float):

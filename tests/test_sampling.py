@@ -12,9 +12,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import sampling_oracle as sampling
-
-from models import scenario
-from tools import reference
+from heli_ptc.models import scenario
+from heli_ptc.tools import reference
 
 
 @pytest.fixture(scope="module")
@@ -60,7 +59,7 @@ def test_the_paper_freeze_time_is_beyond_what_1khz_carries(vec):
     # ... while the pitch angle still tracks to within a degree
     x = run.x
     k = run.t > 10.5
-    from codegen.exports import build, by_name
+    from heli_ptc.codegen.exports import build, by_name
     ref = build(by_name("heli_reference"), {"cse": True}).map(int(k.sum()))(run.t[k].reshape(1, -1), vec.refp)
     err = np.degrees(np.abs(x[k, 0] - np.array(ref)[0]))
     assert err.max() < 1.0

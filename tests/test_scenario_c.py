@@ -21,9 +21,8 @@ from typing import Any
 
 import numpy as np
 import pytest
-
-from models import scenario
-from tools import harness
+from heli_ptc.models import scenario
+from heli_ptc.tools import harness
 
 ROOT = Path(__file__).resolve().parent.parent
 PAPER = ROOT / "scenarios" / "paper.json"

@@ -19,10 +19,9 @@ from typing import Any
 
 import numpy as np
 import pytest
-
-from models import scenario, signals
-from tools import harness, sim_api
-from tools import reference as R
+from heli_ptc.models import scenario, signals
+from heli_ptc.tools import harness, sim_api
+from heli_ptc.tools import reference as R
 
 ROOT = Path(__file__).resolve().parent.parent
 PAPER = ROOT / "scenarios" / "paper.json"

@@ -1,4 +1,4 @@
-"""Benchmarks as ratios measured side by side: ``python -m tools.bench [--quick] [--out FILE]``.
+"""Benchmarks as ratios measured side by side: ``python -m heli_ptc.tools.bench [--quick] [--out FILE]``.
 
 Every timing claim is a ratio against a baseline measured in the same run
 (the machines are shared and noisy), each a median of repeated runs with
@@ -42,7 +42,8 @@ from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parent.parent
+from heli_ptc import ROOT
+
 BENCH = ROOT / "bench"
 GENERATED = ROOT / "generated"
 SCENARIO = ROOT / "scenarios" / "paper.json"
@@ -131,9 +132,9 @@ def write_points(path: Path, n_points: int, csv: Path) -> None:
     csv : Path
         A ``heli_sim`` trajectory CSV of the paper scenario.
     """
-    from models import signals
-    from models.scenario import load_vectors
-    from tools.reference import COL, read_csv
+    from heli_ptc.models import signals
+    from heli_ptc.models.scenario import load_vectors
+    from heli_ptc.tools.reference import COL, read_csv
 
     vec = load_vectors(SCENARIO)
     rows = read_csv(csv)
@@ -517,10 +518,9 @@ def casadi_mapaccum(n_steps: int) -> Callable[[], np.ndarray]:
         Returns the final state; the Function is built before (not timed).
     """
     import casadi as ca
-
-    from models import signals
-    from models.scenario import load_vectors
-    from tools.reference import function
+    from heli_ptc.models import signals
+    from heli_ptc.models.scenario import load_vectors
+    from heli_ptc.tools.reference import function
 
     vec = load_vectors(SCENARIO)
     f = function("heli_cl_rk4")
@@ -540,8 +540,8 @@ def casadi_mapaccum(n_steps: int) -> Callable[[], np.ndarray]:
 
 def sim_state_at(csv: Path, t: float) -> np.ndarray:
     """The closed-loop state X of a ``heli_sim`` CSV at the row closest to ``t``."""
-    from models import signals
-    from tools.reference import COL, read_csv
+    from heli_ptc.models import signals
+    from heli_ptc.tools.reference import COL, read_csv
 
     rows = read_csv(csv)
     i = int(np.argmin(np.abs(rows[:, COL["t"]] - t)))
@@ -575,9 +575,9 @@ def radau_comparison(sim: Path, mode: Mode, csim_wall: float, tmp: Path) -> dict
     dict
         Errors, chosen tolerance, times, ratio.
     """
-    from models import signals
-    from models.scenario import load_vectors
-    from tools.reference import COL, read_csv, stiff_trajectory
+    from heli_ptc.models import signals
+    from heli_ptc.models.scenario import load_vectors
+    from heli_ptc.tools.reference import COL, read_csv, stiff_trajectory
 
     vec = load_vectors(SCENARIO)
     t_eval = np.round(np.arange(0.0, mode.t_end + 1e-9, 0.1), 10)
@@ -651,13 +651,13 @@ def copy_repo(dst: Path) -> Path:
     Path
         ``dst``.
     """
-    for d in ("models", "codegen", "scenarios", "generated", "harness", "tools"):
+    for d in ("heli_ptc", "models", "codegen", "scenarios", "generated", "harness", "tools"):
         shutil.copytree(ROOT / d, dst / d, ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
     return dst
 
 
 def codegen_times(repo: Path, reps: int) -> dict[str, float]:
-    """Wall times of ``python -m codegen generate`` and ``check`` in a repository copy.
+    """Wall times of ``python -m heli_ptc.codegen generate`` and ``check`` in a repository copy.
 
     Parameters
     ----------
@@ -676,12 +676,12 @@ def codegen_times(repo: Path, reps: int) -> dict[str, float]:
     gen, chk, inner = [], [], []
     for _ in range(reps):
         t0 = time.perf_counter()
-        r = _run([py, "-m", "codegen", "generate"], cwd=repo)
+        r = _run([py, "-m", "heli_ptc.codegen", "generate"], cwd=repo)
         gen.append(time.perf_counter() - t0)
         m = re.search(r"in ([\d.]+) s", r.stdout)
         if m:
             inner.append(float(m.group(1)))
-        chk.append(_timed(lambda: _run([py, "-m", "codegen", "check"], cwd=repo)))
+        chk.append(_timed(lambda: _run([py, "-m", "heli_ptc.codegen", "check"], cwd=repo)))
     return {"generate": statistics.median(gen), "check": statistics.median(chk),
             "generate_inner": statistics.median(inner) if inner else float("nan")}
 
@@ -717,7 +717,7 @@ def _lever_copy(base: Path, name: str, edit: Callable[[Path], None]) -> Path:
     d = base / name
     copy_repo(d)
     edit(d)
-    _run([sys.executable, "-m", "codegen", "generate"], cwd=d)
+    _run([sys.executable, "-m", "heli_ptc.codegen", "generate"], cwd=d)
     return d / "generated"
 
 
@@ -856,12 +856,12 @@ def _run_snapshot(args: argparse.Namespace) -> int:
     rev = _run(["git", "rev-parse", "--short=12", args.rev], cwd=ROOT).stdout.strip()
     with tempfile.TemporaryDirectory(prefix="heli-bench-rev-") as td:
         snap = Path(td)
-        arch = subprocess.run(["git", "archive", rev, "models", "codegen", "scenarios", "generated", "harness",
-                               "tools"], cwd=ROOT, capture_output=True, check=True).stdout
+        arch = subprocess.run(["git", "archive", rev, "heli_ptc", "models", "codegen", "scenarios", "generated",
+                               "harness", "tools"], cwd=ROOT, capture_output=True, check=True).stdout
         subprocess.run(["tar", "-x", "-C", str(snap)], input=arch, check=True)
         shutil.copytree(BENCH, snap / "bench", dirs_exist_ok=True)
         shutil.copy2(Path(__file__), snap / "tools" / "bench.py")
-        cmd = [sys.executable, "-m", "tools.bench", "--out", str(Path(args.out).resolve()),
+        cmd = [sys.executable, "-m", "heli_ptc.tools.bench", "--out", str(Path(args.out).resolve()),
                "--label", f"git revision {rev} (snapshot; runner from the working tree)"]
         cmd += ["--quick"] if args.quick else []
         cmd += ["--no-levers"] if args.no_levers else []
@@ -882,7 +882,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     int
         Exit status (0: ran; goals missed are reported, not failures).
     """
-    ap = argparse.ArgumentParser(prog="python -m tools.bench", description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(prog="python -m heli_ptc.tools.bench", description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="few repetitions, short horizons (CI smoke test)")
     ap.add_argument("--out", default=str(ROOT / "BENCHMARKS.md"), help="report file (default BENCHMARKS.md)")
     ap.add_argument("--no-levers", action="store_true", help="skip the lever experiments (full mode)")
@@ -894,7 +894,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return _run_snapshot(args)
     mode = QUICK if args.quick else FULL
     t_start = time.perf_counter()
-    from tools import harness
+    from heli_ptc.tools import harness
 
     def log(msg: str) -> None:
         print(f"bench: {msg} ({time.perf_counter() - t_start:.0f} s)", file=sys.stderr, flush=True)
@@ -920,7 +920,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             micro[n] = run_micro(b, points, mode)
 
         log("simulator vs CasADi mapaccum")
-        from models.scenario import load_vectors
+        from heli_ptc.models.scenario import load_vectors
         vec = load_vectors(SCENARIO)
         n_steps = int(round(mode.t_end / vec.dt))
         cas = casadi_mapaccum(n_steps)
@@ -944,7 +944,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         radau = radau_comparison(sim, mode, sim_t, tmp)
 
         log("variable-step simulator (issue 13)")
-        from tools import bench_sim
+        from heli_ptc.tools import bench_sim
         integ = bench_sim.run(sim, tmp, mode.quick, log)
 
         log("codegen and harness rebuild in a temp copy")
@@ -1026,10 +1026,10 @@ def render(mode: Mode, mach: dict[str, str], builds: dict[str, Build], micro: di
         The report.
     """
     L: list[str] = []
-    cmd = ".venv/bin/python -m tools.bench" + (" --quick" if mode.quick else "")
+    cmd = ".venv/bin/python -m heli_ptc.tools.bench" + (" --quick" if mode.quick else "")
     cmd += " --rev HEAD" if mach.get("what", "").startswith("git") else ""
     L += ["# Benchmarks", "",
-          "Written by `python -m tools.bench` — do not edit by hand. Every timing claim is a ratio "
+          "Written by `python -m heli_ptc.tools.bench` — do not edit by hand. Every timing claim is a ratio "
           "against a baseline measured in the same run, baseline and subject interleaved (ABAB) in "
           "one process; the value is the median over repetitions of the per-repetition ratio.", "",
           f"Rerun: `{cmd}`" + ("  — QUICK MODE: smoke-test sizes, numbers not meaningful." if mode.quick else ""),
@@ -1086,9 +1086,10 @@ def render(mode: Mode, mach: dict[str, str], builds: dict[str, Build], micro: di
                 if radau["matched"] else f"(the accuracy reference itself; no looser rtol reached C's error "
                 f"{float(radau['e_c']):.1e})") +  # type: ignore[arg-type]
              f" | {r:.0f}x faster | >= 100x | {_verdict(r, 100.0, False)} |")
-    L.append(f"| `python -m codegen generate` (temp copy, whole process) | — | {cg['generate']:.2f} s "
+    L.append(f"| `python -m heli_ptc.codegen generate` (temp copy, whole process) | — | {cg['generate']:.2f} s "
              f"(generator's own: {cg['generate_inner']:.2f} s) | <= 3 s | {_verdict(cg['generate'], 3.0, True)} |")
-    L.append(f"| `python -m codegen check` | — | {cg['check']:.2f} s | <= 3 s | {_verdict(cg['check'], 3.0, True)} |")
+    L.append(f"| `python -m heli_ptc.codegen check` | — | {cg['check']:.2f} s | <= 3 s "
+             f"| {_verdict(cg['check'], 3.0, True)} |")
     L.append(f"| harness rebuild after regeneration, fresh dir (configure + build, equiv) | — | {rebuild[0]:.2f} s "
              f"| <= 10 s | {_verdict(rebuild[0], 10.0, True)} |")
     L.append(f"| same, rig build (adds heli_rig, plant server, test double) | — | {rebuild[1]:.2f} s | <= 10 s "
@@ -1102,7 +1103,7 @@ def render(mode: Mode, mach: dict[str, str], builds: dict[str, Build], micro: di
              "| report | — |")
     L.append(f"| stack use (-fstack-usage, -O2) | — | {b.stack or 'n/a'} | report | — |")
     if integ is not None:
-        from tools import bench_sim
+        from heli_ptc.tools import bench_sim
         L += bench_sim.summary_rows(integ, _verdict)
     L += ["", "## Floors: what they call", "",
           "libm call counts are those the compiled generated objects make in one evaluation, counted "
@@ -1146,7 +1147,7 @@ def render(mode: Mode, mach: dict[str, str], builds: dict[str, Build], micro: di
           "- heli_sim's error by time window (where its accuracy is lost; t_s = freeze time, psi_dot jumps "
           "there): " + ", ".join(f"{n}: {e:.1e}" for n, e in radau["e_windows"]) + ".", ""]  # type: ignore[attr-defined]
     if integ is not None:
-        from tools import bench_sim
+        from heli_ptc.tools import bench_sim
         L += bench_sim.render(integ)
     if lev:
         L += ["## Levers (temp copies; rig -O2; alternating processes, medians)", "",

@@ -1,4 +1,4 @@
-"""Benchmarks of the variable-step simulator (issue 13), called by :mod:`tools.bench`.
+"""Benchmarks of the variable-step simulator (issue 13), called by :mod:`heli_ptc.tools.bench`.
 
 For each scenario (the paper's; a faster reference: 0.5 Hz, larger amplitudes; t_p = 3 s): a truth
 trajectory (SciPy Radau at rtol 1e-12, atol 1e-14, tools/reference.stiff_trajectory) on the 10 ms output
@@ -27,10 +27,10 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from heli_ptc.models import scenario, signals
 
-from models import scenario, signals
+from heli_ptc import ROOT
 
-ROOT = Path(__file__).resolve().parent.parent
 PAPER = ROOT / "scenarios" / "paper.json"
 TARGET = 1e-8
 GRID_DECIMATE = 100  # rows every 100 dt = 10 ms
@@ -66,8 +66,7 @@ class _Cvodes:
 
     def __init__(self, vec: scenario.Vectors, grid: np.ndarray, rtol: float, jit: bool) -> None:
         import casadi as ca
-
-        from codegen.exports import build, by_name
+        from heli_ptc.codegen.exports import build, by_name
         f = build(by_name("heli_cl_rhs"), {"cse": True})
         t = ca.SX.sym("t")
         x = ca.SX.sym("x", signals.X.size)
@@ -102,10 +101,9 @@ def _pick(sweep: list[tuple[float, float]]) -> float | None:
 def one_scenario(name: str, changes: dict[str, dict[str, Any]], t_end: float, sim: Path, tmp: Path, reps: int,
                  log: Callable[[str], None], radau_truth: bool = True) -> dict[str, Any]:
     """Measure every simulator on one scenario (see the module docstring)."""
+    from heli_ptc.tools import reference as R
+    from heli_ptc.tools import sim_api
     from scipy.integrate import solve_ivp  # noqa: F401  (the Radau reference needs SciPy)
-
-    from tools import reference as R
-    from tools import sim_api
 
     path = _scenario_file(tmp, name, changes, t_end)
     vec = scenario.load_vectors(path)
@@ -208,7 +206,7 @@ def one_scenario(name: str, changes: dict[str, dict[str, Any]], t_end: float, si
 
 def many_runs(sim: Path, tmp: Path, n: int, log: Callable[[str], None]) -> dict[str, float]:
     """``n`` paper runs with perturbed initial states through simulate(), vs heli_sim's own run time."""
-    from tools import sim_api
+    from heli_ptc.tools import sim_api
 
     vec = scenario.load_vectors(PAPER)
     rtol = 5e-8
@@ -234,7 +232,7 @@ def run(sim: Path, tmp: Path, quick: bool, log: Callable[[str], None]) -> dict[s
     """All integrator benchmarks (quick: the paper scenario over 12 s, few repetitions)."""
     res: dict[str, Any] = {"target": TARGET, "scenarios": []}
     items = list(SCENARIOS.items())[:1] if quick else list(SCENARIOS.items())
-    from tools.sim_api import SimulationError
+    from heli_ptc.tools.sim_api import SimulationError
 
     for i, (name, ch) in enumerate(items):
         try:

@@ -5,7 +5,7 @@ Runs ``heli_sim --mode rig`` (1 kHz, 0.5-count encoder noise) on scenarios/rig.j
 K_*) each scaled by a factor drawn uniformly from [0.8, 1.2] (seeded), and prints one JSON line per
 combination (max |x1|, |x3| after t_p in deg, the cause if a safe stop fired) and a summary.
 
-    .venv/bin/python -m tools.estimator_sweep --n 50 --ts 9.0 [--innov-limit 1e6]
+    .venv/bin/python -m heli_ptc.tools.estimator_sweep --n 50 --ts 9.0 [--innov-limit 1e6]
 
 The gain check does not know the estimator yet (it checks the velocity filter), so the runs use
 ``--allow-unsafe-gain``; simulation only.
@@ -21,10 +21,10 @@ import tempfile
 from pathlib import Path
 
 import numpy as np
+from heli_ptc.tools import harness
 
-from tools import harness
+from heli_ptc import ROOT
 
-ROOT = Path(__file__).resolve().parent.parent
 NAMES = ("J_p", "J_y", "B_p", "B_y", "K")
 
 

@@ -8,7 +8,7 @@ manifest check re-runs whenever a generated file or ``manifest.json`` changed).
 
 Usage from the command line::
 
-    python -m tools.harness [equiv|rig]      # prints the binary directory
+    python -m heli_ptc.tools.harness [equiv|rig]      # prints the binary directory
 """
 
 from __future__ import annotations
@@ -20,7 +20,8 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parent.parent
+from heli_ptc import ROOT
+
 HARNESS = ROOT / "harness"
 CONFIGS: tuple[str, ...] = ("equiv", "rig")
 

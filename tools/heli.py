@@ -1,4 +1,4 @@
-"""``python -m tools.heli``: the command line over the whole toolchain.
+"""``python -m heli_ptc.tools.heli``: the command line over the whole toolchain.
 
 Subcommands: ``generate``, ``check``, ``build``, ``sim``, ``report``, ``rig``,
 ``demo``, ``bench``. Paths inside the checkout are resolved from the
@@ -22,7 +22,8 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
-ROOT = Path(__file__).resolve().parent.parent
+from heli_ptc import ROOT
+
 DEFAULT_SCENARIO = ROOT / "scenarios" / "paper.json"
 OUT = ROOT / "out"
 RIG_RATE_HZ_DEFAULT = 1000.0
@@ -148,7 +149,7 @@ class Run:
     """
 
     def __init__(self, scenario: Path, overrides: dict[str, Any], out_dir: Path | None = None) -> None:
-        from models import scenario as sc
+        from heli_ptc.models import scenario as sc
 
         self.scenario = scenario
         self.overrides = dict(overrides)
@@ -179,7 +180,7 @@ class Run:
         Path
             The file written (validated by the Python reader first).
         """
-        from models import scenario as sc
+        from heli_ptc.models import scenario as sc
 
         raw = sc.read_json(self.scenario)
         try:
@@ -237,7 +238,7 @@ def harness_bin(config: str) -> Path:
         The harness is not present yet or does not build.
     """
     try:
-        from tools import harness
+        from heli_ptc.tools import harness
     except ImportError as e:
         raise StepFailed(f"the C harness is not available (tools/harness.py: {e}); nothing to run the "
                          "C simulator with") from None
@@ -322,14 +323,14 @@ def run_c_rig(run: Run, extra: dict[str, Any], run_time: float, log: Path | None
 
 def cmd_generate(args: argparse.Namespace) -> int:
     """Regenerate generated/ from models/."""
-    from codegen.__main__ import main as codegen_main
+    from heli_ptc.codegen.__main__ import main as codegen_main
 
     return codegen_main(["generate"])
 
 
 def cmd_check(args: argparse.Namespace) -> int:
     """Fail when generated/ does not match models/."""
-    from codegen.__main__ import main as codegen_main
+    from heli_ptc.codegen.__main__ import main as codegen_main
 
     return codegen_main(["check"])
 
@@ -348,7 +349,7 @@ def cmd_sim(args: argparse.Namespace) -> int:
     csv = Path(args.output).resolve() if args.output else run.out / ("reference.csv" if args.reference else "sim.csv")
     csv.parent.mkdir(parents=True, exist_ok=True)
     if args.reference:
-        from tools import reference as R
+        from heli_ptc.tools import reference as R
 
         say("sim: Python reference (CasADi RK4 iterated in CasADi), not the C simulator")
         t0 = time.perf_counter()
@@ -363,8 +364,8 @@ def cmd_sim(args: argparse.Namespace) -> int:
 
 def cmd_report(args: argparse.Namespace) -> int:
     """Write the report of a trajectory CSV."""
-    from tools import report
-    from tools.reference import CsvError
+    from heli_ptc.tools import report
+    from heli_ptc.tools.reference import CsvError
 
     run = Run(resolve_input(args.scenario), overrides_from(args), _out_arg(args))
     csv = resolve_input(args.csv) if args.csv else run.out / "sim.csv"
@@ -372,7 +373,7 @@ def cmd_report(args: argparse.Namespace) -> int:
         csv = run.out / "reference.csv"
         say(f"report: no C run in {run.rel(run.out)}; reporting the Python reference {run.rel(csv)}")
     if not csv.exists():
-        raise UsageError(f"{run.rel(csv)}: no such CSV (run `python -m tools.heli sim` first or pass --csv)")
+        raise UsageError(f"{run.rel(csv)}: no such CSV (run `python -m heli_ptc.tools.heli sim` first or pass --csv)")
     try:
         p = report.write_report(csv, run.vec, run.out, {"scenario": run.rel(run.scenario),
                                                         "overrides": run.override_strs,
@@ -437,7 +438,7 @@ def rig_ts(run: Run, rate_hz: float) -> tuple[float, str]:
     why : str
         One-line justification.
     """
-    from tools.reference import psi_held, ts_for_psi
+    from heli_ptc.tools.reference import psi_held, ts_for_psi
 
     vec = run.vec
     lim_d = c_limit(run, rate_hz, "filter")
@@ -518,7 +519,7 @@ def psi_limit_table(run: Run, cache_dir: Path | None = None,
 
 def _v_max(run: Run) -> tuple[float, float]:
     """The amplifier limits (V) of the run's plant parameters."""
-    from models import signals
+    from heli_ptc.models import signals
 
     pp = run.vec.pp
     return float(pp[signals.PP.index("V_max_p")]), float(pp[signals.PP.index("V_max_y")])
@@ -548,8 +549,7 @@ def rig_realistic_runs(run: Run, ts: float, rates: Sequence[float] = RIG_REALIST
         clip), ``dV_median`` (median |V_p| change per sample after t_s + 0.5 s), ``wall_s``, ``csv``.
     """
     import numpy as np
-
-    from tools.reference import CSV_COLUMNS, read_log
+    from heli_ptc.tools.reference import CSV_COLUMNS, read_log
 
     exe = _binary("equiv", "heli_sim")
     out = out or run.out
@@ -611,7 +611,7 @@ def cmd_rig(args: argparse.Namespace) -> int:
 
 def cmd_identify(args: argparse.Namespace) -> int:
     """Identify the plant's parameters from a rig log (tools/identify.py); print the plant.<name> overrides."""
-    from tools import identify as ident
+    from heli_ptc.tools import identify as ident
 
     log = resolve_input(args.log)
     scenario = resolve_input(args.scenario) if args.scenario else ROOT / "scenarios" / "identify.json"
@@ -637,9 +637,9 @@ def cmd_identify(args: argparse.Namespace) -> int:
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
-    """Benchmarks: delegates to ``python -m tools.bench`` (issue 6) when it is present."""
+    """Benchmarks: delegates to ``python -m heli_ptc.tools.bench`` (issue 6) when it is present."""
     try:
-        from tools import bench
+        from heli_ptc.tools import bench
     except ImportError:
         print("bench: not implemented yet (issue 6). Nothing was measured; BENCHMARKS.md was not written.",
               file=sys.stderr)
@@ -672,7 +672,7 @@ class Demo:
 
 
 def _codegen_step(frozen: bool) -> tuple[bool, str]:
-    from codegen import generate as gen
+    from heli_ptc.codegen import generate as gen
 
     problems = gen.check(gen.GENERATED)
     if not problems:
@@ -731,7 +731,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
         d.check("C simulation", False, str(e))
         return _finish(d, None)
 
-    from tools import reference as R
+    from heli_ptc.tools import reference as R
 
     rows = R.read_csv(csv)
     t = d.step(4, N, "symbolic reference: CasADi RK4 iterated in CasADi, then the stiff Radau reference")
@@ -793,8 +793,8 @@ def cmd_demo(args: argparse.Namespace) -> int:
                         "heli_rig output:")
         d.check("rig loop", rc == 0, f"heli_rig exited {rc} after {time.perf_counter() - t:.1f} s (t_s = {ts:.3f} s)")
         if rig_log.exists():
-            from tools import report
-            from tools.reference import CsvError, read_log
+            from heli_ptc.tools import report
+            from heli_ptc.tools.reference import CsvError, read_log
 
             try:
                 lrows, lextra = read_log(rig_log)
@@ -838,7 +838,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
     try:
         import tempfile
 
-        from tools import lyapunov
+        from heli_ptc.tools import lyapunov
 
         with tempfile.TemporaryDirectory() as td:
             md, nums = lyapunov.report(Path(td))
@@ -853,14 +853,14 @@ def cmd_demo(args: argparse.Namespace) -> int:
 
 
 def _finish(d: Demo, csv: Path | None) -> int:
-    from tools import report
+    from heli_ptc.tools import report
 
     run = d.run
     path = None
     s: dict[str, float] = {}
     if csv is not None and csv.exists():
         t = d.step(6, 6, "report")
-        from tools.reference import read_csv
+        from heli_ptc.tools.reference import read_csv
 
         s = report.summary(read_csv(csv), run.vec)
         ok = s["clip_fraction"] == 0.0 and s["all_finite"] == 1.0
@@ -904,7 +904,7 @@ def _out_arg(args: argparse.Namespace) -> Path | None:
 
 
 def _add_scenario_args(p: argparse.ArgumentParser) -> None:
-    from models import params, signals
+    from heli_ptc.models import params, signals
 
     p.add_argument("scenario", nargs="?", default=str(DEFAULT_SCENARIO),
                    help="scenario JSON (relative to the current directory; default: scenarios/paper.json)")
@@ -939,7 +939,7 @@ def make_parser() -> argparse.ArgumentParser:
     argparse.ArgumentParser
         With one subparser per command.
     """
-    ap = _Parser(prog="python -m tools.heli",
+    ap = _Parser(prog="python -m heli_ptc.tools.heli",
                  description="The helicopter toolchain: codegen, C harness, simulation, references, report.")
     sub = ap.add_subparsers(dest="cmd", required=True, parser_class=_Parser)
     cmds: dict[str, tuple[Callable[[argparse.Namespace], int], str]] = {
@@ -950,7 +950,7 @@ def make_parser() -> argparse.ArgumentParser:
         "report": (cmd_report, "write report.md and figures from a trajectory CSV"),
         "rig": (cmd_rig, "run the rig loop heli_rig"),
         "demo": (cmd_demo, "the main job: check/regenerate, build, simulate, compare, rig loop, report"),
-        "bench": (cmd_bench, "benchmarks -> BENCHMARKS.md (python -m tools.bench)"),
+        "bench": (cmd_bench, "benchmarks -> BENCHMARKS.md (python -m heli_ptc.tools.bench)"),
         "identify": (cmd_identify, "identify the plant's parameters from a rig log (tools/identify.py)"),
     }
     for name, (fn, hlp) in cmds.items():
@@ -977,7 +977,7 @@ def make_parser() -> argparse.ArgumentParser:
             p.add_argument("--quick", action="store_true", help="few repetitions (smoke test)")
             p.add_argument("--out", help="report file (default BENCHMARKS.md)")
         if name == "identify":
-            from tools import identify as ident
+            from heli_ptc.tools import identify as ident
 
             p.add_argument("log", help="rig log: heli_rig --log, or heli_sim --mode rig -o (CSV)")
             p.add_argument("--scenario", help="scenario of the run: encoders, rest angle, yaw inertia model, the "

@@ -72,9 +72,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from heli_ptc.models import params, signals
 from scipy.signal import savgol_coeffs
-
-from models import params, signals
 
 SG_ORDER = 3
 """Savitzky-Golay polynomial order."""
@@ -216,7 +215,7 @@ def read_rig_log(path: str | Path, rig: dict[str, Any]) -> Log:
     IdentifyError
         Unreadable file, missing columns, too few rows.
     """
-    from tools.reference import CsvError, read_log
+    from heli_ptc.tools.reference import CsvError, read_log
 
     try:
         rows, extra = read_log(path)
@@ -955,7 +954,7 @@ def run(log_path: str | Path, scenario: str | Path, holds: Sequence[str] = (), o
     Result
         The identification.
     """
-    from models import scenario as S
+    from heli_ptc.models import scenario as S
 
     try:
         vec = S.load_vectors(scenario)

@@ -18,7 +18,7 @@ paper scenario) this evaluates
   exponent p of |x1| ~ (t_p - t)^p fitted on log-log axes, next to the
   exponent gamma t_p / 2 that (5.39) would give if V2 stayed constant.
 
-``python -m tools.lyapunov [--out out/lyapunov.md]`` prints and writes a
+``python -m heli_ptc.tools.lyapunov [--out out/lyapunov.md]`` prints and writes a
 Markdown section. These are measurements, reported as found.
 """
 
@@ -33,13 +33,13 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from heli_ptc.models import signals
+from heli_ptc.models.scenario import load_vectors
+from heli_ptc.tools import harness
+from heli_ptc.tools.reference import read_csv
 
-from models import signals
-from models.scenario import load_vectors
-from tools import harness
-from tools.reference import read_csv
+from heli_ptc import ROOT
 
-ROOT = Path(__file__).resolve().parent.parent
 PAPER = ROOT / "scenarios" / "paper.json"
 COL = {c: i for i, c in enumerate(signals.CSV_COLUMNS)}
 PC = signals.PC

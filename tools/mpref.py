@@ -1,6 +1,6 @@
 """50-digit reference evaluation of the exported functions (SymPy + mpmath).
 
-The model equations of :mod:`models` are built with
+The model equations of :mod:`heli_ptc.models` are built with
 :class:`models.backend.SympyBackend` (the very same source that builds the
 CasADi graph that is exported to C), lambdified for ``mpmath`` and evaluated
 at ``mp.dps = 50``. Numeric literals of the model (e.g. ``math.pi`` in the
@@ -27,11 +27,10 @@ from typing import Any
 import mpmath
 import numpy as np
 import sympy as sp
-
-from codegen.exports import EXPORTS, Export, by_name
-from models import closedloop, controller, plant, reference, sampled, scenario, signals, timing
-from models import estimator as kf
-from models.backend import SympyBackend
+from heli_ptc.codegen.exports import EXPORTS, Export, by_name
+from heli_ptc.models import closedloop, controller, plant, reference, sampled, scenario, signals, timing
+from heli_ptc.models import estimator as kf
+from heli_ptc.models.backend import SympyBackend
 
 #: Working precision of the reference (decimal digits).
 DPS = 50

@@ -1,6 +1,6 @@
 """Symbolic references for the C simulator: CasADi RK4, a stiff solver, diagnostics.
 
-Three references, all built from the CasADi Functions of :mod:`codegen.exports`
+Three references, all built from the CasADi Functions of :mod:`heli_ptc.codegen.exports`
 (the same expressions the generated C comes from):
 
 * :func:`casadi_trajectory` iterates ``heli_cl_rk4`` inside CasADi
@@ -24,9 +24,8 @@ from pathlib import Path
 
 import casadi as ca
 import numpy as np
-
-from models import signals
-from models.scenario import Vectors
+from heli_ptc.models import signals
+from heli_ptc.models.scenario import Vectors
 
 CSV_COLUMNS: tuple[str, ...] = signals.CSV_COLUMNS
 COL: dict[str, int] = {c: i for i, c in enumerate(CSV_COLUMNS)}
@@ -47,8 +46,8 @@ def function(name: str) -> ca.Function:
         The function the generated C was produced from.
 
     """
-    from codegen.exports import build, by_name
-    from codegen.generate import load_options
+    from heli_ptc.codegen.exports import build, by_name
+    from heli_ptc.codegen.generate import load_options
 
     return build(by_name(name), load_options()["casadi_options"])
 

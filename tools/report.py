@@ -24,9 +24,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-
-from models import signals
-from models.scenario import Vectors
+from heli_ptc.models import signals
+from heli_ptc.models.scenario import Vectors
 
 SAT_LEVEL = 0.99
 """|h|/q above which a tanh constraint counts as saturated."""
@@ -346,7 +345,7 @@ def write_report(csv_path: str | Path, vec: Vectors, out_dir: str | Path,
     Path
         The ``report.md`` written.
     """
-    from tools.reference import read_csv
+    from heli_ptc.tools.reference import read_csv
 
     extras = dict(extras or {})
     out = Path(out_dir)

@@ -9,9 +9,9 @@ same output grid ``k * dt`` for ``k % decimate == 0`` and the last).
 
 The library is ``libheli_simulate.so`` of the harness's equivalence build
 (``tools.harness.build("equiv")``, built on first use). Its ABI (struct sizes
-and vector lengths) is checked against :mod:`models.signals` when it is loaded.
+and vector lengths) is checked against :mod:`heli_ptc.models.signals` when it is loaded.
 
->>> from models import scenario                                  # doctest: +SKIP
+>>> from heli_ptc.models import scenario                                  # doctest: +SKIP
 >>> v = scenario.load_vectors("scenarios/paper.json")             # doctest: +SKIP
 >>> r = simulate(v, integrator="rodas5p", rtol=5e-8, atol=5e-10)  # doctest: +SKIP
 >>> r.t.shape, r.x.shape, r.stats["steps"]                        # doctest: +SKIP
@@ -25,9 +25,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-
-from models import signals
-from models.scenario import Vectors
+from heli_ptc.models import signals
+from heli_ptc.models.scenario import Vectors
 
 #: Integrator names, in the order of the C enum (heli_simulate.h HELI_INTEGRATOR_*) and of sim.integrator.
 INTEGRATORS: tuple[str, ...] = ("rk4", "rodas5p")
@@ -81,7 +80,7 @@ def library_path() -> Path:
     Path
         The shared library.
     """
-    from tools import harness
+    from heli_ptc.tools import harness
 
     return harness.build("equiv", targets=("heli_simulate",)) / "libheli_simulate.so"
 

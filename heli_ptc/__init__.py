@@ -1,0 +1,29 @@
+"""heli-ptc: the symbolic-to-C toolchain for the chapter's adaptive prescribed-time helicopter controller.
+
+The import packages are :mod:`heli_ptc.models` (the mathematics),
+:mod:`heli_ptc.codegen` (models -> generated C) and :mod:`heli_ptc.tools`
+(build, simulate, report, rig). Nothing generic lands at the top of
+``sys.path``.
+
+Layout. In the repository the packages keep their top-level directories
+(``models/``, ``codegen/``, ``tools/`` next to ``generated/``, ``harness/``,
+``scenarios/``); this file then points the package's ``__path__`` at the
+repository root. In an installed wheel the same directories sit inside the
+``heli_ptc`` package directory. Either way :data:`ROOT` is the directory that
+holds ``models/``, ``generated/``, ``harness/`` and ``scenarios/``.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+_HERE = Path(__file__).resolve().parent
+
+if not (_HERE / "models").is_dir() and (_HERE.parent / "models" / "__init__.py").is_file():
+    # Repository checkout: heli_ptc/ holds only this file; the packages are its siblings.
+    __path__ = [str(_HERE.parent)]
+
+ROOT: Path = Path(__path__[0]).resolve()
+"""The directory holding models/, codegen/, tools/, generated/, harness/ and scenarios/."""
+
+__all__ = ["ROOT"]
