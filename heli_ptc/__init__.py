@@ -8,7 +8,7 @@ The import packages are :mod:`heli_ptc.models` (the mathematics),
 Layout. In the repository the packages keep their top-level directories
 (``models/``, ``codegen/``, ``tools/`` next to ``generated/``, ``harness/``,
 ``scenarios/``); this file then points the package's ``__path__`` at the
-repository root. In an installed wheel the same directories sit inside the
+repository root (and at ``heli_ptc/`` for the modules that live there). In an installed wheel the same directories sit inside the
 ``heli_ptc`` package directory. Either way :data:`ROOT` is the directory that
 holds ``models/``, ``generated/``, ``harness/`` and ``scenarios/``.
 """
@@ -20,8 +20,9 @@ from pathlib import Path
 _HERE = Path(__file__).resolve().parent
 
 if not (_HERE / "models").is_dir() and (_HERE.parent / "models" / "__init__.py").is_file():
-    # Repository checkout: heli_ptc/ holds only this file; the packages are its siblings.
-    __path__ = [str(_HERE.parent)]
+    # Repository checkout: the packages are siblings of heli_ptc/; modules written
+    # in heli_ptc/ itself (the public API) are found second.
+    __path__ = [str(_HERE.parent), str(_HERE)]
 
 ROOT: Path = Path(__path__[0]).resolve()
 """The directory holding models/, codegen/, tools/, generated/, harness/ and scenarios/."""
