@@ -13,11 +13,13 @@ Usage from the command line::
 
 from __future__ import annotations
 
+import contextlib
+import fcntl
 import os
 import shutil
 import subprocess
 import sys
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 
 from heli_ptc import ROOT
@@ -74,18 +76,31 @@ def build(config: str = "equiv", build_dir: Path | None = None, generated_dir: P
     args = [f"-DHELI_BUILD={config}"]
     if generated_dir is not None:
         args.append(f"-DHELI_GENERATED_DIR={Path(generated_dir).resolve()}")
-    # Configure every time (about 0.3 s when cached): it also picks up files
-    # that appeared since, such as harness/cmake/rig.cmake (an OPTIONAL include).
-    r = _run([cmake, "-S", str(HARNESS), "-B", str(bdir), *args])
-    if r.returncode != 0:
-        raise HarnessBuildError(f"cmake configure failed ({bdir}):\n{r.stdout}\n{r.stderr}")
     cmd = [cmake, "--build", str(bdir), "-j", str(jobs or os.cpu_count() or 2)]
     for t in targets:
         cmd += ["--target", t]
-    r = _run(cmd)
-    if r.returncode != 0:
-        raise HarnessBuildError(f"cmake build failed ({bdir}):\n{r.stdout}\n{r.stderr}")
+    with _exclusive(bdir):  # two processes (pytest-xdist workers, two shells) share a build dir
+        # Configure every time (about 0.3 s when cached): it also picks up files
+        # that appeared since, such as harness/cmake/rig.cmake (an OPTIONAL include).
+        r = _run([cmake, "-S", str(HARNESS), "-B", str(bdir), *args])
+        if r.returncode != 0:
+            raise HarnessBuildError(f"cmake configure failed ({bdir}):\n{r.stdout}\n{r.stderr}")
+        r = _run(cmd)
+        if r.returncode != 0:
+            raise HarnessBuildError(f"cmake build failed ({bdir}):\n{r.stdout}\n{r.stderr}")
     return bdir
+
+
+@contextlib.contextmanager
+def _exclusive(bdir: Path) -> Iterator[None]:
+    """Hold an exclusive lock on ``<bdir>.lock`` (fcntl) while configuring and building ``bdir``."""
+    bdir.parent.mkdir(parents=True, exist_ok=True)
+    with open(bdir.parent / f"{bdir.name}.lock", "w") as fh:
+        fcntl.flock(fh, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(fh, fcntl.LOCK_UN)
 
 
 def sim_path(config: str = "equiv") -> Path:
