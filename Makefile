@@ -40,7 +40,7 @@ lint: bootstrap
 	$(VENV)/bin/ruff check heli_ptc models codegen tools tests
 
 test: bootstrap
-	$(PY) -m pytest
+	$(PY) -m pytest -n auto --dist loadfile
 
 demo: bootstrap
 	$(PY) -m heli_ptc.tools.heli demo $(if $(filter 1,$(FROZEN)),--frozen,)

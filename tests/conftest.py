@@ -5,8 +5,19 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
+import xdist_gate
 
 ROOT = Path(__file__).resolve().parent.parent
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_protocol(item: pytest.Item, nextitem: pytest.Item | None):
+    """Under pytest-xdist, hold the suite's gate for the whole test (fixtures included): see tests/xdist_gate.py."""
+    xdist_gate.acquire(exclusive=item.get_closest_marker("realtime") is not None)
+    try:
+        yield
+    finally:
+        xdist_gate.release()
 
 
 @pytest.fixture(scope="session")

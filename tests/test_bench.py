@@ -37,6 +37,7 @@ ROWS = (
 
 @pytest.mark.skipif(shutil.which("cmake") is None or shutil.which("objdump") is None,
                     reason="needs cmake and binutils")
+@pytest.mark.realtime
 def test_bench_quick_writes_every_row(tmp_path: Path) -> None:
     """``python -m heli_ptc.tools.bench --quick`` exits 0 and its report has every row and a verdict."""
     out = tmp_path / "BENCH.md"

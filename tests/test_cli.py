@@ -89,6 +89,7 @@ def test_demo_frozen_stops_on_drift_before_simulating(tmp_path):
 
 @pytest.mark.slow
 @pytest.mark.skipif(not (ROOT / "tools" / "harness.py").exists(), reason="C harness not present")
+@pytest.mark.realtime
 def test_whole_demo(tmp_path):
     out = tmp_path / "demo"
     r = heli("demo", "--frozen", "--out", str(out), "--rig-time", "2", timeout=600)

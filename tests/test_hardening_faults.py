@@ -40,6 +40,8 @@ from heli_ptc.tools import harness
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+pytestmark = pytest.mark.realtime  # runs heli_rig against the wall clock (tests/xdist_gate.py)
+
 T = 1e-3  # rig.sample_rate_hz = 1000 in every scenario below
 PROPERTY = settings(max_examples=3, deadline=None, derandomize=True)
 

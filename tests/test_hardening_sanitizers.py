@@ -84,6 +84,7 @@ def test_sanitized_bad_files(asan: Path) -> None:
         run_san([asan / "heli_rig", f, "--no-realtime"], want_rc=2)
 
 
+@pytest.mark.realtime
 def test_sanitized_rig_sim_and_udp(asan: Path, scenario: Path, tmp_path: Path) -> None:
     run_san([asan / "heli_rig", scenario, "--log", tmp_path / "s.csv", "--no-realtime"])
     run_san([asan / "heli_rig", scenario, "--log", tmp_path / "n.csv", "--no-realtime", "--inject-nan", "300"],
@@ -106,6 +107,7 @@ VALGRIND = ["valgrind", "-q", "--error-exitcode=99", "--leak-check=full", "--sho
 
 
 @pytest.mark.skipif(shutil.which("valgrind") is None, reason="valgrind not installed (tools/bootstrap.sh)")
+@pytest.mark.realtime
 def test_valgrind_rig_and_plant_server(rigbin: Path, scenario: Path, tmp_path: Path) -> None:
     """memcheck: no invalid access, no leak ('definitely/indirectly lost: 0') in the rig and the server."""
     r = subprocess.run([*VALGRIND, str(rigbin / "heli_rig"), str(scenario), "--log", str(tmp_path / "v.csv"),
@@ -142,6 +144,7 @@ def _alloc_counts(rigbin: Path, scenario: Path, log: Path, run_time: float) -> d
     return counts
 
 
+@pytest.mark.realtime
 def test_no_heap_allocation_per_period(rigbin: Path, scenario: Path, tmp_path: Path) -> None:
     short = _alloc_counts(rigbin, scenario, tmp_path / "short.csv", 0.5)
     long = _alloc_counts(rigbin, scenario, tmp_path / "long.csv", 2.0)

@@ -30,6 +30,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 import pytest
+from xdist_gate import realtime
 
 ROOT = Path(__file__).resolve().parent.parent
 PY = sys.executable
@@ -235,8 +236,9 @@ def test_model_edit_drill(name: str, pristine: Path, tmp_path: Path) -> None:
     assert r.returncode == 0, r.stderr
     r = _run(["cmake", "--build", str(build), "-j2", "--target", "heli_rig"], repo)
     assert r.returncode == 0, r.stdout + r.stderr
-    r = _run([str(build / "heli_rig"), "scenarios/rig.json", "--backend", "sim", "--run-time", "0.3",
-              "--no-realtime", "--allow-unsafe-gain", "--log", "riglog.csv"], repo)
+    with realtime():
+        r = _run([str(build / "heli_rig"), "scenarios/rig.json", "--backend", "sim", "--run-time", "0.3",
+                  "--no-realtime", "--allow-unsafe-gain", "--log", "riglog.csv"], repo)
     assert r.returncode == 0, r.stderr
     header = (repo / "riglog.csv").read_text().splitlines()[0].split(",")
     assert header[:len(signals_csv(repo))] == signals_csv(repo), "the rig log's columns are the model's CSV"
@@ -277,6 +279,7 @@ def test_param_edit_recompiles_only_what_changed(pristine: Path, tmp_path: Path)
     assert "heli_scenario_vectors.c" in compiled
 
 
+@pytest.mark.realtime
 def test_bench_reports_the_generated_code_alone_when_the_hand_written_law_no_longer_matches(
         pristine: Path, tmp_path: Path) -> None:
     """Issue 10 item 6: after a controller-side edit, bench/hand_ctrl.c (a benchmark baseline, not a reference)

@@ -26,6 +26,8 @@ import numpy as np
 import pytest
 from heli_ptc.tools import harness
 
+pytestmark = pytest.mark.realtime  # runs heli_rig against the wall clock (tests/xdist_gate.py)
+
 ROOT = Path(__file__).resolve().parent.parent
 TARGETS = ("heli_rig", "heli_plant_server", "heli_rig_qdouble")
 V_MAX = (24.0, 15.0)

@@ -152,6 +152,7 @@ def _tolerant(src: Path, dst: Path) -> Path:
     return dst
 
 
+@pytest.mark.realtime
 def test_refusal_and_override_heli_rig(rig: Path, tmp_path: Path) -> None:
     """heli_rig refuses before driving anything; accepts rig.json; the override is logged in the stats."""
     log = tmp_path / "r.csv"

@@ -29,6 +29,8 @@ import rig_proto as rp
 import test_rig as tr
 from heli_ptc.tools import harness
 
+pytestmark = pytest.mark.realtime  # runs heli_rig against the wall clock (tests/xdist_gate.py)
+
 ROOT = Path(__file__).resolve().parent.parent
 
 #: Caught: each one is a request for the safe stop (exit 128 + N).
