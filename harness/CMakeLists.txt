@@ -122,16 +122,30 @@ add_library(heli_cjson INTERFACE)
 target_include_directories(heli_cjson INTERFACE "${CJSON_INCLUDE_DIR}")
 target_link_libraries(heli_cjson INTERFACE ${CJSON_LIBRARY})
 
+# ---- the command line of every program (heli_cli.h; exit statuses: heli_exit.h) ----
+# --version prints the manifest's hashes from a configured header that src/cli.c alone includes.
+foreach(_key generator casadi sympy)
+  string(TOUPPER ${_key} _KEY)
+  string(JSON HELI_MANIFEST_${_KEY} ERROR_VARIABLE _jerr GET "${_manifest_text}" ${_key})
+  if(_jerr)
+    set(HELI_MANIFEST_${_KEY} "?")
+  endif()
+endforeach()
+configure_file(cmake/heli_build_info.h.in "${CMAKE_CURRENT_BINARY_DIR}/heli_build_info/heli_build_info.h" @ONLY)
+add_library(heli_cli STATIC src/cli.c)
+target_include_directories(heli_cli PRIVATE "${CMAKE_CURRENT_BINARY_DIR}/heli_build_info")
+target_link_libraries(heli_cli PUBLIC heli_core)
+
 # ---- the closed-loop simulator and the reader's test program -----------------
 add_executable(heli_sim src/sim_main.c src/simulate.c)
-target_link_libraries(heli_sim PRIVATE heli_core heli_cjson)
+target_link_libraries(heli_sim PRIVATE heli_core heli_cli heli_cjson)
 
 # ---- the continuous-mode simulator as a shared library (tools/sim_api.py) ------
 add_library(heli_simulate SHARED src/simulate.c)
 target_link_libraries(heli_simulate PRIVATE heli_core)
 
 add_executable(heli_test_scenario src/test_scenario.c)
-target_link_libraries(heli_test_scenario PRIVATE heli_core)
+target_link_libraries(heli_test_scenario PRIVATE heli_core heli_cli)
 
 # ---- the rig loop (owned separately) ------------------------------------------
 include(${CMAKE_CURRENT_SOURCE_DIR}/cmake/rig.cmake OPTIONAL)

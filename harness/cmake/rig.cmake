@@ -27,7 +27,7 @@ function(heli_rig_executable name)
   # heli_rig_executable(<name> <quanser: ON|OFF> [include dir] [extra sources/libs...])
   add_executable(${name} ${HELI_RIG_DIR}/rig_main.c ${HELI_RIG_DIR}/rig.c ${HELI_RIG_DIR}/rig_log.c
                  ${HELI_RIG_DIR}/rig_stats.c ${HELI_RIG_DIR}/rig_signals.c ${HELI_RIG_DIR}/io_quanser.c ${ARGN})
-  target_link_libraries(${name} PRIVATE heli_rig_common)
+  target_link_libraries(${name} PRIVATE heli_rig_common heli_cli)
   set_target_properties(${name} PROPERTIES C_STANDARD 11 C_STANDARD_REQUIRED ON C_EXTENSIONS OFF)
 endfunction()
 
@@ -55,5 +55,5 @@ target_compile_definitions(heli_rig_qdouble PRIVATE HELI_HAVE_QUANSER=1)
 target_include_directories(heli_rig_qdouble PRIVATE "${HELI_QDOUBLE_DIR}")
 
 add_executable(heli_plant_server ${HELI_RIG_DIR}/plant_server.c)
-target_link_libraries(heli_plant_server PRIVATE heli_rig_common)
+target_link_libraries(heli_plant_server PRIVATE heli_rig_common heli_cli)
 set_target_properties(heli_plant_server PROPERTIES C_STANDARD 11 C_STANDARD_REQUIRED ON C_EXTENSIONS OFF)

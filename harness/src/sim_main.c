@@ -1,8 +1,7 @@
 /*
  * heli_sim: the closed-loop simulator.
  *
- *   heli_sim SCENARIO.json [-o out.csv] [--decimate N] [--t-end T]
- *            [--mode continuous|sampled] [--dump-vectors] [--help]
+ *   heli_sim [OPTION]... SCENARIO.json     (every option: heli_sim --help; the table sim_opts)
  *
  * continuous: X_{k+1} = heli_cl_rk4(t_k, dt, X_k, ...) for k = 0..N-1 with
  *   N = round(t_end/dt) and t_k = k*dt (computed as a product, never
@@ -27,8 +26,7 @@
  *   --allow-unsafe-gain. Rows: the TRUE plant state, then the rig-log extras.
  * --limit: print the limit (latest carried t_s, largest held psi) as JSON.
  *
- * Exit codes: 0 ok; 1 runtime failure (non-finite state or law output, write
- * error); 2 bad input or usage.
+ * Exit codes: harness/include/heli_exit.h (heli_sim --help prints them).
  */
 #include <errno.h>
 #include <math.h>
@@ -51,61 +49,97 @@
 
 #include <cjson/cJSON.h>
 
+#include "heli_cli.h"
 #include "heli_json_out.h"
 
-#define EXIT_RUNTIME 1
-#define EXIT_USAGE 2
+#define EXIT_RUNTIME HELI_EXIT_FAILURE
+#define EXIT_USAGE HELI_EXIT_USAGE
 #define HELI_MAX1(n) ((n) > 0 ? (n) : 1)
 
-static const char *usage_text =
-    "usage: heli_sim SCENARIO.json [-o OUT.csv] [--decimate N] [--t-end T]\n"
-    "                [--mode continuous|sampled|rig] [--noise-counts SIGMA] [--delay 0|1]\n"
-    "                [--seed N] [--allow-unsafe-gain] [--limit] [--limit-at TS]\n"
-    "                [--sensing filter|ideal] [--rate HZ] [--dump-vectors] [--help]\n"
-    "\n"
-    "Simulate the closed loop of the scenario and write a trajectory CSV\n"
-    "(header: models/signals.py CSV_COLUMNS, SI units, %.17g).\n"
-    "\n"
-    "  -o, --output FILE   CSV file (default: standard output)\n"
-    "  --decimate N        write every N-th step (sampled: sample) plus the last\n"
-    "                      (default: sim.decimate)\n"
-    "  --t-end T           end time in s (default: sim.t_end)\n"
-    "  --mode M            continuous: controller in every RK4 stage (heli_cl_rk4)\n"
-    "                      sampled: controller at rig.sample_rate_hz, voltages held,\n"
-    "                      plant RK4 sub-steps of sim.dt (default: sim.mode)\n"
-    "                      rig: rig-realistic: encoders (counts), the velocity filter,\n"
-    "                      the rig's checks and volts write path, the rig's sim plant\n"
-    "                      (10 RK4 sub-steps per period); refuses a timing.ts whose\n"
-    "                      held psi rig.sample_rate_hz does not carry (exit 2)\n"
-    "  --noise-counts S    rig mode: add seeded Gaussian noise of S counts (rounded)\n"
-    "                      to each encoder reading\n"
-    "  --delay D           rig mode: 1 = one-sample computation delay (the volts of\n"
-    "                      period k are written at period k+1; 0 V first), 0 = none\n"
-    "  --seed N            rig mode: noise seed (default 1)\n"
-    "  --allow-unsafe-gain rig mode: run even if the sample rate does not carry the\n"
-    "                      held psi (logged on stderr)\n"
-    "  --limit             print the latest t_s (largest held psi) the sample rate\n"
-    "                      carries (bisection, heli_limit.h) as JSON and exit\n"
-    "  --limit-at TS       print one sampled-loop stability run at t_s = TS as JSON\n"
-    "  --sensing S         for --limit/--limit-at: filter (default) or ideal\n"
-    "  --rate HZ           sample rate for --limit/--limit-at/rig (default rig.sample_rate_hz)\n"
-    "  --gain-check-seconds S  wall-time backstop of the gain check / --limit (default and maximum 120 s;\n"
-    "                      the bound is 2e7 sampled steps): exhausted, the check refuses (exit 2)\n"
-    "  --integrator I      continuous mode: rk4 (fixed step sim.dt) or rodas5p (variable\n"
-    "                      step, sim.rtol/sim.atol; rows on the same grid, heli_simulate.h)\n"
-    "                      (default: sim.integrator)\n"
-    "  --stats             continuous mode: print the integrator's counts to stderr\n"
-    "  --dump-vectors      print the scenario's SI vectors as JSON and exit\n"
-    "  --fault-encoder F   testing, rig mode: jump:T:N | stuck:T | sign:T, the pitch\n"
-    "                      encoder wrong from time T on (the estimator's innovation stop)\n"
-    "  --plant-scale S     rig mode: NAME=F,... the simulated plant's PP slot NAME (or K:\n"
-    "                      all four K_*) times F; the law and estimator keep the scenario's\n"
-    "  --dump-estimator-gain  print the estimator's gain at rig.sample_rate_hz (JSON)\n"
-    "  --fault-nan-at T    testing: make theta NaN from time T on (exercises the\n"
-    "                      non-finite exit, status 1)\n"
-    "  --help              this text\n"
-    "\n"
-    "exit status: 0 ok, 1 runtime failure (non-finite state), 2 bad input/usage\n";
+/* ---- the command line (heli_cli.h): this table is the getopt_long table and the --help text ---- */
+enum {
+  OPT_OUTPUT = 'o',
+  OPT_DECIMATE = 256,
+  OPT_T_END,
+  OPT_MODE,
+  OPT_NOISE_COUNTS,
+  OPT_DELAY,
+  OPT_SEED,
+  OPT_ALLOW_UNSAFE,
+  OPT_LIMIT,
+  OPT_LIMIT_AT,
+  OPT_SENSING,
+  OPT_RATE,
+  OPT_GAIN_CHECK_SECONDS,
+  OPT_INTEGRATOR,
+  OPT_STATS,
+  OPT_DUMP_VECTORS,
+  OPT_DUMP_ESTIMATOR_GAIN,
+  OPT_PLANT_SCALE,
+  OPT_FAULT_ENCODER,
+  OPT_FAULT_NAN_AT
+};
+
+static const heli_cli_option sim_opts[] = {
+    {"output", OPT_OUTPUT, HELI_CLI_ARG, "FILE", "the CSV file (default: standard output)", 0},
+    {"decimate", OPT_DECIMATE, HELI_CLI_ARG, "N",
+     "write every N-th step (sampled, rig: sample) plus the last (default: sim.decimate)", 0},
+    {"t-end", OPT_T_END, HELI_CLI_ARG, "T", "end time in s (default: sim.t_end)", 0},
+    {"mode", OPT_MODE, HELI_CLI_ARG, "M",
+     "continuous, sampled or rig (default: sim.mode):\n"
+     "continuous: the controller in every RK4 stage (heli_cl_rk4);\n"
+     "sampled: the controller at rig.sample_rate_hz, voltages held, plant RK4 sub-steps of sim.dt;\n"
+     "rig: rig-realistic: encoders (counts), the velocity filter, the rig's checks and volts write path, "
+     "the rig's sim plant (10 RK4 sub-steps a period); refuses a timing.ts whose held psi "
+     "rig.sample_rate_hz does not carry (exit 2)",
+     0},
+    {"integrator", OPT_INTEGRATOR, HELI_CLI_ARG, "I",
+     "continuous mode: rk4 (fixed step sim.dt) or rodas5p (variable step, sim.rtol/sim.atol; rows on the "
+     "same grid, heli_simulate.h) (default: sim.integrator)",
+     0},
+    {"stats", OPT_STATS, HELI_CLI_FLAG, NULL, "continuous mode: print the integrator's counts on stderr", 0},
+    {"noise-counts", OPT_NOISE_COUNTS, HELI_CLI_ARG, "S",
+     "rig mode: seeded Gaussian noise of S counts (rounded) on each encoder reading (default 0: none)", 0},
+    {"delay", OPT_DELAY, HELI_CLI_ARG, "D",
+     "rig mode: 1 = a one-sample computation delay (the volts of period k are written at period k+1; 0 V "
+     "first), 0 = none (default 0)",
+     0},
+    {"seed", OPT_SEED, HELI_CLI_ARG, "N", "rig mode: the noise seed (default 1)", 0},
+    {"allow-unsafe-gain", OPT_ALLOW_UNSAFE, HELI_CLI_FLAG, NULL,
+     "rig mode: run even if the sample rate does not carry the held psi (logged on stderr)", 0},
+    {"plant-scale", OPT_PLANT_SCALE, HELI_CLI_ARG, "NAME=F[,...]",
+     "rig mode: the simulated plant's PP slot NAME (or K: all four K_*) times F > 0; the law and the "
+     "estimator keep the scenario's (default: none)",
+     0},
+    {"rate", OPT_RATE, HELI_CLI_ARG, "HZ",
+     "the sample rate for --limit, --limit-at and rig mode (default: rig.sample_rate_hz)", 0},
+    {"limit", OPT_LIMIT, HELI_CLI_FLAG, NULL,
+     "print the latest t_s (largest held psi) the sample rate carries (bisection, heli_limit.h) as JSON and exit",
+     0},
+    {"limit-at", OPT_LIMIT_AT, HELI_CLI_ARG, "TS", "print one sampled-loop stability run at t_s = TS as JSON and exit",
+     0},
+    {"sensing", OPT_SENSING, HELI_CLI_ARG, "S", "for --limit and --limit-at: filter or ideal (default filter)", 0},
+    {"gain-check-seconds", OPT_GAIN_CHECK_SECONDS, HELI_CLI_ARG, "S",
+     "wall-time backstop of the gain check and of --limit (default and maximum 120 s; the bound is 2e7 "
+     "sampled steps): exhausted, the gain check refuses (exit 2), --limit fails (exit 1)",
+     0},
+    {"dump-vectors", OPT_DUMP_VECTORS, HELI_CLI_FLAG, NULL, "print the scenario's SI vectors as JSON and exit", 0},
+    {"dump-estimator-gain", OPT_DUMP_ESTIMATOR_GAIN, HELI_CLI_FLAG, NULL,
+     "print the estimator's gain at rig.sample_rate_hz as JSON and exit", 0},
+    {"fault-encoder", OPT_FAULT_ENCODER, HELI_CLI_ARG, "F",
+     "rig mode: jump:T:N | stuck:T | sign:T, the pitch encoder wrong from time T on (the estimator's "
+     "innovation stop)",
+     HELI_CLI_TEST_HOOK},
+    {"fault-nan-at", OPT_FAULT_NAN_AT, HELI_CLI_ARG, "T",
+     "make theta NaN from time T on (the non-finite exit, status 1)", HELI_CLI_TEST_HOOK},
+};
+
+static const heli_cli_spec sim_spec = {
+    "heli_sim", "[OPTION]... SCENARIO.json",
+    "Simulate the closed loop of the scenario and write a trajectory CSV (header: models/signals.py "
+    "CSV_COLUMNS, SI units, %.17g); rig mode adds the measured state and the rig-log columns. "
+    "The options override the scenario's values.",
+    sim_opts, (int)(sizeof sim_opts / sizeof sim_opts[0])};
 
 static char stdio_buf[1 << 16];
 
@@ -622,152 +656,128 @@ typedef struct {
   heli_rig_sim_opts ro;
 } sim_args;
 
-static int usage_error(void) {
-  fputs(usage_text, stderr);
+/* A bad option value: "heli_sim: --NAME: expected WHAT, got 'VAL'" on stderr; returns EXIT_USAGE. */
+static int bad_value(const char *name, const char *what, const char *val) {
+  fprintf(stderr, "heli_sim: --%s: expected %s, got '%s'\n", name, what, val);
   return EXIT_USAGE;
 }
+
+/* One option (its value v) into a; -1 to go on, else the exit status. */
+static int parse_option(int id, const char *v, sim_args *a) {
+  char *end, what[96];
+  switch (id) {
+    case OPT_OUTPUT:
+      a->outpath = v;
+      break;
+    case OPT_DECIMATE:
+      errno = 0;
+      a->decimate = strtol(v, &end, 10);
+      if (end == v || *end || errno || a->decimate < 1) return bad_value("decimate", "a positive integer", v);
+      break;
+    case OPT_T_END: {
+      const heli_key *k = &heli_scenario_schema[HELI_KEY_SIM_T_END];
+      snprintf(what, sizeof what, "a number in (%g, %g]", k->lo, k->hi);
+      if (parse_double(v, &a->t_end) != 0 || !(a->t_end > k->lo) || a->t_end > k->hi) return bad_value("t-end", what, v);
+      break;
+    }
+    case OPT_MODE:
+      a->mode = v;
+      if (strcmp(v, "continuous") != 0 && strcmp(v, "sampled") != 0 && strcmp(v, "rig") != 0)
+        return bad_value("mode", "continuous, sampled or rig", v);
+      break;
+    case OPT_NOISE_COUNTS:
+      if (parse_double(v, &a->ro.noise_counts) != 0 || a->ro.noise_counts < 0.0 || a->ro.noise_counts > 1e6)
+        return bad_value("noise-counts", "a standard deviation in counts >= 0", v);
+      break;
+    case OPT_DELAY:
+      if (strcmp(v, "0") != 0 && strcmp(v, "1") != 0) return bad_value("delay", "0 or 1 (samples)", v);
+      a->ro.delay = v[0] == '1';
+      break;
+    case OPT_SEED: {
+      unsigned long long s;
+      errno = 0;
+      s = strtoull(v, &end, 10);
+      if (end == v || *end || errno || v[0] == '-') return bad_value("seed", "a non-negative integer", v);
+      a->ro.seed = s;
+      break;
+    }
+    case OPT_ALLOW_UNSAFE:
+      a->allow_unsafe = 1;
+      break;
+    case OPT_LIMIT:
+      a->want_limit = 1;
+      break;
+    case OPT_LIMIT_AT:
+      if (parse_double(v, &a->limit_at) != 0 || a->limit_at < 0.0) return bad_value("limit-at", "a freeze time >= 0", v);
+      break;
+    case OPT_SENSING:
+      if (strcmp(v, "filter") == 0) a->sensing = HELI_LIMIT_SENSING_FILTER;
+      else if (strcmp(v, "ideal") == 0) a->sensing = HELI_LIMIT_SENSING_IDEAL;
+      else return bad_value("sensing", "filter or ideal", v);
+      break;
+    case OPT_RATE:
+      if (parse_double(v, &a->rate) != 0 || a->rate <= 0.0 || a->rate > 1e6)
+        return bad_value("rate", "a sample rate in Hz in (0, 1e6]", v);
+      break;
+    case OPT_GAIN_CHECK_SECONDS:
+      snprintf(what, sizeof what, "seconds in (0, %g]", HELI_LIMIT_MAX_SECONDS);
+      if (parse_double(v, &a->check_seconds) != 0 || a->check_seconds <= 0.0 || a->check_seconds > HELI_LIMIT_MAX_SECONDS)
+        return bad_value("gain-check-seconds", what, v);
+      break;
+    case OPT_FAULT_NAN_AT:
+      if (parse_double(v, &fault_t) != 0 || fault_t < 0.0) return bad_value("fault-nan-at", "a time >= 0", v);
+      break;
+    case OPT_FAULT_ENCODER:
+      if (parse_enc_fault(v) != 0) return bad_value("fault-encoder", "jump:T:N (N != 0), stuck:T or sign:T", v);
+      break;
+    case OPT_PLANT_SCALE:
+      if (parse_plant_scales(v) != 0)
+        return bad_value("plant-scale", "NAME=F[,NAME=F...] (a PP slot or K, F > 0)", v);
+      break;
+    case OPT_DUMP_ESTIMATOR_GAIN:
+      a->dump = 2;
+      break;
+    case OPT_INTEGRATOR:
+      if (strcmp(v, "rk4") == 0) a->integrator = HELI_INTEGRATOR_RK4;
+      else if (strcmp(v, "rodas5p") == 0) a->integrator = HELI_INTEGRATOR_RODAS5P;
+      else return bad_value("integrator", "rk4 or rodas5p", v);
+      break;
+    case OPT_STATS:
+      a->want_stats = 1;
+      break;
+    case OPT_DUMP_VECTORS:
+      a->dump = 1;
+      break;
+    default: /* an id in sim_opts without a case: a programming error */
+      fprintf(stderr, "heli_sim: internal error: option %d not handled\n", id);
+      return EXIT_RUNTIME;
+  }
+  return -1;
+}
+
 
 /* Parse argv into a; -1 to go on, else the exit status (0 after --help). */
 static int parse_args(int argc, char **argv, sim_args *a) {
   static const heli_rig_sim_opts ro0 = {0.0, 0, 1ULL};
-  int i;
+  heli_cli c;
+  int id, rc;
   memset(a, 0, sizeof *a);
   a->outpath = "-";
   a->t_end = a->rate = a->limit_at = a->check_seconds = -1.0;
   a->integrator = -1;
   a->sensing = HELI_LIMIT_SENSING_FILTER;
   a->ro = ro0;
-  for (i = 1; i < argc; ++i) {
-    const char *opt = argv[i];
-    if (strcmp(opt, "--help") == 0 || strcmp(opt, "-h") == 0) {
-      fputs(usage_text, stdout);
-      return 0;
-    } else if (strcmp(opt, "-o") == 0 || strcmp(opt, "--output") == 0) {
-      if (++i >= argc) return usage_error();
-      a->outpath = argv[i];
-    } else if (strcmp(opt, "--decimate") == 0) {
-      char *end;
-      if (++i >= argc) return usage_error();
-      errno = 0;
-      a->decimate = strtol(argv[i], &end, 10);
-      if (end == argv[i] || *end || errno || a->decimate < 1) {
-        fprintf(stderr, "heli_sim: --decimate: expected a positive integer, got '%s'\n", argv[i]);
-        return EXIT_USAGE;
-      }
-    } else if (strcmp(opt, "--t-end") == 0) {
-      const heli_key *k = &heli_scenario_schema[HELI_KEY_SIM_T_END];
-      if (++i >= argc) return usage_error();
-      if (parse_double(argv[i], &a->t_end) != 0 || !(a->t_end > k->lo) || a->t_end > k->hi) {
-        fprintf(stderr, "heli_sim: --t-end: expected a number in (%g, %g], got '%s'\n", k->lo, k->hi, argv[i]);
-        return EXIT_USAGE;
-      }
-    } else if (strcmp(opt, "--mode") == 0) {
-      if (++i >= argc) return usage_error();
-      a->mode = argv[i];
-      if (strcmp(a->mode, "continuous") != 0 && strcmp(a->mode, "sampled") != 0 && strcmp(a->mode, "rig") != 0) {
-        fprintf(stderr, "heli_sim: --mode: expected continuous, sampled or rig, got '%s'\n", a->mode);
-        return EXIT_USAGE;
-      }
-    } else if (strcmp(opt, "--noise-counts") == 0) {
-      if (++i >= argc) return usage_error();
-      if (parse_double(argv[i], &a->ro.noise_counts) != 0 || a->ro.noise_counts < 0.0 || a->ro.noise_counts > 1e6) {
-        fprintf(stderr, "heli_sim: --noise-counts: expected a standard deviation in counts >= 0, got '%s'\n", argv[i]);
-        return EXIT_USAGE;
-      }
-    } else if (strcmp(opt, "--delay") == 0) {
-      if (++i >= argc) return usage_error();
-      if (strcmp(argv[i], "0") != 0 && strcmp(argv[i], "1") != 0) {
-        fprintf(stderr, "heli_sim: --delay: expected 0 or 1 (samples), got '%s'\n", argv[i]);
-        return EXIT_USAGE;
-      }
-      a->ro.delay = argv[i][0] == '1';
-    } else if (strcmp(opt, "--seed") == 0) {
-      char *end;
-      unsigned long long v;
-      if (++i >= argc) return usage_error();
-      errno = 0;
-      v = strtoull(argv[i], &end, 10);
-      if (end == argv[i] || *end || errno || argv[i][0] == '-') {
-        fprintf(stderr, "heli_sim: --seed: expected a non-negative integer, got '%s'\n", argv[i]);
-        return EXIT_USAGE;
-      }
-      a->ro.seed = v;
-    } else if (strcmp(opt, "--allow-unsafe-gain") == 0) {
-      a->allow_unsafe = 1;
-    } else if (strcmp(opt, "--limit") == 0) {
-      a->want_limit = 1;
-    } else if (strcmp(opt, "--limit-at") == 0) {
-      if (++i >= argc) return usage_error();
-      if (parse_double(argv[i], &a->limit_at) != 0 || a->limit_at < 0.0) {
-        fprintf(stderr, "heli_sim: --limit-at: expected a freeze time >= 0, got '%s'\n", argv[i]);
-        return EXIT_USAGE;
-      }
-    } else if (strcmp(opt, "--sensing") == 0) {
-      if (++i >= argc) return usage_error();
-      if (strcmp(argv[i], "filter") == 0) a->sensing = HELI_LIMIT_SENSING_FILTER;
-      else if (strcmp(argv[i], "ideal") == 0) a->sensing = HELI_LIMIT_SENSING_IDEAL;
-      else {
-        fprintf(stderr, "heli_sim: --sensing: expected filter or ideal, got '%s'\n", argv[i]);
-        return EXIT_USAGE;
-      }
-    } else if (strcmp(opt, "--rate") == 0) {
-      if (++i >= argc) return usage_error();
-      if (parse_double(argv[i], &a->rate) != 0 || a->rate <= 0.0 || a->rate > 1e6) {
-        fprintf(stderr, "heli_sim: --rate: expected a sample rate in Hz in (0, 1e6], got '%s'\n", argv[i]);
-        return EXIT_USAGE;
-      }
-    } else if (strcmp(opt, "--gain-check-seconds") == 0) {
-      if (++i >= argc) return usage_error();
-      if (parse_double(argv[i], &a->check_seconds) != 0 || a->check_seconds <= 0.0 || a->check_seconds > HELI_LIMIT_MAX_SECONDS) {
-        fprintf(stderr, "heli_sim: --gain-check-seconds: expected seconds in (0, %g], got '%s'\n",
-                HELI_LIMIT_MAX_SECONDS, argv[i]);
-        return EXIT_USAGE;
-      }
-    } else if (strcmp(opt, "--fault-nan-at") == 0) {
-      if (++i >= argc) return usage_error();
-      if (parse_double(argv[i], &fault_t) != 0 || fault_t < 0.0) {
-        fprintf(stderr, "heli_sim: --fault-nan-at: expected a time >= 0, got '%s'\n", argv[i]);
-        return EXIT_USAGE;
-      }
-    } else if (strcmp(opt, "--fault-encoder") == 0) {
-      if (++i >= argc) return usage_error();
-      if (parse_enc_fault(argv[i]) != 0) {
-        fprintf(stderr, "heli_sim: --fault-encoder: expected jump:T:N (N != 0), stuck:T or sign:T, got '%s'\n",
-                argv[i]);
-        return EXIT_USAGE;
-      }
-    } else if (strcmp(opt, "--plant-scale") == 0) {
-      if (++i >= argc) return usage_error();
-      if (parse_plant_scales(argv[i]) != 0) {
-        fprintf(stderr, "heli_sim: --plant-scale: expected NAME=F[,NAME=F...] (a PP slot or K, F > 0), got '%s'\n",
-                argv[i]);
-        return EXIT_USAGE;
-      }
-    } else if (strcmp(opt, "--dump-estimator-gain") == 0) {
-      a->dump = 2;
-    } else if (strcmp(opt, "--integrator") == 0) {
-      if (++i >= argc) return usage_error();
-      if (strcmp(argv[i], "rk4") == 0) a->integrator = HELI_INTEGRATOR_RK4;
-      else if (strcmp(argv[i], "rodas5p") == 0) a->integrator = HELI_INTEGRATOR_RODAS5P;
-      else {
-        fprintf(stderr, "heli_sim: --integrator: expected rk4 or rodas5p, got '%s'\n", argv[i]);
-        return EXIT_USAGE;
-      }
-    } else if (strcmp(opt, "--stats") == 0) {
-      a->want_stats = 1;
-    } else if (strcmp(opt, "--dump-vectors") == 0) {
-      a->dump = 1;
-    } else if (opt[0] == '-' && opt[1] != '\0') {
-      fprintf(stderr, "heli_sim: unknown option '%s'\n", opt);
-      return usage_error();
-    } else if (!a->scen) {
-      a->scen = opt;
-    } else {
-      fprintf(stderr, "heli_sim: more than one scenario given\n");
-      return usage_error();
+  heli_cli_init(&c, &sim_spec, argc, argv);
+  while ((id = heli_cli_next(&c)) != HELI_CLI_DONE) {
+    if (id == HELI_CLI_EXIT) return c.status;
+    if (id == HELI_CLI_OPERAND) {
+      if (a->scen) return heli_cli_usage_error(&c, "more than one scenario given ('%s', '%s')", a->scen, c.arg);
+      a->scen = c.arg;
+    } else if ((rc = parse_option(id, c.arg, a)) >= 0) {
+      return rc;
     }
   }
-  if (!a->scen) return usage_error();
+  if (!a->scen) return heli_cli_usage_error(&c, "missing operand SCENARIO.json");
   return -1;
 }
 
