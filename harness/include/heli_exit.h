@@ -24,8 +24,8 @@ enum {
   X("heli_sim", HELI_EXIT_FAILURE, "runtime failure: a non-finite state, estimate or law output, a rig-mode safe stop, a --limit search that failed or ran out of budget, an estimator gain that did not converge, a write error") \
   X("heli_sim", HELI_EXIT_USAGE, "bad command line, scenario or output file; rig mode: the gain check refused (or ran out of --gain-check-seconds); nothing simulated") \
   X("heli_rig", HELI_EXIT_OK, "the run time was reached; safe stop done") \
-  X("heli_rig", HELI_EXIT_FAILURE, "a fault ended the run (the cause: stderr and LOG.stats.json); safe stop done") \
-  X("heli_rig", HELI_EXIT_USAGE, "bad command line or configuration, log not writable, backend not compiled in, or the gain check refused; no period run") \
+  X("heli_rig", HELI_EXIT_FAILURE, "a fault ended the run, or the backend could not be opened (the cause: stderr and LOG.stats.json); safe stop done") \
+  X("heli_rig", HELI_EXIT_USAGE, "bad command line or configuration, log not writable, backend not compiled in, or the gain check refused or could not finish; no period run") \
   X("heli_rig", HELI_EXIT_SIGNAL_BASE, "stopped by stop signal N (SIGINT, SIGTERM, ...: harness/README-rig.md); safe stop done") \
   X("heli_plant_server", HELI_EXIT_OK, "stopped by SIGINT or SIGTERM, or --once and the first run with samples ended") \
   X("heli_plant_server", HELI_EXIT_FAILURE, "socket failure: bind, poll or recvfrom") \

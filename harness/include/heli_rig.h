@@ -31,6 +31,7 @@
 #include <signal.h> /* sig_atomic_t */
 #include <stddef.h>
 
+#include "heli_exit.h"
 #include "heli_io.h"
 
 /* Why the loop ended. */
@@ -62,11 +63,11 @@ enum {
   HELI_RIG_PHASE_LOOP = 6
 };
 
-/* Process exit codes of heli_rig. */
-#define HELI_RIG_EXIT_OK 0       /* run time reached, safe stop done */
-#define HELI_RIG_EXIT_FAULT 1    /* a fault ended the run, safe stop done */
-#define HELI_RIG_EXIT_USAGE 2    /* bad command line or configuration, nothing started */
-#define HELI_RIG_EXIT_SIGNAL_BASE 128 /* + signal number: stopped by a signal, safe stop done */
+/* Process exit codes of heli_rig (the numbers and their meanings: heli_exit.h). */
+#define HELI_RIG_EXIT_OK HELI_EXIT_OK                   /* run time reached, safe stop done */
+#define HELI_RIG_EXIT_FAULT HELI_EXIT_FAILURE           /* a fault ended the run, safe stop done */
+#define HELI_RIG_EXIT_USAGE HELI_EXIT_USAGE             /* bad command line or configuration, nothing started */
+#define HELI_RIG_EXIT_SIGNAL_BASE HELI_EXIT_SIGNAL_BASE /* + signal number: stopped by a signal */
 
 struct cJSON;
 

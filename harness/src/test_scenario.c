@@ -3,7 +3,7 @@
  * vectors bit-identical to the ones Python computed (heli_default_* of
  * generated/heli_default_scenario.h), and heli_scenario_parse rejects bad text with a
  * message naming the key; the law refuses non-finite input and leaves 0 V.
- * Exit 0 when every check passes.
+ * Exit 0 when every check passes (exit codes: heli_exit.h; --help).
  *
  * heli_test_scenario --repr X...: print heli_fmt_repr of each number (one a
  * line), compared with Python's repr by tests/test_scenario_c.py.
@@ -20,6 +20,7 @@
 #include <string.h>
 
 #include "common.h"
+#include "heli_cli.h"
 
 #include "heli_law.h"
 #include "heli_default_scenario.h"
@@ -81,28 +82,86 @@ static int batch(void) {
   return 0;
 }
 
+/* the command line (heli_cli.h) */
+enum { OPT_REPR = 256, OPT_BATCH };
+
+static const heli_cli_option ts_opts[] = {
+    {"repr", OPT_REPR, HELI_CLI_FLAG, NULL,
+     "print heli_fmt_repr of each following argument (every one a number, also one starting with '-'), "
+     "one a line, and exit",
+     0},
+    {"batch", OPT_BATCH, HELI_CLI_FLAG, NULL,
+     "read scenario file names from standard input, one a line; print \"err MESSAGE\" or \"ok\" and the "
+     "vectors' bits for each, and exit",
+     0},
+};
+
+static const heli_cli_spec ts_spec = {
+    "heli_test_scenario", "SCENARIO.json | --repr X... | --batch",
+    "Test program of the C scenario reader. With SCENARIO.json (the default scenario, scenarios/paper.json): "
+    "the C reader gives vectors bit-identical to Python's (generated/heli_default_scenario.h), bad text is "
+    "rejected with a message naming the key, the law refuses non-finite input and leaves 0 V; prints ok "
+    "or FAILED.",
+    ts_opts, (int)(sizeof ts_opts / sizeof ts_opts[0])};
+
+static int print_reprs(char **x, int n) {
+  int i;
+  for (i = 0; i < n; ++i) {
+    char buf[64];
+    heli_fmt_repr(buf, sizeof buf, strtod(x[i], NULL));
+    printf("%s\n", buf);
+  }
+  return fflush(stdout) == 0 ? HELI_EXIT_OK : HELI_EXIT_FAILURE;
+}
+
+/* The mode (OPT_REPR, OPT_BATCH, or HELI_CLI_OPERAND with *path set), or HELI_CLI_EXIT with *status set. */
+static int parse_args(int argc, char **argv, const char **path, int *first, int *status) {
+  heli_cli c;
+  int id, mode = 0;
+  *path = NULL;
+  heli_cli_init(&c, &ts_spec, argc, argv);
+  while ((id = heli_cli_next(&c)) != HELI_CLI_DONE) {
+    if (id == HELI_CLI_EXIT) {
+      *status = c.status;
+      return HELI_CLI_EXIT;
+    }
+    if (mode || *path) {
+      *status = heli_cli_usage_error(&c, "give one of SCENARIO.json, --repr X... or --batch");
+      return HELI_CLI_EXIT;
+    }
+    if (id == HELI_CLI_OPERAND) {
+      *path = c.arg;
+      continue;
+    }
+    mode = id;
+    if (id == OPT_REPR) { /* every remaining argument is a number */
+      *first = heli_cli_remaining(&c);
+      return OPT_REPR;
+    }
+  }
+  if (!mode && !*path) {
+    *status = heli_cli_usage_error(&c, "give one of SCENARIO.json, --repr X... or --batch");
+    return HELI_CLI_EXIT;
+  }
+  return mode ? mode : HELI_CLI_OPERAND;
+}
+
 int main(int argc, char **argv) {
   static heli_scenario sc;
   static heli_law law;
   char err[512];
+  const char *path;
   double t_end = HELI_DEFAULT_T_END, dt = HELI_DEFAULT_DT;
-  if (argc >= 2 && strcmp(argv[1], "--repr") == 0) {
-    int i;
-    for (i = 2; i < argc; ++i) {
-      char buf[64];
-      heli_fmt_repr(buf, sizeof buf, strtod(argv[i], NULL));
-      printf("%s\n", buf);
-    }
-    return 0;
+  int first = argc, status = HELI_EXIT_USAGE;
+  switch (parse_args(argc, argv, &path, &first, &status)) {
+    case HELI_CLI_EXIT: return status;
+    case OPT_REPR: return print_reprs(argv + first, argc - first);
+    case OPT_BATCH: return batch();
+    default: break;
   }
-  if (argc == 2 && strcmp(argv[1], "--batch") == 0) return batch();
-  if (argc != 2) {
-    fprintf(stderr, "usage: heli_test_scenario scenarios/paper.json\n");
-    return 2;
-  }
-  if (heli_scenario_load(argv[1], &sc, err, sizeof err) != 0) {
+  if (heli_scenario_load(path, &sc, err, sizeof err) != 0) {
     printf("FAIL load: %s\n", err);
-    return 1;
+    return HELI_EXIT_FAILURE;
   }
   same("refp", sc.refp, heli_default_refp, HELI_NREFP);
   same("pc", sc.pc, heli_default_pc, HELI_NPC);
@@ -153,5 +212,5 @@ int main(int argc, char **argv) {
   rejects("{\"schema\": 1}", "schema: expected one of heli-scenario/1");
   rejects("{\"schema\": \"heli-scenario/1\", \"x\": +1}", "scenario: invalid JSON at line 1 column 36");
   printf("%s\n", failures ? "FAILED" : "ok");
-  return failures ? 1 : 0;
+  return failures ? HELI_EXIT_FAILURE : HELI_EXIT_OK;
 }

@@ -2,8 +2,8 @@
  * heli_plant_server: the simulated rig behind a UDP socket on 127.0.0.1, for
  * the rig loop's udp backend (packet format: harness/include/heli_io.h).
  *
- *   heli_plant_server CONFIG [--port P] [--once] [--watchdog-periods N]
- *                     [--report FILE.json] [test hooks]
+ *   heli_plant_server [OPTION]... CONFIG   (every option: heli_plant_server --help;
+ *                                          the table srv_cli_opts; exit codes: heli_exit.h)
  *
  * CONFIG is a scenario file (plant parameters, initial state, rig.enc_*).
  * --port P      UDP port (default rig.udp_port; 0 = any free port).
@@ -61,6 +61,7 @@
 #include <time.h>
 #include <unistd.h>
 
+#include "heli_cli.h"
 #include "heli_io.h"
 #include "heli_json_out.h"
 #include "heli_plant_model.h"
@@ -116,12 +117,6 @@ static double mono_s(void) {
   return (double)t.tv_sec + 1e-9 * (double)t.tv_nsec;
 }
 
-static void usage(void) {
-  fprintf(stderr, "usage: heli_plant_server CONFIG [--port P] [--once] [--watchdog-periods N] [--report FILE]\n"
-                  "       [--drop-every N] [--fault-jump-at K[:DC]] [--stop-answering-at K] [--die-at K]"
-                  "   (test hooks)\n");
-}
-
 /* ------------------------------------------------------------ arguments */
 
 static int parse_num(const char *opt, const char *s, long lo, long hi, long *out) {
@@ -148,35 +143,85 @@ static int parse_jump(const char *s) {
   return 0;
 }
 
+/* the command line (heli_cli.h): this table is the getopt_long table and the --help text */
+enum {
+  OPT_PORT = 256,
+  OPT_ONCE,
+  OPT_WATCHDOG_PERIODS,
+  OPT_REPORT,
+  OPT_DROP_EVERY,
+  OPT_FAULT_JUMP_AT,
+  OPT_STOP_ANSWERING_AT,
+  OPT_DIE_AT
+};
+
+static const heli_cli_option srv_cli_opts[] = {
+    {"port", OPT_PORT, HELI_CLI_ARG, "P", "the UDP port on 127.0.0.1, 0..65535, 0 = any free port (default: rig.udp_port)",
+     0},
+    {"once", OPT_ONCE, HELI_CLI_FLAG, NULL,
+     "exit (status 0) after the first run that took samples (a HELLO + BYE without samples, heli_rig's "
+     "start-up probe, is not such a run)",
+     0},
+    {"watchdog-periods", OPT_WATCHDOG_PERIODS, HELI_CLI_ARG, "N",
+     "SAFETY, like the Quanser card's watchdog: no valid VOLTS from the run's peer for N sample periods (at "
+     "least 10 ms) -> 0 V held and the run ends; 1..1000000 (default 10)",
+     0},
+    {"report", OPT_REPORT, HELI_CLI_ARG, "FILE", "the server's record as JSON, rewritten at every run end and at exit "
+     "(default: none)", 0},
+    {"drop-every", OPT_DROP_EVERY, HELI_CLI_ARG, "N", "do not answer every N-th SAMPLE (default 0: answer all)",
+     HELI_CLI_TEST_HOOK},
+    {"fault-jump-at", OPT_FAULT_JUMP_AT, HELI_CLI_ARG, "K[:DC]",
+     "from sample K on, the pitch count reads DC counts more (default DC 200 = 17.6 deg)", HELI_CLI_TEST_HOOK},
+    {"stop-answering-at", OPT_STOP_ANSWERING_AT, HELI_CLI_ARG, "K",
+     "no reply to SAMPLE k >= K (an I/O timeout); VOLTS and BYE are still received", HELI_CLI_TEST_HOOK},
+    {"die-at", OPT_DIE_AT, HELI_CLI_ARG, "K", "kill itself (SIGKILL) on SAMPLE K", HELI_CLI_TEST_HOOK},
+};
+
+static const heli_cli_spec srv_spec = {
+    "heli_plant_server", "[OPTION]... CONFIG",
+    "The simulated rig behind a UDP socket on 127.0.0.1 for heli_rig's udp backend (packets: "
+    "harness/include/heli_io.h). CONFIG is a scenario file (plant parameters, initial state, rig.enc_*). "
+    "Prints \"heli_plant_server: listening on 127.0.0.1:PORT\" on standard output when ready; SIGINT or "
+    "SIGTERM ends it.",
+    srv_cli_opts, (int)(sizeof srv_cli_opts / sizeof srv_cli_opts[0])};
+
+/* One option (its value v) into O; 0, or -1 with the message printed. */
+static int parse_option(int id, const char *v) {
+  switch (id) {
+    case OPT_ONCE: O.once = 1; return 0;
+    case OPT_PORT: return parse_num("--port", v, 0, 65535, &O.port);
+    case OPT_DROP_EVERY: return parse_num("--drop-every", v, 0, 1000000000L, &O.drop_every);
+    case OPT_WATCHDOG_PERIODS: return parse_num("--watchdog-periods", v, 1, 1000000L, &O.wd_periods);
+    case OPT_STOP_ANSWERING_AT: return parse_num("--stop-answering-at", v, 0, 1000000000L, &O.mute_at);
+    case OPT_DIE_AT: return parse_num("--die-at", v, 0, 1000000000L, &O.die_at);
+    case OPT_FAULT_JUMP_AT: return parse_jump(v);
+    case OPT_REPORT: O.report = v; return 0;
+    default: /* an id in srv_cli_opts without a case: a programming error */
+      fprintf(stderr, "heli_plant_server: internal error: option %d not handled\n", id);
+      return -1;
+  }
+}
+
+/* The command line into O. Returns -1 to go on, or the exit status (0 for --help). */
 static int parse_args(int argc, char **argv) {
-  int i;
+  heli_cli c;
+  int id;
   memset(&O, 0, sizeof O);
   O.port = O.jump_at = O.mute_at = O.die_at = -1;
   O.jump_counts = 200;
   O.wd_periods = HELI_SRV_WATCHDOG_DEFAULT;
-  for (i = 1; i < argc; ++i) {
-    const char *a = argv[i], *v = i + 1 < argc ? argv[i + 1] : NULL;
-    int rc = 0;
-    if (!strcmp(a, "--once")) O.once = 1;
-    else if (!strcmp(a, "--port") && v) rc = parse_num(a, argv[++i], 0, 65535, &O.port);
-    else if (!strcmp(a, "--drop-every") && v) rc = parse_num(a, argv[++i], 0, 1000000000L, &O.drop_every);
-    else if (!strcmp(a, "--watchdog-periods") && v) rc = parse_num(a, argv[++i], 1, 1000000L, &O.wd_periods);
-    else if (!strcmp(a, "--stop-answering-at") && v) rc = parse_num(a, argv[++i], 0, 1000000000L, &O.mute_at);
-    else if (!strcmp(a, "--die-at") && v) rc = parse_num(a, argv[++i], 0, 1000000000L, &O.die_at);
-    else if (!strcmp(a, "--fault-jump-at") && v) rc = parse_jump(argv[++i]);
-    else if (!strcmp(a, "--report") && v) O.report = argv[++i];
-    else if (a[0] != '-' && !O.cfg) O.cfg = a;
-    else {
-      usage();
-      rc = -1;
+  heli_cli_init(&c, &srv_spec, argc, argv);
+  while ((id = heli_cli_next(&c)) != HELI_CLI_DONE) {
+    if (id == HELI_CLI_EXIT) return c.status;
+    if (id == HELI_CLI_OPERAND) {
+      if (O.cfg) return heli_cli_usage_error(&c, "more than one CONFIG given ('%s', '%s')", O.cfg, c.arg);
+      O.cfg = c.arg;
+    } else if (parse_option(id, c.arg) != 0) {
+      return HELI_EXIT_USAGE;
     }
-    if (rc != 0) return -1;
   }
-  if (!O.cfg) {
-    usage();
-    return -1;
-  }
-  return 0;
+  if (!O.cfg) return heli_cli_usage_error(&c, "missing operand CONFIG");
+  return -1;
 }
 
 /* --------------------------------------------------------------- report */
@@ -399,12 +444,12 @@ static int setup(void) {
   socklen_t alen = sizeof a;
   if (heli_scenario_load(O.cfg, &sc, err, sizeof err) != 0) {
     fprintf(stderr, "heli_plant_server: %s\n", err);
-    return 2;
+    return HELI_EXIT_USAGE;
   }
   if (heli_encoder_cfg_init(&enc, sc.rig.enc_counts_p, sc.rig.enc_sign_p, sc.rig.theta_rest, sc.rig.enc_counts_y,
                             sc.rig.enc_sign_y) != 0) {
     fprintf(stderr, "heli_plant_server: rig.enc_*: unusable encoder configuration (sign must be +1 or -1)\n");
-    return 2;
+    return HELI_EXIT_USAGE;
   }
   if (O.port < 0) O.port = sc.rig.udp_port;
   sock = socket(AF_INET, SOCK_DGRAM, 0);
@@ -415,10 +460,10 @@ static int setup(void) {
   if (sock < 0 || bind(sock, (struct sockaddr *)&a, sizeof a) != 0 ||
       getsockname(sock, (struct sockaddr *)&a, &alen) != 0) {
     fprintf(stderr, "heli_plant_server: bind 127.0.0.1:%ld: %s\n", O.port, strerror(errno));
-    return 1;
+    return HELI_EXIT_FAILURE;
   }
   port_bound = (unsigned)ntohs(a.sin_port);
-  return 0;
+  return HELI_EXIT_OK;
 }
 
 static void install_signals(void) {
@@ -451,7 +496,7 @@ static int serve(void) {
     if (rc < 0 && errno == EINTR) continue;
     if (rc < 0) {
       fprintf(stderr, "heli_plant_server: poll: %s\n", strerror(errno));
-      return 1;
+      return HELI_EXIT_FAILURE;
     }
     (void)watchdog_poll_ms(); /* a packet after the deadline comes after the watchdog */
     if (rc == 0) continue;
@@ -459,7 +504,7 @@ static int serve(void) {
     if (n < 0 && (errno == EINTR || errno == EAGAIN)) continue;
     if (n < 0) {
       fprintf(stderr, "heli_plant_server: recvfrom: %s\n", strerror(errno));
-      return 1;
+      return HELI_EXIT_FAILURE;
     }
     if (flen != sizeof from || from.sin_family != AF_INET) continue;
     on_packet(buf, (size_t)n, &from);
@@ -470,7 +515,7 @@ static int serve(void) {
 int main(int argc, char **argv) {
   int rc;
   install_signals();
-  if (parse_args(argc, argv) != 0) return 2;
+  if ((rc = parse_args(argc, argv)) >= 0) return rc;
   if ((rc = setup()) != 0) return rc;
   printf("heli_plant_server: listening on 127.0.0.1:%u\n", port_bound);
   fflush(stdout);

@@ -1,9 +1,7 @@
 /*
  * heli_rig: the real-time rig loop (harness/README-rig.md).
  *
- *   heli_rig CONFIG [--log out.csv] [--run-time S] [--backend sim|udp|quanser]
- *                   [--udp-port P] [--card TYPE[:ID]] [--no-realtime]
- *                   [--inject-nan K] [--allow-unsafe-gain]
+ *   heli_rig [OPTION]... CONFIG     (every option: heli_rig --help; the table rig_opts)
  *
  * SAFETY: before the loop drives anything, the gain check (heli_limit.h):
  * the sampled loop at rig.sample_rate_hz with the rig's velocity filter is
@@ -16,10 +14,8 @@
  * --allow-unsafe-gain runs anyway; the override is printed on stderr and
  * recorded in <log>.stats.json ("unsafe_gain_override": true, "gain_check").
  *
- * Exit codes: 0 run time reached; 1 a fault ended the run (safe stop done);
- * 2 bad command line or configuration, or the gain check refused (no period
- * run); 128 + N stopped by signal N (safe stop done; the signals:
- * harness/README-rig.md).
+ * Exit codes: harness/include/heli_exit.h (heli_rig --help prints them; the
+ * signals: harness/README-rig.md).
  */
 #define _POSIX_C_SOURCE 200809L
 #include <errno.h>
@@ -29,18 +25,10 @@
 #include <string.h>
 #include <time.h>
 
+#include "heli_cli.h"
 #include "heli_json_out.h"
 #include "heli_limit.h"
 #include "heli_rig.h"
-
-static void usage(void) {
-  fprintf(stderr,
-          "usage: heli_rig CONFIG [--log out.csv] [--run-time S] [--backend sim|udp|quanser] [--udp-port P]\n"
-          "                [--card TYPE[:ID]] [--no-realtime] [--inject-nan K] [--allow-unsafe-gain]\n"
-          "  --allow-unsafe-gain  run even if rig.sample_rate_hz does not carry the held psi of timing.ts\n"
-          "                       (refused otherwise, exit 2; the override is logged)\n"
-          "  --inject-nan K   TEST HOOK: the pitch reading of period K is replaced by NaN (must safe-stop)\n");
-}
 
 static int parse_long(const char *s, long lo, long hi, long *out) {
   char *end;
@@ -136,87 +124,124 @@ static void gate_stats(void *ctx, cJSON *root, int completed) {
 
 static const heli_rig_gate gain_gate_ops = {gate_check, gate_stats, &gate_ctx};
 
-/* One option with a value (argv[*i + 1]); 0, or HELI_RIG_EXIT_USAGE with the message printed. */
-static int parse_valued(const char *a, const char *val, heli_rig_options *opt) {
-  static char card_buf[128];
-  long v;
-  if (!strcmp(a, "--log")) {
-    opt->log_path = val;
-  } else if (!strcmp(a, "--run-time")) {
-    char *end;
-    double d = strtod(val, &end);
-    if (end == val || *end || !isfinite(d) || d <= 0.0 || d > 3600.0) {
-      fprintf(stderr, "heli_rig: --run-time: expected seconds in (0, 3600], got '%s'\n", val);
-      return HELI_RIG_EXIT_USAGE;
-    }
-    opt->run_time = d;
-  } else if (!strcmp(a, "--backend")) {
-    if (!strcmp(val, "sim")) opt->backend = HELI_BACKEND_SIM;
-    else if (!strcmp(val, "udp")) opt->backend = HELI_BACKEND_UDP;
-    else if (!strcmp(val, "quanser")) opt->backend = HELI_BACKEND_QUANSER;
-    else {
-      fprintf(stderr, "heli_rig: --backend: expected sim, udp or quanser, got '%s'\n", val);
-      return HELI_RIG_EXIT_USAGE;
-    }
-  } else if (!strcmp(a, "--udp-port")) {
-    if (parse_long(val, 1, 65535, &v)) {
-      fprintf(stderr, "heli_rig: --udp-port: expected 1..65535, got '%s'\n", val);
-      return HELI_RIG_EXIT_USAGE;
-    }
-    opt->udp_port = (int)v;
-  } else if (!strcmp(a, "--inject-nan")) {
-    if (parse_long(val, 0, 1000000000L, &v)) {
-      fprintf(stderr, "heli_rig: --inject-nan: expected a period index >= 0, got '%s'\n", val);
-      return HELI_RIG_EXIT_USAGE;
-    }
-    opt->inject_nan = v;
-  } else { /* --card */
-    char *c;
-    snprintf(card_buf, sizeof card_buf, "%s", val);
-    c = strchr(card_buf, ':');
-    if (c) {
-      *c = '\0';
-      opt->card_id = c + 1;
-    }
-    opt->card_type = card_buf;
-  }
-  return 0;
+/* ---- the command line (heli_cli.h): this table is the getopt_long table and the --help text ---- */
+enum {
+  OPT_LOG = 256,
+  OPT_RUN_TIME,
+  OPT_BACKEND,
+  OPT_UDP_PORT,
+  OPT_CARD,
+  OPT_NO_REALTIME,
+  OPT_ALLOW_UNSAFE,
+  OPT_INJECT_NAN
+};
+
+static const heli_cli_option rig_opts[] = {
+    {"log", OPT_LOG, HELI_CLI_ARG, "FILE",
+     "the log CSV (HELI_CSV_HEADER columns, then the rig's) and FILE.stats.json (default: no log)", 0},
+    {"run-time", OPT_RUN_TIME, HELI_CLI_ARG, "S", "run time in s, (0, 3600] (default: rig.run_time_s)", 0},
+    {"backend", OPT_BACKEND, HELI_CLI_ARG, "B",
+     "sim, udp (heli_plant_server on 127.0.0.1) or quanser (only when built with the Quanser SDK) "
+     "(default: rig.backend)",
+     0},
+    {"udp-port", OPT_UDP_PORT, HELI_CLI_ARG, "P", "udp backend: the server's port, 1..65535 (default: rig.udp_port)",
+     0},
+    {"card", OPT_CARD, HELI_CLI_ARG, "TYPE[:ID]", "quanser backend: the HIL board (default q8_usb:0)", 0},
+    {"no-realtime", OPT_NO_REALTIME, HELI_CLI_FLAG, NULL,
+     "skip mlockall and SCHED_FIFO (default: rig.lock_memory, rig.realtime)", 0},
+    {"allow-unsafe-gain", OPT_ALLOW_UNSAFE, HELI_CLI_FLAG, NULL,
+     "SAFETY override: run even if rig.sample_rate_hz does not carry the held psi of timing.ts (refused "
+     "otherwise, exit 2); printed on stderr and recorded in FILE.stats.json",
+     0},
+    {"inject-nan", OPT_INJECT_NAN, HELI_CLI_ARG, "K",
+     "the pitch reading of period K is replaced by NaN (must safe-stop, exit 1); also the environment "
+     "HELI_RIG_INJECT_STALL=K:MS (every period from K on sleeps MS ms: an overrun streak)",
+     HELI_CLI_TEST_HOOK},
+};
+
+static const heli_cli_spec rig_spec = {
+    "heli_rig", "[OPTION]... CONFIG",
+    "The real-time rig loop on the scenario file CONFIG (harness/README-rig.md). SAFETY: before any "
+    "period runs, the gain check (heli_limit.h) refuses a timing.ts the sample rate does not carry; every "
+    "end of the run (run time, fault, stop signal) writes 0 V last. The options override CONFIG's values.",
+    rig_opts, (int)(sizeof rig_opts / sizeof rig_opts[0])};
+
+/* A bad option value: "heli_rig: --NAME: expected WHAT, got 'VAL'" on stderr; returns HELI_RIG_EXIT_USAGE. */
+static int bad_value(const char *name, const char *what, const char *val) {
+  fprintf(stderr, "heli_rig: --%s: expected %s, got '%s'\n", name, what, val);
+  return HELI_RIG_EXIT_USAGE;
 }
 
-static int is_valued(const char *a) {
-  static const char *const names[] = {"--log", "--run-time", "--backend", "--udp-port", "--inject-nan", "--card"};
-  size_t i;
-  for (i = 0; i < sizeof names / sizeof names[0]; ++i)
-    if (!strcmp(a, names[i])) return 1;
+/* One option (its value val) into opt; 0, or HELI_RIG_EXIT_USAGE with the message printed. */
+static int parse_option(int id, const char *val, heli_rig_options *opt) {
+  static char card_buf[128];
+  long v;
+  switch (id) {
+    case OPT_LOG:
+      opt->log_path = val;
+      break;
+    case OPT_RUN_TIME: {
+      char *end;
+      double d = strtod(val, &end);
+      if (end == val || *end || !isfinite(d) || d <= 0.0 || d > 3600.0)
+        return bad_value("run-time", "seconds in (0, 3600]", val);
+      opt->run_time = d;
+      break;
+    }
+    case OPT_BACKEND:
+      if (!strcmp(val, "sim")) opt->backend = HELI_BACKEND_SIM;
+      else if (!strcmp(val, "udp")) opt->backend = HELI_BACKEND_UDP;
+      else if (!strcmp(val, "quanser")) opt->backend = HELI_BACKEND_QUANSER;
+      else return bad_value("backend", "sim, udp or quanser", val);
+      break;
+    case OPT_UDP_PORT:
+      if (parse_long(val, 1, 65535, &v)) return bad_value("udp-port", "1..65535", val);
+      opt->udp_port = (int)v;
+      break;
+    case OPT_INJECT_NAN:
+      if (parse_long(val, 0, 1000000000L, &v)) return bad_value("inject-nan", "a period index >= 0", val);
+      opt->inject_nan = v;
+      break;
+    case OPT_CARD: {
+      char *c;
+      if (snprintf(card_buf, sizeof card_buf, "%s", val) >= (int)sizeof card_buf)
+        return bad_value("card", "TYPE[:ID] of fewer than 128 characters", val);
+      c = strchr(card_buf, ':');
+      if (c) {
+        *c = '\0';
+        opt->card_id = c + 1;
+      }
+      opt->card_type = card_buf;
+      break;
+    }
+    case OPT_NO_REALTIME:
+      opt->no_realtime = 1;
+      break;
+    case OPT_ALLOW_UNSAFE:
+      gate_ctx.allow_unsafe = 1;
+      break;
+    default: /* an id in rig_opts without a case: a programming error */
+      fprintf(stderr, "heli_rig: internal error: option %d not handled\n", id);
+      return HELI_RIG_EXIT_USAGE;
+  }
   return 0;
 }
 
 /* The command line into opt. Returns -1 to go on, or the exit code (0 for --help). */
 static int parse_args(int argc, char **argv, heli_rig_options *opt) {
-  int i, rc;
-  for (i = 1; i < argc; ++i) {
-    const char *a = argv[i];
-    if (!strcmp(a, "-h") || !strcmp(a, "--help")) {
-      usage();
-      return 0;
-    } else if (is_valued(a) && i + 1 < argc) {
-      if ((rc = parse_valued(a, argv[++i], opt)) != 0) return rc;
-    } else if (!strcmp(a, "--no-realtime")) {
-      opt->no_realtime = 1;
-    } else if (!strcmp(a, "--allow-unsafe-gain")) {
-      gate_ctx.allow_unsafe = 1;
-    } else if (a[0] == '-' || opt->config) {
-      fprintf(stderr, "heli_rig: unexpected argument '%s'\n", a);
-      usage();
-      return HELI_RIG_EXIT_USAGE;
-    } else {
-      opt->config = a;
+  heli_cli c;
+  int id, rc;
+  heli_cli_init(&c, &rig_spec, argc, argv);
+  while ((id = heli_cli_next(&c)) != HELI_CLI_DONE) {
+    if (id == HELI_CLI_EXIT) return c.status;
+    if (id == HELI_CLI_OPERAND) {
+      if (opt->config) return heli_cli_usage_error(&c, "more than one CONFIG given ('%s', '%s')", opt->config, c.arg);
+      opt->config = c.arg;
+    } else if ((rc = parse_option(id, c.arg, opt)) != 0) {
+      return rc;
     }
   }
-  if (!opt->config) {
-    usage();
-    return HELI_RIG_EXIT_USAGE;
-  }
+  if (!opt->config) return heli_cli_usage_error(&c, "missing operand CONFIG");
   return -1;
 }
 
