@@ -20,13 +20,15 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
+from heli_ptc.tools import exit_codes
+
 from heli_ptc import ROOT
 
 HARNESS = ROOT / "harness"
 CONFIGS: tuple[str, ...] = ("equiv", "rig")
 
-#: Exit codes of heli_sim.
-EXIT_OK, EXIT_RUNTIME, EXIT_USAGE = 0, 1, 2
+#: Exit codes of heli_sim (their one home: harness/include/heli_exit.h, read by tools/exit_codes.py).
+EXIT_OK, EXIT_RUNTIME, EXIT_USAGE = (exit_codes.numbers()[k] for k in ("OK", "FAILURE", "USAGE"))
 
 
 class HarnessBuildError(RuntimeError):
