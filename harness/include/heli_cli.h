@@ -65,6 +65,11 @@ typedef struct {
 
 #define HELI_CLI_MAX_OPTS 48
 
+/* A macro's value as a string literal, for help texts that name a default or a bound whose home is
+ * a macro ("default " HELI_CLI_STR(HELI_IO_SIM_SUBSTEPS)): the number is not retyped. */
+#define HELI_CLI_STR(x) HELI_CLI_STR_(x)
+#define HELI_CLI_STR_(x) #x
+
 typedef struct {
   const heli_cli_spec *spec;
   int argc;

@@ -55,6 +55,7 @@
 #define EXIT_RUNTIME HELI_EXIT_FAILURE
 #define EXIT_USAGE HELI_EXIT_USAGE
 #define HELI_MAX1(n) ((n) > 0 ? (n) : 1)
+#define SIM_DEFAULT_SEED 1 /* --seed */
 
 /* ---- the command line (heli_cli.h): this table is the getopt_long table and the --help text ---- */
 enum {
@@ -90,7 +91,7 @@ static const heli_cli_option sim_opts[] = {
      "continuous: the controller in every RK4 stage (heli_cl_rk4);\n"
      "sampled: the controller at rig.sample_rate_hz, voltages held, plant RK4 sub-steps of sim.dt;\n"
      "rig: rig-realistic: encoders (counts), the velocity filter, the rig's checks and volts write path, "
-     "the rig's sim plant (10 RK4 sub-steps a period); refuses a timing.ts whose held psi "
+     "the rig's sim plant (" HELI_CLI_STR(HELI_IO_SIM_SUBSTEPS) " RK4 sub-steps a period); refuses a timing.ts whose held psi "
      "rig.sample_rate_hz does not carry (exit 2)",
      0},
     {"integrator", OPT_INTEGRATOR, HELI_CLI_ARG, "I",
@@ -104,7 +105,7 @@ static const heli_cli_option sim_opts[] = {
      "rig mode: 1 = a one-sample computation delay (the volts of period k are written at period k+1; 0 V "
      "first), 0 = none (default 0)",
      0},
-    {"seed", OPT_SEED, HELI_CLI_ARG, "N", "rig mode: the noise seed (default 1)", 0},
+    {"seed", OPT_SEED, HELI_CLI_ARG, "N", "rig mode: the noise seed (default " HELI_CLI_STR(SIM_DEFAULT_SEED) ")", 0},
     {"allow-unsafe-gain", OPT_ALLOW_UNSAFE, HELI_CLI_FLAG, NULL,
      "rig mode: run even if the sample rate does not carry the held psi (logged on stderr)", 0},
     {"plant-scale", OPT_PLANT_SCALE, HELI_CLI_ARG, "NAME=F[,...]",
@@ -120,8 +121,9 @@ static const heli_cli_option sim_opts[] = {
      0},
     {"sensing", OPT_SENSING, HELI_CLI_ARG, "S", "for --limit and --limit-at: filter or ideal (default filter)", 0},
     {"gain-check-seconds", OPT_GAIN_CHECK_SECONDS, HELI_CLI_ARG, "S",
-     "wall-time backstop of the gain check and of --limit (default and maximum 120 s; the bound is 2e7 "
-     "sampled steps): exhausted, the gain check refuses (exit 2), --limit fails (exit 1)",
+     "wall-time backstop of the gain check and of --limit (default and maximum "
+     HELI_CLI_STR(HELI_LIMIT_MAX_SECONDS) " s; the bound is HELI_LIMIT_MAX_SAMPLES sampled steps, heli_limit.h): "
+     "exhausted, the gain check refuses (exit 2), --limit fails (exit 1)",
      0},
     {"dump-vectors", OPT_DUMP_VECTORS, HELI_CLI_FLAG, NULL, "print the scenario's SI vectors as JSON and exit", 0},
     {"dump-estimator-gain", OPT_DUMP_ESTIMATOR_GAIN, HELI_CLI_FLAG, NULL,
@@ -758,7 +760,7 @@ static int parse_option(int id, const char *v, sim_args *a) {
 
 /* Parse argv into a; -1 to go on, else the exit status (0 after --help). */
 static int parse_args(int argc, char **argv, sim_args *a) {
-  static const heli_rig_sim_opts ro0 = {0.0, 0, 1ULL};
+  static const heli_rig_sim_opts ro0 = {0.0, 0, SIM_DEFAULT_SEED};
   heli_cli c;
   int id, rc;
   memset(a, 0, sizeof *a);

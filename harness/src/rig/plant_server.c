@@ -68,7 +68,9 @@
 #include "heli_scenario.h"
 
 #define HELI_SRV_WATCHDOG_MIN_S 0.010 /* the watchdog's shortest timeout, as the quanser backend's */
-#define HELI_SRV_WATCHDOG_DEFAULT 10L /* periods */
+#define HELI_SRV_WATCHDOG_DEFAULT 10 /* periods */
+#define HELI_SRV_WATCHDOG_MAX 1000000 /* periods: --watchdog-periods' bound */
+#define HELI_SRV_JUMP_DEFAULT 200 /* counts: --fault-jump-at's default DC */
 
 static volatile sig_atomic_t stop_flag = 0;
 static void on_signal(int sig) {
@@ -164,14 +166,15 @@ static const heli_cli_option srv_cli_opts[] = {
      0},
     {"watchdog-periods", OPT_WATCHDOG_PERIODS, HELI_CLI_ARG, "N",
      "SAFETY, like the Quanser card's watchdog: no valid VOLTS from the run's peer for N sample periods (at "
-     "least 10 ms) -> 0 V held and the run ends; 1..1000000 (default 10)",
+     "least " HELI_CLI_STR(HELI_SRV_WATCHDOG_MIN_S) " s) -> 0 V held and the run ends; 1.."
+     HELI_CLI_STR(HELI_SRV_WATCHDOG_MAX) " (default " HELI_CLI_STR(HELI_SRV_WATCHDOG_DEFAULT) ")",
      0},
     {"report", OPT_REPORT, HELI_CLI_ARG, "FILE", "the server's record as JSON, rewritten at every run end and at exit "
      "(default: none)", 0},
     {"drop-every", OPT_DROP_EVERY, HELI_CLI_ARG, "N", "do not answer every N-th SAMPLE (default 0: answer all)",
      HELI_CLI_TEST_HOOK},
     {"fault-jump-at", OPT_FAULT_JUMP_AT, HELI_CLI_ARG, "K[:DC]",
-     "from sample K on, the pitch count reads DC counts more (default DC 200 = 17.6 deg)", HELI_CLI_TEST_HOOK},
+     "from sample K on, the pitch count reads DC counts more (default DC " HELI_CLI_STR(HELI_SRV_JUMP_DEFAULT) ")", HELI_CLI_TEST_HOOK},
     {"stop-answering-at", OPT_STOP_ANSWERING_AT, HELI_CLI_ARG, "K",
      "no reply to SAMPLE k >= K (an I/O timeout); VOLTS and BYE are still received", HELI_CLI_TEST_HOOK},
     {"die-at", OPT_DIE_AT, HELI_CLI_ARG, "K", "kill itself (SIGKILL) on SAMPLE K", HELI_CLI_TEST_HOOK},
@@ -191,7 +194,7 @@ static int parse_option(int id, const char *v) {
     case OPT_ONCE: O.once = 1; return 0;
     case OPT_PORT: return parse_num("--port", v, 0, 65535, &O.port);
     case OPT_DROP_EVERY: return parse_num("--drop-every", v, 0, 1000000000L, &O.drop_every);
-    case OPT_WATCHDOG_PERIODS: return parse_num("--watchdog-periods", v, 1, 1000000L, &O.wd_periods);
+    case OPT_WATCHDOG_PERIODS: return parse_num("--watchdog-periods", v, 1, HELI_SRV_WATCHDOG_MAX, &O.wd_periods);
     case OPT_STOP_ANSWERING_AT: return parse_num("--stop-answering-at", v, 0, 1000000000L, &O.mute_at);
     case OPT_DIE_AT: return parse_num("--die-at", v, 0, 1000000000L, &O.die_at);
     case OPT_FAULT_JUMP_AT: return parse_jump(v);
@@ -208,7 +211,7 @@ static int parse_args(int argc, char **argv) {
   int id;
   memset(&O, 0, sizeof O);
   O.port = O.jump_at = O.mute_at = O.die_at = -1;
-  O.jump_counts = 200;
+  O.jump_counts = HELI_SRV_JUMP_DEFAULT;
   O.wd_periods = HELI_SRV_WATCHDOG_DEFAULT;
   heli_cli_init(&c, &srv_spec, argc, argv);
   while ((id = heli_cli_next(&c)) != HELI_CLI_DONE) {

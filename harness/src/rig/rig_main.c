@@ -125,6 +125,8 @@ static void gate_stats(void *ctx, cJSON *root, int completed) {
 static const heli_rig_gate gain_gate_ops = {gate_check, gate_stats, &gate_ctx};
 
 /* ---- the command line (heli_cli.h): this table is the getopt_long table and the --help text ---- */
+#define RIG_MAX_RUN_TIME_S 3600 /* --run-time's bound, s */
+
 enum {
   OPT_LOG = 256,
   OPT_RUN_TIME,
@@ -139,14 +141,14 @@ enum {
 static const heli_cli_option rig_opts[] = {
     {"log", OPT_LOG, HELI_CLI_ARG, "FILE",
      "the log CSV (HELI_CSV_HEADER columns, then the rig's) and FILE.stats.json (default: no log)", 0},
-    {"run-time", OPT_RUN_TIME, HELI_CLI_ARG, "S", "run time in s, (0, 3600] (default: rig.run_time_s)", 0},
+    {"run-time", OPT_RUN_TIME, HELI_CLI_ARG, "S", "run time in s, (0, " HELI_CLI_STR(RIG_MAX_RUN_TIME_S) "] (default: rig.run_time_s)", 0},
     {"backend", OPT_BACKEND, HELI_CLI_ARG, "B",
      "sim, udp (heli_plant_server on 127.0.0.1) or quanser (only when built with the Quanser SDK) "
      "(default: rig.backend)",
      0},
     {"udp-port", OPT_UDP_PORT, HELI_CLI_ARG, "P", "udp backend: the server's port, 1..65535 (default: rig.udp_port)",
      0},
-    {"card", OPT_CARD, HELI_CLI_ARG, "TYPE[:ID]", "quanser backend: the HIL board (default q8_usb:0)", 0},
+    {"card", OPT_CARD, HELI_CLI_ARG, "TYPE[:ID]", "quanser backend: the HIL board (default: io_quanser.c's, the first Q8-USB)", 0},
     {"no-realtime", OPT_NO_REALTIME, HELI_CLI_FLAG, NULL,
      "skip mlockall and SCHED_FIFO (default: rig.lock_memory, rig.realtime)", 0},
     {"allow-unsafe-gain", OPT_ALLOW_UNSAFE, HELI_CLI_FLAG, NULL,
@@ -183,8 +185,8 @@ static int parse_option(int id, const char *val, heli_rig_options *opt) {
     case OPT_RUN_TIME: {
       char *end;
       double d = strtod(val, &end);
-      if (end == val || *end || !isfinite(d) || d <= 0.0 || d > 3600.0)
-        return bad_value("run-time", "seconds in (0, 3600]", val);
+      if (end == val || *end || !isfinite(d) || d <= 0.0 || d > RIG_MAX_RUN_TIME_S)
+        return bad_value("run-time", "seconds in (0, " HELI_CLI_STR(RIG_MAX_RUN_TIME_S) "]", val);
       opt->run_time = d;
       break;
     }
