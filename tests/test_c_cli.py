@@ -153,6 +153,17 @@ def test_unknown_option_is_one_line_naming_it(bindir: Path, prog: str, arg: str)
     assert r.stdout == ""
 
 
+@pytest.mark.parametrize(("prog", "typed", "full"), [("heli_rig", "--allow", "--allow-unsafe-gain"),
+                                                   ("heli_sim", "--t-e=1", "--t-end"),
+                                                   ("heli_plant_server", "--watchdog", "--watchdog-periods")])
+def test_abbreviated_options_are_refused(bindir: Path, ts0: Path, prog: str, typed: str, full: str) -> None:
+    """getopt_long would take a unique prefix; the programs do not (a prefix must not switch on a safety override)."""
+    r = run([bindir / prog, ts0, typed, "5"])
+    assert r.returncode == EXIT["USAGE"], r.stderr
+    name = typed.split("=")[0]
+    assert r.stderr.splitlines() == [f"{prog}: option '{name}': write it out, '{full}' (see {prog} --help)"]
+
+
 @pytest.mark.parametrize("prog", PROGRAMS)
 def test_version_names_the_generated_code(bindir: Path, prog: str) -> None:
     manifest = json.loads((ROOT / "generated" / "manifest.json").read_text())

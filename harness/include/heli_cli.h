@@ -9,9 +9,12 @@
  * --list-options (every option getopt_long accepts, one a line; for the
  * tests). Options take their value as "--opt VALUE" or "--opt=VALUE" (short
  * ones "-o VALUE" or "-oVALUE"); operands may come before, between or after
- * the options; "--" ends the options. An unknown option, a missing value or
- * a value given to an option without one: one line on stderr naming the
- * option, exit HELI_EXIT_USAGE.
+ * the options; "--" ends the options. Long options are written out in full
+ * (getopt_long's abbreviations are refused: a new option never changes what
+ * an old command line means, and no prefix switches on a safety override).
+ * An unknown or abbreviated option, a missing value or a value given to an
+ * option without one: one line on stderr naming the option, exit
+ * HELI_EXIT_USAGE.
  *
  *   static const heli_cli_option opts[] = {
  *     {"output", 'o', HELI_CLI_ARG, "FILE", "CSV file (default: standard output)", 0}, ...};

@@ -111,16 +111,29 @@ static void list_options(FILE *f, const heli_cli *c) {
     if (*s != '-' && *s != ':') fprintf(f, "-%c\n", *s);
 }
 
+/* getopt_long matched long option li: refuse it when typed abbreviated ("--allow" for
+ * "--allow-unsafe-gain"): every option is spelt out, so adding an option never changes what an old
+ * command line means, and no safety override is switched on by a prefix. 0, or the usage status. */
+static int spelt_out(heli_cli *c, int li) {
+  const char *name = c->longopts[li].name, *typed = optind >= 1 && optind - 1 < c->argc ? c->argv[optind - 1] : "";
+  char buf[128];
+  if ((strncmp(typed, "--", 2) != 0 || optarg == typed) && optind >= 2) typed = c->argv[optind - 2];
+  typed_name(typed, buf, sizeof buf);
+  if (strncmp(buf, "--", 2) == 0 && strcmp(buf + 2, name) == 0) return 0;
+  return heli_cli_usage_error(c, "option '%s': write it out, '--%s'", buf, name);
+}
+
 int heli_cli_next(heli_cli *c) {
-  int id;
+  int id, li = -1;
   c->arg = NULL;
   if (c->rest >= 0) { /* after "--": the remaining operands */
     if (c->rest >= c->argc) return HELI_CLI_DONE;
     c->arg = c->argv[c->rest++];
     return HELI_CLI_OPERAND;
   }
-  id = getopt_long(c->argc, c->argv, c->shortopts, c->longopts, NULL);
+  id = getopt_long(c->argc, c->argv, c->shortopts, c->longopts, &li);
   c->arg = optarg;
+  if (li >= 0 && id != '?' && id != ':' && (c->status = spelt_out(c, li)) != 0) return HELI_CLI_EXIT;
   switch (id) {
     case -1:
       c->rest = optind;
