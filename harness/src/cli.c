@@ -87,9 +87,12 @@ static int bad_option(heli_cli *c) {
   const char *a = optind > 1 && optind - 1 < c->argc ? c->argv[optind - 1] : "";
   char name[128];
   int i, n = c->spec->n_opts + N_COMMON, matches = 0;
-  if (strncmp(a, "--", 2) != 0) return heli_cli_usage_error(c, "unknown option '-%c'", optopt ? optopt : '?');
+  /* an unknown letter (optind still on its cluster, so argv[optind - 1] may be another argument) */
+  if (optopt > 0 && optopt < 256 && !strchr(c->shortopts + 2, optopt))
+    return heli_cli_usage_error(c, "unknown option '-%c'", optopt);
+  if (strncmp(a, "--", 2) != 0) return heli_cli_usage_error(c, "unknown option '%s'", a);
   typed_name(a, name, sizeof name);
-  if (optopt != 0) return heli_cli_usage_error(c, "option '%s' takes no value", name);
+  if (optopt != 0) return heli_cli_usage_error(c, "option '%s' takes no value", name); /* a flag's val */
   for (i = 0; i < n; ++i)
     if (strncmp(opt_at(c->spec, i)->name, name + 2, strlen(name + 2)) == 0) ++matches;
   if (matches > 1) return heli_cli_usage_error(c, "ambiguous option '%s' (%d options start so)", name, matches);
