@@ -146,19 +146,12 @@ static int parse_args(int argc, char **argv, const char **path, int *first, int 
   return mode ? mode : HELI_CLI_OPERAND;
 }
 
-int main(int argc, char **argv) {
+/* The checks on the default scenario file at path; the exit status. */
+static int check_default(const char *path) {
   static heli_scenario sc;
   static heli_law law;
   char err[512];
-  const char *path;
   double t_end = HELI_DEFAULT_T_END, dt = HELI_DEFAULT_DT;
-  int first = argc, status = HELI_EXIT_USAGE;
-  switch (parse_args(argc, argv, &path, &first, &status)) {
-    case HELI_CLI_EXIT: return status;
-    case OPT_REPR: return print_reprs(argv + first, argc - first);
-    case OPT_BATCH: return batch();
-    default: break;
-  }
   if (heli_scenario_load(path, &sc, err, sizeof err) != 0) {
     printf("FAIL load: %s\n", err);
     return HELI_EXIT_FAILURE;
@@ -213,4 +206,15 @@ int main(int argc, char **argv) {
   rejects("{\"schema\": \"heli-scenario/1\", \"x\": +1}", "scenario: invalid JSON at line 1 column 36");
   printf("%s\n", failures ? "FAILED" : "ok");
   return failures ? HELI_EXIT_FAILURE : HELI_EXIT_OK;
+}
+
+int main(int argc, char **argv) {
+  const char *path;
+  int first = argc, status = HELI_EXIT_USAGE;
+  switch (parse_args(argc, argv, &path, &first, &status)) {
+    case HELI_CLI_EXIT: return status;
+    case OPT_REPR: return print_reprs(argv + first, argc - first);
+    case OPT_BATCH: return batch();
+    default: return check_default(path);
+  }
 }
