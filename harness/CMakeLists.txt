@@ -11,6 +11,14 @@
 #   (e.g. -DHELI_MARCH=native). FMA contraction is then allowed and results
 #   differ from the evaluator by a few ulps; not used by the tests.
 # HELI_GENERATED_DIR: the generated/ to build from (default ../generated).
+# HELI_TEST_HOOKS (OFF): TEST ONLY. ON compiles the fault-injection test hooks
+#   (heli_rig --inject-nan and HELI_RIG_INJECT_STALL, heli_plant_server's
+#   --drop-every/--fault-jump-at/--stop-answering-at/--die-at, heli_sim's
+#   --fault-*) through the compile definition HELI_TEST_HOOKS, the only way
+#   they exist. OFF (the default, and what a build for the real rig uses):
+#   no hook code, option or environment read is compiled. The tests build
+#   -DHELI_BUILD=rig -DHELI_TEST_HOOKS=ON in build/harness-rig-test
+#   (tools/harness.py "rig-test"). Refused together with QUANSER_SDK_DIR.
 cmake_minimum_required(VERSION 3.19)  # string(JSON ...)
 project(heli_harness C)
 
@@ -29,6 +37,7 @@ if(NOT HELI_BUILD MATCHES "^(equiv|rig)$")
   message(FATAL_ERROR "HELI_BUILD must be equiv or rig, got '${HELI_BUILD}'")
 endif()
 set(HELI_MARCH "" CACHE STRING "rig build only: value of -march= (empty: none)")
+option(HELI_TEST_HOOKS "TEST ONLY: compile the fault-injection test hooks (never for the real rig)" OFF)
 set(HELI_GENERATED_DIR "${CMAKE_CURRENT_SOURCE_DIR}/../generated" CACHE PATH
     "directory of the generated C (python -m heli_ptc.codegen generate)")
 get_filename_component(HELI_GENERATED_DIR "${HELI_GENERATED_DIR}" ABSOLUTE)
@@ -50,6 +59,9 @@ else()
 endif()
 set(HELI_STRICT_FLAGS -Wall -Wextra -Werror -pedantic)
 message(STATUS "heli: HELI_BUILD=${HELI_BUILD}, flags ${HELI_OPT_FLAGS}, generated ${HELI_GENERATED_DIR}")
+if(HELI_TEST_HOOKS)
+  message(STATUS "heli: HELI_TEST_HOOKS=ON: the test hooks are compiled in (a test build, never for the real rig)")
+endif()
 
 # ---- manifest integrity: generated/ must be exactly what codegen wrote --------
 set(_manifest "${HELI_GENERATED_DIR}/manifest.json")
@@ -108,6 +120,10 @@ target_include_directories(heli_core PUBLIC
 target_compile_options(heli_core PUBLIC ${HELI_OPT_FLAGS} ${HELI_STRICT_FLAGS})
 # (no per-edit value such as the input hash goes into the compile flags: they would rebuild everything)
 target_compile_definitions(heli_core PUBLIC HELI_BUILD_NAME="${HELI_BUILD}")
+# TEST ONLY: PUBLIC, so every program and the structs they share see the same definition.
+if(HELI_TEST_HOOKS)
+  target_compile_definitions(heli_core PUBLIC HELI_TEST_HOOKS=1)
+endif()
 target_link_libraries(heli_core PUBLIC m)
 set_target_properties(heli_core PROPERTIES POSITION_INDEPENDENT_CODE ON)
 

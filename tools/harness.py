@@ -2,13 +2,16 @@
 
 ``build("equiv")`` is the equivalence build the tests use (``-O2
 -ffp-contract=off``, bit-identical to the CasADi evaluator); ``build("rig")``
-is the rig build. Both live under ``build/harness-<config>/``; a second call
-is quick (a cached configure, then CMake's own up-to-date check; the
-manifest check re-runs whenever a generated file or ``manifest.json`` changed).
+is the rig build, the one for the real rig; ``build("rig-test")`` is the rig
+build with the test hooks compiled in (CMake ``-DHELI_TEST_HOOKS=ON``: fault
+injection such as ``heli_rig --inject-nan``), for the tests only. Each lives
+under ``build/harness-<config>/``; a second call is quick (a cached
+configure, then CMake's own up-to-date check; the manifest check re-runs
+whenever a generated file or ``manifest.json`` changed).
 
 Usage from the command line::
 
-    python -m heli_ptc.tools.harness [equiv|rig]      # prints the binary directory
+    python -m heli_ptc.tools.harness [equiv|rig|rig-test]   # prints the binary directory
 """
 
 from __future__ import annotations
@@ -25,7 +28,14 @@ from heli_ptc.tools import exit_codes
 from heli_ptc import ROOT
 
 HARNESS = ROOT / "harness"
-CONFIGS: tuple[str, ...] = ("equiv", "rig")
+#: The CMake cache settings of each configuration. Every configuration names ``HELI_TEST_HOOKS``
+#: explicitly, so a build directory never keeps the hooks from an earlier configure.
+CMAKE_ARGS: dict[str, tuple[str, ...]] = {
+    "equiv": ("-DHELI_BUILD=equiv", "-DHELI_TEST_HOOKS=OFF"),
+    "rig": ("-DHELI_BUILD=rig", "-DHELI_TEST_HOOKS=OFF"),
+    "rig-test": ("-DHELI_BUILD=rig", "-DHELI_TEST_HOOKS=ON"),  # TEST ONLY: the hooks; never for the real rig
+}
+CONFIGS: tuple[str, ...] = tuple(CMAKE_ARGS)
 
 #: Exit codes of heli_sim (their one home: harness/include/heli_exit.h, read by tools/exit_codes.py).
 EXIT_OK, EXIT_RUNTIME, EXIT_USAGE = (exit_codes.numbers()[k] for k in ("OK", "FAILURE", "USAGE"))
@@ -46,7 +56,8 @@ def build(config: str = "equiv", build_dir: Path | None = None, generated_dir: P
     Parameters
     ----------
     config : str
-        ``"equiv"`` (tests; bit-identical to CasADi) or ``"rig"``.
+        ``"equiv"`` (tests; bit-identical to CasADi), ``"rig"`` (the real rig: no test hooks) or
+        ``"rig-test"`` (the rig build with the test hooks, for the tests).
     build_dir : Path, optional
         Binary directory (default ``build/harness-<config>``).
     generated_dir : Path, optional
@@ -73,7 +84,7 @@ def build(config: str = "equiv", build_dir: Path | None = None, generated_dir: P
     if cmake is None:
         raise HarnessBuildError("cmake not found: run tools/bootstrap.sh")
     bdir = Path(build_dir) if build_dir is not None else ROOT / "build" / f"harness-{config}"
-    args = [f"-DHELI_BUILD={config}"]
+    args = list(CMAKE_ARGS[config])
     if generated_dir is not None:
         args.append(f"-DHELI_GENERATED_DIR={Path(generated_dir).resolve()}")
     # Configure every time (about 0.3 s when cached): it also picks up files

@@ -31,6 +31,12 @@ function(heli_rig_executable name)
   set_target_properties(${name} PROPERTIES C_STANDARD 11 C_STANDARD_REQUIRED ON C_EXTENSIONS OFF)
 endfunction()
 
+# SAFETY: a heli_rig that can drive the real rig never has the test hooks (fault injection).
+if(QUANSER_SDK_DIR AND HELI_TEST_HOOKS)
+  message(FATAL_ERROR "HELI_TEST_HOOKS=ON and QUANSER_SDK_DIR=${QUANSER_SDK_DIR}: the test hooks are never built "
+                      "into a rig loop with the real Quanser backend; configure the rig build without HELI_TEST_HOOKS")
+endif()
+
 if(QUANSER_SDK_DIR)
   find_path(QUANSER_HIL_INCLUDE hil.h PATHS "${QUANSER_SDK_DIR}" PATH_SUFFIXES include NO_DEFAULT_PATH)
   find_library(QUANSER_HIL_LIB NAMES hil PATHS "${QUANSER_SDK_DIR}" PATH_SUFFIXES lib lib64 NO_DEFAULT_PATH)

@@ -39,8 +39,12 @@
 #define HELI_CLI_FLAG 0 /* no value */
 #define HELI_CLI_ARG 1  /* a required value */
 
-/* heli_cli_option.flags */
+/* heli_cli_option.flags. TEST ONLY: HELI_CLI_TEST_HOOK exists only in a build with the compile
+ * definition HELI_TEST_HOOKS (CMake -DHELI_TEST_HOOKS=ON; never the rig build), so a test hook's row
+ * outside its program's #ifdef HELI_TEST_HOOKS does not compile. */
+#ifdef HELI_TEST_HOOKS
 #define HELI_CLI_TEST_HOOK 1 /* listed under "Test hooks (for the tests; never for a real run):" */
+#endif
 
 typedef struct {
   const char *name; /* the long option without "--" */
@@ -49,7 +53,7 @@ typedef struct {
   int has_arg;      /* HELI_CLI_FLAG or HELI_CLI_ARG */
   const char *arg;  /* the value's name in --help ("FILE"); NULL for a flag */
   const char *help; /* the description, with its default; '\n' starts a new help line */
-  int flags;        /* 0 or HELI_CLI_TEST_HOOK */
+  int flags;        /* 0 or (test build only) HELI_CLI_TEST_HOOK */
 } heli_cli_option;
 
 typedef struct {
@@ -102,10 +106,10 @@ int heli_cli_usage_error(const heli_cli *c, const char *fmt, ...)
 #endif
     ;
 
-/* The --help text (usage, about, options, test hooks, exit statuses). */
+/* The --help text (usage, about, options, test hooks in a build with them, exit statuses). */
 void heli_cli_print_help(FILE *f, const heli_cli_spec *spec);
 
-/* The --version text. */
+/* The --version text (names the build, and the test hooks when compiled in). */
 void heli_cli_print_version(FILE *f, const heli_cli_spec *spec);
 
 #endif /* HELI_CLI_H */

@@ -90,7 +90,9 @@ typedef struct {
   double run_time;       /* s; < 0: rig.run_time_s */
   int backend;           /* HELI_BACKEND_*; < 0: rig.backend */
   int udp_port;          /* < 0: rig.udp_port */
-  long inject_nan;       /* TEST HOOK: period at which theta reads NaN; < 0: off */
+#ifdef HELI_TEST_HOOKS
+  long inject_nan;       /* TEST ONLY (--inject-nan): theta reads NaN at the first period >= it, once; < 0: off */
+#endif
   int no_realtime;       /* 1: skip mlockall and SCHED_FIFO whatever the scenario says */
   const char *card_type; /* quanser */
   const char *card_id;

@@ -26,6 +26,17 @@ static const heli_cli_option common_opts[] = {
 };
 #define N_COMMON ((int)(sizeof common_opts / sizeof common_opts[0]))
 
+/* The flags a table row may carry. TEST ONLY: HELI_CLI_TEST_HOOK exists only in a build with the
+ * compile definition HELI_TEST_HOOKS (never the rig build); without it a row with any flag set is a
+ * table error. */
+#ifdef HELI_TEST_HOOKS
+#define VALID_FLAGS HELI_CLI_TEST_HOOK
+#define IS_TEST_HOOK(o) (((o)->flags & HELI_CLI_TEST_HOOK) != 0)
+#else
+#define VALID_FLAGS 0
+#define IS_TEST_HOOK(o) 0
+#endif
+
 #define HELP_WIDTH 100 /* wrap help lines there */
 #define HELP_COL 26    /* descriptions start in this column */
 
@@ -53,7 +64,8 @@ void heli_cli_init(heli_cli *c, const heli_cli_spec *spec, int argc, char **argv
   for (i = 0; i < n; ++i) {
     const heli_cli_option *o = opt_at(spec, i);
     int letter = (o->id >= 'a' && o->id <= 'z') || (o->id >= 'A' && o->id <= 'Z');
-    if (!o->name || !o->help || (!letter && o->id < 256) || (o->has_arg != HELI_CLI_FLAG) != (o->arg != NULL))
+    if (!o->name || !o->help || (!letter && o->id < 256) || (o->has_arg != HELI_CLI_FLAG) != (o->arg != NULL) ||
+        (o->flags & ~VALID_FLAGS) != 0)
       table_error(spec->prog, "bad entry", o->name);
     for (j = 0; j < i; ++j)
       if (strcmp(opt_at(spec, j)->name, o->name) == 0 || opt_at(spec, j)->id == o->id)
@@ -228,13 +240,13 @@ void heli_cli_print_help(FILE *f, const heli_cli_spec *s) {
   fputs("Options (a value as --opt VALUE or --opt=VALUE):\n", f);
   for (i = 0; i < s->n_opts + N_COMMON; ++i) {
     const heli_cli_option *o = opt_at(s, i);
-    if (o->flags & HELI_CLI_TEST_HOOK) ++hooks;
+    if (IS_TEST_HOOK(o)) ++hooks;
     else print_option(f, o);
   }
-  if (hooks) {
+  if (hooks) { /* TEST ONLY: a build with HELI_TEST_HOOKS */
     fputs("\nTest hooks (for the tests; never for a real run):\n", f);
     for (i = 0; i < s->n_opts; ++i)
-      if (s->opts[i].flags & HELI_CLI_TEST_HOOK) print_option(f, &s->opts[i]);
+      if (IS_TEST_HOOK(&s->opts[i])) print_option(f, &s->opts[i]);
   }
   fputs("\nExit status:\n", f);
   for (r = 0; r < sizeof exit_rows / sizeof exit_rows[0]; ++r) {
@@ -248,7 +260,12 @@ void heli_cli_print_help(FILE *f, const heli_cli_spec *s) {
 }
 
 void heli_cli_print_version(FILE *f, const heli_cli_spec *s) {
+#ifdef HELI_TEST_HOOKS
+  fprintf(f, "%s (heli-ptc), build %s with test hooks (HELI_TEST_HOOKS: for the tests, never for the real rig)\n",
+          s->prog, HELI_BUILD_NAME);
+#else
   fprintf(f, "%s (heli-ptc), build %s\n", s->prog, HELI_BUILD_NAME);
+#endif
   fprintf(f, "generated/ input_hash %s (%s)\n", HELI_MANIFEST_INPUT_HASH, HELI_MANIFEST_GENERATOR);
   fprintf(f, "casadi %s, sympy %s\n", HELI_MANIFEST_CASADI, HELI_MANIFEST_SYMPY);
 }

@@ -77,8 +77,10 @@ enum {
   OPT_DUMP_VECTORS,
   OPT_DUMP_ESTIMATOR_GAIN,
   OPT_PLANT_SCALE,
+#ifdef HELI_TEST_HOOKS /* TEST ONLY */
   OPT_FAULT_ENCODER,
-  OPT_FAULT_NAN_AT
+  OPT_FAULT_NAN_AT,
+#endif
 };
 
 static const heli_cli_option sim_opts[] = {
@@ -128,12 +130,14 @@ static const heli_cli_option sim_opts[] = {
     {"dump-vectors", OPT_DUMP_VECTORS, HELI_CLI_FLAG, NULL, "print the scenario's SI vectors as JSON and exit", 0},
     {"dump-estimator-gain", OPT_DUMP_ESTIMATOR_GAIN, HELI_CLI_FLAG, NULL,
      "print the estimator's gain at rig.sample_rate_hz as JSON and exit", 0},
+#ifdef HELI_TEST_HOOKS /* TEST ONLY: compiled only with HELI_TEST_HOOKS (never the rig build) */
     {"fault-encoder", OPT_FAULT_ENCODER, HELI_CLI_ARG, "F",
      "rig mode: jump:T:N | stuck:T | sign:T, the pitch encoder wrong from time T on (the estimator's "
      "innovation stop)",
      HELI_CLI_TEST_HOOK},
     {"fault-nan-at", OPT_FAULT_NAN_AT, HELI_CLI_ARG, "T",
      "make theta NaN from time T on (the non-finite exit, status 1)", HELI_CLI_TEST_HOOK},
+#endif
 };
 
 static const heli_cli_spec sim_spec = {
@@ -274,6 +278,10 @@ static int make_plan(const heli_scenario *sc, double t_end, heli_plan *p) {
   return p->n < 1 ? -1 : 0;
 }
 
+#ifdef HELI_TEST_HOOKS
+/* ---- TEST ONLY: the test hooks, compiled only with the compile definition HELI_TEST_HOOKS (CMake
+ * -DHELI_TEST_HOOKS=ON, tools/harness.py's "rig-test" build; never the equiv or rig build). ---- */
+
 /* Test hook (--fault-nan-at T): overwrite theta with NaN at the first state
  * at or after T, to exercise the non-finite exit path. */
 static double fault_t = -1.0;
@@ -320,6 +328,7 @@ static void inject_enc_fault(double t, int32_t counts[2]) {
   else if (enc_fault == ENC_FAULT_STUCK) counts[0] = at_fault;
   else counts[0] = (int32_t)(2 * (long)at_fault - (long)counts[0]);
 }
+#endif /* HELI_TEST_HOOKS */
 
 static int run_continuous(FILE *out, const heli_scenario *sc, heli_law *law, const heli_plan *p,
                           long decimate) {
@@ -345,7 +354,9 @@ static int run_continuous(FILE *out, const heli_scenario *sc, heli_law *law, con
       fprintf(stderr, "heli_sim: heli_cl_rk4 failed at t = %.17g s\n", in.t);
       return EXIT_RUNTIME;
     }
-    inject_fault((double)(k + 1) * in.dt, o.x_next);
+#ifdef HELI_TEST_HOOKS
+    inject_fault((double)(k + 1) * in.dt, o.x_next); /* TEST ONLY (--fault-nan-at) */
+#endif
     if (check_state("the state", (double)(k + 1) * in.dt, o.x_next, HELI_NX, 0) != 0) return EXIT_RUNTIME;
     memcpy(in.x, o.x_next, sizeof in.x);
   }
@@ -419,7 +430,9 @@ static int run_sampled(FILE *out, const heli_scenario *sc, heli_law *law, const 
         fprintf(stderr, "heli_sim: heli_plant_rk4 failed at t = %.17g s\n", t);
         return EXIT_RUNTIME;
       }
-      inject_fault(t + (double)(s + 1) * in.dt, o.z_next);
+#ifdef HELI_TEST_HOOKS
+      inject_fault(t + (double)(s + 1) * in.dt, o.z_next); /* TEST ONLY (--fault-nan-at) */
+#endif
       if (check_state("the plant state", t + (double)(s + 1) * in.dt, o.z_next, HELI_NZ, 0) != 0) return EXIT_RUNTIME;
       memcpy(in.z, o.z_next, sizeof in.z);
     }
@@ -549,11 +562,15 @@ static int run_rig(FILE *out, const heli_scenario *sc, heli_law *law, double T, 
     memcpy(ztrue, plant->z, sizeof ztrue);
     if (o->noise_counts > 0.0)
       for (i = 0; i < 2; ++i) counts[i] = add_noise(counts[i], o->noise_counts);
-    inject_enc_fault(t, counts); /* test hook (--fault-encoder) */
+#ifdef HELI_TEST_HOOKS
+    inject_enc_fault(t, counts); /* TEST ONLY (--fault-encoder) */
+#endif
     cause = heli_rig_check_jump(&sens, t, k, counts, msg, sizeof msg); /* SAFETY: as the rig loop */
     if (cause) break;
     heli_rig_sense(&sens, k, counts, zm);
-    inject_fault(t, zm); /* test hook (--fault-nan-at): the NaN reaches the rig's checks */
+#ifdef HELI_TEST_HOOKS
+    inject_fault(t, zm); /* TEST ONLY (--fault-nan-at): the NaN reaches the rig's checks */
+#endif
     cause = heli_rig_check(&sens, t, k, zm, msg, sizeof msg);
     if (cause) break;
     cause = heli_rig_control(law, t, zm, msg, sizeof msg);
@@ -726,12 +743,14 @@ static int parse_option(int id, const char *v, sim_args *a) {
       if (parse_double(v, &a->check_seconds) != 0 || a->check_seconds <= 0.0 || a->check_seconds > HELI_LIMIT_MAX_SECONDS)
         return bad_value("gain-check-seconds", what, v);
       break;
+#ifdef HELI_TEST_HOOKS /* TEST ONLY */
     case OPT_FAULT_NAN_AT:
       if (parse_double(v, &fault_t) != 0 || fault_t < 0.0) return bad_value("fault-nan-at", "a time >= 0", v);
       break;
     case OPT_FAULT_ENCODER:
       if (parse_enc_fault(v) != 0) return bad_value("fault-encoder", "jump:T:N (N != 0), stuck:T or sign:T", v);
       break;
+#endif
     case OPT_PLANT_SCALE:
       if (parse_plant_scales(v) != 0)
         return bad_value("plant-scale", "NAME=F[,NAME=F...] (a PP slot or K, F > 0)", v);
@@ -869,11 +888,16 @@ int main(int argc, char **argv) {
   }
   if (A.rate > 0.0) sc.rig.sample_rate_hz = A.rate;
   if (A.integrator >= 0) sc.integrator = A.integrator;
-  if ((A.ro.noise_counts > 0.0 || A.ro.delay || A.allow_unsafe || n_plant_scales || enc_fault) && !rig_mode) {
-    fprintf(stderr, "heli_sim: --noise-counts, --delay, --allow-unsafe-gain, --plant-scale and --fault-encoder "
-                    "need --mode rig\n");
+  if ((A.ro.noise_counts > 0.0 || A.ro.delay || A.allow_unsafe || n_plant_scales) && !rig_mode) {
+    fprintf(stderr, "heli_sim: --noise-counts, --delay, --allow-unsafe-gain and --plant-scale need --mode rig\n");
     return EXIT_USAGE;
   }
+#ifdef HELI_TEST_HOOKS /* TEST ONLY */
+  if (enc_fault && !rig_mode) {
+    fprintf(stderr, "heli_sim: --fault-encoder needs --mode rig\n");
+    return EXIT_USAGE;
+  }
+#endif
   if (A.dump == 2) return dump_estimator_gain(stdout, &sc);
   if (A.dump) {
     return dump_vectors(stdout, &sc) == 0 && fflush(stdout) == 0 ? 0 : EXIT_RUNTIME;

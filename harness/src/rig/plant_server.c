@@ -31,7 +31,8 @@
  * substeps is refused (no reply, counted, printed); a SAMPLE advances the
  * plant at most HELI_SRV_MAX_STEPS sub-steps (the reply then carries the
  * sample reached, which the client rejects).
- * Test hooks (issue 5; never for the rig), K is a sample index:
+ * Test hooks (issue 5; TEST ONLY: compiled only with the compile definition HELI_TEST_HOOKS, CMake
+ * -DHELI_TEST_HOOKS=ON, never in the rig build), K is a sample index:
  * --drop-every N           do not answer every N-th SAMPLE (lost replies).
  * --fault-jump-at K[:DC]   from sample K on, the pitch count reads DC counts
  *                          more (default 200 = 17.6 deg: more than the rig
@@ -70,7 +71,9 @@
 #define HELI_SRV_WATCHDOG_MIN_S 0.010 /* the watchdog's shortest timeout, as the quanser backend's */
 #define HELI_SRV_WATCHDOG_DEFAULT 10 /* periods */
 #define HELI_SRV_WATCHDOG_MAX 1000000 /* periods: --watchdog-periods' bound */
-#define HELI_SRV_JUMP_DEFAULT 200 /* counts: --fault-jump-at's default DC */
+#ifdef HELI_TEST_HOOKS
+#define HELI_SRV_JUMP_DEFAULT 200 /* counts: --fault-jump-at's default DC (TEST ONLY) */
+#endif
 
 static volatile sig_atomic_t stop_flag = 0;
 static void on_signal(int sig) {
@@ -80,8 +83,11 @@ static void on_signal(int sig) {
 
 typedef struct {
   const char *cfg, *report;
-  long port, drop_every, jump_at, jump_counts, mute_at, die_at, wd_periods;
+  long port, wd_periods;
   int once;
+#ifdef HELI_TEST_HOOKS
+  long drop_every, jump_at, jump_counts, mute_at, die_at; /* TEST ONLY; < 0 (drop_every 0): off */
+#endif
 } srv_opts;
 
 typedef struct {
@@ -134,7 +140,8 @@ static int parse_num(const char *opt, const char *s, long lo, long hi, long *out
   return 0;
 }
 
-static int parse_jump(const char *s) {
+#ifdef HELI_TEST_HOOKS
+static int parse_jump(const char *s) { /* TEST ONLY */
   char *end;
   O.jump_at = strtol(s, &end, 10);
   if (*end == ':') O.jump_counts = strtol(end + 1, &end, 10);
@@ -144,6 +151,7 @@ static int parse_jump(const char *s) {
   }
   return 0;
 }
+#endif
 
 /* the command line (heli_cli.h): this table is the getopt_long table and the --help text */
 enum {
@@ -151,10 +159,12 @@ enum {
   OPT_ONCE,
   OPT_WATCHDOG_PERIODS,
   OPT_REPORT,
+#ifdef HELI_TEST_HOOKS /* TEST ONLY */
   OPT_DROP_EVERY,
   OPT_FAULT_JUMP_AT,
   OPT_STOP_ANSWERING_AT,
-  OPT_DIE_AT
+  OPT_DIE_AT,
+#endif
 };
 
 static const heli_cli_option srv_cli_opts[] = {
@@ -171,6 +181,7 @@ static const heli_cli_option srv_cli_opts[] = {
      0},
     {"report", OPT_REPORT, HELI_CLI_ARG, "FILE", "the server's record as JSON, rewritten at every run end and at exit "
      "(default: none)", 0},
+#ifdef HELI_TEST_HOOKS /* TEST ONLY: compiled only with HELI_TEST_HOOKS (never the rig build) */
     {"drop-every", OPT_DROP_EVERY, HELI_CLI_ARG, "N", "do not answer every N-th SAMPLE (default 0: answer all)",
      HELI_CLI_TEST_HOOK},
     {"fault-jump-at", OPT_FAULT_JUMP_AT, HELI_CLI_ARG, "K[:DC]",
@@ -178,6 +189,7 @@ static const heli_cli_option srv_cli_opts[] = {
     {"stop-answering-at", OPT_STOP_ANSWERING_AT, HELI_CLI_ARG, "K",
      "no reply to SAMPLE k >= K (an I/O timeout); VOLTS and BYE are still received", HELI_CLI_TEST_HOOK},
     {"die-at", OPT_DIE_AT, HELI_CLI_ARG, "K", "kill itself (SIGKILL) on SAMPLE K", HELI_CLI_TEST_HOOK},
+#endif
 };
 
 static const heli_cli_spec srv_spec = {
@@ -193,11 +205,13 @@ static int parse_option(int id, const char *v) {
   switch (id) {
     case OPT_ONCE: O.once = 1; return 0;
     case OPT_PORT: return parse_num("--port", v, 0, 65535, &O.port);
-    case OPT_DROP_EVERY: return parse_num("--drop-every", v, 0, 1000000000L, &O.drop_every);
     case OPT_WATCHDOG_PERIODS: return parse_num("--watchdog-periods", v, 1, HELI_SRV_WATCHDOG_MAX, &O.wd_periods);
+#ifdef HELI_TEST_HOOKS /* TEST ONLY */
+    case OPT_DROP_EVERY: return parse_num("--drop-every", v, 0, 1000000000L, &O.drop_every);
     case OPT_STOP_ANSWERING_AT: return parse_num("--stop-answering-at", v, 0, 1000000000L, &O.mute_at);
     case OPT_DIE_AT: return parse_num("--die-at", v, 0, 1000000000L, &O.die_at);
     case OPT_FAULT_JUMP_AT: return parse_jump(v);
+#endif
     case OPT_REPORT: O.report = v; return 0;
     default: /* an id in srv_cli_opts without a case: a programming error */
       fprintf(stderr, "heli_plant_server: internal error: option %d not handled\n", id);
@@ -210,8 +224,11 @@ static int parse_args(int argc, char **argv) {
   heli_cli c;
   int id;
   memset(&O, 0, sizeof O);
-  O.port = O.jump_at = O.mute_at = O.die_at = -1;
+  O.port = -1;
+#ifdef HELI_TEST_HOOKS /* TEST ONLY */
+  O.jump_at = O.mute_at = O.die_at = -1;
   O.jump_counts = HELI_SRV_JUMP_DEFAULT;
+#endif
   O.wd_periods = HELI_SRV_WATCHDOG_DEFAULT;
   heli_cli_init(&c, &srv_spec, argc, argv);
   while ((id = heli_cli_next(&c)) != HELI_CLI_DONE) {
@@ -354,6 +371,7 @@ static int on_hello(const heli_packet *p, const struct sockaddr_in *from) {
 static int on_sample(const heli_packet *p) {
   long k = (long)p->u.sample.k, max_adv = HELI_SRV_MAX_STEPS / (long)run.substeps;
   run.samples++;
+#ifdef HELI_TEST_HOOKS /* TEST ONLY */
   if (O.die_at >= 0 && k >= O.die_at) { /* TEST HOOK: a plant process that dies */
     fprintf(stderr, "heli_plant_server: TEST HOOK --die-at: killing myself at sample %ld\n", k);
     raise(SIGKILL);
@@ -362,6 +380,7 @@ static int on_sample(const heli_packet *p) {
     run.dropped++; /* TEST HOOKS: stops answering (I/O timeout), lost replies */
     return -1;
   }
+#endif
   if (max_adv > HELI_PKT_MAX_ADVANCE) max_adv = HELI_PKT_MAX_ADVANCE;
   if (heli_plant_model_advance_to(&plant, k, max_adv) != 0) { /* SAFETY: at most HELI_SRV_MAX_STEPS sub-steps */
     fprintf(stderr, "heli_plant_server: plant integration failed at sample %ld\n", plant.k);
@@ -396,12 +415,14 @@ static void reply_counts(const heli_packet *p, const struct sockaddr_in *to) {
   r.type = HELI_PKT_COUNTS;
   r.seq = p->seq;
   heli_plant_model_counts(&plant, r.u.counts.count);
+#ifdef HELI_TEST_HOOKS /* TEST ONLY */
   if (O.jump_at >= 0 && plant.k >= O.jump_at) { /* TEST HOOK: encoder jump, saturated to the int32 range */
     long long c = (long long)r.u.counts.count[0] + O.jump_counts;
     if (c > INT32_MAX) c = INT32_MAX;
     if (c < INT32_MIN) c = INT32_MIN;
     r.u.counts.count[0] = (int32_t)c;
   }
+#endif
   r.u.counts.k = plant.k;
   heli_packet_encode(&r, out);
   if (sendto(sock, out, sizeof out, 0, (const struct sockaddr *)to, sizeof *to) < 0)

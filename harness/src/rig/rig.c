@@ -83,7 +83,11 @@ typedef struct {
   int backend;
   double T, run_time;
   long long T_ns;
-  long k, streak, n_lat, stall_k, stall_ms;
+  long k, streak, n_lat;
+#ifdef HELI_TEST_HOOKS
+  long stall_k, stall_ms; /* TEST ONLY: HELI_RIG_INJECT_STALL; stall_k < 0: off */
+  long nan_k;             /* TEST ONLY: --inject-nan, the period still to hit; < 0: off or done */
+#endif
   double z[HELI_NZ], exec_sum, ctrl_sum;
   struct timespec t0;
 } rig_state;
@@ -128,10 +132,15 @@ static void realtime_setup(int lock_memory, int realtime) {
   }
 }
 
+#ifdef HELI_TEST_HOOKS
+/* ---- TEST ONLY: the test hooks, compiled only with the compile definition HELI_TEST_HOOKS (CMake
+ * -DHELI_TEST_HOOKS=ON, tools/harness.py's "rig-test" build). The rig build does not have them: there
+ * the environment variable is not read and --inject-nan is not an option. ---- */
+
 /* TEST HOOK (issue 5): HELI_RIG_INJECT_STALL="K:MS" makes every period from
  * K on sleep MS milliseconds after its write, so the loop misses its
  * deadlines in a row (the overrun-streak safe stop). Read once, before the
- * loop; -1 when unset. Never set it on the rig. */
+ * loop; -1 when unset. */
 static int parse_stall_hook(long *k, long *ms) {
   const char *s = getenv("HELI_RIG_INJECT_STALL");
   char *end;
@@ -145,6 +154,27 @@ static int parse_stall_hook(long *k, long *ms) {
   fprintf(stderr, "heli_rig: TEST HOOK HELI_RIG_INJECT_STALL: every period from %ld on sleeps %ld ms\n", *k, *ms);
   return 0;
 }
+
+/* TEST HOOK (--inject-nan K): the pitch reading of the first period at or after K becomes NaN, once.
+ * "At or after": an overrun skips periods (rig_next_period), so the loop may never run period K itself. */
+static void nan_hook(rig_state *s) {
+  if (s->nan_k >= 0 && s->k >= s->nan_k) {
+    fprintf(stderr, "heli_rig: TEST HOOK --inject-nan %ld: theta of period %ld is NaN\n", s->opt->inject_nan, s->k);
+    s->z[HELI_Z_THETA] = NAN;
+    s->nan_k = -1;
+  }
+}
+
+/* TEST HOOK (HELI_RIG_INJECT_STALL): miss deadlines on purpose */
+static void stall_hook(const rig_state *s) {
+  if (s->stall_k >= 0 && s->k >= s->stall_k) {
+    struct timespec d;
+    d.tv_sec = (time_t)(s->stall_ms / 1000);
+    d.tv_nsec = (s->stall_ms % 1000) * 1000000L;
+    nanosleep(&d, NULL);
+  }
+}
+#endif /* HELI_TEST_HOOKS */
 
 /* ---------------------------------------------------------- configuration */
 
@@ -194,10 +224,13 @@ static int rig_configure(rig_state *s) {
     return HELI_RIG_EXIT_USAGE;
   }
   s->run_time = opt->run_time >= 0.0 ? opt->run_time : sc.rig.run_time_s;
+#ifdef HELI_TEST_HOOKS /* TEST ONLY */
   if (parse_stall_hook(&s->stall_k, &s->stall_ms) != 0) {
     fprintf(stderr, "heli_rig: HELI_RIG_INJECT_STALL: expected K:MS (period >= 0, 1..10000 ms)\n");
     return HELI_RIG_EXIT_USAGE;
   }
+  s->nan_k = opt->inject_nan;
+#endif
   s->backend = opt->backend >= 0 ? opt->backend : sc.rig.backend;
   s->ops = heli_io_backend(s->backend);
   if (!s->ops) {
@@ -361,7 +394,9 @@ static int rig_control(rig_state *s, double t, int32_t counts[2], double *t_ctrl
     return cause;
   }
   heli_rig_sense(&sens, s->k, counts, s->z);
-  if (s->opt->inject_nan >= 0 && s->k == s->opt->inject_nan) s->z[HELI_Z_THETA] = NAN; /* TEST HOOK (--inject-nan) */
+#ifdef HELI_TEST_HOOKS
+  nan_hook(s); /* TEST ONLY (--inject-nan) */
+#endif
   cause = heli_rig_check(&sens, t, s->k, s->z, s->res->msg, sizeof s->res->msg); /* SAFETY: finite, limits */
   if (cause != 0) return cause;
   clock_gettime(CLOCK_MONOTONIC, &c0);
@@ -422,15 +457,6 @@ static void rig_record(rig_state *s, double t, const int32_t counts[2], const do
   res->periods++;
 }
 
-static void stall_hook(const rig_state *s) {
-  if (s->stall_k >= 0 && s->k >= s->stall_k) { /* TEST HOOK (HELI_RIG_INJECT_STALL): miss deadlines on purpose */
-    struct timespec d;
-    d.tv_sec = (time_t)(s->stall_ms / 1000);
-    d.tv_nsec = (s->stall_ms % 1000) * 1000000L;
-    nanosleep(&d, NULL);
-  }
-}
-
 /* One period: RIG_GO to go on, or the cause. */
 static int rig_period(rig_state *s) {
   int32_t counts[2];
@@ -454,7 +480,9 @@ static int rig_period(rig_state *s) {
   }
   cause = rig_control(s, t, counts, &tm[3]);
   if (cause != 0) return cause;
-  stall_hook(s);
+#ifdef HELI_TEST_HOOKS
+  stall_hook(s); /* TEST ONLY (HELI_RIG_INJECT_STALL) */
+#endif
   clock_gettime(CLOCK_MONOTONIC, &end);
   tm[1] = ts_s(&end) - ts_s(&wake);
   k_next = rig_next_period(s, &end, &deadline);

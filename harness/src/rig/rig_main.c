@@ -135,7 +135,9 @@ enum {
   OPT_CARD,
   OPT_NO_REALTIME,
   OPT_ALLOW_UNSAFE,
-  OPT_INJECT_NAN
+#ifdef HELI_TEST_HOOKS
+  OPT_INJECT_NAN, /* TEST ONLY */
+#endif
 };
 
 static const heli_cli_option rig_opts[] = {
@@ -155,10 +157,13 @@ static const heli_cli_option rig_opts[] = {
      "SAFETY override: run even if rig.sample_rate_hz does not carry the held psi of timing.ts (refused "
      "otherwise, exit 2); printed on stderr and recorded in FILE.stats.json",
      0},
+#ifdef HELI_TEST_HOOKS /* TEST ONLY: compiled only with HELI_TEST_HOOKS (never the rig build) */
     {"inject-nan", OPT_INJECT_NAN, HELI_CLI_ARG, "K",
-     "the pitch reading of period K is replaced by NaN (must safe-stop, exit 1); also the environment "
-     "HELI_RIG_INJECT_STALL=K:MS (every period from K on sleeps MS ms: an overrun streak)",
+     "the pitch reading of the first period at or after K (an overrun may skip K itself) is replaced by "
+     "NaN, once (must safe-stop, exit 1); also the environment HELI_RIG_INJECT_STALL=K:MS (every period "
+     "from K on sleeps MS ms: an overrun streak)",
      HELI_CLI_TEST_HOOK},
+#endif
 };
 
 static const heli_cli_spec rig_spec = {
@@ -200,10 +205,12 @@ static int parse_option(int id, const char *val, heli_rig_options *opt) {
       if (parse_long(val, 1, 65535, &v)) return bad_value("udp-port", "1..65535", val);
       opt->udp_port = (int)v;
       break;
+#ifdef HELI_TEST_HOOKS /* TEST ONLY */
     case OPT_INJECT_NAN:
       if (parse_long(val, 0, 1000000000L, &v)) return bad_value("inject-nan", "a period index >= 0", val);
       opt->inject_nan = v;
       break;
+#endif
     case OPT_CARD: {
       char *c;
       if (snprintf(card_buf, sizeof card_buf, "%s", val) >= (int)sizeof card_buf)
@@ -258,7 +265,9 @@ int main(int argc, char **argv) {
   opt.run_time = -1.0;
   opt.backend = -1;
   opt.udp_port = -1;
-  opt.inject_nan = -1;
+#ifdef HELI_TEST_HOOKS
+  opt.inject_nan = -1; /* TEST ONLY */
+#endif
   if ((rc = parse_args(argc, argv, &opt)) >= 0) return rc;
   opt.gate = &gain_gate_ops; /* SAFETY: heli_rig_run runs it after the fail-fast checks, before the loop */
   return heli_rig_run(&opt, &res);
