@@ -34,6 +34,12 @@ def bindir() -> Path:
     return harness.build("equiv", targets=PROGRAMS)
 
 
+@pytest.fixture(scope="module")
+def hooks_bindir() -> Path:
+    """The test build with the test hooks (``rig-test``): the exit statuses provoked through a hook."""
+    return harness.build("rig-test", targets=("heli_sim", "heli_rig"))
+
+
 def run(cmd: list[str], timeout: float = 60.0, **kw: object) -> subprocess.CompletedProcess[str]:
     """Run a program, capture its output."""
     return subprocess.run([str(c) for c in cmd], capture_output=True, text=True, timeout=timeout, **kw)
@@ -193,8 +199,8 @@ def test_values_as_next_argument_or_after_equals_and_operands_anywhere(bindir: P
 
 # ------------------------------------------------------------------ every documented exit status, once
 
-def test_heli_sim_exit_statuses(bindir: Path, bad_json: Path, tmp_path: Path) -> None:
-    sim = bindir / "heli_sim"
+def test_heli_sim_exit_statuses(hooks_bindir: Path, bad_json: Path, tmp_path: Path) -> None:
+    sim = hooks_bindir / "heli_sim"
     assert run([sim, PAPER, "--dump-vectors"]).returncode == EXIT["OK"]
     r = run([sim, PAPER, "--t-end", "0.05", "--fault-nan-at", "0.01", "-o", tmp_path / "x.csv"])
     assert r.returncode == EXIT["FAILURE"] and "non-finite" in r.stderr, r.stderr
@@ -203,8 +209,8 @@ def test_heli_sim_exit_statuses(bindir: Path, bad_json: Path, tmp_path: Path) ->
     assert set(exit_codes.for_program("heli_sim")) == {EXIT["OK"], EXIT["FAILURE"], EXIT["USAGE"]}
 
 
-def test_heli_rig_exit_statuses(bindir: Path, ts0: Path, tmp_path: Path) -> None:
-    rig = bindir / "heli_rig"
+def test_heli_rig_exit_statuses(hooks_bindir: Path, ts0: Path, tmp_path: Path) -> None:
+    rig = hooks_bindir / "heli_rig"
     r = run([rig, ts0, "--run-time", "0.05", "--no-realtime"])
     assert r.returncode == EXIT["OK"] and "run time 0.05 s reached" in r.stderr, r.stderr
     r = run([rig, ts0, "--run-time=0.05", "--no-realtime", "--inject-nan", "5"])

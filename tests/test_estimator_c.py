@@ -26,6 +26,12 @@ def sim() -> Path:
     return harness.build("equiv", targets=("heli_sim",)) / "heli_sim"
 
 
+@pytest.fixture(scope="module")
+def hooks_sim() -> Path:
+    """heli_sim of the test build with the test hooks (``rig-test``: --fault-encoder)."""
+    return harness.build("rig-test", targets=("heli_sim",)) / "heli_sim"
+
+
 def kalman(tmp: Path, name: str = "k.json", **dotted: object) -> Path:
     """scenarios/rig.json with rig.estimator = kalman and dotted overrides."""
     d = json.loads(RIG.read_text())
@@ -107,12 +113,12 @@ def test_healthy_run_never_trips_the_innovation_stop(sim, tmp_path) -> None:
 
 
 @pytest.mark.parametrize("fault,by", [("jump:5:8", 5.2), ("stuck:5", 10.0), ("sign:0", 0.5)])
-def test_encoder_fault_stops_on_the_innovation(sim, tmp_path, fault, by) -> None:
+def test_encoder_fault_stops_on_the_innovation(hooks_sim, tmp_path, fault, by) -> None:
     """An 8-count pitch encoder jump (within the jump check's 8.55 counts at 1 kHz), a stuck pitch
     encoder, a pitch encoder counting the wrong way: the innovation stop, 0 V written last. ``by``:
     the stop must come before this time (measured 5.03 s, 6.84 s, 0.077 s)."""
     out = tmp_path / "f.csv"
-    r = run([sim, kalman(tmp_path), "--mode", "rig", "--noise-counts", "0.5", "--fault-encoder", fault,
+    r = run([hooks_sim, kalman(tmp_path), "--mode", "rig", "--noise-counts", "0.5", "--fault-encoder", fault,
              "--decimate", "1", "-o", out])
     assert r.returncode == EXIT_RUNTIME, r.stderr
     cause, dac = _stop(r)

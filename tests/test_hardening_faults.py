@@ -47,7 +47,7 @@ PROPERTY = settings(max_examples=3, deadline=None, derandomize=True)
 @pytest.fixture(scope="module")
 def bindir() -> Path:
     """The rig build (heli_rig, heli_plant_server, heli_rig_qdouble)."""
-    return harness.build("rig", targets=tr.TARGETS)
+    return harness.build("rig-test", targets=tr.TARGETS)  # the test hooks
 
 
 @pytest.fixture(scope="module")
@@ -189,6 +189,20 @@ def test_nan_reading_at_any_period(bindir: Path, scenario: Path, tmp_path_factor
     d = check_safe_stop(log, "nonfinite", r.returncode, 1, r.stderr, "non-finite state z[0]")
     c = d[d["row_kind"] == 0]
     assert len(c) == 0 or c["t"][-1] < k * T + 1e-9
+    assert math.isnan(d["theta"][-1])
+
+
+def test_nan_hook_fires_when_an_overrun_skips_its_period(bindir: Path, scenario: Path, tmp_path: Path) -> None:
+    """Every period from 100 on sleeps 5 ms (1 ms periods), so the loop never runs period 101: the NaN of
+    ``--inject-nan 101`` comes at the first period after it, once (it was never injected when the hook
+    fired on ``k == K`` only: the run then ended on the overrun streak, or at its run time)."""
+    log = tmp_path / "skip.csv"
+    r = tr.run(rig_cmd(bindir, scenario, log, "--inject-nan", "101"), env={"HELI_RIG_INJECT_STALL": "100:5"})
+    d = check_safe_stop(log, "nonfinite", r.returncode, 1, r.stderr, "non-finite state z[0]")
+    hits = re.findall(r"TEST HOOK --inject-nan 101: theta of period (\d+) is NaN", r.stderr)
+    assert len(hits) == 1 and int(hits[0]) > 101, r.stderr[-2000:]  # period 101 itself was skipped
+    c = d[d["row_kind"] == 0]
+    assert c["t"][-1] < 101 * T - T / 2  # every period controlled came before K
     assert math.isnan(d["theta"][-1])
 
 

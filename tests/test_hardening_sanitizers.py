@@ -38,12 +38,12 @@ REPORT_WORDS = ("AddressSanitizer", "LeakSanitizer", "runtime error:", "Undefine
 
 @pytest.fixture(scope="module")
 def asan() -> Path:
-    """The sanitizer build of everything (rig configuration), in build/harness-asan."""
+    """The sanitizer build of everything (rig configuration with the test hooks), in build/harness-asan."""
     bdir = ROOT / "build" / "harness-asan"
-    r = subprocess.run(["cmake", "-S", str(ROOT / "harness"), "-B", str(bdir), "-DHELI_BUILD=rig",
+    r = subprocess.run(["cmake", "-S", str(ROOT / "harness"), "-B", str(bdir), *harness.CMAKE_ARGS["rig-test"],
                         "-DHELI_SANITIZE=ON"], capture_output=True, text=True)
     assert r.returncode == 0, r.stdout + r.stderr
-    return harness.build("rig", build_dir=bdir)
+    return harness.build("rig-test", build_dir=bdir)
 
 
 @pytest.fixture(scope="module")

@@ -35,21 +35,21 @@ EXIT_OK, EXIT_FAULT, EXIT_USAGE = 0, 1, 2
 
 @pytest.fixture(scope="module")
 def bindir() -> Path:
-    """The rig build of the harness (heli_rig, heli_plant_server, heli_rig_qdouble).
+    """The rig build with the test hooks (``rig-test``: heli_rig, heli_plant_server, heli_rig_qdouble).
 
     A build directory configured before ``harness/cmake/rig.cmake`` existed
     does not know these targets (an OPTIONAL include of a missing file is not
     a configure dependency): reconfigure it once in that case.
     """
     try:
-        return harness.build("rig", targets=TARGETS)
+        return harness.build("rig-test", targets=TARGETS)
     except harness.HarnessBuildError as e:
         if "No rule to make target" not in str(e):
             raise
-    bdir = ROOT / "build" / "harness-rig"
-    subprocess.run(["cmake", "-S", str(ROOT / "harness"), "-B", str(bdir), "-DHELI_BUILD=rig"], check=True,
-                   capture_output=True)
-    return harness.build("rig", targets=TARGETS)
+    bdir = ROOT / "build" / "harness-rig-test"
+    subprocess.run(["cmake", "-S", str(ROOT / "harness"), "-B", str(bdir), *harness.CMAKE_ARGS["rig-test"]],
+                   check=True, capture_output=True)
+    return harness.build("rig-test", targets=TARGETS)
 
 
 def write_scenario(path: Path, ts: float = 0.5, **rig: object) -> Path:

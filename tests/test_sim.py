@@ -41,6 +41,12 @@ def bindir() -> Path:
     return harness.build("equiv")
 
 
+@pytest.fixture(scope="module")
+def hooks_bindir() -> Path:
+    """The test build with the test hooks (``rig-test``: --fault-nan-at)."""
+    return harness.build("rig-test", targets=("heli_sim",))
+
+
 def _sim(bindir: Path, *args: str | Path) -> subprocess.CompletedProcess[str]:
     return subprocess.run([str(bindir / "heli_sim"), *map(str, args)], capture_output=True, text=True)
 
@@ -211,9 +217,9 @@ def test_sampled_needs_integer_substeps(bindir: Path, tmp_path: Path) -> None:
 
 
 @pytest.mark.parametrize("mode", ["continuous", "sampled"])
-def test_nonfinite_state_exits_1_naming_t_and_slot(bindir: Path, tmp_path: Path, mode: str) -> None:
+def test_nonfinite_state_exits_1_naming_t_and_slot(hooks_bindir: Path, tmp_path: Path, mode: str) -> None:
     out = tmp_path / "nan.csv"
-    r = _sim(bindir, PAPER, "-o", out, "--mode", mode, "--t-end", "2", "--fault-nan-at", "1.5")
+    r = _sim(hooks_bindir, PAPER, "-o", out, "--mode", mode, "--t-end", "2", "--fault-nan-at", "1.5")
     assert r.returncode == 1
     assert re.search(r"non-finite at t = 1\.5\d* s: X\[0\] \(theta\) = nan", r.stderr), r.stderr
     d = R.read_csv(out)  # rows up to the failure were written
