@@ -19,7 +19,9 @@ sources, :data:`models.signals.CSV`). The harness calls only these.
 
 from __future__ import annotations
 
-from heli_ptc.codegen.exports import EXPORTS, Export, Port
+from dataclasses import dataclass
+
+from heli_ptc.codegen.exports import EXPORTS, PERIOD_EXPORTS, Export, Port, by_name
 from heli_ptc.models import scenario, signals
 
 #: Every vector layout with a size macro in heli_layout.h.
@@ -27,23 +29,65 @@ VECTORS: tuple[signals.Vector, ...] = signals.ALL + (scenario.KV,)
 _BY_KEY = {v.key: v for v in VECTORS}
 
 
-def _field(p: Port) -> str:
+@dataclass(frozen=True)
+class Variant:
+    """One precision of the typed boundary.
+
+    Parameters
+    ----------
+    precision : str
+        ``"float64"`` or ``"float32"`` (manifest, banners).
+    real : str
+        C type of every port (``double``, ``float``).
+    suffix : str
+        Added to every export's C name and to the API's symbols (``""``, ``"_f32"``).
+    exports : tuple of Export
+        The exports of the variant.
+    """
+
+    precision: str
+    real: str
+    suffix: str
+    exports: tuple[Export, ...]
+
+    @property
+    def api(self) -> str:
+        """Stem of the API files and prefix of its symbols (``heli_api``, ``heli_api_f32``)."""
+        return "heli_api" + self.suffix
+
+    def cname(self, e: Export) -> str:
+        """C name of export ``e`` in this variant."""
+        return e.name + self.suffix
+
+    def stem(self, e: Export) -> str:
+        """Stem of the generated ``.c``/``.h`` pair holding ``e`` in this variant."""
+        return e.file + self.suffix
+
+
+#: The double boundary (generated/): every export.
+FLOAT64 = Variant("float64", "double", "", EXPORTS)
+#: The single-precision boundary (generated/f32/): the exports of a control period.
+FLOAT32 = Variant("float32", "float", "_f32", tuple(by_name(n) for n in PERIOD_EXPORTS))
+
+
+def _field(p: Port, real: str = "double") -> str:
     """C declaration of a port's struct field."""
     if p.size == 1 and p.layout not in _BY_KEY:
-        return f"double {p.name};"
+        return f"{real} {p.name};"
     size = f"HELI_N{p.layout}" if p.layout in _BY_KEY and _BY_KEY[p.layout].size == p.size else str(p.size)
-    return f"double {p.name}[{size}];"
+    return f"{real} {p.name}[{size}];"
 
 
 def _ptr(p: Port, obj: str) -> str:
     return f"&{obj}->{p.name}" if p.size == 1 and p.layout not in _BY_KEY else f"{obj}->{p.name}"
 
 
-def _struct(e: Export, ports: tuple[Port, ...], kind: str) -> list[str]:
-    lines = [f"/* {e.name} {kind}s: {e.doc} */", "typedef struct {"]
+def _struct(e: Export, ports: tuple[Port, ...], kind: str, var: Variant = FLOAT64) -> list[str]:
+    n = var.cname(e)
+    lines = [f"/* {n} {kind}s: {e.doc} */", "typedef struct {"]
     for p in ports:
-        lines.append(f"  {_field(p):<28} /* {p.layout}: {p.doc} */")
-    lines.append(f"}} {e.name}_{kind};")
+        lines.append(f"  {_field(p, var.real):<28} /* {p.layout}: {p.doc} */")
+    lines.append(f"}} {n}_{kind};")
     return lines
 
 
@@ -88,8 +132,8 @@ def header(banner: str) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _eval(e: Export) -> list[str]:
-    n = e.name
+def _eval(e: Export, var: Variant = FLOAT64) -> list[str]:
+    n = var.cname(e)
     lines = [f"int {n}_eval(const {n}_in *in, {n}_out *out) {{",
              f"  const casadi_real *arg[HELI_API_MAX1({n}_SZ_ARG)];",
              f"  casadi_real *res[HELI_API_MAX1({n}_SZ_RES)];",
@@ -105,28 +149,30 @@ def _eval(e: Export) -> list[str]:
         if p.size == 1 and p.layout not in _BY_KEY:
             lines.append(f"  if (!isfinite(out->{p.name})) return {i};")
         else:
-            lines.append(f"  if (heli_api_nonfinite(out->{p.name}, sizeof out->{p.name} / sizeof(double))) return {i};")
+            lines.append(f"  if ({var.api}_nonfinite(out->{p.name}, sizeof out->{p.name} / sizeof({var.real}))) "
+                         f"return {i};")
     lines += ["  return -1;", "}", ""]
     return lines
 
 
-def _check_table() -> list[str]:
+def _check_table(var: Variant = FLOAT64) -> list[str]:
     lines = ["typedef struct {", "  const char *name;", "  casadi_int (*n_in)(void), (*n_out)(void);",
              "  const casadi_int *(*sp_in)(casadi_int), *(*sp_out)(casadi_int);",
              "  const char *(*name_in)(casadi_int), *(*name_out)(casadi_int);",
              "  int (*work)(casadi_int *, casadi_int *, casadi_int *, casadi_int *);",
              "  casadi_int sz[4];", "  int nin, nout;", "  const char *const *in_names, *const *out_names;",
-             "  const int *in_sizes, *out_sizes;", "} heli_api_fn;", ""]
-    for e in EXPORTS:
+             "  const int *in_sizes, *out_sizes;", f"}} {var.api}_fn;", ""]
+    for e in var.exports:
+        n = var.cname(e)
         for kind, ports in (("in", e.inputs), ("out", e.outputs)):
-            obj = f"(({e.name}_{kind} *)0)"
-            sizes = ", ".join(f"(int)(sizeof {obj}->{p.name} / sizeof(double))" for p in ports)
+            obj = f"(({n}_{kind} *)0)"
+            sizes = ", ".join(f"(int)(sizeof {obj}->{p.name} / sizeof({var.real}))" for p in ports)
             names = ", ".join(f'"{p.name}"' for p in ports)
-            lines.append(f"static const int {e.name}_{kind}_sizes[{len(ports)}] = {{{sizes}}};")
-            lines.append(f"static const char *const {e.name}_{kind}_names[{len(ports)}] = {{{names}}};")
-    lines += ["", "static const heli_api_fn heli_api_fns[] = {"]
-    for e in EXPORTS:
-        n = e.name
+            lines.append(f"static const int {n}_{kind}_sizes[{len(ports)}] = {{{sizes}}};")
+            lines.append(f"static const char *const {n}_{kind}_names[{len(ports)}] = {{{names}}};")
+    lines += ["", f"static const {var.api}_fn {var.api}_fns[] = {{"]
+    for e in var.exports:
+        n = var.cname(e)
         lines.append(f"  {{\"{n}\", {n}_n_in, {n}_n_out, {n}_sparsity_in, {n}_sparsity_out, {n}_name_in, "
                      f"{n}_name_out, {n}_work, {{{n}_SZ_ARG, {n}_SZ_RES, {n}_SZ_IW, {n}_SZ_W}}, "
                      f"{len(e.inputs)}, {len(e.outputs)}, {n}_in_names, {n}_out_names, {n}_in_sizes, "
@@ -234,4 +280,77 @@ def source(banner: str) -> str:
         lines.append(f"const char *const heli_names_{v.key}[HELI_N{v.key}] = {{{names}}};")
     lines.append("")
     lines += _csv_fill()
+    return "\n".join(lines)
+
+
+def header_f32(banner: str, var: Variant = FLOAT32) -> str:
+    """Text of ``f32/heli_api_f32.h``: the typed boundary of the single-precision period exports.
+
+    Parameters
+    ----------
+    banner : str
+        The "generated, do not edit" banner (naming the precision).
+    var : Variant
+        The variant (:data:`FLOAT32`).
+
+    Returns
+    -------
+    str
+        Header text: ``<name>_f32_in`` / ``_out`` structs of ``float`` fields, ``<name>_f32_eval``,
+        ``<name>_f32_out_nonfinite`` and ``heli_api_f32_layout_check``; sizes from ``heli_layout.h``.
+    """
+    guard = f"{var.api.upper()}_H"
+    lines = [banner, f"#ifndef {guard}", f"#define {guard}", "", "#include <stddef.h>", "",
+             '#include "heli_layout.h"', "",
+             f"/* Precision {var.precision}: every port is a {var.real}; the functions are the {var.precision}",
+             " * variant of the exports of generated/heli_api.h with the same name plus the suffix",
+             f" * {var.suffix} (codegen/float32.py: float constants, float libm, no promotion to double). */",
+             f"#define {var.api.upper()}_PRECISION \"{var.precision}\"", ""]
+    for e in var.exports:
+        n = var.cname(e)
+        lines += _struct(e, e.inputs, "in", var) + _struct(e, e.outputs, "out", var)
+        lines.append(f"/* {n}: {e.doc} ({var.precision}). Returns 0 on success (CasADi's status otherwise). */")
+        lines.append(f"int {n}_eval(const {n}_in *in, {n}_out *out);")
+        lines.append("/* Index of the first output port holding a NaN or Inf, or -1 (SAFETY checks). */")
+        lines.append(f"int {n}_out_nonfinite(const {n}_out *out);")
+        lines.append("")
+    lines += [
+        "/* Check every port of every generated function of this precision against the structs above (see",
+        " * heli_api_layout_check). Returns 0, or -1 with a message naming the function and the port. */",
+        f"int {var.api}_layout_check(char *msg, size_t len);", "", f"#endif /* {guard} */"]
+    return "\n".join(lines) + "\n"
+
+
+def source_f32(banner: str, var: Variant = FLOAT32) -> str:
+    """Text of ``f32/heli_api_f32.c`` (see :func:`header_f32`).
+
+    Parameters
+    ----------
+    banner : str
+        The "generated, do not edit" banner.
+    var : Variant
+        The variant (:data:`FLOAT32`).
+
+    Returns
+    -------
+    str
+        Source text.
+    """
+    stems = sorted({var.stem(e) for e in var.exports})
+    lines = [banner, f'#include "{var.api}.h"', "", "#include <math.h>", "#include <stdio.h>", "#include <string.h>",
+             ""]
+    lines += [f'#include "{s}.h"' for s in stems]
+    lines += ["", f"/* the CasADi headers above must have been read with casadi_real = {var.real} (include them",
+              f" * only through {var.api}.h, never in one file with generated/'s double headers) */",
+              f"typedef char {var.api}_casadi_real_is_{var.real}[sizeof(casadi_real) == sizeof({var.real}) ? 1 : -1];",
+              "", "/* at least one element: C99 has no zero-length arrays */",
+              "#define HELI_API_MAX1(n) ((n) > 0 ? (n) : 1)", "",
+              f"static int {var.api}_nonfinite(const {var.real} *v, size_t n) {{", "  size_t i;",
+              "  for (i = 0; i < n; ++i)", "    if (!isfinite(v[i])) return 1;", "  return 0;", "}", ""]
+    for e in var.exports:
+        lines += _eval(e, var)
+    lines += _check_table(var)
+    lines.append(_CHECK_FN.replace("heli_api_fn", f"{var.api}_fn").replace("heli_api_port_ok", f"{var.api}_port_ok")
+                 .replace("heli_api_layout_check", f"{var.api}_layout_check")
+                 .replace("heli_api.h says", f"{var.api}.h says"))
     return "\n".join(lines)

@@ -177,7 +177,7 @@ def _syms(ports: tuple[Port, ...]) -> list[ca.SX]:
     return [ca.SX.sym(p.name, p.size) for p in ports]
 
 
-def build(e: Export, options: dict[str, object]) -> ca.Function:
+def build(e: Export, options: dict[str, object], name: str | None = None) -> ca.Function:
     """Build the CasADi Function of an export from the models.
 
     Parameters
@@ -186,6 +186,8 @@ def build(e: Export, options: dict[str, object]) -> ca.Function:
         The export.
     options : dict
         CasADi Function options (e.g. ``{"cse": True}``).
+    name : str, optional
+        The Function's (and C symbol's) name; default ``e.name`` (the float32 variant adds a suffix).
 
     Returns
     -------
@@ -245,8 +247,17 @@ def build(e: Export, options: dict[str, object]) -> ca.Function:
         out = [ca.vertcat(*kf.predict_substep(B, xh, v, pp, h))]
     else:
         raise KeyError(e.name)
-    return ca.Function(e.name, a, out, [p.name for p in e.inputs], [p.name for p in e.outputs],
-                       dict(options))
+    return ca.Function(e.name if name is None else name, a, out, [p.name for p in e.inputs],
+                       [p.name for p in e.outputs], dict(options))
+
+
+#: The exports a target evaluates in its control period (harness/src/law.c: reference and law;
+#: harness/src/rig/sensing.c: the velocity filter's coefficients, at start-up; harness/src/estimator.c:
+#: the estimator's correction and prediction), generated also in single precision (generated/f32/,
+#: codegen/float32.py). The estimator's gain (heli_kf_setup, heli_kf_riccati) is a start-up computation
+#: of up to millions of Riccati steps to a 1e-12 tolerance: it stays double (a float32 period takes L).
+PERIOD_EXPORTS: tuple[str, ...] = ("heli_reference", "heli_ctrl_step", "heli_velfilt_coeffs", "heli_kf_correct",
+                                   "heli_kf_predict")
 
 
 def by_name(name: str) -> Export:
