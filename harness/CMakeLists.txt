@@ -141,3 +141,24 @@ include(${CMAKE_CURRENT_SOURCE_DIR}/cmake/rig.cmake OPTIONAL)
 target_sources(heli_sim PRIVATE src/rig/io_quanser.c)
 target_link_libraries(heli_sim PRIVATE heli_rig_common)
 include(${CMAKE_CURRENT_SOURCE_DIR}/cmake/hardening.cmake OPTIONAL)
+
+# ---- float32 (issue 16): the rig's period in single precision -----------------
+# heli_period_f32: generated/f32 (codegen/float32.py) + period_f32/heli_period_f32.c, all float, built with
+# -Wdouble-promotion -Wfloat-conversion -Werror: the library a target links (no heap, no double libm).
+# heli_f32_sim: host drivers (period_f32/heli_f32_host.h) running the float32 law / period against the
+# double plant, for docs/float32.md and tests/test_float32_closedloop.py.
+file(GLOB HELI_GENERATED_F32_SOURCES CONFIGURE_DEPENDS "${HELI_GENERATED_DIR}/f32/*.c")
+set(HELI_F32_STRICT_FLAGS ${HELI_STRICT_FLAGS} -Wdouble-promotion -Wfloat-conversion)
+set_source_files_properties(${HELI_GENERATED_F32_SOURCES} PROPERTIES COMPILE_OPTIONS "-Wno-unused-parameter")
+add_library(heli_period_f32 STATIC ${HELI_GENERATED_F32_SOURCES}
+            "${CMAKE_CURRENT_SOURCE_DIR}/period_f32/heli_period_f32.c")
+target_include_directories(heli_period_f32 PUBLIC
+  "${HELI_GENERATED_DIR}/f32" "${HELI_GENERATED_DIR}" "${CMAKE_CURRENT_SOURCE_DIR}/period_f32")
+target_compile_options(heli_period_f32 PRIVATE ${HELI_OPT_FLAGS} ${HELI_F32_STRICT_FLAGS})
+target_link_libraries(heli_period_f32 PUBLIC m)
+set_target_properties(heli_period_f32 PROPERTIES POSITION_INDEPENDENT_CODE ON)
+
+add_executable(heli_f32_sim "${CMAKE_CURRENT_SOURCE_DIR}/period_f32/f32_sim_main.c"
+               "${CMAKE_CURRENT_SOURCE_DIR}/period_f32/heli_f32_host.c"
+               src/rig/io_quanser.c)  # only for heli_io_backend's symbol (NULL without the SDK), as heli_sim
+target_link_libraries(heli_f32_sim PRIVATE heli_period_f32 heli_rig_common heli_core)

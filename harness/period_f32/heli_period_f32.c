@@ -1,0 +1,186 @@
+/* The rig's control period in single precision: see heli_period_f32.h. */
+#include "heli_period_f32.h"
+
+#include <math.h>
+#include <string.h>
+
+/* 2 pi rounded to float (the encoder gain is sign * 2 pi / counts, heli_sensing.h) */
+static const float HELI_F32_TWO_PI = 6.28318548f;
+
+/* SAFETY: the volts of a failed period */
+static int fail(heli_period_f32 *p, int code, float v[HELI_NV]) {
+  int i;
+  for (i = 0; i < HELI_NV; ++i) v[i] = 0.0f;
+  memset(p->out.v, 0, sizeof p->out.v);
+  return code;
+}
+
+static int all_finite(const float *x, int n) {
+  int i;
+  for (i = 0; i < n; ++i)
+    if (!isfinite(x[i])) return 0;
+  return 1;
+}
+
+static int config_ok(heli_period_f32 *p, const heli_period_f32_config *c) {
+  int ax;
+  p->bad = 0;
+  if (!all_finite(c->refp, HELI_NREFP)) p->bad = "refp";
+  else if (!all_finite(c->pc, HELI_NPC)) p->bad = "pc";
+  else if (!all_finite(c->pp, HELI_NPP)) p->bad = "pp";
+  else if (!all_finite(c->est0, HELI_NEST)) p->bad = "est0";
+  else if (!(isfinite(c->period) && c->period > 0.0f)) p->bad = "period";
+  /* SAFETY: the law is singular at t = tp unless psi is frozen before it (as heli_law_init) */
+  else if (!(c->pc[HELI_PC_TS] >= 0.0f && c->pc[HELI_PC_TS] < c->pc[HELI_PC_TP])) p->bad = "pc[ts]";
+  /* SAFETY: rho_hat = 1/b scales the control input; a non-positive start flips its sign */
+  else if (!(c->est0[HELI_EST_RHO1] > 0.0f && c->est0[HELI_EST_RHO2] > 0.0f)) p->bad = "est0[rho]";
+  else if (!(c->pp[HELI_PP_V_MAX_P] > 0.0f && c->pp[HELI_PP_V_MAX_Y] > 0.0f)) p->bad = "pp[V_max]";
+  else if (!(isfinite(c->theta_rest))) p->bad = "theta_rest";
+  else if (!(isfinite(c->vel_wc) && c->vel_wc > 0.0f && isfinite(c->vel_zeta) && c->vel_zeta > 0.0f)) p->bad = "vel";
+  else if (!(c->theta_limit > 0.0f && c->psi_limit > 0.0f && c->rate_limit > 0.0f && isfinite(c->theta_limit) &&
+             isfinite(c->psi_limit) && isfinite(c->rate_limit)))
+    p->bad = "limits";
+  for (ax = 0; ax < 2 && !p->bad; ++ax) {
+    if (!(isfinite(c->counts_per_rev[ax]) && c->counts_per_rev[ax] > 0.0f)) p->bad = "counts_per_rev";
+    else if (!(c->sign[ax] == 1.0f || c->sign[ax] == -1.0f)) p->bad = "sign";
+  }
+  return p->bad == 0;
+}
+
+int heli_period_f32_init(heli_period_f32 *p, const heli_period_f32_config *cfg) {
+  heli_velfilt_coeffs_f32_in fin;
+  heli_velfilt_coeffs_f32_out fout;
+  int ax;
+  memset(p, 0, sizeof *p);
+  if (!config_ok(p, cfg)) return HELI_PERIOD_F32_ERR_CONFIG;
+  if (heli_api_f32_layout_check(0, 0) != 0) return HELI_PERIOD_F32_ERR_LAW;
+  p->cfg = *cfg;
+  fin.wc = cfg->vel_wc;
+  fin.zeta = cfg->vel_zeta;
+  fin.period = cfg->period;
+  if (heli_velfilt_coeffs_f32_eval(&fin, &fout) != 0 || heli_velfilt_coeffs_f32_out_nonfinite(&fout) >= 0) {
+    p->bad = "vel";
+    return HELI_PERIOD_F32_ERR_CONFIG;
+  }
+  for (ax = 0; ax < 2; ++ax) {
+    p->gain[ax] = cfg->sign[ax] * HELI_F32_TWO_PI / cfg->counts_per_rev[ax];
+    p->jump_lim[ax] = cfg->rate_limit * cfg->period / fabsf(p->gain[ax]);
+    p->vf[ax].b0 = fout.fc[HELI_FC_B0];
+    p->vf[ax].b2 = fout.fc[HELI_FC_B2];
+    p->vf[ax].a1 = fout.fc[HELI_FC_A1];
+    p->vf[ax].a2 = fout.fc[HELI_FC_A2];
+  }
+  p->offset[0] = cfg->theta_rest;
+  p->offset[1] = 0.0f;
+  memcpy(p->ref_in.refp, cfg->refp, sizeof p->ref_in.refp);
+  memcpy(p->in.pc, cfg->pc, sizeof p->in.pc);
+  memcpy(p->in.pp, cfg->pp, sizeof p->in.pp);
+  heli_period_f32_reset(p);
+  return HELI_PERIOD_F32_OK;
+}
+
+void heli_period_f32_reset(heli_period_f32 *p) {
+  memcpy(p->in.est, p->cfg.est0, sizeof p->in.est);
+  memset(&p->out, 0, sizeof p->out);
+  p->k_prev = -1;
+  p->counts_prev[0] = p->counts_prev[1] = 0;
+  p->ang_prev[0] = p->ang_prev[1] = 0.0f;
+}
+
+/* the Tustin biquad (heli_velfilt_reset / heli_velfilt_step in float) */
+static void vf_reset(heli_velfilt_f32 *f, float x0) {
+  f->s1 = f->b2 * x0;
+  f->s2 = f->b2 * x0;
+}
+
+static float vf_step(heli_velfilt_f32 *f, float x) {
+  float y = f->b0 * x + f->s1;
+  f->s1 = -f->a1 * y + f->s2;
+  f->s2 = f->b2 * x - f->a2 * y;
+  return y;
+}
+
+/* counts -> z; SAFETY: the jump test first. Returns 0 or an error code. */
+static int sense(heli_period_f32 *p, long k, const int32_t counts[2]) {
+  float ang[2];
+  int ax;
+  if (p->k_prev >= 0) {
+    float periods = (float)(k - p->k_prev);
+    for (ax = 0; ax < 2; ++ax) {
+      /* the difference of two int32 in int64 is exact; its float rounding is far below the margin */
+      float step = fabsf((float)((int64_t)counts[ax] - (int64_t)p->counts_prev[ax]));
+      if (step > p->jump_lim[ax] * periods + HELI_PERIOD_F32_JUMP_MARGIN_COUNTS) return HELI_PERIOD_F32_ERR_JUMP;
+    }
+  }
+  for (ax = 0; ax < 2; ++ax) ang[ax] = (float)counts[ax] * p->gain[ax] + p->offset[ax];
+  if (p->k_prev < 0 || k == 0) { /* start at rest: no filter transient */
+    vf_reset(&p->vf[0], ang[0]);
+    vf_reset(&p->vf[1], ang[1]);
+  } else if (k - p->k_prev > 1) { /* skipped periods: step the filter through them (as heli_rig_sense) */
+    long j, n = k - p->k_prev;
+    for (j = 1; j < n; ++j) {
+      float a = (float)j / (float)n;
+      for (ax = 0; ax < 2; ++ax) (void)vf_step(&p->vf[ax], p->ang_prev[ax] + a * (ang[ax] - p->ang_prev[ax]));
+    }
+  }
+  p->z[HELI_Z_THETA] = ang[0];
+  p->z[HELI_Z_PSI] = ang[1];
+  p->z[HELI_Z_THETA_DOT] = vf_step(&p->vf[0], ang[0]);
+  p->z[HELI_Z_PSI_DOT] = vf_step(&p->vf[1], ang[1]);
+  p->counts_prev[0] = counts[0];
+  p->counts_prev[1] = counts[1];
+  p->ang_prev[0] = ang[0];
+  p->ang_prev[1] = ang[1];
+  p->k_prev = k;
+  return 0;
+}
+
+int heli_period_f32_step(heli_period_f32 *p, long k, const int32_t counts[2], float v[HELI_NV]) {
+  const heli_period_f32_config *c = &p->cfg;
+  float t;
+  int rc, i;
+  if (k < 0 || k <= p->k_prev) return fail(p, HELI_PERIOD_F32_ERR_ORDER, v);
+  rc = sense(p, k, counts);
+  if (rc) return fail(p, rc, v);
+  /* SAFETY: the measured state must be finite and within the rig's limits (as heli_rig_check) */
+  if (!all_finite(p->z, HELI_NZ)) return fail(p, HELI_PERIOD_F32_ERR_NONFINITE, v);
+  if (fabsf(p->z[HELI_Z_THETA]) > c->theta_limit || fabsf(p->z[HELI_Z_PSI]) > c->psi_limit)
+    return fail(p, HELI_PERIOD_F32_ERR_ANGLE, v);
+  if (fabsf(p->z[HELI_Z_THETA_DOT]) > c->rate_limit || fabsf(p->z[HELI_Z_PSI_DOT]) > c->rate_limit)
+    return fail(p, HELI_PERIOD_F32_ERR_RATE, v);
+  /* SAFETY: no NaN/Inf estimate into the law; rho_hat estimates 1/b > 0 (as heli_law_step) */
+  if (!all_finite(p->in.est, HELI_NEST)) return fail(p, HELI_PERIOD_F32_ERR_NONFINITE, v);
+  if (!(p->in.est[HELI_EST_RHO1] > 0.0f) || !(p->in.est[HELI_EST_RHO2] > 0.0f))
+    return fail(p, HELI_PERIOD_F32_ERR_ESTIMATE, v);
+  t = (float)k * c->period; /* t_k = k T, not accumulated (exact k up to 2^24) */
+  p->ref_in.t = t;
+  if (heli_reference_f32_eval(&p->ref_in, &p->ref) != 0) return fail(p, HELI_PERIOD_F32_ERR_LAW, v);
+  p->in.t = t;
+  memcpy(p->in.z, p->z, sizeof p->in.z);
+  memcpy(p->in.r, p->ref.r, sizeof p->in.r);
+  if (heli_ctrl_step_f32_eval(&p->in, &p->out) != 0) return fail(p, HELI_PERIOD_F32_ERR_LAW, v);
+  /* SAFETY: never hand out a non-finite voltage or estimate derivative (every output of the law) */
+  if (heli_reference_f32_out_nonfinite(&p->ref) >= 0 || heli_ctrl_step_f32_out_nonfinite(&p->out) >= 0)
+    return fail(p, HELI_PERIOD_F32_ERR_NONFINITE, v);
+  /* SAFETY: the generated clip already bounds v; check it anyway (defence in depth) */
+  if (fabsf(p->out.v[HELI_V_V_P]) > c->pp[HELI_PP_V_MAX_P] || fabsf(p->out.v[HELI_V_V_Y]) > c->pp[HELI_PP_V_MAX_Y])
+    return fail(p, HELI_PERIOD_F32_ERR_NONFINITE, v);
+  for (i = 0; i < HELI_NV; ++i) v[i] = p->out.v[i];
+  for (i = 0; i < HELI_NEST; ++i) p->in.est[i] += c->period * p->out.est_dot[i]; /* as heli_law_integrate */
+  return HELI_PERIOD_F32_OK;
+}
+
+const char *heli_period_f32_strerror(int code) {
+  switch (code) {
+    case HELI_PERIOD_F32_OK: return "ok";
+    case HELI_PERIOD_F32_ERR_CONFIG: return "unusable configuration value";
+    case HELI_PERIOD_F32_ERR_JUMP: return "encoder jump beyond rate_limit * T (a fault, not motion)";
+    case HELI_PERIOD_F32_ERR_NONFINITE: return "non-finite state, estimate or law output (not written)";
+    case HELI_PERIOD_F32_ERR_ANGLE: return "angle beyond its limit";
+    case HELI_PERIOD_F32_ERR_RATE: return "rate beyond rate_limit";
+    case HELI_PERIOD_F32_ERR_ESTIMATE: return "rho_hat <= 0: the law would reverse the input's sign (not written)";
+    case HELI_PERIOD_F32_ERR_LAW: return "a generated function failed or its layout does not match";
+    case HELI_PERIOD_F32_ERR_ORDER: return "period index not after the last one";
+    default: return "unknown error";
+  }
+}

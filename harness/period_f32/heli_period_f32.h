@@ -1,0 +1,106 @@
+/*
+ * The rig's control period in single precision (issue 16), for a target with
+ * a float FPU: encoder counts -> angles, the velocity filter, the SAFETY
+ * checks, reference + law (generated/f32, heli_api_f32.h), the volts clipped
+ * to the amplifier limits, the estimates integrated. Every operation is on
+ * float (compiled with -Wdouble-promotion -Wfloat-conversion -Werror); no
+ * heap, no globals, no libm double symbol, no stdio.
+ *
+ * The same period as the double rig code (harness/src/rig_step.c,
+ * harness/src/rig/sensing.c, harness/src/law.c) with rig.estimator = filter:
+ *   theta = count_p * gain_p + theta_rest, psi = count_y * gain_y,
+ *     gain = sign * 2 pi / counts_per_rev (heli_sensing.h);
+ *   the rates from Quanser's filter, Tustin biquad, coefficients from the
+ *     generated heli_velfilt_coeffs_f32 at init (heli_sensing.h for the maths);
+ *     started at rest at the first reading; skipped periods stepped through with
+ *     the angle interpolated (as heli_rig_sense);
+ *   SAFETY: encoder jump, finite state, angle and rate limits, rho_hat > 0,
+ *     every law output finite, |v| <= V_max: otherwise the step fails and the
+ *     volts are 0;
+ *   t = k T (a product, never accumulated), the law at (t, z, est);
+ *   est += T est_dot (forward Euler, as heli_law_integrate).
+ * The Kalman estimator (rig.estimator = kalman) is not part of this period.
+ *
+ * Use (Crazyflie style):
+ *   heli_period_f32 p;  heli_period_f32_config c = {...};
+ *   heli_period_f32_init(&p, &c);          once, at start-up (computes the filter)
+ *   heli_period_f32_reset(&p);             before a run (estimates from c.est0)
+ *   heli_period_f32_step(&p, k, counts, v) every period k = 0, 1, ...
+ *
+ * Where float32 is short (docs/float32.md): t = k T has a resolution of ulp(t)
+ * (0.24 ms at t = 3600 s); a small increment T est_dot is rounded into est.
+ */
+#ifndef HELI_PERIOD_F32_H
+#define HELI_PERIOD_F32_H
+
+#include <stdint.h>
+
+#include "heli_api_f32.h"
+#include "heli_layout.h"
+
+enum {
+  HELI_PERIOD_F32_OK = 0,
+  HELI_PERIOD_F32_ERR_CONFIG = 1,    /* init: an unusable configuration value (the field: heli_period_f32.bad) */
+  HELI_PERIOD_F32_ERR_JUMP = 2,      /* SAFETY: an encoder step beyond rate_limit * T (a glitch, not motion) */
+  HELI_PERIOD_F32_ERR_NONFINITE = 3, /* SAFETY: a non-finite state, estimate or law output */
+  HELI_PERIOD_F32_ERR_ANGLE = 4,     /* SAFETY: |theta| or |psi| beyond its limit */
+  HELI_PERIOD_F32_ERR_RATE = 5,      /* SAFETY: a rate beyond rate_limit */
+  HELI_PERIOD_F32_ERR_ESTIMATE = 6,  /* SAFETY: rho_hat <= 0 (the input sign would flip) */
+  HELI_PERIOD_F32_ERR_LAW = 7,       /* a generated function failed or the layout does not match */
+  HELI_PERIOD_F32_ERR_ORDER = 8      /* step called with k not after the last period */
+};
+
+/* SAFETY: the margin of the encoder-jump test, counts (as HELI_RIG_JUMP_MARGIN_COUNTS, heli_rig_step.h) */
+#define HELI_PERIOD_F32_JUMP_MARGIN_COUNTS 4.0f
+
+typedef struct {
+  float refp[HELI_NREFP];      /* reference parameters (REFP) */
+  float pc[HELI_NPC];          /* controller parameters (PC) */
+  float pp[HELI_NPP];          /* plant parameters (PP): V_max_p/V_max_y are the clip */
+  float est0[HELI_NEST];       /* estimates at k = 0 (X(0)'s EST part) */
+  float period;                /* s, T */
+  float counts_per_rev[2];     /* [pitch, yaw] counts/rev (4X quadrature) */
+  float sign[2];               /* +1 / -1 */
+  float theta_rest;            /* rad: pitch angle at count 0 */
+  float vel_wc, vel_zeta;      /* velocity filter: rad/s, 1 */
+  float theta_limit, psi_limit, rate_limit; /* SAFETY: rad, rad, rad/s */
+} heli_period_f32_config;
+
+typedef struct {
+  float b0, b2, a1, a2;        /* Tustin coefficients (b1 = 0) */
+  float s1, s2;                /* transposed direct form II states */
+} heli_velfilt_f32;
+
+typedef struct {
+  heli_period_f32_config cfg;
+  float gain[2], offset[2];    /* rad/count, rad at count 0 */
+  float jump_lim[2];           /* SAFETY: counts per period at rate_limit */
+  heli_velfilt_f32 vf[2];
+  int32_t counts_prev[2];      /* last accepted reading */
+  long k_prev;                 /* its period, -1 before the first */
+  float ang_prev[2];           /* angles of that period */
+  float z[HELI_NZ];            /* the state the law saw last */
+  heli_reference_f32_in ref_in;
+  heli_reference_f32_out ref;
+  heli_ctrl_step_f32_in in;    /* in.est: the estimates (integrated by step) */
+  heli_ctrl_step_f32_out out;  /* outputs of the last law evaluation */
+  const char *bad;             /* init: the name of the unusable field, or 0 */
+} heli_period_f32;
+
+/* Check the configuration and the generated layout, compute the filter's
+ * coefficients, reset. Returns HELI_PERIOD_F32_OK or _ERR_CONFIG (p->bad names
+ * the field) or _ERR_LAW. */
+int heli_period_f32_init(heli_period_f32 *p, const heli_period_f32_config *cfg);
+
+/* Before a run: estimates from cfg.est0, no reading yet (the filter starts at rest at the first). */
+void heli_period_f32_reset(heli_period_f32 *p);
+
+/* Period k (k = 0, 1, ...; gaps are skipped periods): sense counts [pitch, yaw], check, law, clip,
+ * integrate the estimates over T. v[2] (HELI_V_*: pitch, yaw) gets the volts to write, within
+ * +-V_max. Returns HELI_PERIOD_F32_OK, or an error code with v = 0 V (SAFETY: write nothing else). */
+int heli_period_f32_step(heli_period_f32 *p, long k, const int32_t counts[2], float v[HELI_NV]);
+
+/* A short description of an error code. */
+const char *heli_period_f32_strerror(int code);
+
+#endif /* HELI_PERIOD_F32_H */
