@@ -53,7 +53,7 @@ class BuildError(RuntimeError):
 
 
 def build_shared(gen_dir: Path = GENERATED, flags: Sequence[str] = EQUIVALENCE_FLAGS,
-                 cc: str | None = None) -> Path:
+                 cc: str | None = None, include: Sequence[Path] = ()) -> Path:
     """Compile every ``.c`` of ``gen_dir`` into one shared library (cached).
 
     Parameters
@@ -64,6 +64,9 @@ def build_shared(gen_dir: Path = GENERATED, flags: Sequence[str] = EQUIVALENCE_F
         Compiler flags.
     cc : str, optional
         Compiler (default ``$CC`` or ``cc``).
+    include : sequence of Path, optional
+        Further include directories (their headers are part of the cache key), e.g. ``generated/`` for
+        ``generated/f32/``.
 
     Returns
     -------
@@ -80,7 +83,7 @@ def build_shared(gen_dir: Path = GENERATED, flags: Sequence[str] = EQUIVALENCE_F
     if not sources:
         raise BuildError(f"no generated C in {gen_dir}; run: make generate")
     h = hashlib.sha256()
-    for p in sorted(gen_dir.glob("*.[ch]")):
+    for p in sorted(gen_dir.glob("*.[ch]")) + [q for d in include for q in sorted(Path(d).glob("*.h"))]:
         h.update(p.name.encode() + b"\0" + p.read_bytes())
     h.update(" ".join([cc, *flags]).encode())
     out = CACHE / f"libheli_{h.hexdigest()[:16]}.so"
@@ -89,7 +92,8 @@ def build_shared(gen_dir: Path = GENERATED, flags: Sequence[str] = EQUIVALENCE_F
     CACHE.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(dir=CACHE) as td:
         tmp = Path(td) / out.name
-        cmd = [cc, *flags, "-I", str(gen_dir), *map(str, sources), "-o", str(tmp), "-lm"]
+        inc = [a for d in include for a in ("-I", str(d))]
+        cmd = [cc, *flags, "-I", str(gen_dir), *inc, *map(str, sources), "-o", str(tmp), "-lm"]
         r = subprocess.run(cmd, capture_output=True, text=True)
         if r.returncode != 0:
             raise BuildError(f"compiling generated C failed:\n{' '.join(cmd)}\n{r.stderr}")
