@@ -1,0 +1,106 @@
+"""The float32 law / period over whole closed-loop runs, against float64 (issue 16 goal: the paper scenario's
+|dx1| after t_p <= 1e-4 deg). heli_f32_sim (harness/period_f32/heli_f32_host.h) runs both precisions
+against the same double plant; its float64 runs are checked to be the simulators they stand for."""
+
+from __future__ import annotations
+
+import io
+import subprocess
+
+import numpy as np
+import pytest
+from heli_ptc.models import scenario, signals
+from heli_ptc.tools import harness
+
+from heli_ptc import ROOT
+
+PAPER = ROOT / "scenarios" / "paper.json"
+RIG = ROOT / "scenarios" / "rig.json"
+DX1_GOAL_DEG = 1e-4
+
+
+@pytest.fixture(scope="module")
+def bdir():
+    return harness.build("equiv", targets=("heli_sim", "heli_f32_sim"))
+
+
+def _csv(text: str) -> np.ndarray:
+    return np.genfromtxt(io.StringIO(text), delimiter=",", names=True)
+
+
+def _f32sim(bdir, scen, mode: str, precision: str) -> np.ndarray:
+    r = subprocess.run([str(bdir / "heli_f32_sim"), str(scen), "--mode", mode, "--precision", precision,
+                        "--decimate", "1" if mode == "rig" else "10"], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    return _csv(r.stdout)
+
+
+def _heli_sim(bdir, scen, *extra: str) -> np.ndarray:
+    r = subprocess.run([str(bdir / "heli_sim"), str(scen), *extra], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    return _csv(r.stdout)
+
+
+@pytest.fixture(scope="module")
+def paper_runs(bdir):
+    return {p: _f32sim(bdir, PAPER, "continuous", p) for p in ("float32", "float64")}
+
+
+@pytest.fixture(scope="module")
+def rig_runs(bdir):
+    return {p: _f32sim(bdir, RIG, "rig", p) for p in ("float32", "float64")}
+
+
+def test_float64_driver_is_the_continuous_simulator(bdir, paper_runs):
+    """The float64 run of heli_f32_sim is heli_sim's continuous RK4 but for the regime of the one step that
+    straddles t_s (heli_f32_host.h): measured 1.6e-8 deg, bound 1e-6 deg (1 % of the dx1 goal)."""
+    b, h = paper_runs["float64"], _heli_sim(bdir, PAPER, "--decimate", "10")
+    assert np.array_equal(b["t"], h["t"])
+    d = float(np.degrees(max(np.abs(b[k] - h[k]).max() for k in ("theta", "psi"))))
+    assert d < 1e-6, d
+
+
+def test_paper_float32_law_vs_float64(paper_runs, record_property):
+    a, b = paper_runs["float32"], paper_runs["float64"]
+    tp = scenario.load_vectors(PAPER).pc[signals.PC.index("tp")]
+    after = a["t"] >= tp
+    dx1 = float(np.degrees(np.abs(a["theta"] - b["theta"])[after].max()))
+    dx3 = float(np.degrees(np.abs(a["psi"] - b["psi"])[after].max()))
+    dv = {k: float(np.abs(a[k] - b[k]).max()) for k in ("V_p", "V_y")}
+    record_property("paper_float32", {"dx1_deg": dx1, "dx3_deg": dx3, "dV": dv})
+    print(f"\npaper, continuous RK4, float32 law vs float64: max |dx1| {dx1:.3g} deg, |dx3| {dx3:.3g} deg after "
+          f"t_p = {tp:g} s; max |dV| {dv}")
+    assert dx1 > 1e-9, "no difference at all: is the float32 law running?"
+    assert dx1 <= DX1_GOAL_DEG, f"|dx1| after t_p = {dx1:.3g} deg > {DX1_GOAL_DEG:g} deg (|dx3| {dx3:.3g}, dV {dv})"
+
+
+def test_float64_period_is_the_rig_realistic_simulator(bdir, rig_runs):
+    """The float64 rig run of heli_f32_sim is heli_sim --mode rig bit for bit (the rig's own period code)."""
+    b, h = rig_runs["float64"][::10], _heli_sim(bdir, RIG, "--mode", "rig", "--decimate", "10")
+    for k in ("t", "theta", "psi", "V_p", "V_y", "rho1", "phi1_1"):
+        assert np.array_equal(b[k], h[k]), k
+
+
+def test_rig_float32_period_vs_float64(rig_runs, record_property):
+    """The whole period in float32 on the rig-realistic run: no safe stop, the same tracking. Pointwise the
+    runs part once an encoder count flips (the quantised loop then follows another, equally valid,
+    trajectory: a 1e-7 relative change of one gain in double does the same, docs/float32.md)."""
+    a, b = rig_runs["float32"], rig_runs["float64"]
+    assert len(a) == len(b) and a["t"][-1] == b["t"][-1]  # ran to the end (a safe stop exits nonzero)
+    v = scenario.load_vectors(RIG)
+    R = signals.REFP
+    tp = v.pc[signals.PC.index("tp")]
+
+    def rms_e1(run: np.ndarray) -> float:
+        m = run["t"] >= tp
+        zd1 = v.refp[R.index("amp_p")] * np.sin(2 * np.pi * v.refp[R.index("freq_p")] * run["t"][m]) \
+            + v.refp[R.index("off_p")]
+        return float(np.degrees(np.sqrt(np.mean((run["theta"][m] - zd1) ** 2))))
+
+    e32, e64 = rms_e1(a), rms_e1(b)
+    dth = float(np.degrees(np.abs(a["theta"] - b["theta"]).max()))
+    dv = float(np.abs(a["V_p"] - b["V_p"]).max())
+    record_property("rig_float32", {"rms_e1_deg": [e32, e64], "max_dtheta_deg": dth, "max_dVp": dv})
+    print(f"\nrig run, float32 period vs float64: RMS e1 after t_p {e32:.4f} vs {e64:.4f} deg; max |dtheta| "
+          f"{dth:.3g} deg, max |dV_p| {dv:.3g} V")
+    assert abs(e32 - e64) <= 0.01 * e64, (e32, e64)
