@@ -158,7 +158,12 @@ target_compile_options(heli_period_f32 PRIVATE ${HELI_OPT_FLAGS} ${HELI_F32_STRI
 target_link_libraries(heli_period_f32 PUBLIC m)
 set_target_properties(heli_period_f32 PROPERTIES POSITION_INDEPENDENT_CODE ON)
 
-add_executable(heli_f32_sim "${CMAKE_CURRENT_SOURCE_DIR}/period_f32/f32_sim_main.c"
-               "${CMAKE_CURRENT_SOURCE_DIR}/period_f32/heli_f32_host.c"
-               src/rig/io_quanser.c)  # only for heli_io_backend's symbol (NULL without the SDK), as heli_sim
-target_link_libraries(heli_f32_sim PRIVATE heli_period_f32 heli_rig_common heli_core)
+add_library(heli_f32_host STATIC "${CMAKE_CURRENT_SOURCE_DIR}/period_f32/heli_f32_host.c")
+target_link_libraries(heli_f32_host PUBLIC heli_period_f32 heli_rig_common heli_core)
+# io_quanser.c only for heli_io_backend's symbol (NULL without the SDK), in every program as in heli_sim
+target_sources(heli_f32_host INTERFACE "${CMAKE_CURRENT_SOURCE_DIR}/src/rig/io_quanser.c")
+add_executable(heli_f32_sim "${CMAKE_CURRENT_SOURCE_DIR}/period_f32/f32_sim_main.c")
+target_link_libraries(heli_f32_sim PRIVATE heli_f32_host)
+# the SAFETY refusals of heli_period_f32 and its agreement with the double period (tests/test_float32_period.py)
+add_executable(heli_test_period_f32 "${CMAKE_CURRENT_SOURCE_DIR}/period_f32/test_period_f32.c")
+target_link_libraries(heli_test_period_f32 PRIVATE heli_f32_host)
