@@ -66,7 +66,8 @@ class Variant:
 
 #: The double boundary (generated/): every export.
 FLOAT64 = Variant("float64", "double", "", EXPORTS)
-#: The single-precision boundary (generated/f32/): the exports of a control period.
+#: The single-precision boundary (generated/heli_api_f32.h, files and names with the suffix _f32): the exports of a
+#: control period.
 FLOAT32 = Variant("float32", "float", "_f32", tuple(by_name(n) for n in PERIOD_EXPORTS))
 
 
@@ -284,7 +285,7 @@ def source(banner: str) -> str:
 
 
 def header_f32(banner: str, var: Variant = FLOAT32) -> str:
-    """Text of ``f32/heli_api_f32.h``: the typed boundary of the single-precision period exports.
+    """Text of ``heli_api_f32.h``: the typed boundary of the single-precision period exports.
 
     Parameters
     ----------
@@ -322,7 +323,7 @@ def header_f32(banner: str, var: Variant = FLOAT32) -> str:
 
 
 def source_f32(banner: str, var: Variant = FLOAT32) -> str:
-    """Text of ``f32/heli_api_f32.c`` (see :func:`header_f32`).
+    """Text of ``heli_api_f32.c`` (see :func:`header_f32`).
 
     Parameters
     ----------

@@ -253,7 +253,7 @@ def build(e: Export, options: dict[str, object], name: str | None = None) -> ca.
 
 #: The exports a target evaluates in its control period (harness/src/law.c: reference and law;
 #: harness/src/rig/sensing.c: the velocity filter's coefficients, at start-up; harness/src/estimator.c:
-#: the estimator's correction and prediction), generated also in single precision (generated/f32/,
+#: the estimator's correction and prediction), generated also in single precision (generated/heli_*_f32.*,
 #: codegen/float32.py). The estimator's gain (heli_kf_setup, heli_kf_riccati) is a start-up computation
 #: of up to millions of Riccati steps to a 1e-12 tolerance: it stays double (a float32 period takes L).
 PERIOD_EXPORTS: tuple[str, ...] = ("heli_reference", "heli_ctrl_step", "heli_velfilt_coeffs", "heli_kf_correct",

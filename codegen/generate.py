@@ -36,10 +36,10 @@ FIX_COMMAND = "make generate   (or: .venv/bin/python -m heli_ptc.codegen generat
 SOURCE_GLOBS = ("models/*.py", "codegen/exports.py", "codegen/api.py", "codegen/generate.py", "codegen/float32.py",
                 "codegen/options.json")
 
-#: The precisions generated: generated/ holds every export in float64 (bit-identical to CasADi's evaluator);
-#: generated/f32/ the exports of a control period (exports.PERIOD_EXPORTS) in float32 (codegen/float32.py).
-#: Directory (relative to generated/, "" for itself) -> variant.
-VARIANTS: dict[str, api.Variant] = {"": api.FLOAT64, "f32": api.FLOAT32}
+#: The precisions generated, all into generated/: every export in float64 (bit-identical to CasADi's
+#: evaluator), and the exports of a control period (exports.PERIOD_EXPORTS) in float32 (codegen/float32.py),
+#: in files and under C names with the suffix api.FLOAT32.suffix (heli_ctrl_f32.c, heli_ctrl_step_f32).
+VARIANTS: tuple[api.Variant, ...] = (api.FLOAT64, api.FLOAT32)
 
 
 class GenerateError(ValueError):
@@ -330,12 +330,8 @@ def default_scenario_header(digest: str, vec: scenario.Vectors, default_scenario
     return "\n".join(lines) + "\n"
 
 
-def _rel(sub: str, name: str) -> str:
-    return f"{sub}/{name}" if sub else name
-
-
-def _casadi_files(digest: str, opts: dict[str, Any], sub: str, var: api.Variant) -> dict[str, str]:
-    """CasADi's C of the exports of one precision variant, by path relative to generated/.
+def _casadi_files(digest: str, opts: dict[str, Any], var: api.Variant) -> dict[str, str]:
+    """CasADi's C of the exports of one precision variant, by file name.
 
     Parameters
     ----------
@@ -343,8 +339,6 @@ def _casadi_files(digest: str, opts: dict[str, Any], sub: str, var: api.Variant)
         Input hash.
     opts : dict
         Validated options.
-    sub : str
-        Directory of the variant under generated/ ("" for generated/ itself).
     var : api.Variant
         Precision, C names and exports; float32 is CasADi's ``casadi_real = float`` rewritten by
         :func:`codegen.float32.to_float32`.
@@ -352,7 +346,7 @@ def _casadi_files(digest: str, opts: dict[str, Any], sub: str, var: api.Variant)
     Returns
     -------
     dict of str to str
-        Text by path.
+        Text by file name.
 
     Raises
     ------
@@ -377,10 +371,10 @@ def _casadi_files(digest: str, opts: dict[str, Any], sub: str, var: api.Variant)
             try:
                 c_text, h_text = to_float32(c_text), to_float32(h_text)
             except Float32Error as err:
-                raise GenerateError(f"{_rel(sub, stem)}: float32: {err}") from None
-        files[_rel(sub, f"{stem}.c")] = banner + c_text
+                raise GenerateError(f"{stem}.c: float32: {err}") from None
+        files[f"{stem}.c"] = banner + c_text
         guard = f"{stem.upper()}_H"
-        files[_rel(sub, f"{stem}.h")] = f"{banner}#ifndef {guard}\n#define {guard}\n{h_text}#endif /* {guard} */\n"
+        files[f"{stem}.h"] = f"{banner}#ifndef {guard}\n#define {guard}\n{h_text}#endif /* {guard} */\n"
     return files
 
 
@@ -406,11 +400,11 @@ def render(opts: dict[str, Any]) -> tuple[dict[str, str], dict[str, Any]]:
         raise GenerateError(f"default scenario {opts['default_scenario']}: {e}") from None
     params_h = params_header(digest)
     files: dict[str, str] = {}
-    for sub, var in VARIANTS.items():
-        files.update(_casadi_files(digest, opts, sub, var))
+    for var in VARIANTS:
+        files.update(_casadi_files(digest, opts, var))
     b32 = _banner(digest, api.FLOAT32.precision)
-    files[f"f32/{api.FLOAT32.api}.h"] = api.header_f32(b32)
-    files[f"f32/{api.FLOAT32.api}.c"] = api.source_f32(b32)
+    files[f"{api.FLOAT32.api}.h"] = api.header_f32(b32)
+    files[f"{api.FLOAT32.api}.c"] = api.source_f32(b32)
     files["heli_layout.h"] = layout_header(digest)
     files["heli_api.h"] = api.header(_banner(digest))
     files["heli_api.c"] = api.source(_banner(digest))
@@ -428,9 +422,9 @@ def render(opts: dict[str, Any]) -> tuple[dict[str, str], dict[str, Any]]:
                      "inputs": [[p.name, p.size] for p in e.inputs],
                      "outputs": [[p.name, p.size] for p in e.outputs]} for e in EXPORTS],
         "precision": api.FLOAT64.precision,
-        "variants": [{"dir": sub, "precision": var.precision, "real": var.real,
-                      "exports": [{"name": var.cname(e), "of": e.name, "file": _rel(sub, f"{var.stem(e)}.c")}
-                                  for e in var.exports]} for sub, var in VARIANTS.items()],
+        "variants": [{"precision": var.precision, "real": var.real, "suffix": var.suffix,
+                      "exports": [{"name": var.cname(e), "of": e.name, "file": f"{var.stem(e)}.c"}
+                                  for e in var.exports]} for var in VARIANTS],
         "fix": FIX_COMMAND,
     }
     return files, manifest
@@ -458,7 +452,6 @@ def write(files: dict[str, str], manifest: dict[str, Any], out: Path = GENERATED
         for name, text in sorted(files.items()):
             data = text.encode()
             old_file = out / name
-            (tmp / name).parent.mkdir(parents=True, exist_ok=True)
             if old_file.is_file() and old_file.read_bytes() == data:
                 shutil.copy2(old_file, tmp / name)  # unchanged: keep its time stamp (no rebuild of it)
             else:
@@ -515,8 +508,7 @@ def check(out: Path = GENERATED) -> list[str]:
         p = out / name
         if p.exists() and hashlib.sha256(p.read_bytes()).hexdigest() != h:
             problems.append(f"generated/{name}: does not match its manifest hash (edited by hand?)")
-    extra = ({p.relative_to(out).as_posix() for p in out.rglob("*") if p.is_file()} - set(files)
-             - {"manifest.json", ".gitattributes"})
+    extra = {p.name for p in out.iterdir() if p.is_file()} - set(files) - {"manifest.json", ".gitattributes"}
     for name in sorted(extra):
         problems.append(f"generated/{name}: not produced by the generator")
     return problems

@@ -31,6 +31,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
+from heli_ptc.codegen.api import FLOAT32
 from heli_ptc.codegen.exports import EXPORTS, Export
 from numpy.typing import ArrayLike
 
@@ -38,6 +39,8 @@ from heli_ptc import ROOT
 
 GENERATED = ROOT / "generated"
 CACHE = ROOT / "build" / "pyext"
+#: The float32 variant's sources in generated/ (codegen/loader_f32.py builds them, not this module).
+FLOAT32_SOURCES = f"*{FLOAT32.suffix}.c"
 
 #: The strict equivalence build of the issue: C99, all warnings as errors,
 #: no contraction of multiply-adds (keeps bit equality with the evaluator).
@@ -53,7 +56,7 @@ class BuildError(RuntimeError):
 
 
 def build_shared(gen_dir: Path = GENERATED, flags: Sequence[str] = EQUIVALENCE_FLAGS,
-                 cc: str | None = None, include: Sequence[Path] = ()) -> Path:
+                 cc: str | None = None, pattern: str = "*.c", exclude: str | None = None) -> Path:
     """Compile every ``.c`` of ``gen_dir`` into one shared library (cached).
 
     Parameters
@@ -64,9 +67,10 @@ def build_shared(gen_dir: Path = GENERATED, flags: Sequence[str] = EQUIVALENCE_F
         Compiler flags.
     cc : str, optional
         Compiler (default ``$CC`` or ``cc``).
-    include : sequence of Path, optional
-        Further include directories (their headers are part of the cache key), e.g. ``generated/`` for
-        ``generated/f32/``.
+    pattern : str, optional
+        The sources: ``gen_dir``'s files matching it (default every ``.c``).
+    exclude : str, optional
+        Minus those matching this (default none).
 
     Returns
     -------
@@ -79,21 +83,20 @@ def build_shared(gen_dir: Path = GENERATED, flags: Sequence[str] = EQUIVALENCE_F
         If compilation fails.
     """
     cc = cc or os.environ.get("CC", "cc")
-    sources = sorted(gen_dir.glob("*.c"))
+    sources = sorted(p for p in gen_dir.glob(pattern) if exclude is None or not p.match(exclude))
     if not sources:
         raise BuildError(f"no generated C in {gen_dir}; run: make generate")
     h = hashlib.sha256()
-    for p in sorted(gen_dir.glob("*.[ch]")) + [q for d in include for q in sorted(Path(d).glob("*.h"))]:
+    for p in sorted(gen_dir.glob("*.[ch]")):
         h.update(p.name.encode() + b"\0" + p.read_bytes())
-    h.update(" ".join([cc, *flags]).encode())
+    h.update(" ".join([cc, *flags, *(p.name for p in sources)]).encode())
     out = CACHE / f"libheli_{h.hexdigest()[:16]}.so"
     if out.exists():
         return out
     CACHE.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(dir=CACHE) as td:
         tmp = Path(td) / out.name
-        inc = [a for d in include for a in ("-I", str(d))]
-        cmd = [cc, *flags, "-I", str(gen_dir), *inc, *map(str, sources), "-o", str(tmp), "-lm"]
+        cmd = [cc, *flags, "-I", str(gen_dir), *map(str, sources), "-o", str(tmp), "-lm"]
         r = subprocess.run(cmd, capture_output=True, text=True)
         if r.returncode != 0:
             raise BuildError(f"compiling generated C failed:\n{' '.join(cmd)}\n{r.stderr}")
@@ -405,7 +408,7 @@ class GeneratedLib:
     """
 
     def __init__(self, gen_dir: Path = GENERATED, flags: Sequence[str] = EQUIVALENCE_FLAGS) -> None:
-        self.path = build_shared(gen_dir, flags)
+        self.path = build_shared(gen_dir, flags, exclude=FLOAT32_SOURCES)
         self._lib = ctypes.CDLL(str(self.path))
         self.functions = {e.name: CFunction(self._lib, e) for e in EXPORTS}
 

@@ -1,4 +1,4 @@
-"""Compile the single-precision generated C (``generated/f32/``) and call it from Python through ctypes.
+"""Compile the single-precision generated C (``generated/*_f32.c``) and call it from Python through ctypes.
 
 The shared library is built with the strict single-precision flags
 (:data:`FLOAT32_FLAGS`: the equivalence build plus ``-Wdouble-promotion
@@ -22,10 +22,7 @@ from pathlib import Path
 import numpy as np
 from heli_ptc.codegen.api import FLOAT32
 from heli_ptc.codegen.exports import by_name
-from heli_ptc.codegen.loader import EQUIVALENCE_FLAGS, GENERATED, BuildError, build_shared
-
-#: The float32 variant's directory.
-GENERATED_F32 = GENERATED / "f32"
+from heli_ptc.codegen.loader import EQUIVALENCE_FLAGS, FLOAT32_SOURCES, GENERATED, BuildError, build_shared
 
 #: The equivalence build plus the two warnings that report any promotion to double (as errors).
 FLOAT32_FLAGS: tuple[str, ...] = (*EQUIVALENCE_FLAGS, "-Wdouble-promotion", "-Wfloat-conversion")
@@ -35,12 +32,12 @@ _FLT = ctypes.sizeof(ctypes.c_float)
 
 
 class Float32Lib:
-    """The float32 exports of a compiled ``generated/f32/`` (names as in :data:`codegen.exports.PERIOD_EXPORTS`).
+    """The float32 exports of a compiled ``generated/`` (names as in :data:`codegen.exports.PERIOD_EXPORTS`).
 
     Parameters
     ----------
     gen_dir : Path
-        ``generated/f32/`` (its parent holds ``heli_layout.h``).
+        The generated directory (its ``*_f32.c`` files are compiled).
     flags : sequence of str
         Compiler flags (default :data:`FLOAT32_FLAGS`).
 
@@ -50,8 +47,8 @@ class Float32Lib:
         The C did not compile with ``flags`` (e.g. an implicit promotion to double).
     """
 
-    def __init__(self, gen_dir: Path = GENERATED_F32, flags: Sequence[str] = FLOAT32_FLAGS) -> None:
-        self.path = build_shared(gen_dir, flags, include=(gen_dir.parent,))
+    def __init__(self, gen_dir: Path = GENERATED, flags: Sequence[str] = FLOAT32_FLAGS) -> None:
+        self.path = build_shared(gen_dir, flags, pattern=FLOAT32_SOURCES)
         self._lib = ctypes.CDLL(str(self.path))
         self.names = tuple(e.name for e in FLOAT32.exports)
 

@@ -87,6 +87,7 @@ set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS ${_watch})
 # The scenario reader parses JSON itself (src/json_reader.c: Python's json
 # grammar and error reports), so no JSON library is linked.
 file(GLOB HELI_GENERATED_SOURCES CONFIGURE_DEPENDS "${HELI_GENERATED_DIR}/*.c")
+list(FILTER HELI_GENERATED_SOURCES EXCLUDE REGEX "_f32\\.c$")  # the float32 variant: heli_period_f32 below
 set_source_files_properties(${HELI_GENERATED_SOURCES} PROPERTIES
   COMPILE_OPTIONS "-Wno-unused-parameter")
 # Reading a scenario is bit-identical to Python's in every build: no fused multiply-adds in the
@@ -143,17 +144,17 @@ target_link_libraries(heli_sim PRIVATE heli_rig_common)
 include(${CMAKE_CURRENT_SOURCE_DIR}/cmake/hardening.cmake OPTIONAL)
 
 # ---- float32 (issue 16): the rig's period in single precision -----------------
-# heli_period_f32: generated/f32 (codegen/float32.py) + period_f32/heli_period_f32.c, all float, built with
+# heli_period_f32: generated/*_f32.c (codegen/float32.py) + period_f32/heli_period_f32.c, all float, built with
 # -Wdouble-promotion -Wfloat-conversion -Werror: the library a target links (no heap, no double libm).
 # heli_f32_sim: host drivers (period_f32/heli_f32_host.h) running the float32 law / period against the
 # double plant, for docs/float32.md and tests/test_float32_closedloop.py.
-file(GLOB HELI_GENERATED_F32_SOURCES CONFIGURE_DEPENDS "${HELI_GENERATED_DIR}/f32/*.c")
+file(GLOB HELI_GENERATED_F32_SOURCES CONFIGURE_DEPENDS "${HELI_GENERATED_DIR}/*_f32.c")
 set(HELI_F32_STRICT_FLAGS ${HELI_STRICT_FLAGS} -Wdouble-promotion -Wfloat-conversion)
 set_source_files_properties(${HELI_GENERATED_F32_SOURCES} PROPERTIES COMPILE_OPTIONS "-Wno-unused-parameter")
 add_library(heli_period_f32 STATIC ${HELI_GENERATED_F32_SOURCES}
             "${CMAKE_CURRENT_SOURCE_DIR}/period_f32/heli_period_f32.c")
 target_include_directories(heli_period_f32 PUBLIC
-  "${HELI_GENERATED_DIR}/f32" "${HELI_GENERATED_DIR}" "${CMAKE_CURRENT_SOURCE_DIR}/period_f32")
+  "${HELI_GENERATED_DIR}" "${CMAKE_CURRENT_SOURCE_DIR}/period_f32")
 target_compile_options(heli_period_f32 PRIVATE ${HELI_OPT_FLAGS} ${HELI_F32_STRICT_FLAGS})
 target_link_libraries(heli_period_f32 PUBLIC m)
 set_target_properties(heli_period_f32 PROPERTIES POSITION_INDEPENDENT_CODE ON)

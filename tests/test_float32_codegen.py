@@ -1,5 +1,5 @@
 """The float32 variant of the period exports (issue 16): precision in manifest and banners, the mechanical
-rewrite (codegen/float32.py), the strict single-precision compile, the drift check on generated/f32/."""
+rewrite (codegen/float32.py), the strict single-precision compile, the drift check on the float32 files."""
 
 from __future__ import annotations
 
@@ -32,17 +32,18 @@ def rendered():
 
 def test_every_banner_and_the_manifest_name_the_precision(rendered):
     files, manifest = rendered
-    f32 = {n for n in files if n.startswith("f32/")}
-    assert f32 >= {"f32/heli_api_f32.h", "f32/heli_api_f32.c", "f32/heli_ctrl_f32.c", "f32/heli_reference_f32.c"}
+    f32 = {n for n in files if "_f32." in n}
+    assert f32 >= {"heli_api_f32.h", "heli_api_f32.c", "heli_ctrl_f32.c", "heli_reference_f32.c", "heli_kf_f32.h"}
     for name, text in files.items():
         want = "float32" if name in f32 else "float64"
         assert f" * precision: {want}\n" in text[:700], name
     assert manifest["precision"] == "float64"
-    variants = {v["dir"]: v for v in manifest["variants"]}
-    assert variants[""]["precision"] == "float64" and variants["f32"]["precision"] == "float32"
-    assert [e["of"] for e in variants["f32"]["exports"]] == list(PERIOD_EXPORTS)
-    assert {e["file"] for e in variants["f32"]["exports"]} <= set(files)
-    assert '#define HELI_API_F32_PRECISION "float32"' in files["f32/heli_api_f32.h"]
+    variants = {v["precision"]: v for v in manifest["variants"]}
+    assert variants["float64"]["suffix"] == "" and variants["float32"]["suffix"] == "_f32"
+    assert [e["of"] for e in variants["float32"]["exports"]] == list(PERIOD_EXPORTS)
+    assert [e["name"] for e in variants["float32"]["exports"]] == [f"{n}_f32" for n in PERIOD_EXPORTS]
+    assert {e["file"] for v in variants.values() for e in v["exports"]} <= set(files)
+    assert '#define HELI_API_F32_PRECISION "float32"' in files["heli_api_f32.h"]
 
 
 def test_float_literal_rounds_to_nearest_float_and_refuses_what_does_not_fit():
@@ -75,10 +76,10 @@ def _compile(sources: list[Path], includes: list[Path], flags: tuple[str, ...], 
 
 
 def test_f32_c_compiles_with_double_promotion_as_error_and_calls_no_double_libm(tmp_path):
-    """generated/f32 and the float period (harness/period_f32/heli_period_f32.c) under -Wdouble-promotion
+    """generated/*_f32.c and the float period (harness/period_f32/heli_period_f32.c) under -Wdouble-promotion
     -Wfloat-conversion -Werror; the objects' undefined symbols are float libm only."""
-    srcs = sorted((ROOT / "generated" / "f32").glob("*.c")) + [ROOT / "harness" / "period_f32" / "heli_period_f32.c"]
-    r = _compile(srcs, [ROOT / "generated" / "f32", ROOT / "generated", ROOT / "harness" / "period_f32"],
+    srcs = sorted((ROOT / "generated").glob("*_f32.c")) + [ROOT / "harness" / "period_f32" / "heli_period_f32.c"]
+    r = _compile(srcs, [ROOT / "generated", ROOT / "harness" / "period_f32"],
                  FLOAT32_FLAGS, tmp_path)
     assert r.returncode == 0, r.stderr
     objs = sorted(tmp_path.glob("*.o"))
@@ -118,28 +119,28 @@ def test_f32_rewrite_leaves_structure_as_casadi_wrote_it(rendered):
         text = text.replace("_f32", "").replace("casadi_real float", "casadi_real double")
         return norm_fn.sub(r"\1(", norm_lit.sub("L", text))
 
-    assert body(files["f32/heli_ctrl_f32.c"]) == body(files["heli_ctrl.c"])
-    assert body(files["f32/heli_reference_f32.c"]) == body(files["heli_reference.c"])
+    assert body(files["heli_ctrl_f32.c"]) == body(files["heli_ctrl.c"])
+    assert body(files["heli_reference_f32.c"]) == body(files["heli_reference.c"])
 
 
 def test_drift_check_covers_generated_f32(rendered, tmp_path, monkeypatch):
-    """A hand edit, a deleted file and a stray file under generated/f32/ are all reported by the check."""
+    """A hand edit and a deleted float32 file are reported by the check (and a stray file)."""
     monkeypatch.setattr(gen, "render", lambda opts: rendered)  # the module's render, not two more (2 s each)
     g = tmp_path / "generated"
     shutil.copytree(ROOT / "generated", g)
     assert gen.check(g) == []
-    c = g / "f32" / "heli_ctrl_f32.c"
+    c = g / "heli_ctrl_f32.c"
     c.write_text(c.read_text().replace("tanhf(", "tanh(", 1))
-    (g / "f32" / "heli_velfilt_f32.h").unlink()
-    (g / "f32" / "notes.c").write_text("/* stray */\n")
+    (g / "heli_velfilt_f32.h").unlink()
+    (g / "notes_f32.c").write_text("/* stray */\n")
     problems = gen.check(g)
     text = "\n".join(problems)
-    assert "generated/f32/heli_ctrl_f32.c: differs from what models/ generate" in text, text
-    assert "generated/f32/heli_ctrl_f32.c: does not match its manifest hash" in text, text
-    assert "generated/f32/heli_velfilt_f32.h: missing" in text, text
-    assert "generated/f32/notes.c: not produced by the generator" in text, text
+    assert "generated/heli_ctrl_f32.c: differs from what models/ generate" in text, text
+    assert "generated/heli_ctrl_f32.c: does not match its manifest hash" in text, text
+    assert "generated/heli_velfilt_f32.h: missing" in text, text
+    assert "generated/notes_f32.c: not produced by the generator" in text, text
     m = json.loads((g / "manifest.json").read_text())
-    assert "f32/heli_ctrl_f32.c" in m["outputs"]
+    assert "heli_ctrl_f32.c" in m["outputs"]
 
 
 def test_float32_variant_is_the_period_exports():

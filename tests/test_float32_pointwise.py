@@ -1,4 +1,4 @@
-"""The float32 period exports (generated/f32) against the 50-digit reference, in float ulps (issue 16 goal:
+"""The float32 period exports (generated/*_f32.c) against the 50-digit reference, in float ulps (issue 16 goal:
 >= 99.9 % of the points within 8 float ulps).
 
 Points: the generator of the double checks (tests/test_pointwise.py make_points, same seed), each input

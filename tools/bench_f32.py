@@ -1,7 +1,7 @@
 """Host time of the float32 law against the float64 law, side by side: ``python -m heli_ptc.tools.bench_f32``.
 
 The driver ``harness/period_f32/bench_law_f32.c`` calls the generated ``heli_reference`` +
-``heli_ctrl_step`` and their float32 variants (``generated/f32``) on the same points -- the states of the
+``heli_ctrl_step`` and their float32 variants (``generated/*_f32.c``) on the same points -- the states of the
 paper scenario's float64 run (``heli_f32_sim``, every 100th RK4 step, 3001 points) -- double and float
 interleaved in every repeat; the result is the median over the repeats of each time and of the per-repeat
 ratio float32/float64, per build (rig ``-O2``, equivalence ``-O2 -ffp-contract=off``). The lead's
@@ -57,7 +57,7 @@ def _build(name: str) -> Any:
     BUILD.mkdir(parents=True, exist_ok=True)
     exe = BUILD / f"bench_law_f32_{name}"
     srcs = [DRIVER, GENERATED / "heli_reference.c", GENERATED / "heli_ctrl.c",
-            GENERATED / "f32" / "heli_reference_f32.c", GENERATED / "f32" / "heli_ctrl_f32.c"]
+            GENERATED / "heli_reference_f32.c", GENERATED / "heli_ctrl_f32.c"]
     cmd = ["cc", *STRICT, *FLAGS[name], "-I", str(GENERATED), *map(str, srcs), "-o", str(exe), "-lm"]
     subprocess.run(cmd, check=True, capture_output=True, text=True)
     return exe
@@ -88,8 +88,8 @@ def measure(quick: bool = False) -> dict[str, Any]:
         exe = _build(name)
         r = subprocess.run([str(exe), str(pfile), str(reps)], capture_output=True, text=True, check=True)
         rows = [ln.split() for ln in r.stdout.splitlines() if ln.startswith("repeat ")]
-        f64 = [float(x[3]) for x in rows]
-        f32 = [float(x[5]) for x in rows]
+        f64 = [float(cols[3]) for cols in rows]
+        f32 = [float(cols[5]) for cols in rows]
         out["builds"][name] = {"f64_ns": statistics.median(f64), "f32_ns": statistics.median(f32),
                                "ratio": statistics.median(b / a for a, b in zip(f64, f32, strict=True)),
                                "repeats": reps}

@@ -30,10 +30,10 @@ void heli_f32_config_from_scenario(const heli_scenario *sc, heli_period_f32_conf
   to_f(c->pp, sc->pp, HELI_NPP);
   to_f(c->est0, sc->x0 + HELI_NZ, HELI_NEST);
   c->period = (float)(1.0 / sc->rig.sample_rate_hz);
-  c->counts_per_rev[0] = (float)sc->rig.enc_counts_p;
-  c->counts_per_rev[1] = (float)sc->rig.enc_counts_y;
-  c->sign[0] = (float)sc->rig.enc_sign_p;
-  c->sign[1] = (float)sc->rig.enc_sign_y;
+  c->counts_per_rev[HELI_AXIS_PITCH_F32] = (float)sc->rig.enc_counts_p;
+  c->counts_per_rev[HELI_AXIS_YAW_F32] = (float)sc->rig.enc_counts_y;
+  c->sign[HELI_AXIS_PITCH_F32] = (float)sc->rig.enc_sign_p;
+  c->sign[HELI_AXIS_YAW_F32] = (float)sc->rig.enc_sign_y;
   c->theta_rest = (float)sc->rig.theta_rest;
   c->vel_wc = (float)sc->rig.vel_wc;
   c->vel_zeta = (float)sc->rig.vel_zeta;

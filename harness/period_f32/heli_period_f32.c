@@ -70,8 +70,8 @@ int heli_period_f32_init(heli_period_f32 *p, const heli_period_f32_config *cfg) 
     p->vf[ax].a1 = fout.fc[HELI_FC_A1];
     p->vf[ax].a2 = fout.fc[HELI_FC_A2];
   }
-  p->offset[0] = cfg->theta_rest;
-  p->offset[1] = 0.0f;
+  p->offset[HELI_AXIS_PITCH_F32] = cfg->theta_rest;
+  p->offset[HELI_AXIS_YAW_F32] = 0.0f;
   memcpy(p->ref_in.refp, cfg->refp, sizeof p->ref_in.refp);
   memcpy(p->in.pc, cfg->pc, sizeof p->in.pc);
   memcpy(p->in.pp, cfg->pp, sizeof p->in.pp);
@@ -83,8 +83,8 @@ void heli_period_f32_reset(heli_period_f32 *p) {
   memcpy(p->in.est, p->cfg.est0, sizeof p->in.est);
   memset(&p->out, 0, sizeof p->out);
   p->k_prev = -1;
-  p->counts_prev[0] = p->counts_prev[1] = 0;
-  p->ang_prev[0] = p->ang_prev[1] = 0.0f;
+  memset(p->counts_prev, 0, sizeof p->counts_prev);
+  memset(p->ang_prev, 0, sizeof p->ang_prev);
 }
 
 /* the Tustin biquad (heli_velfilt_reset / heli_velfilt_step in float) */
@@ -114,8 +114,8 @@ static int sense(heli_period_f32 *p, long k, const int32_t counts[2]) {
   }
   for (ax = 0; ax < 2; ++ax) ang[ax] = (float)counts[ax] * p->gain[ax] + p->offset[ax];
   if (p->k_prev < 0 || k == 0) { /* start at rest: no filter transient */
-    vf_reset(&p->vf[0], ang[0]);
-    vf_reset(&p->vf[1], ang[1]);
+    vf_reset(&p->vf[HELI_AXIS_PITCH_F32], ang[HELI_AXIS_PITCH_F32]);
+    vf_reset(&p->vf[HELI_AXIS_YAW_F32], ang[HELI_AXIS_YAW_F32]);
   } else if (k - p->k_prev > 1) { /* skipped periods: step the filter through them (as heli_rig_sense) */
     long j, n = k - p->k_prev;
     for (j = 1; j < n; ++j) {
@@ -123,14 +123,14 @@ static int sense(heli_period_f32 *p, long k, const int32_t counts[2]) {
       for (ax = 0; ax < 2; ++ax) (void)vf_step(&p->vf[ax], p->ang_prev[ax] + a * (ang[ax] - p->ang_prev[ax]));
     }
   }
-  p->z[HELI_Z_THETA] = ang[0];
-  p->z[HELI_Z_PSI] = ang[1];
-  p->z[HELI_Z_THETA_DOT] = vf_step(&p->vf[0], ang[0]);
-  p->z[HELI_Z_PSI_DOT] = vf_step(&p->vf[1], ang[1]);
-  p->counts_prev[0] = counts[0];
-  p->counts_prev[1] = counts[1];
-  p->ang_prev[0] = ang[0];
-  p->ang_prev[1] = ang[1];
+  p->z[HELI_Z_THETA] = ang[HELI_AXIS_PITCH_F32];
+  p->z[HELI_Z_PSI] = ang[HELI_AXIS_YAW_F32];
+  p->z[HELI_Z_THETA_DOT] = vf_step(&p->vf[HELI_AXIS_PITCH_F32], ang[HELI_AXIS_PITCH_F32]);
+  p->z[HELI_Z_PSI_DOT] = vf_step(&p->vf[HELI_AXIS_YAW_F32], ang[HELI_AXIS_YAW_F32]);
+  for (ax = 0; ax < 2; ++ax) {
+    p->counts_prev[ax] = counts[ax];
+    p->ang_prev[ax] = ang[ax];
+  }
   p->k_prev = k;
   return 0;
 }

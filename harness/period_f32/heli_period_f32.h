@@ -1,7 +1,7 @@
 /*
  * The rig's control period in single precision (issue 16), for a target with
  * a float FPU: encoder counts -> angles, the velocity filter, the SAFETY
- * checks, reference + law (generated/f32, heli_api_f32.h), the volts clipped
+ * checks, reference + law (generated/heli_*_f32.c, heli_api_f32.h), the volts clipped
  * to the amplifier limits, the estimates integrated. Every operation is on
  * float (compiled with -Wdouble-promotion -Wfloat-conversion -Werror); no
  * heap, no globals, no libm double symbol, no stdio.
@@ -49,6 +49,9 @@ enum {
   HELI_PERIOD_F32_ERR_LAW = 7,       /* a generated function failed or the layout does not match */
   HELI_PERIOD_F32_ERR_ORDER = 8      /* step called with k not after the last period */
 };
+
+/* the axes of counts[2], counts_per_rev, sign (as HELI_AXIS_* of heli_sensing.h, which a target need not include) */
+enum { HELI_AXIS_PITCH_F32 = 0, HELI_AXIS_YAW_F32 = 1 };
 
 /* SAFETY: the margin of the encoder-jump test, counts (as HELI_RIG_JUMP_MARGIN_COUNTS, heli_rig_step.h) */
 #define HELI_PERIOD_F32_JUMP_MARGIN_COUNTS 4.0f

@@ -20,7 +20,7 @@ static void check(int ok, const char *what) {
   printf("%s %s\n", ok ? "ok  " : "FAIL", what);
 }
 
-static int zero_volts(const float v[HELI_NV]) { return v[0] == 0.0f && v[1] == 0.0f; }
+static int zero_volts(const float v[HELI_NV]) { return v[HELI_V_V_P] == 0.0f && v[HELI_V_V_Y] == 0.0f; }
 
 static int init_with(const heli_period_f32_config *base, void (*edit)(heli_period_f32_config *), const char *bad) {
   static heli_period_f32 p;
@@ -29,7 +29,7 @@ static int init_with(const heli_period_f32_config *base, void (*edit)(heli_perio
   return heli_period_f32_init(&p, &c) == HELI_PERIOD_F32_ERR_CONFIG && p.bad && strcmp(p.bad, bad) == 0;
 }
 
-static void nan_refp(heli_period_f32_config *c) { c->refp[0] = NAN; }
+static void nan_refp(heli_period_f32_config *c) { c->refp[HELI_REFP_AMP_P] = NAN; }
 static void ts_at_tp(heli_period_f32_config *c) { c->pc[HELI_PC_TS] = c->pc[HELI_PC_TP]; }
 static void rho_zero(heli_period_f32_config *c) { c->est0[HELI_EST_RHO1] = 0.0f; }
 static void sign_two(heli_period_f32_config *c) { c->sign[1] = 2.0f; }
@@ -77,11 +77,11 @@ int main(int argc, char **argv) {
   check(rc == HELI_PERIOD_F32_OK, "a good period: OK");
   check(fabsf(v[0]) <= cfg.pp[HELI_PP_V_MAX_P] && fabsf(v[1]) <= cfg.pp[HELI_PP_V_MAX_Y], "volts within +-V_max");
   check(p.z[HELI_Z_THETA_DOT] == 0.0f && p.z[HELI_Z_PSI_DOT] == 0.0f, "the filter starts at rest (rates 0)");
-  check(fabs((double)v[0] - law.out.v[0]) <= 1e-5 * (1.0 + fabs(law.out.v[0])) &&
-            fabs((double)v[1] - law.out.v[1]) <= 1e-5 * (1.0 + fabs(law.out.v[1])),
+  check(fabs((double)v[HELI_V_V_P] - law.out.v[HELI_V_V_P]) <= 1e-5 * (1.0 + fabs(law.out.v[HELI_V_V_P])) &&
+            fabs((double)v[HELI_V_V_Y] - law.out.v[HELI_V_V_Y]) <= 1e-5 * (1.0 + fabs(law.out.v[HELI_V_V_Y])),
         "volts equal the double rig period's to 1e-5 (relative)");
-  printf("     k = 0: float32 %.9g / %.9g V, float64 %.17g / %.17g V\n", (double)v[0], (double)v[1], law.out.v[0],
-         law.out.v[1]);
+  printf("     k = 0: float32 %.9g / %.9g V, float64 %.17g / %.17g V\n", (double)v[HELI_V_V_P], (double)v[HELI_V_V_Y],
+         law.out.v[HELI_V_V_P], law.out.v[HELI_V_V_Y]);
   check(heli_period_f32_step(&p, 0, counts, v) == HELI_PERIOD_F32_ERR_ORDER && zero_volts(v),
         "SAFETY: a repeated period index is refused, 0 V");
   far[0] = counts[0] + 1000;
