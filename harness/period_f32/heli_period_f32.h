@@ -4,7 +4,9 @@
  * checks, reference + law (generated/heli_*_f32.c, heli_api_f32.h), the volts clipped
  * to the amplifier limits, the estimates integrated. Every operation is on
  * float (compiled with -Wdouble-promotion -Wfloat-conversion -Werror); no
- * heap, no globals, no libm double symbol, no stdio.
+ * heap, no globals, no libm double symbol, no stdio here (the generated
+ * heli_api_f32_layout_check calls snprintf only when given a message buffer;
+ * init gives none).
  *
  * The same period as the double rig code (harness/src/rig_step.c,
  * harness/src/rig/sensing.c, harness/src/law.c) with rig.estimator = filter:
