@@ -129,6 +129,8 @@ target_link_libraries(heli_sim PRIVATE heli_core heli_cjson)
 # ---- the continuous-mode simulator as a shared library (tools/sim_api.py) ------
 add_library(heli_simulate SHARED src/simulate.c)
 target_link_libraries(heli_simulate PRIVATE heli_core)
+# ... and the limit tool (heli_sim --limit) as a call, for heli_ptc.api.limit (src/limit_api.c)
+target_sources(heli_simulate PRIVATE src/limit_api.c)
 
 add_executable(heli_test_scenario src/test_scenario.c)
 target_link_libraries(heli_test_scenario PRIVATE heli_core)

@@ -11,7 +11,8 @@ result of the API is the result of the tool it names:
 * :func:`law`, :func:`plant_rhs`, :func:`closed_loop_rhs` and :func:`compiled` -- the generated C
   (:class:`heli_ptc.codegen.loader.GeneratedLib`) on arrays of points, with named outputs
   (:class:`Outputs`); one shared library object, safe to call from several threads.
-* :func:`limit` -- what a sample rate carries (``heli_sim --limit``) as a :class:`LimitResult`.
+* :func:`limit` -- what a sample rate carries (``heli_sim --limit``, in this process) as a
+  :class:`LimitResult`.
 * :func:`reference` -- the CasADi reference trajectories (:mod:`heli_ptc.tools.reference`) as a
   :class:`SimulationResult`.
 
@@ -71,6 +72,8 @@ SENSINGS: tuple[str, ...] = ("filter", "ideal")
 
 #: Reference trajectories of :func:`reference` (:mod:`heli_ptc.tools.reference`).
 REFERENCES: tuple[str, ...] = ("casadi", "stiff")
+
+_LOCK = threading.Lock()  # guards the process-wide builds and caches below (library, heli_sim, functions)
 
 
 class SimulationError(RuntimeError):
@@ -709,11 +712,17 @@ def _continuous(run: Scenario, x0: ArrayLike | None, h0: float, h_max: float, ma
                             {c: _column_unit(c) for c in signals.CSV_COLUMNS}, stats)
 
 
+_HELI_SIM: list[Path] = []
+
+
 def _heli_sim_path() -> Path:
+    """``heli_sim`` of the equivalence build: built (or checked up to date) once per process, as the library."""
     from heli_ptc.tools import harness
 
-    with _LOCK:  # one build at a time from this process
-        return harness.sim_path("equiv")
+    with _LOCK:
+        if not _HELI_SIM:
+            _HELI_SIM.append(harness.sim_path("equiv"))
+        return _HELI_SIM[0]
 
 
 def _heli_sim(run: Scenario, mode: str, extra: list[str]) -> SimulationResult:
@@ -739,7 +748,6 @@ def _heli_sim(run: Scenario, mode: str, extra: list[str]) -> SimulationResult:
 
 # ------------------------------------------------------- compiled functions --
 
-_LOCK = threading.Lock()
 _LIB: Any = None
 
 
@@ -1041,8 +1049,8 @@ class LimitResult:
         Largest Lyapunov exponent of the fast part at ts_max, 1/s.
     runs : int
         Sampled-loop simulations of the bisection.
-    cpu_s : float
-        CPU time of the search, s.
+    wall_s : float
+        Wall time of the search, s.
     """
 
     rate_hz: float
@@ -1053,7 +1061,7 @@ class LimitResult:
     ts_unstable: float
     lyapunov_at: float
     runs: int
-    cpu_s: float
+    wall_s: float
 
     def to_dict(self) -> dict[str, Any]:
         """The fields by name.
@@ -1062,23 +1070,26 @@ class LimitResult:
         -------
         dict of str to Any
             ``rate_hz``, ``period``, ``sensing``, ``ts_max``, ``psi_max``, ``ts_unstable``,
-            ``lyapunov_at``, ``runs``, ``cpu_s``.
+            ``lyapunov_at``, ``runs``, ``wall_s``.
         """
         return {k: getattr(self, k) for k in self.__dataclass_fields__}
 
 
 def limit(scenario: Scenario, rate_hz: float | None = None, sensing: str = "filter") -> LimitResult:
-    """What a sample rate carries for a scenario (``heli_sim --limit``: the C limit tool).
+    """What a sample rate carries for a scenario: the C limit tool, in this process.
 
-    Runs the ``heli_sim`` program (the same code as the rig's gain check); bounded by its
-    sample and wall-time budget (heli_limit.h).
+    ``heli_sim --limit`` as a library call (``heli_limit_json`` of libheli_simulate.so,
+    harness/src/limit_api.c, through :func:`heli_ptc.tools.sim_api.limit`): the scenario read by
+    the C reader, then the bisection of heli_limit.h, the code of the rig's start-up gain check;
+    bounded by its sample and wall-time budget. Thread-safe.
 
     Parameters
     ----------
     scenario : Scenario
         Gains, plant, reference and t_p (its ``timing.ts`` is what is searched for).
     rate_hz : float, optional
-        Sample rate, Hz (default the scenario's ``rig.sample_rate_hz``).
+        Sample rate, Hz, as the scenario key ``rig.sample_rate_hz`` (its range); default the
+        scenario's.
     sensing : {"filter", "ideal"}
         Encoder angles through the velocity filter, or the true state.
 
@@ -1091,28 +1102,30 @@ def limit(scenario: Scenario, rate_hz: float | None = None, sensing: str = "filt
     ------
     TypeError, ValueError
         A bad argument (named).
+    ScenarioError
+        ``rate_hz`` outside the range of ``rig.sample_rate_hz``.
     SimulationError
-        ``heli_sim --limit`` failed (its message).
+        The search failed (its budget exhausted).
     """
+    from heli_ptc.tools import sim_api
+
     scenario = _check_scenario(scenario)
-    rate = scenario.values["rig.sample_rate_hz"] if rate_hz is None else _check_real("rate_hz", rate_hz,
-                                                                                     positive=True)
+    if rate_hz is not None:
+        rate = _check_real("rate_hz", rate_hz, positive=True)
+        try:
+            scenario = scenario.with_({"rig.sample_rate_hz": rate})
+        except ScenarioError as e:
+            raise ScenarioError(f"rate_hz ({e})") from None
     sensing = _check_choice("sensing", sensing, SENSINGS)
-    exe = _heli_sim_path()
-    with tempfile.TemporaryDirectory(prefix="heli_api_") as td:
-        scen = scenario.write(Path(td) / "scenario.json")
-        p = subprocess.run([str(exe), str(scen), "--limit", "--rate", repr(float(rate)), "--sensing", sensing],
-                           capture_output=True, text=True)
-    if p.returncode != 0:
-        raise SimulationError(f"heli_sim --limit --rate {rate:g} --sensing {sensing} exited {p.returncode}: "
-                              f"{p.stderr.strip()}", p.returncode)
-    d = json.loads(p.stdout)
-
-    def num(k: str) -> float:
-        return math.inf if d[k] is None else float(d[k])  # JSON null: not finite (cJSON writes inf as null)
-
-    return LimitResult(float(d["rate_hz"]), float(d["T"]), str(d["sensing"]), num("ts_max"), num("psi_max"),
-                       num("ts_unstable"), num("lyapunov_at"), int(d["runs"]), float(d["cpu_s"]))
+    w0 = time.perf_counter()
+    try:
+        d = sim_api.limit(scenario.to_json(), sensing)
+    except sim_api.SimulationError as e:
+        raise SimulationError(str(e)) from None
+    wall = time.perf_counter() - w0
+    return LimitResult(float(scenario.values["rig.sample_rate_hz"]), float(d["T"]), str(d["sensing"]),
+                       float(d["ts_max"]), float(d["psi_max"]), float(d["ts_unstable"]), float(d["lyapunov_at"]),
+                       int(d["runs"]), wall)
 
 
 # ------------------------------------------------------------- reference --

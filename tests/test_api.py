@@ -5,9 +5,9 @@ What is proved here:
 * every result equals the path it wraps: ``simulate`` continuous == ``sim_api.simulate`` bit for
   bit, and its table == the ``heli_sim`` CSV of the same scenario; sampled and rig mode == the
   ``heli_sim`` program run by hand with its own flags; ``law``/``plant_rhs``/``closed_loop_rhs``
-  == the ``GeneratedLib`` functions point by point; ``limit`` == ``heli_sim --limit``;
+  == the ``GeneratedLib`` functions point by point; ``limit`` (in-process) == ``heli_sim --limit``;
   ``reference("casadi")`` == the continuous RK4 run (the equivalence claim of the project);
-* one shared compiled-function object and ``simulate`` give, from two threads on different
+* one shared compiled-function object, ``simulate`` and ``limit`` give, from two threads on different
   inputs, the single-threaded results bit for bit;
 * every bad argument is refused before anything runs, with a message naming it;
 * ``to_pandas`` and ``plot`` (headless) carry the names and units of models/signals.py;
@@ -75,6 +75,24 @@ def points(v, n: int, seed: int):
     z = v.x0[:4] + rng.normal(0.0, 0.2, (n, 4))
     est = v.x0[4:] + np.abs(rng.normal(0.0, 0.1, (n, 7)))
     return t, z, est
+
+
+def in_two_threads(work):
+    """``work(0)`` and ``work(1)`` started together in two threads; their results by index."""
+    got: dict[int, object] = {}
+    barrier = threading.Barrier(2)
+
+    def run(i: int) -> None:
+        barrier.wait()
+        got[i] = work(i)
+
+    th = [threading.Thread(target=run, args=(i,)) for i in range(2)]
+    for t in th:
+        t.start()
+    for t in th:
+        t.join()
+    assert set(got) == {0, 1}, "a thread failed"
+    return got
 
 
 # ----------------------------------------------------------------- scenario
@@ -208,18 +226,7 @@ def test_simulate_runtime_failure_is_a_simulation_error(sc):
 def test_simulate_from_two_threads_equals_serial(sc):
     scens = [sc.with_(timing__ts=0.4, sim__t_end=0.4), sc.with_(gains__gamma1=4.0, sim__t_end=0.4)]
     serial = [api.simulate(s) for s in scens]
-    out: dict[int, api.SimulationResult] = {}
-    barrier = threading.Barrier(2)
-
-    def work(i: int) -> None:
-        barrier.wait()
-        out[i] = api.simulate(scens[i])
-
-    th = [threading.Thread(target=work, args=(i,)) for i in range(2)]
-    for t in th:
-        t.start()
-    for t in th:
-        t.join()
+    out = in_two_threads(lambda i: api.simulate(scens[i]))
     assert not np.array_equal(serial[0].data, serial[1].data)
     for i in range(2):
         assert np.array_equal(out[i].data, serial[i].data)
@@ -347,22 +354,15 @@ def test_one_law_object_from_two_threads_equals_single_threaded(sc):
     sets = [points(v, 3000, seed=10 + k) for k in range(2)]
     serial = [[api.law(t[i], z[i], v.refp, e[i], v.pc, v.pp)["v_cmd"] for i in range(len(t))] for t, z, e in sets]
     batches = [api.law(t, z, v.refp, e, v.pc, v.pp)["v_cmd"] for t, z, e in sets]
-    got: dict[int, tuple[list[np.ndarray], list[np.ndarray]]] = {}
-    barrier = threading.Barrier(2)
 
-    def work(k: int) -> None:
+    def work(k: int):
         t, z, e = sets[k]
-        barrier.wait()
         pts = [api.law(t[i], z[i], v.refp, e[i], v.pc, v.pp)["v_cmd"] for i in range(len(t))]
         chunks = [api.law(t[j:j + 100], z[j:j + 100], v.refp, e[j:j + 100], v.pc, v.pp)["v_cmd"]
                   for j in range(0, len(t), 100)]
-        got[k] = (pts, chunks)
+        return pts, chunks
 
-    th = [threading.Thread(target=work, args=(k,)) for k in range(2)]
-    for t in th:
-        t.start()
-    for t in th:
-        t.join()
+    got = in_two_threads(work)
     for k in range(2):
         pts, chunks = got[k]
         assert all(np.array_equal(a, b) for a, b in zip(pts, serial[k], strict=True)), k
@@ -411,7 +411,7 @@ def test_compiled_bad_calls(sc):
 # -------------------------------------------------------- limit, reference
 
 
-def test_limit_equals_heli_sim_limit(sc, heli_sim, tmp_path):
+def test_limit_in_process_equals_heli_sim_limit(sc, heli_sim, tmp_path):
     lim = api.limit(sc, 500.0, "ideal")
     p = subprocess.run([str(heli_sim), str(sc.write(tmp_path / "s.json")), "--limit", "--rate", "500",
                         "--sensing", "ideal"], capture_output=True, text=True, check=True)
@@ -424,10 +424,21 @@ def test_limit_equals_heli_sim_limit(sc, heli_sim, tmp_path):
     assert set(lim.to_dict()) == {f.name for f in dataclasses.fields(lim)}
 
 
+def test_limit_from_two_threads_equals_serial(sc):
+    jobs = [(200.0, "filter"), (100.0, "ideal")]
+    serial = [api.limit(sc, r, s) for r, s in jobs]
+    got = in_two_threads(lambda i: api.limit(sc, *jobs[i]))
+    strip = [{k: v for k, v in r.to_dict().items() if k != "wall_s"} for r in serial]
+    assert strip[0] != strip[1]
+    for i in range(2):
+        assert {k: v for k, v in got[i].to_dict().items() if k != "wall_s"} == strip[i]
+
+
 @pytest.mark.parametrize(("kw", "exc", "msg"), [
     ({"rate_hz": -5.0}, ValueError, r"^rate_hz: must be > 0"),
     ({"rate_hz": "fast"}, TypeError, r"^rate_hz: expected a real number"),
     ({"sensing": "perfect"}, ValueError, r"^sensing: expected one of 'filter', 'ideal'"),
+    ({"rate_hz": 5.0}, msc.ScenarioError, r"^rate_hz \(rig\.sample_rate_hz: 5\.0 is out of range"),
 ])
 def test_limit_bad_arguments(sc, kw, exc, msg):
     with pytest.raises(exc, match=msg):

@@ -2,7 +2,8 @@
 
 ``simulate(vectors)`` runs the continuous-mode simulator of ``heli_sim``
 (harness/src/simulate.c, ``heli_simulate``) inside this process and returns
-NumPy arrays: no subprocess, no CSV. Both integrators of heli_sim are
+NumPy arrays: no subprocess, no CSV. ``limit(scenario_json)`` is ``heli_sim --limit``
+in this process (harness/src/limit_api.c). Both integrators of heli_sim are
 available: ``"rk4"`` (fixed step ``sim.dt``, bit-identical to heli_sim's RK4
 rows) and ``"rodas5p"`` (variable step, ``rtol``/``atol``; the rows on the
 same output grid ``k * dt`` for ``k % decimate == 0`` and the last).
@@ -46,6 +47,16 @@ class _Stats(ctypes.Structure):
     _fields_ = [("steps", ctypes.c_long), ("rejected", ctypes.c_long), ("failed", ctypes.c_long),
                 ("rhs_evals", ctypes.c_long), ("jac_evals", ctypes.c_long), ("lu", ctypes.c_long),
                 ("h_min", ctypes.c_double), ("h_max", ctypes.c_double), ("min_pivot", ctypes.c_double)]
+
+
+class _LimitResult(ctypes.Structure):
+    _fields_ = [("T", ctypes.c_double), ("sensing", ctypes.c_int), ("ts_max", ctypes.c_double),
+                ("psi_max", ctypes.c_double), ("lyapunov_at", ctypes.c_double), ("ts_unstable", ctypes.c_double),
+                ("runs", ctypes.c_int)]
+
+
+#: Sensing models of :func:`limit`, in the order of heli_limit.h HELI_LIMIT_SENSING_* (checked on load).
+SENSINGS: tuple[str, ...] = ("ideal", "filter")
 
 
 @dataclass
@@ -98,6 +109,16 @@ def _lib() -> ctypes.CDLL:
             if got != want:
                 raise RuntimeError(f"libheli_simulate.so ABI {got} differs from tools/sim_api.py {want}: "
                                    "rebuild the harness (make harness) against the current generated/")
+            lib.heli_limit_abi.argtypes = [ctypes.c_int]
+            lib.heli_limit_abi.restype = ctypes.c_long
+            want = {0: ctypes.sizeof(_LimitResult), 1: SENSINGS.index("ideal"), 2: SENSINGS.index("filter")}
+            got = {k: lib.heli_limit_abi(k) for k in want}
+            if got != want:
+                raise RuntimeError(f"libheli_simulate.so limit ABI {got} differs from tools/sim_api.py {want}: "
+                                   "rebuild the harness (make harness)")
+            lib.heli_limit_json.argtypes = [ctypes.c_char_p, ctypes.c_int, ctypes.c_double,
+                                            ctypes.POINTER(_LimitResult), ctypes.c_char_p, ctypes.c_size_t]
+            lib.heli_limit_json.restype = ctypes.c_int
             dp = ctypes.POINTER(ctypes.c_double)
             lib.heli_sim_rows.argtypes = [ctypes.POINTER(_Options), ctypes.c_char_p, ctypes.c_size_t]
             lib.heli_sim_rows.restype = ctypes.c_long
@@ -195,3 +216,49 @@ def simulate(vectors: Vectors, integrator: str | None = None, *, x0: np.ndarray 
         raise SimulationError(msg.value.decode())
     stats = {k: getattr(st, k) for k, _ in _Stats._fields_}
     return Result(t_out, x_out, stats)
+
+
+def limit(scenario_json: str, sensing: str = "filter", max_seconds: float = 0.0) -> dict[str, float | int | str]:
+    """What the scenario's sample rate carries: ``heli_sim --limit`` in this process.
+
+    Calls ``heli_limit_json`` (harness/src/limit_api.c): the scenario text read by the C reader,
+    then ``heli_limit_search`` at T = 1 / ``rig.sample_rate_hz`` with the defaults of heli_limit.h,
+    the computation of ``heli_sim --limit --sensing S``. Thread-safe (no static state in the C).
+
+    Parameters
+    ----------
+    scenario_json : str
+        The scenario as JSON text (the file's form).
+    sensing : {"ideal", "filter"}
+        Sensing model of the sampled loop.
+    max_seconds : float
+        Lower wall-time backstop of the search, s (0: the C default, 120 s).
+
+    Returns
+    -------
+    dict
+        ``T`` (s), ``sensing``, ``ts_max`` (s), ``psi_max``, ``lyapunov_at`` (1/s), ``ts_unstable``
+        (s; inf when carried up to t_p), ``runs``.
+
+    Raises
+    ------
+    ValueError
+        An invalid scenario or argument (the C reader's message, starting with the key).
+    SimulationError
+        The search failed (budget exhausted; the C library's message).
+    """
+    if not isinstance(scenario_json, str):
+        raise TypeError(f"scenario_json: expected str, got {type(scenario_json).__name__}")
+    if sensing not in SENSINGS:
+        raise ValueError(f"sensing: expected one of {', '.join(SENSINGS)}, got {sensing!r}")
+    lib = _lib()
+    out = _LimitResult()
+    msg = ctypes.create_string_buffer(1024)
+    rc = lib.heli_limit_json(scenario_json.encode(), SENSINGS.index(sensing), float(max_seconds), ctypes.byref(out),
+                             msg, len(msg))
+    if rc == 2:
+        raise ValueError(msg.value.decode())
+    if rc != 0:
+        raise SimulationError(msg.value.decode())
+    return {"T": out.T, "sensing": SENSINGS[out.sensing], "ts_max": out.ts_max, "psi_max": out.psi_max,
+            "lyapunov_at": out.lyapunov_at, "ts_unstable": out.ts_unstable, "runs": out.runs}
