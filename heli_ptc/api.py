@@ -181,6 +181,8 @@ class Scenario:
     vectors : Vectors
         The numeric vectors the generated C takes: ``refp`` (6,), ``pc`` (30,), ``pp`` (14,),
         ``x0`` (11,) (read-only arrays), ``t_end`` and ``dt`` (s).
+    z0, est0 : ndarray, shapes (4,) and (7,)
+        The plant state and the estimates of ``x0``, by slot name.
     """
 
     _text: str = field(repr=False)
@@ -317,6 +319,16 @@ class Scenario:
         return Scenario(json.dumps(raw), self.path, {**self.overrides, **new})
 
     # ------------------------------------------------------------ reading
+
+    @property
+    def z0(self) -> np.ndarray:
+        """The plant part of X(0) (layout :data:`heli_ptc.models.signals.Z`), shape (4,), SI."""
+        return _frozen(self.vectors.x0[[signals.X.index(n) for n in signals.Z.names]])
+
+    @property
+    def est0(self) -> np.ndarray:
+        """The estimates of X(0) (layout :data:`heli_ptc.models.signals.EST`), shape (7,)."""
+        return _frozen(self.vectors.x0[[signals.X.index(n) for n in signals.EST.names]])
 
     def to_dict(self) -> dict[str, Any]:
         """The scenario document in the file's nested form (a fresh copy).
@@ -957,7 +969,7 @@ def law(t: ArrayLike, z: ArrayLike, refp: ArrayLike, est: ArrayLike, pc: ArrayLi
     refp : array_like, shape (6,) or (n, 6)
         Reference parameters (``Scenario.vectors.refp``).
     est : array_like, shape (7,) or (n, 7)
-        Adaptive estimates (layout EST; ``Scenario.vectors.x0[4:]`` at t = 0).
+        Adaptive estimates (layout EST; :attr:`Scenario.est0` at t = 0).
     pc : array_like, shape (30,) or (n, 30)
         Controller parameters (``Scenario.vectors.pc``).
     pp : array_like, shape (14,) or (n, 14)

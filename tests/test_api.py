@@ -68,13 +68,13 @@ def run_heli_sim(exe: Path, scenario: api.Scenario, tmp: Path, *flags: str) -> t
         return header, np.loadtxt(f, delimiter=",", ndmin=2)
 
 
-def points(v, n: int, seed: int):
-    """n states, times and estimates around the scenario's start (a different set per seed)."""
+def points(sc, n: int, seed: int):
+    """n times, states and estimates around the scenario's start (a different set per seed)."""
     rng = np.random.default_rng(seed)
     t = rng.uniform(0.0, 1.9, n)
-    z = v.x0[:4] + rng.normal(0.0, 0.2, (n, 4))
-    est = v.x0[4:] + np.abs(rng.normal(0.0, 0.1, (n, 7)))
-    return t, z, est
+    zs = sc.z0 + rng.normal(0.0, 0.2, (n, signals.Z.size))
+    es = sc.est0 + np.abs(rng.normal(0.0, 0.1, (n, signals.EST.size)))
+    return t, zs, es
 
 
 def in_two_threads(work):
@@ -104,6 +104,10 @@ def test_scenario_load_values_vectors_and_path(sc):
         np.testing.assert_array_equal(getattr(sc.vectors, k), getattr(want, k))
     assert (sc.vectors.t_end, sc.vectors.dt) == (want.t_end, want.dt)
     assert sc.path == PAPER.resolve()
+    for vec, part in ((signals.Z, sc.z0), (signals.EST, sc.est0)):
+        assert part.shape == (vec.size,)
+        for n in vec.names:
+            assert part[vec.index(n)] == want.x0[signals.X.index(n)]
     assert dict(sc.overrides) == SHORT
     assert sc.values["timing.ts"] == 0.5 and sc.values["sim.t_end"] == 1.0
     assert api.Scenario.bundled("paper").to_dict() == json.loads(PAPER.read_text())
@@ -305,7 +309,7 @@ def test_plot_headless(cont):
 
 def test_law_equals_generated_lib_pointwise(sc, clib):
     v = sc.vectors
-    t, z, est = points(v, 64, seed=1)
+    t, z, est = points(sc, 64, seed=1)
     out = api.law(t, z, v.refp, est, v.pc, v.pp)
     assert out["u"].shape == (64, 2) and out["diag"].shape == (64, 14) and out["r"].shape == (64, 6)
     for i in range(64):
@@ -314,15 +318,15 @@ def test_law_equals_generated_lib_pointwise(sc, clib):
         np.testing.assert_array_equal(out["r"][i], r)
         for name, w in zip(("u", "hu", "v_cmd", "v", "est_dot", "diag"), want, strict=True):
             assert np.array_equal(out[name][i], w), (name, i)
-    one = api.law(t[3], z[3], v.refp, est[3], v.pc, v.pp)
-    assert one["u"].shape == (2,) and np.array_equal(one["u"], out["u"][3])
+    one = api.law(t[-1], z[-1], v.refp, est[-1], v.pc, v.pp)
+    assert one["u"].shape == (2,) and np.array_equal(one["u"], out["u"][-1])
     assert np.array_equal(out["u.u_p"], out["u"][:, 0]) and np.array_equal(out["u_y"], out.u[:, 1])
     assert np.array_equal(out["v.V_p"], out["v"][:, 0])
 
 
 def test_plant_and_closed_loop_rhs_equal_generated_lib(sc, clib):
     v = sc.vectors
-    t, z, est = points(v, 16, seed=2)
+    t, z, est = points(sc, 16, seed=2)
     volts = np.linspace(-10, 10, 32).reshape(16, 2)
     zd = api.plant_rhs(z, volts, v.pp)["z_dot"]
     x = np.hstack([z, est])
@@ -338,7 +342,7 @@ def test_plant_and_closed_loop_rhs_equal_generated_lib(sc, clib):
 
 def test_outputs_to_pandas(sc):
     v = sc.vectors
-    t, z, est = points(v, 5, seed=3)
+    t, z, est = points(sc, 5, seed=3)
     df = api.law(t, z, v.refp, est, v.pc, v.pp).to_pandas()
     assert df.shape == (5, 6 + 2 + 2 + 2 + 2 + 7 + 14)
     assert "v_cmd.V_p" in df.columns and df.attrs["units"]["u.u_p"] == "N m"
@@ -351,7 +355,7 @@ def test_one_law_object_from_two_threads_equals_single_threaded(sc):
     function object, so two threads overwrote each other's arguments; checked here through the API.)
     """
     v = sc.vectors
-    sets = [points(v, 3000, seed=10 + k) for k in range(2)]
+    sets = [points(sc, 3000, seed=10 + k) for k in range(2)]
     serial = [[api.law(t[i], z[i], v.refp, e[i], v.pc, v.pp)["v_cmd"] for i in range(len(t))] for t, z, e in sets]
     batches = [api.law(t, z, v.refp, e, v.pc, v.pp)["v_cmd"] for t, z, e in sets]
 
@@ -382,7 +386,7 @@ def test_one_law_object_from_two_threads_equals_single_threaded(sc):
 ])
 def test_law_bad_arguments_name_the_argument(sc, args, exc, msg):
     v = sc.vectors
-    kw = {"t": 0.1, "z": v.x0[:4], "refp": v.refp, "est": v.x0[4:], "pc": v.pc, "pp": v.pp, **args}
+    kw = {"t": 0.1, "z": sc.z0, "refp": v.refp, "est": sc.est0, "pc": v.pc, "pp": v.pp, **args}
     with pytest.raises(exc, match=msg):
         api.law(**kw)
 
@@ -393,16 +397,16 @@ def test_compiled_bad_calls(sc):
     with pytest.raises(ValueError, match=r"^name: expected one of .*'heli_ctrl_step'"):
         api.compiled("heli_nope")
     with pytest.raises(TypeError, match=r"missing argument\(s\) 'pp'"):
-        f(v.x0[:4], [0.0, 0.0])
+        f(sc.z0, [0.0, 0.0])
     with pytest.raises(TypeError, match=r"unknown argument 'p'"):
-        f(v.x0[:4], [0.0, 0.0], p=v.pp)
+        f(sc.z0, [0.0, 0.0], p=v.pp)
     with pytest.raises(TypeError, match=r"argument 'z' given twice"):
-        f(v.x0[:4], [0.0, 0.0], v.pp, z=v.x0[:4])
+        f(sc.z0, [0.0, 0.0], v.pp, z=sc.z0)
     with pytest.raises(TypeError, match=r"takes 3 arguments"):
-        f(v.x0[:4], [0.0, 0.0], v.pp, 1.0)
+        f(sc.z0, [0.0, 0.0], v.pp, 1.0)
     with pytest.raises(ValueError, match=r"argument 'v' must have shape \(2,\)"):
-        f(v.x0[:4], [0.0], v.pp)
-    out = f(v.x0[:4], [0.0, 0.0], v.pp)
+        f(sc.z0, [0.0], v.pp)
+    out = f(sc.z0, [0.0, 0.0], v.pp)
     assert np.array_equal(out["z_dot.theta"], out["z_dot"][0])
     with pytest.raises(KeyError, match=r"'nope': not an output of heli_plant_rhs"):
         out["nope"]
@@ -466,14 +470,15 @@ def test_reference_stiff_is_close_to_rk4(sc):
 
 
 def test_import_heli_ptc_is_lazy_and_reexports_the_api():
-    code = ("import sys, heli_ptc; assert 'numpy' not in sys.modules and 'heli_ptc.api' not in sys.modules; "
-            "from heli_ptc import simulate, Scenario; import heli_ptc.api as a; "
-            "assert simulate is a.simulate and Scenario is a.Scenario; print('ok')")
+    code = "import sys, heli_ptc; print(sorted(m for m in ('numpy', 'casadi', 'heli_ptc.api') if m in sys.modules))"
     env = {**os.environ, "PYTHONPATH": str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", "")}
     p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, cwd=ROOT)
-    assert p.stdout.strip() == "ok", p.stderr
+    assert p.stdout.strip() == "[]", p.stderr
     import heli_ptc
 
+    for name in heli_ptc._API_NAMES:
+        assert getattr(heli_ptc, name) is getattr(api, name), name
+        assert name in dir(heli_ptc) and name in api.__all__
     with pytest.raises(AttributeError, match="no attribute 'simulat'"):
         heli_ptc.simulat  # noqa: B018
 
