@@ -369,6 +369,18 @@ class Scenario:
         p.write_text(self.to_json(), encoding="utf-8")
         return p
 
+    def __eq__(self, other: object) -> bool:
+        """Equal when the documents are equal (key order aside); ``path`` and ``overrides`` are provenance."""
+        if not isinstance(other, Scenario):
+            return NotImplemented
+        return self._key() == other._key()
+
+    def __hash__(self) -> int:
+        return hash(self._key())
+
+    def _key(self) -> str:
+        return json.dumps(json.loads(self._text), sort_keys=True)
+
     def __repr__(self) -> str:
         src = self.path.name if self.path is not None else "<dict>"
         extra = f", overrides={dict(self.overrides)!r}" if self.overrides else ""
@@ -504,8 +516,8 @@ class SimulationResult:
         *panels : str or sequence of str
             One entry per panel: a signal name or several names sharing the panel. Default
             :data:`DEFAULT_PLOT` (pitch and its reference, yaw and its reference, the voltages).
-        ax : Axes or sequence of Axes, optional
-            Draw into these (one per panel) instead of a new figure.
+        ax : Axes or sequence or array of Axes, optional
+            Draw into these (one per panel, e.g. from ``plt.subplots(n)``) instead of a new figure.
 
         Returns
         -------
@@ -534,7 +546,7 @@ class SimulationResult:
             fig = Figure(figsize=(8.0, 2.2 * len(groups)), layout="constrained")
             axes = list(np.atleast_1d(fig.subplots(len(groups), 1, sharex=True, squeeze=False)[:, 0]))
         else:
-            axes = [ax] if not isinstance(ax, Sequence) else list(ax)
+            axes = list(np.ravel(ax)) if isinstance(ax, (Sequence, np.ndarray)) else [ax]  # plt.subplots arrays too
             if len(axes) != len(groups):
                 raise ValueError(f"ax: expected {len(groups)} axes (one per panel), got {len(axes)}")
             fig = axes[0].figure

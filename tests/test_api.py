@@ -140,6 +140,7 @@ def test_scenario_is_immutable(sc):
 
 def test_scenario_round_trips_through_dict_and_file(sc, tmp_path):
     again = api.Scenario.from_dict(sc.to_dict())
+    assert again == sc and hash(again) == hash(sc) and sc.with_(timing__ts=0.4) != sc
     np.testing.assert_array_equal(again.vectors.pc, sc.vectors.pc)
     assert again.path is None
     back = api.Scenario.load(sc.write(tmp_path / "s.json"))
@@ -296,7 +297,7 @@ def test_plot_headless(cont):
     buf = io.BytesIO()
     fig.savefig(buf, format="png")
     assert buf.getvalue()[:4] == b"\x89PNG"
-    fig2, axes2 = cont.plot("u_p", ("x1", "x3"), ax=list(fig.subplots(2, 1)))
+    fig2, axes2 = cont.plot("u_p", ("x1", "x3"), ax=fig.subplots(2, 1))  # an array of axes, as plt.subplots
     assert fig2 is fig and axes2[1].get_ylabel() == "rad"
     with pytest.raises(KeyError, match="signal 'nope'"):
         cont.plot("nope")
