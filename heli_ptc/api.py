@@ -679,34 +679,33 @@ def simulate(scenario: Scenario, mode: str | None = None, *, t_end: float | None
     scenario = _check_scenario(scenario)
     mode = _check_choice("mode", scenario.values["sim.mode"] if mode is None else mode, MODES)
     run = _run_overrides(scenario, mode, t_end, dt, decimate, integrator, rtol, atol)
+    extra = _rig_flags(mode, noise_counts, delay, seed, allow_unsafe_gain)
     if mode == "continuous":
-        for name, given in (("noise_counts", noise_counts != 0.0), ("delay", delay != 0),
-                            ("allow_unsafe_gain", allow_unsafe_gain is not False)):
-            if given:
-                raise ValueError(f"{name}: a rig-mode option, not for mode='continuous'")
         return _continuous(run, x0, h0, h_max, max_steps)
     if x0 is not None:
         raise ValueError(f"x0: only for mode='continuous' (mode {mode!r} starts from the scenario's initial.* keys)")
     if (h0, h_max, max_steps) != (0.0, 0.0, 0):
         raise ValueError("h0, h_max, max_steps: rodas5p options, only for mode='continuous'")
-    extra: list[str] = []
-    if mode == "rig":
-        extra += ["--noise-counts", repr(_check_real("noise_counts", noise_counts)),
-                  "--delay", str(_check_int("delay", delay, 0)), "--seed", str(_check_int("seed", seed, 0))]
-        if noise_counts < 0:
-            raise ValueError(f"noise_counts: must be >= 0, got {noise_counts!r}")
-        if delay not in (0, 1):
-            raise ValueError(f"delay: must be 0 or 1, got {delay!r}")
-        if not isinstance(allow_unsafe_gain, bool):
-            raise TypeError(f"allow_unsafe_gain: expected a bool, got {type(allow_unsafe_gain).__name__}")
-        if allow_unsafe_gain:
-            extra.append("--allow-unsafe-gain")
-    else:
-        for name, given in (("noise_counts", noise_counts != 0.0), ("delay", delay != 0),
+    return _heli_sim(run, mode, extra)
+
+
+def _rig_flags(mode: str, noise_counts: float, delay: int, seed: int, allow_unsafe_gain: bool) -> list[str]:
+    """The rig-mode options as heli_sim flags (checked); outside rig mode they must keep their defaults."""
+    if mode != "rig":
+        for name, given in (("noise_counts", noise_counts != 0.0), ("delay", delay != 0), ("seed", seed != 1),
                             ("allow_unsafe_gain", allow_unsafe_gain is not False)):
             if given:
-                raise ValueError(f"{name}: a rig-mode option, not for mode='sampled'")
-    return _heli_sim(run, mode, extra)
+                raise ValueError(f"{name}: a rig-mode option, not for mode={mode!r}")
+        return []
+    noise = _check_real("noise_counts", noise_counts)
+    if noise < 0.0:
+        raise ValueError(f"noise_counts: must be >= 0, got {noise!r}")
+    if _check_int("delay", delay, 0) not in (0, 1):
+        raise ValueError(f"delay: must be 0 or 1, got {delay!r}")
+    if not isinstance(allow_unsafe_gain, bool):
+        raise TypeError(f"allow_unsafe_gain: expected a bool, got {type(allow_unsafe_gain).__name__}")
+    flags = ["--noise-counts", repr(noise), "--delay", str(int(delay)), "--seed", str(_check_int("seed", seed, 0))]
+    return flags + (["--allow-unsafe-gain"] if allow_unsafe_gain else [])
 
 
 def _continuous(run: Scenario, x0: ArrayLike | None, h0: float, h_max: float, max_steps: int) -> SimulationResult:
