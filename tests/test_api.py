@@ -452,6 +452,25 @@ def test_limit_bad_arguments(sc, kw, exc, msg):
         api.limit(sc, **kw)
 
 
+def test_sim_api_limit_reads_the_scenario_with_the_c_reader(sc):
+    """The in-process limit parses the text with the C reader: its messages, the Python reader's."""
+    from heli_ptc.tools import sim_api
+
+    bad = sc.to_dict()
+    bad["timing"]["tp"] = -1.0
+    with pytest.raises(msc.ScenarioError) as py:
+        msc.validate(bad)
+    with pytest.raises(ValueError) as c:
+        sim_api.limit(json.dumps(bad))
+    assert str(c.value) == str(py.value) and str(c.value).startswith("timing.tp: ")
+    with pytest.raises(ValueError, match=r"^scenario: invalid JSON at line 1 column 2"):
+        sim_api.limit("{")
+    with pytest.raises(ValueError, match=r"^sensing: expected one of ideal, filter"):
+        sim_api.limit(sc.to_json(), "none")
+    with pytest.raises(TypeError, match=r"^scenario_json: expected str"):
+        sim_api.limit(3)  # type: ignore[arg-type]
+
+
 def test_reference_casadi_equals_continuous_c(sc):
     c = api.simulate(sc, t_end=0.2)
     ref = api.reference(sc, "casadi", t_end=0.2)
