@@ -149,7 +149,7 @@ def model_error_message(e: BaseException) -> str:
         (the innermost frame under models/ or codegen/), else the message.
     """
     what = str(e.args[0]) if isinstance(e, KeyError) and e.args else str(e)
-    if type(e).__name__ in ("ModelError", "ScenarioError", "GenerateError"):
+    if type(e).__name__ in ("ModelError", "ScenarioError", "GenerateError", "NotACheckoutError"):
         return what
     frames = []
     for fr in traceback.extract_tb(e.__traceback__):

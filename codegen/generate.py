@@ -23,7 +23,7 @@ from heli_ptc.codegen import api
 from heli_ptc.codegen.exports import EXPORTS, Export, build
 from heli_ptc.models import params, scenario, signals
 
-from heli_ptc import ROOT
+from heli_ptc import ROOT, require_checkout
 
 GENERATED = ROOT / "generated"
 OPTIONS_FILE = ROOT / "codegen" / "options.json"
@@ -393,8 +393,17 @@ def write(files: dict[str, str], manifest: dict[str, Any], out: Path = GENERATED
     out : Path
         Target directory (replaced whole; a file whose content is unchanged keeps its time stamp, so
         builds recompile only what changed).
+
+    Raises
+    ------
+    heli_ptc.NotACheckoutError
+        When ``out`` is the ``generated/`` of an installed package (never rewritten in place).
     """
     out = out.resolve()
+    if out == GENERATED.resolve():
+        require_checkout("generate", "an installed package's generated/ is never rewritten in place; edit the "
+                         "models and regenerate in a checkout of the repository (make generate), then build "
+                         "and install a new wheel")
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=".generated-", dir=out.parent))
     tmp.chmod(0o755)

@@ -2,7 +2,8 @@
 
 Used by the tests (generated C vs the CasADi evaluator and SymPy). The shared
 library is built from ``generated/`` alone with the strict equivalence flags
-and cached under ``build/pyext/`` by a hash of the sources and flags.
+and cached under ``build/pyext/`` by a hash of the sources and flags (in an
+installed package: under its per-user cache, :func:`heli_ptc.build_dir`).
 
 A :class:`CFunction` checks every argument (real numbers, the port's shape,
 finite unless ``allow_nonfinite=True``), evaluates at one point or at n points
@@ -34,10 +35,10 @@ import numpy as np
 from heli_ptc.codegen.exports import EXPORTS, Export
 from numpy.typing import ArrayLike
 
-from heli_ptc import ROOT
+from heli_ptc import ROOT, build_dir
 
 GENERATED = ROOT / "generated"
-CACHE = ROOT / "build" / "pyext"
+CACHE = build_dir("pyext")
 
 #: The strict equivalence build of the issue: C99, all warnings as errors,
 #: no contraction of multiply-adds (keeps bit equality with the evaluator).

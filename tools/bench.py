@@ -42,7 +42,7 @@ from pathlib import Path
 
 import numpy as np
 
-from heli_ptc import ROOT
+from heli_ptc import ROOT, NotACheckoutError, require_checkout
 
 BENCH = ROOT / "bench"
 GENERATED = ROOT / "generated"
@@ -890,6 +890,12 @@ def main(argv: Sequence[str] | None = None) -> int:
                     "tools/bench.py from the working tree) instead of the working tree")
     ap.add_argument("--label", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
+    try:
+        require_checkout("bench", "the benchmark kernels (bench/) are not installed and BENCHMARKS.md "
+                         "belongs to the repository; run the benchmarks in a checkout (make bench)")
+    except NotACheckoutError as e:
+        print(f"bench: error: {e}", file=sys.stderr)
+        return 2
     if args.rev:
         return _run_snapshot(args)
     mode = QUICK if args.quick else FULL

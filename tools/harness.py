@@ -2,7 +2,8 @@
 
 ``build("equiv")`` is the equivalence build the tests use (``-O2
 -ffp-contract=off``, bit-identical to the CasADi evaluator); ``build("rig")``
-is the rig build. Both live under ``build/harness-<config>/``; a second call
+is the rig build. Both live under ``build/harness-<config>/`` (an installed
+package: under its per-user cache, :func:`heli_ptc.build_dir`); a second call
 is quick (a cached configure, then CMake's own up-to-date check; the
 manifest check re-runs whenever a generated file or ``manifest.json`` changed).
 
@@ -20,6 +21,7 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
+import heli_ptc
 from heli_ptc import ROOT
 
 HARNESS = ROOT / "harness"
@@ -46,7 +48,8 @@ def build(config: str = "equiv", build_dir: Path | None = None, generated_dir: P
     config : str
         ``"equiv"`` (tests; bit-identical to CasADi) or ``"rig"``.
     build_dir : Path, optional
-        Binary directory (default ``build/harness-<config>``).
+        Binary directory (default ``build/harness-<config>``, from
+        :func:`heli_ptc.build_dir`).
     generated_dir : Path, optional
         The ``generated/`` to build from (CMake ``HELI_GENERATED_DIR``;
         default the repository's).
@@ -70,7 +73,7 @@ def build(config: str = "equiv", build_dir: Path | None = None, generated_dir: P
     cmake = shutil.which("cmake")
     if cmake is None:
         raise HarnessBuildError("cmake not found: run tools/bootstrap.sh")
-    bdir = Path(build_dir) if build_dir is not None else ROOT / "build" / f"harness-{config}"
+    bdir = Path(build_dir) if build_dir is not None else heli_ptc.build_dir(f"harness-{config}")
     args = [f"-DHELI_BUILD={config}"]
     if generated_dir is not None:
         args.append(f"-DHELI_GENERATED_DIR={Path(generated_dir).resolve()}")

@@ -22,10 +22,11 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
-from heli_ptc import ROOT
+from heli_ptc import ROOT, out_dir
 
 DEFAULT_SCENARIO = ROOT / "scenarios" / "paper.json"
-OUT = ROOT / "out"
+OUT = out_dir()
+"""Default output directory: out/ of a writable checkout, else out/ under the current directory."""
 RIG_RATE_HZ_DEFAULT = 1000.0
 RIG_PSI_MARGIN = 0.8
 """The demo's rig run holds psi at this fraction of the largest psi the sample rate carries."""

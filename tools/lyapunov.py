@@ -38,7 +38,7 @@ from heli_ptc.models.scenario import load_vectors
 from heli_ptc.tools import harness
 from heli_ptc.tools.reference import read_csv
 
-from heli_ptc import ROOT
+from heli_ptc import ROOT, out_dir
 
 PAPER = ROOT / "scenarios" / "paper.json"
 COL = {c: i for i, c in enumerate(signals.CSV_COLUMNS)}
@@ -304,7 +304,7 @@ def main(argv: list[str] | None = None) -> int:
         Exit status.
     """
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--out", type=Path, default=ROOT / "out" / "lyapunov.md")
+    ap.add_argument("--out", type=Path, default=out_dir() / "lyapunov.md")
     a = ap.parse_args(argv)
     with tempfile.TemporaryDirectory() as td:
         md, _ = report(Path(td))
