@@ -7,10 +7,12 @@
 VENV   := .venv
 PY     := $(VENV)/bin/python
 BUILD  := build
+# The API reference: HTML from the docstrings, every warning an error (tests/test_docs_build.py runs this target).
+SPHINXFLAGS := -b html -W --keep-going -q
 # FROZEN=1: stop on drift instead of regenerating (default in CI).
 FROZEN ?= $(if $(CI),1,0)
 
-.PHONY: all bootstrap demo test generate check harness harness-rig lint bench clean help
+.PHONY: all bootstrap demo test generate check harness harness-rig lint bench docs clean help
 
 all: demo
 
@@ -22,6 +24,7 @@ help:
 	@echo "make harness   build the C harness (equivalence and rig builds) under build/"
 	@echo "make lint      ruff over the Python sources"
 	@echo "make bench     benchmarks -> BENCHMARKS.md"
+	@echo "make docs      the API reference (Sphinx, numpydoc) -> build/docs/index.html"
 	@echo "make clean     remove build/ and out/"
 
 bootstrap:
@@ -47,6 +50,10 @@ demo: bootstrap
 
 bench: bootstrap
 	$(PY) -m heli_ptc.tools.heli bench
+
+docs: bootstrap
+	$(PY) -m sphinx $(SPHINXFLAGS) docs $(BUILD)/docs
+	@echo "docs: $(BUILD)/docs/index.html"
 
 clean:
 	rm -rf $(BUILD) out

@@ -28,7 +28,7 @@ in the same way: both call the same generated step (bit-identical to CasADi,
 tests/test_pointwise.py) and stop at the first iteration whose ``converged``
 output is 1, so they give the same L bit for bit.
 
-Convergence criterion: delta = max_ij |P'_ij - P_ij| / sqrt(P'_ii P'_jj)
+Convergence criterion: ``delta = max_ij |P'_ij - P_ij| / sqrt(P'_ii P'_jj)``
 (the change of the prior covariance in units of the standard deviations,
 scale-free) at most :data:`GAIN_TOL`; at most :data:`GAIN_MAX_ITER`
 iterations, else the gain is refused. From P = 0 the iteration increases
@@ -50,8 +50,8 @@ GAIN_TOL = 1e-12
 #: Refuse the gain if the Riccati iteration has not converged after this many steps.
 GAIN_MAX_ITER = 2_000_000
 #: Van Loan matrix exponential: exp(M) = (Taylor_{VANLOAN_TERMS}(M / 2^s))^(2^s), s = VANLOAN_SQUARINGS.
-#: Valid (truncation below 1e-17 relative) while |A| T <= 4: |A| <= 10.3 1/s for both parameter sets
-#: of models/params.py and T <= 0.1 s (rig.sample_rate_hz >= 10) give |A| T <= 1.03. Few squarings,
+#: Valid (truncation below 1e-17 relative) while ``|A| T <= 4``: ``|A| <= 10.3`` 1/s for both parameter sets
+#: of models/params.py and T <= 0.1 s (rig.sample_rate_hz >= 10) give ``|A| T <= 1.03``. Few squarings,
 #: because each one doubles the relative rounding error of the result.
 VANLOAN_SQUARINGS = 3
 VANLOAN_TERMS = 14
@@ -292,7 +292,7 @@ def riccati_step(b: Backend, p: Expr, ad: Expr, qd: Expr, r: Expr) -> tuple[list
     gain : list of Expr
         L from P (layout :data:`models.signals.KL`).
     delta : Expr
-        max_ij |P'_ij - P_ij| / sqrt(P'_ii P'_jj).
+        ``max_ij |P'_ij - P_ij| / sqrt(P'_ii P'_jj)``.
     converged : Expr
         1 if delta <= :data:`GAIN_TOL`, else 0.
     """

@@ -327,7 +327,7 @@ def closed_loop_step(tab: Tableau, t: object, h: object, x: object, f0: object, 
         ``x_next`` (11), ``err`` (11, the last stage k), ``f_next`` (11, dX/dt
         at (t + h, x_next) in the step's regime), the dense-output vectors
         (11 each, :func:`dense_terms`), ``pivot`` (scalar: min over rows of
-        |u_kk| / max_j |E_kj|, the smallest pivot of the LU relative to its
+        ``|u_kk| / max_j |E_kj|``, the smallest pivot of the LU relative to its
         row of E).
     """
     import casadi as ca

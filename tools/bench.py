@@ -326,7 +326,7 @@ def floor_arguments(calls: list[dict[str, list[tuple[float, float]]]], cnt: dict
     -------
     ndarray, shape (P, stride)
         Arguments; sincos takes the sin arguments that also occur as cos
-        arguments, divisions x_i / (1 + |tanh argument|).
+        arguments, divisions ``x_i / (1 + |tanh argument|)``.
     """
     rows = []
     for p, rec in enumerate(calls):

@@ -3,7 +3,7 @@
 Runs ``heli_sim --mode rig`` (1 kHz, 0.5-count encoder noise) on scenarios/rig.json with
 ``rig.estimator = kalman`` at a given t_s, the simulated plant's J_p, J_y, B_p, B_y and K (all four
 K_*) each scaled by a factor drawn uniformly from [0.8, 1.2] (seeded), and prints one JSON line per
-combination (max |x1|, |x3| after t_p in deg, the cause if a safe stop fired) and a summary.
+combination (max ``|x1|``, ``|x3|`` after t_p in deg, the cause if a safe stop fired) and a summary.
 
     .venv/bin/python -m heli_ptc.tools.estimator_sweep --n 50 --ts 9.0 [--innov-limit 1e6]
 

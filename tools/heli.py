@@ -33,7 +33,7 @@ RIG_PSI_MARGIN = 0.8
 STIFF_TIMES = (1.0, 5.0, 9.0, 10.0, 15.0, 20.0, 30.0)
 """Times at which the demo compares the C run with the stiff reference (s)."""
 STIFF_TOL = 1e-6
-"""Max |C - stiff| of the state (SI) the demo accepts (RK4 at 0.1 ms matches to about 8 digits)."""
+"""Max ``|C - stiff|`` of the state (SI) the demo accepts (RK4 at 0.1 ms matches to about 8 digits)."""
 
 
 class UsageError(Exception):
@@ -545,9 +545,9 @@ def rig_realistic_runs(run: Run, ts: float, rates: Sequence[float] = RIG_REALIST
     -------
     list of dict
         Per run: ``mode``, ``rate_hz`` (NaN for continuous), ``rc``, ``e_theta_deg`` and
-        ``e_psi_deg`` (max |angle - reference| of the TRUE plant state from t_p on), ``V_p_peak``,
+        ``e_psi_deg`` (max ``|angle - reference|`` of the TRUE plant state from t_p on), ``V_p_peak``,
         ``V_y_peak`` (volts reaching the motors), ``clip_fraction`` (law command beyond the
-        clip), ``dV_median`` (median |V_p| change per sample after t_s + 0.5 s), ``wall_s``, ``csv``.
+        clip), ``dV_median`` (median ``|V_p|`` change per sample after t_s + 0.5 s), ``wall_s``, ``csv``.
     """
     import numpy as np
     from heli_ptc.tools.reference import CSV_COLUMNS, read_log

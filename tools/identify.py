@@ -501,7 +501,7 @@ def newey_west(a: np.ndarray, e: np.ndarray, lag: int) -> np.ndarray:
     Returns
     -------
     ndarray, shape (k, k)
-        (A'A)^-1 S (A'A)^-1, S = sum over |l| <= L of (1 - |l|/(L+1)) Gamma_l.
+        (A'A)^-1 S (A'A)^-1, ``S = sum over |l| <= L of (1 - |l|/(L+1)) Gamma_l``.
     """
     g = a * e[:, None]
     s = g.T @ g

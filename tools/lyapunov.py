@@ -14,8 +14,8 @@ paper scenario) this evaluates
 * the exact part of the proof: dV2/dt equals the cross terms
   -Phi~1' Theta1 x2 - Phi~2' Theta2 x4 + b_p rho~1 ubar_p x2 + b_y rho~2 ubar_y x4
   (the adaptive laws (5.25)-(5.28) inserted), checked numerically,
-* the decay of |x1| near t_p without a freeze (t_s just below t_p): the
-  exponent p of |x1| ~ (t_p - t)^p fitted on log-log axes, next to the
+* the decay of ``|x1|`` near t_p without a freeze (t_s just below t_p): the
+  exponent p of ``|x1| ~ (t_p - t)^p`` fitted on log-log axes, next to the
   exponent gamma t_p / 2 that (5.39) would give if V2 stayed constant.
 
 ``python -m heli_ptc.tools.lyapunov [--out out/lyapunov.md]`` prints and writes a
@@ -58,7 +58,7 @@ class Lyapunov:
     h_star : dict of str to float
         Realised minimum of dh/dsigma per bound (h1, hp, h2, hy).
     cross_err : float
-        max |dV2/dt - cross terms| / max |cross terms| (the exact cancellation).
+        ``max |dV2/dt - cross terms| / max |cross terms|`` (the exact cancellation).
     """
 
     t: np.ndarray
@@ -192,7 +192,7 @@ def evaluate(rows: np.ndarray, overrides: dict[str, object]) -> Lyapunov:
 
 
 def decay_exponent(rows: np.ndarray, tp: float, lo: float = 0.02, hi: float = 1.0) -> float:
-    """Fitted p of |x1| ~ (t_p - t)^p for t_p - t in [lo, hi] (envelope on log-spaced windows).
+    """Fitted p of ``|x1| ~ (t_p - t)^p`` for t_p - t in [lo, hi] (envelope on log-spaced windows).
 
     Parameters
     ----------
@@ -206,7 +206,7 @@ def decay_exponent(rows: np.ndarray, tp: float, lo: float = 0.02, hi: float = 1.
     Returns
     -------
     float
-        The least-squares slope of log max|x1| against log(t_p - t).
+        The least-squares slope of ``log max|x1|`` against log(t_p - t).
     """
     t, x1 = rows[:, COL["t"]], np.abs(rows[:, COL["x1"]])
     edges = np.geomspace(lo, hi, 25)

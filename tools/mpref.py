@@ -389,7 +389,7 @@ def _rk4(f: Callable[[Any, list[Any]], list[Any]], t: Any, dt: Any, x: list[Any]
 
 
 def ulp(x: np.ndarray) -> np.ndarray:
-    """Unit in the last place of doubles: spacing(|x|), shape as ``x``."""
+    """Unit in the last place of doubles: ``spacing(|x|)``, shape as ``x``."""
     return np.spacing(np.abs(np.asarray(x, dtype=float)))
 
 

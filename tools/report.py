@@ -9,10 +9,10 @@ test can recompute and compare them.
 Definitions used in the table (stated in the report too):
 
 * "at t_p": the first CSV row with t >= t_p; "after t_p": all rows with t >= t_p.
-* "clip active": |V_cmd_p| > V_max_p or |V_cmd_y| > V_max_y (the amplifier
+* "clip active": ``|V_cmd_p| > V_max_p`` or ``|V_cmd_y| > V_max_y`` (the amplifier
   limit is exceeded by the command and the hardware clip acts).
-* "constraint saturated": |hu_p|/q_p > 0.99, |hu_y|/q_y > 0.99,
-  |h1|/q1 > 0.99 or |h2|/q2 > 0.99.
+* "constraint saturated": ``|hu_p|/q_p > 0.99``, ``|hu_y|/q_y > 0.99``,
+  ``|h1|/q1 > 0.99`` or ``|h2|/q2 > 0.99``.
 * fractions of time are fractions of CSV rows (the rows are equally spaced).
 """
 
@@ -28,7 +28,7 @@ from heli_ptc.models import signals
 from heli_ptc.models.scenario import Vectors
 
 SAT_LEVEL = 0.99
-"""|h|/q above which a tanh constraint counts as saturated."""
+"""``|h|/q`` above which a tanh constraint counts as saturated."""
 
 COL: dict[str, int] = {c: i for i, c in enumerate(signals.CSV_COLUMNS)}
 
@@ -331,7 +331,7 @@ def write_report(csv_path: str | Path, vec: Vectors, out_dir: str | Path,
         Optional facts measured elsewhere, each shown when present:
         ``title`` (str), ``scenario`` (str, path), ``overrides`` (list of str),
         ``source`` (str, what produced the CSV), ``sim_wall_s`` (float),
-        ``symbolic_max_diff`` (float, max |C - CasADi| over the CSV),
+        ``symbolic_max_diff`` (float, max ``|C - CasADi|`` over the CSV),
         ``symbolic_rows`` (int), ``stiff`` (dict: ``max_diff`` per state
         name or float, ``times`` list, ``accuracy`` float, ``rtol``),
         ``rig`` (dict of timing statistics, or str), ``rig_note`` (str),
