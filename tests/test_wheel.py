@@ -22,6 +22,7 @@ import hashlib
 import io
 import json
 import os
+import re
 import subprocess
 import sys
 import sysconfig
@@ -206,6 +207,17 @@ def venv(tmp_path_factory: pytest.TempPathFactory, dists: dict[str, Path]) -> di
             "cache": base / "cache", "site_before": _tree_state(site)}
 
 
+def _checkout_subcommands() -> list[str]:
+    import argparse
+
+    from heli_ptc.tools.heli import make_parser
+
+    sub = next(a for a in make_parser()._actions if isinstance(a, argparse._SubParsersAction))
+    names = list(sub.choices)
+    assert {"generate", "check", "build", "sim", "demo"} <= set(names)
+    return names
+
+
 def _heli(venv: dict, *args: str, timeout: float = 600) -> subprocess.CompletedProcess[str]:
     return _run([str(venv["heli"]), *args], venv["work"], venv["env"], timeout)
 
@@ -228,11 +240,12 @@ def test_installed_import_root_is_inside_site_packages(venv: dict) -> None:
 @needs_git
 def test_installed_help_lists_every_subcommand(venv: dict) -> None:
     r = _heli(venv, "--help")
-    assert r.returncode == 0, r.stderr
-    for cmd in ("generate", "check", "build", "sim", "report", "rig", "demo", "bench", "identify"):
-        assert cmd in r.stdout
     m = _run([str(venv["py"]), "-m", "heli_ptc", "--help"], venv["work"], venv["env"])
-    assert m.returncode == 0 and m.stdout == r.stdout
+    for out in (r, m):
+        assert out.returncode == 0, out.stderr
+        listed = re.search(r"\{([\w,]+)\}", out.stdout)
+        assert listed is not None, out.stdout
+        assert listed.group(1).split(",") == _checkout_subcommands()
 
 
 @needs_git
