@@ -26,11 +26,12 @@ from typing import Any
 import numpy as np
 from heli_ptc.models import scenario, signals
 
+import heli_ptc
 from heli_ptc import ROOT
 
 GENERATED = ROOT / "generated"
 DRIVER = ROOT / "harness" / "period_f32" / "bench_law_f32.c"
-BUILD = ROOT / "build" / "bench_f32"
+BUILD = heli_ptc.build_dir("bench_f32")
 SCENARIO = ROOT / "scenarios" / "paper.json"
 #: Build name -> compiler flags (as tools/bench.py CONFIGS "rig" and "equiv").
 FLAGS: dict[str, tuple[str, ...]] = {"rig": ("-O2",), "equiv": ("-O2", "-ffp-contract=off")}

@@ -5,7 +5,8 @@
 is the rig build, the one for the real rig; ``build("rig-test")`` is the rig
 build with the test hooks compiled in (CMake ``-DHELI_TEST_HOOKS=ON``: fault
 injection such as ``heli_rig --inject-nan``), for the tests only. Each lives
-under ``build/harness-<config>/``; a second call is quick (a cached
+under ``build/harness-<config>/`` (an installed package: under its per-user
+cache, :func:`heli_ptc.build_dir`); a second call is quick (a cached
 configure, then CMake's own up-to-date check; the manifest check re-runs
 whenever a generated file or ``manifest.json`` changed).
 
@@ -27,6 +28,7 @@ from pathlib import Path
 
 from heli_ptc.tools import exit_codes
 
+import heli_ptc
 from heli_ptc import ROOT
 
 HARNESS = ROOT / "harness"
@@ -61,7 +63,8 @@ def build(config: str = "equiv", build_dir: Path | None = None, generated_dir: P
         ``"equiv"`` (tests; bit-identical to CasADi), ``"rig"`` (the real rig: no test hooks) or
         ``"rig-test"`` (the rig build with the test hooks, for the tests).
     build_dir : Path, optional
-        Binary directory (default ``build/harness-<config>``).
+        Binary directory (default ``build/harness-<config>``, from
+        :func:`heli_ptc.build_dir`).
     generated_dir : Path, optional
         The ``generated/`` to build from (CMake ``HELI_GENERATED_DIR``;
         default the repository's).
@@ -85,7 +88,7 @@ def build(config: str = "equiv", build_dir: Path | None = None, generated_dir: P
     cmake = shutil.which("cmake")
     if cmake is None:
         raise HarnessBuildError("cmake not found: run tools/bootstrap.sh")
-    bdir = Path(build_dir) if build_dir is not None else ROOT / "build" / f"harness-{config}"
+    bdir = Path(build_dir) if build_dir is not None else heli_ptc.build_dir(f"harness-{config}")
     args = list(CMAKE_ARGS[config])
     if generated_dir is not None:
         args.append(f"-DHELI_GENERATED_DIR={Path(generated_dir).resolve()}")
