@@ -144,6 +144,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         Exit status.
     """
     configs = list(argv if argv is not None else sys.argv[1:]) or ["equiv"]
+    if configs[0] in ("-h", "--help"):
+        print(f"usage: python -m heli_ptc.tools.harness [{'|'.join(CONFIGS)} ...]\n\n"
+              "Build the C harness configurations (default equiv) and print each binary directory.\n\n"
+              "exit codes:\n  0  built\n  1  cmake missing, configure or build failed, or an unknown configuration")
+        return 0
     for c in configs:
         try:
             print(build(c))

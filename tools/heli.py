@@ -1,11 +1,25 @@
 """``python -m heli_ptc.tools.heli``: the command line over the whole toolchain.
 
 Subcommands: ``generate``, ``check``, ``build``, ``sim``, ``report``, ``rig``,
-``demo``, ``bench``. Paths inside the checkout are resolved from the
-repository root, so the tool works from any directory; scenario and CSV
-paths given on the command line are taken relative to the current directory.
+``demo``, ``bench``, ``identify``. Paths inside the checkout are resolved from
+the repository root, so the tool works from any directory; scenario and
+trajectory paths given on the command line are taken relative to the current
+directory.
 
-Exit codes: 0 success, 1 a check or a step failed, 2 usage error or bad input.
+Outputs: trajectories are Parquet files (``--format csv`` for CSV) with the
+units and the scenario/manifest hashes as metadata (:mod:`heli_ptc.tools.outputs`);
+before any run the bytes it will write are estimated, printed, and a run above
+``--max-output-mb`` (default :data:`heli_ptc.tools.outputs.DEFAULT_MAX_OUTPUT_MB`)
+is refused with exit code 2. Progress bars (standard error) appear only on a
+terminal and never with ``--quiet``; ``--json`` prints the results as one JSON
+document on standard output.
+
+Exit codes (:mod:`heli_ptc.tools.exitcodes`, also in every subcommand's
+``--help``): 0 success; 1 a check or a step failed; 2 usage error or bad input
+(including the size guard and a model error under models/, printed as one
+line: ``--debug`` shows the traceback); 130 interrupted. ``heli rig`` returns
+the exit code of ``heli_rig`` unchanged (0 ok, 1 fault, 2 bad input or refused,
+128+N stopped by signal N).
 """
 
 from __future__ import annotations
@@ -15,6 +29,7 @@ import json
 import math
 import os
 import re
+import signal
 import subprocess
 import sys
 import time
@@ -43,15 +58,47 @@ class StepFailed(Exception):
     """A step could not be carried out (exit code 1)."""
 
 
+_STATE: dict[str, bool] = {"json": False}
+
+
 def say(msg: str) -> None:
-    """Print a progress line immediately.
+    """Print a progress line immediately (to standard error with ``--json``, keeping standard output JSON).
 
     Parameters
     ----------
     msg : str
         The line.
     """
-    print(msg, flush=True)
+    print(msg, flush=True, file=sys.stderr if _STATE["json"] else sys.stdout)
+
+
+def emit_json(doc: Any) -> None:
+    """Print the result document of ``--json`` on standard output.
+
+    Parameters
+    ----------
+    doc : Any
+        JSON-serialisable (NumPy scalars and arrays are converted; NaN and inf become null).
+    """
+    print(json.dumps(_jsonable(doc), indent=1, allow_nan=False))
+
+
+def _jsonable(x: Any) -> Any:
+    import numpy as np
+
+    if isinstance(x, dict):
+        return {str(k): _jsonable(v) for k, v in x.items()}
+    if isinstance(x, list | tuple):
+        return [_jsonable(v) for v in x]
+    if isinstance(x, np.ndarray):
+        return _jsonable(x.tolist())
+    if isinstance(x, np.generic):
+        x = x.item()
+    if isinstance(x, float) and not math.isfinite(x):
+        return None
+    if isinstance(x, Path):
+        return rel(x)
+    return x
 
 
 # ---------------------------------------------------------------- scenarios --
@@ -217,6 +264,193 @@ def rel(p: Path) -> str:
         return str(p)
 
 
+# ------------------------------------------------------------ outputs, size --
+
+SIZE_HINT = "--max-output-mb, --decimate (sim.decimate), sim.t_end or sim.dt"
+"""What the size guard's message tells the user to change."""
+RIG_MODE_COLUMN_FACTOR = 2
+"""A ``heli_sim --mode rig`` row is counted as this many times CSV_COLUMNS: an upper bound (CSV_COLUMNS plus the
+rig-log extras of harness/src/sim_main.c, fewer than CSV_COLUMNS)."""
+
+
+def sim_numbers(scenario: Path, overrides: dict[str, Any]) -> dict[str, Any]:
+    """The values the size estimate needs, read before the scenario is validated (so a huge run is refused first).
+
+    Parameters
+    ----------
+    scenario : Path
+        Scenario file.
+    overrides : dict
+        Dotted-path overrides.
+
+    Returns
+    -------
+    dict
+        ``sim.t_end``, ``sim.dt``, ``sim.decimate``, ``sim.mode``, ``rig.sample_rate_hz`` (the schema's
+        default when absent; the raw value, possibly invalid, when present).
+
+    Raises
+    ------
+    UsageError
+        The file is not a JSON scenario or an override names no key.
+    """
+    from heli_ptc.models import scenario as sc
+
+    try:
+        raw = sc.with_overrides(sc.read_json(scenario), overrides)
+    except sc.ScenarioError as e:
+        raise UsageError(str(e)) from None
+    out: dict[str, Any] = {}
+    for key in ("sim.t_end", "sim.dt", "sim.decimate", "sim.mode", "rig.sample_rate_hz"):
+        node: Any = raw
+        for part in key.split("."):
+            node = node.get(part) if isinstance(node, dict) else None
+        out[key] = node if node is not None else sc.SCHEMA_BY_PATH[key].default
+    return out
+
+
+def _num(v: Any) -> float | None:
+    return float(v) if isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v) else None
+
+
+def plan_trajectory(what: str, nums: dict[str, Any], fmt: str, decimate: int | str | None,
+                    mode: str | None = None, rate_hz: float | None = None) -> tuple[Any, int] | None:
+    """Rows, bytes and decimation of one trajectory file, before the run.
+
+    Parameters
+    ----------
+    what : str
+        The file (for messages).
+    nums : dict
+        :func:`sim_numbers`.
+    fmt : str
+        ``"parquet"`` or ``"csv"``.
+    decimate : int or "auto" or None
+        A row every n-th step (sample); ``"auto"``: :func:`outputs.figure_decimate` (what the figures
+        draw, a multiple of ``sim.decimate``); None: the scenario's ``sim.decimate``.
+    mode : str, optional
+        ``continuous``, ``sampled`` or ``rig`` (default the scenario's ``sim.mode``).
+    rate_hz : float, optional
+        Sample rate of sampled/rig mode (default ``rig.sample_rate_hz``).
+
+    Returns
+    -------
+    (outputs.Estimate, int) or None
+        The estimate and the decimation; None when the numbers are not valid (the scenario reader then
+        names the bad key).
+    """
+    from heli_ptc.tools import outputs
+
+    mode = mode or nums["sim.mode"]
+    t_end, dt = _num(nums["sim.t_end"]), _num(nums["sim.dt"])
+    floor = _num(nums["sim.decimate"])
+    rate = _num(rate_hz if rate_hz is not None else nums["rig.sample_rate_hz"])
+    step = dt if mode == "continuous" else (1.0 / rate if rate else None)
+    if not (t_end and step and floor and t_end > 0 and step > 0 and floor >= 1):
+        return None
+    n = int(round(t_end / step))
+    if decimate == "auto":
+        dec = outputs.figure_decimate(n, int(floor))
+    elif decimate is None:
+        dec = int(floor)
+    else:
+        dec = int(decimate)
+    cols = len(outputs.signals.CSV_COLUMNS) * (RIG_MODE_COLUMN_FACTOR if mode == "rig" else 1)
+    return outputs.estimate(what, t_end, step, dec, fmt, cols), dec
+
+
+def size_guard(estimates: Sequence[Any], max_mb: float, label: str) -> None:
+    """Print what a run will write and refuse it (exit 2) above ``--max-output-mb``.
+
+    Parameters
+    ----------
+    estimates : sequence of outputs.Estimate
+        Every file the run writes.
+    max_mb : float
+        The bound (MB).
+    label : str
+        Prefix of the printed line (the subcommand).
+
+    Raises
+    ------
+    UsageError
+        Above the bound; the message names ``--max-output-mb`` and the scenario keys to change.
+    """
+    from heli_ptc.tools import outputs
+
+    try:
+        total = outputs.guard(estimates, max_mb, SIZE_HINT)
+    except outputs.OutputTooLarge as e:
+        raise UsageError(str(e)) from None
+    say(f"{label}: will write about {outputs.human_bytes(total)} of trajectories (bound {max_mb:g} MB, "
+        "--max-output-mb)")
+
+
+def _drain(stream: Any, sink: list[bytes]) -> Any:
+    import threading
+
+    th = threading.Thread(target=lambda: sink.append(stream.read()), daemon=True)
+    th.start()
+    return th
+
+
+def stream_c_sim(cmd: list[str], path: Path, meta: dict[str, Any], fmt: str, t_end: float, desc: str,
+                 keep_every: int = 1, keep_rows: bool = False) -> tuple[int, str, Any, float]:
+    """Run a ``heli_sim`` command whose CSV goes to standard output, streaming it into ``path``.
+
+    Parameters
+    ----------
+    cmd : list of str
+        The command (without ``-o``: the CSV comes over a pipe).
+    path : Path
+        Trajectory file to write (Parquet or CSV).
+    meta : dict
+        Metadata for the file (:func:`outputs.write`).
+    fmt : str
+        ``"parquet"`` or ``"csv"``.
+    t_end : float
+        Simulated end time (s): the progress bar's total.
+    desc : str
+        The bar's label.
+    keep_every : int
+        Write every n-th row of the stream (and the last).
+    keep_rows : bool
+        Return every row of the stream, not only the written ones.
+
+    Returns
+    -------
+    returncode : int
+        Exit code of ``heli_sim``.
+    stderr : str
+        Its standard error.
+    streamed : outputs.Streamed or None
+        The rows (None when the stream held none).
+    wall : float
+        Wall time (s).
+    """
+    from heli_ptc.tools import outputs, progress
+
+    t0 = time.perf_counter()
+    err: list[bytes] = []
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    th = _drain(proc.stderr, err)
+    st = None
+    try:
+        with progress.bar(t_end, desc, "s") as b:
+            try:
+                st = outputs.stream_csv(proc.stdout, path, meta, fmt, keep_every,
+                                        on_time=lambda t: progress.advance_to(b, t), keep_rows=keep_rows)
+            except outputs.TrajectoryError:
+                st = None
+    except BaseException:  # a write error or Ctrl-C: stop the simulator (never a rig), do not leave it blocked
+        proc.kill()
+        raise
+    finally:
+        rc = proc.wait()
+        th.join()
+    return rc, b"".join(err).decode(errors="replace").strip(), st, time.perf_counter() - t0
+
+
 # ----------------------------------------------------------------- C harness --
 
 def harness_bin(config: str) -> Path:
@@ -255,38 +489,60 @@ def _binary(config: str, name: str) -> Path:
     return b
 
 
-def run_c_sim(run: Run, csv: Path, decimate: int | None = None, mode: str | None = None) -> float:
-    """Run ``heli_sim`` (equivalence build) on a run's scenario.
+def run_c_sim(run: Run, path: Path, decimate: int, mode: str | None = None, fmt: str = "parquet",
+              keep_every: int = 1) -> tuple[Any, float]:
+    """Run ``heli_sim`` (equivalence build) on a run's scenario, streaming its rows into a trajectory file.
 
     Parameters
     ----------
     run : Run
         The scenario and its output directory.
-    csv : Path
-        Output CSV.
-    decimate : int, optional
-        Every n-th step (default: the scenario's ``sim.decimate``).
+    path : Path
+        Trajectory file (Parquet or CSV).
+    decimate : int
+        A row every n-th step (sampled mode: sample), and the last.
     mode : str, optional
         ``continuous`` or ``sampled`` (default: the scenario's).
+    fmt : str
+        ``"parquet"`` or ``"csv"``.
+    keep_every : int
+        Write every n-th of heli_sim's rows (and the last) to ``path``; all of them are returned.
 
     Returns
     -------
-    float
-        Wall time of the simulator process (s).
+    streamed : outputs.Streamed
+        Every row heli_sim wrote (``written`` of them are in ``path``).
+    wall : float
+        Wall time of the simulator process, streaming included (s).
+
+    Raises
+    ------
+    UsageError
+        ``heli_sim`` rejected the input (its exit 2).
+    StepFailed
+        ``heli_sim`` failed at run time; the rows up to the failure stay in ``path``.
     """
+    from heli_ptc.tools import outputs
+
     exe = _binary("equiv", "heli_sim")
     scen = run.scenario_for_c()
-    cmd = [str(exe), str(scen), "-o", str(csv)]
-    if decimate is not None:
-        cmd += ["--decimate", str(decimate)]
+    cmd = [str(exe), str(scen), "--decimate", str(decimate)]
     if mode is not None:
         cmd += ["--mode", mode]
-    t0 = time.perf_counter()
-    r = subprocess.run(cmd, capture_output=True, text=True)
-    wall = time.perf_counter() - t0
-    if r.returncode != 0:
-        raise StepFailed(f"heli_sim exited with {r.returncode}:\n{r.stderr.strip() or r.stdout.strip()}")
-    return wall
+    meta = {"scenario_sha256": outputs.sha256_of(scen), "source": "heli_sim (equivalence build)",
+            "decimate": decimate * keep_every, "dt": run.vec.dt,
+            "mode": mode or run.vec.values.get("sim.mode", "continuous")}
+    try:
+        rc, err, st, wall = stream_c_sim(cmd, path, meta, fmt, run.vec.t_end, "heli_sim", keep_every=keep_every,
+                                         keep_rows=True)
+    except OSError as e:
+        raise StepFailed(f"{path}: cannot write: {e.strerror or e}") from None
+    if rc == 2:
+        raise UsageError(f"heli_sim rejected the input: {err}")
+    if rc != 0 or st is None:
+        kept = f"; the rows up to the failure are in {rel(path)}" if st is not None and path.exists() else ""
+        raise StepFailed(f"heli_sim exited with {rc}: {err or '(no message)'}{kept}")
+    return st, wall
 
 
 def run_c_rig(run: Run, extra: dict[str, Any], run_time: float, log: Path | None) -> tuple[int, str]:
@@ -315,8 +571,30 @@ def run_c_rig(run: Run, extra: dict[str, Any], run_time: float, log: Path | None
     cmd = [str(exe), str(cfg), "--run-time", f"{run_time:g}"]
     if log is not None:
         cmd += ["--log", str(log)]
-    r = subprocess.run(cmd, capture_output=True, text=True, timeout=max(60.0, 10 * run_time))
-    return r.returncode, (r.stdout + ("\n" + r.stderr if r.stderr.strip() else "")).strip()
+    from heli_ptc.tools import progress
+
+    # SAFETY: never SIGKILL the rig loop before its safe stop. Ctrl-C reaches heli_rig itself (same process
+    # group): wait for it to stop safely; on our own timeout send SIGINT (its safe-stop path) and wait again.
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = max(60.0, 10 * run_time)
+    t0 = time.perf_counter()
+    interrupted = False
+    with progress.bar(run_time, "heli_rig", "s") as b:
+        while True:
+            try:
+                out, err = proc.communicate(timeout=0.5)
+                break
+            except subprocess.TimeoutExpired:
+                progress.advance_to(b, time.perf_counter() - t0)
+                if time.perf_counter() - t0 > deadline and proc.poll() is None:
+                    proc.send_signal(signal.SIGINT)
+                    deadline = math.inf
+            except KeyboardInterrupt:
+                interrupted = True  # heli_rig got the same SIGINT; let it finish its safe stop
+    text = (out + ("\n" + err if err.strip() else "")).strip()
+    if interrupted:
+        say("rig: interrupted: heli_rig stopped (its safe stop ran before it exited)")
+    return proc.returncode, text
 
 
 # ----------------------------------------------------------------- commands --
@@ -325,14 +603,20 @@ def cmd_generate(args: argparse.Namespace) -> int:
     """Regenerate generated/ from models/."""
     from heli_ptc.codegen.__main__ import main as codegen_main
 
-    return codegen_main(["generate"])
+    return codegen_main((["--debug"] if args.debug else []) + ["generate"])
 
 
 def cmd_check(args: argparse.Namespace) -> int:
     """Fail when generated/ does not match models/."""
-    from heli_ptc.codegen.__main__ import main as codegen_main
+    if not args.json:
+        from heli_ptc.codegen.__main__ import main as codegen_main
 
-    return codegen_main(["check"])
+        return codegen_main((["--debug"] if args.debug else []) + ["check"])
+    from heli_ptc.codegen import generate as gen
+
+    problems = gen.check(gen.GENERATED)
+    emit_json({"ok": not problems, "problems": problems, "fix": gen.FIX_COMMAND if problems else ""})
+    return 1 if problems else 0
 
 
 def cmd_build(args: argparse.Namespace) -> int:
@@ -343,45 +627,101 @@ def cmd_build(args: argparse.Namespace) -> int:
     return 0
 
 
+def _decimate_arg(text: str) -> int | str:
+    if text == "auto":
+        return text
+    try:
+        n = int(text)
+    except ValueError:
+        n = 0
+    if n < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive integer or 'auto', got {text!r}")
+    return n
+
+
 def cmd_sim(args: argparse.Namespace) -> int:
-    """Simulate a scenario in the C simulator (or, labelled, the CasADi reference)."""
-    run = Run(resolve_input(args.scenario), overrides_from(args), _out_arg(args))
-    csv = Path(args.output).resolve() if args.output else run.out / ("reference.csv" if args.reference else "sim.csv")
-    csv.parent.mkdir(parents=True, exist_ok=True)
+    """Simulate a scenario in the C simulator (or, labelled, the CasADi reference); write the trajectory."""
+    from heli_ptc.tools import outputs
+
+    scenario = resolve_input(args.scenario)
+    overrides = overrides_from(args)
+    nums = sim_numbers(scenario, overrides)
+    fmt = args.format
+    out_dir = _out_arg(args)
+    stem = "reference" if args.reference else "sim"
+    mode = "continuous" if args.reference else args.mode
+    plan = plan_trajectory(f"{stem}{outputs.SUFFIX[fmt]}", nums, fmt, args.decimate, mode)
+    if plan is not None:  # invalid numbers: the scenario reader below names the key
+        say(f"sim: {plan[0].describe()}")
+        size_guard([plan[0]], args.max_output_mb, "sim")
+    run = Run(scenario, overrides, out_dir)
+    dec = plan[1] if plan is not None else int(run.vec.values["sim.decimate"])
+    path = Path(args.output).resolve() if args.output else run.out / f"{stem}{outputs.SUFFIX[fmt]}"
+    if args.output:
+        try:
+            fmt = outputs.format_of(path)
+        except outputs.TrajectoryError as e:
+            raise UsageError(str(e)) from None
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise StepFailed(f"{path}: cannot write: {e.strerror or e}") from None
+    t0 = time.perf_counter()
     if args.reference:
         from heli_ptc.tools import reference as R
 
         say("sim: Python reference (CasADi RK4 iterated in CasADi), not the C simulator")
-        t0 = time.perf_counter()
-        dec = args.decimate or int(run.vec.values["sim.decimate"])
-        R.write_csv(csv, R.reference_rows(run.vec, dec))
-        wall = time.perf_counter() - t0
+        scen = run.scenario_for_c()
+        rows = R.reference_rows(run.vec, dec)
+        outputs.write(path, rows, meta={"scenario_sha256": outputs.sha256_of(scen), "decimate": dec,
+                                        "source": "Python reference (CasADi RK4 iterated in CasADi)",
+                                        "dt": run.vec.dt, "mode": "continuous"}, fmt=fmt)
+        n_rows = rows.shape[0]
     else:
-        wall = run_c_sim(run, csv, args.decimate, args.mode)
-    say(f"sim: wrote {run.rel(csv)} ({run.vec.t_end:g} s simulated in {wall:.2f} s wall)")
+        st, _ = run_c_sim(run, path, dec, args.mode, fmt)
+        n_rows = st.written
+    wall = time.perf_counter() - t0
+    stats = {"path": path, "format": fmt, "rows": n_rows, "columns": len(outputs.signals.CSV_COLUMNS),
+             "bytes": path.stat().st_size, "decimate": dec, "t_end": run.vec.t_end, "dt": run.vec.dt,
+             "wall_s": wall, "source": "reference" if args.reference else "heli_sim"}
+    say(f"sim: wrote {run.rel(path)} ({n_rows} rows, {outputs.human_bytes(stats['bytes'])}; {run.vec.t_end:g} s "
+        f"simulated in {wall:.2f} s wall)")
+    if args.json:
+        emit_json(stats)
     return 0
 
 
+def _default_trajectory(out: Path) -> Path | None:
+    from heli_ptc.tools import outputs
+
+    for stem in ("sim", "reference"):
+        for suf in outputs.SUFFIX.values():
+            if (out / f"{stem}{suf}").exists():
+                return out / f"{stem}{suf}"
+    return None
+
+
 def cmd_report(args: argparse.Namespace) -> int:
-    """Write the report of a trajectory CSV."""
-    from heli_ptc.tools import report
-    from heli_ptc.tools.reference import CsvError
+    """Write the report of a trajectory file (Parquet or CSV)."""
+    from heli_ptc.tools import outputs, report
 
     run = Run(resolve_input(args.scenario), overrides_from(args), _out_arg(args))
-    csv = resolve_input(args.csv) if args.csv else run.out / "sim.csv"
-    if not args.csv and not csv.exists() and (run.out / "reference.csv").exists():
-        csv = run.out / "reference.csv"
-        say(f"report: no C run in {run.rel(run.out)}; reporting the Python reference {run.rel(csv)}")
-    if not csv.exists():
-        raise UsageError(f"{run.rel(csv)}: no such CSV (run `python -m heli_ptc.tools.heli sim` first or pass --csv)")
+    path = resolve_input(args.trajectory) if args.trajectory else _default_trajectory(run.out)
+    if path is None:
+        raise UsageError(f"{run.rel(run.out)}: no sim.parquet, sim.csv, reference.parquet or reference.csv (run "
+                         "`python -m heli_ptc.tools.heli sim` first or pass --trajectory)")
+    if not args.trajectory and path.stem == "reference":
+        say(f"report: no C run in {run.rel(run.out)}; reporting the Python reference {run.rel(path)}")
     try:
-        p = report.write_report(csv, run.vec, run.out, {"scenario": run.rel(run.scenario),
-                                                        "overrides": run.override_strs,
-                                                        "source": "the Python CasADi reference"
-                                                        if csv.name == "reference.csv" else run.rel(csv)})
-    except (CsvError, ValueError) as e:
+        p = report.write_report(path, run.vec, run.out, {"scenario": run.rel(run.scenario),
+                                                         "overrides": run.override_strs,
+                                                         "source": "the Python CasADi reference"
+                                                         if path.stem == "reference" else run.rel(path)})
+    except (outputs.TrajectoryError, ValueError) as e:
         raise UsageError(str(e)) from None
     say(f"report: {run.rel(p)}")
+    if args.json:
+        emit_json({"report": p, "trajectory": path})
     return 0
 
 
@@ -508,9 +848,14 @@ def psi_limit_table(run: Run, cache_dir: Path | None = None,
                 return list(c["rows"]), True
         except (ValueError, KeyError):
             pass
+    from heli_ptc.tools import progress
+
     jobs = [(sens, r) for sens in ("ideal", "filter") for r in rates]
-    with ThreadPoolExecutor(max_workers=2) as ex:
-        rows = list(ex.map(lambda job: c_limit(run, job[1], job[0]), jobs))
+    with ThreadPoolExecutor(max_workers=2) as ex, progress.bar(len(jobs), "psi limits", "runs") as b:
+        futs = [ex.submit(c_limit, run, r, sens) for sens, r in jobs]
+        for f in futs:
+            f.add_done_callback(lambda _f: b.update(1))
+        rows = [f.result() for f in futs]
     if cache is not None:
         cache.parent.mkdir(parents=True, exist_ok=True)
         cache.write_text(json.dumps({"key": key, "rows": rows}, indent=1))
@@ -526,8 +871,11 @@ def _v_max(run: Run) -> tuple[float, float]:
 
 
 def rig_realistic_runs(run: Run, ts: float, rates: Sequence[float] = RIG_REALISTIC_RATES_HZ,
-                       out: Path | None = None) -> list[dict[str, Any]]:
+                       out: Path | None = None, fmt: str = "parquet", full: bool = False) -> list[dict[str, Any]]:
     """Continuous vs rig-realistic (``heli_sim --mode rig``) tracking at the same freeze time.
+
+    The statistics use every sample of each run (streamed from heli_sim over a pipe); the files keep
+    the rows the figures need (:func:`outputs.figure_decimate`) unless ``full``.
 
     Parameters
     ----------
@@ -538,7 +886,11 @@ def rig_realistic_runs(run: Run, ts: float, rates: Sequence[float] = RIG_REALIST
     rates : sequence of float
         Sample rates of the rig-realistic runs (Hz).
     out : Path, optional
-        Directory for the CSVs (default the run's output directory).
+        Directory for the trajectory files (default the run's output directory).
+    fmt : str
+        ``"parquet"`` or ``"csv"``.
+    full : bool
+        Write every row (continuous: every ``sim.decimate``-th step; rig: every sample).
 
     Returns
     -------
@@ -546,67 +898,150 @@ def rig_realistic_runs(run: Run, ts: float, rates: Sequence[float] = RIG_REALIST
         Per run: ``mode``, ``rate_hz`` (NaN for continuous), ``rc``, ``e_theta_deg`` and
         ``e_psi_deg`` (max |angle - reference| of the TRUE plant state from t_p on), ``V_p_peak``,
         ``V_y_peak`` (volts reaching the motors), ``clip_fraction`` (law command beyond the
-        clip), ``dV_median`` (median |V_p| change per sample after t_s + 0.5 s), ``wall_s``, ``csv``.
+        clip), ``dV_median`` (median |V_p| change per sample after t_s + 0.5 s), ``wall_s``, ``csv``
+        (the file), ``rows`` (streamed), ``written``, ``stderr``.
     """
+    from concurrent.futures import ThreadPoolExecutor
+
     import numpy as np
-    from heli_ptc.tools.reference import CSV_COLUMNS, read_log
+    from heli_ptc.models import signals
+    from heli_ptc.tools import outputs
 
     exe = _binary("equiv", "heli_sim")
     out = out or run.out
     scen = run.scenario_for_c({"timing.ts": ts}, name="rig_realistic_scenario.json")
+    sha = outputs.sha256_of(scen)
     tp = float(run.vec.values["timing.tp"])
+    t_end = run.vec.t_end
     vmax = _v_max(run)
-    res: list[dict[str, Any]] = []
-    jobs = []
-    # the runs are independent: start them all (2 cores), then read them in order
-    for mode, rate in [("continuous", math.nan)] + [("rig", float(r)) for r in rates]:
-        csv = out / (f"cont_ts{ts:.3f}.csv" if mode == "continuous" else f"rig_{rate:g}Hz.csv")
-        cmd = [str(exe), str(scen), "--mode", mode, "-o", str(csv)]
+    col = {c: i for i, c in enumerate(signals.CSV_COLUMNS)}
+    dec_c = int(run.vec.values["sim.decimate"])
+    n_c = int(round(t_end / run.vec.dt))
+
+    def one(job: tuple[str, float]) -> dict[str, Any]:
+        mode, rate = job
+        suf = outputs.SUFFIX[fmt]
+        path = out / (f"cont_ts{ts:.3f}{suf}" if mode == "continuous" else f"rig_{rate:g}Hz{suf}")
+        cmd = [str(exe), str(scen), "--mode", mode]
         if mode == "rig":
             cmd += ["--rate", f"{rate:g}", "--decimate", "1"]
-        jobs.append((mode, rate, csv, time.perf_counter(),
-                     subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)))
-    for mode, rate, csv, t0, proc in jobs:
-        try:
-            _, err = proc.communicate(timeout=600)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.communicate()
-            raise
-        wall = time.perf_counter() - t0
-        p = subprocess.CompletedProcess(proc.args, proc.returncode, "", err)
-        row: dict[str, Any] = {"mode": mode, "rate_hz": rate, "rc": p.returncode, "wall_s": wall, "csv": rel(csv),
-                               "stderr": p.stderr.strip()}
-        if p.returncode == 0:
-            rows, extra = read_log(csv)
-            t = rows[:, 0]
-            col = {c: i for i, c in enumerate(CSV_COLUMNS)}
-            m = t >= tp
-            row["e_theta_deg"] = float(np.degrees(np.max(np.abs(rows[m, col["theta"]] - rows[m, col["theta_ref"]]))))
-            row["e_psi_deg"] = float(np.degrees(np.max(np.abs(rows[m, col["psi"]] - rows[m, col["psi_ref"]]))))
-            vp = extra["motor_p"] if "motor_p" in extra else rows[:, col["V_p"]]
-            vy = extra["motor_y"] if "motor_y" in extra else rows[:, col["V_y"]]
-            row["V_p_peak"], row["V_y_peak"] = float(np.max(np.abs(vp))), float(np.max(np.abs(vy)))
-            row["clip_fraction"] = float(np.mean((np.abs(rows[:, col["V_cmd_p"]]) > vmax[0])
-                                                 | (np.abs(rows[:, col["V_cmd_y"]]) > vmax[1])))
-            k = t > ts + 0.5
-            row["dV_median"] = float(np.median(np.abs(np.diff(rows[k, col["V_p"]])))) if mode == "rig" else math.nan
-        res.append(row)
-    return res
+            n = int(round(t_end * rate))
+            keep = 1 if full else outputs.figure_decimate(n)
+            dec = keep
+        else:
+            cmd += ["--decimate", str(dec_c)]
+            keep = 1 if full else outputs.figure_decimate(n_c, dec_c) // dec_c
+            dec = keep * dec_c
+        meta = {"scenario_sha256": sha, "source": f"heli_sim --mode {mode}", "decimate": dec,
+                "dt": run.vec.dt if mode == "continuous" else 1.0 / rate, "mode": mode}
+        rc, err, st, wall = stream_c_sim(cmd, path, meta, fmt, t_end, f"{mode} {'' if mode == 'continuous' else rate}",
+                                         keep_every=keep, keep_rows=True)
+        row: dict[str, Any] = {"mode": mode, "rate_hz": rate, "rc": rc if st is not None or rc else 1,
+                               "wall_s": wall, "csv": rel(path), "stderr": err}
+        if rc != 0 or st is None:
+            return row
+        data = st.rows
+        rows = data[:, :len(signals.CSV_COLUMNS)]
+        extra = {c: data[:, len(signals.CSV_COLUMNS) + i] for i, c in enumerate(st.columns[len(col):])}
+        t = rows[:, 0]
+        m = t >= tp
+        row["rows"], row["written"] = int(rows.shape[0]), int(st.written)
+        row["e_theta_deg"] = float(np.degrees(np.max(np.abs(rows[m, col["theta"]] - rows[m, col["theta_ref"]]))))
+        row["e_psi_deg"] = float(np.degrees(np.max(np.abs(rows[m, col["psi"]] - rows[m, col["psi_ref"]]))))
+        vp = extra["motor_p"] if "motor_p" in extra else rows[:, col["V_p"]]
+        vy = extra["motor_y"] if "motor_y" in extra else rows[:, col["V_y"]]
+        row["V_p_peak"], row["V_y_peak"] = float(np.max(np.abs(vp))), float(np.max(np.abs(vy)))
+        row["clip_fraction"] = float(np.mean((np.abs(rows[:, col["V_cmd_p"]]) > vmax[0])
+                                             | (np.abs(rows[:, col["V_cmd_y"]]) > vmax[1])))
+        k = t > ts + 0.5
+        row["dV_median"] = float(np.median(np.abs(np.diff(rows[k, col["V_p"]])))) if mode == "rig" else math.nan
+        return row
+
+    jobs = [("continuous", math.nan)] + [("rig", float(r)) for r in rates]
+    with ThreadPoolExecutor(max_workers=2) as ex:  # 2 cores; each thread streams one heli_sim
+        return list(ex.map(one, jobs))
+
+
+def rig_realistic_estimates(nums: dict[str, Any], fmt: str, full: bool,
+                            rates: Sequence[float] = RIG_REALISTIC_RATES_HZ) -> list[Any]:
+    """Size estimates of the files :func:`rig_realistic_runs` writes.
+
+    Parameters
+    ----------
+    nums : dict
+        :func:`sim_numbers`.
+    fmt : str
+        Format.
+    full : bool
+        As in :func:`rig_realistic_runs`.
+    rates : sequence of float
+        Its rates.
+
+    Returns
+    -------
+    list of outputs.Estimate
+        One per file (those whose numbers are valid).
+    """
+    from heli_ptc.tools import outputs
+
+    plans = [plan_trajectory(f"cont_ts*{outputs.SUFFIX[fmt]}", nums, fmt, None if full else "auto", "continuous")]
+    for r in rates:
+        p = plan_trajectory(f"rig_{r:g}Hz{outputs.SUFFIX[fmt]}", {**nums, "sim.decimate": 1}, fmt,
+                            1 if full else "auto", "rig", r)
+        plans.append(p)
+    return [p[0] for p in plans if p is not None]
+
+
+def refusal_reason(output: str) -> str:
+    """The line of ``heli_rig`` (or ``heli_sim``) output that says why it refused or failed.
+
+    Parameters
+    ----------
+    output : str
+        Its standard output and error.
+
+    Returns
+    -------
+    str
+        The ``refusing: ...`` line when there is one, else the last line mentioning an error, else ``""``.
+    """
+    lines = [ln.strip() for ln in output.splitlines() if ln.strip()]
+    for ln in lines:
+        if "refusing:" in ln:
+            return ln
+    for ln in reversed(lines):
+        if re.search(r"error|fault|fail|safe stop", ln, re.IGNORECASE):
+            return ln
+    return lines[-1] if lines else ""
 
 
 def cmd_rig(args: argparse.Namespace) -> int:
-    """Run the rig loop against its configured backend."""
-    run = Run(resolve_input(args.scenario), overrides_from(args), _out_arg(args))
+    """Run the rig loop against its configured backend; return heli_rig's exit code."""
+    from heli_ptc.tools import outputs
+
+    scenario = resolve_input(args.scenario)
+    overrides = overrides_from(args)
+    run = Run(scenario, overrides, _out_arg(args))
+    log = Path(args.log).resolve() if args.log else None
+    if log is not None:
+        rate = float(run.vec.values["rig.sample_rate_hz"])
+        est = outputs.estimate(rel(log), args.run_time, 1.0 / rate, 1, "csv",
+                               len(outputs.signals.CSV_COLUMNS) * RIG_MODE_COLUMN_FACTOR)
+        say(f"rig: {est.describe()}")
+        size_guard([est], args.max_output_mb, "rig")
     extra: dict[str, Any] = {}
     if args.safe_ts:
         ts, why = rig_ts(run, float(run.vec.values["rig.sample_rate_hz"]))
         extra["timing.ts"] = ts
         say(f"rig: {why}")
-    log = Path(args.log).resolve() if args.log else None
     rc, out = run_c_rig(run, extra, args.run_time, log)
-    print(out)
-    return 0 if rc == 0 else 1
+    if args.json:
+        emit_json({"exit_code": rc, "reason": refusal_reason(out) if rc else "", "output": out, "log": log})
+    else:
+        print(out)
+    if rc != 0:
+        print(f"heli rig: heli_rig exited {rc}: {refusal_reason(out)}", file=sys.stderr)
+    return rc
 
 
 def cmd_identify(args: argparse.Namespace) -> int:
@@ -633,6 +1068,9 @@ def cmd_identify(args: argparse.Namespace) -> int:
     for what, p in (("parameter file", out), ("figure", fig)):
         if p is not None:
             say(f"identify: wrote {what} {rel(p)}")
+    if args.json:
+        emit_json({"values": res.values, "stderr": res.stderr, "sources": res.sources, "plant": plant,
+                   "info": res.info, "parameter_file": out, "figure": fig})
     return 0
 
 
@@ -657,6 +1095,9 @@ class Demo:
         self.run = run
         self.frozen = frozen
         self.checks: list[tuple[str, bool, str]] = []
+        self.skipped: list[str] = []
+        self.quick = False
+        self.rows: Any = None
         self.t0 = time.perf_counter()
         self.extras: dict[str, Any] = {"scenario": run.rel(run.scenario), "overrides": run.override_strs}
 
@@ -695,52 +1136,126 @@ def _codegen_step(frozen: bool) -> tuple[bool, str]:
     return True, f"generated/ was stale: regenerated {n} files (review git diff generated/)"
 
 
+QUICK_HORIZON_AFTER_TP = 2.0
+"""``demo --quick`` simulates up to t_p plus this many seconds (s), or the scenario's t_end if shorter."""
+QUICK_RIG_TIME = 1.0
+"""``demo --quick`` runs the rig loop this long (s)."""
+
+
+def quick_overrides(nums: dict[str, Any], tp: Any) -> dict[str, Any]:
+    """The scenario overrides of ``demo --quick``: the horizon cut to t_p + :data:`QUICK_HORIZON_AFTER_TP`.
+
+    Parameters
+    ----------
+    nums : dict
+        :func:`sim_numbers`.
+    tp : Any
+        The scenario's ``timing.tp`` (raw).
+
+    Returns
+    -------
+    dict
+        ``{"sim.t_end": ...}`` when that shortens the run, else empty.
+    """
+    t_end, tpv = _num(nums["sim.t_end"]), _num(tp)
+    if t_end is None or tpv is None or t_end <= tpv + QUICK_HORIZON_AFTER_TP:
+        return {}
+    return {"sim.t_end": tpv + QUICK_HORIZON_AFTER_TP}
+
+
+def _raw_value(scenario: Path, overrides: dict[str, Any], key: str) -> Any:
+    from heli_ptc.models import scenario as sc
+
+    try:
+        node: Any = sc.with_overrides(sc.read_json(scenario), overrides)
+    except sc.ScenarioError as e:
+        raise UsageError(str(e)) from None
+    for part in key.split("."):
+        node = node.get(part) if isinstance(node, dict) else None
+    return node if node is not None else sc.SCHEMA_BY_PATH[key].default
+
+
 def cmd_demo(args: argparse.Namespace) -> int:
     """The main job: check/regenerate, build, simulate, compare, rig loop, report."""
     import numpy as np
+    from heli_ptc.tools import outputs, progress
 
-    run = Run(resolve_input(args.scenario), overrides_from(args), _out_arg(args))
+    scenario = resolve_input(args.scenario)
+    overrides = overrides_from(args)
+    fmt = args.format
+    rig_time = args.rig_time if args.rig_time is not None else (QUICK_RIG_TIME if args.quick else 3.0)
+    if args.quick:
+        nums0 = sim_numbers(scenario, overrides)
+        overrides = {**quick_overrides(nums0, _raw_value(scenario, overrides, "timing.tp")), **overrides}
+    nums = sim_numbers(scenario, overrides)
+    rates = (RIG_REALISTIC_RATES_HZ if not args.quick else
+             tuple(r for r in (_num(nums["rig.sample_rate_hz"]),) if r))
+    plans = [plan_trajectory(f"sim{outputs.SUFFIX[fmt]}", nums, fmt, None if args.full_resolution else "auto")]
+    ests = [p[0] for p in plans if p is not None] + rig_realistic_estimates(nums, fmt, args.full_resolution, rates)
+    rate0 = _num(nums["rig.sample_rate_hz"])
+    if rate0:
+        ests.append(outputs.estimate("rig.csv (heli_rig --log)", rig_time, 1.0 / rate0, 1, "csv",
+                                     len(outputs.signals.CSV_COLUMNS) * RIG_MODE_COLUMN_FACTOR))
+    for e in ests:
+        say(f"demo: {e.describe()}")
+    size_guard(ests, args.max_output_mb, "demo")
+    run = Run(scenario, overrides, _out_arg(args))
+    if args.quick:
+        say(f"demo: --quick: horizon {run.vec.t_end:g} s, rig loop {rig_time:g} s, psi limits and rig-realistic "
+            f"runs at {', '.join(f'{r:g}' for r in rates)} Hz only, no Lyapunov study")
     d = Demo(run, args.frozen)
+    d.quick = bool(args.quick)
     N = 6
 
     t = d.step(1, N, "codegen check" + (" (--frozen)" if args.frozen else ""))
     ok, detail = _codegen_step(args.frozen)
     if not ok:
         say("demo: FAIL: generated/ is stale and --frozen was given; stopped before building or simulating.")
-        return 1
+        d.check("codegen up to date", False, "generated/ does not match models/ (--frozen: not regenerated)")
+        return _finish(d, None, args)
     d.check("codegen up to date", True, detail)
 
     t = d.step(2, N, "build the C harness (equivalence build for the simulator, rig build for the loop)")
     try:
-        bin_equiv = harness_bin("equiv")
+        with progress.ticking("build"):
+            bin_equiv = harness_bin("equiv")
         d.check("harness build (equiv)", True, f"{run.rel(bin_equiv)} in {time.perf_counter() - t:.1f} s")
     except StepFailed as e:
         d.check("harness build (equiv)", False, str(e))
-        return _finish(d, None)
+        return _finish(d, None, args)
 
     t = d.step(3, N, f"C simulator heli_sim on {run.rel(run.scenario)} ({run.vec.t_end:g} s, dt {run.vec.dt:g} s)")
-    csv = run.out / "sim.csv"
+    dec0 = int(run.vec.values["sim.decimate"])
+    dec = plans[0][1] if plans[0] is not None else dec0
+    traj = run.out / f"sim{outputs.SUFFIX[fmt]}"
     run.out.mkdir(parents=True, exist_ok=True)
     try:
-        wall = run_c_sim(run, csv)
-        d.extras.update(sim_wall_s=wall, source="the C simulator heli_sim (equivalence build)")
-        d.check("C simulation", True, f"{run.rel(csv)}, {run.vec.t_end:g} s simulated in {wall:.2f} s "
-                f"(real-time factor {run.vec.t_end / wall:.0f}x, process start and CSV writing included; "
+        # heli_sim writes every sim.decimate-th step over the pipe; the checks and the headline numbers use
+        # all of those rows, the file keeps every dec-th step (the figures' resolution) unless --full-resolution
+        st, wall = run_c_sim(run, traj, dec0, fmt=fmt, keep_every=dec // dec0)
+        rows = st.rows
+        d.rows = rows
+        d.extras.update(sim_wall_s=wall, source="the C simulator heli_sim (equivalence build)",
+                        summary_rows_note=f"every {dec0}-th step (sim.decimate), {rows.shape[0]} rows, streamed "
+                        f"from heli_sim; the file keeps every {dec}-th step")
+        d.check("C simulation", True, f"{run.rel(traj)} ({st.written} rows, every {dec} steps, "
+                f"{outputs.human_bytes(traj.stat().st_size)}), {run.vec.t_end:g} s simulated in {wall:.2f} s "
+                f"(real-time factor {run.vec.t_end / wall:.0f}x, process start and streaming included; "
                 "the simulator alone: BENCHMARKS.md)")
-    except StepFailed as e:
+    except (StepFailed, UsageError) as e:
         d.check("C simulation", False, str(e))
-        return _finish(d, None)
+        return _finish(d, None, args)
 
     from heli_ptc.tools import reference as R
 
-    rows = R.read_csv(csv)
     t = d.step(4, N, "symbolic reference: CasADi RK4 iterated in CasADi, then the stiff Radau reference")
     n = R.n_steps_of(run.vec)
-    xs = R.casadi_trajectory(run.vec, n)
+    with progress.ticking("CasADi reference"):
+        xs = R.casadi_trajectory(run.vec, n)
     k = np.round(rows[:, R.COL["t"]] / run.vec.dt).astype(int)
     if k.min() < 0 or k.max() > n:
-        d.check("C vs CasADi", False, "CSV times outside the scenario's step grid")
-        return _finish(d, csv)
+        d.check("C vs CasADi", False, "trajectory times outside the scenario's step grid")
+        return _finish(d, traj, args)
     ref_rows = R.diagnostics(run.vec, k.astype(float) * run.vec.dt, xs[k])
     diff = np.abs(ref_rows - rows)
     maxdiff = float(np.nanmax(diff)) if diff.size else math.nan
@@ -755,27 +1270,30 @@ def cmd_demo(args: argparse.Namespace) -> int:
     te = np.array([x for x in STIFF_TIMES if x <= run.vec.t_end])
     kk = np.round(te / run.vec.dt).astype(int)
     say(f"      stiff reference (Radau, rtol 1e-10, atol 1e-12) at t = {', '.join(f'{x:g}' for x in te)} s ...")
-    st = R.stiff_trajectory(run.vec, te, rtol=1e-10, atol=1e-12)
-    st2 = R.stiff_trajectory(run.vec, te, rtol=1e-8, atol=1e-10)
-    acc = float(np.max(np.abs(st.x - st2.x)))  # the looser run's error bounds the tight one's
+    with progress.ticking("stiff reference"):
+        st_ = R.stiff_trajectory(run.vec, te, rtol=1e-10, atol=1e-12)
+        st2 = R.stiff_trajectory(run.vec, te, rtol=1e-8, atol=1e-10)
+    acc = float(np.max(np.abs(st_.x - st2.x)))  # the looser run's error bounds the tight one's
     kc = np.searchsorted(k, kk)
     have = (kc < k.size) & (k[np.minimum(kc, k.size - 1)] == kk)
     xcols = [R.COL[c] for c in ("theta", "theta_dot", "psi", "psi_dot") + tuple(R.signals.EST.names)]
     c_state = rows[kc[have]][:, xcols]
-    sdiff = float(np.max(np.abs(c_state - st.x[have]))) if have.any() else math.nan
+    sdiff = float(np.max(np.abs(c_state - st_.x[have]))) if have.any() else math.nan
     d.extras["stiff"] = {"max_diff": sdiff, "times": list(te[have]), "accuracy": acc, "rtol": 1e-10,
                          "note": f"accuracy = max |rtol 1e-10 - rtol 1e-8| (an upper bound); "
-                                 f"{st.n_restarts} restarts at clip crossings, {st.nfev} rhs evaluations"}
+                                 f"{st_.n_restarts} restarts at clip crossings, {st_.nfev} rhs evaluations"}
     d.check("C vs stiff reference", bool(sdiff < STIFF_TOL),
-            f"max |diff| of the state = {sdiff:.3g} (tolerance {STIFF_TOL:g}; stiff accuracy <= {acc:.2g}), "
-            f"{time.perf_counter() - t:.1f} s")
+            f"max |diff| of the state = {sdiff:.3g} at {int(have.sum())} of {te.size} times on the output grid "
+            f"(tolerance {STIFF_TOL:g}; stiff accuracy <= {acc:.2g}), {time.perf_counter() - t:.1f} s")
 
-    t = d.step(5, N, f"rig loop heli_rig, {args.rig_time:g} s at the scenario's sample rate against the "
+    t = d.step(5, N, f"rig loop heli_rig, {rig_time:g} s at the scenario's sample rate against the "
                      "in-process sim backend")
     rate = float(run.vec.values["rig.sample_rate_hz"])
+    ts: float | None = None
     try:
         _binary("rig", "heli_rig")  # fail fast, before the limit analysis
-        ts, why = rig_ts(run, rate)
+        with progress.ticking("limit at the rig's rate"):
+            ts, why = rig_ts(run, rate)
         say(f"      {why}")
         t = time.perf_counter()
         rig_log = run.out / "rig.csv"
@@ -785,13 +1303,14 @@ def cmd_demo(args: argparse.Namespace) -> int:
         # (rig.max_overrun_streak, default 10) rightly treats as a fault. Allow 0.25 s here, and say so.
         budget = max(int(run.vec.values["rig.max_overrun_streak"]), int(round(0.25 * rate)))
         rc, out = run_c_rig(run, {"timing.ts": ts, "rig.backend": "sim", "rig.max_overrun_streak": budget},
-                            args.rig_time, rig_log)
+                            rig_time, rig_log)
         d.extras.update(rig=out or "(no output)", rig_note=f"Configuration: {why}. Backend `sim`, "
-                        f"{args.rig_time:g} s, overrun budget {budget} missed deadlines in a row (a development "
+                        f"{rig_time:g} s, overrun budget {budget} missed deadlines in a row (a development "
                         "machine, not the rig's real-time PC; the rig's default is "
                         f"{int(run.vec.values['rig.max_overrun_streak'])}), log `{run.rel(rig_log)}`. "
                         "heli_rig output:")
-        d.check("rig loop", rc == 0, f"heli_rig exited {rc} after {time.perf_counter() - t:.1f} s (t_s = {ts:.3f} s)")
+        d.check("rig loop", rc == 0, f"heli_rig exited {rc} after {time.perf_counter() - t:.1f} s (t_s = {ts:.3f} s)"
+                + (f": {refusal_reason(out)}" if rc != 0 else ""))
         if rig_log.exists():
             from heli_ptc.tools import report
             from heli_ptc.tools.reference import CsvError, read_log
@@ -813,13 +1332,14 @@ def cmd_demo(args: argparse.Namespace) -> int:
     t = time.perf_counter()
     say("      what the rig can carry: psi limits (heli_sim --limit) and rig-realistic runs (heli_sim --mode rig)")
     try:
-        lim_rows, lim_cached = psi_limit_table(run, run.out)
+        lim_rows, lim_cached = psi_limit_table(run, run.out, rates if args.quick else LIMIT_RATES_HZ)
         d.extras["psi_limits"] = lim_rows
         d.extras["psi_limits_note"] = ("C limit tool `heli_sim --limit` (harness/src/limit.c, the algorithm of "
-                                       "the algorithm of harness/src/limit.c), horizon max(sim.t_end, t_s + 5 s)"
-                                       + (", cached" if lim_cached else ""))
-        ts_rr = ts if "ts" in locals() else float(run.vec.values["timing.ts"])
-        rr = rig_realistic_runs(run, ts_rr)
+                                       "tests/sampling_oracle.py), horizon max(sim.t_end, t_s + 5 s)"
+                                       + (", cached" if lim_cached else "")
+                                       + (", --quick: the rig's rate only" if args.quick else ""))
+        ts_rr = ts if ts is not None else float(run.vec.values["timing.ts"])
+        rr = rig_realistic_runs(run, ts_rr, rates, fmt=fmt, full=args.full_resolution)
         d.extras["rig_realistic"] = rr
         d.extras["rig_realistic_ts"] = ts_rr
         vm = _v_max(run)
@@ -827,55 +1347,64 @@ def cmd_demo(args: argparse.Namespace) -> int:
         d.check("rig-realistic runs (heli_sim --mode rig)", ok,
                 "; ".join(f"{r['mode']}{'' if r['mode'] == 'continuous' else ' ' + format(r['rate_hz'], 'g') + ' Hz'}"
                           + (f": max error after t_p {r['e_theta_deg']:.3g} / {r['e_psi_deg']:.3g} deg"
-                             if r["rc"] == 0 else f": exit {r['rc']}") for r in rr)
+                             if r["rc"] == 0 else f": exit {r['rc']}: {refusal_reason(r['stderr'])}") for r in rr)
                 + f" (t_s = {ts_rr:.3f} s, {time.perf_counter() - t:.1f} s"
                 + (", limits cached)" if lim_cached else ")"))
     except (StepFailed, subprocess.TimeoutExpired, OSError) as e:
         d.check("rig-realistic runs (heli_sim --mode rig)", False, str(e))
 
-    t = time.perf_counter()
-    say("      the proof's inequality (5.39) measured along the paper trajectory (tools/lyapunov.py)")
-    try:
-        import tempfile
+    if args.quick:
+        d.skipped.append("Lyapunov study (5.39): skipped (--quick)")
+    else:
+        t = time.perf_counter()
+        say("      the proof's inequality (5.39) measured along the paper trajectory (tools/lyapunov.py)")
+        try:
+            import tempfile
 
-        from heli_ptc.tools import lyapunov
+            from heli_ptc.tools import lyapunov
 
-        with tempfile.TemporaryDirectory() as td:
-            md, nums = lyapunov.report(Path(td))
-        d.extras.setdefault("sections", []).append(md)
-        d.check("Lyapunov study (5.39) ran", True,
-                f"(5.39) holds on {100 * nums['holds_bound']:.1f} % of samples before t_s; |x1| decays like "
-                f"(t_p - t)^{nums['decay_exponent']:.2f} without a freeze ({time.perf_counter() - t:.1f} s)")
-    except Exception as e:  # noqa: BLE001 -- a study that fails is reported as a failed check, not a crash
-        d.check("Lyapunov study (5.39) ran", False, f"{type(e).__name__}: {e}")
+            with tempfile.TemporaryDirectory() as td, progress.ticking("Lyapunov study"):
+                md, nums_l = lyapunov.report(Path(td))
+            d.extras.setdefault("sections", []).append(md)
+            d.check("Lyapunov study (5.39) ran", True,
+                    f"(5.39) holds on {100 * nums_l['holds_bound']:.1f} % of samples before t_s; |x1| decays like "
+                    f"(t_p - t)^{nums_l['decay_exponent']:.2f} without a freeze ({time.perf_counter() - t:.1f} s)")
+        except Exception as e:  # noqa: BLE001 -- a study that fails is reported as a failed check, not a crash
+            d.check("Lyapunov study (5.39) ran", False, f"{type(e).__name__}: {e}")
 
-    return _finish(d, csv)
+    return _finish(d, traj, args)
 
 
-def _finish(d: Demo, csv: Path | None) -> int:
-    from heli_ptc.tools import report
+def _finish(d: Demo, traj: Path | None, args: argparse.Namespace) -> int:
+    from heli_ptc.tools import outputs, progress, report
 
     run = d.run
     path = None
     s: dict[str, float] = {}
-    if csv is not None and csv.exists():
+    if traj is not None and traj.exists():
         t = d.step(6, 6, "report")
-        from heli_ptc.tools.reference import read_csv
-
-        s = report.summary(read_csv(csv), run.vec)
-        ok = s["clip_fraction"] == 0.0 and s["all_finite"] == 1.0
-        d.check("voltages within the amplifier limits", ok,
-                f"peak |V_cmd_p| = {s['V_cmd_p_peak']:.2f} V (limit {s['V_max_p']:g}), |V_cmd_y| = "
-                f"{s['V_cmd_y_peak']:.2f} V (limit {s['V_max_y']:g}), clip active {100 * s['clip_fraction']:.2f} %")
-        d.extras["checks"] = d.checks
-        d.extras["title"] = f"Run report: {run.scenario.stem}"
-        path = report.write_report(csv, run.vec, run.out, d.extras)
-        say(f"      report written in {time.perf_counter() - t:.1f} s")
+        try:
+            rows = d.rows if d.rows is not None else outputs.read(traj)[0]
+            s = report.summary(rows, run.vec)
+            ok = s["clip_fraction"] == 0.0 and s["all_finite"] == 1.0
+            d.check("voltages within the amplifier limits", ok,
+                    f"peak |V_cmd_p| = {s['V_cmd_p_peak']:.2f} V (limit {s['V_max_p']:g}), |V_cmd_y| = "
+                    f"{s['V_cmd_y_peak']:.2f} V (limit {s['V_max_y']:g}), clip active {100 * s['clip_fraction']:.2f} %")
+            d.extras["checks"] = d.checks
+            d.extras["title"] = f"Run report: {run.scenario.stem}" + (" (--quick)" if d.quick else "")
+            if d.skipped:
+                d.extras.setdefault("sections", []).append(
+                    "## Skipped by --quick\n\n" + "\n".join(f"- {x}" for x in d.skipped) + "\n")
+            with progress.ticking("report"):
+                path = report.write_report(traj, run.vec, run.out, d.extras, rows=d.rows)
+            say(f"      report written in {time.perf_counter() - t:.1f} s")
+        except (outputs.TrajectoryError, ValueError) as e:
+            d.check("report written", False, str(e))
     total = time.perf_counter() - d.t0
     failed = [c for c in d.checks if not c[1]]
     say("")
     say("=" * 78)
-    say(f"demo summary ({total:.1f} s)")
+    say(f"demo summary ({total:.1f} s)" + (" --quick" if d.quick else ""))
     say(f"  scenario : {run.rel(run.scenario)}" + (f"  overrides: {' '.join(run.override_strs)}"
                                                   if run.overrides else ""))
     if s:
@@ -888,10 +1417,23 @@ def _finish(d: Demo, csv: Path | None) -> int:
             say(f"  {w}")
     for name, ok, detail in d.checks:
         say(f"  {'PASS' if ok else 'FAIL'}  {name}: {detail}")
+    for x in d.skipped:
+        say(f"  SKIP  {x}")
+    if failed:
+        say("  failed because:")
+        for name, _, detail in failed:
+            say(f"    - {name}: {detail}")
     if path is not None:
         say(f"  report   : {run.rel(path)}")
     say(f"  result   : {'FAIL (' + str(len(failed)) + ' check(s) failed)' if failed else 'PASS'}")
     say("=" * 78)
+    if getattr(args, "json", False):
+        emit_json({"result": "FAIL" if failed else "PASS", "quick": d.quick, "scenario": run.scenario,
+                   "overrides": run.override_strs, "report": path, "trajectory": traj, "wall_s": total,
+                   "checks": [{"name": n, "ok": ok, "detail": det} for n, ok, det in d.checks],
+                   "failed": [{"name": n, "reason": det} for n, _, det in failed], "skipped": d.skipped,
+                   "summary": s, "psi_limits": d.extras.get("psi_limits", []),
+                   "rig_realistic": d.extras.get("rig_realistic", [])})
     return 1 if failed else 0
 
 
@@ -931,46 +1473,120 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message}\n")
 
 
+#: Subcommands that print results and take ``--json``.
+JSON_COMMANDS = ("check", "sim", "report", "rig", "demo", "identify")
+
+
+def _add_output_args(p: argparse.ArgumentParser, cmd: str) -> None:
+    from heli_ptc.tools import outputs
+
+    g = p.add_argument_group("outputs")
+    if cmd in ("sim", "demo"):
+        g.add_argument("--format", choices=outputs.FORMATS, default=outputs.FORMATS[0],
+                       help="trajectory file format (default parquet: units and scenario/manifest hashes as "
+                       "metadata; csv: the CSV_COLUMNS header, %%.17g)")
+    g.add_argument("--max-output-mb", type=float, default=outputs.DEFAULT_MAX_OUTPUT_MB, metavar="MB",
+                   help="size guard: refuse (exit 2) a run estimated to write more than MB megabytes "
+                   f"(default {outputs.DEFAULT_MAX_OUTPUT_MB:g}; 'inf' disables)")
+
+
+def add_common_args(p: argparse.ArgumentParser, cmd: str) -> None:
+    """``--quiet``, ``--debug`` and (where results are printed) ``--json`` of a subcommand.
+
+    Parameters
+    ----------
+    p : argparse.ArgumentParser
+        The subcommand's parser.
+    cmd : str
+        Its name.
+    """
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress bars (they are off anyway when "
+                   "standard error is not a terminal)")
+    p.add_argument("--debug", action="store_true", help="show the Python traceback of a model error")
+    if cmd in JSON_COMMANDS:
+        p.add_argument("--json", action="store_true",
+                       help="print the results as one JSON document on standard output (progress lines go to "
+                       "standard error)")
+
+
+def add_subcommand(sub: Any, name: str, fn: Callable[[argparse.Namespace], int], hlp: str) -> argparse.ArgumentParser:
+    """Add one subcommand with the common flags and its exit codes in the ``--help`` epilog.
+
+    Parameters
+    ----------
+    sub : argparse._SubParsersAction
+        From ``add_subparsers``.
+    name : str
+        Subcommand.
+    fn : callable
+        ``fn(args) -> exit code``.
+    hlp : str
+        One-line help.
+
+    Returns
+    -------
+    argparse.ArgumentParser
+        The subcommand's parser (add its own arguments).
+    """
+    from heli_ptc.tools import exitcodes
+
+    p = sub.add_parser(name, help=hlp, description=hlp, epilog=exitcodes.epilog(name),
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.set_defaults(fn=fn)
+    add_common_args(p, name)
+    return p
+
+
 def make_parser() -> argparse.ArgumentParser:
     """The argument parser.
 
     Returns
     -------
     argparse.ArgumentParser
-        With one subparser per command.
+        With one subparser per command (:func:`add_subcommand` adds more).
     """
+    from heli_ptc.tools import outputs
+
     ap = _Parser(prog="python -m heli_ptc.tools.heli",
-                 description="The helicopter toolchain: codegen, C harness, simulation, references, report.")
+                 description="The helicopter toolchain: codegen, C harness, simulation, references, report.",
+                 epilog="exit codes: 0 ok, 1 a check or step failed, 2 usage or bad input, 130 interrupted; "
+                 "`heli rig` returns heli_rig's code. Each subcommand's --help lists its own.")
     sub = ap.add_subparsers(dest="cmd", required=True, parser_class=_Parser)
     cmds: dict[str, tuple[Callable[[argparse.Namespace], int], str]] = {
         "generate": (cmd_generate, "regenerate generated/ from models/"),
         "check": (cmd_check, "exit 1 when generated/ does not match models/"),
         "build": (cmd_build, "build the C harness (tools.harness.build)"),
-        "sim": (cmd_sim, "simulate a scenario in the C simulator heli_sim (CSV)"),
-        "report": (cmd_report, "write report.md and figures from a trajectory CSV"),
-        "rig": (cmd_rig, "run the rig loop heli_rig"),
+        "sim": (cmd_sim, "simulate a scenario in the C simulator heli_sim (trajectory: Parquet or CSV)"),
+        "report": (cmd_report, "write report.md and figures from a trajectory file (Parquet or CSV)"),
+        "rig": (cmd_rig, "run the rig loop heli_rig (its exit code is returned)"),
         "demo": (cmd_demo, "the main job: check/regenerate, build, simulate, compare, rig loop, report"),
         "bench": (cmd_bench, "benchmarks -> BENCHMARKS.md (python -m heli_ptc.tools.bench)"),
         "identify": (cmd_identify, "identify the plant's parameters from a rig log (tools/identify.py)"),
     }
     for name, (fn, hlp) in cmds.items():
-        p = sub.add_parser(name, help=hlp, description=hlp)
-        p.set_defaults(fn=fn)
+        p = add_subcommand(sub, name, fn, hlp)
         if name == "build":
             p.add_argument("--config", choices=("equiv", "rig", "all"), default="all")
         if name in ("sim", "report", "rig", "demo"):
             _add_scenario_args(p)
+        if name in ("sim", "rig", "demo"):
+            _add_output_args(p, name)
         if name == "sim":
-            p.add_argument("-o", "--output", help="CSV path (default: <out>/sim.csv)")
-            p.add_argument("--decimate", type=int, help="write every n-th step")
+            p.add_argument("-o", "--output", help="trajectory path, .parquet or .csv (default: <out>/sim.parquet, "
+                           "or sim.csv with --format csv)")
+            p.add_argument("--decimate", type=_decimate_arg, metavar="N|auto",
+                           help="write every N-th step (and the last); auto: what the report's figures draw "
+                           f"(about {outputs.FIGURE_ROWS} rows, a multiple of sim.decimate); default: sim.decimate")
             p.add_argument("--mode", choices=("continuous", "sampled"))
             p.add_argument("--reference", action="store_true",
                            help="use the Python CasADi reference instead of the C simulator (labelled as such)")
         if name == "report":
-            p.add_argument("--csv", help="trajectory CSV (default: <out>/sim.csv)")
+            p.add_argument("--trajectory", "--csv", dest="trajectory",
+                           help="trajectory file, .parquet or .csv (default: <out>/sim.parquet, sim.csv, "
+                           "reference.parquet or reference.csv, the first that exists)")
         if name == "rig":
             p.add_argument("--run-time", type=float, default=3.0, help="seconds (default 3)")
-            p.add_argument("--log", help="CSV log path")
+            p.add_argument("--log", help="CSV log path (heli_rig --log)")
             p.add_argument("--safe-ts", action="store_true",
                            help="hold psi at 80%% of what the sample rate carries (heli_sim --limit)")
         if name == "bench":
@@ -995,8 +1611,32 @@ def make_parser() -> argparse.ArgumentParser:
         if name == "demo":
             p.add_argument("--frozen", action="store_true",
                            help="stop (exit 1) instead of regenerating when generated/ is stale")
-            p.add_argument("--rig-time", type=float, default=3.0, help="seconds of rig loop (default 3)")
+            p.add_argument("--rig-time", type=float, default=None,
+                           help=f"seconds of rig loop (default 3; --quick: {QUICK_RIG_TIME:g})")
+            p.add_argument("--full-resolution", action="store_true",
+                           help="write every sim.decimate-th step of the simulation and every sample of the "
+                           "rig-realistic runs (default: the rows the figures draw; the checks use every row "
+                           "either way)")
+            p.add_argument("--quick", action="store_true",
+                           help=f"smoke test: horizon t_p + {QUICK_HORIZON_AFTER_TP:g} s, rig loop "
+                           f"{QUICK_RIG_TIME:g} s, psi limits and rig-realistic runs at the rig's sample rate only, "
+                           "no Lyapunov study (5.39); still writes report.md")
     return ap
+
+
+def _is_model_error(e: BaseException) -> bool:
+    """Whether an exception was raised in the model code under models/ (or is a model/scenario error)."""
+    import traceback
+
+    if type(e).__name__ in ("ModelError", "ScenarioError", "GenerateError"):
+        return True
+    for fr in traceback.extract_tb(e.__traceback__):
+        try:
+            if Path(fr.filename).resolve().relative_to(ROOT).as_posix().startswith("models/"):
+                return True
+        except ValueError:
+            continue
+    return False
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -1010,20 +1650,45 @@ def main(argv: Sequence[str] | None = None) -> int:
     Returns
     -------
     int
-        Exit code: 0 ok, 1 a check or step failed, 2 usage or bad input.
+        Exit code (:mod:`heli_ptc.tools.exitcodes`): 0 ok, 1 a check or step failed, 2 usage or bad input
+        (a model error under models/ included: one line), 130 interrupted; ``rig``: heli_rig's code.
     """
-    ap = make_parser()
-    args = ap.parse_args(list(argv) if argv is not None else None)
+    from heli_ptc.tools import exitcodes, progress
+
+    argv = list(argv) if argv is not None else sys.argv[1:]
+    cmd = next((a for a in argv if not a.startswith("-")), "?")
+    try:
+        ap = make_parser()
+        args = ap.parse_args(argv)
+    except SystemExit as e:  # --help (0) and usage errors (2)
+        return int(e.code or 0) if isinstance(e.code, int | None) else exitcodes.USAGE
+    except Exception as e:  # noqa: BLE001 -- a model error while building the parser is one line, too
+        if "--debug" in argv or not _is_model_error(e):
+            raise
+        from heli_ptc.codegen.__main__ import model_error_message
+
+        print(f"heli {cmd}: error: {model_error_message(e)} (--debug shows the traceback)", file=sys.stderr)
+        return exitcodes.USAGE
+    _STATE["json"] = bool(getattr(args, "json", False))
+    progress.set_quiet(args.quiet)
     try:
         return int(args.fn(args))
     except UsageError as e:
         print(f"heli {args.cmd}: error: {e}", file=sys.stderr)
-        return 2
+        return exitcodes.USAGE
     except StepFailed as e:
         print(f"heli {args.cmd}: FAILED: {e}", file=sys.stderr)
-        return 1
+        return exitcodes.FAILED
     except KeyboardInterrupt:
-        return 130
+        print(f"heli {args.cmd}: interrupted", file=sys.stderr)
+        return exitcodes.INTERRUPTED
+    except Exception as e:  # noqa: BLE001 -- model errors become one line; anything else is a bug: traceback
+        if args.debug or not _is_model_error(e):
+            raise
+        from heli_ptc.codegen.__main__ import model_error_message
+
+        print(f"heli {args.cmd}: error: {model_error_message(e)} (--debug shows the traceback)", file=sys.stderr)
+        return exitcodes.USAGE
 
 
 if __name__ == "__main__":

@@ -1,10 +1,13 @@
 """The run report: the chapter's Figures 5.3-5.9 redrawn, headline numbers, readings.
 
-:func:`write_report` turns one trajectory CSV (C simulator, rig log or Python
-reference; columns :data:`models.signals.CSV_COLUMNS`) into
+:func:`write_report` turns one trajectory file (Parquet or CSV, read by
+:func:`heli_ptc.tools.outputs.read`: C simulator, rig log or Python reference;
+columns :data:`models.signals.CSV_COLUMNS`) into
 ``<out_dir>/report.md`` with PNG figures beside it. Every number of the
-headline table is computed by :func:`summary` from the CSV rows alone, so a
-test can recompute and compare them.
+headline table is computed by :func:`summary` from the trajectory's rows alone,
+so a test can recompute and compare them. The figures draw at most
+:data:`heli_ptc.tools.outputs.FIGURE_ROWS` rows (the default decimation of the
+command line writes about that many).
 
 Definitions used in the table (stated in the report too):
 
@@ -204,8 +207,11 @@ def _fmt(x: float, unit: str = "", digits: int = 4) -> str:
     return f"{x:.{digits}g}" + (f" {unit}" if unit else "")
 
 
-def _figures(rows: np.ndarray, vec: Vectors, out_dir: Path, max_points: int = 6000) -> list[tuple[str, str]]:
+def _figures(rows: np.ndarray, vec: Vectors, out_dir: Path, max_points: int | None = None) -> list[tuple[str, str]]:
     import matplotlib
+    from heli_ptc.tools.outputs import FIGURE_ROWS
+
+    max_points = FIGURE_ROWS if max_points is None else max_points
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -316,13 +322,13 @@ def _figures(rows: np.ndarray, vec: Vectors, out_dir: Path, max_points: int = 60
 
 
 def write_report(csv_path: str | Path, vec: Vectors, out_dir: str | Path,
-                 extras: dict[str, Any] | None = None) -> Path:
+                 extras: dict[str, Any] | None = None, rows: np.ndarray | None = None) -> Path:
     """Write ``report.md`` and its figures for one run.
 
     Parameters
     ----------
     csv_path : str or Path
-        Trajectory CSV (CSV_COLUMNS layout).
+        Trajectory file, ``.parquet`` or ``.csv`` (CSV_COLUMNS first; extra columns are ignored).
     vec : Vectors
         The scenario the run used (after overrides).
     out_dir : str or Path
@@ -338,19 +344,25 @@ def write_report(csv_path: str | Path, vec: Vectors, out_dir: str | Path,
         ``psi_limits`` (list of ``heli_sim --limit`` dicts), ``psi_limits_note`` (str),
         ``rig_realistic`` (list of dicts of :func:`tools.heli.rig_realistic_runs`),
         ``rig_realistic_ts`` (float),
-        ``checks`` (list of (name, passed, detail)).
+        ``checks`` (list of (name, passed, detail)), ``summary_rows_note`` (str, which rows
+        ``rows`` are).
+    rows : ndarray, shape (N, len(CSV_COLUMNS)), optional
+        The rows of the headline numbers and figures when the file holds fewer (the command line streams
+        every ``sim.decimate``-th step from heli_sim and keeps the figures' resolution in the file);
+        default: the file's rows.
 
     Returns
     -------
     Path
         The ``report.md`` written.
     """
-    from heli_ptc.tools.reference import read_csv
+    from heli_ptc.tools.outputs import read
 
     extras = dict(extras or {})
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    rows = read_csv(csv_path)
+    file_rows, _extra, meta = read(csv_path)
+    rows = file_rows if rows is None else np.asarray(rows, dtype=float)
     if rows.shape[0] < 2:
         raise ValueError(f"{csv_path}: fewer than two rows")
     s = summary(rows, vec)
@@ -364,7 +376,12 @@ def write_report(csv_path: str | Path, vec: Vectors, out_dir: str | Path,
     if extras.get("overrides"):
         L.append("- overrides: " + ", ".join(f"`{o}`" for o in extras["overrides"]))
     L.append(f"- trajectory: `{Path(csv_path).name}` ({rows.shape[0]} rows, t = {rows[0, 0]:g} .. "
-             f"{rows[-1, 0]:g} s), produced by {extras.get('source', 'unknown')}")
+             f"{rows[-1, 0]:g} s), produced by {extras.get('source', 'unknown')}"
+             + (f" ({file_rows.shape[0]} rows in the file, every {meta['decimate']}-th step)"
+                if meta.get("decimate") else "")
+             + (f"; scenario sha256 `{meta['scenario_sha256'][:12]}`" if meta.get("scenario_sha256") else "")
+             + (f", generated/ input hash `{meta['manifest_input_hash'][:12]}`"
+                if meta.get("manifest_input_hash") else ""))
     L.append(f"- parameter set `{vec.values.get('plant.parameter_set')}`, input path "
              f"`{vec.values.get('input_path')}`, psi `{vec.values.get('timing.psi_kind')}`, "
              f"t_p = {s['tp']:g} s, t_s = {_pc(vec, 'ts'):g} s, dt = {vec.dt:g} s, "
@@ -385,7 +402,9 @@ def write_report(csv_path: str | Path, vec: Vectors, out_dir: str | Path,
         L.append("")
 
     L += ["## Headline numbers", "",
-          "Computed from the CSV rows alone (`tools.report.summary`). \"At t_p\" is the first row with "
+          "Computed from the trajectory rows alone (`tools.report.summary`"
+          + (f"; rows: {extras['summary_rows_note']}" if extras.get("summary_rows_note") else "")
+          + "). \"At t_p\" is the first row with "
           "t >= t_p; \"after t_p\" all rows with t >= t_p. *Clip active*: |V_cmd_p| > V_max_p or "
           "|V_cmd_y| > V_max_y. *Constraint saturated*: |hu_p|/q_p, |hu_y|/q_y, |h1|/q1 or |h2|/q2 "
           f"above {SAT_LEVEL}. Fractions of time are fractions of (equally spaced) rows.", "",
