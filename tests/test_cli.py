@@ -1,10 +1,12 @@
-"""The command line: --help, exit codes, the frozen drift stop, and the whole demo."""
+"""The command line: --help, bad input, paths relative to the cwd, and the whole demo (its out/ under 30 MB).
+
+The frozen drift stop and every exit code of every subcommand: tests/test_cli_exit_codes.py.
+"""
 
 from __future__ import annotations
 
 import os
 import re
-import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -38,6 +40,7 @@ def test_every_subcommand_has_help(cmd, tmp_path):
     (("sim", "--ts", "12"), "timing.ts"),                       # ts >= tp
     (("sim", "--params", "bogus"), "invalid choice"),
     (("report", "--csv", "missing.csv"), "no such file"),
+    (("report", "--trajectory", "missing.parquet"), "no such file"),
     (("bench", "--bogus"), "unrecognized arguments"),
 ])
 def test_bad_input_exits_2(args, message, tmp_path):
@@ -53,38 +56,10 @@ def test_scenario_path_relative_to_cwd(tmp_path):
     r = heli("sim", "s.json", "--reference", "--t-end", "0.01", "--out", "o", cwd=tmp_path)
     assert r.returncode == 0, r.stderr
     assert "Python reference" in r.stdout          # labelled: not the C simulator
-    assert (out / "reference.csv").exists()
+    assert (out / "reference.parquet").exists()
     r = heli("report", "s.json", "--t-end", "0.01", "--out", "o", cwd=tmp_path)
     assert r.returncode == 0, r.stderr
     assert (out / "report.md").exists()
-
-
-def test_demo_frozen_stops_on_drift_before_simulating(tmp_path):
-    copy = tmp_path / "repo"
-    copy.mkdir()
-    for d in ("heli_ptc", "models", "codegen", "tools", "scenarios", "generated", "harness"):
-        shutil.copytree(ROOT / d, copy / d, ignore=shutil.ignore_patterns("__pycache__"))
-    shutil.copy(ROOT / "pyproject.toml", copy / "pyproject.toml")
-    params = copy / "models" / "params.py"
-    text = params.read_text()
-    new, n = re.subn(r"Param\(0\.800,", "Param(0.801,", text, count=1)
-    if n == 0:  # fall back to any B_p literal
-        new, n = re.subn(r"0\.8\b", "0.81", text, count=1)
-    assert n == 1, "could not find a coefficient to edit in models/params.py"
-    params.write_text(new)
-    r = heli("demo", "--frozen", cwd=copy, root=copy)
-    assert r.returncode == 1, (r.stdout, r.stderr)
-    assert "generated/ does NOT match models/" in r.stderr
-    assert "models/params.py" in r.stderr                # the copy's sources were checked
-    assert "make generate" in r.stderr                    # the command to fix it
-    assert "stopped before building or simulating" in r.stdout
-    assert "[2/6]" not in r.stdout
-    assert not (copy / "out").exists() and not (copy / "build").exists()
-    assert not list(copy.rglob("*.csv"))
-    # and nothing was regenerated
-    for f in (ROOT / "generated").iterdir():
-        if f.is_file():
-            assert (copy / "generated" / f.name).read_bytes() == f.read_bytes()
 
 
 @pytest.mark.slow
@@ -96,7 +71,9 @@ def test_whole_demo(tmp_path):
     assert "demo summary" in r.stdout
     assert re.search(r"PASS\s+C == CasADi \(bit-identical\).*max \|diff\| = 0\b", r.stdout)
     assert re.search(r"PASS\s+C vs stiff reference", r.stdout)
-    assert (out / "sim.csv").exists() and (out / "report.md").exists()
+    assert (out / "sim.parquet").exists() and (out / "report.md").exists()
+    size = sum(f.stat().st_size for f in out.iterdir())
+    assert size < 30e6, f"the demo's out/ holds {size / 1e6:.1f} MB"
     text = (out / "report.md").read_text(encoding="utf-8")
     assert "Figure 5.9: Required control inputs" in text and "## Rig loop timing" in text
     assert "WARNING" not in text

@@ -109,14 +109,17 @@ def test_size_estimate_is_an_upper_bound(tmp_path):
 @pytest.fixture(scope="module")
 def small_sim(tmp_path_factory):
     out = tmp_path_factory.mktemp("sim")
-    r = run_heli("sim", str(PAPER), "--t-end", "0.05", "--out", str(out), "--json")
-    return out, r
+    with pytest.MonkeyPatch.context() as mp:
+        cap: list[str] = []
+        mp.setattr(heli, "emit_json", lambda doc: cap.append(json.dumps(heli._jsonable(doc))))
+        rc = heli.main(["sim", str(PAPER), "--t-end", "0.05", "--out", str(out), "--json"])
+    return out, rc, cap
 
 
 def test_sim_0_json_and_parquet_metadata(small_sim):
-    out, r = small_sim
-    assert r.returncode == 0, r.stderr
-    doc = json.loads(r.stdout)                        # stdout is only the JSON document
+    out, rc, cap = small_sim
+    assert rc == 0
+    doc = json.loads(cap[0])
     assert doc["format"] == "parquet" and doc["rows"] == 51 and doc["decimate"] == 10
     rows, _, meta = outputs.read(out / "sim.parquet")
     assert rows.shape == (51, len(outputs.signals.CSV_COLUMNS))
@@ -125,11 +128,18 @@ def test_sim_0_json_and_parquet_metadata(small_sim):
     assert meta["scenario_sha256"] == outputs.sha256_of(out / "scenario.json")
     man = json.loads((ROOT / "generated" / "manifest.json").read_text())
     assert meta["manifest_input_hash"] == man["input_hash"]
-    assert "will write about" in r.stdout + r.stderr
+
+
+def test_json_stdout_is_only_the_document(capsys, tmp_path):
+    assert heli.main(["sim", str(PAPER), "--reference", "--t-end", "0.002", "--json", "--out", str(tmp_path)]) == 0
+    cap = capsys.readouterr()
+    doc = json.loads(cap.out)                         # nothing else on standard output
+    assert doc["source"] == "reference" and doc["rows"] == 3
+    assert "will write about" in cap.err and "Python reference" in cap.err
 
 
 def test_sim_csv_equals_parquet(small_sim, tmp_path):
-    out, _ = small_sim
+    out, _, _ = small_sim
     assert heli.main(["sim", str(PAPER), "--t-end", "0.05", "--format", "csv", "--out", str(tmp_path)]) == 0
     import numpy as np
 
@@ -139,7 +149,7 @@ def test_sim_csv_equals_parquet(small_sim, tmp_path):
 
 
 def test_report_0_and_2(small_sim, capsys):
-    out, _ = small_sim
+    out, _, _ = small_sim
     assert heli.main(["report", str(PAPER), "--t-end", "0.05", "--out", str(out), "--json"]) == 0
     doc = json.loads(capsys.readouterr().out)
     assert Path(doc["report"]).name == "report.md" and doc["trajectory"].endswith("sim.parquet")
@@ -240,29 +250,47 @@ def test_usage_2(args, capsys):
 
 # --------------------------------------------------------------------- rig --
 
-def test_rig_returns_heli_rigs_codes(tmp_path):
+def test_rig_returns_heli_rigs_codes(tmp_path, capsys):
     """0 a run, 1 a fault (a pitch limit the start violates), 2 the gain check refusing (reason printed)."""
-    ok = run_heli("rig", str(PAPER), "--ts", "0.7", "--run-time", "0.3", "--json", "--out", str(tmp_path))
-    assert ok.returncode == 0, ok.stderr
-    assert json.loads(ok.stdout)["exit_code"] == 0
-    fault = run_heli("rig", str(PAPER), "--ts", "0.7", "--run-time", "0.3", "--set", "rig.theta_limit_deg=5",
-                     "--out", str(tmp_path))
-    assert fault.returncode == 1, fault.stdout + fault.stderr
-    refused = run_heli("rig", str(PAPER), "--run-time", "0.3", "--out", str(tmp_path))  # t_s = 9.9 s
-    assert refused.returncode == 2, refused.stdout + refused.stderr
-    assert re.search(r"heli rig: heli_rig exited 2: heli_rig: refusing: ", refused.stderr), refused.stderr
+    base = ["rig", str(PAPER), "--run-time", "0.3", "--out", str(tmp_path)]
+    assert heli.main(base + ["--ts", "0.7", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["exit_code"] == 0
+    assert heli.main(base + ["--ts", "0.7", "--set", "rig.theta_limit_deg=5"]) == 1
+    capsys.readouterr()
+    assert heli.main(base) == 2                       # t_s = 9.9 s: beyond what 1 kHz carries
+    assert re.search(r"heli rig: heli_rig exited 2: heli_rig: refusing: ", capsys.readouterr().err)
 
 
+def _heli_rig_pids(pgid: int) -> list[int]:
+    pids = []
+    for d in Path("/proc").iterdir():
+        if d.name.isdigit():
+            try:
+                stat = (d / "stat").read_text()
+            except OSError:
+                continue
+            fields = stat.rsplit(")", 1)[1].split()
+            if "(heli_rig)" in stat and int(fields[2]) == pgid:
+                pids.append(int(d.name))
+    return pids
+
+
+@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs /proc")
 def test_rig_signal_128_plus_n(tmp_path):
+    """Ctrl-C reaches heli_rig too: heli rig waits for its safe stop and returns its 128 + SIGINT."""
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     p = subprocess.Popen([sys.executable, "-m", "heli_ptc.tools.heli", "rig", str(PAPER), "--ts", "0.7",
                           "--run-time", "30", "--out", str(tmp_path)], cwd=ROOT, env=env, stdout=subprocess.PIPE,
                          stderr=subprocess.PIPE, text=True, start_new_session=True)
-    time.sleep(4.0)                                   # Python start, config, gain check: then the loop runs
+    t0 = time.perf_counter()
+    while not _heli_rig_pids(p.pid) and time.perf_counter() - t0 < 60 and p.poll() is None:
+        time.sleep(0.1)
+    assert _heli_rig_pids(p.pid), "heli_rig did not start"
+    time.sleep(1.0)                                   # past its start-up checks: the loop runs
     os.killpg(p.pid, signal.SIGINT)                   # Ctrl-C: the whole process group
     out, err = p.communicate(timeout=60)
     assert p.returncode == 128 + signal.SIGINT, out + err
-    assert "safe stop" in out + err
+    assert "heli_rig stopped (its safe stop ran before it exited)" in out, out + err
 
 
 # -------------------------------------------------------------- demo --quick --
