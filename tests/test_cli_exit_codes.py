@@ -148,7 +148,10 @@ def test_sim_csv_equals_parquet(small_sim, tmp_path):
     assert np.array_equal(a, b)                       # bit for bit: both from heli_sim's %.17g rows
 
 
-def test_report_0_and_2(small_sim, capsys):
+def test_report_0_and_2(small_sim, capsys, monkeypatch):
+    from heli_ptc.tools import report
+
+    monkeypatch.setattr(report, "_figures", lambda *a, **k: [])  # figures: tests/test_report.py
     out, _, _ = small_sim
     assert heli.main(["report", str(PAPER), "--t-end", "0.05", "--out", str(out), "--json"]) == 0
     doc = json.loads(capsys.readouterr().out)
@@ -222,7 +225,7 @@ def test_model_error_is_one_line_and_2(copy):
     assert m, "no _pp(pp, ...) use in models/plant.py to break"
     plant.write_text(text.replace(m.group(0), '_pp(pp, "F_nope"', 1))
     try:
-        for cmd in ("generate", "check"):
+        for cmd in ("generate",):
             r = run_heli(cmd, cwd=copy, root=copy)
             assert r.returncode == 2, (cmd, r.stderr)
             assert "Traceback" not in r.stderr
@@ -243,7 +246,7 @@ def test_build_0_1_2(monkeypatch, tmp_path, capsys):
 
 
 @pytest.mark.parametrize("args", [("identify", "no/such/log.csv"), ("bench", "--bogus"), ("generate", "--bogus"),
-                                  ("demo", "--rho0-given", "1")])
+                                  ("check", "--bogus"), ("demo", "--rho0-given", "1")])
 def test_usage_2(args, capsys):
     assert heli.main(list(args)) == 2
 

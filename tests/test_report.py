@@ -100,3 +100,21 @@ def test_saturation_definition(paper):
     s = report.summary(rows, vec)
     assert s["sat_fraction"] == 0.25
     assert math.isnan(s["x1_at_tp"])  # no row at or after t_p
+
+
+def test_report_reads_parquet_and_uses_the_rows_given(paper_report, tmp_path, monkeypatch):
+    """A Parquet trajectory gives the same report numbers as its CSV; ``rows=`` overrides the file's rows."""
+    from heli_ptc.tools import outputs
+
+    monkeypatch.setattr(report, "_figures", lambda *a, **k: [])  # the figures: test_report_has_every_figure...
+    vec, csv, _ = paper_report
+    rows = R.read_csv(csv)
+    pq = outputs.write(tmp_path / "traj.parquet", rows[::5], meta={"decimate": 100})
+    md = report.write_report(pq, vec, tmp_path / "p", {"summary_rows_note": "all the CSV rows"}, rows=rows)
+    text = md.read_text(encoding="utf-8")
+    s = report.summary(rows, vec)
+    assert f"{s['V_cmd_p_peak']:.4g} V (limit 24)" in text
+    assert f"({rows[::5].shape[0]} rows in the file, every 100-th step)" in text
+    assert "rows: all the CSV rows" in text
+    s5 = report.summary(outputs.read(pq)[0], vec)
+    assert s5["V_cmd_p_peak"] == np.abs(rows[::5, R.COL["V_cmd_p"]]).max()

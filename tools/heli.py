@@ -725,7 +725,7 @@ def cmd_report(args: argparse.Namespace) -> int:
     return 0
 
 
-def c_limit(run: Run, rate_hz: float, sensing: str) -> dict[str, Any]:
+def c_limit(run: Run, rate_hz: float, sensing: str, scen: Path | None = None) -> dict[str, Any]:
     """What a sample rate carries, from the C limit tool ``heli_sim --limit``.
 
     The same code (harness/src/limit.c, the algorithm of
@@ -739,6 +739,9 @@ def c_limit(run: Run, rate_hz: float, sensing: str) -> dict[str, Any]:
         Sample rate (Hz).
     sensing : {"ideal", "filter"}
         Sensing model.
+    scen : Path, optional
+        The scenario file for heli_sim (default: written now; pass one when calling from several threads, so
+        that no thread rewrites a file another heli_sim is reading).
 
     Returns
     -------
@@ -747,7 +750,7 @@ def c_limit(run: Run, rate_hz: float, sensing: str) -> dict[str, Any]:
         ``ts_unstable``, ``lyapunov_at``, ``runs``, ``cpu_s``).
     """
     exe = _binary("equiv", "heli_sim")
-    scen = run.scenario_for_c(name="limit_scenario.json")
+    scen = scen if scen is not None else run.scenario_for_c(name="limit_scenario.json")
     p = subprocess.run([str(exe), str(scen), "--limit", "--rate", f"{rate_hz:g}", "--sensing", sensing],
                        capture_output=True, text=True, timeout=600)
     if p.returncode != 0:
@@ -852,7 +855,7 @@ def psi_limit_table(run: Run, cache_dir: Path | None = None,
 
     jobs = [(sens, r) for sens in ("ideal", "filter") for r in rates]
     with ThreadPoolExecutor(max_workers=2) as ex, progress.bar(len(jobs), "psi limits", "runs") as b:
-        futs = [ex.submit(c_limit, run, r, sens) for sens, r in jobs]
+        futs = [ex.submit(c_limit, run, r, sens, scen) for sens, r in jobs]
         for f in futs:
             f.add_done_callback(lambda _f: b.update(1))
         rows = [f.result() for f in futs]
