@@ -104,6 +104,26 @@ def test_size_estimate_is_an_upper_bound(tmp_path):
         assert est.nbytes >= p.stat().st_size, (fmt, est.nbytes, p.stat().st_size)
 
 
+def test_stream_keeps_every_nth_row_and_the_last_as_float64(tmp_path):
+    """Streaming a CSV: every n-th row and the last; a column of zeros in the first block stays float64."""
+    import io
+
+    import numpy as np
+
+    n = 100_001
+    t = np.arange(n) * 1e-3
+    lines = [f"{x:.17g},0\n" for x in t[:-1]] + [f"{t[-1]:.17g},0.5\n"]
+    src = io.BufferedReader(io.BytesIO(("t,a\n" + "".join(lines)).encode()))
+    st = outputs.stream_csv(src, tmp_path / "s.parquet", {"decimate": 7}, keep_every=7, keep_rows=True)
+    assert st.rows.shape == (n, 2) and st.written == len(range(0, n, 7)) + 1
+    import pyarrow.parquet as pq
+
+    tab = pq.read_table(tmp_path / "s.parquet")
+    assert [str(f.type) for f in tab.schema] == ["double", "double"]
+    got = tab.column("t").to_numpy()
+    assert np.array_equal(got[:-1], t[::7]) and got[-1] == t[-1] and tab.column("a").to_numpy()[-1] == 0.5
+
+
 # --------------------------------------------------------- sim, report, json --
 
 @pytest.fixture(scope="module")

@@ -641,7 +641,7 @@ def _decimate_arg(text: str) -> int | str:
 
 def cmd_sim(args: argparse.Namespace) -> int:
     """Simulate a scenario in the C simulator (or, labelled, the CasADi reference); write the trajectory."""
-    from heli_ptc.tools import outputs
+    from heli_ptc.tools import outputs, progress
 
     scenario = resolve_input(args.scenario)
     overrides = overrides_from(args)
@@ -672,7 +672,8 @@ def cmd_sim(args: argparse.Namespace) -> int:
 
         say("sim: Python reference (CasADi RK4 iterated in CasADi), not the C simulator")
         scen = run.scenario_for_c()
-        rows = R.reference_rows(run.vec, dec)
+        with progress.ticking("CasADi reference"):
+            rows = R.reference_rows(run.vec, dec)
         outputs.write(path, rows, meta={"scenario_sha256": outputs.sha256_of(scen), "decimate": dec,
                                         "source": "Python reference (CasADi RK4 iterated in CasADi)",
                                         "dt": run.vec.dt, "mode": "continuous"}, fmt=fmt)

@@ -418,15 +418,18 @@ def stream_csv(src: IO[bytes], path: Path, meta: dict[str, Any], fmt: str = "par
     import pyarrow as pa
     import pyarrow.csv as pcsv
 
-    try:
-        reader = pcsv.open_csv(src, read_options=pcsv.ReadOptions(block_size=BLOCK_BYTES),
-                               convert_options=pcsv.ConvertOptions(null_values=[], strings_can_be_null=False))
-    except (pa.ArrowInvalid, OSError) as e:
+    header = src.readline().decode("ascii", errors="replace").strip()
+    if not header:
+        raise TrajectoryError(f"{path}: the simulator wrote no CSV header")
+    cols = header.split(",")
+    try:  # every column float64 (never inferred from the first block: a column of zeros would become int64)
+        reader = pcsv.open_csv(src, read_options=pcsv.ReadOptions(block_size=BLOCK_BYTES, column_names=cols),
+                               convert_options=pcsv.ConvertOptions(null_values=[], strings_can_be_null=False,
+                                                                   column_types={c: pa.float64() for c in cols}))
+    except pa.ArrowInvalid as e:
+        if "Empty CSV file" in str(e):
+            raise TrajectoryError(f"{path}: the simulator wrote no rows") from None
         raise TrajectoryError(f"{path}: the simulator wrote no readable CSV ({e})") from None
-    cols = list(reader.schema.names)
-    for f in reader.schema:
-        if not pa.types.is_floating(f.type) and not pa.types.is_integer(f.type):
-            raise TrajectoryError(f"{path}: column {f.name} of the stream is not numeric ({f.type})")
     path.parent.mkdir(parents=True, exist_ok=True)
     keep_every = max(1, int(keep_every))
     kept: list[np.ndarray] = []
