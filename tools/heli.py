@@ -647,6 +647,11 @@ def cmd_sim(args: argparse.Namespace) -> int:
     overrides = overrides_from(args)
     nums = sim_numbers(scenario, overrides)
     fmt = args.format
+    if args.output:  # the file's suffix decides its format
+        try:
+            fmt = outputs.format_of(Path(args.output))
+        except outputs.TrajectoryError as e:
+            raise UsageError(str(e)) from None
     out_dir = _out_arg(args)
     stem = "reference" if args.reference else "sim"
     mode = "continuous" if args.reference else args.mode
@@ -657,11 +662,6 @@ def cmd_sim(args: argparse.Namespace) -> int:
     run = Run(scenario, overrides, out_dir)
     dec = plan[1] if plan is not None else int(run.vec.values["sim.decimate"])
     path = Path(args.output).resolve() if args.output else run.out / f"{stem}{outputs.SUFFIX[fmt]}"
-    if args.output:
-        try:
-            fmt = outputs.format_of(path)
-        except outputs.TrajectoryError as e:
-            raise UsageError(str(e)) from None
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
     except OSError as e:
@@ -674,9 +674,12 @@ def cmd_sim(args: argparse.Namespace) -> int:
         scen = run.scenario_for_c()
         with progress.ticking("CasADi reference"):
             rows = R.reference_rows(run.vec, dec)
-        outputs.write(path, rows, meta={"scenario_sha256": outputs.sha256_of(scen), "decimate": dec,
-                                        "source": "Python reference (CasADi RK4 iterated in CasADi)",
-                                        "dt": run.vec.dt, "mode": "continuous"}, fmt=fmt)
+        try:
+            outputs.write(path, rows, meta={"scenario_sha256": outputs.sha256_of(scen), "decimate": dec,
+                                            "source": "Python reference (CasADi RK4 iterated in CasADi)",
+                                            "dt": run.vec.dt, "mode": "continuous"}, fmt=fmt)
+        except OSError as e:
+            raise StepFailed(f"{path}: cannot write: {e.strerror or e}") from None
         n_rows = rows.shape[0]
     else:
         st, _ = run_c_sim(run, path, dec, args.mode, fmt)
