@@ -1,0 +1,129 @@
+# The processor-in-the-loop program heli_pil (src/heli_pil.c) for the Cortex-M4F
+# target (QEMU mps2-an386) and for the host, from generated/ alone:
+#
+#   cmake -S harness/embedded -B build/embedded-m4f \
+#         -DCMAKE_TOOLCHAIN_FILE=harness/cmake/arm-none-eabi-cortex-m4f.cmake
+#   cmake -S harness/embedded -B build/embedded-host      # the same C, host compiler
+#   cmake --build build/embedded-m4f
+#
+# Target: -nostartfiles, our start-up and linker script (target/), no libgloss
+# (no _sbrk: nothing can allocate; the heap probe target checks that malloc
+# fails the link), newlib's libc and libm, -ffunction-sections with
+# --gc-sections (only the law's functions of generated/ are kept), a map file
+# (heli_pil.map), -fstack-usage (.su files) and -fcallgraph-info=su (.ci).
+# Both builds: -O2 -ffp-contract=off (no fused multiply-adds: the same
+# operations on both sides, so results differ only where libm does).
+# See docs/embedded.md.
+cmake_minimum_required(VERSION 3.19)
+project(heli_embedded C)
+
+set(CMAKE_C_STANDARD 99)
+set(CMAKE_C_STANDARD_REQUIRED ON)
+set(CMAKE_C_EXTENSIONS OFF)
+foreach(cfg "" _RELEASE _DEBUG _RELWITHDEBINFO _MINSIZEREL)
+  set(CMAKE_C_FLAGS${cfg} "${CMAKE_C_FLAGS_INIT}")
+endforeach()
+
+set(HELI_GENERATED_DIR "${CMAKE_CURRENT_SOURCE_DIR}/../../generated" CACHE PATH
+    "directory of the generated C (python -m heli_ptc.codegen generate)")
+get_filename_component(HELI_GENERATED_DIR "${HELI_GENERATED_DIR}" ABSOLUTE)
+set(HELI_PIL_REAL "double" CACHE STRING "the real type of the generated boundary (double or float)")
+set_property(CACHE HELI_PIL_REAL PROPERTY STRINGS double float)
+if(NOT HELI_PIL_REAL MATCHES "^(double|float)$")
+  message(FATAL_ERROR "HELI_PIL_REAL must be double or float, got '${HELI_PIL_REAL}'")
+endif()
+if(NOT EXISTS "${HELI_GENERATED_DIR}/heli_api.h")
+  message(FATAL_ERROR "${HELI_GENERATED_DIR}/heli_api.h is missing; run make generate")
+endif()
+
+set(HELI_OPT_FLAGS -O2 -ffp-contract=off)
+set(HELI_STRICT_FLAGS -Wall -Wextra -Werror -pedantic)
+if(HELI_PIL_REAL STREQUAL "float")
+  list(APPEND HELI_STRICT_FLAGS -Wdouble-promotion -Wfloat-conversion)
+endif()
+
+# The law: the generated files of heli_reference and heli_ctrl_step (their "file" in
+# manifest.json's exports) and the typed wrappers heli_api.c. heli_api.c's other
+# references (the layout check, the other exports) are discarded by --gc-sections.
+set(HELI_LAW_EXPORTS heli_reference heli_ctrl_step)
+file(READ "${HELI_GENERATED_DIR}/manifest.json" _manifest)
+string(JSON _nexp LENGTH "${_manifest}" exports)
+math(EXPR _last "${_nexp} - 1")
+set(HELI_LAW_SOURCES "${HELI_GENERATED_DIR}/heli_api.c")
+foreach(i RANGE ${_last})
+  string(JSON _name GET "${_manifest}" exports ${i} name)
+  string(JSON _file GET "${_manifest}" exports ${i} file)
+  if(_name IN_LIST HELI_LAW_EXPORTS)
+    list(APPEND HELI_LAW_SOURCES "${HELI_GENERATED_DIR}/${_file}")
+  endif()
+endforeach()
+list(REMOVE_DUPLICATES HELI_LAW_SOURCES)
+set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS "${HELI_GENERATED_DIR}/manifest.json")
+
+set(HELI_SECTIONS -ffunction-sections -fdata-sections)
+set(HELI_PIL_HOOK "${CMAKE_CURRENT_SOURCE_DIR}/src/pil_libm_hook.h")
+
+# heli_law_lib(<lib> [HOOK]): the law's sources as a static library; HOOK: with the
+# libm test hook force-included (src/pil_libm_hook.h; PIL test builds only).
+function(heli_law_lib lib)
+  add_library(${lib} STATIC ${HELI_LAW_SOURCES})
+  target_include_directories(${lib} PUBLIC "${HELI_GENERATED_DIR}")
+  target_compile_options(${lib} PRIVATE ${HELI_OPT_FLAGS} ${HELI_STRICT_FLAGS} -Wno-unused-parameter
+                         ${HELI_SECTIONS} ${HELI_TARGET_COMPILE})
+  if("HOOK" IN_LIST ARGN)
+    target_compile_options(${lib} PRIVATE -include "${HELI_PIL_HOOK}")
+  endif()
+endfunction()
+
+# heli_pil_program(<exe> <law lib> <port source> [TRACE|REPLAY])
+function(heli_pil_program exe lawlib port)
+  add_executable(${exe} src/heli_pil.c ${port})
+  target_include_directories(${exe} PRIVATE "${CMAKE_CURRENT_SOURCE_DIR}/src")
+  target_compile_options(${exe} PRIVATE ${HELI_OPT_FLAGS} ${HELI_STRICT_FLAGS} ${HELI_SECTIONS}
+                         ${HELI_TARGET_COMPILE})
+  target_compile_definitions(${exe} PRIVATE HELI_PIL_REAL=${HELI_PIL_REAL})
+  if("TRACE" IN_LIST ARGN OR "REPLAY" IN_LIST ARGN)
+    target_sources(${exe} PRIVATE src/pil_libm.c)
+    target_compile_definitions(${exe} PRIVATE $<IF:$<IN_LIST:TRACE,${ARGN}>,HELI_PIL_LIBM_TRACE,HELI_PIL_LIBM_REPLAY>)
+  endif()
+  target_link_libraries(${exe} PRIVATE ${lawlib})
+  target_link_options(${exe} PRIVATE -Wl,--gc-sections)
+endfunction()
+
+if(CMAKE_CROSSCOMPILING)
+  set(HELI_TARGET_DIR "${CMAKE_CURRENT_SOURCE_DIR}/target")
+  set(HELI_LINKER_SCRIPT "${HELI_TARGET_DIR}/mps2_an386.ld")
+  set(HELI_TARGET_COMPILE -fstack-usage -fcallgraph-info=su)
+  add_library(heli_target_rt STATIC target/startup.c target/semihost.c)
+  target_include_directories(heli_target_rt PUBLIC "${HELI_TARGET_DIR}")
+  target_compile_options(heli_target_rt PRIVATE ${HELI_OPT_FLAGS} ${HELI_STRICT_FLAGS} ${HELI_SECTIONS}
+                         ${HELI_TARGET_COMPILE})
+
+  # the image's link: our start-up and script, a map, newlib's libm and libc and libgcc,
+  # deliberately no libgloss (no system calls, no _sbrk: nothing can allocate)
+  function(heli_target_link tgt)
+    set_target_properties(${tgt} PROPERTIES SUFFIX ".elf" LINK_DEPENDS "${HELI_LINKER_SCRIPT}")
+    target_link_options(${tgt} PRIVATE -nostartfiles -T "${HELI_LINKER_SCRIPT}" -Wl,--gc-sections
+                        "-Wl,-Map=$<TARGET_FILE_DIR:${tgt}>/${tgt}.map")
+    target_link_libraries(${tgt} PRIVATE heli_target_rt -Wl,--start-group m c gcc -Wl,--end-group)
+  endfunction()
+
+  heli_law_lib(heli_law)
+  heli_law_lib(heli_law_hooked HOOK)
+  heli_pil_program(heli_pil heli_law target/pil_port_m4.c)
+  heli_target_link(heli_pil)
+  heli_pil_program(heli_pil_trace heli_law_hooked target/pil_port_m4.c TRACE)
+  heli_target_link(heli_pil_trace)
+
+  # must FAIL to link (tests/test_embedded_qemu.py): malloc needs _sbrk, which is absent
+  add_executable(heli_heap_probe EXCLUDE_FROM_ALL probe/heap_probe.c)
+  heli_target_link(heli_heap_probe)
+else()
+  set(HELI_TARGET_COMPILE "")
+  heli_law_lib(heli_law)
+  heli_law_lib(heli_law_hooked HOOK)
+  heli_pil_program(heli_pil heli_law src/pil_port_host.c)
+  target_link_libraries(heli_pil PRIVATE m)
+  heli_pil_program(heli_pil_replay heli_law_hooked src/pil_port_host.c REPLAY)
+  target_link_libraries(heli_pil_replay PRIVATE m)
+endif()

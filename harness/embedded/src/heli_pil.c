@@ -1,0 +1,297 @@
+/*
+ * The processor-in-the-loop program: the same C on the Cortex-M4F target
+ * (under QEMU, target/) and on the host (src/pil_port_host.c). The host test
+ * (tests/test_embedded_qemu.py) writes test vectors to a file, runs both
+ * builds on it and compares their output files bit for bit or in ulps.
+ *
+ *   heli_pil law IN OUT      each record of IN: t, z, est, refp, pc, pp; each
+ *                            record of OUT: status, then heli_reference's r and
+ *                            heli_ctrl_step's outputs (u, hu, v_cmd, v, est_dot, diag);
+ *                            prints "law points=.. stack_bytes=.." (target: the
+ *                            deepest stack of one law evaluation, painted stack)
+ *   heli_pil law IN OUT TRACE   the builds with the libm hook (HELI_PIL_LIBM_TRACE
+ *                            on the target, HELI_PIL_LIBM_REPLAY on the host,
+ *                            pil_libm_hook.h): the libm calls' trace is written /
+ *                            replayed; prints also "libm calls=.. mismatches=.."
+ *   heli_pil bench IN N      the law on IN's first record N times and 0 times:
+ *                            prints "bench n=N ticks_n=.. ticks_0=.. unit=.."
+ *   heli_pil calib N         a loop of N iterations of 2 instructions (target
+ *                            only): prints "calib n=N ticks=.." (ticks per
+ *                            instruction under qemu -icount)
+ *
+ * Files are raw little-endian arrays of the build's real type (HELI_PIL_REAL:
+ * double, or float for the float32 law), after a header of int32: magic
+ * 'HPIL', sizeof(real), the number of fields and their sizes, for the input
+ * then for the output (the host checks them against codegen/exports.py).
+ * Console lines are integers only (no printf: newlib's would pull in malloc).
+ *
+ * Test program only: not part of the rig's control path.
+ */
+#include <stdint.h>
+#include <string.h>
+
+#include "heli_api.h"
+#include "heli_layout.h"
+#include "pil_port.h"
+#if defined(HELI_PIL_LIBM_TRACE) || defined(HELI_PIL_LIBM_REPLAY)
+#define HELI_PIL_LIBM 1
+#include "pil_libm.h"
+#endif
+
+#ifndef HELI_PIL_REAL
+#define HELI_PIL_REAL double
+#endif
+typedef HELI_PIL_REAL pil_real;
+
+/* the build's real type is the generated boundary's (a mismatch stops the build) */
+typedef char pil_real_is_the_api_real[sizeof(((heli_ctrl_step_in *)0)->t) == sizeof(pil_real) ? 1 : -1];
+
+int heli_pil_main(int argc, char **argv);
+
+#define PIL_MAGIC 0x4C495048 /* "HPIL" little-endian */
+#ifdef HELI_PIL_LIBM_TRACE
+#define HELI_PIL_LIBM_TRACE_WRITES 1
+#else
+#define HELI_PIL_LIBM_TRACE_WRITES 0
+#endif
+
+/* ---- console numbers -------------------------------------------------------- */
+
+static char *fmt_u32(char *p, uint32_t v) {
+  char tmp[10];
+  int n = 0;
+  do {
+    tmp[n++] = (char)('0' + v % 10u);
+    v /= 10u;
+  } while (v != 0u);
+  while (n > 0) *p++ = tmp[--n];
+  *p = '\0';
+  return p;
+}
+
+static char *put(char *p, const char *s) {
+  while (*s != '\0') *p++ = *s++;
+  *p = '\0';
+  return p;
+}
+
+static uint32_t parse_u32(const char *s, int *ok) {
+  uint32_t v = 0u;
+  *ok = (*s != '\0');
+  for (; *s != '\0'; ++s) {
+    if (*s < '0' || *s > '9' || v > 429496728u) {
+      *ok = 0;
+      return 0u;
+    }
+    v = v * 10u + (uint32_t)(*s - '0');
+  }
+  return v;
+}
+
+/* ---- the law's record layout -------------------------------------------------- */
+
+typedef struct {
+  heli_reference_in ref_in;
+  heli_reference_out ref;
+  heli_ctrl_step_in in;
+  heli_ctrl_step_out out;
+  pil_real status;
+} pil_law;
+
+typedef struct {
+  pil_real *p;
+  int32_t n;
+} pil_field;
+
+#define PIL_NELEM(a) ((int32_t)(sizeof(a) / sizeof((a)[0])))
+#define PIL_FIELD(a) {(a), PIL_NELEM(a)}
+#define PIL_SCALAR(x) {&(x), 1}
+
+enum { PIL_LAW_NIN = 6, PIL_LAW_NOUT = 8 };
+
+static void law_fields(pil_law *l, pil_field in[PIL_LAW_NIN], pil_field out[PIL_LAW_NOUT]) {
+  const pil_field fi[PIL_LAW_NIN] = {PIL_SCALAR(l->in.t), PIL_FIELD(l->in.z),     PIL_FIELD(l->in.est),
+                                     PIL_FIELD(l->ref_in.refp), PIL_FIELD(l->in.pc), PIL_FIELD(l->in.pp)};
+  const pil_field fo[PIL_LAW_NOUT] = {PIL_SCALAR(l->status),  PIL_FIELD(l->ref.r),      PIL_FIELD(l->out.u),
+                                      PIL_FIELD(l->out.hu),   PIL_FIELD(l->out.v_cmd),  PIL_FIELD(l->out.v),
+                                      PIL_FIELD(l->out.est_dot), PIL_FIELD(l->out.diag)};
+  memcpy(in, fi, sizeof fi);
+  memcpy(out, fo, sizeof fo);
+}
+
+/* The law at one point: reference at t, then the control law (as harness/src/law.c heli_law_step). */
+static void law_eval(pil_law *l) {
+  int rc;
+  l->ref_in.t = l->in.t;
+  rc = heli_reference_eval(&l->ref_in, &l->ref);
+  memcpy(l->in.r, l->ref.r, sizeof l->in.r);
+  rc = rc != 0 ? rc : heli_ctrl_step_eval(&l->in, &l->out);
+  l->status = (pil_real)rc;
+}
+
+static int write_header(int h, const pil_field *in, int nin, const pil_field *out, int nout) {
+  int32_t hdr[2 + 1 + PIL_LAW_NIN + 1 + PIL_LAW_NOUT];
+  int k = 0, i;
+  hdr[k++] = PIL_MAGIC;
+  hdr[k++] = (int32_t)sizeof(pil_real);
+  hdr[k++] = nin;
+  for (i = 0; i < nin; ++i) hdr[k++] = in[i].n;
+  hdr[k++] = nout;
+  for (i = 0; i < nout; ++i) hdr[k++] = out[i].n;
+  return pil_write(h, hdr, (size_t)k * sizeof hdr[0]) == (size_t)k * sizeof hdr[0] ? 0 : -1;
+}
+
+static int read_record(int h, pil_field *f, int n) {
+  int i;
+  for (i = 0; i < n; ++i) {
+    size_t bytes = (size_t)f[i].n * sizeof(pil_real);
+    if (pil_read(h, f[i].p, bytes) != bytes) return i == 0 ? 1 : -1; /* 1: clean end of file */
+  }
+  return 0;
+}
+
+static int write_record(int h, const pil_field *f, int n) {
+  int i;
+  for (i = 0; i < n; ++i) {
+    size_t bytes = (size_t)f[i].n * sizeof(pil_real);
+    if (pil_write(h, f[i].p, bytes) != bytes) return -1;
+  }
+  return 0;
+}
+
+static int fail(const char *what, const char *arg) {
+  char line[200];
+  char *p = put(line, "heli_pil: ");
+  p = put(p, what);
+  if (arg) put(put(p, ": "), arg);
+  pil_puts(line);
+  return 1;
+}
+
+/* ---- commands ------------------------------------------------------------------- */
+
+static int cmd_law(const char *in_name, const char *out_name, const char *trace_name) {
+  static pil_law law; /* static: the stack measurement sees only the law's own frames */
+  pil_field fin[PIL_LAW_NIN], fout[PIL_LAW_NOUT];
+  int hin, hout, htr = -1, rc = 0;
+  uint32_t n = 0;
+  size_t stack = 0;
+  uintptr_t sp;
+  char line[120], *p;
+  law_fields(&law, fin, fout);
+  hin = pil_open(in_name, 0);
+  if (hin < 0) return fail("cannot open the input", in_name);
+  hout = pil_open(out_name, 1);
+  if (hout < 0) {
+    (void)pil_close(hin);
+    return fail("cannot open the output", out_name);
+  }
+  if (write_header(hout, fin, PIL_LAW_NIN, fout, PIL_LAW_NOUT) != 0) rc = fail("cannot write", out_name);
+#ifdef HELI_PIL_LIBM
+  htr = pil_open(trace_name, HELI_PIL_LIBM_TRACE_WRITES);
+  if (htr < 0) rc = fail("cannot open the libm trace", trace_name);
+  pil_libm_attach(htr);
+#else
+  (void)trace_name;
+#endif
+  sp = pil_sp();
+  while (rc == 0) {
+    size_t used;
+    int r = read_record(hin, fin, PIL_LAW_NIN);
+    if (r == 1) break;
+    if (r < 0) {
+      rc = fail("truncated record in", in_name);
+      break;
+    }
+    pil_stack_paint();
+    law_eval(&law);
+    used = pil_stack_used_below(sp);
+    if (used > stack) stack = used;
+    if (write_record(hout, fout, PIL_LAW_NOUT) != 0) rc = fail("cannot write", out_name);
+#ifdef HELI_PIL_LIBM
+    if (pil_libm_flush() != 0) rc = fail("cannot write the libm trace", trace_name);
+#endif
+    ++n;
+  }
+  if (pil_close(hout) != 0 && rc == 0) rc = fail("cannot close", out_name);
+  (void)pil_close(hin);
+  if (htr >= 0) (void)pil_close(htr);
+  p = fmt_u32(put(line, "law points="), n);
+  p = fmt_u32(put(p, " stack_bytes="), (uint32_t)stack);
+  pil_puts(line);
+#ifdef HELI_PIL_LIBM
+  p = fmt_u32(put(line, "libm calls="), pil_libm_calls());
+  p = fmt_u32(put(p, " mismatches="), pil_libm_mismatches());
+  pil_puts(line);
+#endif
+  return rc;
+}
+
+/* N evaluations of the law on one record; the same loop runs with 0 to take out its overhead. */
+static uint32_t bench_run(pil_law *l, uint32_t n) {
+  uint32_t i, t0 = pil_ticks();
+  for (i = 0; i < n; ++i) law_eval(l);
+  return pil_ticks() - t0;
+}
+
+static int cmd_bench(const char *in_name, const char *count) {
+  static pil_law law;
+  pil_field fin[PIL_LAW_NIN], fout[PIL_LAW_NOUT];
+  int ok, h;
+  uint32_t n = parse_u32(count, &ok), tn, t0;
+  char line[160], *p;
+  if (!ok || n == 0u) return fail("bench: N must be a positive integer, got", count);
+  law_fields(&law, fin, fout);
+  h = pil_open(in_name, 0);
+  if (h < 0) return fail("cannot open the input", in_name);
+  ok = read_record(h, fin, PIL_LAW_NIN) == 0;
+  (void)pil_close(h);
+  if (!ok) return fail("no record in", in_name);
+  t0 = bench_run(&law, 0u);
+  tn = bench_run(&law, n);
+  p = fmt_u32(put(line, "bench n="), n);
+  p = fmt_u32(put(p, " ticks_n="), tn);
+  p = fmt_u32(put(p, " ticks_0="), t0);
+  put(put(p, " unit="), pil_tick_unit);
+  pil_puts(line);
+  return 0;
+}
+
+#if defined(__arm__)
+static int cmd_calib(const char *count) {
+  int ok;
+  uint32_t n = parse_u32(count, &ok), t0, t1;
+  char line[120], *p;
+  if (!ok || n == 0u) return fail("calib: N must be a positive integer, got", count);
+  t0 = pil_ticks();
+  __asm__ volatile("1: subs %0, %0, #1\n\tbne 1b" : "+r"(n) : : "cc");
+  t1 = pil_ticks();
+  n = parse_u32(count, &ok);
+  p = fmt_u32(put(line, "calib n="), n);
+  p = fmt_u32(put(p, " ticks="), t1 - t0);
+  put(put(p, " unit="), pil_tick_unit);
+  pil_puts(line);
+  return 0;
+}
+#else
+static int cmd_calib(const char *count) {
+  (void)count;
+  return fail("calib: target only", 0);
+}
+#endif
+
+int heli_pil_main(int argc, char **argv) {
+#ifdef HELI_PIL_LIBM
+  if (argc == 5 && strcmp(argv[1], "law") == 0) return cmd_law(argv[2], argv[3], argv[4]);
+#else
+  if (argc == 4 && strcmp(argv[1], "law") == 0) return cmd_law(argv[2], argv[3], 0);
+#endif
+  if (argc == 4 && strcmp(argv[1], "bench") == 0) return cmd_bench(argv[2], argv[3]);
+  if (argc == 3 && strcmp(argv[1], "calib") == 0) return cmd_calib(argv[2]);
+#ifdef HELI_PIL_LIBM
+  pil_puts("usage: heli_pil law IN OUT TRACE | bench IN N | calib N");
+#else
+  pil_puts("usage: heli_pil law IN OUT | bench IN N | calib N");
+#endif
+  return 2;
+}
