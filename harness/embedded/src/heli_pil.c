@@ -13,6 +13,11 @@
  *                            on the target, HELI_PIL_LIBM_REPLAY on the host,
  *                            pil_libm_hook.h): the libm calls' trace is written /
  *                            replayed; prints also "libm calls=.. mismatches=.."
+ *   heli_pil loop CFG IN OUT (float32) the rig period (harness/period_f32): CFG holds
+ *                            heli_period_f32_config's fields in order; each record
+ *                            of IN: int32 k, pitch counts, yaw counts; each record
+ *                            of OUT: status, v, z, est after heli_period_f32_step;
+ *                            prints "loop periods=.. stack_bytes=.."
  *   heli_pil bench IN N      the law on IN's first record N times and 0 times:
  *                            prints "bench n=N ticks_n=.. ticks_0=.. unit=.."
  *   heli_pil calib N         a loop of N iterations of 2 instructions (target
@@ -30,9 +35,26 @@
 #include <stdint.h>
 #include <string.h>
 
-#include "heli_api.h"
 #include "heli_layout.h"
 #include "pil_port.h"
+#ifdef HELI_PIL_F32
+#include "heli_api_f32.h"
+#include "heli_period_f32.h"
+typedef heli_reference_f32_in pil_ref_in;
+typedef heli_reference_f32_out pil_ref_out;
+typedef heli_ctrl_step_f32_in pil_ctrl_in;
+typedef heli_ctrl_step_f32_out pil_ctrl_out;
+#define pil_ref_eval heli_reference_f32_eval
+#define pil_ctrl_eval heli_ctrl_step_f32_eval
+#else
+#include "heli_api.h"
+typedef heli_reference_in pil_ref_in;
+typedef heli_reference_out pil_ref_out;
+typedef heli_ctrl_step_in pil_ctrl_in;
+typedef heli_ctrl_step_out pil_ctrl_out;
+#define pil_ref_eval heli_reference_eval
+#define pil_ctrl_eval heli_ctrl_step_eval
+#endif
 #if defined(HELI_PIL_LIBM_TRACE) || defined(HELI_PIL_LIBM_REPLAY)
 #define HELI_PIL_LIBM 1
 #include "pil_libm.h"
@@ -44,7 +66,7 @@
 typedef HELI_PIL_REAL pil_real;
 
 /* the build's real type is the generated boundary's (a mismatch stops the build) */
-typedef char pil_real_is_the_api_real[sizeof(((heli_ctrl_step_in *)0)->t) == sizeof(pil_real) ? 1 : -1];
+typedef char pil_real_is_the_api_real[sizeof(((pil_ctrl_in *)0)->t) == sizeof(pil_real) ? 1 : -1];
 
 int heli_pil_main(int argc, char **argv);
 
@@ -91,10 +113,10 @@ static uint32_t parse_u32(const char *s, int *ok) {
 /* ---- the law's record layout -------------------------------------------------- */
 
 typedef struct {
-  heli_reference_in ref_in;
-  heli_reference_out ref;
-  heli_ctrl_step_in in;
-  heli_ctrl_step_out out;
+  pil_ref_in ref_in;
+  pil_ref_out ref;
+  pil_ctrl_in in;
+  pil_ctrl_out out;
   pil_real status;
 } pil_law;
 
@@ -123,14 +145,16 @@ static void law_fields(pil_law *l, pil_field in[PIL_LAW_NIN], pil_field out[PIL_
 static void law_eval(pil_law *l) {
   int rc;
   l->ref_in.t = l->in.t;
-  rc = heli_reference_eval(&l->ref_in, &l->ref);
+  rc = pil_ref_eval(&l->ref_in, &l->ref);
   memcpy(l->in.r, l->ref.r, sizeof l->in.r);
-  rc = rc != 0 ? rc : heli_ctrl_step_eval(&l->in, &l->out);
+  rc = rc != 0 ? rc : pil_ctrl_eval(&l->in, &l->out);
   l->status = (pil_real)rc;
 }
 
+#define PIL_MAX_FIELDS 16
+
 static int write_header(int h, const pil_field *in, int nin, const pil_field *out, int nout) {
-  int32_t hdr[2 + 1 + PIL_LAW_NIN + 1 + PIL_LAW_NOUT];
+  int32_t hdr[2 + 1 + PIL_MAX_FIELDS + 1 + PIL_MAX_FIELDS];
   int k = 0, i;
   hdr[k++] = PIL_MAGIC;
   hdr[k++] = (int32_t)sizeof(pil_real);
@@ -227,6 +251,76 @@ static int cmd_law(const char *in_name, const char *out_name, const char *trace_
   return rc;
 }
 
+#ifdef HELI_PIL_F32
+/* ---- the period (harness/period_f32): a sequence of encoder readings ------------ */
+
+enum { PIL_CFG_N = 13, PIL_LOOP_NOUT = 4 };
+
+static void cfg_fields(heli_period_f32_config *c, pil_field f[PIL_CFG_N]) {
+  const pil_field fc[PIL_CFG_N] = {
+      PIL_FIELD(c->refp),           PIL_FIELD(c->pc),   PIL_FIELD(c->pp),         PIL_FIELD(c->est0),
+      PIL_SCALAR(c->period),        PIL_FIELD(c->counts_per_rev), PIL_FIELD(c->sign), PIL_SCALAR(c->theta_rest),
+      PIL_SCALAR(c->vel_wc),        PIL_SCALAR(c->vel_zeta), PIL_SCALAR(c->theta_limit), PIL_SCALAR(c->psi_limit),
+      PIL_SCALAR(c->rate_limit)};
+  memcpy(f, fc, sizeof fc);
+}
+
+static int cmd_loop(const char *cfg_name, const char *in_name, const char *out_name) {
+  static heli_period_f32 per; /* static: the stack measurement sees only the period's own frames */
+  static heli_period_f32_config cfg;
+  static pil_real status, v[HELI_NV];
+  pil_field fc[PIL_CFG_N], fo[PIL_LOOP_NOUT];
+  int h, hin, hout, rc = 0, ok;
+  int32_t rec[3]; /* k, pitch counts, yaw counts */
+  uint32_t n = 0;
+  size_t stack = 0;
+  uintptr_t sp;
+  char line[120], *p;
+  cfg_fields(&cfg, fc);
+  h = pil_open(cfg_name, 0);
+  if (h < 0) return fail("cannot open the configuration", cfg_name);
+  ok = read_record(h, fc, PIL_CFG_N) == 0;
+  (void)pil_close(h);
+  if (!ok) return fail("truncated configuration", cfg_name);
+  if (heli_period_f32_init(&per, &cfg) != HELI_PERIOD_F32_OK)
+    return fail("heli_period_f32_init refused the configuration", per.bad ? per.bad : "layout");
+  heli_period_f32_reset(&per);
+  {
+    const pil_field f[PIL_LOOP_NOUT] = {PIL_SCALAR(status), PIL_FIELD(v), PIL_FIELD(per.z), PIL_FIELD(per.in.est)};
+    memcpy(fo, f, sizeof f);
+  }
+  hin = pil_open(in_name, 0);
+  if (hin < 0) return fail("cannot open the input", in_name);
+  hout = pil_open(out_name, 1);
+  if (hout < 0) {
+    (void)pil_close(hin);
+    return fail("cannot open the output", out_name);
+  }
+  if (write_header(hout, fc, PIL_CFG_N, fo, PIL_LOOP_NOUT) != 0) rc = fail("cannot write", out_name);
+  sp = pil_sp();
+  while (rc == 0) {
+    size_t used, got = pil_read(hin, rec, sizeof rec);
+    if (got == 0u) break;
+    if (got != sizeof rec) {
+      rc = fail("truncated record in", in_name);
+      break;
+    }
+    pil_stack_paint();
+    status = (pil_real)heli_period_f32_step(&per, (long)rec[0], &rec[1], v);
+    used = pil_stack_used_below(sp);
+    if (used > stack) stack = used;
+    if (write_record(hout, fo, PIL_LOOP_NOUT) != 0) rc = fail("cannot write", out_name);
+    ++n;
+  }
+  if (pil_close(hout) != 0 && rc == 0) rc = fail("cannot close", out_name);
+  (void)pil_close(hin);
+  p = fmt_u32(put(line, "loop periods="), n);
+  p = fmt_u32(put(p, " stack_bytes="), (uint32_t)stack);
+  pil_puts(line);
+  return rc;
+}
+#endif
+
 /* N evaluations of the law on one record; the same loop runs with 0 to take out its overhead. */
 static uint32_t bench_run(pil_law *l, uint32_t n) {
   uint32_t i, t0 = pil_ticks();
@@ -287,11 +381,14 @@ int heli_pil_main(int argc, char **argv) {
   if (argc == 4 && strcmp(argv[1], "law") == 0) return cmd_law(argv[2], argv[3], 0);
 #endif
   if (argc == 4 && strcmp(argv[1], "bench") == 0) return cmd_bench(argv[2], argv[3]);
+#ifdef HELI_PIL_F32
+  if (argc == 5 && strcmp(argv[1], "loop") == 0) return cmd_loop(argv[2], argv[3], argv[4]);
+#endif
   if (argc == 3 && strcmp(argv[1], "calib") == 0) return cmd_calib(argv[2]);
 #ifdef HELI_PIL_LIBM
-  pil_puts("usage: heli_pil law IN OUT TRACE | bench IN N | calib N");
+  pil_puts("usage: heli_pil law IN OUT TRACE | loop CFG IN OUT | bench IN N | calib N");
 #else
-  pil_puts("usage: heli_pil law IN OUT | bench IN N | calib N");
+  pil_puts("usage: heli_pil law IN OUT | loop CFG IN OUT | bench IN N | calib N");
 #endif
   return 2;
 }
