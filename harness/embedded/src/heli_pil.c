@@ -17,7 +17,8 @@
  *                            heli_period_f32_config's fields in order; each record
  *                            of IN: int32 k, pitch counts, yaw counts; each record
  *                            of OUT: status, v, z, est after heli_period_f32_step;
- *                            prints "loop periods=.. stack_bytes=.."
+ *                            prints "loop periods=.. stack_bytes=.."; with the
+ *                            libm hook a fifth argument TRACE, as for law
  *   heli_pil bench IN N      the law on IN's first record N times and 0 times:
  *                            prints "bench n=N ticks_n=.. ticks_0=.. unit=.."
  *   heli_pil calib N         a loop of N iterations of 2 instructions (target
@@ -183,11 +184,19 @@ static int write_record(int h, const pil_field *f, int n) {
   return 0;
 }
 
+/* Copy s to p, at most up to end - 1 (then NUL); returns the new end of the text. */
+static char *put_at_most(char *p, const char *end, const char *s) {
+  while (*s != '\0' && p + 1 < end) *p++ = *s++;
+  *p = '\0';
+  return p;
+}
+
 static int fail(const char *what, const char *arg) {
   char line[200];
-  char *p = put(line, "heli_pil: ");
-  p = put(p, what);
-  if (arg) put(put(p, ": "), arg);
+  const char *end = line + sizeof line;
+  char *p = put_at_most(line, end, "heli_pil: ");
+  p = put_at_most(p, end, what);
+  if (arg) put_at_most(put_at_most(p, end, ": "), end, arg);
   pil_puts(line);
   return 1;
 }
@@ -265,12 +274,12 @@ static void cfg_fields(heli_period_f32_config *c, pil_field f[PIL_CFG_N]) {
   memcpy(f, fc, sizeof fc);
 }
 
-static int cmd_loop(const char *cfg_name, const char *in_name, const char *out_name) {
+static int cmd_loop(const char *cfg_name, const char *in_name, const char *out_name, const char *trace_name) {
   static heli_period_f32 per; /* static: the stack measurement sees only the period's own frames */
   static heli_period_f32_config cfg;
   static pil_real status, v[HELI_NV];
   pil_field fc[PIL_CFG_N], fo[PIL_LOOP_NOUT];
-  int h, hin, hout, rc = 0, ok;
+  int h, hin, hout, htr = -1, rc = 0, ok;
   int32_t rec[3]; /* k, pitch counts, yaw counts */
   uint32_t n = 0;
   size_t stack = 0;
@@ -297,6 +306,13 @@ static int cmd_loop(const char *cfg_name, const char *in_name, const char *out_n
     return fail("cannot open the output", out_name);
   }
   if (write_header(hout, fc, PIL_CFG_N, fo, PIL_LOOP_NOUT) != 0) rc = fail("cannot write", out_name);
+#ifdef HELI_PIL_LIBM
+  htr = pil_open(trace_name, HELI_PIL_LIBM_TRACE_WRITES);
+  if (htr < 0) rc = fail("cannot open the libm trace", trace_name);
+  pil_libm_attach(htr);
+#else
+  (void)trace_name;
+#endif
   sp = pil_sp();
   while (rc == 0) {
     size_t used, got = pil_read(hin, rec, sizeof rec);
@@ -310,13 +326,22 @@ static int cmd_loop(const char *cfg_name, const char *in_name, const char *out_n
     used = pil_stack_used_below(sp);
     if (used > stack) stack = used;
     if (write_record(hout, fo, PIL_LOOP_NOUT) != 0) rc = fail("cannot write", out_name);
+#ifdef HELI_PIL_LIBM
+    if (pil_libm_flush() != 0) rc = fail("cannot write the libm trace", trace_name);
+#endif
     ++n;
   }
   if (pil_close(hout) != 0 && rc == 0) rc = fail("cannot close", out_name);
   (void)pil_close(hin);
+  if (htr >= 0) (void)pil_close(htr);
   p = fmt_u32(put(line, "loop periods="), n);
   p = fmt_u32(put(p, " stack_bytes="), (uint32_t)stack);
   pil_puts(line);
+#ifdef HELI_PIL_LIBM
+  p = fmt_u32(put(line, "libm calls="), pil_libm_calls());
+  p = fmt_u32(put(p, " mismatches="), pil_libm_mismatches());
+  pil_puts(line);
+#endif
   return rc;
 }
 #endif
@@ -381,12 +406,14 @@ int heli_pil_main(int argc, char **argv) {
   if (argc == 4 && strcmp(argv[1], "law") == 0) return cmd_law(argv[2], argv[3], 0);
 #endif
   if (argc == 4 && strcmp(argv[1], "bench") == 0) return cmd_bench(argv[2], argv[3]);
-#ifdef HELI_PIL_F32
-  if (argc == 5 && strcmp(argv[1], "loop") == 0) return cmd_loop(argv[2], argv[3], argv[4]);
+#if defined(HELI_PIL_F32) && defined(HELI_PIL_LIBM)
+  if (argc == 6 && strcmp(argv[1], "loop") == 0) return cmd_loop(argv[2], argv[3], argv[4], argv[5]);
+#elif defined(HELI_PIL_F32)
+  if (argc == 5 && strcmp(argv[1], "loop") == 0) return cmd_loop(argv[2], argv[3], argv[4], 0);
 #endif
   if (argc == 3 && strcmp(argv[1], "calib") == 0) return cmd_calib(argv[2]);
 #ifdef HELI_PIL_LIBM
-  pil_puts("usage: heli_pil law IN OUT TRACE | loop CFG IN OUT | bench IN N | calib N");
+  pil_puts("usage: heli_pil law IN OUT TRACE | loop CFG IN OUT TRACE | bench IN N | calib N");
 #else
   pil_puts("usage: heli_pil law IN OUT | loop CFG IN OUT | bench IN N | calib N");
 #endif

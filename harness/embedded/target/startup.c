@@ -27,6 +27,9 @@ void Reset_Handler(void) {
   heli_sh_exit(heli_target_main());
 }
 
+/* SysTick: a program that counts ticks defines its own (target/pil_port_m4.c). */
+__attribute__((weak)) void SysTick_Handler(void) {}
+
 /* SAFETY (of the test run): a fault ends the emulation with status 3 instead of hanging it. */
 void heli_fault_handler(void) {
   heli_sh_puts("heli_pil: processor fault (HardFault/MemManage/BusFault/UsageFault)\n");
