@@ -7,6 +7,9 @@
 #include <math.h>
 
 int heli_target_main(void);
+void SysTick_Handler(void);
+
+void SysTick_Handler(void) {}
 
 int heli_target_main(void) {
   volatile double x = 0.5;

@@ -6,6 +6,9 @@
 #include <stdlib.h>
 
 int heli_target_main(void);
+void SysTick_Handler(void);
+
+void SysTick_Handler(void) {}
 
 int heli_target_main(void) {
   void *p = malloc(16);

@@ -250,11 +250,11 @@ static int cmd_law(const char *in_name, const char *out_name, const char *trace_
   (void)pil_close(hin);
   if (htr >= 0) (void)pil_close(htr);
   p = fmt_u32(put(line, "law points="), n);
-  p = fmt_u32(put(p, " stack_bytes="), (uint32_t)stack);
+  (void)fmt_u32(put(p, " stack_bytes="), (uint32_t)stack);
   pil_puts(line);
 #ifdef HELI_PIL_LIBM
   p = fmt_u32(put(line, "libm calls="), pil_libm_calls());
-  p = fmt_u32(put(p, " mismatches="), pil_libm_mismatches());
+  (void)fmt_u32(put(p, " mismatches="), pil_libm_mismatches());
   pil_puts(line);
 #endif
   return rc;
@@ -335,11 +335,11 @@ static int cmd_loop(const char *cfg_name, const char *in_name, const char *out_n
   (void)pil_close(hin);
   if (htr >= 0) (void)pil_close(htr);
   p = fmt_u32(put(line, "loop periods="), n);
-  p = fmt_u32(put(p, " stack_bytes="), (uint32_t)stack);
+  (void)fmt_u32(put(p, " stack_bytes="), (uint32_t)stack);
   pil_puts(line);
 #ifdef HELI_PIL_LIBM
   p = fmt_u32(put(line, "libm calls="), pil_libm_calls());
-  p = fmt_u32(put(p, " mismatches="), pil_libm_mismatches());
+  (void)fmt_u32(put(p, " mismatches="), pil_libm_mismatches());
   pil_puts(line);
 #endif
   return rc;
@@ -371,7 +371,7 @@ static int cmd_bench(const char *in_name, const char *count) {
   p = fmt_u32(put(line, "bench n="), n);
   p = fmt_u32(put(p, " ticks_n="), tn);
   p = fmt_u32(put(p, " ticks_0="), t0);
-  put(put(p, " unit="), pil_tick_unit);
+  (void)put(put(p, " unit="), pil_tick_unit());
   pil_puts(line);
   return 0;
 }
@@ -388,7 +388,7 @@ static int cmd_calib(const char *count) {
   n = parse_u32(count, &ok);
   p = fmt_u32(put(line, "calib n="), n);
   p = fmt_u32(put(p, " ticks="), t1 - t0);
-  put(put(p, " unit="), pil_tick_unit);
+  (void)put(put(p, " unit="), pil_tick_unit());
   pil_puts(line);
   return 0;
 }

@@ -30,7 +30,7 @@ void pil_puts(const char *s);
  * wrap counter; host: nanoseconds of CLOCK_MONOTONIC. */
 uint32_t pil_ticks(void);
 /* What one tick is: "systick" (core clock cycles) or "ns". */
-extern const char pil_tick_unit[];
+const char *pil_tick_unit(void);
 
 /* Stack high-water measurement (target only; the host returns 0): fill the
  * unused stack below the caller's frame with a pattern; then the lowest

@@ -42,7 +42,7 @@ void pil_puts(const char *s) {
   fflush(stdout);
 }
 
-const char pil_tick_unit[] = "ns";
+const char *pil_tick_unit(void) { return "ns"; }
 
 uint32_t pil_ticks(void) {
   struct timespec ts;

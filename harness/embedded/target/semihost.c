@@ -3,16 +3,15 @@
 
 #include <stdint.h>
 
-enum {
-  SYS_OPEN = 0x01,
-  SYS_CLOSE = 0x02,
-  SYS_WRITE0 = 0x04,
-  SYS_WRITE = 0x05,
-  SYS_READ = 0x06,
-  SYS_GET_CMDLINE = 0x15,
-  SYS_EXIT = 0x18,
-  SYS_EXIT_EXTENDED = 0x20
-};
+/* operation numbers (the semihosting specification, chapter 6) */
+#define SYS_OPEN 0x01
+#define SYS_CLOSE 0x02
+#define SYS_WRITE0 0x04
+#define SYS_WRITE 0x05
+#define SYS_READ 0x06
+#define SYS_GET_CMDLINE 0x15
+#define SYS_EXIT 0x18
+#define SYS_EXIT_EXTENDED 0x20
 
 #define ADP_STOPPED_APPLICATION_EXIT 0x20026u
 
@@ -25,8 +24,10 @@ static int sh_call(int op, const void *arg) {
 }
 
 static size_t cstrlen(const char *s) {
-  size_t n = 0;
-  while (s[n] != '\0') ++n;
+  size_t n = 0u;
+  while (s[n] != '\0') {
+    ++n;
+  }
   return n;
 }
 
@@ -47,7 +48,7 @@ size_t heli_sh_read(int handle, void *buf, size_t n) {
   blk[1] = (uintptr_t)buf;
   blk[2] = (uintptr_t)n;
   left = sh_call(SYS_READ, blk); /* bytes NOT read */
-  return (left < 0 || (size_t)left > n) ? 0u : n - (size_t)left;
+  return ((left < 0) || ((size_t)left > n)) ? 0u : (n - (size_t)left);
 }
 
 size_t heli_sh_write(int handle, const void *buf, size_t n) {
@@ -57,20 +58,20 @@ size_t heli_sh_write(int handle, const void *buf, size_t n) {
   blk[1] = (uintptr_t)buf;
   blk[2] = (uintptr_t)n;
   left = sh_call(SYS_WRITE, blk); /* bytes NOT written */
-  return (left < 0 || (size_t)left > n) ? 0u : n - (size_t)left;
+  return ((left < 0) || ((size_t)left > n)) ? 0u : (n - (size_t)left);
 }
 
 int heli_sh_close(int handle) {
   uintptr_t blk[1];
   blk[0] = (uintptr_t)handle;
-  return sh_call(SYS_CLOSE, blk) == 0 ? 0 : -1;
+  return (sh_call(SYS_CLOSE, blk) == 0) ? 0 : -1;
 }
 
 int heli_sh_cmdline(char *buf, size_t len) {
   uintptr_t blk[2];
   blk[0] = (uintptr_t)buf;
   blk[1] = (uintptr_t)len;
-  return sh_call(SYS_GET_CMDLINE, blk) == 0 ? 0 : -1;
+  return (sh_call(SYS_GET_CMDLINE, blk) == 0) ? 0 : -1;
 }
 
 void heli_sh_exit(int status) {

@@ -15,7 +15,8 @@
 #include <stddef.h>
 
 /* Host file modes of SYS_OPEN (the fopen() strings "rb" and "wb"). */
-enum { HELI_SH_MODE_RB = 1, HELI_SH_MODE_WB = 5 };
+#define HELI_SH_MODE_RB 1
+#define HELI_SH_MODE_WB 5
 
 /* Write a NUL-terminated string to the host console (SYS_WRITE0). */
 void heli_sh_puts(const char *s);
