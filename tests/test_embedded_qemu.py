@@ -323,9 +323,7 @@ def test_law_worst_case_stack_within_512_bytes(law_fp):
 
 
 def test_law_stack_without_the_large_argument_reduction(law_fp, record_property):
-    graph = {k: v for k, v in law_fp[1].items()}
-    graph["__ieee754_rem_pio2f"] = be.Function("__ieee754_rem_pio2f", graph["__ieee754_rem_pio2f"].frame,
-                                               graph["__ieee754_rem_pio2f"].calls - {"__kernel_rem_pio2f"}, False)
+    graph = be.without_large_argument_reduction(law_fp[1])
     worst = max(be.worst_stack(graph, e)[0] for e in be.LAW_ENTRIES["float32"])
     record_property("law_stack_small_arguments", worst)
     assert worst <= be.GOAL_STACK

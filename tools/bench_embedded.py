@@ -733,15 +733,37 @@ def host_law_ns(exe: Path, points_file: Path, cwd: Path, n: int = 20000, reps: i
     return statistics.median(per)
 
 
-def host_law_text(exe: Path) -> int:
-    """Bytes of code of the host build's law functions (``nm -S`` sizes of the heli_reference*/heli_ctrl* symbols)."""
-    r = _run(["nm", "-S", "--size-sort", exe])
+def host_text(exe: Path, names: Iterable[str]) -> int:
+    """Bytes of code of the named functions in a host executable (``nm -S`` sizes; absent names count 0).
+
+    Parameters
+    ----------
+    exe : Path
+        The host build.
+    names : iterable of str
+        Function names (e.g. the law's own functions on the target).
+
+    Returns
+    -------
+    int
+    """
+    want = set(names)
     total = 0
-    for line in r.stdout.splitlines():
+    for line in _run(["nm", "-S", exe]).stdout.splitlines():
         parts = line.split()
-        if len(parts) == 4 and parts[2] in "tT" and re.match(r"^heli_(reference|ctrl)", parts[3]):
+        if len(parts) == 4 and parts[2] in "tT" and parts[3] in want:
             total += int(parts[1], 16)
     return total
+
+
+def without_large_argument_reduction(graph: dict[str, Function]) -> dict[str, Function]:
+    """The call graph without newlib's Payne-Hanek reduction (``__kernel_rem_pio2f`` / ``__kernel_rem_pio2``).
+
+    newlib's sinf/cosf call it only for |x| > 2^7 pi/2 (about 201 rad); the
+    law's angles never get there, the reference's 2 pi f t does for t > 201 / (2 pi f).
+    """
+    big = {"__kernel_rem_pio2f", "__kernel_rem_pio2"}
+    return {k: Function(v.name, v.frame, v.calls - big, v.indirect) for k, v in graph.items()}
 
 
 def footprint_report(precision: str = "float32") -> dict[str, object]:
@@ -768,17 +790,21 @@ def footprint_report(precision: str = "float32") -> dict[str, object]:
     graph = call_graph(elf)
     entries = LAW_ENTRIES[precision]
     law_stack = max((worst_stack(graph, e) for e in entries), key=lambda x: x[0])
+    small = without_large_argument_reduction(graph)
+    own = {f for f in reachable(graph, entries) if f.startswith("heli_")}
     res: dict[str, object] = {
         "precision": precision,
         "law": part_footprint(sections, graph, entries),
         "image": image_footprint(sections),
         "law_stack": law_stack[0],
         "law_stack_path": law_stack[1],
+        "law_stack_small_args": max(worst_stack(small, e)[0] for e in entries),
         "double_symbols": sorted(f for f in graph if DOUBLE_SYMBOLS.match(f)),
     }
     if precision == "float32":
         res["loop"] = part_footprint(sections, graph, LOOP_ENTRIES)
         res["loop_stack"] = worst_stack(graph, LOOP_ENTRIES[0])[0]
+        res["loop_stack_small_args"] = worst_stack(small, LOOP_ENTRIES[0])[0]
     with tempfile.TemporaryDirectory() as tmp:
         t = Path(tmp)
         from heli_ptc.models import scenario
@@ -791,7 +817,7 @@ def footprint_report(precision: str = "float32") -> dict[str, object]:
         out = run_target(elf, ["law", "pt.bin", "o.bin"], t)
         res["law_stack_painted"] = int(console_values(out, "law")["stack_bytes"])
         res["host_law_ns"] = host_law_ns(hdir / "heli_pil", t / "pt.bin", t)
-        res["host_law_text"] = host_law_text(hdir / "heli_pil")
+        res["host_law_text"] = host_text(hdir / "heli_pil", own)
     return res
 
 
@@ -818,21 +844,26 @@ def benchmark_lines() -> list[str]:
         r = footprint_report(prec)
         law, img = r["law"], r["image"]
         assert isinstance(law, Footprint) and isinstance(img, Footprint)
-        ok_text = "met" if law.text <= GOAL_LAW_TEXT else f"missed ({law.text} B)"
-        ok_stack = "met" if r["law_stack"] <= GOAL_STACK else f"missed ({r['law_stack']} B)"
-        rows.append(f"| {prec} law (reference + ctrl_step) | {law.text} B ({law.code_own} B own code, the rest "
-                    f"newlib libm/libgcc) / {law.data} B / {law.bss} B | {r['host_law_text']} B (x86-64 -O2, own "
-                    f"code) | <= 8 KiB: {ok_text} |")
+        def verdict(value: int, goal: int) -> str:
+            return "met" if value <= goal else f"missed by {value - goal} B"
+
+        rows.append(f"| {prec} law (reference + ctrl_step): own code | {law.code_own} B | {r['host_law_text']} B "
+                    f"(x86-64 -O2, the same functions) | <= 8 KiB: {verdict(law.code_own, GOAL_LAW_TEXT)} |")
+        rows.append(f"| {prec} law with the newlib libm / libgcc it pulls in | {law.text} B / {law.data} B / "
+                    f"{law.bss} B | | <= 8 KiB: {verdict(law.text, GOAL_LAW_TEXT)} |")
         path = " > ".join(r["law_stack_path"])
         rows.append(f"| {prec} law worst-case stack | {r['law_stack']} B static (path {path}); "
-                    f"{r['law_stack_painted']} B painted | | <= 512 B: {ok_stack} |")
+                    f"{r['law_stack_painted']} B painted | | <= 512 B: {verdict(r['law_stack'], GOAL_STACK)} |")
+        rows.append(f"| {prec} law stack, sin/cos arguments within 201 rad | {r['law_stack_small_args']} B static "
+                    f"| | <= 512 B: {verdict(r['law_stack_small_args'], GOAL_STACK)} |")
         rows.append(f"| {prec} law step | {r['law_insns']:.0f} instructions (QEMU -icount) | "
                     f"{r['host_law_ns']:.0f} ns (host build of the same C, median of 11) | |")
         if "loop" in r:
             loop = r["loop"]
             assert isinstance(loop, Footprint)
-            rows.append(f"| {prec} period (heli_period_f32_step) | {loop.text} B / {loop.data} B / {loop.bss} B; "
-                        f"stack {r['loop_stack']} B static | | |")
+            rows.append(f"| {prec} period (heli_period_f32_step, the law included) | {loop.text} B / {loop.data} B / "
+                        f"{loop.bss} B ({loop.code_own} B own code); stack {r['loop_stack']} B static, "
+                        f"{r['loop_stack_small_args']} B within 201 rad | | |")
         rows.append(f"| {prec} whole PIL image | {img.text} B / {img.data} B / {img.bss} B | | |")
         if prec == "float32":
             rows.append(f"| float32 image: double libm / soft-double symbols | "
