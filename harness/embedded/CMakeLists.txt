@@ -1,16 +1,22 @@
 # The processor-in-the-loop program heli_pil (src/heli_pil.c) for the Cortex-M4F
-# target (QEMU mps2-an386) and for the host, from generated/ alone:
+# target (QEMU mps2-an386) and for the host, from generated/ (and, for float32, the
+# period harness/period_f32) alone:
 #
-#   cmake -S harness/embedded -B build/embedded-m4f \
+#   cmake -S harness/embedded -B build/embedded-m4f-float32 \
 #         -DCMAKE_TOOLCHAIN_FILE=harness/cmake/arm-none-eabi-cortex-m4f.cmake
-#   cmake -S harness/embedded -B build/embedded-host      # the same C, host compiler
-#   cmake --build build/embedded-m4f
+#   cmake -S harness/embedded -B build/embedded-host-float32   # the same C, host compiler
+#   cmake --build build/embedded-m4f-float32
+#   (-DHELI_PRECISION=float64: the float64 law; soft double on the target)
+#
+# Targets: heli_pil (and the libm-hooked test builds heli_pil_trace on the target,
+# heli_pil_replay on the host: src/pil_libm_hook.h); on the target also the probes
+# heli_heap_probe and heli_double_probe (on request only).
 #
 # Target: -nostartfiles, our start-up and linker script (target/), no libgloss
 # (no _sbrk: nothing can allocate; the heap probe target checks that malloc
 # fails the link), newlib's libc and libm, -ffunction-sections with
 # --gc-sections (only the law's functions of generated/ are kept), a map file
-# (heli_pil.map), -fstack-usage (.su files) and -fcallgraph-info=su (.ci).
+# (heli_pil.map) and -fstack-usage (.su files).
 # Both builds: -O2 -ffp-contract=off (no fused multiply-adds: the same
 # operations on both sides, so results differ only where libm does).
 # See docs/embedded.md.
@@ -127,7 +133,7 @@ endfunction()
 if(CMAKE_CROSSCOMPILING)
   set(HELI_TARGET_DIR "${CMAKE_CURRENT_SOURCE_DIR}/target")
   set(HELI_LINKER_SCRIPT "${HELI_TARGET_DIR}/mps2_an386.ld")
-  set(HELI_TARGET_COMPILE -fstack-usage -fcallgraph-info=su)
+  set(HELI_TARGET_COMPILE -fstack-usage)
   add_library(heli_target_rt STATIC target/startup.c target/semihost.c target/heli_snprintf.c)
   target_include_directories(heli_target_rt PUBLIC "${HELI_TARGET_DIR}")
   target_compile_options(heli_target_rt PRIVATE ${HELI_OPT_FLAGS} ${HELI_STRICT_FLAGS} ${HELI_SECTIONS}
