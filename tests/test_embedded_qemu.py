@@ -50,10 +50,8 @@ LIBM_ULP = 1
 LARGE_ARG = 2.0 ** 7 * np.pi / 2
 LIBM_ABS_LARGE = 2.0 ** -23
 #: float32 target law vs the float64 host law along the rig trajectory, relative to each port's
-#: largest magnitude (measured 6.1e-6, on u).
+#: largest magnitude (measured 1.6e-6, on u, over the first 10 s).
 REL_F64 = 1e-4
-#: The law's libm calls per evaluation (heli_reference: sin, cos x2; heli_ctrl_step: sin, cos, 2 pow, 6 tanh).
-LIBM_CALLS_PER_LAW = 14
 N_STRESS = 2000
 #: libm function ids of the trace (src/pil_libm.c) for the float functions, with their argument count.
 TRACE_FLOAT = {"sinf": (5, 1), "cosf": (6, 1), "tanhf": (7, 1), "powf": (8, 2)}
@@ -100,11 +98,37 @@ def stress(builds, work):
     return out, log, np.fromfile(work / "trace.bin", dtype="<f8").reshape(-1, 4)
 
 
+def _law_libm_calls() -> dict[str, int]:
+    """libm call sites in the float32 law's generated files (the manifest's f32 variant of heli_reference and
+    heli_ctrl_step): CasADi's code has no loops or branches around them, so each runs once per evaluation."""
+    import json
+    import re
+
+    from heli_ptc.codegen.float32 import LIBM_FLOAT
+
+    manifest = json.loads((ROOT / "generated" / "manifest.json").read_text())
+    var = next(v for v in manifest["variants"] if v["precision"] == "float32")
+    files = {e["file"] for e in var["exports"] if e["of"] in ("heli_reference", "heli_ctrl_step")}
+    text = "".join((ROOT / "generated" / f).read_text() for f in sorted(files))
+    calls: dict[str, int] = {}
+    for name in LIBM_FLOAT:
+        n = len(re.findall(rf"\b{name}f\s*\(", text))
+        if n:
+            calls[name + "f"] = n
+    return calls
+
+
+def test_the_libm_hook_covers_the_laws_libm_calls():
+    calls = _law_libm_calls()
+    assert calls, "no libm call found in the float32 law's generated files"
+    assert set(calls) <= set(TRACE_FLOAT), f"extend src/pil_libm_hook.h and pil_libm.c: {set(calls) - set(TRACE_FLOAT)}"
+
+
 def test_replaying_the_targets_libm_the_host_is_bit_identical(stress):
     out, log, _ = stress
     rep = be.console_values(log["replay"], "libm")
     assert int(rep["mismatches"]) == 0, log["replay"]
-    assert int(rep["calls"]) == LIBM_CALLS_PER_LAW * N_STRESS
+    assert int(rep["calls"]) == sum(_law_libm_calls().values()) * N_STRESS
     for port in out["m4f"]:
         assert out["m4f"][port].shape[0] == N_STRESS
         np.testing.assert_array_equal(out["replay"][port].view(np.uint32), out["m4f"][port].view(np.uint32),
