@@ -1,6 +1,6 @@
 """Processor in the loop: the float32 law and period on a Cortex-M4F under QEMU against the host.
 
-The same C (``harness/embedded/src/heli_pil.c`` over ``generated/f32`` and
+The same C (``harness/embedded/src/heli_pil.c`` over ``generated/*_f32.c`` and
 ``harness/period_f32``) runs on the target (``qemu-system-arm -M mps2-an386``,
 semihosting) and on the host; both read the same test vectors from a file and
 write their outputs to one. The comparisons and their bounds:

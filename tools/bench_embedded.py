@@ -95,7 +95,7 @@ def build(kind: str, precision: str = "float32", targets: Sequence[str] = ()) ->
         ``"m4f"`` (the Cortex-M4F image: ``heli_pil.elf``, ``heli_pil_trace.elf``
         and their ``.map``) or ``"host"`` (``heli_pil``, ``heli_pil_replay``).
     precision : str
-        ``"float32"`` (generated/f32 and harness/period_f32) or ``"float64"``.
+        ``"float32"`` (generated/*_f32.c and harness/period_f32) or ``"float64"``.
     targets : sequence of str
         CMake targets (default: all).
 

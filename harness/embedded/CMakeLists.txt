@@ -50,9 +50,9 @@ if(HELI_PRECISION STREQUAL "float32")
 endif()
 
 # The law: the files of the exports of heli_reference and heli_ctrl_step in the
-# manifest's variant of HELI_PRECISION (manifest.json "variants": dir, real, exports
-# with "of" = the float64 export they are a variant of) and the variant's typed
-# wrappers (heli_api*.c). float32 also builds the period (harness/period_f32) and the
+# manifest's variant of HELI_PRECISION (manifest.json "variants": precision, real,
+# suffix, exports with "of" = the float64 export they are a variant of) and the
+# variant's typed wrappers (heli_api<suffix>.c). float32 also builds the period (harness/period_f32) and the
 # variant's other files (its layout check names them). References nothing else uses
 # are discarded by --gc-sections.
 set(HELI_LAW_OF heli_reference heli_ctrl_step)
@@ -62,20 +62,19 @@ if(_jerr)
   message(FATAL_ERROR "generated/manifest.json has no variants (${_jerr}); run make generate")
 endif()
 math(EXPR _last "${_nvar} - 1")
-set(HELI_VARIANT_DIR "")
 foreach(i RANGE ${_last})
   string(JSON _prec GET "${_manifest}" variants ${i} precision)
   if(_prec STREQUAL HELI_PRECISION)
     set(_var ${i})
-    string(JSON HELI_VARIANT_DIR GET "${_manifest}" variants ${i} dir)
+    string(JSON HELI_VARIANT_SUFFIX GET "${_manifest}" variants ${i} suffix)
     string(JSON HELI_PIL_REAL GET "${_manifest}" variants ${i} real)
   endif()
 endforeach()
 if(NOT DEFINED _var)
   message(FATAL_ERROR "generated/manifest.json has no ${HELI_PRECISION} variant; run make generate")
 endif()
-set(_vdir "${HELI_GENERATED_DIR}/${HELI_VARIANT_DIR}")
-file(GLOB HELI_LAW_SOURCES "${_vdir}/heli_api*.c")
+# the variant's typed wrappers: heli_api<suffix>.c (codegen/api.py)
+set(HELI_LAW_SOURCES "${HELI_GENERATED_DIR}/heli_api${HELI_VARIANT_SUFFIX}.c")
 set(HELI_VARIANT_SOURCES ${HELI_LAW_SOURCES})
 string(JSON _nexp LENGTH "${_manifest}" variants ${_var} exports)
 math(EXPR _last "${_nexp} - 1")
@@ -89,7 +88,7 @@ foreach(i RANGE ${_last})
 endforeach()
 list(REMOVE_DUPLICATES HELI_LAW_SOURCES)
 list(REMOVE_DUPLICATES HELI_VARIANT_SOURCES)
-set(HELI_LAW_INCLUDES "${_vdir}" "${HELI_GENERATED_DIR}")
+set(HELI_LAW_INCLUDES "${HELI_GENERATED_DIR}")
 set(HELI_PIL_DEFS HELI_PIL_REAL=${HELI_PIL_REAL})
 if(HELI_PRECISION STREQUAL "float32")
   # the period library links the whole variant (its init runs the variant's layout check)
@@ -98,7 +97,7 @@ if(HELI_PRECISION STREQUAL "float32")
   list(APPEND HELI_PIL_DEFS HELI_PIL_F32=1)
 endif()
 set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS "${HELI_GENERATED_DIR}/manifest.json")
-message(STATUS "heli_embedded: ${HELI_PRECISION} (${HELI_PIL_REAL}) from ${_vdir}")
+message(STATUS "heli_embedded: ${HELI_PRECISION} (${HELI_PIL_REAL}): ${HELI_LAW_SOURCES}")
 
 set(HELI_SECTIONS -ffunction-sections -fdata-sections)
 set(HELI_PIL_HOOK "${CMAKE_CURRENT_SOURCE_DIR}/src/pil_libm_hook.h")

@@ -2,11 +2,11 @@
 # The static check of the code that runs on the target (docs/static-analysis.md):
 #
 #   1. cppcheck's own checks (warning, style, performance, portability) over the
-#      float32 law and period (generated/f32, harness/period_f32), the float64 law
+#      float32 law and period (generated/*_f32.c, harness/period_f32), the float64 law
 #      (generated/heli_reference.c, heli_ctrl.c, heli_api.c), the target
 #      start-up and runtime (harness/embedded/target) and the PIL program
 #      (harness/embedded/src);
-#   2. the MISRA C:2012 addon over what would be flashed: generated/f32 (but
+#   2. the MISRA C:2012 addon over what would be flashed: generated/*_f32.c (but
 #      heli_api_f32.c, see below), harness/period_f32 and harness/embedded/target.
 #
 # Every finding fails (exit 1) unless cppcheck-suppressions.txt (first run) or
@@ -22,18 +22,18 @@ root="$(cd "$here/../../.." && pwd)"
 cd "$root"
 command -v cppcheck >/dev/null || { echo "cppcheck not found: run tools/bootstrap.sh" >&2; exit 2; }
 
-inc=(-I generated/f32 -I generated -I harness/period_f32 -I harness/embedded/src -I harness/embedded/target)
+inc=(-I generated -I harness/period_f32 -I harness/embedded/src -I harness/embedded/target)
 common=(--std=c99 --language=c --inline-suppr --error-exitcode=1 --quiet
         --template='{file}:{line}:{severity}:{id}:{message}'
         -D__GNUC__ -D__arm__ -DHELI_PIL_F32=1 -DHELI_PIL_LIBM_TRACE=1 -DHELI_PIL_REAL=float
         -UCASADI_CODEGEN_PREFIX -U_WIN32 -U__WIN32__ -U__CYGWIN__ -UGCC_HASCLASSVISIBILITY -U__cplusplus)
 
-# generated/f32/heli_api_f32.c is left out of the MISRA run: cppcheck 2.10's addon fails on it
+# generated/heli_api_f32.c is left out of the MISRA run: cppcheck 2.10's addon fails on it
 # (an exception in its rule 8.9 check, reported as an unsuppressible internalError); the first
 # run covers it (docs/static-analysis.md).
-misra_code=($(ls generated/f32/*.c | grep -v '/heli_api_f32\.c$') harness/period_f32/heli_period_f32.c
+misra_code=($(ls generated/*_f32.c | grep -v '/heli_api_f32\.c$') harness/period_f32/heli_period_f32.c
             harness/embedded/target/*.c "$@")
-all_code=(generated/f32/*.c harness/period_f32/heli_period_f32.c harness/embedded/target/*.c
+all_code=(generated/*_f32.c harness/period_f32/heli_period_f32.c harness/embedded/target/*.c
           generated/heli_reference.c generated/heli_ctrl.c generated/heli_api.c harness/embedded/src/*.c "$@")
 
 rc=0
