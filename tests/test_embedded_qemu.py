@@ -172,9 +172,7 @@ def test_float32_target_against_the_float64_host_law(builds, work, record_proper
 
     v = scenario.load_vectors(ROOT / "scenarios" / "rig.json")
     res = sim_api.simulate(v, integrator="rk4", t_end=10.0, dt=1e-4, decimate=100)
-    n = len(res.t)
-    pts = {"t": res.t, "z": res.x[:, :4], "est": res.x[:, 4:], "refp": np.tile(v.refp, (n, 1)),
-           "pc": np.tile(v.pc, (n, 1)), "pp": np.tile(v.pp, (n, 1))}
+    pts = be.law_points(res.t, res.x, v.refp, v.pc, v.pp)
     be.write_law_points(work / "traj32.bin", pts, "float32")
     be.write_law_points(work / "traj64.bin", pts, "float64")
     be.run_target(builds["m4f"] / "heli_pil.elf", ["law", "traj32.bin", "t_m4f.bin"], work)
@@ -193,7 +191,7 @@ def test_float32_target_against_the_float64_host_law(builds, work, record_proper
 
 def _rig_period_inputs(work: Path, t_end: float = 2.0) -> int:
     """The rig scenario's period configuration and encoder counts of its closed-loop trajectory at 1 kHz."""
-    from heli_ptc.models import scenario
+    from heli_ptc.models import scenario, signals
     from heli_ptc.tools import sim_api
 
     v = scenario.load_vectors(ROOT / "scenarios" / "rig.json")
@@ -202,13 +200,15 @@ def _rig_period_inputs(work: Path, t_end: float = 2.0) -> int:
     period = 1.0 / val["rig.sample_rate_hz"]
     counts_rev = np.array([val["rig.enc_counts_p"], val["rig.enc_counts_y"]])
     sign = np.array([val["rig.enc_sign_p"], val["rig.enc_sign_y"]])
-    cfg = {"refp": v.refp, "pc": v.pc, "pp": v.pp, "est0": v.x0[4:], "period": period, "counts_per_rev": counts_rev,
+    est0 = np.array(signals.X.pick(v.x0, *signals.EST.names))
+    cfg = {"refp": v.refp, "pc": v.pc, "pp": v.pp, "est0": est0, "period": period, "counts_per_rev": counts_rev,
            "sign": sign, "theta_rest": val["rig.theta_rest_deg"] * deg, "vel_wc": val["rig.vel_filter_wc"],
            "vel_zeta": val["rig.vel_filter_zeta"], "theta_limit": val["rig.theta_limit_deg"] * deg,
            "psi_limit": val["rig.psi_limit_deg"] * deg, "rate_limit": val["rig.rate_limit_deg_s"] * deg}
     res = sim_api.simulate(v, integrator="rk4", t_end=t_end, dt=1e-4, decimate=int(round(period / 1e-4)))
     gain = sign * 2.0 * np.pi / counts_rev
-    ang = np.column_stack([res.x[:, 0] - cfg["theta_rest"], res.x[:, 2]])
+    theta, psi = (res.x[:, signals.X.index(name)] for name in ("theta", "psi"))
+    ang = np.column_stack([theta - cfg["theta_rest"], psi])
     counts = np.floor(ang / gain + 0.5).astype(np.int64)
     k = np.arange(len(res.t))
     be.write_loop_inputs(work / "cfg.bin", work / "seq.bin", cfg, k, counts)

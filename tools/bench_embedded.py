@@ -199,6 +199,33 @@ def law_layout() -> tuple[tuple[tuple[str, int], ...], tuple[tuple[str, int], ..
     return fin, fout
 
 
+def law_points(t: np.ndarray, x: np.ndarray, refp: np.ndarray, pc: np.ndarray, pp: np.ndarray) -> dict[str, np.ndarray]:
+    """Law input records from closed-loop states: z and est taken from X by slot name.
+
+    Parameters
+    ----------
+    t : ndarray, shape (n,)
+        Times.
+    x : ndarray, shape (n, NX)
+        Closed-loop states X (models/signals.py X: z, then the estimates).
+    refp, pc, pp : ndarray
+        The scenario's parameter vectors, shapes (NREFP,), (NPC,), (NPP,), repeated for every point.
+
+    Returns
+    -------
+    dict of str to ndarray
+        The fields of :func:`law_layout`'s input.
+    """
+    from heli_ptc.models import signals
+
+    x = np.atleast_2d(x)
+    n = x.shape[0]
+    zi = [signals.X.index(name) for name in signals.Z.names]
+    ei = [signals.X.index(name) for name in signals.EST.names]
+    return {"t": np.asarray(t, dtype=float).reshape(n), "z": x[:, zi], "est": x[:, ei],
+            "refp": np.tile(refp, (n, 1)), "pc": np.tile(pc, (n, 1)), "pp": np.tile(pp, (n, 1))}
+
+
 def write_law_points(path: Path, points: dict[str, np.ndarray], precision: str) -> int:
     """Write law input records (fields of :func:`law_layout`) in the build's real type.
 
@@ -810,8 +837,7 @@ def footprint_report(precision: str = "float32") -> dict[str, object]:
         from heli_ptc.models import scenario
 
         v = scenario.load_vectors(ROOT / "scenarios" / "paper.json")
-        pts = {"t": np.array([1.0]), "z": v.x0[None, :4], "est": v.x0[None, 4:], "refp": v.refp[None],
-               "pc": v.pc[None], "pp": v.pp[None]}
+        pts = law_points(np.array([1.0]), v.x0, v.refp, v.pc, v.pp)
         write_law_points(t / "pt.bin", pts, precision)
         res["law_insns"] = law_instructions(elf, t / "pt.bin", t)
         out = run_target(elf, ["law", "pt.bin", "o.bin"], t)
