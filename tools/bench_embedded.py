@@ -181,26 +181,40 @@ def _dtype(precision: str) -> np.dtype:
     return np.dtype("<f4" if precision == "float32" else "<f8")
 
 
-def law_layout() -> tuple[tuple[tuple[str, int], ...], tuple[tuple[str, int], ...]]:
-    """The law's record fields (name, size) from ``codegen/exports.py``: input, output.
+#: A record's layout: its fields (as the program's header declares them), each a run of ports (name, size).
+Layout = tuple[tuple[str, tuple[tuple[str, int], ...]], ...]
+#: The exports the law evaluates, in order: the reference, then the control law.
+LAW_EXPORTS: tuple[str, ...] = ("heli_reference", "heli_ctrl_step")
+
+
+def law_layout() -> tuple[Layout, Layout]:
+    """The law's records from ``codegen/exports.py``: each field a generated struct, its ports in order.
 
     Returns
     -------
-    tuple
-        Input ``t, z, est, refp, pc, pp``; output ``status``, heli_reference's
-        ``r``, then heli_ctrl_step's outputs.
+    (Layout, Layout)
+        Input: heli_reference's inputs, heli_ctrl_step's inputs; output:
+        ``status``, heli_reference's outputs, heli_ctrl_step's outputs.
     """
     from heli_ptc.codegen.exports import by_name
 
-    ctrl, ref = by_name("heli_ctrl_step"), by_name("heli_reference")
-    size = {p.name: p.size for p in (*ctrl.inputs, *ref.inputs)}
-    fin = tuple((n, size[n]) for n in ("t", "z", "est", "refp", "pc", "pp"))
-    fout = (("status", 1), *((p.name, p.size) for p in ref.outputs), *((p.name, p.size) for p in ctrl.outputs))
+    exps = [by_name(n) for n in LAW_EXPORTS]
+    fin = tuple((e.name, tuple((p.name, p.size) for p in e.inputs)) for e in exps)
+    fout = (("status", (("status", 1),)), *((e.name, tuple((p.name, p.size) for p in e.outputs)) for e in exps))
     return fin, fout
 
 
+def _fed_by_the_program() -> set[str]:
+    """Inputs of the later exports that an earlier export's output fills on the target (heli_ctrl_step's r)."""
+    from heli_ptc.codegen.exports import by_name
+
+    exps = [by_name(n) for n in LAW_EXPORTS]
+    outs = {p.name for e in exps[:-1] for p in e.outputs}
+    return {p.name for e in exps[1:] for p in e.inputs if p.name in outs}
+
+
 def law_points(t: np.ndarray, x: np.ndarray, refp: np.ndarray, pc: np.ndarray, pp: np.ndarray) -> dict[str, np.ndarray]:
-    """Law input records from closed-loop states: z and est taken from X by slot name.
+    """Law input points from closed-loop states: z and est taken from X by slot name.
 
     Parameters
     ----------
@@ -214,7 +228,7 @@ def law_points(t: np.ndarray, x: np.ndarray, refp: np.ndarray, pc: np.ndarray, p
     Returns
     -------
     dict of str to ndarray
-        The fields of :func:`law_layout`'s input.
+        One (n, size) array per input port of :func:`law_layout`.
     """
     from heli_ptc.models import signals
 
@@ -227,14 +241,16 @@ def law_points(t: np.ndarray, x: np.ndarray, refp: np.ndarray, pc: np.ndarray, p
 
 
 def write_law_points(path: Path, points: dict[str, np.ndarray], precision: str) -> int:
-    """Write law input records (fields of :func:`law_layout`) in the build's real type.
+    """Write law input records (:func:`law_layout`) in the build's real type.
 
     Parameters
     ----------
     path : Path
         The file to write.
     points : dict of str to ndarray
-        One (n, size) array per input field (``t`` may be (n,)).
+        One (n, size) array per input port by name (``t`` may be (n,); a port
+        of both exports, such as t, takes the same values in both); the ports
+        the program fills itself (heli_ctrl_step's r) are written as 0.
     precision : str
         ``"float32"`` or ``"float64"``.
 
@@ -246,25 +262,29 @@ def write_law_points(path: Path, points: dict[str, np.ndarray], precision: str) 
     Raises
     ------
     ValueError
-        If a field is missing or has the wrong shape (the message names it).
+        If a port is missing or has the wrong shape (the message names it).
     """
     fin, _ = law_layout()
+    fed = _fed_by_the_program()
+    n = len(np.atleast_1d(points["t"])) if "t" in points else None
     cols = []
-    n = None
-    for name, size in fin:
-        if name not in points:
-            raise ValueError(f"points: no field {name!r} (need {[f for f, _ in fin]})")
-        a = np.asarray(points[name], dtype=float).reshape(len(points[name]), -1)
-        if a.shape[1] != size or (n is not None and a.shape[0] != n):
-            raise ValueError(f"points[{name!r}]: shape {a.shape}, need ({n or 'n'}, {size})")
-        n = a.shape[0]
-        cols.append(a)
+    for _, ports in fin:
+        for name, size in ports:
+            if name in fed:
+                cols.append(np.zeros((n or 0, size)))
+                continue
+            if name not in points:
+                raise ValueError(f"points: no port {name!r} (need {sorted({p for _, ps in fin for p, _ in ps} - fed)})")
+            a = np.asarray(points[name], dtype=float).reshape(len(points[name]), -1)
+            if a.shape[1] != size or (n is not None and a.shape[0] != n):
+                raise ValueError(f"points[{name!r}]: shape {a.shape}, need ({n or 'n'}, {size})")
+            n = a.shape[0]
+            cols.append(a)
     np.column_stack(cols).astype(_dtype(precision)).tofile(path)
     return int(n or 0)
 
 
-def read_output(path: Path, precision: str, want_in: Sequence[tuple[str, int]],
-                want_out: Sequence[tuple[str, int]]) -> dict[str, np.ndarray]:
+def read_output(path: Path, precision: str, want_in: Layout, want_out: Layout) -> dict[str, np.ndarray]:
     """Read a PIL output file, checking its header against the expected layout.
 
     Parameters
@@ -273,13 +293,13 @@ def read_output(path: Path, precision: str, want_in: Sequence[tuple[str, int]],
         Output of ``heli_pil law`` or ``heli_pil loop``.
     precision : str
         ``"float32"`` or ``"float64"``.
-    want_in, want_out : sequence of (name, size)
-        The layout the program must have declared (inputs, outputs).
+    want_in, want_out : Layout
+        The layout the program must have declared (its input, its output).
 
     Returns
     -------
     dict of str to ndarray
-        One (n, size) array per output field, in the file's real type.
+        One (n, size) array per output port, in the file's real type.
 
     Raises
     ------
@@ -297,19 +317,26 @@ def read_output(path: Path, precision: str, want_in: Sequence[tuple[str, int]],
     h = np.frombuffer(raw[:4 * (3 + nin + 1)], dtype="<i4")
     nout = int(h[3 + nin])
     full = np.frombuffer(raw[:4 * (4 + nin + nout)], dtype="<i4")
-    got_in, got_out = list(full[3:3 + nin]), list(full[4 + nin:])
-    if got_in != [s for _, s in want_in] or got_out != [s for _, s in want_out]:
-        raise EmbeddedError(f"{path}: layout {got_in} -> {got_out}, codegen/exports.py says "
-                            f"{list(want_in)} -> {list(want_out)}; rebuild harness/embedded")
+    got_in, got_out = [int(x) for x in full[3:3 + nin]], [int(x) for x in full[4 + nin:]]
+    sizes_in = [sum(s for _, s in ports) for _, ports in want_in]
+    sizes_out = [sum(s for _, s in ports) for _, ports in want_out]
+    if got_in != sizes_in or got_out != sizes_out:
+        raise EmbeddedError(f"{path}: the program's records are {got_in} -> {got_out} reals, codegen/exports.py "
+                            f"says {sizes_in} -> {sizes_out} ({[f for f, _ in want_in]} -> "
+                            f"{[f for f, _ in want_out]}); rebuild harness/embedded")
     body = np.frombuffer(raw[4 * (4 + nin + nout):], dtype=dt)
-    width = sum(s for _, s in want_out)
+    width = sum(sizes_out)
     if body.size % width:
         raise EmbeddedError(f"{path}: {body.size} values, not a multiple of the record width {width}")
     rec = body.reshape(-1, width)
-    out, k = {}, 0
-    for name, size in want_out:
-        out[name] = rec[:, k:k + size]
-        k += size
+    out: dict[str, np.ndarray] = {}
+    k = 0
+    for _, ports in want_out:
+        for name, size in ports:
+            if name in out:
+                raise EmbeddedError(f"port {name!r} is in two fields of the output: name them apart")
+            out[name] = rec[:, k:k + size]
+            k += size
     return out
 
 
@@ -319,8 +346,8 @@ LOOP_CONFIG_SCALARS: tuple[tuple[str, int], ...] = (
     ("theta_limit", 1), ("psi_limit", 1), ("rate_limit", 1))
 
 
-def loop_layout() -> tuple[tuple[tuple[str, int], ...], tuple[tuple[str, int], ...]]:
-    """The period's configuration fields and its output record fields (name, size).
+def loop_layout() -> tuple[Layout, Layout]:
+    """The period's configuration fields and its output record fields, one port each.
 
     Returns
     -------
@@ -333,7 +360,7 @@ def loop_layout() -> tuple[tuple[tuple[str, int], ...], tuple[tuple[str, int], .
     cfg = (("refp", signals.REFP.size), ("pc", signals.PC.size), ("pp", signals.PP.size),
            ("est0", signals.EST.size), *LOOP_CONFIG_SCALARS)
     out = (("status", 1), ("v", signals.V.size), ("z", signals.Z.size), ("est", signals.EST.size))
-    return cfg, out
+    return tuple((n, ((n, s),)) for n, s in cfg), tuple((n, ((n, s),)) for n, s in out)
 
 
 def write_loop_inputs(cfg_path: Path, seq_path: Path, config: dict[str, object], k: np.ndarray,
@@ -358,7 +385,7 @@ def write_loop_inputs(cfg_path: Path, seq_path: Path, config: dict[str, object],
     """
     fields, _ = loop_layout()
     parts = []
-    for name, size in fields:
+    for name, ((_, size),) in fields:
         if name not in config:
             raise ValueError(f"config: no field {name!r}")
         a = np.atleast_1d(np.asarray(config[name], dtype=float))

@@ -4,9 +4,11 @@
  * (tests/test_embedded_qemu.py) writes test vectors to a file, runs both
  * builds on it and compares their output files bit for bit or in ulps.
  *
- *   heli_pil law IN OUT      each record of IN: t, z, est, refp, pc, pp; each
- *                            record of OUT: status, then heli_reference's r and
- *                            heli_ctrl_step's outputs (u, hu, v_cmd, v, est_dot, diag);
+ *   heli_pil law IN OUT      each record of IN: heli_reference's inputs, then
+ *                            heli_ctrl_step's (its r is replaced by the reference's
+ *                            output); each record of OUT: status, heli_reference's
+ *                            outputs, heli_ctrl_step's (the ports of codegen/exports.py
+ *                            in order: the generated structs whole);
  *                            prints "law points=.. stack_bytes=.." (target: the
  *                            deepest stack of one law evaluation, painted stack)
  *   heli_pil law IN OUT TRACE   the builds with the libm hook (HELI_PIL_LIBM_TRACE
@@ -27,8 +29,8 @@
  *
  * Files are raw little-endian arrays of the build's real type (HELI_PIL_REAL:
  * double, or float for the float32 law), after a header of int32: magic
- * 'HPIL', sizeof(real), the number of fields and their sizes, for the input
- * then for the output (the host checks them against codegen/exports.py).
+ * 'HPIL', sizeof(real), the number of fields and their sizes in reals, for the
+ * input then for the output (the host checks them against codegen/exports.py).
  * Console lines are integers only (no printf: newlib's would pull in malloc).
  *
  * Test program only: not part of the rig's control path.
@@ -121,32 +123,39 @@ typedef struct {
   pil_real status;
 } pil_law;
 
+/* A field of a record: n reals at p (an array, a scalar, or a whole generated struct). */
 typedef struct {
-  pil_real *p;
+  void *p;
   int32_t n;
 } pil_field;
 
 #define PIL_NELEM(a) ((int32_t)(sizeof(a) / sizeof((a)[0])))
 #define PIL_FIELD(a) {(a), PIL_NELEM(a)}
 #define PIL_SCALAR(x) {&(x), 1}
+#define PIL_STRUCT(x) {&(x), (int32_t)(sizeof(x) / sizeof(pil_real))}
 
-enum { PIL_LAW_NIN = 6, PIL_LAW_NOUT = 8 };
+/* The generated structs are their ports' reals in order (codegen/api.py): records carry them whole, so
+ * the port layout has one home (the host reads it from codegen/exports.py and checks the sizes). */
+#define PIL_ALL_REALS(T) typedef char pil_reals_only_##T[sizeof(T) % sizeof(pil_real) == 0 ? 1 : -1]
+PIL_ALL_REALS(pil_ref_in);
+PIL_ALL_REALS(pil_ref_out);
+PIL_ALL_REALS(pil_ctrl_in);
+PIL_ALL_REALS(pil_ctrl_out);
+
+/* record in: heli_reference's inputs, heli_ctrl_step's inputs (its r is overwritten by the reference);
+ * record out: status, heli_reference's outputs, heli_ctrl_step's outputs */
+enum { PIL_LAW_NIN = 2, PIL_LAW_NOUT = 3 };
 
 static void law_fields(pil_law *l, pil_field in[PIL_LAW_NIN], pil_field out[PIL_LAW_NOUT]) {
-  const pil_field fi[PIL_LAW_NIN] = {PIL_SCALAR(l->in.t), PIL_FIELD(l->in.z),     PIL_FIELD(l->in.est),
-                                     PIL_FIELD(l->ref_in.refp), PIL_FIELD(l->in.pc), PIL_FIELD(l->in.pp)};
-  const pil_field fo[PIL_LAW_NOUT] = {PIL_SCALAR(l->status),  PIL_FIELD(l->ref.r),      PIL_FIELD(l->out.u),
-                                      PIL_FIELD(l->out.hu),   PIL_FIELD(l->out.v_cmd),  PIL_FIELD(l->out.v),
-                                      PIL_FIELD(l->out.est_dot), PIL_FIELD(l->out.diag)};
+  const pil_field fi[PIL_LAW_NIN] = {PIL_STRUCT(l->ref_in), PIL_STRUCT(l->in)};
+  const pil_field fo[PIL_LAW_NOUT] = {PIL_SCALAR(l->status), PIL_STRUCT(l->ref), PIL_STRUCT(l->out)};
   memcpy(in, fi, sizeof fi);
   memcpy(out, fo, sizeof fo);
 }
 
 /* The law at one point: reference at t, then the control law (as harness/src/law.c heli_law_step). */
 static void law_eval(pil_law *l) {
-  int rc;
-  l->ref_in.t = l->in.t;
-  rc = pil_ref_eval(&l->ref_in, &l->ref);
+  int rc = pil_ref_eval(&l->ref_in, &l->ref);
   memcpy(l->in.r, l->ref.r, sizeof l->in.r);
   rc = rc != 0 ? rc : pil_ctrl_eval(&l->in, &l->out);
   l->status = (pil_real)rc;
