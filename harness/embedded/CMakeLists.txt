@@ -170,3 +170,7 @@ else()
   heli_pil_program(heli_pil_replay heli_law_hooked src/pil_port_host.c REPLAY)
   target_link_libraries(heli_pil_replay PRIVATE m)
 endif()
+
+# The static check (docs/static-analysis.md): cmake --build <dir> --target cppcheck
+add_custom_target(cppcheck COMMAND bash "${CMAKE_CURRENT_SOURCE_DIR}/static-analysis/cppcheck.sh" USES_TERMINAL
+                  COMMENT "cppcheck and its MISRA addon over the target code")
