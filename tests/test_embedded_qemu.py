@@ -53,8 +53,6 @@ LIBM_ABS_LARGE = 2.0 ** -23
 #: largest magnitude (measured 1.6e-6, on u, over the first 10 s).
 REL_F64 = 1e-4
 N_STRESS = 2000
-#: libm function ids of the trace (src/pil_libm.c) for the float functions, with their argument count.
-TRACE_FLOAT = {"sinf": (5, 1), "cosf": (6, 1), "tanhf": (7, 1), "powf": (8, 2)}
 
 
 @pytest.fixture(scope="module")
@@ -118,10 +116,22 @@ def _law_libm_calls() -> dict[str, int]:
     return calls
 
 
-def test_the_libm_hook_covers_the_laws_libm_calls():
+def _trace_functions(console: str) -> dict[str, tuple[int, int]]:
+    """name -> (trace id, number of arguments), from the tracing program's "libm functions=" line."""
+    listed = be.console_values(console, "libm")["functions"]
+    out = {}
+    for item in listed.split(","):
+        fid, spec = item.split(":")
+        name, nargs = spec.split("/")
+        out[name] = (int(fid), int(nargs))
+    return out
+
+
+def test_the_libm_hook_covers_the_laws_libm_calls(stress):
     calls = _law_libm_calls()
+    hooked = _trace_functions(stress[1]["trace"])
     assert calls, "no libm call found in the float32 law's generated files"
-    assert set(calls) <= set(TRACE_FLOAT), f"extend src/pil_libm_hook.h and pil_libm.c: {set(calls) - set(TRACE_FLOAT)}"
+    assert set(calls) <= set(hooked), f"extend src/pil_libm_hook.h and pil_libm.c: {set(calls) - set(hooked)}"
 
 
 def test_replaying_the_targets_libm_the_host_is_bit_identical(stress):
@@ -145,9 +155,11 @@ def _glibc():
 
 
 def test_newlib_and_glibc_libm_on_the_laws_arguments(stress, record_property):
-    _, _, trace = stress
+    _, log, trace = stress
     libm = _glibc()
-    for name, (fid, nargs) in TRACE_FLOAT.items():
+    for name, (fid, nargs) in _trace_functions(log["trace"]).items():
+        if name not in _law_libm_calls():
+            continue  # a hooked function the float32 law does not call (the double ones)
         f = getattr(libm, name)
         f.restype = ctypes.c_float
         f.argtypes = [ctypes.c_float] * nargs

@@ -162,17 +162,20 @@ def run_host(exe: Path, args: Sequence[str], cwd: Path, timeout: float = 300.0) 
 
 
 def console_values(text: str, head: str) -> dict[str, str]:
-    """The ``key=value`` pairs of the console line starting with ``head``.
+    """The ``key=value`` pairs of the console lines starting with ``head`` (all of them, merged).
 
     Raises
     ------
     EmbeddedError
         If no line starts with ``head``.
     """
+    found: dict[str, str] | None = None
     for line in text.splitlines():
         if line.startswith(head + " "):
-            return dict(kv.split("=", 1) for kv in line.split()[1:])
-    raise EmbeddedError(f"no '{head} ...' line in the program's output:\n{text}")
+            found = {**(found or {}), **dict(kv.split("=", 1) for kv in line.split()[1:])}
+    if found is None:
+        raise EmbeddedError(f"no '{head} ...' line in the program's output:\n{text}")
+    return found
 
 
 # ---- the PIL file format ---------------------------------------------------------------------------------------

@@ -210,6 +210,27 @@ static int fail(const char *what, const char *arg) {
   return 1;
 }
 
+#ifdef HELI_PIL_LIBM
+/* "libm calls=.. mismatches=.." and "libm functions=1:sin/1,2:cos/1,..." (the trace's ids) */
+static void print_libm_summary(void) {
+  char line[200];
+  const char *end = line + sizeof line;
+  char *p = fmt_u32(put(line, "libm calls="), pil_libm_calls());
+  const char *name;
+  int id;
+  (void)fmt_u32(put(p, " mismatches="), pil_libm_mismatches());
+  pil_puts(line);
+  p = put_at_most(line, end, "libm functions=");
+  for (id = 1; (name = pil_libm_function(id)) != 0; ++id) {
+    char num[12];
+    if (id > 1) p = put_at_most(p, end, ",");
+    (void)fmt_u32(num, (uint32_t)id);
+    p = put_at_most(put_at_most(put_at_most(p, end, num), end, ":"), end, name);
+  }
+  pil_puts(line);
+}
+#endif
+
 /* ---- commands ------------------------------------------------------------------- */
 
 static int cmd_law(const char *in_name, const char *out_name, const char *trace_name) {
@@ -262,9 +283,7 @@ static int cmd_law(const char *in_name, const char *out_name, const char *trace_
   (void)fmt_u32(put(p, " stack_bytes="), (uint32_t)stack);
   pil_puts(line);
 #ifdef HELI_PIL_LIBM
-  p = fmt_u32(put(line, "libm calls="), pil_libm_calls());
-  (void)fmt_u32(put(p, " mismatches="), pil_libm_mismatches());
-  pil_puts(line);
+  print_libm_summary();
 #endif
   return rc;
 }
@@ -347,9 +366,7 @@ static int cmd_loop(const char *cfg_name, const char *in_name, const char *out_n
   (void)fmt_u32(put(p, " stack_bytes="), (uint32_t)stack);
   pil_puts(line);
 #ifdef HELI_PIL_LIBM
-  p = fmt_u32(put(line, "libm calls="), pil_libm_calls());
-  (void)fmt_u32(put(p, " mismatches="), pil_libm_mismatches());
-  pil_puts(line);
+  print_libm_summary();
 #endif
   return rc;
 }

@@ -21,7 +21,13 @@
 #undef tanhf
 #undef powf
 
-enum { F_SIN = 1, F_COS, F_TANH, F_POW, F_SINF, F_COSF, F_TANHF, F_POWF };
+enum { F_SIN = 1, F_COS, F_TANH, F_POW, F_SINF, F_COSF, F_TANHF, F_POWF, F_END };
+
+/* name/argument count of each id (printed by pil_libm_functions: the host reads the ids from it) */
+static const char *const fn_names[F_END] = {"", "sin/1", "cos/1", "tanh/1", "pow/2", "sinf/1", "cosf/1", "tanhf/1",
+                                            "powf/2"};
+
+const char *pil_libm_function(int id) { return (id > 0 && id < F_END) ? fn_names[id] : 0; }
 
 #define PIL_LIBM_BUF 64 /* entries per law evaluation (the law makes 14 calls) */
 
