@@ -36,13 +36,19 @@ misra_code=($(ls generated/*_f32.c | grep -v '/heli_api_f32\.c$') harness/period
 all_code=(generated/*_f32.c harness/period_f32/heli_period_f32.c harness/embedded/target/*.c
           generated/heli_reference.c generated/heli_ctrl.c generated/heli_api.c harness/embedded/src/*.c "$@")
 
+# cppcheck's working files (the addon's .dump files included) go to a temporary directory, never
+# next to the sources (generated/ must hold only what codegen wrote)
+work="$(mktemp -d)"
+trap 'rm -rf "$work"' EXIT
+mkdir -p "$work/own" "$work/misra"
+
 rc=0
 echo "cppcheck $(cppcheck --version | cut -d' ' -f2): checks over ${#all_code[@]} files" >&2
-cppcheck "${common[@]}" "${inc[@]}" --suppressions-list="$here/cppcheck-suppressions.txt" \
+cppcheck "${common[@]}" "${inc[@]}" --cppcheck-build-dir="$work/own" --suppressions-list="$here/cppcheck-suppressions.txt" \
          --enable=warning,style,performance,portability,information \
          --disable=missingInclude "${all_code[@]}" || rc=1
 echo "cppcheck --addon=misra over ${#misra_code[@]} files" >&2
-cppcheck "${common[@]}" "${inc[@]}" --suppressions-list="$here/misra-suppressions.txt" \
+cppcheck "${common[@]}" "${inc[@]}" --cppcheck-build-dir="$work/misra" --suppressions-list="$here/misra-suppressions.txt" \
          --addon=misra --enable=information --disable=missingInclude \
          "${misra_code[@]}" || rc=1
 exit $rc
