@@ -264,7 +264,7 @@ def test_installed_generate_refuses_and_writes_nothing(venv: dict) -> None:
 
 @needs_git
 def test_installed_sim_of_the_packaged_paper_scenario(venv: dict) -> None:
-    r = _heli(venv, "sim", "--t-end", "0.2")
+    r = _heli(venv, "sim", "--t-end", "0.2", "--format", "csv")
     assert r.returncode == 0, r.stdout + r.stderr
     csv = venv["work"] / "out" / "paper+t_end-0.2" / "sim.csv"
     assert csv.is_file(), r.stdout
