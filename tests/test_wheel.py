@@ -51,6 +51,18 @@ def _git_files(*paths: str) -> list[str]:
     return sorted(p for p in r.stdout.decode().split("\0") if p and (ROOT / p).is_file())
 
 
+def _checkout_state() -> str:
+    """Tracked files' changes and the untracked, not ignored files of the checkout (``git status``).
+
+    Ignored paths (build/, out/, caches) are left out: under pytest-xdist other
+    tests build there at the same time; the installed package does not know the
+    checkout's path at all.
+    """
+    r = subprocess.run(["git", "status", "--porcelain", "--untracked-files=all"], cwd=ROOT, capture_output=True,
+                       text=True, check=True)
+    return r.stdout
+
+
 def _tree_state(root: Path, skip: tuple[str, ...] = ()) -> dict[str, tuple[int, int]]:
     """(size, mtime_ns) of every file below ``root``, by relative path (``skip``: top-level names)."""
     state = {}
@@ -114,12 +126,12 @@ def test_installed_layout_uses_the_cache_and_the_cwd(monkeypatch: pytest.MonkeyP
 # ------------------------------------------------------------ the distributions --
 
 @pytest.fixture(scope="module")
-def checkout_before() -> dict[str, tuple[int, int]]:
-    return _tree_state(ROOT, skip=(".git", ".venv"))
+def checkout_before() -> str:
+    return _checkout_state()
 
 
 @pytest.fixture(scope="module")
-def dists(tmp_path_factory: pytest.TempPathFactory, checkout_before: dict) -> dict[str, Path]:
+def dists(tmp_path_factory: pytest.TempPathFactory, checkout_before: str) -> dict[str, Path]:
     """The sdist, the wheel built from it, and a wheel built straight from the source tree."""
     base = tmp_path_factory.mktemp("dist")
     src = base / "src"
@@ -287,12 +299,10 @@ def test_installed_demo_quick(venv: dict) -> None:
 
 @needs_git
 def test_installed_runs_wrote_nothing_into_site_packages_or_the_checkout(venv: dict,
-                                                                         checkout_before: dict) -> None:
+                                                                         checkout_before: str) -> None:
     # runs after the tests above (pytest keeps file order)
     after = _tree_state(venv["site"])
     before = venv["site_before"]
     assert sorted(set(after) - set(before)) == []
     assert sorted(k for k in before if after.get(k) != before[k]) == []
-    now = _tree_state(ROOT, skip=(".git", ".venv"))
-    changed = sorted(k for k in set(now) | set(checkout_before) if now.get(k) != checkout_before.get(k))
-    assert changed == []
+    assert _checkout_state() == checkout_before, "the installed runs changed the checkout"

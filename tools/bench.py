@@ -987,10 +987,46 @@ def main(argv: Sequence[str] | None = None) -> int:
         "sim": sim_t, "sim_rig": sim_rt, "cas": cas_t, "step": step_t, "ratio_cas": statistics.median(ratios_cas),
         "n_steps": n_steps, "cas_diff": cas_diff}, radau, cg, (rb_equiv, rb_rig), rig, rig_rc,
         f"{rig_time:g} s{rig_note}", lev, time.perf_counter() - t_start, integ)
+    if not mode.quick:
+        report += "\n".join(extra_sections(log))
     Path(args.out).write_text(report)
     print(report)
     log(f"wrote {args.out}")
     return 0
+
+
+def extra_sections(log: Callable[[str], None]) -> list[str]:
+    """The sections of the benchmark modules beside this one (full mode only).
+
+    Each module measures in its own process-local way and returns Markdown
+    lines: :mod:`heli_ptc.tools.bench_f32` (float32 law on the host),
+    :mod:`heli_ptc.tools.bench_embedded` (Cortex-M4F under QEMU).
+
+    Parameters
+    ----------
+    log : callable
+        Progress printer.
+
+    Returns
+    -------
+    list of str
+        Markdown lines; a module that fails contributes one line saying so.
+    """
+    from heli_ptc.tools import bench_embedded, bench_f32
+
+    jobs: list[tuple[str, Callable[[], list[str]]]] = [
+        ("float32 law (host)", lambda: bench_f32.render(bench_f32.measure(False))),
+        ("Cortex-M4F (QEMU)", bench_embedded.benchmark_lines),
+    ]
+    lines: list[str] = ["", "## Further benchmarks", ""]
+    for name, job in jobs:
+        log(name)
+        try:
+            lines += job()
+        except Exception as e:  # noqa: BLE001 -- one failed section must not lose the others
+            log(f"FAILED: {name}: {e}")
+            lines += [f"{name}: not measured ({type(e).__name__}: {str(e)[:200]})", ""]
+    return lines
 
 
 def render(mode: Mode, mach: dict[str, str], builds: dict[str, Build], micro: dict[str, Micro],
