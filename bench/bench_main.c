@@ -62,7 +62,7 @@ static void gen_rk4_at(ctx *c, int p) {
   const double *arg[heli_cl_rk4_SZ_ARG];
   double *res[heli_cl_rk4_SZ_RES];
   arg[0] = &P->t[p]; arg[1] = &P->dt; arg[2] = &P->x[p * HELI_NX]; arg[3] = P->refp; arg[4] = P->pc;
-  arg[5] = P->pp; res[0] = c->xn;
+  arg[5] = P->pp; arg[6] = P->pp; res[0] = c->xn; /* pp_true = pp: the exact model */
   heli_cl_rk4(arg, res, NULL, NULL, 0);
 }
 
@@ -206,7 +206,7 @@ int main(int argc, char **argv) {
     double *res[heli_cl_rk4_SZ_RES];
     long k;
     memcpy(x, P.x, sizeof x);
-    arg[0] = &t; arg[1] = &P.dt; arg[2] = x; arg[3] = P.refp; arg[4] = P.pc; arg[5] = P.pp; res[0] = xn;
+    arg[0] = &t; arg[1] = &P.dt; arg[2] = x; arg[3] = P.refp; arg[4] = P.pc; arg[5] = P.pp; arg[6] = P.pp; res[0] = xn;
     t0 = now();
     for (k = 0; k < sim_steps; ++k) {
       t = (double)k * P.dt;

@@ -42,7 +42,7 @@ static void report(const char *k) {
 int main(int argc, char **argv) {
   bench_points P;
   double r[HELI_NREF], u[HELI_NU], hu[HELI_NHU], vc[HELI_NV], v[HELI_NV], ed[HELI_NEST], dg[HELI_NDIAG], xn[HELI_NX];
-  const double *a_ref[2], *a_ctrl[6], *a_rk4[6];
+  const double *a_ref[2], *a_ctrl[6], *a_rk4[7];
   double *r_ref[1], *r_ctrl[6], *r_rk4[1];
   if (argc != 2) {
     fprintf(stderr, "usage: bench_count POINTS\n");
@@ -57,6 +57,7 @@ int main(int argc, char **argv) {
   if (heli_ctrl_step(a_ctrl, r_ctrl, NULL, NULL, 0)) return 1;
   report("ctrl");
   a_rk4[0] = &P.t[0]; a_rk4[1] = &P.dt; a_rk4[2] = P.x; a_rk4[3] = P.refp; a_rk4[4] = P.pc; a_rk4[5] = P.pp;
+  a_rk4[6] = P.pp; /* pp_true = pp */
   r_rk4[0] = xn;
   if (heli_cl_rk4(a_rk4, r_rk4, NULL, NULL, 0)) return 1;
   report("rk4");

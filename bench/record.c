@@ -44,7 +44,7 @@ int main(int argc, char **argv) {
   for (i = 0; i < P.n; ++i) {
     double *x = &P.x[i * HELI_NX], *r = &P.r[i * HELI_NREF];
     double u[HELI_NU], hu[HELI_NHU], vc[HELI_NV], v[HELI_NV], ed[HELI_NEST], dg[HELI_NDIAG], xn[HELI_NX];
-    const double *a_ref[2], *a_ctrl[6], *a_rk4[6];
+    const double *a_ref[2], *a_ctrl[6], *a_rk4[7];
     double *r_ref[1], *r_ctrl[6], *r_rk4[1];
     point = i;
     a_ref[0] = &P.t[i]; a_ref[1] = P.refp; r_ref[0] = r;
@@ -55,6 +55,7 @@ int main(int argc, char **argv) {
     kernel = "ctrl";
     if (heli_ctrl_step(a_ctrl, r_ctrl, NULL, NULL, 0)) return 1;
     a_rk4[0] = &P.t[i]; a_rk4[1] = &P.dt; a_rk4[2] = x; a_rk4[3] = P.refp; a_rk4[4] = P.pc; a_rk4[5] = P.pp;
+  a_rk4[6] = P.pp; /* pp_true = pp */
     r_rk4[0] = xn;
     kernel = "rk4";
     if (heli_cl_rk4(a_rk4, r_rk4, NULL, NULL, 0)) return 1;

@@ -75,6 +75,9 @@ Rp = _vp("r", signals.REF, "reference and its derivatives")
 ESTp = _vp("est", signals.EST, "adaptive estimates")
 PCp = _vp("pc", signals.PC, "controller parameters")
 PPp = _vp("pp", signals.PP, "plant parameters")
+# the continuous closed loop: the controller's model and the integrated plant (models/closedloop.py)
+PPMp = _vp("pp", signals.PP, "the controller's model of the plant (K^-1, amplifier limits)")
+PPTp = _vp("pp_true", signals.PP, "the integrated plant's parameters (= pp unless the scenario says true_plant.*)")
 REFPp = _vp("refp", signals.REFP, "reference parameters")
 Xp = _vp("x", signals.X, "closed-loop state [z, est]")
 Vp = _vp("v", signals.V, "commanded motor voltages (clipped by the amplifier model)")
@@ -103,10 +106,10 @@ EXPORTS: tuple[Export, ...] = (
            (DT, Zp, Vp, PPp), (Port("z_next", signals.Z.size, "Z", "state at t + dt"),)),
     Export("heli_cl_rhs", "heli_cl",
            "continuous-time closed loop dX/dt (reference, controller, plant, estimates)",
-           (T, Xp, REFPp, PCp, PPp), (Port("x_dot", signals.X.size, "X", "dX/dt"),)),
+           (T, Xp, REFPp, PCp, PPMp, PPTp), (Port("x_dot", signals.X.size, "X", "dX/dt"),)),
     Export("heli_cl_rk4", "heli_cl",
            "one fixed-step RK4 step of the continuous-time closed loop",
-           (T, DT, Xp, REFPp, PCp, PPp), (Port("x_next", signals.X.size, "X", "X at t + dt"),)),
+           (T, DT, Xp, REFPp, PCp, PPMp, PPTp), (Port("x_next", signals.X.size, "X", "X at t + dt"),)),
     Export("heli_sampled_step", "heli_sampled",
            "one sample period of the rig's sampled loop (ZOH, filter, forward-Euler estimates)",
            (T, _sp("period", "s", "sample period T"), Sp, REFPp, PCp, PPp, FCp, SENSp),
@@ -127,7 +130,8 @@ EXPORTS: tuple[Export, ...] = (
     Export("heli_scenario_vectors", "heli_scenario_vectors",
            "a scenario's parameter vectors and X(0) from its values (models/scenario.py to_vectors)",
            (KVp,), (_vp("refp", signals.REFP, "reference parameters"), _vp("pc", signals.PC, "controller parameters"),
-                    _vp("pp", signals.PP, "plant parameters"), _vp("x0", signals.X, "X(0)"))),
+                    _vp("pp", signals.PP, "the controller's model of the plant"), _vp("x0", signals.X, "X(0)"),
+                    _vp("pp_true", signals.PP, "the simulated plant's parameters (true_plant.* over pp)"))),
     # the state estimator (models/estimator.py): the gain's model and Riccati step, correct, predict
     Export("heli_kf_setup", "heli_kf",
            "the estimator's linearised model at period T: ZOH A_d, Van Loan Q_d, quantisation R",
@@ -163,7 +167,8 @@ EXPORTS: tuple[Export, ...] = (
     Export("heli_cl_rodas5p", "heli_ros",
            "one RODAS5P step (linearly implicit, order 5, embedded order 4) of the continuous closed loop, "
            "LU of I/(gamma h) - J inside (models/rosenbrock.py)",
-           (T, _sp("h", "s", "step"), Xp, Port("f0", signals.X.size, "X", "dX/dt at (t, x)"), REFPp, PCp, PPp),
+           (T, _sp("h", "s", "step"), Xp, Port("f0", signals.X.size, "X", "dX/dt at (t, x)"), REFPp, PCp, PPMp,
+            PPTp),
            (Port("x_next", signals.X.size, "X", "X at t + h (order 5)"),
             Port("err", signals.X.size, "X", "x_next minus the embedded order-4 solution"),
             Port("f_next", signals.X.size, "X", "dX/dt at (t + h, x_next), regime of the step's start"),
@@ -206,10 +211,10 @@ def build(e: Export, options: dict[str, object]) -> ca.Function:
     elif e.name == "heli_cl_rhs":
         out = [ca.vertcat(*closedloop.rhs(B, *a))]
     elif e.name == "heli_cl_rk4":
-        t, dt, x, refp, pc, pp = a
+        t, dt, x, refp, pc, pp, pp_true = a
         # every stage of the step on the same side of t_s as the step's start (see timing.psi_frozen)
         out = [ca.vertcat(*closedloop.rk4(
-            lambda tt, xx: closedloop.rhs(B, tt, xx, refp, pc, pp, t_regime=t), t, dt, x))]
+            lambda tt, xx: closedloop.rhs(B, tt, xx, refp, pc, pp, pp_true, t_regime=t), t, dt, x))]
     elif e.name == "heli_sampled_step":
         s_next, v_cmd = sampled.step(B, *a)
         out = [ca.vertcat(*s_next), ca.vertcat(*v_cmd)]

@@ -241,6 +241,7 @@ def schema_header(digest: str) -> str:
              "  int kv_given;            /* optional key: its 0/1 'given' slot in KV; -1 otherwise */",
              "} heli_key;", "",
              f'#define HELI_SCENARIO_SCHEMA_ID "{scenario.SCHEMA_ID}"',
+             f'#define HELI_PARAMETER_FILE_FORMAT "{params.PARAMETER_FILE_FORMAT}"  /* plant.parameter_file */',
              f"#define HELI_SCENARIO_NKEYS {len(scenario.SCHEMA)}", ""]
     for i, k in enumerate(scenario.SCHEMA):
         lines.append(f"#define HELI_KEY_{k.path.replace('.', '_').upper()} {i}")

@@ -122,6 +122,7 @@ int heli_cl_rhs_eval(const heli_cl_rhs_in *in, heli_cl_rhs_out *out) {
   arg[2] = in->refp;
   arg[3] = in->pc;
   arg[4] = in->pp;
+  arg[5] = in->pp_true;
   res[0] = out->x_dot;
   return heli_cl_rhs(arg, res, iw, w, 0);
 }
@@ -142,6 +143,7 @@ int heli_cl_rk4_eval(const heli_cl_rk4_in *in, heli_cl_rk4_out *out) {
   arg[3] = in->refp;
   arg[4] = in->pc;
   arg[5] = in->pp;
+  arg[6] = in->pp_true;
   res[0] = out->x_next;
   return heli_cl_rk4(arg, res, iw, w, 0);
 }
@@ -242,6 +244,7 @@ int heli_scenario_vectors_eval(const heli_scenario_vectors_in *in, heli_scenario
   res[1] = out->pc;
   res[2] = out->pp;
   res[3] = out->x0;
+  res[4] = out->pp_true;
   return heli_scenario_vectors(arg, res, iw, w, 0);
 }
 
@@ -250,6 +253,7 @@ int heli_scenario_vectors_out_nonfinite(const heli_scenario_vectors_out *out) {
   if (heli_api_nonfinite(out->pc, sizeof out->pc / sizeof(double))) return 1;
   if (heli_api_nonfinite(out->pp, sizeof out->pp / sizeof(double))) return 2;
   if (heli_api_nonfinite(out->x0, sizeof out->x0 / sizeof(double))) return 3;
+  if (heli_api_nonfinite(out->pp_true, sizeof out->pp_true / sizeof(double))) return 4;
   return -1;
 }
 
@@ -350,6 +354,7 @@ int heli_cl_rodas5p_eval(const heli_cl_rodas5p_in *in, heli_cl_rodas5p_out *out)
   arg[4] = in->refp;
   arg[5] = in->pc;
   arg[6] = in->pp;
+  arg[7] = in->pp_true;
   res[0] = out->x_next;
   res[1] = out->err;
   res[2] = out->f_next;
@@ -399,12 +404,12 @@ static const int heli_plant_rk4_in_sizes[4] = {(int)(sizeof ((heli_plant_rk4_in 
 static const char *const heli_plant_rk4_in_names[4] = {"dt", "z", "v", "pp"};
 static const int heli_plant_rk4_out_sizes[1] = {(int)(sizeof ((heli_plant_rk4_out *)0)->z_next / sizeof(double))};
 static const char *const heli_plant_rk4_out_names[1] = {"z_next"};
-static const int heli_cl_rhs_in_sizes[5] = {(int)(sizeof ((heli_cl_rhs_in *)0)->t / sizeof(double)), (int)(sizeof ((heli_cl_rhs_in *)0)->x / sizeof(double)), (int)(sizeof ((heli_cl_rhs_in *)0)->refp / sizeof(double)), (int)(sizeof ((heli_cl_rhs_in *)0)->pc / sizeof(double)), (int)(sizeof ((heli_cl_rhs_in *)0)->pp / sizeof(double))};
-static const char *const heli_cl_rhs_in_names[5] = {"t", "x", "refp", "pc", "pp"};
+static const int heli_cl_rhs_in_sizes[6] = {(int)(sizeof ((heli_cl_rhs_in *)0)->t / sizeof(double)), (int)(sizeof ((heli_cl_rhs_in *)0)->x / sizeof(double)), (int)(sizeof ((heli_cl_rhs_in *)0)->refp / sizeof(double)), (int)(sizeof ((heli_cl_rhs_in *)0)->pc / sizeof(double)), (int)(sizeof ((heli_cl_rhs_in *)0)->pp / sizeof(double)), (int)(sizeof ((heli_cl_rhs_in *)0)->pp_true / sizeof(double))};
+static const char *const heli_cl_rhs_in_names[6] = {"t", "x", "refp", "pc", "pp", "pp_true"};
 static const int heli_cl_rhs_out_sizes[1] = {(int)(sizeof ((heli_cl_rhs_out *)0)->x_dot / sizeof(double))};
 static const char *const heli_cl_rhs_out_names[1] = {"x_dot"};
-static const int heli_cl_rk4_in_sizes[6] = {(int)(sizeof ((heli_cl_rk4_in *)0)->t / sizeof(double)), (int)(sizeof ((heli_cl_rk4_in *)0)->dt / sizeof(double)), (int)(sizeof ((heli_cl_rk4_in *)0)->x / sizeof(double)), (int)(sizeof ((heli_cl_rk4_in *)0)->refp / sizeof(double)), (int)(sizeof ((heli_cl_rk4_in *)0)->pc / sizeof(double)), (int)(sizeof ((heli_cl_rk4_in *)0)->pp / sizeof(double))};
-static const char *const heli_cl_rk4_in_names[6] = {"t", "dt", "x", "refp", "pc", "pp"};
+static const int heli_cl_rk4_in_sizes[7] = {(int)(sizeof ((heli_cl_rk4_in *)0)->t / sizeof(double)), (int)(sizeof ((heli_cl_rk4_in *)0)->dt / sizeof(double)), (int)(sizeof ((heli_cl_rk4_in *)0)->x / sizeof(double)), (int)(sizeof ((heli_cl_rk4_in *)0)->refp / sizeof(double)), (int)(sizeof ((heli_cl_rk4_in *)0)->pc / sizeof(double)), (int)(sizeof ((heli_cl_rk4_in *)0)->pp / sizeof(double)), (int)(sizeof ((heli_cl_rk4_in *)0)->pp_true / sizeof(double))};
+static const char *const heli_cl_rk4_in_names[7] = {"t", "dt", "x", "refp", "pc", "pp", "pp_true"};
 static const int heli_cl_rk4_out_sizes[1] = {(int)(sizeof ((heli_cl_rk4_out *)0)->x_next / sizeof(double))};
 static const char *const heli_cl_rk4_out_names[1] = {"x_next"};
 static const int heli_sampled_step_in_sizes[8] = {(int)(sizeof ((heli_sampled_step_in *)0)->t / sizeof(double)), (int)(sizeof ((heli_sampled_step_in *)0)->period / sizeof(double)), (int)(sizeof ((heli_sampled_step_in *)0)->s / sizeof(double)), (int)(sizeof ((heli_sampled_step_in *)0)->refp / sizeof(double)), (int)(sizeof ((heli_sampled_step_in *)0)->pc / sizeof(double)), (int)(sizeof ((heli_sampled_step_in *)0)->pp / sizeof(double)), (int)(sizeof ((heli_sampled_step_in *)0)->fc / sizeof(double)), (int)(sizeof ((heli_sampled_step_in *)0)->sensing / sizeof(double))};
@@ -425,8 +430,8 @@ static const int heli_velfilt_coeffs_out_sizes[1] = {(int)(sizeof ((heli_velfilt
 static const char *const heli_velfilt_coeffs_out_names[1] = {"fc"};
 static const int heli_scenario_vectors_in_sizes[1] = {(int)(sizeof ((heli_scenario_vectors_in *)0)->kv / sizeof(double))};
 static const char *const heli_scenario_vectors_in_names[1] = {"kv"};
-static const int heli_scenario_vectors_out_sizes[4] = {(int)(sizeof ((heli_scenario_vectors_out *)0)->refp / sizeof(double)), (int)(sizeof ((heli_scenario_vectors_out *)0)->pc / sizeof(double)), (int)(sizeof ((heli_scenario_vectors_out *)0)->pp / sizeof(double)), (int)(sizeof ((heli_scenario_vectors_out *)0)->x0 / sizeof(double))};
-static const char *const heli_scenario_vectors_out_names[4] = {"refp", "pc", "pp", "x0"};
+static const int heli_scenario_vectors_out_sizes[5] = {(int)(sizeof ((heli_scenario_vectors_out *)0)->refp / sizeof(double)), (int)(sizeof ((heli_scenario_vectors_out *)0)->pc / sizeof(double)), (int)(sizeof ((heli_scenario_vectors_out *)0)->pp / sizeof(double)), (int)(sizeof ((heli_scenario_vectors_out *)0)->x0 / sizeof(double)), (int)(sizeof ((heli_scenario_vectors_out *)0)->pp_true / sizeof(double))};
+static const char *const heli_scenario_vectors_out_names[5] = {"refp", "pc", "pp", "x0", "pp_true"};
 static const int heli_kf_setup_in_sizes[6] = {(int)(sizeof ((heli_kf_setup_in *)0)->pp / sizeof(double)), (int)(sizeof ((heli_kf_setup_in *)0)->period / sizeof(double)), (int)(sizeof ((heli_kf_setup_in *)0)->q_acc / sizeof(double)), (int)(sizeof ((heli_kf_setup_in *)0)->q_dist / sizeof(double)), (int)(sizeof ((heli_kf_setup_in *)0)->counts_p / sizeof(double)), (int)(sizeof ((heli_kf_setup_in *)0)->counts_y / sizeof(double))};
 static const char *const heli_kf_setup_in_names[6] = {"pp", "period", "q_acc", "q_dist", "counts_p", "counts_y"};
 static const int heli_kf_setup_out_sizes[3] = {(int)(sizeof ((heli_kf_setup_out *)0)->ad / sizeof(double)), (int)(sizeof ((heli_kf_setup_out *)0)->qdisc / sizeof(double)), (int)(sizeof ((heli_kf_setup_out *)0)->r / sizeof(double))};
@@ -443,8 +448,8 @@ static const int heli_kf_predict_in_sizes[4] = {(int)(sizeof ((heli_kf_predict_i
 static const char *const heli_kf_predict_in_names[4] = {"h", "xh", "v", "pp"};
 static const int heli_kf_predict_out_sizes[1] = {(int)(sizeof ((heli_kf_predict_out *)0)->xh_next / sizeof(double))};
 static const char *const heli_kf_predict_out_names[1] = {"xh_next"};
-static const int heli_cl_rodas5p_in_sizes[7] = {(int)(sizeof ((heli_cl_rodas5p_in *)0)->t / sizeof(double)), (int)(sizeof ((heli_cl_rodas5p_in *)0)->h / sizeof(double)), (int)(sizeof ((heli_cl_rodas5p_in *)0)->x / sizeof(double)), (int)(sizeof ((heli_cl_rodas5p_in *)0)->f0 / sizeof(double)), (int)(sizeof ((heli_cl_rodas5p_in *)0)->refp / sizeof(double)), (int)(sizeof ((heli_cl_rodas5p_in *)0)->pc / sizeof(double)), (int)(sizeof ((heli_cl_rodas5p_in *)0)->pp / sizeof(double))};
-static const char *const heli_cl_rodas5p_in_names[7] = {"t", "h", "x", "f0", "refp", "pc", "pp"};
+static const int heli_cl_rodas5p_in_sizes[8] = {(int)(sizeof ((heli_cl_rodas5p_in *)0)->t / sizeof(double)), (int)(sizeof ((heli_cl_rodas5p_in *)0)->h / sizeof(double)), (int)(sizeof ((heli_cl_rodas5p_in *)0)->x / sizeof(double)), (int)(sizeof ((heli_cl_rodas5p_in *)0)->f0 / sizeof(double)), (int)(sizeof ((heli_cl_rodas5p_in *)0)->refp / sizeof(double)), (int)(sizeof ((heli_cl_rodas5p_in *)0)->pc / sizeof(double)), (int)(sizeof ((heli_cl_rodas5p_in *)0)->pp / sizeof(double)), (int)(sizeof ((heli_cl_rodas5p_in *)0)->pp_true / sizeof(double))};
+static const char *const heli_cl_rodas5p_in_names[8] = {"t", "h", "x", "f0", "refp", "pc", "pp", "pp_true"};
 static const int heli_cl_rodas5p_out_sizes[7] = {(int)(sizeof ((heli_cl_rodas5p_out *)0)->x_next / sizeof(double)), (int)(sizeof ((heli_cl_rodas5p_out *)0)->err / sizeof(double)), (int)(sizeof ((heli_cl_rodas5p_out *)0)->f_next / sizeof(double)), (int)(sizeof ((heli_cl_rodas5p_out *)0)->dense0 / sizeof(double)), (int)(sizeof ((heli_cl_rodas5p_out *)0)->dense1 / sizeof(double)), (int)(sizeof ((heli_cl_rodas5p_out *)0)->dense2 / sizeof(double)), (int)(sizeof ((heli_cl_rodas5p_out *)0)->pivot / sizeof(double))};
 static const char *const heli_cl_rodas5p_out_names[7] = {"x_next", "err", "f_next", "dense0", "dense1", "dense2", "pivot"};
 
@@ -453,18 +458,18 @@ static const heli_api_fn heli_api_fns[] = {
   {"heli_ctrl_step", heli_ctrl_step_n_in, heli_ctrl_step_n_out, heli_ctrl_step_sparsity_in, heli_ctrl_step_sparsity_out, heli_ctrl_step_name_in, heli_ctrl_step_name_out, heli_ctrl_step_work, {heli_ctrl_step_SZ_ARG, heli_ctrl_step_SZ_RES, heli_ctrl_step_SZ_IW, heli_ctrl_step_SZ_W}, 6, 6, heli_ctrl_step_in_names, heli_ctrl_step_out_names, heli_ctrl_step_in_sizes, heli_ctrl_step_out_sizes},
   {"heli_plant_rhs", heli_plant_rhs_n_in, heli_plant_rhs_n_out, heli_plant_rhs_sparsity_in, heli_plant_rhs_sparsity_out, heli_plant_rhs_name_in, heli_plant_rhs_name_out, heli_plant_rhs_work, {heli_plant_rhs_SZ_ARG, heli_plant_rhs_SZ_RES, heli_plant_rhs_SZ_IW, heli_plant_rhs_SZ_W}, 3, 1, heli_plant_rhs_in_names, heli_plant_rhs_out_names, heli_plant_rhs_in_sizes, heli_plant_rhs_out_sizes},
   {"heli_plant_rk4", heli_plant_rk4_n_in, heli_plant_rk4_n_out, heli_plant_rk4_sparsity_in, heli_plant_rk4_sparsity_out, heli_plant_rk4_name_in, heli_plant_rk4_name_out, heli_plant_rk4_work, {heli_plant_rk4_SZ_ARG, heli_plant_rk4_SZ_RES, heli_plant_rk4_SZ_IW, heli_plant_rk4_SZ_W}, 4, 1, heli_plant_rk4_in_names, heli_plant_rk4_out_names, heli_plant_rk4_in_sizes, heli_plant_rk4_out_sizes},
-  {"heli_cl_rhs", heli_cl_rhs_n_in, heli_cl_rhs_n_out, heli_cl_rhs_sparsity_in, heli_cl_rhs_sparsity_out, heli_cl_rhs_name_in, heli_cl_rhs_name_out, heli_cl_rhs_work, {heli_cl_rhs_SZ_ARG, heli_cl_rhs_SZ_RES, heli_cl_rhs_SZ_IW, heli_cl_rhs_SZ_W}, 5, 1, heli_cl_rhs_in_names, heli_cl_rhs_out_names, heli_cl_rhs_in_sizes, heli_cl_rhs_out_sizes},
-  {"heli_cl_rk4", heli_cl_rk4_n_in, heli_cl_rk4_n_out, heli_cl_rk4_sparsity_in, heli_cl_rk4_sparsity_out, heli_cl_rk4_name_in, heli_cl_rk4_name_out, heli_cl_rk4_work, {heli_cl_rk4_SZ_ARG, heli_cl_rk4_SZ_RES, heli_cl_rk4_SZ_IW, heli_cl_rk4_SZ_W}, 6, 1, heli_cl_rk4_in_names, heli_cl_rk4_out_names, heli_cl_rk4_in_sizes, heli_cl_rk4_out_sizes},
+  {"heli_cl_rhs", heli_cl_rhs_n_in, heli_cl_rhs_n_out, heli_cl_rhs_sparsity_in, heli_cl_rhs_sparsity_out, heli_cl_rhs_name_in, heli_cl_rhs_name_out, heli_cl_rhs_work, {heli_cl_rhs_SZ_ARG, heli_cl_rhs_SZ_RES, heli_cl_rhs_SZ_IW, heli_cl_rhs_SZ_W}, 6, 1, heli_cl_rhs_in_names, heli_cl_rhs_out_names, heli_cl_rhs_in_sizes, heli_cl_rhs_out_sizes},
+  {"heli_cl_rk4", heli_cl_rk4_n_in, heli_cl_rk4_n_out, heli_cl_rk4_sparsity_in, heli_cl_rk4_sparsity_out, heli_cl_rk4_name_in, heli_cl_rk4_name_out, heli_cl_rk4_work, {heli_cl_rk4_SZ_ARG, heli_cl_rk4_SZ_RES, heli_cl_rk4_SZ_IW, heli_cl_rk4_SZ_W}, 7, 1, heli_cl_rk4_in_names, heli_cl_rk4_out_names, heli_cl_rk4_in_sizes, heli_cl_rk4_out_sizes},
   {"heli_sampled_step", heli_sampled_step_n_in, heli_sampled_step_n_out, heli_sampled_step_sparsity_in, heli_sampled_step_sparsity_out, heli_sampled_step_name_in, heli_sampled_step_name_out, heli_sampled_step_work, {heli_sampled_step_SZ_ARG, heli_sampled_step_SZ_RES, heli_sampled_step_SZ_IW, heli_sampled_step_SZ_W}, 8, 2, heli_sampled_step_in_names, heli_sampled_step_out_names, heli_sampled_step_in_sizes, heli_sampled_step_out_sizes},
   {"heli_sampled_jac", heli_sampled_jac_n_in, heli_sampled_jac_n_out, heli_sampled_jac_sparsity_in, heli_sampled_jac_sparsity_out, heli_sampled_jac_name_in, heli_sampled_jac_name_out, heli_sampled_jac_work, {heli_sampled_jac_SZ_ARG, heli_sampled_jac_SZ_RES, heli_sampled_jac_SZ_IW, heli_sampled_jac_SZ_W}, 8, 1, heli_sampled_jac_in_names, heli_sampled_jac_out_names, heli_sampled_jac_in_sizes, heli_sampled_jac_out_sizes},
   {"heli_psi", heli_psi_n_in, heli_psi_n_out, heli_psi_sparsity_in, heli_psi_sparsity_out, heli_psi_name_in, heli_psi_name_out, heli_psi_work, {heli_psi_SZ_ARG, heli_psi_SZ_RES, heli_psi_SZ_IW, heli_psi_SZ_W}, 2, 2, heli_psi_in_names, heli_psi_out_names, heli_psi_in_sizes, heli_psi_out_sizes},
   {"heli_velfilt_coeffs", heli_velfilt_coeffs_n_in, heli_velfilt_coeffs_n_out, heli_velfilt_coeffs_sparsity_in, heli_velfilt_coeffs_sparsity_out, heli_velfilt_coeffs_name_in, heli_velfilt_coeffs_name_out, heli_velfilt_coeffs_work, {heli_velfilt_coeffs_SZ_ARG, heli_velfilt_coeffs_SZ_RES, heli_velfilt_coeffs_SZ_IW, heli_velfilt_coeffs_SZ_W}, 3, 1, heli_velfilt_coeffs_in_names, heli_velfilt_coeffs_out_names, heli_velfilt_coeffs_in_sizes, heli_velfilt_coeffs_out_sizes},
-  {"heli_scenario_vectors", heli_scenario_vectors_n_in, heli_scenario_vectors_n_out, heli_scenario_vectors_sparsity_in, heli_scenario_vectors_sparsity_out, heli_scenario_vectors_name_in, heli_scenario_vectors_name_out, heli_scenario_vectors_work, {heli_scenario_vectors_SZ_ARG, heli_scenario_vectors_SZ_RES, heli_scenario_vectors_SZ_IW, heli_scenario_vectors_SZ_W}, 1, 4, heli_scenario_vectors_in_names, heli_scenario_vectors_out_names, heli_scenario_vectors_in_sizes, heli_scenario_vectors_out_sizes},
+  {"heli_scenario_vectors", heli_scenario_vectors_n_in, heli_scenario_vectors_n_out, heli_scenario_vectors_sparsity_in, heli_scenario_vectors_sparsity_out, heli_scenario_vectors_name_in, heli_scenario_vectors_name_out, heli_scenario_vectors_work, {heli_scenario_vectors_SZ_ARG, heli_scenario_vectors_SZ_RES, heli_scenario_vectors_SZ_IW, heli_scenario_vectors_SZ_W}, 1, 5, heli_scenario_vectors_in_names, heli_scenario_vectors_out_names, heli_scenario_vectors_in_sizes, heli_scenario_vectors_out_sizes},
   {"heli_kf_setup", heli_kf_setup_n_in, heli_kf_setup_n_out, heli_kf_setup_sparsity_in, heli_kf_setup_sparsity_out, heli_kf_setup_name_in, heli_kf_setup_name_out, heli_kf_setup_work, {heli_kf_setup_SZ_ARG, heli_kf_setup_SZ_RES, heli_kf_setup_SZ_IW, heli_kf_setup_SZ_W}, 6, 3, heli_kf_setup_in_names, heli_kf_setup_out_names, heli_kf_setup_in_sizes, heli_kf_setup_out_sizes},
   {"heli_kf_riccati", heli_kf_riccati_n_in, heli_kf_riccati_n_out, heli_kf_riccati_sparsity_in, heli_kf_riccati_sparsity_out, heli_kf_riccati_name_in, heli_kf_riccati_name_out, heli_kf_riccati_work, {heli_kf_riccati_SZ_ARG, heli_kf_riccati_SZ_RES, heli_kf_riccati_SZ_IW, heli_kf_riccati_SZ_W}, 4, 4, heli_kf_riccati_in_names, heli_kf_riccati_out_names, heli_kf_riccati_in_sizes, heli_kf_riccati_out_sizes},
   {"heli_kf_correct", heli_kf_correct_n_in, heli_kf_correct_n_out, heli_kf_correct_sparsity_in, heli_kf_correct_sparsity_out, heli_kf_correct_name_in, heli_kf_correct_name_out, heli_kf_correct_work, {heli_kf_correct_SZ_ARG, heli_kf_correct_SZ_RES, heli_kf_correct_SZ_IW, heli_kf_correct_SZ_W}, 3, 2, heli_kf_correct_in_names, heli_kf_correct_out_names, heli_kf_correct_in_sizes, heli_kf_correct_out_sizes},
   {"heli_kf_predict", heli_kf_predict_n_in, heli_kf_predict_n_out, heli_kf_predict_sparsity_in, heli_kf_predict_sparsity_out, heli_kf_predict_name_in, heli_kf_predict_name_out, heli_kf_predict_work, {heli_kf_predict_SZ_ARG, heli_kf_predict_SZ_RES, heli_kf_predict_SZ_IW, heli_kf_predict_SZ_W}, 4, 1, heli_kf_predict_in_names, heli_kf_predict_out_names, heli_kf_predict_in_sizes, heli_kf_predict_out_sizes},
-  {"heli_cl_rodas5p", heli_cl_rodas5p_n_in, heli_cl_rodas5p_n_out, heli_cl_rodas5p_sparsity_in, heli_cl_rodas5p_sparsity_out, heli_cl_rodas5p_name_in, heli_cl_rodas5p_name_out, heli_cl_rodas5p_work, {heli_cl_rodas5p_SZ_ARG, heli_cl_rodas5p_SZ_RES, heli_cl_rodas5p_SZ_IW, heli_cl_rodas5p_SZ_W}, 7, 7, heli_cl_rodas5p_in_names, heli_cl_rodas5p_out_names, heli_cl_rodas5p_in_sizes, heli_cl_rodas5p_out_sizes},
+  {"heli_cl_rodas5p", heli_cl_rodas5p_n_in, heli_cl_rodas5p_n_out, heli_cl_rodas5p_sparsity_in, heli_cl_rodas5p_sparsity_out, heli_cl_rodas5p_name_in, heli_cl_rodas5p_name_out, heli_cl_rodas5p_work, {heli_cl_rodas5p_SZ_ARG, heli_cl_rodas5p_SZ_RES, heli_cl_rodas5p_SZ_IW, heli_cl_rodas5p_SZ_W}, 8, 7, heli_cl_rodas5p_in_names, heli_cl_rodas5p_out_names, heli_cl_rodas5p_in_sizes, heli_cl_rodas5p_out_sizes},
 };
 
 static int heli_api_port_ok(const heli_api_fn *f, const char *io, int i, const char *want_name,
@@ -529,7 +534,7 @@ const char *const heli_names_FC[HELI_NFC] = {"b0", "b2", "a1", "a2"};
 const char *const heli_names_XH[HELI_NXH] = {"theta", "theta_dot", "psi", "psi_dot", "d_p", "d_y"};
 const char *const heli_names_YM[HELI_NYM] = {"theta", "psi"};
 const char *const heli_names_KL[HELI_NKL] = {"theta_by_theta", "theta_by_psi", "theta_dot_by_theta", "theta_dot_by_psi", "psi_by_theta", "psi_by_psi", "psi_dot_by_theta", "psi_dot_by_psi", "d_p_by_theta", "d_p_by_psi", "d_y_by_theta", "d_y_by_psi"};
-const char *const heli_names_KV[HELI_NKV] = {"schema", "plant__parameter_set", "plant__yaw_inertia", "plant__J_p__given", "plant__J_p", "plant__J_y__given", "plant__J_y", "plant__B_p__given", "plant__B_p", "plant__B_y__given", "plant__B_y", "plant__K_pp__given", "plant__K_pp", "plant__K_py__given", "plant__K_py", "plant__K_yp__given", "plant__K_yp", "plant__K_yy__given", "plant__K_yy", "plant__m_h__given", "plant__m_h", "plant__l_cm__given", "plant__l_cm", "plant__g__given", "plant__g", "initial__theta_deg", "initial__theta_dot_deg_s", "initial__psi_deg", "initial__psi_dot_deg_s", "reference__pitch_amp_deg", "reference__pitch_freq_hz", "reference__pitch_offset_deg", "reference__yaw_amp_deg", "reference__yaw_freq_hz", "reference__yaw_offset_deg", "timing__tp", "timing__ts", "timing__psi_kind", "timing__psi_m", "gains__gamma1", "gains__gamma2", "gains__gamma3", "gains__gamma4", "gains__a1", "gains__a2", "gains__xi1_0", "gains__xi1_1", "gains__xi1_2", "gains__xi1_3", "gains__xi1_4", "gains__xi1_5", "gains__xi1_6", "gains__xi1_7", "gains__xi1_8", "gains__xi2_0", "gains__xi2_1", "gains__xi2_2", "gains__xi2_3", "gains__ups1", "gains__ups2", "bounds__q1", "bounds__qp", "bounds__q2", "bounds__qy", "input_path", "estimates__phi0", "estimates__phi1_0", "estimates__phi1_1", "estimates__phi1_2", "estimates__phi2_0", "estimates__phi2_1", "estimates__rho0", "estimates__rho_0", "estimates__rho_1", "sim__t_end", "sim__dt", "sim__mode", "sim__decimate", "sim__integrator", "sim__rtol", "sim__atol", "rig__sample_rate_hz", "rig__run_time_s", "rig__backend", "rig__theta_limit_deg", "rig__psi_limit_deg", "rig__rate_limit_deg_s", "rig__theta_rest_deg", "rig__enc_counts_p", "rig__enc_counts_y", "rig__enc_sign_p", "rig__enc_sign_y", "rig__vel_filter_wc", "rig__vel_filter_zeta", "rig__udp_port", "rig__udp_timeout_ms", "rig__udp_max_lost", "rig__max_overrun_streak", "rig__lock_memory", "rig__realtime", "rig__estimator", "estimator__q_acc", "estimator__q_dist", "estimator__substeps", "estimator__innov_limit_counts", "estimator__innov_periods"};
+const char *const heli_names_KV[HELI_NKV] = {"schema", "plant__parameter_set", "plant__yaw_inertia", "plant__J_p__given", "plant__J_p", "plant__J_y__given", "plant__J_y", "plant__B_p__given", "plant__B_p", "plant__B_y__given", "plant__B_y", "plant__K_pp__given", "plant__K_pp", "plant__K_py__given", "plant__K_py", "plant__K_yp__given", "plant__K_yp", "plant__K_yy__given", "plant__K_yy", "plant__m_h__given", "plant__m_h", "plant__l_cm__given", "plant__l_cm", "plant__g__given", "plant__g", "true_plant__J_p__given", "true_plant__J_p", "true_plant__J_y__given", "true_plant__J_y", "true_plant__B_p__given", "true_plant__B_p", "true_plant__B_y__given", "true_plant__B_y", "true_plant__K_pp__given", "true_plant__K_pp", "true_plant__K_py__given", "true_plant__K_py", "true_plant__K_yp__given", "true_plant__K_yp", "true_plant__K_yy__given", "true_plant__K_yy", "true_plant__m_h__given", "true_plant__m_h", "true_plant__l_cm__given", "true_plant__l_cm", "true_plant__g__given", "true_plant__g", "initial__theta_deg", "initial__theta_dot_deg_s", "initial__psi_deg", "initial__psi_dot_deg_s", "reference__pitch_amp_deg", "reference__pitch_freq_hz", "reference__pitch_offset_deg", "reference__yaw_amp_deg", "reference__yaw_freq_hz", "reference__yaw_offset_deg", "timing__tp", "timing__ts", "timing__psi_kind", "timing__psi_m", "gains__gamma1", "gains__gamma2", "gains__gamma3", "gains__gamma4", "gains__a1", "gains__a2", "gains__xi1_0", "gains__xi1_1", "gains__xi1_2", "gains__xi1_3", "gains__xi1_4", "gains__xi1_5", "gains__xi1_6", "gains__xi1_7", "gains__xi1_8", "gains__xi2_0", "gains__xi2_1", "gains__xi2_2", "gains__xi2_3", "gains__ups1", "gains__ups2", "bounds__q1", "bounds__qp", "bounds__q2", "bounds__qy", "input_path", "estimates__phi0", "estimates__phi1_0", "estimates__phi1_1", "estimates__phi1_2", "estimates__phi2_0", "estimates__phi2_1", "estimates__rho0", "estimates__rho_0", "estimates__rho_1", "sim__t_end", "sim__dt", "sim__mode", "sim__decimate", "sim__integrator", "sim__rtol", "sim__atol", "rig__sample_rate_hz", "rig__run_time_s", "rig__backend", "rig__theta_limit_deg", "rig__psi_limit_deg", "rig__rate_limit_deg_s", "rig__theta_rest_deg", "rig__enc_counts_p", "rig__enc_counts_y", "rig__enc_sign_p", "rig__enc_sign_y", "rig__vel_filter_wc", "rig__vel_filter_zeta", "rig__udp_port", "rig__udp_timeout_ms", "rig__udp_max_lost", "rig__max_overrun_streak", "rig__lock_memory", "rig__realtime", "rig__estimator", "estimator__q_acc", "estimator__q_dist", "estimator__substeps", "estimator__innov_limit_counts", "estimator__innov_periods"};
 
 void heli_csv_fill(double row[HELI_NCSV], double t, const double x[HELI_NX], const heli_reference_out *ref, const heli_ctrl_step_out *ctrl) {
   row[0] = t;  /* t */

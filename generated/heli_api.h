@@ -85,7 +85,8 @@ typedef struct {
   double x[HELI_NX];           /* X: closed-loop state [z, est] */
   double refp[HELI_NREFP];     /* REFP: reference parameters */
   double pc[HELI_NPC];         /* PC: controller parameters */
-  double pp[HELI_NPP];         /* PP: plant parameters */
+  double pp[HELI_NPP];         /* PP: the controller's model of the plant (K^-1, amplifier limits) */
+  double pp_true[HELI_NPP];    /* PP: the integrated plant's parameters (= pp unless the scenario says true_plant.*) */
 } heli_cl_rhs_in;
 /* heli_cl_rhs outs: continuous-time closed loop dX/dt (reference, controller, plant, estimates) */
 typedef struct {
@@ -103,7 +104,8 @@ typedef struct {
   double x[HELI_NX];           /* X: closed-loop state [z, est] */
   double refp[HELI_NREFP];     /* REFP: reference parameters */
   double pc[HELI_NPC];         /* PC: controller parameters */
-  double pp[HELI_NPP];         /* PP: plant parameters */
+  double pp[HELI_NPP];         /* PP: the controller's model of the plant (K^-1, amplifier limits) */
+  double pp_true[HELI_NPP];    /* PP: the integrated plant's parameters (= pp unless the scenario says true_plant.*) */
 } heli_cl_rk4_in;
 /* heli_cl_rk4 outs: one fixed-step RK4 step of the continuous-time closed loop */
 typedef struct {
@@ -193,8 +195,9 @@ typedef struct {
 typedef struct {
   double refp[HELI_NREFP];     /* REFP: reference parameters */
   double pc[HELI_NPC];         /* PC: controller parameters */
-  double pp[HELI_NPP];         /* PP: plant parameters */
+  double pp[HELI_NPP];         /* PP: the controller's model of the plant */
   double x0[HELI_NX];          /* X: X(0) */
+  double pp_true[HELI_NPP];    /* PP: the simulated plant's parameters (true_plant.* over pp) */
 } heli_scenario_vectors_out;
 /* heli_scenario_vectors: a scenario's parameter vectors and X(0) from its values (models/scenario.py to_vectors). Returns 0 on success (CasADi's status otherwise). */
 int heli_scenario_vectors_eval(const heli_scenario_vectors_in *in, heli_scenario_vectors_out *out);
@@ -280,7 +283,8 @@ typedef struct {
   double f0[HELI_NX];          /* X: dX/dt at (t, x) */
   double refp[HELI_NREFP];     /* REFP: reference parameters */
   double pc[HELI_NPC];         /* PC: controller parameters */
-  double pp[HELI_NPP];         /* PP: plant parameters */
+  double pp[HELI_NPP];         /* PP: the controller's model of the plant (K^-1, amplifier limits) */
+  double pp_true[HELI_NPP];    /* PP: the integrated plant's parameters (= pp unless the scenario says true_plant.*) */
 } heli_cl_rodas5p_in;
 /* heli_cl_rodas5p outs: one RODAS5P step (linearly implicit, order 5, embedded order 4) of the continuous closed loop, LU of I/(gamma h) - J inside (models/rosenbrock.py) */
 typedef struct {

@@ -38,7 +38,7 @@ const casadi_int* heli_cl_rhs_sparsity_in(casadi_int i);
 const casadi_int* heli_cl_rhs_sparsity_out(casadi_int i);
 int heli_cl_rhs_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int heli_cl_rhs_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define heli_cl_rhs_SZ_ARG 5
+#define heli_cl_rhs_SZ_ARG 6
 #define heli_cl_rhs_SZ_RES 1
 #define heli_cl_rhs_SZ_IW 0
 #define heli_cl_rhs_SZ_W 0
@@ -56,7 +56,7 @@ const casadi_int* heli_cl_rk4_sparsity_in(casadi_int i);
 const casadi_int* heli_cl_rk4_sparsity_out(casadi_int i);
 int heli_cl_rk4_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int heli_cl_rk4_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define heli_cl_rk4_SZ_ARG 6
+#define heli_cl_rk4_SZ_ARG 7
 #define heli_cl_rk4_SZ_RES 1
 #define heli_cl_rk4_SZ_IW 0
 #define heli_cl_rk4_SZ_W 0

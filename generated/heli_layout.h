@@ -193,7 +193,7 @@
 #define HELI_KL_D_Y_BY_PSI 11  /* (rad/s^2)/(rad): gain from the psi innovation to d_y */
 
 /* KV: scenario values (models/scenario.py SCHEMA order; enum = choice index) */
-#define HELI_NKV 106
+#define HELI_NKV 128
 #define HELI_KV_SCHEMA 0  /* enum: schema */
 #define HELI_KV_PLANT__PARAMETER_SET 1  /* enum: plant.parameter_set */
 #define HELI_KV_PLANT__YAW_INERTIA 2  /* enum: plant.yaw_inertia */
@@ -219,87 +219,109 @@
 #define HELI_KV_PLANT__L_CM 22  /* m: plant.l_cm */
 #define HELI_KV_PLANT__G__GIVEN 23  /* 1: plant.g */
 #define HELI_KV_PLANT__G 24  /* m/s^2: plant.g */
-#define HELI_KV_INITIAL__THETA_DEG 25  /* deg: initial.theta_deg */
-#define HELI_KV_INITIAL__THETA_DOT_DEG_S 26  /* deg/s: initial.theta_dot_deg_s */
-#define HELI_KV_INITIAL__PSI_DEG 27  /* deg: initial.psi_deg */
-#define HELI_KV_INITIAL__PSI_DOT_DEG_S 28  /* deg/s: initial.psi_dot_deg_s */
-#define HELI_KV_REFERENCE__PITCH_AMP_DEG 29  /* deg: reference.pitch_amp_deg */
-#define HELI_KV_REFERENCE__PITCH_FREQ_HZ 30  /* Hz: reference.pitch_freq_hz */
-#define HELI_KV_REFERENCE__PITCH_OFFSET_DEG 31  /* deg: reference.pitch_offset_deg */
-#define HELI_KV_REFERENCE__YAW_AMP_DEG 32  /* deg: reference.yaw_amp_deg */
-#define HELI_KV_REFERENCE__YAW_FREQ_HZ 33  /* Hz: reference.yaw_freq_hz */
-#define HELI_KV_REFERENCE__YAW_OFFSET_DEG 34  /* deg: reference.yaw_offset_deg */
-#define HELI_KV_TIMING__TP 35  /* s: timing.tp */
-#define HELI_KV_TIMING__TS 36  /* s: timing.ts */
-#define HELI_KV_TIMING__PSI_KIND 37  /* enum: timing.psi_kind */
-#define HELI_KV_TIMING__PSI_M 38  /* 1: timing.psi_m */
-#define HELI_KV_GAINS__GAMMA1 39  /* 1: gains.gamma1 */
-#define HELI_KV_GAINS__GAMMA2 40  /* 1: gains.gamma2 */
-#define HELI_KV_GAINS__GAMMA3 41  /* 1: gains.gamma3 */
-#define HELI_KV_GAINS__GAMMA4 42  /* 1: gains.gamma4 */
-#define HELI_KV_GAINS__A1 43  /* 1: gains.a1 */
-#define HELI_KV_GAINS__A2 44  /* 1: gains.a2 */
-#define HELI_KV_GAINS__XI1_0 45  /* 1: gains.xi1 */
-#define HELI_KV_GAINS__XI1_1 46  /* 1: gains.xi1 */
-#define HELI_KV_GAINS__XI1_2 47  /* 1: gains.xi1 */
-#define HELI_KV_GAINS__XI1_3 48  /* 1: gains.xi1 */
-#define HELI_KV_GAINS__XI1_4 49  /* 1: gains.xi1 */
-#define HELI_KV_GAINS__XI1_5 50  /* 1: gains.xi1 */
-#define HELI_KV_GAINS__XI1_6 51  /* 1: gains.xi1 */
-#define HELI_KV_GAINS__XI1_7 52  /* 1: gains.xi1 */
-#define HELI_KV_GAINS__XI1_8 53  /* 1: gains.xi1 */
-#define HELI_KV_GAINS__XI2_0 54  /* 1: gains.xi2 */
-#define HELI_KV_GAINS__XI2_1 55  /* 1: gains.xi2 */
-#define HELI_KV_GAINS__XI2_2 56  /* 1: gains.xi2 */
-#define HELI_KV_GAINS__XI2_3 57  /* 1: gains.xi2 */
-#define HELI_KV_GAINS__UPS1 58  /* 1: gains.ups1 */
-#define HELI_KV_GAINS__UPS2 59  /* 1: gains.ups2 */
-#define HELI_KV_BOUNDS__Q1 60  /* rad/s: bounds.q1 */
-#define HELI_KV_BOUNDS__QP 61  /* N m: bounds.qp */
-#define HELI_KV_BOUNDS__Q2 62  /* rad/s: bounds.q2 */
-#define HELI_KV_BOUNDS__QY 63  /* N m: bounds.qy */
-#define HELI_KV_INPUT_PATH 64  /* enum: input_path */
-#define HELI_KV_ESTIMATES__PHI0 65  /* enum: estimates.phi0 */
-#define HELI_KV_ESTIMATES__PHI1_0 66  /* 1: estimates.phi1 */
-#define HELI_KV_ESTIMATES__PHI1_1 67  /* 1: estimates.phi1 */
-#define HELI_KV_ESTIMATES__PHI1_2 68  /* 1: estimates.phi1 */
-#define HELI_KV_ESTIMATES__PHI2_0 69  /* 1: estimates.phi2 */
-#define HELI_KV_ESTIMATES__PHI2_1 70  /* 1: estimates.phi2 */
-#define HELI_KV_ESTIMATES__RHO0 71  /* enum: estimates.rho0 */
-#define HELI_KV_ESTIMATES__RHO_0 72  /* kg m^2: estimates.rho */
-#define HELI_KV_ESTIMATES__RHO_1 73  /* kg m^2: estimates.rho */
-#define HELI_KV_SIM__T_END 74  /* s: sim.t_end */
-#define HELI_KV_SIM__DT 75  /* s: sim.dt */
-#define HELI_KV_SIM__MODE 76  /* enum: sim.mode */
-#define HELI_KV_SIM__DECIMATE 77  /* 1: sim.decimate */
-#define HELI_KV_SIM__INTEGRATOR 78  /* enum: sim.integrator */
-#define HELI_KV_SIM__RTOL 79  /* 1: sim.rtol */
-#define HELI_KV_SIM__ATOL 80  /* 1: sim.atol */
-#define HELI_KV_RIG__SAMPLE_RATE_HZ 81  /* Hz: rig.sample_rate_hz */
-#define HELI_KV_RIG__RUN_TIME_S 82  /* s: rig.run_time_s */
-#define HELI_KV_RIG__BACKEND 83  /* enum: rig.backend */
-#define HELI_KV_RIG__THETA_LIMIT_DEG 84  /* deg: rig.theta_limit_deg */
-#define HELI_KV_RIG__PSI_LIMIT_DEG 85  /* deg: rig.psi_limit_deg */
-#define HELI_KV_RIG__RATE_LIMIT_DEG_S 86  /* deg/s: rig.rate_limit_deg_s */
-#define HELI_KV_RIG__THETA_REST_DEG 87  /* deg: rig.theta_rest_deg */
-#define HELI_KV_RIG__ENC_COUNTS_P 88  /* counts/rev: rig.enc_counts_p */
-#define HELI_KV_RIG__ENC_COUNTS_Y 89  /* counts/rev: rig.enc_counts_y */
-#define HELI_KV_RIG__ENC_SIGN_P 90  /* 1: rig.enc_sign_p */
-#define HELI_KV_RIG__ENC_SIGN_Y 91  /* 1: rig.enc_sign_y */
-#define HELI_KV_RIG__VEL_FILTER_WC 92  /* rad/s: rig.vel_filter_wc */
-#define HELI_KV_RIG__VEL_FILTER_ZETA 93  /* 1: rig.vel_filter_zeta */
-#define HELI_KV_RIG__UDP_PORT 94  /* 1: rig.udp_port */
-#define HELI_KV_RIG__UDP_TIMEOUT_MS 95  /* ms: rig.udp_timeout_ms */
-#define HELI_KV_RIG__UDP_MAX_LOST 96  /* 1: rig.udp_max_lost */
-#define HELI_KV_RIG__MAX_OVERRUN_STREAK 97  /* 1: rig.max_overrun_streak */
-#define HELI_KV_RIG__LOCK_MEMORY 98  /* 1: rig.lock_memory */
-#define HELI_KV_RIG__REALTIME 99  /* 1: rig.realtime */
-#define HELI_KV_RIG__ESTIMATOR 100  /* enum: rig.estimator */
-#define HELI_KV_ESTIMATOR__Q_ACC 101  /* (rad/s^2)^2/Hz: estimator.q_acc */
-#define HELI_KV_ESTIMATOR__Q_DIST 102  /* (rad/s^3)^2/Hz: estimator.q_dist */
-#define HELI_KV_ESTIMATOR__SUBSTEPS 103  /* 1: estimator.substeps */
-#define HELI_KV_ESTIMATOR__INNOV_LIMIT_COUNTS 104  /* counts: estimator.innov_limit_counts */
-#define HELI_KV_ESTIMATOR__INNOV_PERIODS 105  /* 1: estimator.innov_periods */
+#define HELI_KV_TRUE_PLANT__J_P__GIVEN 25  /* 1: true_plant.J_p */
+#define HELI_KV_TRUE_PLANT__J_P 26  /* kg m^2: true_plant.J_p */
+#define HELI_KV_TRUE_PLANT__J_Y__GIVEN 27  /* 1: true_plant.J_y */
+#define HELI_KV_TRUE_PLANT__J_Y 28  /* kg m^2: true_plant.J_y */
+#define HELI_KV_TRUE_PLANT__B_P__GIVEN 29  /* 1: true_plant.B_p */
+#define HELI_KV_TRUE_PLANT__B_P 30  /* N m s/rad: true_plant.B_p */
+#define HELI_KV_TRUE_PLANT__B_Y__GIVEN 31  /* 1: true_plant.B_y */
+#define HELI_KV_TRUE_PLANT__B_Y 32  /* N m s/rad: true_plant.B_y */
+#define HELI_KV_TRUE_PLANT__K_PP__GIVEN 33  /* 1: true_plant.K_pp */
+#define HELI_KV_TRUE_PLANT__K_PP 34  /* N m/V: true_plant.K_pp */
+#define HELI_KV_TRUE_PLANT__K_PY__GIVEN 35  /* 1: true_plant.K_py */
+#define HELI_KV_TRUE_PLANT__K_PY 36  /* N m/V: true_plant.K_py */
+#define HELI_KV_TRUE_PLANT__K_YP__GIVEN 37  /* 1: true_plant.K_yp */
+#define HELI_KV_TRUE_PLANT__K_YP 38  /* N m/V: true_plant.K_yp */
+#define HELI_KV_TRUE_PLANT__K_YY__GIVEN 39  /* 1: true_plant.K_yy */
+#define HELI_KV_TRUE_PLANT__K_YY 40  /* N m/V: true_plant.K_yy */
+#define HELI_KV_TRUE_PLANT__M_H__GIVEN 41  /* 1: true_plant.m_h */
+#define HELI_KV_TRUE_PLANT__M_H 42  /* kg: true_plant.m_h */
+#define HELI_KV_TRUE_PLANT__L_CM__GIVEN 43  /* 1: true_plant.l_cm */
+#define HELI_KV_TRUE_PLANT__L_CM 44  /* m: true_plant.l_cm */
+#define HELI_KV_TRUE_PLANT__G__GIVEN 45  /* 1: true_plant.g */
+#define HELI_KV_TRUE_PLANT__G 46  /* m/s^2: true_plant.g */
+#define HELI_KV_INITIAL__THETA_DEG 47  /* deg: initial.theta_deg */
+#define HELI_KV_INITIAL__THETA_DOT_DEG_S 48  /* deg/s: initial.theta_dot_deg_s */
+#define HELI_KV_INITIAL__PSI_DEG 49  /* deg: initial.psi_deg */
+#define HELI_KV_INITIAL__PSI_DOT_DEG_S 50  /* deg/s: initial.psi_dot_deg_s */
+#define HELI_KV_REFERENCE__PITCH_AMP_DEG 51  /* deg: reference.pitch_amp_deg */
+#define HELI_KV_REFERENCE__PITCH_FREQ_HZ 52  /* Hz: reference.pitch_freq_hz */
+#define HELI_KV_REFERENCE__PITCH_OFFSET_DEG 53  /* deg: reference.pitch_offset_deg */
+#define HELI_KV_REFERENCE__YAW_AMP_DEG 54  /* deg: reference.yaw_amp_deg */
+#define HELI_KV_REFERENCE__YAW_FREQ_HZ 55  /* Hz: reference.yaw_freq_hz */
+#define HELI_KV_REFERENCE__YAW_OFFSET_DEG 56  /* deg: reference.yaw_offset_deg */
+#define HELI_KV_TIMING__TP 57  /* s: timing.tp */
+#define HELI_KV_TIMING__TS 58  /* s: timing.ts */
+#define HELI_KV_TIMING__PSI_KIND 59  /* enum: timing.psi_kind */
+#define HELI_KV_TIMING__PSI_M 60  /* 1: timing.psi_m */
+#define HELI_KV_GAINS__GAMMA1 61  /* 1: gains.gamma1 */
+#define HELI_KV_GAINS__GAMMA2 62  /* 1: gains.gamma2 */
+#define HELI_KV_GAINS__GAMMA3 63  /* 1: gains.gamma3 */
+#define HELI_KV_GAINS__GAMMA4 64  /* 1: gains.gamma4 */
+#define HELI_KV_GAINS__A1 65  /* 1: gains.a1 */
+#define HELI_KV_GAINS__A2 66  /* 1: gains.a2 */
+#define HELI_KV_GAINS__XI1_0 67  /* 1: gains.xi1 */
+#define HELI_KV_GAINS__XI1_1 68  /* 1: gains.xi1 */
+#define HELI_KV_GAINS__XI1_2 69  /* 1: gains.xi1 */
+#define HELI_KV_GAINS__XI1_3 70  /* 1: gains.xi1 */
+#define HELI_KV_GAINS__XI1_4 71  /* 1: gains.xi1 */
+#define HELI_KV_GAINS__XI1_5 72  /* 1: gains.xi1 */
+#define HELI_KV_GAINS__XI1_6 73  /* 1: gains.xi1 */
+#define HELI_KV_GAINS__XI1_7 74  /* 1: gains.xi1 */
+#define HELI_KV_GAINS__XI1_8 75  /* 1: gains.xi1 */
+#define HELI_KV_GAINS__XI2_0 76  /* 1: gains.xi2 */
+#define HELI_KV_GAINS__XI2_1 77  /* 1: gains.xi2 */
+#define HELI_KV_GAINS__XI2_2 78  /* 1: gains.xi2 */
+#define HELI_KV_GAINS__XI2_3 79  /* 1: gains.xi2 */
+#define HELI_KV_GAINS__UPS1 80  /* 1: gains.ups1 */
+#define HELI_KV_GAINS__UPS2 81  /* 1: gains.ups2 */
+#define HELI_KV_BOUNDS__Q1 82  /* rad/s: bounds.q1 */
+#define HELI_KV_BOUNDS__QP 83  /* N m: bounds.qp */
+#define HELI_KV_BOUNDS__Q2 84  /* rad/s: bounds.q2 */
+#define HELI_KV_BOUNDS__QY 85  /* N m: bounds.qy */
+#define HELI_KV_INPUT_PATH 86  /* enum: input_path */
+#define HELI_KV_ESTIMATES__PHI0 87  /* enum: estimates.phi0 */
+#define HELI_KV_ESTIMATES__PHI1_0 88  /* 1: estimates.phi1 */
+#define HELI_KV_ESTIMATES__PHI1_1 89  /* 1: estimates.phi1 */
+#define HELI_KV_ESTIMATES__PHI1_2 90  /* 1: estimates.phi1 */
+#define HELI_KV_ESTIMATES__PHI2_0 91  /* 1: estimates.phi2 */
+#define HELI_KV_ESTIMATES__PHI2_1 92  /* 1: estimates.phi2 */
+#define HELI_KV_ESTIMATES__RHO0 93  /* enum: estimates.rho0 */
+#define HELI_KV_ESTIMATES__RHO_0 94  /* kg m^2: estimates.rho */
+#define HELI_KV_ESTIMATES__RHO_1 95  /* kg m^2: estimates.rho */
+#define HELI_KV_SIM__T_END 96  /* s: sim.t_end */
+#define HELI_KV_SIM__DT 97  /* s: sim.dt */
+#define HELI_KV_SIM__MODE 98  /* enum: sim.mode */
+#define HELI_KV_SIM__DECIMATE 99  /* 1: sim.decimate */
+#define HELI_KV_SIM__INTEGRATOR 100  /* enum: sim.integrator */
+#define HELI_KV_SIM__RTOL 101  /* 1: sim.rtol */
+#define HELI_KV_SIM__ATOL 102  /* 1: sim.atol */
+#define HELI_KV_RIG__SAMPLE_RATE_HZ 103  /* Hz: rig.sample_rate_hz */
+#define HELI_KV_RIG__RUN_TIME_S 104  /* s: rig.run_time_s */
+#define HELI_KV_RIG__BACKEND 105  /* enum: rig.backend */
+#define HELI_KV_RIG__THETA_LIMIT_DEG 106  /* deg: rig.theta_limit_deg */
+#define HELI_KV_RIG__PSI_LIMIT_DEG 107  /* deg: rig.psi_limit_deg */
+#define HELI_KV_RIG__RATE_LIMIT_DEG_S 108  /* deg/s: rig.rate_limit_deg_s */
+#define HELI_KV_RIG__THETA_REST_DEG 109  /* deg: rig.theta_rest_deg */
+#define HELI_KV_RIG__ENC_COUNTS_P 110  /* counts/rev: rig.enc_counts_p */
+#define HELI_KV_RIG__ENC_COUNTS_Y 111  /* counts/rev: rig.enc_counts_y */
+#define HELI_KV_RIG__ENC_SIGN_P 112  /* 1: rig.enc_sign_p */
+#define HELI_KV_RIG__ENC_SIGN_Y 113  /* 1: rig.enc_sign_y */
+#define HELI_KV_RIG__VEL_FILTER_WC 114  /* rad/s: rig.vel_filter_wc */
+#define HELI_KV_RIG__VEL_FILTER_ZETA 115  /* 1: rig.vel_filter_zeta */
+#define HELI_KV_RIG__UDP_PORT 116  /* 1: rig.udp_port */
+#define HELI_KV_RIG__UDP_TIMEOUT_MS 117  /* ms: rig.udp_timeout_ms */
+#define HELI_KV_RIG__UDP_MAX_LOST 118  /* 1: rig.udp_max_lost */
+#define HELI_KV_RIG__MAX_OVERRUN_STREAK 119  /* 1: rig.max_overrun_streak */
+#define HELI_KV_RIG__LOCK_MEMORY 120  /* 1: rig.lock_memory */
+#define HELI_KV_RIG__REALTIME 121  /* 1: rig.realtime */
+#define HELI_KV_RIG__ESTIMATOR 122  /* enum: rig.estimator */
+#define HELI_KV_ESTIMATOR__Q_ACC 123  /* (rad/s^2)^2/Hz: estimator.q_acc */
+#define HELI_KV_ESTIMATOR__Q_DIST 124  /* (rad/s^3)^2/Hz: estimator.q_dist */
+#define HELI_KV_ESTIMATOR__SUBSTEPS 125  /* 1: estimator.substeps */
+#define HELI_KV_ESTIMATOR__INNOV_LIMIT_COUNTS 126  /* counts: estimator.innov_limit_counts */
+#define HELI_KV_ESTIMATOR__INNOV_PERIODS 127  /* 1: estimator.innov_periods */
 
 #define HELI_PSI_KIND_TP_OVER 0
 #define HELI_PSI_KIND_INVERSE 1
@@ -413,10 +435,11 @@
  *   arg[1] x[11] (X): closed-loop state [z, est]
  *   arg[2] refp[6] (REFP): reference parameters
  *   arg[3] pc[30] (PC): controller parameters
- *   arg[4] pp[14] (PP): plant parameters
+ *   arg[4] pp[14] (PP): the controller's model of the plant (K^-1, amplifier limits)
+ *   arg[5] pp_true[14] (PP): the integrated plant's parameters (= pp unless the scenario says true_plant.*)
  *   res[0] x_dot[11] (X): dX/dt
  */
-#define HELI_CL_RHS_N_IN 5
+#define HELI_CL_RHS_N_IN 6
 #define HELI_CL_RHS_N_OUT 1
 #define HELI_CL_RHS_IN_T 0
 #define HELI_CL_RHS_SIZE_IN_T 1
@@ -428,6 +451,8 @@
 #define HELI_CL_RHS_SIZE_IN_PC 30
 #define HELI_CL_RHS_IN_PP 4
 #define HELI_CL_RHS_SIZE_IN_PP 14
+#define HELI_CL_RHS_IN_PP_TRUE 5
+#define HELI_CL_RHS_SIZE_IN_PP_TRUE 14
 #define HELI_CL_RHS_OUT_X_DOT 0
 #define HELI_CL_RHS_SIZE_OUT_X_DOT 11
 /* work array sizes: heli_cl_rhs_SZ_ARG/RES/IW/W in heli_cl.h */
@@ -438,10 +463,11 @@
  *   arg[2] x[11] (X): closed-loop state [z, est]
  *   arg[3] refp[6] (REFP): reference parameters
  *   arg[4] pc[30] (PC): controller parameters
- *   arg[5] pp[14] (PP): plant parameters
+ *   arg[5] pp[14] (PP): the controller's model of the plant (K^-1, amplifier limits)
+ *   arg[6] pp_true[14] (PP): the integrated plant's parameters (= pp unless the scenario says true_plant.*)
  *   res[0] x_next[11] (X): X at t + dt
  */
-#define HELI_CL_RK4_N_IN 6
+#define HELI_CL_RK4_N_IN 7
 #define HELI_CL_RK4_N_OUT 1
 #define HELI_CL_RK4_IN_T 0
 #define HELI_CL_RK4_SIZE_IN_T 1
@@ -455,6 +481,8 @@
 #define HELI_CL_RK4_SIZE_IN_PC 30
 #define HELI_CL_RK4_IN_PP 5
 #define HELI_CL_RK4_SIZE_IN_PP 14
+#define HELI_CL_RK4_IN_PP_TRUE 6
+#define HELI_CL_RK4_SIZE_IN_PP_TRUE 14
 #define HELI_CL_RK4_OUT_X_NEXT 0
 #define HELI_CL_RK4_SIZE_OUT_X_NEXT 11
 /* work array sizes: heli_cl_rk4_SZ_ARG/RES/IW/W in heli_cl.h */
@@ -565,16 +593,17 @@
 /* work array sizes: heli_velfilt_coeffs_SZ_ARG/RES/IW/W in heli_velfilt.h */
 
 /* heli_scenario_vectors: a scenario's parameter vectors and X(0) from its values (models/scenario.py to_vectors)
- *   arg[0] kv[106] (KV): scenario values (models/scenario.py KV)
+ *   arg[0] kv[128] (KV): scenario values (models/scenario.py KV)
  *   res[0] refp[6] (REFP): reference parameters
  *   res[1] pc[30] (PC): controller parameters
- *   res[2] pp[14] (PP): plant parameters
+ *   res[2] pp[14] (PP): the controller's model of the plant
  *   res[3] x0[11] (X): X(0)
+ *   res[4] pp_true[14] (PP): the simulated plant's parameters (true_plant.* over pp)
  */
 #define HELI_SCENARIO_VECTORS_N_IN 1
-#define HELI_SCENARIO_VECTORS_N_OUT 4
+#define HELI_SCENARIO_VECTORS_N_OUT 5
 #define HELI_SCENARIO_VECTORS_IN_KV 0
-#define HELI_SCENARIO_VECTORS_SIZE_IN_KV 106
+#define HELI_SCENARIO_VECTORS_SIZE_IN_KV 128
 #define HELI_SCENARIO_VECTORS_OUT_REFP 0
 #define HELI_SCENARIO_VECTORS_SIZE_OUT_REFP 6
 #define HELI_SCENARIO_VECTORS_OUT_PC 1
@@ -583,6 +612,8 @@
 #define HELI_SCENARIO_VECTORS_SIZE_OUT_PP 14
 #define HELI_SCENARIO_VECTORS_OUT_X0 3
 #define HELI_SCENARIO_VECTORS_SIZE_OUT_X0 11
+#define HELI_SCENARIO_VECTORS_OUT_PP_TRUE 4
+#define HELI_SCENARIO_VECTORS_SIZE_OUT_PP_TRUE 14
 /* work array sizes: heli_scenario_vectors_SZ_ARG/RES/IW/W in heli_scenario_vectors.h */
 
 /* heli_kf_setup: the estimator's linearised model at period T: ZOH A_d, Van Loan Q_d, quantisation R
@@ -697,7 +728,8 @@
  *   arg[3] f0[11] (X): dX/dt at (t, x)
  *   arg[4] refp[6] (REFP): reference parameters
  *   arg[5] pc[30] (PC): controller parameters
- *   arg[6] pp[14] (PP): plant parameters
+ *   arg[6] pp[14] (PP): the controller's model of the plant (K^-1, amplifier limits)
+ *   arg[7] pp_true[14] (PP): the integrated plant's parameters (= pp unless the scenario says true_plant.*)
  *   res[0] x_next[11] (X): X at t + h (order 5)
  *   res[1] err[11] (X): x_next minus the embedded order-4 solution
  *   res[2] f_next[11] (X): dX/dt at (t + h, x_next), regime of the step's start
@@ -706,7 +738,7 @@
  *   res[5] dense2[11] (X): dense-output vector K_2 (models/rosenbrock.py Tableau)
  *   res[6] pivot[1] (1): smallest LU pivot relative to its row of I/(gamma h) - J
  */
-#define HELI_CL_RODAS5P_N_IN 7
+#define HELI_CL_RODAS5P_N_IN 8
 #define HELI_CL_RODAS5P_N_OUT 7
 #define HELI_CL_RODAS5P_IN_T 0
 #define HELI_CL_RODAS5P_SIZE_IN_T 1
@@ -722,6 +754,8 @@
 #define HELI_CL_RODAS5P_SIZE_IN_PC 30
 #define HELI_CL_RODAS5P_IN_PP 6
 #define HELI_CL_RODAS5P_SIZE_IN_PP 14
+#define HELI_CL_RODAS5P_IN_PP_TRUE 7
+#define HELI_CL_RODAS5P_SIZE_IN_PP_TRUE 14
 #define HELI_CL_RODAS5P_OUT_X_NEXT 0
 #define HELI_CL_RODAS5P_SIZE_OUT_X_NEXT 11
 #define HELI_CL_RODAS5P_OUT_ERR 1
@@ -779,8 +813,8 @@
 #define HELI_CSV_COL_RHO2 35
 
 /* Hash of the layout above: the harness checks it at build time and start-up. */
-#define HELI_LAYOUT_HASH "f07c253238516e5d66d634f53a27f911d7e436a68a23e07898ce56c95cca4511"
-#define HELI_LAYOUT_HASH32 0xf07c2532u
+#define HELI_LAYOUT_HASH "75f21e4fd5d85ad300fbe65fbbb2c06f18892e29ed7696b8c685162462f70463"
+#define HELI_LAYOUT_HASH32 0x75f21e4fu
 #define HELI_CASADI_VERSION "3.8.2"
 #define HELI_SYMPY_VERSION "1.14.0"
 

@@ -38,7 +38,7 @@ const casadi_int* heli_cl_rodas5p_sparsity_in(casadi_int i);
 const casadi_int* heli_cl_rodas5p_sparsity_out(casadi_int i);
 int heli_cl_rodas5p_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int heli_cl_rodas5p_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define heli_cl_rodas5p_SZ_ARG 7
+#define heli_cl_rodas5p_SZ_ARG 8
 #define heli_cl_rodas5p_SZ_RES 7
 #define heli_cl_rodas5p_SZ_IW 0
 #define heli_cl_rodas5p_SZ_W 0

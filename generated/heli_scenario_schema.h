@@ -28,95 +28,109 @@ typedef struct {
 } heli_key;
 
 #define HELI_SCENARIO_SCHEMA_ID "heli-scenario/1"
-#define HELI_SCENARIO_NKEYS 81
+#define HELI_PARAMETER_FILE_FORMAT "heli-parameters/1"  /* plant.parameter_file */
+#define HELI_SCENARIO_NKEYS 93
 
 #define HELI_KEY_SCHEMA 0
 #define HELI_KEY_NAME 1
 #define HELI_KEY_PLANT_PARAMETER_SET 2
 #define HELI_KEY_PLANT_YAW_INERTIA 3
-#define HELI_KEY_PLANT_J_P 4
-#define HELI_KEY_PLANT_J_Y 5
-#define HELI_KEY_PLANT_B_P 6
-#define HELI_KEY_PLANT_B_Y 7
-#define HELI_KEY_PLANT_K_PP 8
-#define HELI_KEY_PLANT_K_PY 9
-#define HELI_KEY_PLANT_K_YP 10
-#define HELI_KEY_PLANT_K_YY 11
-#define HELI_KEY_PLANT_M_H 12
-#define HELI_KEY_PLANT_L_CM 13
-#define HELI_KEY_PLANT_G 14
-#define HELI_KEY_INITIAL_THETA_DEG 15
-#define HELI_KEY_INITIAL_THETA_DOT_DEG_S 16
-#define HELI_KEY_INITIAL_PSI_DEG 17
-#define HELI_KEY_INITIAL_PSI_DOT_DEG_S 18
-#define HELI_KEY_REFERENCE_PITCH_AMP_DEG 19
-#define HELI_KEY_REFERENCE_PITCH_FREQ_HZ 20
-#define HELI_KEY_REFERENCE_PITCH_OFFSET_DEG 21
-#define HELI_KEY_REFERENCE_YAW_AMP_DEG 22
-#define HELI_KEY_REFERENCE_YAW_FREQ_HZ 23
-#define HELI_KEY_REFERENCE_YAW_OFFSET_DEG 24
-#define HELI_KEY_TIMING_TP 25
-#define HELI_KEY_TIMING_TS 26
-#define HELI_KEY_TIMING_PSI_KIND 27
-#define HELI_KEY_TIMING_PSI_M 28
-#define HELI_KEY_GAINS_GAMMA1 29
-#define HELI_KEY_GAINS_GAMMA2 30
-#define HELI_KEY_GAINS_GAMMA3 31
-#define HELI_KEY_GAINS_GAMMA4 32
-#define HELI_KEY_GAINS_A1 33
-#define HELI_KEY_GAINS_A2 34
-#define HELI_KEY_GAINS_XI1 35
-#define HELI_KEY_GAINS_XI2 36
-#define HELI_KEY_GAINS_UPS1 37
-#define HELI_KEY_GAINS_UPS2 38
-#define HELI_KEY_BOUNDS_Q1 39
-#define HELI_KEY_BOUNDS_QP 40
-#define HELI_KEY_BOUNDS_Q2 41
-#define HELI_KEY_BOUNDS_QY 42
-#define HELI_KEY_INPUT_PATH 43
-#define HELI_KEY_ESTIMATES_PHI0 44
-#define HELI_KEY_ESTIMATES_PHI1 45
-#define HELI_KEY_ESTIMATES_PHI2 46
-#define HELI_KEY_ESTIMATES_RHO0 47
-#define HELI_KEY_ESTIMATES_RHO 48
-#define HELI_KEY_SIM_T_END 49
-#define HELI_KEY_SIM_DT 50
-#define HELI_KEY_SIM_MODE 51
-#define HELI_KEY_SIM_DECIMATE 52
-#define HELI_KEY_SIM_INTEGRATOR 53
-#define HELI_KEY_SIM_RTOL 54
-#define HELI_KEY_SIM_ATOL 55
-#define HELI_KEY_RIG_SAMPLE_RATE_HZ 56
-#define HELI_KEY_RIG_RUN_TIME_S 57
-#define HELI_KEY_RIG_BACKEND 58
-#define HELI_KEY_RIG_THETA_LIMIT_DEG 59
-#define HELI_KEY_RIG_PSI_LIMIT_DEG 60
-#define HELI_KEY_RIG_RATE_LIMIT_DEG_S 61
-#define HELI_KEY_RIG_THETA_REST_DEG 62
-#define HELI_KEY_RIG_ENC_COUNTS_P 63
-#define HELI_KEY_RIG_ENC_COUNTS_Y 64
-#define HELI_KEY_RIG_ENC_SIGN_P 65
-#define HELI_KEY_RIG_ENC_SIGN_Y 66
-#define HELI_KEY_RIG_VEL_FILTER_WC 67
-#define HELI_KEY_RIG_VEL_FILTER_ZETA 68
-#define HELI_KEY_RIG_UDP_PORT 69
-#define HELI_KEY_RIG_UDP_TIMEOUT_MS 70
-#define HELI_KEY_RIG_UDP_MAX_LOST 71
-#define HELI_KEY_RIG_MAX_OVERRUN_STREAK 72
-#define HELI_KEY_RIG_LOCK_MEMORY 73
-#define HELI_KEY_RIG_REALTIME 74
-#define HELI_KEY_RIG_ESTIMATOR 75
-#define HELI_KEY_ESTIMATOR_Q_ACC 76
-#define HELI_KEY_ESTIMATOR_Q_DIST 77
-#define HELI_KEY_ESTIMATOR_SUBSTEPS 78
-#define HELI_KEY_ESTIMATOR_INNOV_LIMIT_COUNTS 79
-#define HELI_KEY_ESTIMATOR_INNOV_PERIODS 80
+#define HELI_KEY_PLANT_PARAMETER_FILE 4
+#define HELI_KEY_PLANT_J_P 5
+#define HELI_KEY_PLANT_J_Y 6
+#define HELI_KEY_PLANT_B_P 7
+#define HELI_KEY_PLANT_B_Y 8
+#define HELI_KEY_PLANT_K_PP 9
+#define HELI_KEY_PLANT_K_PY 10
+#define HELI_KEY_PLANT_K_YP 11
+#define HELI_KEY_PLANT_K_YY 12
+#define HELI_KEY_PLANT_M_H 13
+#define HELI_KEY_PLANT_L_CM 14
+#define HELI_KEY_PLANT_G 15
+#define HELI_KEY_TRUE_PLANT_J_P 16
+#define HELI_KEY_TRUE_PLANT_J_Y 17
+#define HELI_KEY_TRUE_PLANT_B_P 18
+#define HELI_KEY_TRUE_PLANT_B_Y 19
+#define HELI_KEY_TRUE_PLANT_K_PP 20
+#define HELI_KEY_TRUE_PLANT_K_PY 21
+#define HELI_KEY_TRUE_PLANT_K_YP 22
+#define HELI_KEY_TRUE_PLANT_K_YY 23
+#define HELI_KEY_TRUE_PLANT_M_H 24
+#define HELI_KEY_TRUE_PLANT_L_CM 25
+#define HELI_KEY_TRUE_PLANT_G 26
+#define HELI_KEY_INITIAL_THETA_DEG 27
+#define HELI_KEY_INITIAL_THETA_DOT_DEG_S 28
+#define HELI_KEY_INITIAL_PSI_DEG 29
+#define HELI_KEY_INITIAL_PSI_DOT_DEG_S 30
+#define HELI_KEY_REFERENCE_PITCH_AMP_DEG 31
+#define HELI_KEY_REFERENCE_PITCH_FREQ_HZ 32
+#define HELI_KEY_REFERENCE_PITCH_OFFSET_DEG 33
+#define HELI_KEY_REFERENCE_YAW_AMP_DEG 34
+#define HELI_KEY_REFERENCE_YAW_FREQ_HZ 35
+#define HELI_KEY_REFERENCE_YAW_OFFSET_DEG 36
+#define HELI_KEY_TIMING_TP 37
+#define HELI_KEY_TIMING_TS 38
+#define HELI_KEY_TIMING_PSI_KIND 39
+#define HELI_KEY_TIMING_PSI_M 40
+#define HELI_KEY_GAINS_GAMMA1 41
+#define HELI_KEY_GAINS_GAMMA2 42
+#define HELI_KEY_GAINS_GAMMA3 43
+#define HELI_KEY_GAINS_GAMMA4 44
+#define HELI_KEY_GAINS_A1 45
+#define HELI_KEY_GAINS_A2 46
+#define HELI_KEY_GAINS_XI1 47
+#define HELI_KEY_GAINS_XI2 48
+#define HELI_KEY_GAINS_UPS1 49
+#define HELI_KEY_GAINS_UPS2 50
+#define HELI_KEY_BOUNDS_Q1 51
+#define HELI_KEY_BOUNDS_QP 52
+#define HELI_KEY_BOUNDS_Q2 53
+#define HELI_KEY_BOUNDS_QY 54
+#define HELI_KEY_INPUT_PATH 55
+#define HELI_KEY_ESTIMATES_PHI0 56
+#define HELI_KEY_ESTIMATES_PHI1 57
+#define HELI_KEY_ESTIMATES_PHI2 58
+#define HELI_KEY_ESTIMATES_RHO0 59
+#define HELI_KEY_ESTIMATES_RHO 60
+#define HELI_KEY_SIM_T_END 61
+#define HELI_KEY_SIM_DT 62
+#define HELI_KEY_SIM_MODE 63
+#define HELI_KEY_SIM_DECIMATE 64
+#define HELI_KEY_SIM_INTEGRATOR 65
+#define HELI_KEY_SIM_RTOL 66
+#define HELI_KEY_SIM_ATOL 67
+#define HELI_KEY_RIG_SAMPLE_RATE_HZ 68
+#define HELI_KEY_RIG_RUN_TIME_S 69
+#define HELI_KEY_RIG_BACKEND 70
+#define HELI_KEY_RIG_THETA_LIMIT_DEG 71
+#define HELI_KEY_RIG_PSI_LIMIT_DEG 72
+#define HELI_KEY_RIG_RATE_LIMIT_DEG_S 73
+#define HELI_KEY_RIG_THETA_REST_DEG 74
+#define HELI_KEY_RIG_ENC_COUNTS_P 75
+#define HELI_KEY_RIG_ENC_COUNTS_Y 76
+#define HELI_KEY_RIG_ENC_SIGN_P 77
+#define HELI_KEY_RIG_ENC_SIGN_Y 78
+#define HELI_KEY_RIG_VEL_FILTER_WC 79
+#define HELI_KEY_RIG_VEL_FILTER_ZETA 80
+#define HELI_KEY_RIG_UDP_PORT 81
+#define HELI_KEY_RIG_UDP_TIMEOUT_MS 82
+#define HELI_KEY_RIG_UDP_MAX_LOST 83
+#define HELI_KEY_RIG_MAX_OVERRUN_STREAK 84
+#define HELI_KEY_RIG_LOCK_MEMORY 85
+#define HELI_KEY_RIG_REALTIME 86
+#define HELI_KEY_RIG_ESTIMATOR 87
+#define HELI_KEY_ESTIMATOR_Q_ACC 88
+#define HELI_KEY_ESTIMATOR_Q_DIST 89
+#define HELI_KEY_ESTIMATOR_SUBSTEPS 90
+#define HELI_KEY_ESTIMATOR_INNOV_LIMIT_COUNTS 91
+#define HELI_KEY_ESTIMATOR_INNOV_PERIODS 92
 
 static const heli_key heli_scenario_schema[HELI_SCENARIO_NKEYS] = {
   {"schema", HELI_KEY_ENUM, 1, -HUGE_VAL, HUGE_VAL, 0, 0, "heli-scenario/1", {0.0}, "", "format identifier", 0, -1},
   {"name", HELI_KEY_STRING, 0, -HUGE_VAL, HUGE_VAL, 0, 0, "", {0.0}, "", "free-text scenario name", -1, -1},
   {"plant.parameter_set", HELI_KEY_ENUM, 1, -HUGE_VAL, HUGE_VAL, 0, 0, "quanser|seed-table", {0.0}, "", "physical parameter set (models/params.py)", 1, -1},
   {"plant.yaw_inertia", HELI_KEY_ENUM, 0, -HUGE_VAL, HUGE_VAL, 0, 0, "seed|lagrangian|=seed", {0.0}, "", "plant yaw inertia: J_y as in (5.10), or J_y + m l^2 cos^2 theta", 2, -1},
+  {"plant.parameter_file", HELI_KEY_STRING, 0, -HUGE_VAL, HUGE_VAL, 0, 0, "", {0.0}, "", "parameter file (JSON, format heli-parameters/1 of models/params.py; a path relative to the scenario file): its values replace the set's; plant.<name> apply on top", -1, -1},
   {"plant.J_p", HELI_KEY_NUMBER, 0, 0.0, 1000.0, 1, 0, "", {0.0}, "kg m^2", "override of J_p (pitch inertia about the pivot (without m l^2)); absent: the set's value", 4, 3},
   {"plant.J_y", HELI_KEY_NUMBER, 0, 0.0, 1000.0, 1, 0, "", {0.0}, "kg m^2", "override of J_y (yaw inertia); absent: the set's value", 6, 5},
   {"plant.B_p", HELI_KEY_NUMBER, 0, 0.0, 1000.0, 1, 0, "", {0.0}, "N m s/rad", "override of B_p (pitch viscous damping); absent: the set's value", 8, 7},
@@ -128,72 +142,83 @@ static const heli_key heli_scenario_schema[HELI_SCENARIO_NKEYS] = {
   {"plant.m_h", HELI_KEY_NUMBER, 0, 0.0, 1000.0, 1, 0, "", {0.0}, "kg", "override of m_h (moving mass); absent: the set's value", 20, 19},
   {"plant.l_cm", HELI_KEY_NUMBER, 0, 0.0, 1000.0, 1, 0, "", {0.0}, "m", "override of l_cm (centre-of-mass distance from the pitch axis); absent: the set's value", 22, 21},
   {"plant.g", HELI_KEY_NUMBER, 0, 0.0, 1000.0, 1, 0, "", {0.0}, "m/s^2", "override of g (gravitational acceleration); absent: the set's value", 24, 23},
-  {"initial.theta_deg", HELI_KEY_NUMBER, 1, -90.0, 90.0, 0, 0, "", {0.0}, "deg", "z1(0), pitch angle", 25, -1},
-  {"initial.theta_dot_deg_s", HELI_KEY_NUMBER, 1, -1000.0, 1000.0, 0, 0, "", {0.0}, "deg/s", "z2(0), pitch rate", 26, -1},
-  {"initial.psi_deg", HELI_KEY_NUMBER, 1, -3600.0, 3600.0, 0, 0, "", {0.0}, "deg", "z3(0), yaw angle", 27, -1},
-  {"initial.psi_dot_deg_s", HELI_KEY_NUMBER, 1, -1000.0, 1000.0, 0, 0, "", {0.0}, "deg/s", "z4(0), yaw rate", 28, -1},
-  {"reference.pitch_amp_deg", HELI_KEY_NUMBER, 1, -90.0, 90.0, 0, 0, "", {0.0}, "deg", "pitch reference amplitude", 29, -1},
-  {"reference.pitch_freq_hz", HELI_KEY_NUMBER, 1, 0.0, 50.0, 0, 0, "", {0.0}, "Hz", "pitch reference frequency", 30, -1},
-  {"reference.pitch_offset_deg", HELI_KEY_NUMBER, 0, -90.0, 90.0, 0, 0, "", {0.0}, "deg", "pitch reference offset", 31, -1},
-  {"reference.yaw_amp_deg", HELI_KEY_NUMBER, 1, -3600.0, 3600.0, 0, 0, "", {0.0}, "deg", "yaw reference amplitude", 32, -1},
-  {"reference.yaw_freq_hz", HELI_KEY_NUMBER, 1, 0.0, 50.0, 0, 0, "", {0.0}, "Hz", "yaw reference frequency", 33, -1},
-  {"reference.yaw_offset_deg", HELI_KEY_NUMBER, 0, -3600.0, 3600.0, 0, 0, "", {0.0}, "deg", "yaw reference offset", 34, -1},
-  {"timing.tp", HELI_KEY_NUMBER, 1, 0.0, 1000000.0, 1, 0, "", {0.0}, "s", "prescribed time t_p", 35, -1},
-  {"timing.ts", HELI_KEY_NUMBER, 1, 0.0, 1000000.0, 0, 0, "", {0.0}, "s", "freeze time t_s (0 <= t_s < t_p): psi held at psi(t_s) from t_s on", 36, -1},
-  {"timing.psi_kind", HELI_KEY_ENUM, 0, -HUGE_VAL, HUGE_VAL, 0, 0, "tp_over|inverse|power|=tp_over", {0.0}, "", "psi(t, t_p): tp_over = t_p/(t_p-t), inverse = 1/(t_p-t), power = (t_p/(t_p-t))^m", 37, -1},
-  {"timing.psi_m", HELI_KEY_NUMBER, 0, 1.0, 20.0, 0, 0, "", {1.0}, "1", "exponent m of psi_kind power (m >= 1, Definition 5.3)", 38, -1},
-  {"gains.gamma1", HELI_KEY_NUMBER, 1, 0.0, 1000000.0, 1, 0, "", {0.0}, "1", "gamma_1 of (5.20)", 39, -1},
-  {"gains.gamma2", HELI_KEY_NUMBER, 1, 0.0, 1000000.0, 1, 0, "", {0.0}, "1", "gamma_2 of (5.23)", 40, -1},
-  {"gains.gamma3", HELI_KEY_NUMBER, 1, 0.0, 1000000.0, 1, 0, "", {0.0}, "1", "gamma_3 of (5.21)", 41, -1},
-  {"gains.gamma4", HELI_KEY_NUMBER, 1, 0.0, 1000000.0, 1, 0, "", {0.0}, "1", "gamma_4 of (5.24)", 42, -1},
-  {"gains.a1", HELI_KEY_NUMBER, 1, 0.0, 1000000.0, 1, 0, "", {0.0}, "1", "a_1* of (5.23)", 43, -1},
-  {"gains.a2", HELI_KEY_NUMBER, 1, 0.0, 1000000.0, 1, 0, "", {0.0}, "1", "a_2* of (5.24)", 44, -1},
-  {"gains.xi1", HELI_KEY_MATRIX, 1, -1000000.0, 1000000.0, 0, 3, "", {0.0}, "1", "Xi_1 of (5.25), symmetric positive definite 3x3", 45, -1},
-  {"gains.xi2", HELI_KEY_MATRIX, 1, -1000000.0, 1000000.0, 0, 2, "", {0.0}, "1", "Xi_2 of (5.26), symmetric positive definite 2x2", 54, -1},
-  {"gains.ups1", HELI_KEY_NUMBER, 1, 0.0, 1000000.0, 1, 0, "", {0.0}, "1", "Upsilon_1 of (5.27)", 58, -1},
-  {"gains.ups2", HELI_KEY_NUMBER, 1, 0.0, 1000000.0, 1, 0, "", {0.0}, "1", "Upsilon_2 of (5.28)", 59, -1},
-  {"bounds.q1", HELI_KEY_NUMBER, 1, 0.0, 1000000.0, 1, 0, "", {0.0}, "rad/s", "bound of h_1(sigma_1)", 60, -1},
-  {"bounds.qp", HELI_KEY_NUMBER, 1, 0.0, 1000000.0, 1, 0, "", {0.0}, "N m", "bound of h_p(u_p)", 61, -1},
-  {"bounds.q2", HELI_KEY_NUMBER, 1, 0.0, 1000000.0, 1, 0, "", {0.0}, "rad/s", "bound of h_2(sigma_2)", 62, -1},
-  {"bounds.qy", HELI_KEY_NUMBER, 1, 0.0, 1000000.0, 1, 0, "", {0.0}, "N m", "bound of h_y(u_y)", 63, -1},
-  {"input_path", HELI_KEY_ENUM, 0, -HUGE_VAL, HUGE_VAL, 0, 0, "torque|tanh_volts|u_volts|=torque", {0.0}, "", "reading of the (5.11) input path (models/signals.py INPUT_PATHS)", 64, -1},
-  {"estimates.phi0", HELI_KEY_ENUM, 0, -HUGE_VAL, HUGE_VAL, 0, 0, "zero|nominal|given|=zero", {0.0}, "", "Phi_hat(0): zero, nominal (true values of the set) or given", 65, -1},
-  {"estimates.phi1", HELI_KEY_VECTOR, 0, -1000000.0, 1000000.0, 0, 3, "", {0.0, 0.0, 0.0}, "", "Phi1_hat(0) when phi0 = given", 66, -1},
-  {"estimates.phi2", HELI_KEY_VECTOR, 0, -1000000.0, 1000000.0, 0, 2, "", {0.0, 0.0}, "", "Phi2_hat(0) when phi0 = given", 69, -1},
-  {"estimates.rho0", HELI_KEY_ENUM, 0, -HUGE_VAL, HUGE_VAL, 0, 0, "nominal|given|=nominal", {0.0}, "", "rho_hat(0): nominal (1/b of the set) or given", 71, -1},
-  {"estimates.rho", HELI_KEY_VECTOR, 0, 0.0, 1000000.0, 1, 2, "", {1.0, 1.0}, "kg m^2", "rho_hat(0) when rho0 = given", 72, -1},
-  {"sim.t_end", HELI_KEY_NUMBER, 1, 0.0, 3600.0, 1, 0, "", {0.0}, "s", "end time", 74, -1},
-  {"sim.dt", HELI_KEY_NUMBER, 1, 0.0, 0.01, 1, 0, "", {0.0}, "s", "integration step (continuous mode) or plant sub-step (sampled)", 75, -1},
-  {"sim.mode", HELI_KEY_ENUM, 0, -HUGE_VAL, HUGE_VAL, 0, 0, "continuous|sampled|=continuous", {0.0}, "", "continuous (controller in every RK4 stage) or sampled (ZOH)", 76, -1},
-  {"sim.decimate", HELI_KEY_INTEGER, 0, 1.0, 1000000000.0, 0, 0, "", {10.0}, "1", "write every n-th step to the CSV", 77, -1},
-  {"sim.integrator", HELI_KEY_ENUM, 0, -HUGE_VAL, HUGE_VAL, 0, 0, "rk4|rodas5p|=rk4", {0.0}, "", "continuous mode: rk4 (fixed step sim.dt, the bit-exact path) or rodas5p (variable-step linearly implicit, sim.rtol/sim.atol; sim.dt then only sets the output grid)", 78, -1},
-  {"sim.rtol", HELI_KEY_NUMBER, 0, 1e-14, 0.1, 0, 0, "", {1e-08}, "1", "rodas5p: relative tolerance of the local error estimate", 79, -1},
-  {"sim.atol", HELI_KEY_NUMBER, 0, 1e-16, 1.0, 0, 0, "", {1e-10}, "1", "rodas5p: absolute tolerance (SI units of each state)", 80, -1},
-  {"rig.sample_rate_hz", HELI_KEY_NUMBER, 0, 10.0, 100000.0, 0, 0, "", {1000.0}, "Hz", "controller sample rate", 81, -1},
-  {"rig.run_time_s", HELI_KEY_NUMBER, 0, 0.0, 3600.0, 1, 0, "", {30.0}, "s", "rig loop stops (safely) after this time", 82, -1},
-  {"rig.backend", HELI_KEY_ENUM, 0, -HUGE_VAL, HUGE_VAL, 0, 0, "sim|udp|quanser|=sim", {0.0}, "", "I/O backend of the rig loop", 83, -1},
-  {"rig.theta_limit_deg", HELI_KEY_NUMBER, 0, 0.0, 90.0, 1, 0, "", {60.0}, "deg", "safe stop if |pitch| exceeds this", 84, -1},
-  {"rig.psi_limit_deg", HELI_KEY_NUMBER, 0, 0.0, 3600.0, 1, 0, "", {180.0}, "deg", "safe stop if |yaw| exceeds this", 85, -1},
-  {"rig.rate_limit_deg_s", HELI_KEY_NUMBER, 0, 0.0, 100000.0, 1, 0, "", {400.0}, "deg/s", "safe stop if a rate exceeds this", 86, -1},
-  {"rig.theta_rest_deg", HELI_KEY_NUMBER, 0, -90.0, 90.0, 0, 0, "", {-40.5}, "deg", "pitch angle at encoder zero (nose resting down)", 87, -1},
-  {"rig.enc_counts_p", HELI_KEY_NUMBER, 0, 0.0, 1000000000.0, 1, 0, "", {4096.0}, "counts/rev", "pitch encoder resolution", 88, -1},
-  {"rig.enc_counts_y", HELI_KEY_NUMBER, 0, 0.0, 1000000000.0, 1, 0, "", {8192.0}, "counts/rev", "yaw encoder resolution", 89, -1},
-  {"rig.enc_sign_p", HELI_KEY_NUMBER, 0, -1.0, 1.0, 0, 0, "", {-1.0}, "1", "pitch encoder sign (+1 or -1)", 90, -1},
-  {"rig.enc_sign_y", HELI_KEY_NUMBER, 0, -1.0, 1.0, 0, 0, "", {1.0}, "1", "yaw encoder sign (+1 or -1)", 91, -1},
-  {"rig.vel_filter_wc", HELI_KEY_NUMBER, 0, 0.0, 100000.0, 1, 0, "", {125.66370614359172}, "rad/s", "velocity filter cut-off", 92, -1},
-  {"rig.vel_filter_zeta", HELI_KEY_NUMBER, 0, 0.0, 10.0, 1, 0, "", {0.85}, "1", "velocity filter damping", 93, -1},
-  {"rig.udp_port", HELI_KEY_INTEGER, 0, 1024.0, 65535.0, 0, 0, "", {47555.0}, "1", "UDP plant server port on 127.0.0.1", 94, -1},
-  {"rig.udp_timeout_ms", HELI_KEY_NUMBER, 0, 0.0, 1000.0, 1, 0, "", {5.0}, "ms", "receive timeout of one UDP reply", 95, -1},
-  {"rig.udp_max_lost", HELI_KEY_INTEGER, 0, 1.0, 1000.0, 0, 0, "", {5.0}, "1", "lost/late packets in a row before a safe stop", 96, -1},
-  {"rig.max_overrun_streak", HELI_KEY_INTEGER, 0, 1.0, 100000.0, 0, 0, "", {10.0}, "1", "missed deadlines in a row before a safe stop", 97, -1},
-  {"rig.lock_memory", HELI_KEY_BOOL, 0, -HUGE_VAL, HUGE_VAL, 0, 0, "", {1.0}, "", "mlockall before the loop (if permitted)", 98, -1},
-  {"rig.realtime", HELI_KEY_BOOL, 0, -HUGE_VAL, HUGE_VAL, 0, 0, "", {1.0}, "", "SCHED_FIFO (if permitted)", 99, -1},
-  {"rig.estimator", HELI_KEY_ENUM, 0, -HUGE_VAL, HUGE_VAL, 0, 0, "filter|kalman|=filter", {0.0}, "", "what the law sees: filter = encoder angles + the velocity filter (today's rig), kalman = the model-based estimator (models/estimator.py)", 100, -1},
-  {"estimator.q_acc", HELI_KEY_NUMBER, 0, 0.0, 1000.0, 1, 0, "", {1e-06}, "(rad/s^2)^2/Hz", "kalman: white acceleration noise density on theta_ddot, psi_ddot (larger: faster, noisier rates)", 101, -1},
-  {"estimator.q_dist", HELI_KEY_NUMBER, 0, 0.0, 1000000.0, 1, 0, "", {0.0001}, "(rad/s^3)^2/Hz", "kalman: random-walk density of the acceleration disturbances d_p, d_y (larger: model error absorbed faster)", 102, -1},
-  {"estimator.substeps", HELI_KEY_INTEGER, 0, 1.0, 4.0, 0, 0, "", {2.0}, "1", "kalman: RK4 sub-steps of the prediction per sample period", 103, -1},
-  {"estimator.innov_limit_counts", HELI_KEY_NUMBER, 0, 1.0, 1000000.0, 0, 0, "", {4.0}, "counts", "kalman, SAFETY: an innovation |measured - predicted angle| above this many counts of that axis's encoder, estimator.innov_periods periods in a row, is a safe stop (cause estimator_innovation)", 104, -1},
-  {"estimator.innov_periods", HELI_KEY_INTEGER, 0, 1.0, 100000.0, 0, 0, "", {20.0}, "1", "kalman, SAFETY: periods in a row beyond estimator.innov_limit_counts before that safe stop", 105, -1},
+  {"true_plant.J_p", HELI_KEY_NUMBER, 0, 0.0, 1000.0, 1, 0, "", {0.0}, "kg m^2", "the simulated plant's J_p when it differs from the controller's model; absent: the model's (plant.*)", 26, 25},
+  {"true_plant.J_y", HELI_KEY_NUMBER, 0, 0.0, 1000.0, 1, 0, "", {0.0}, "kg m^2", "the simulated plant's J_y when it differs from the controller's model; absent: the model's (plant.*)", 28, 27},
+  {"true_plant.B_p", HELI_KEY_NUMBER, 0, 0.0, 1000.0, 1, 0, "", {0.0}, "N m s/rad", "the simulated plant's B_p when it differs from the controller's model; absent: the model's (plant.*)", 30, 29},
+  {"true_plant.B_y", HELI_KEY_NUMBER, 0, 0.0, 1000.0, 1, 0, "", {0.0}, "N m s/rad", "the simulated plant's B_y when it differs from the controller's model; absent: the model's (plant.*)", 32, 31},
+  {"true_plant.K_pp", HELI_KEY_NUMBER, 0, -1000.0, 1000.0, 0, 0, "", {0.0}, "N m/V", "the simulated plant's K_pp when it differs from the controller's model; absent: the model's (plant.*)", 34, 33},
+  {"true_plant.K_py", HELI_KEY_NUMBER, 0, -1000.0, 1000.0, 0, 0, "", {0.0}, "N m/V", "the simulated plant's K_py when it differs from the controller's model; absent: the model's (plant.*)", 36, 35},
+  {"true_plant.K_yp", HELI_KEY_NUMBER, 0, -1000.0, 1000.0, 0, 0, "", {0.0}, "N m/V", "the simulated plant's K_yp when it differs from the controller's model; absent: the model's (plant.*)", 38, 37},
+  {"true_plant.K_yy", HELI_KEY_NUMBER, 0, -1000.0, 1000.0, 0, 0, "", {0.0}, "N m/V", "the simulated plant's K_yy when it differs from the controller's model; absent: the model's (plant.*)", 40, 39},
+  {"true_plant.m_h", HELI_KEY_NUMBER, 0, 0.0, 1000.0, 1, 0, "", {0.0}, "kg", "the simulated plant's m_h when it differs from the controller's model; absent: the model's (plant.*)", 42, 41},
+  {"true_plant.l_cm", HELI_KEY_NUMBER, 0, 0.0, 1000.0, 1, 0, "", {0.0}, "m", "the simulated plant's l_cm when it differs from the controller's model; absent: the model's (plant.*)", 44, 43},
+  {"true_plant.g", HELI_KEY_NUMBER, 0, 0.0, 1000.0, 1, 0, "", {0.0}, "m/s^2", "the simulated plant's g when it differs from the controller's model; absent: the model's (plant.*)", 46, 45},
+  {"initial.theta_deg", HELI_KEY_NUMBER, 1, -90.0, 90.0, 0, 0, "", {0.0}, "deg", "z1(0), pitch angle", 47, -1},
+  {"initial.theta_dot_deg_s", HELI_KEY_NUMBER, 1, -1000.0, 1000.0, 0, 0, "", {0.0}, "deg/s", "z2(0), pitch rate", 48, -1},
+  {"initial.psi_deg", HELI_KEY_NUMBER, 1, -3600.0, 3600.0, 0, 0, "", {0.0}, "deg", "z3(0), yaw angle", 49, -1},
+  {"initial.psi_dot_deg_s", HELI_KEY_NUMBER, 1, -1000.0, 1000.0, 0, 0, "", {0.0}, "deg/s", "z4(0), yaw rate", 50, -1},
+  {"reference.pitch_amp_deg", HELI_KEY_NUMBER, 1, -90.0, 90.0, 0, 0, "", {0.0}, "deg", "pitch reference amplitude", 51, -1},
+  {"reference.pitch_freq_hz", HELI_KEY_NUMBER, 1, 0.0, 50.0, 0, 0, "", {0.0}, "Hz", "pitch reference frequency", 52, -1},
+  {"reference.pitch_offset_deg", HELI_KEY_NUMBER, 0, -90.0, 90.0, 0, 0, "", {0.0}, "deg", "pitch reference offset", 53, -1},
+  {"reference.yaw_amp_deg", HELI_KEY_NUMBER, 1, -3600.0, 3600.0, 0, 0, "", {0.0}, "deg", "yaw reference amplitude", 54, -1},
+  {"reference.yaw_freq_hz", HELI_KEY_NUMBER, 1, 0.0, 50.0, 0, 0, "", {0.0}, "Hz", "yaw reference frequency", 55, -1},
+  {"reference.yaw_offset_deg", HELI_KEY_NUMBER, 0, -3600.0, 3600.0, 0, 0, "", {0.0}, "deg", "yaw reference offset", 56, -1},
+  {"timing.tp", HELI_KEY_NUMBER, 1, 0.0, 1000000.0, 1, 0, "", {0.0}, "s", "prescribed time t_p", 57, -1},
+  {"timing.ts", HELI_KEY_NUMBER, 1, 0.0, 1000000.0, 0, 0, "", {0.0}, "s", "freeze time t_s (0 <= t_s < t_p): psi held at psi(t_s) from t_s on", 58, -1},
+  {"timing.psi_kind", HELI_KEY_ENUM, 0, -HUGE_VAL, HUGE_VAL, 0, 0, "tp_over|inverse|power|=tp_over", {0.0}, "", "psi(t, t_p): tp_over = t_p/(t_p-t), inverse = 1/(t_p-t), power = (t_p/(t_p-t))^m", 59, -1},
+  {"timing.psi_m", HELI_KEY_NUMBER, 0, 1.0, 20.0, 0, 0, "", {1.0}, "1", "exponent m of psi_kind power (m >= 1, Definition 5.3)", 60, -1},
+  {"gains.gamma1", HELI_KEY_NUMBER, 1, 0.0, 1000000.0, 1, 0, "", {0.0}, "1", "gamma_1 of (5.20)", 61, -1},
+  {"gains.gamma2", HELI_KEY_NUMBER, 1, 0.0, 1000000.0, 1, 0, "", {0.0}, "1", "gamma_2 of (5.23)", 62, -1},
+  {"gains.gamma3", HELI_KEY_NUMBER, 1, 0.0, 1000000.0, 1, 0, "", {0.0}, "1", "gamma_3 of (5.21)", 63, -1},
+  {"gains.gamma4", HELI_KEY_NUMBER, 1, 0.0, 1000000.0, 1, 0, "", {0.0}, "1", "gamma_4 of (5.24)", 64, -1},
+  {"gains.a1", HELI_KEY_NUMBER, 1, 0.0, 1000000.0, 1, 0, "", {0.0}, "1", "a_1* of (5.23)", 65, -1},
+  {"gains.a2", HELI_KEY_NUMBER, 1, 0.0, 1000000.0, 1, 0, "", {0.0}, "1", "a_2* of (5.24)", 66, -1},
+  {"gains.xi1", HELI_KEY_MATRIX, 1, -1000000.0, 1000000.0, 0, 3, "", {0.0}, "1", "Xi_1 of (5.25), symmetric positive definite 3x3", 67, -1},
+  {"gains.xi2", HELI_KEY_MATRIX, 1, -1000000.0, 1000000.0, 0, 2, "", {0.0}, "1", "Xi_2 of (5.26), symmetric positive definite 2x2", 76, -1},
+  {"gains.ups1", HELI_KEY_NUMBER, 1, 0.0, 1000000.0, 1, 0, "", {0.0}, "1", "Upsilon_1 of (5.27)", 80, -1},
+  {"gains.ups2", HELI_KEY_NUMBER, 1, 0.0, 1000000.0, 1, 0, "", {0.0}, "1", "Upsilon_2 of (5.28)", 81, -1},
+  {"bounds.q1", HELI_KEY_NUMBER, 1, 0.0, 1000000.0, 1, 0, "", {0.0}, "rad/s", "bound of h_1(sigma_1)", 82, -1},
+  {"bounds.qp", HELI_KEY_NUMBER, 1, 0.0, 1000000.0, 1, 0, "", {0.0}, "N m", "bound of h_p(u_p)", 83, -1},
+  {"bounds.q2", HELI_KEY_NUMBER, 1, 0.0, 1000000.0, 1, 0, "", {0.0}, "rad/s", "bound of h_2(sigma_2)", 84, -1},
+  {"bounds.qy", HELI_KEY_NUMBER, 1, 0.0, 1000000.0, 1, 0, "", {0.0}, "N m", "bound of h_y(u_y)", 85, -1},
+  {"input_path", HELI_KEY_ENUM, 0, -HUGE_VAL, HUGE_VAL, 0, 0, "torque|tanh_volts|u_volts|=torque", {0.0}, "", "reading of the (5.11) input path (models/signals.py INPUT_PATHS)", 86, -1},
+  {"estimates.phi0", HELI_KEY_ENUM, 0, -HUGE_VAL, HUGE_VAL, 0, 0, "zero|nominal|given|=zero", {0.0}, "", "Phi_hat(0): zero, nominal (true values of the set) or given", 87, -1},
+  {"estimates.phi1", HELI_KEY_VECTOR, 0, -1000000.0, 1000000.0, 0, 3, "", {0.0, 0.0, 0.0}, "", "Phi1_hat(0) when phi0 = given", 88, -1},
+  {"estimates.phi2", HELI_KEY_VECTOR, 0, -1000000.0, 1000000.0, 0, 2, "", {0.0, 0.0}, "", "Phi2_hat(0) when phi0 = given", 91, -1},
+  {"estimates.rho0", HELI_KEY_ENUM, 0, -HUGE_VAL, HUGE_VAL, 0, 0, "nominal|given|=nominal", {0.0}, "", "rho_hat(0): nominal (1/b of the set) or given", 93, -1},
+  {"estimates.rho", HELI_KEY_VECTOR, 0, 0.0, 1000000.0, 1, 2, "", {1.0, 1.0}, "kg m^2", "rho_hat(0) when rho0 = given", 94, -1},
+  {"sim.t_end", HELI_KEY_NUMBER, 1, 0.0, 3600.0, 1, 0, "", {0.0}, "s", "end time", 96, -1},
+  {"sim.dt", HELI_KEY_NUMBER, 1, 0.0, 0.01, 1, 0, "", {0.0}, "s", "integration step (continuous mode) or plant sub-step (sampled)", 97, -1},
+  {"sim.mode", HELI_KEY_ENUM, 0, -HUGE_VAL, HUGE_VAL, 0, 0, "continuous|sampled|=continuous", {0.0}, "", "continuous (controller in every RK4 stage) or sampled (ZOH)", 98, -1},
+  {"sim.decimate", HELI_KEY_INTEGER, 0, 1.0, 1000000000.0, 0, 0, "", {10.0}, "1", "write every n-th step to the CSV", 99, -1},
+  {"sim.integrator", HELI_KEY_ENUM, 0, -HUGE_VAL, HUGE_VAL, 0, 0, "rk4|rodas5p|=rk4", {0.0}, "", "continuous mode: rk4 (fixed step sim.dt, the bit-exact path) or rodas5p (variable-step linearly implicit, sim.rtol/sim.atol; sim.dt then only sets the output grid)", 100, -1},
+  {"sim.rtol", HELI_KEY_NUMBER, 0, 1e-14, 0.1, 0, 0, "", {1e-08}, "1", "rodas5p: relative tolerance of the local error estimate", 101, -1},
+  {"sim.atol", HELI_KEY_NUMBER, 0, 1e-16, 1.0, 0, 0, "", {1e-10}, "1", "rodas5p: absolute tolerance (SI units of each state)", 102, -1},
+  {"rig.sample_rate_hz", HELI_KEY_NUMBER, 0, 10.0, 100000.0, 0, 0, "", {1000.0}, "Hz", "controller sample rate", 103, -1},
+  {"rig.run_time_s", HELI_KEY_NUMBER, 0, 0.0, 3600.0, 1, 0, "", {30.0}, "s", "rig loop stops (safely) after this time", 104, -1},
+  {"rig.backend", HELI_KEY_ENUM, 0, -HUGE_VAL, HUGE_VAL, 0, 0, "sim|udp|quanser|=sim", {0.0}, "", "I/O backend of the rig loop", 105, -1},
+  {"rig.theta_limit_deg", HELI_KEY_NUMBER, 0, 0.0, 90.0, 1, 0, "", {60.0}, "deg", "safe stop if |pitch| exceeds this", 106, -1},
+  {"rig.psi_limit_deg", HELI_KEY_NUMBER, 0, 0.0, 3600.0, 1, 0, "", {180.0}, "deg", "safe stop if |yaw| exceeds this", 107, -1},
+  {"rig.rate_limit_deg_s", HELI_KEY_NUMBER, 0, 0.0, 100000.0, 1, 0, "", {400.0}, "deg/s", "safe stop if a rate exceeds this", 108, -1},
+  {"rig.theta_rest_deg", HELI_KEY_NUMBER, 0, -90.0, 90.0, 0, 0, "", {-40.5}, "deg", "pitch angle at encoder zero (nose resting down)", 109, -1},
+  {"rig.enc_counts_p", HELI_KEY_NUMBER, 0, 0.0, 1000000000.0, 1, 0, "", {4096.0}, "counts/rev", "pitch encoder resolution", 110, -1},
+  {"rig.enc_counts_y", HELI_KEY_NUMBER, 0, 0.0, 1000000000.0, 1, 0, "", {8192.0}, "counts/rev", "yaw encoder resolution", 111, -1},
+  {"rig.enc_sign_p", HELI_KEY_NUMBER, 0, -1.0, 1.0, 0, 0, "", {-1.0}, "1", "pitch encoder sign (+1 or -1)", 112, -1},
+  {"rig.enc_sign_y", HELI_KEY_NUMBER, 0, -1.0, 1.0, 0, 0, "", {1.0}, "1", "yaw encoder sign (+1 or -1)", 113, -1},
+  {"rig.vel_filter_wc", HELI_KEY_NUMBER, 0, 0.0, 100000.0, 1, 0, "", {125.66370614359172}, "rad/s", "velocity filter cut-off", 114, -1},
+  {"rig.vel_filter_zeta", HELI_KEY_NUMBER, 0, 0.0, 10.0, 1, 0, "", {0.85}, "1", "velocity filter damping", 115, -1},
+  {"rig.udp_port", HELI_KEY_INTEGER, 0, 1024.0, 65535.0, 0, 0, "", {47555.0}, "1", "UDP plant server port on 127.0.0.1", 116, -1},
+  {"rig.udp_timeout_ms", HELI_KEY_NUMBER, 0, 0.0, 1000.0, 1, 0, "", {5.0}, "ms", "receive timeout of one UDP reply", 117, -1},
+  {"rig.udp_max_lost", HELI_KEY_INTEGER, 0, 1.0, 1000.0, 0, 0, "", {5.0}, "1", "lost/late packets in a row before a safe stop", 118, -1},
+  {"rig.max_overrun_streak", HELI_KEY_INTEGER, 0, 1.0, 100000.0, 0, 0, "", {10.0}, "1", "missed deadlines in a row before a safe stop", 119, -1},
+  {"rig.lock_memory", HELI_KEY_BOOL, 0, -HUGE_VAL, HUGE_VAL, 0, 0, "", {1.0}, "", "mlockall before the loop (if permitted)", 120, -1},
+  {"rig.realtime", HELI_KEY_BOOL, 0, -HUGE_VAL, HUGE_VAL, 0, 0, "", {1.0}, "", "SCHED_FIFO (if permitted)", 121, -1},
+  {"rig.estimator", HELI_KEY_ENUM, 0, -HUGE_VAL, HUGE_VAL, 0, 0, "filter|kalman|=filter", {0.0}, "", "what the law sees: filter = encoder angles + the velocity filter (today's rig), kalman = the model-based estimator (models/estimator.py)", 122, -1},
+  {"estimator.q_acc", HELI_KEY_NUMBER, 0, 0.0, 1000.0, 1, 0, "", {1e-06}, "(rad/s^2)^2/Hz", "kalman: white acceleration noise density on theta_ddot, psi_ddot (larger: faster, noisier rates)", 123, -1},
+  {"estimator.q_dist", HELI_KEY_NUMBER, 0, 0.0, 1000000.0, 1, 0, "", {0.0001}, "(rad/s^3)^2/Hz", "kalman: random-walk density of the acceleration disturbances d_p, d_y (larger: model error absorbed faster)", 124, -1},
+  {"estimator.substeps", HELI_KEY_INTEGER, 0, 1.0, 4.0, 0, 0, "", {2.0}, "1", "kalman: RK4 sub-steps of the prediction per sample period", 125, -1},
+  {"estimator.innov_limit_counts", HELI_KEY_NUMBER, 0, 1.0, 1000000.0, 0, 0, "", {4.0}, "counts", "kalman, SAFETY: an innovation |measured - predicted angle| above this many counts of that axis's encoder, estimator.innov_periods periods in a row, is a safe stop (cause estimator_innovation)", 126, -1},
+  {"estimator.innov_periods", HELI_KEY_INTEGER, 0, 1.0, 100000.0, 0, 0, "", {20.0}, "1", "kalman, SAFETY: periods in a row beyond estimator.innov_limit_counts before that safe stop", 127, -1},
 };
 
 #endif /* HELI_SCENARIO_SCHEMA_H */

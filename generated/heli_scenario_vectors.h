@@ -39,7 +39,7 @@ const casadi_int* heli_scenario_vectors_sparsity_out(casadi_int i);
 int heli_scenario_vectors_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int heli_scenario_vectors_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 #define heli_scenario_vectors_SZ_ARG 1
-#define heli_scenario_vectors_SZ_RES 4
+#define heli_scenario_vectors_SZ_RES 5
 #define heli_scenario_vectors_SZ_IW 0
 #define heli_scenario_vectors_SZ_W 0
 void heli_scenario_vectors_casadi_version(int* major, int* minor, int* patch);

@@ -3,6 +3,12 @@
 Closed-loop state X = [z (4), estimates (7)] (:data:`models.signals.X`).
 The controller is evaluated inside every RK4 stage, so the RK4 step
 integrates the continuous-time loop of the chapter, not a sampled one.
+
+Two plant-parameter vectors (both of layout :data:`models.signals.PP`): ``pp``
+is the controller's model of the plant (K^-1 of the input path, the amplifier
+limits it clips to) and ``pp_true`` the plant that is integrated. A scenario
+gives them the same values unless it names ``true_plant.*`` (robustness runs:
+the controller keeps its nominal model, the plant differs).
 """
 
 from __future__ import annotations
@@ -13,7 +19,7 @@ from heli_ptc.models.controller import controller
 from heli_ptc.models.reference import reference
 
 
-def rhs(b: Backend, t: Expr, x: Expr, refp: Expr, pc: Expr, pp: Expr,
+def rhs(b: Backend, t: Expr, x: Expr, refp: Expr, pc: Expr, pp: Expr, pp_true: Expr,
         t_regime: Expr | None = None) -> list[Expr]:
     """dX/dt of the closed loop.
 
@@ -25,8 +31,12 @@ def rhs(b: Backend, t: Expr, x: Expr, refp: Expr, pc: Expr, pp: Expr,
         Time (s), scalar.
     x : Expr
         Closed-loop state X, shape (11,).
-    refp, pc, pp : Expr
-        Reference (6,), controller (30,) and plant (14,) parameters.
+    refp, pc : Expr
+        Reference (6,) and controller (30,) parameters.
+    pp : Expr
+        The controller's model of the plant, PP (14,).
+    pp_true : Expr
+        The integrated plant's parameters, PP (14,) (= ``pp`` when the model is exact).
     t_regime : Expr, optional
         Start of the integrator step: decides the side of the freeze time t_s
         for every stage of the step (:func:`models.timing.psi_frozen`).
@@ -39,7 +49,7 @@ def rhs(b: Backend, t: Expr, x: Expr, refp: Expr, pc: Expr, pp: Expr,
     r = reference(b, t, refp)
     z, est = split_x(x)
     c = controller(b, t, z, r, est, pc, pp, t_regime)
-    return list(plant.rhs(b, z, c["v_cmd"], pp)) + list(c["est_dot"])
+    return list(plant.rhs(b, z, c["v_cmd"], pp_true)) + list(c["est_dot"])
 
 
 def split_x(x: Expr) -> tuple[list[Expr], list[Expr]]:

@@ -120,6 +120,19 @@ PARAMETER_SETS: dict[str, dict[str, Param]] = {
 
 DEFAULT_PARAMETER_SET = "quanser"
 
+#: The parameter file (``plant.parameter_file`` of a scenario; written by ``heli identify``): one JSON
+#: object, read by both scenario readers (models/scenario.py read_parameter_file, harness/src/scenario.c)::
+#:
+#:     {"format": "heli-parameters/1", "name": "my rig, 2026-12",
+#:      "parameters": {"J_p": {"value": 0.0391, "unit": "kg m^2", "source": "identified from rig.csv",
+#:                             "std_error": 0.0002, "doc": "..."}, ... every name of PLANT_PARAMS once},
+#:      "identification": {... anything: what heli identify measured; not read}}
+#:
+#: ``value`` (number, in the range of the scenario key ``plant.<name>``), ``unit`` (exactly the unit of
+#: PLANT_PARAMS) and ``source`` (non-empty text) are required; ``std_error`` (number >= 0) and ``doc``
+#: (text) are optional. det K of the file must be non-zero with the sign of the scenario's parameter set.
+PARAMETER_FILE_FORMAT = "heli-parameters/1"
+
 
 def check_sets() -> None:
     """Check every parameter set against :data:`PLANT_PARAMS` (run at import).

@@ -300,7 +300,7 @@ METHOD = RODAS5P
 
 
 def closed_loop_step(tab: Tableau, t: object, h: object, x: object, f0: object, refp: object, pc: object,
-                     pp: object) -> list[object]:
+                     pp: object, pp_true: object) -> list[object]:
     """One step of a Rosenbrock method on the continuous closed loop, symbolic (CasADi SX).
 
     Every stage, the Jacobian and f_t use the regime of the freeze time decided
@@ -318,8 +318,8 @@ def closed_loop_step(tab: Tableau, t: object, h: object, x: object, f0: object, 
     f0 : casadi.SX
         dX/dt at (t, x) (the caller has it: ``heli_cl_rhs`` at a start or
         restart, ``f_next`` of the previous step otherwise).
-    refp, pc, pp : casadi.SX
-        Parameters.
+    refp, pc, pp, pp_true : casadi.SX
+        Parameters (``pp`` the controller's model, ``pp_true`` the plant: :func:`models.closedloop.rhs`).
 
     Returns
     -------
@@ -337,16 +337,16 @@ def closed_loop_step(tab: Tableau, t: object, h: object, x: object, f0: object, 
     n = signals.X.size
     tt = ca.SX.sym("tt")
     xx = ca.SX.sym("xx", n)
-    rhs = ca.vertcat(*closedloop.rhs(CasadiBackend, tt, xx, refp, pc, pp, t_regime=t))
+    rhs = ca.vertcat(*closedloop.rhs(CasadiBackend, tt, xx, refp, pc, pp, pp_true, t_regime=t))
     jx = ca.densify(ca.jacobian(rhs, xx))
     jt = ca.jacobian(rhs, tt)
-    fun = ca.Function("f", [tt, xx, t, refp, pc, pp], [rhs, jx, jt])
-    _, jac, f_t = fun(t, x, t, refp, pc, pp)
+    fun = ca.Function("f", [tt, xx, t, refp, pc, pp, pp_true], [rhs, jx, jt])
+    _, jac, f_t = fun(t, x, t, refp, pc, pp, pp_true)
     e = [[(1.0 / (tab.gamma * h) if i == j else 0.0) - jac[i, j] for j in range(n)] for i in range(n)]
     solve, u = lu_solver(e)
 
     def f(ti: object, xi: list[object]) -> list[object]:
-        v = fun(ti, ca.vertcat(*xi), t, refp, pc, pp)[0]
+        v = fun(ti, ca.vertcat(*xi), t, refp, pc, pp, pp_true)[0]
         return [v[q] for q in range(n)]
 
     xs = [x[q] for q in range(n)]

@@ -105,8 +105,16 @@ SCHEMA: tuple[Key, ...] = (
         choices=tuple(params.PARAMETER_SETS)),
     Key("plant.yaw_inertia", "enum", "", "plant yaw inertia: J_y as in (5.10), or J_y + m l^2 cos^2 theta",
         default="seed", choices=signals.YAW_INERTIA_MODELS, to=("PP.yaw_inertia",)),
+    Key("plant.parameter_file", "string", "", "parameter file (JSON, format heli-parameters/1 of models/params.py; "
+        "a path relative to the scenario file): its values replace the set's; plant.<name> apply on top",
+        optional=True),
     # per-parameter overrides of the chosen set (your rig's numbers); absent: the set's value
     *(Key(f"plant.{p.name}", "number", p.unit, f"override of {p.name} ({p.doc}); absent: the set's value",
+          optional=True, hi=_PLANT_HI, **(_POS if p.positive else {"lo": -_PLANT_HI}))
+      for p in params.PLANT_PARAMS),
+    # the simulated plant when it differs from the controller's model (plant.*: the model; robustness runs)
+    *(Key(f"true_plant.{p.name}", "number", p.unit, f"the simulated plant's {p.name} when it differs from the "
+          "controller's model; absent: the model's (plant.*)",
           optional=True, hi=_PLANT_HI, **(_POS if p.positive else {"lo": -_PLANT_HI}))
       for p in params.PLANT_PARAMS),
     # initial state
@@ -270,7 +278,7 @@ def _show(v: Any) -> str:
         return json.dumps(v)
     if isinstance(v, str):
         return f'"{_text(v)}"'
-    if isinstance(v, dict):
+    if isinstance(v, dict | _Pairs):
         return "an object"
     if isinstance(v, list | tuple):
         return "an array"
@@ -317,13 +325,14 @@ def _as_float(key: Key, v: int | float) -> float:
         raise ScenarioError(f"{key.path}: number too large") from None
 
 
-def _check_range(key: Key, x: float) -> None:
+def _check_range(key: Key, x: float, label: str | None = None) -> None:
+    what = key.path if label is None else label
     if not math.isfinite(x):
-        raise ScenarioError(f"{key.path}: must be finite, got {x!r}")
+        raise ScenarioError(f"{what}: must be finite, got {x!r}")
     low_bad = x <= key.lo if key.lo_open else x < key.lo
     if low_bad or x > key.hi:
         lb = "(" if key.lo_open else "["
-        raise ScenarioError(f"{key.path}: {x!r} is out of range {lb}{key.lo:g}, {key.hi:g}]")
+        raise ScenarioError(f"{what}: {x!r} is out of range {lb}{key.lo:g}, {key.hi:g}]")
 
 
 def _check_value(key: Key, v: Any) -> Any:
@@ -397,7 +406,7 @@ def _check_spd(path: str, m: tuple[tuple[float, ...], ...]) -> None:
         raise ScenarioError(f"{path}: must be positive definite")
 
 
-def validate(raw: dict[str, Any]) -> dict[str, Any]:
+def validate(raw: dict[str, Any], base: str = "") -> dict[str, Any]:
     """Validate a parsed scenario and fill in defaults.
 
     Parameters
@@ -405,6 +414,9 @@ def validate(raw: dict[str, Any]) -> dict[str, Any]:
     raw : dict
         The parsed JSON object (nested sections), as :func:`read_json`
         returns it (or built by hand).
+    base : str
+        The scenario file's path: ``plant.parameter_file`` is relative to its
+        directory ("": to the working directory).
 
     Returns
     -------
@@ -420,8 +432,9 @@ def validate(raw: dict[str, Any]) -> dict[str, Any]:
         members (dotted name, unknown key); every key in schema order: wrong
         type, out-of-range value, missing required key; then the pairs:
         ``timing.ts`` >= ``timing.tp``, ``sim.dt`` > ``sim.t_end`` or more than
-        :data:`MAX_STEPS` steps, non-SPD ``Xi``, encoder signs. The message
-        starts with the key's path.
+        :data:`MAX_STEPS` steps, non-SPD ``Xi``, encoder signs; then the
+        parameter file (:func:`read_parameter_file`). The message starts with
+        the key's path.
     """
     if not isinstance(raw, dict):
         raise ScenarioError("scenario: the top level must be a JSON object")
@@ -450,7 +463,175 @@ def validate(raw: dict[str, Any]) -> dict[str, Any]:
     for s in ("rig.enc_sign_p", "rig.enc_sign_y"):
         if out[s] not in (-1.0, 1.0):
             raise ScenarioError(f"{s}: must be +1 or -1")
+    if out["plant.parameter_file"] is not None:
+        pf = read_parameter_file(parameter_file_path(out["plant.parameter_file"], base),
+                                 out["plant.parameter_set"])
+        for name, prm in pf.values.items():  # plant.<name> apply on top of the file
+            if out[f"plant.{name}"] is None:
+                out[f"plant.{name}"] = prm.value
+        out[PARAMETER_FILE] = pf
     return out
+
+
+#: Where :func:`validate` puts the :class:`ParameterFile` read (not a schema key).
+PARAMETER_FILE = "plant.parameter_file (read)"
+
+
+@dataclass(frozen=True)
+class ParameterFile:
+    """A validated parameter file (format :data:`models.params.PARAMETER_FILE_FORMAT`).
+
+    Attributes
+    ----------
+    path : str
+        The file as opened (:func:`parameter_file_path`).
+    name : str
+        Its ``name`` ("" if none).
+    values : dict of str to models.params.Param
+        Value, unit and source of every :data:`models.params.PLANT_PARAMS` name.
+    std_error : dict of str to float
+        The standard errors the file gives.
+    """
+
+    path: str
+    name: str
+    values: dict[str, params.Param]
+    std_error: dict[str, float]
+
+
+def parameter_file_path(name: str, base: str) -> str:
+    """The parameter file a scenario names, as both readers open it.
+
+    Parameters
+    ----------
+    name : str
+        ``plant.parameter_file`` as written.
+    base : str
+        The scenario file's path ("" for none).
+
+    Returns
+    -------
+    str
+        ``name`` if absolute, else the scenario's directory (``base`` up to its last ``/``) + ``name``.
+    """
+    return name if name.startswith("/") else base[:base.rfind("/") + 1] + name
+
+
+_PF_TOP = ("format", "name", "parameters", "identification")
+_PF_ENTRY = ("value", "unit", "source", "std_error", "doc")
+_STD_ERROR = Key("std_error", "number", "", "standard error", lo=0.0)
+
+
+def read_parameter_file(path: str, set_name: str) -> ParameterFile:
+    """Read and validate a parameter file, as harness/src/scenario.c does.
+
+    Checks, in this order (messages start ``plant.parameter_file: <path>:``): the file and its JSON
+    as :func:`read_json` (and a name given twice in a parameter's object); the top level an object;
+    its members in file order (one of format, name, parameters, identification); ``format``,
+    ``name``, ``parameters`` (an object); each parameter in file order: a name of
+    :data:`models.params.PLANT_PARAMS`, an object, its members in file order (value, unit,
+    source, std_error, doc), ``value`` a number in the range of the key ``plant.<name>``,
+    ``unit`` exactly the parameter's, ``source`` non-empty text, ``std_error`` a number >= 0,
+    ``doc`` text; a parameter missing (in PLANT_PARAMS order); det K = 0, or its sign opposite
+    to the set ``set_name``'s.
+
+    Parameters
+    ----------
+    path : str
+        The file.
+    set_name : str
+        The scenario's ``plant.parameter_set`` (the sign of det K).
+
+    Returns
+    -------
+    ParameterFile
+        The values.
+
+    Raises
+    ------
+    ScenarioError
+        The first problem.
+    """
+    pre = f"plant.parameter_file: {path}"
+    try:
+        doc = _read_pairs(path)
+    except ScenarioError as e:
+        raise ScenarioError(f"plant.parameter_file: {e}") from None
+    if not isinstance(doc, _Pairs):
+        raise ScenarioError(f"{pre}: the top level must be a JSON object")
+    try:
+        _check_duplicates(doc)
+        for k, v in doc:
+            if k == "parameters" and isinstance(v, _Pairs):
+                for k2, v2 in v:
+                    seen: set[str] = set()
+                    for k3, _ in (v2 if isinstance(v2, _Pairs) else []):
+                        if k3 in seen:
+                            raise ScenarioError(f"parameters.{_text(k2)}.{_text(k3)}: duplicate key")
+                        seen.add(k3)
+    except ScenarioError as e:
+        raise ScenarioError(f"{pre}: {e}") from None
+    top = dict(doc)
+    for k, _ in doc:
+        if k not in _PF_TOP:
+            raise ScenarioError(f"{pre}: {_text(k)}: unknown key")
+    if "format" not in top:
+        raise ScenarioError(f"{pre}: format: required key is missing")
+    if top["format"] != params.PARAMETER_FILE_FORMAT:
+        raise ScenarioError(f'{pre}: format: expected "{params.PARAMETER_FILE_FORMAT}", got {_show(top["format"])}')
+    if "name" in top and not isinstance(top["name"], str):
+        raise ScenarioError(f"{pre}: name: expected a string, got {_show(top['name'])}")
+    if "parameters" not in top:
+        raise ScenarioError(f"{pre}: parameters: required key is missing")
+    if not isinstance(top["parameters"], _Pairs):
+        raise ScenarioError(f"{pre}: parameters: expected an object, got {_show(top['parameters'])}")
+    units = {p.name: p.unit for p in params.PLANT_PARAMS}
+    values: dict[str, params.Param] = {}
+    std: dict[str, float] = {}
+    for n, e in top["parameters"]:
+        what = f"{pre}: parameters.{_text(n)}"
+        if n not in units:
+            raise ScenarioError(f"{what}: unknown parameter (known: {', '.join(units)})")
+        if not isinstance(e, _Pairs):
+            raise ScenarioError(f"{what}: expected an object, got {_show(e)}")
+        for k, _ in e:
+            if k not in _PF_ENTRY:
+                raise ScenarioError(f"{what}.{_text(k)}: unknown key")
+        ent = dict(e)
+        for k in ("value", "unit", "source"):
+            if k not in ent:
+                raise ScenarioError(f"{what}.{k}: required key is missing")
+        x = ent["value"]
+        if not _is_num(x):
+            raise ScenarioError(f"{what}.value: expected a number, got {_show(x)}")
+        _check_range(SCHEMA_BY_PATH[f"plant.{n}"], float(x), f"{what}.value")
+        if ent["unit"] != units[n]:
+            raise ScenarioError(f'{what}.unit: expected "{units[n]}", got {_show(ent["unit"])}')
+        if not isinstance(ent["source"], str):
+            raise ScenarioError(f"{what}.source: expected a string, got {_show(ent['source'])}")
+        if not ent["source"]:
+            raise ScenarioError(f"{what}.source: must not be empty")
+        if "std_error" in ent:
+            if not _is_num(ent["std_error"]):
+                raise ScenarioError(f"{what}.std_error: expected a number, got {_show(ent['std_error'])}")
+            _check_range(_STD_ERROR, float(ent["std_error"]), f"{what}.std_error")
+            std[n] = float(ent["std_error"])
+        if "doc" in ent and not isinstance(ent["doc"], str):
+            raise ScenarioError(f"{what}.doc: expected a string, got {_show(ent['doc'])}")
+        values[n] = params.Param(float(x), units[n], ent["source"])
+    for n in units:
+        if n not in values:
+            raise ScenarioError(f"{pre}: parameters.{n}: missing (a parameter file gives every parameter)")
+    kpp, kpy, kyp, kyy = (values[n].value for n in ("K_pp", "K_py", "K_yp", "K_yy"))
+    det = kpp * kyy - kpy * kyp
+    if not det != 0.0:
+        raise ScenarioError(f"{pre}: det K = K_pp K_yy - K_py K_yp must not be 0 (the input path inverts K)")
+    ref = params.PARAMETER_SETS[set_name]
+    det_set = ref["K_pp"].value * ref["K_yy"].value - ref["K_py"].value * ref["K_yp"].value
+    if (det > 0.0) != (det_set > 0.0):
+        raise ScenarioError(f"{pre}: det K = {det!r} has the sign opposite to parameter set {set_name}'s "
+                            f"({det_set!r}): check which motor each K belongs to")
+    return ParameterFile(path, top.get("name", ""), values, std)
 
 
 def load(path: str | Path) -> dict[str, Any]:
@@ -471,7 +652,33 @@ def load(path: str | Path) -> dict[str, Any]:
     ScenarioError
         Any :func:`read_json` or :func:`validate` error.
     """
-    return validate(read_json(path))
+    return validate(read_json(path), os.fspath(path))
+
+
+def _read_text(src: str) -> str:
+    """The file checks of :func:`read_json`: readable, at most :data:`MAX_FILE_BYTES`, UTF-8."""
+    try:
+        with open(src, "rb") as f:
+            data = f.read(MAX_FILE_BYTES + 1)
+    except OSError as e:
+        raise ScenarioError(f"{src}: cannot read: {e.strerror}") from None
+    if len(data) > MAX_FILE_BYTES:
+        raise ScenarioError(f"{src}: cannot read: larger than {MAX_FILE_BYTES} bytes")
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError:
+        raise ScenarioError(f"{src}: not UTF-8 text") from None
+
+
+def _read_pairs(src: str) -> Any:
+    """A file's document with objects as member lists (:class:`_Pairs`), after the JSON checks."""
+    text = _read_text(src)
+    doc, problem = _parse(text)
+    if problem is not None:
+        pos, why = problem
+        line, col = _line_col(text, pos)
+        raise ScenarioError(f"{src}: invalid JSON at line {line} column {col}: {why}")
+    return doc
 
 
 def read_json(path: str | Path) -> Any:
@@ -499,18 +706,7 @@ def read_json(path: str | Path) -> Any:
         The parsed document, objects as dicts, every number as a float.
     """
     src = os.fspath(path)
-    try:
-        with open(src, "rb") as f:
-            data = f.read(MAX_FILE_BYTES + 1)
-    except OSError as e:
-        raise ScenarioError(f"{src}: cannot read: {e.strerror}") from None
-    if len(data) > MAX_FILE_BYTES:
-        raise ScenarioError(f"{src}: cannot read: larger than {MAX_FILE_BYTES} bytes")
-    try:
-        text = data.decode("utf-8")
-    except UnicodeDecodeError:
-        raise ScenarioError(f"{src}: not UTF-8 text") from None
-    return _parse_text(text, src)
+    return _parse_text(_read_text(src), src)
 
 
 def _parse_text(text: str, src: str) -> Any:
@@ -655,11 +851,15 @@ class Vectors:
     pc : ndarray, shape (30,)
         PC.
     pp : ndarray, shape (14,)
-        PP.
+        PP: the controller's model of the plant (and the plant, unless ``true_plant.*``).
     x0 : ndarray, shape (11,)
         Initial closed-loop state X(0) (SI).
     t_end, dt : float
         End time and step (s).
+    values : dict
+        The validated values (:func:`validate`).
+    pp_true : ndarray, shape (14,), optional
+        PP of the simulated plant (``true_plant.*`` over ``pp``); None: a copy of ``pp``.
     """
 
     refp: np.ndarray
@@ -669,10 +869,16 @@ class Vectors:
     t_end: float
     dt: float
     values: dict[str, Any] = field(default_factory=dict)
+    pp_true: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        if self.pp_true is None:
+            self.pp_true = np.array(self.pp, dtype=float, copy=True)
 
 
 #: Vectors a key's ``to`` may name, and what :func:`to_vectors` returns.
-TARGETS: dict[str, signals.Vector] = {"REFP": signals.REFP, "PC": signals.PC, "PP": signals.PP, "X": signals.X}
+TARGETS: dict[str, signals.Vector] = {"REFP": signals.REFP, "PC": signals.PC, "PP": signals.PP, "X": signals.X,
+                                      "PP_TRUE": signals.PP}
 
 #: Degree units converted to radians on load (``x * (pi / 180)``, as ``math.radians``).
 DEGREE_UNITS = ("deg", "deg/s")
@@ -792,7 +998,8 @@ def to_vectors(b: Backend, kv: Expr) -> dict[str, list[Expr]]:
     Returns
     -------
     dict of str to list of Expr
-        ``REFP``, ``PC``, ``PP`` and ``X`` (= X(0)), each in its layout.
+        ``REFP``, ``PC``, ``PP`` (the controller's model), ``X`` (= X(0)) and ``PP_TRUE`` (the
+        simulated plant: ``true_plant.<name>`` where given, else PP), each in its layout.
     """
     def val(path: str, i: int = 0) -> Expr:
         return kv[KV_OFFSET[path] + i]
@@ -819,7 +1026,12 @@ def to_vectors(b: Backend, kv: Expr) -> dict[str, list[Expr]]:
             vec, _, name = slot.partition(".")
             x = val(k.path, i)
             out[vec][name] = x * (math.pi / 180.0) if k.unit in DEGREE_UNITS else x
-    # initial estimates: zero, the nominal values of the plant, or given
+    # the simulated plant: the model, with the true_plant.<name> the scenario gives
+    for name in signals.PP.names:
+        tru = f"true_plant.{name}"
+        e = out["PP"][name]
+        out["PP_TRUE"][name] = b.if_else(b.eq(kv[KV_GIVEN[tru]], 1), val(tru), e) if tru in SCHEMA_BY_PATH else e
+    # initial estimates: zero, the nominal values of the controller's model, or given
     pp = signals.PP.pack(out["PP"])
     nominal = dict(zip(signals.EST.names, plant.nominal_estimates(pp), strict=True))
     given = [val("estimates.phi1", i) for i in range(3)] + [val("estimates.phi2", i) for i in range(2)]
@@ -859,11 +1071,11 @@ def vectors(v: dict[str, Any]) -> Vectors:
         The numeric vectors, SI units.
     """
     res = _vectors_function()(kv_values(v))
-    refp, pc, pp, x0 = (np.array(r, dtype=float).ravel() for r in res)
+    refp, pc, pp, x0, pp_true = (np.array(r, dtype=float).ravel() for r in res)
     kpp, kpy, kyp, kyy = signals.PP.pick(pp, "K_pp", "K_py", "K_yp", "K_yy")
     if not kpp * kyy - kpy * kyp != 0.0:  # the plant's K after the overrides (as harness/src/scenario.c)
         raise ScenarioError("plant: det K = K_pp K_yy - K_py K_yp must not be 0 (the input path inverts K)")
-    return Vectors(refp, pc, pp, x0, v["sim.t_end"], v["sim.dt"], v)
+    return Vectors(refp, pc, pp, x0, v["sim.t_end"], v["sim.dt"], v, pp_true)
 
 
 def with_overrides(raw: Any, overrides: dict[str, Any], src: str = "overrides") -> Any:
@@ -931,4 +1143,4 @@ def load_vectors(path: str | Path, overrides: dict[str, Any] | None = None) -> V
     raw = read_json(path)
     if overrides:
         raw = with_overrides(raw, overrides)
-    return vectors(validate(raw))
+    return vectors(validate(raw, os.fspath(path)))

@@ -36,7 +36,7 @@ def _trajectory(clib, paper, kind, t0, n, dt, offset):
         nz = signals.Z.size
         diag = clib.heli_ctrl_step(t, x[:nz], r, x[nz:], pc, paper.pp)[5]
         h[k], hd[k] = diag[list(I_H)], diag[list(I_HD)]
-        x = clib.heli_cl_rk4(t, dt, x, paper.refp, pc, paper.pp)[0]
+        x = clib.heli_cl_rk4(t, dt, x, paper.refp, pc, paper.pp, paper.pp_true)[0]
         t = t0 + (k + 1) * dt
     return h, hd
 

@@ -183,6 +183,7 @@ def make_points(name, n, seed=SEED):
         "sensing": lambda: rng.integers(0, 2, n),
         "pc": lambda: pc,
         "pp": lambda: pp,
+        "pp_true": lambda: pp,  # the exact model; a differing plant: tests/test_param_files.py
         "refp": lambda: _refp(rng, n),
         "v": lambda: rng.uniform(-40, 40, (n, 2)),
         "r": lambda: (_kf_r(rng, n) if name.startswith("heli_kf") else np.column_stack(

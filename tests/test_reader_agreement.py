@@ -381,7 +381,7 @@ def _python(p: Path) -> str:
     except Exception as e:  # noqa: BLE001 -- any other exception is a finding
         return f"python raised {type(e).__name__}: {e}"
     words = ["ok"]
-    for a in (v.refp, v.pc, v.pp, v.x0, v.t_end, v.dt):
+    for a in (v.refp, v.pc, v.pp, v.x0, v.pp_true, v.t_end, v.dt):
         words += _bits(a)
     words += [str(int(v.values["sim.mode"] == "sampled")), str(v.values["sim.decimate"])]
     return " ".join(words)

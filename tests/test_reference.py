@@ -12,7 +12,7 @@ def _c_iterate(clib, vec, n):
     x = np.array(vec.x0, dtype=float)
     out = [x]
     for k in range(n):
-        (x,) = clib.heli_cl_rk4(k * vec.dt, vec.dt, x, vec.refp, vec.pc, vec.pp)
+        (x,) = clib.heli_cl_rk4(k * vec.dt, vec.dt, x, vec.refp, vec.pc, vec.pp, vec.pp_true)
         out.append(x)
     return np.array(out)
 

@@ -527,13 +527,13 @@ def casadi_mapaccum(n_steps: int) -> Callable[[], np.ndarray]:
     x = ca.MX.sym("x", signals.X.size)
     t = ca.MX.sym("t")
     args = [ca.MX.sym(n, s) for n, s in (("dt", 1), ("refp", signals.REFP.size), ("pc", signals.PC.size),
-                                          ("pp", signals.PP.size))]
+                                          ("pp", signals.PP.size), ("pp_true", signals.PP.size))]
     step = ca.Function("step_xfirst", [x, t, *args], [f(t, args[0], x, *args[1:])])
     acc = step.mapaccum("acc", n_steps)
     tk = (np.arange(n_steps, dtype=float) * vec.dt)[None, :]
 
     def go() -> np.ndarray:
-        return np.array(acc(vec.x0, tk, vec.dt, vec.refp, vec.pc, vec.pp))[:, -1]
+        return np.array(acc(vec.x0, tk, vec.dt, vec.refp, vec.pc, vec.pp, vec.pp_true))[:, -1]
 
     return go
 

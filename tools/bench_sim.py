@@ -70,7 +70,7 @@ class _Cvodes:
         f = build(by_name("heli_cl_rhs"), {"cse": True})
         t = ca.SX.sym("t")
         x = ca.SX.sym("x", signals.X.size)
-        dae = {"t": t, "x": x, "ode": f(t, x, vec.refp, vec.pc, vec.pp)}
+        dae = {"t": t, "x": x, "ode": f(t, x, vec.refp, vec.pc, vec.pp, vec.pp_true)}
         ts = float(vec.pc[signals.PC.index("ts")])
         opt: dict[str, Any] = {"reltol": rtol, "abstol": rtol * 1e-2, "max_num_steps": 10**7}
         if jit:

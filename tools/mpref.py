@@ -184,13 +184,13 @@ class MpReference:
             # the closed-loop rhs with the freeze regime decided by the step's start (as the export)
             e_rhs = by_name("heli_cl_rhs")
             rargs = _symbols(e_rhs) + [S.sym("t_regime", 1)]
-            t_s, x_s, refp_s, pc_s, pp_s, tr_s = rargs
-            rexprs = closedloop.rhs(S, t_s[0], x_s, refp_s, pc_s, pp_s, t_regime=tr_s[0])
+            t_s, x_s, refp_s, pc_s, pp_s, ppt_s, tr_s = rargs
+            rexprs = closedloop.rhs(S, t_s[0], x_s, refp_s, pc_s, pp_s, ppt_s, t_regime=tr_s[0])
             rfn = _lambdify(rargs, [sp.sympify(o) for o in rexprs])
 
             def cl_rk4(a: list[list[Any]]) -> list[list[Any]]:
-                (t,), (dt,), x, refp, pc, pp = a
-                return [_rk4(lambda tt, xx: list(rfn(tt, *xx, *refp, *pc, *pp, t)), t, dt, x)]
+                (t,), (dt,), x, refp, pc, pp, ppt = a
+                return [_rk4(lambda tt, xx: list(rfn(tt, *xx, *refp, *pc, *pp, *ppt, t)), t, dt, x)]
 
             return cl_rk4
         if name == "heli_kf_predict":
@@ -219,8 +219,8 @@ class MpReference:
         elif name == "heli_plant_rhs":
             outs = plant.rhs(S, *args)
         elif name == "heli_cl_rhs":
-            t, x, refp, pc, pp = args
-            outs = closedloop.rhs(S, t[0], x, refp, pc, pp)
+            t, x, refp, pc, pp, ppt = args
+            outs = closedloop.rhs(S, t[0], x, refp, pc, pp, ppt)
         elif name == "heli_psi":
             t, pc = args
             outs = list(timing.psi_frozen(S, t[0], *signals.PC.pick(pc, "tp", "ts", "psi_kind", "psi_m")))

@@ -78,9 +78,10 @@ def _accumulator(chunk: int) -> ca.Function:
     refp = ca.MX.sym("refp", signals.REFP.size)
     pc = ca.MX.sym("pc", signals.PC.size)
     pp = ca.MX.sym("pp", signals.PP.size)
+    pp_true = ca.MX.sym("pp_true", signals.PP.size)
     # x first: mapaccum feeds output 0 back into input 0; the inner call is the
     # unmodified SX function, so every step is evaluated exactly as by itself.
-    step = ca.Function("heli_cl_rk4_xfirst", [x, t, dt, refp, pc, pp], [f(t, dt, x, refp, pc, pp)])
+    step = ca.Function("heli_cl_rk4_xfirst", [x, t, dt, refp, pc, pp, pp_true], [f(t, dt, x, refp, pc, pp, pp_true)])
     return step.mapaccum("heli_cl_rk4_acc", chunk)
 
 
@@ -112,7 +113,7 @@ def casadi_trajectory(vec: Vectors, n_steps: int | None = None, chunk: int = 200
         m = min(chunk, n - k)
         acc = _accumulator(m)
         tk = np.arange(k, k + m, dtype=float) * vec.dt  # t_k = k*dt, as the C simulator
-        xs = np.array(acc(x, tk[None, :], vec.dt, vec.refp, vec.pc, vec.pp))
+        xs = np.array(acc(x, tk[None, :], vec.dt, vec.refp, vec.pc, vec.pp, vec.pp_true))
         out[k + 1:k + m + 1] = xs.T
         x = xs[:, -1]
         k += m
@@ -154,15 +155,16 @@ def _stiff_funcs() -> tuple[ca.Function, ca.Function, ca.Function]:
     refp = ca.SX.sym("refp", signals.REFP.size)
     pc = ca.SX.sym("pc", signals.PC.size)
     pp = ca.SX.sym("pp", signals.PP.size)
-    f = rhs(t, x, refp, pc, pp)
-    jac = ca.Function("heli_cl_rhs_jac", [t, x, refp, pc, pp], [ca.jacobian(f, x)])
+    pp_true = ca.SX.sym("pp_true", signals.PP.size)
+    f = rhs(t, x, refp, pc, pp, pp_true)
+    jac = ca.Function("heli_cl_rhs_jac", [t, x, refp, pc, pp, pp_true], [ca.jacobian(f, x)])
     ref = function("heli_reference")
     ctrl = function("heli_ctrl_step")
     r = ref(t, refp)
     outs = ctrl(t, x[:signals.Z.size], r, x[signals.Z.size:], pc, pp)
     vmax = ca.vertcat(pp[signals.PP.index("V_max_p")], pp[signals.PP.index("V_max_y")])
     # Zero where a commanded voltage crosses its amplifier limit (|V_cmd| = V_max).
-    g = ca.Function("heli_clip_events", [t, x, refp, pc, pp], [ca.fabs(outs[2]) - vmax])
+    g = ca.Function("heli_clip_events", [t, x, refp, pc, pp, pp_true], [ca.fabs(outs[2]) - vmax])
     return rhs, jac, g
 
 
@@ -196,7 +198,7 @@ def stiff_trajectory(vec: Vectors, t_eval: np.ndarray, rtol: float = 1e-10, atol
     from scipy.integrate import solve_ivp
 
     rhs, jac, g = _stiff_funcs()
-    args = (vec.refp, vec.pc, vec.pp)
+    args = (vec.refp, vec.pc, vec.pp, vec.pp_true)
     t_eval = np.asarray(t_eval, dtype=float)
     ts = float(vec.pc[signals.PC.index("ts")])
     t_end = float(max(t_eval[-1], 0.0))

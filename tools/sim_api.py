@@ -70,6 +70,7 @@ class Result:
 
 _LOCK = threading.Lock()
 _LIB: ctypes.CDLL | None = None
+_LIB_PATH: str | None = None
 
 
 def library_path() -> Path:
@@ -85,27 +86,47 @@ def library_path() -> Path:
     return harness.build("equiv", targets=("heli_simulate",)) / "libheli_simulate.so"
 
 
+def use_library(path: str | Path) -> None:
+    """Make ``simulate`` use this built ``libheli_simulate.so`` (a worker process of a sweep: no build there).
+
+    Parameters
+    ----------
+    path : str or Path
+        The library (its ABI is checked as on first use).
+    """
+    global _LIB, _LIB_PATH
+    with _LOCK:
+        if _LIB is None or _LIB_PATH != str(path):
+            _LIB, _LIB_PATH = _load(str(path)), str(path)
+
+
 def _lib() -> ctypes.CDLL:
-    global _LIB
+    global _LIB, _LIB_PATH
     with _LOCK:
         if _LIB is None:
-            lib = ctypes.CDLL(str(library_path()))
-            lib.heli_sim_abi.argtypes = [ctypes.c_int]
-            lib.heli_sim_abi.restype = ctypes.c_long
-            want = {0: ctypes.sizeof(_Options), 1: ctypes.sizeof(_Stats), 2: signals.X.size,
-                    3: signals.REFP.size, 4: signals.PC.size, 5: signals.PP.size}
-            got = {k: lib.heli_sim_abi(k) for k in want}
-            if got != want:
-                raise RuntimeError(f"libheli_simulate.so ABI {got} differs from tools/sim_api.py {want}: "
-                                   "rebuild the harness (make harness) against the current generated/")
-            dp = ctypes.POINTER(ctypes.c_double)
-            lib.heli_sim_rows.argtypes = [ctypes.POINTER(_Options), ctypes.c_char_p, ctypes.c_size_t]
-            lib.heli_sim_rows.restype = ctypes.c_long
-            lib.heli_simulate.argtypes = [dp, dp, dp, dp, ctypes.POINTER(_Options), dp, dp, ctypes.c_size_t,
-                                          ctypes.POINTER(_Stats), ctypes.c_char_p, ctypes.c_size_t]
-            lib.heli_simulate.restype = ctypes.c_int
-            _LIB = lib
+            _LIB_PATH = str(library_path())
+            _LIB = _load(_LIB_PATH)
         return _LIB
+
+
+def _load(path: str) -> ctypes.CDLL:
+    """Load a built library and check its ABI against :mod:`heli_ptc.models.signals`."""
+    lib = ctypes.CDLL(path)
+    lib.heli_sim_abi.argtypes = [ctypes.c_int]
+    lib.heli_sim_abi.restype = ctypes.c_long
+    want = {0: ctypes.sizeof(_Options), 1: ctypes.sizeof(_Stats), 2: signals.X.size,
+            3: signals.REFP.size, 4: signals.PC.size, 5: signals.PP.size, 6: 2}
+    got = {k: lib.heli_sim_abi(k) for k in want}
+    if got != want:
+        raise RuntimeError(f"libheli_simulate.so ABI {got} differs from tools/sim_api.py {want}: "
+                           "rebuild the harness (make harness) against the current generated/")
+    dp = ctypes.POINTER(ctypes.c_double)
+    lib.heli_sim_rows.argtypes = [ctypes.POINTER(_Options), ctypes.c_char_p, ctypes.c_size_t]
+    lib.heli_sim_rows.restype = ctypes.c_long
+    lib.heli_simulate.argtypes = [dp, dp, dp, dp, dp, ctypes.POINTER(_Options), dp, dp, ctypes.c_size_t,
+                                  ctypes.POINTER(_Stats), ctypes.c_char_p, ctypes.c_size_t]
+    lib.heli_simulate.restype = ctypes.c_int
+    return lib
 
 
 def _vec(a: np.ndarray | None, size: int, name: str) -> np.ndarray:
@@ -131,8 +152,8 @@ def simulate(vectors: Vectors, integrator: str | None = None, *, x0: np.ndarray 
     ----------
     vectors : Vectors
         The scenario (:func:`models.scenario.load_vectors`): ``refp``, ``pc``,
-        ``pp``, ``x0``, ``t_end``, ``dt`` and, in ``values``, ``sim.decimate``,
-        ``sim.integrator``, ``sim.rtol``, ``sim.atol`` (the defaults below).
+        ``pp`` (the controller's model), ``pp_true`` (the plant), ``x0``, ``t_end``, ``dt``
+        and, in ``values``, ``sim.decimate``, ``sim.integrator``, ``sim.rtol``, ``sim.atol`` (the defaults below).
     integrator : {"rk4", "rodas5p"}, optional
         Default: the scenario's ``sim.integrator``.
     x0 : ndarray, shape (11,), optional
@@ -178,6 +199,7 @@ def simulate(vectors: Vectors, integrator: str | None = None, *, x0: np.ndarray 
     refp = _vec(vectors.refp, signals.REFP.size, "refp")
     pc = _vec(vectors.pc, signals.PC.size, "pc")
     pp = _vec(vectors.pp, signals.PP.size, "pp")
+    pp_true = _vec(vectors.pp if vectors.pp_true is None else vectors.pp_true, signals.PP.size, "pp_true")
     x = _vec(vectors.x0 if x0 is None else x0, signals.X.size, "x0")
     lib = _lib()
     msg = ctypes.create_string_buffer(512)
@@ -187,8 +209,8 @@ def simulate(vectors: Vectors, integrator: str | None = None, *, x0: np.ndarray 
     t_out = np.empty(rows)
     x_out = np.empty((rows, signals.X.size))
     st = _Stats()
-    rc = lib.heli_simulate(_ptr(refp), _ptr(pc), _ptr(pp), _ptr(x), ctypes.byref(opt), _ptr(t_out), _ptr(x_out),
-                           rows, ctypes.byref(st), msg, len(msg))
+    rc = lib.heli_simulate(_ptr(refp), _ptr(pc), _ptr(pp), _ptr(pp_true), _ptr(x), ctypes.byref(opt), _ptr(t_out),
+                           _ptr(x_out), rows, ctypes.byref(st), msg, len(msg))
     if rc == 2:
         raise ValueError(msg.value.decode())
     if rc != 0:

@@ -20,7 +20,8 @@ typedef struct {
   int param_set;                 /* index of the plant.parameter_set choice (heli_scenario_schema.h) */
   double refp[HELI_NREFP];       /* REFP, SI */
   double pc[HELI_NPC];           /* PC */
-  double pp[HELI_NPP];           /* PP */
+  double pp[HELI_NPP];           /* PP: the controller's model of the plant (the law, the estimator) */
+  double pp_true[HELI_NPP];      /* PP of the simulated plant: true_plant.* over pp (= pp unless given) */
   double x0[HELI_NX];            /* X(0) = [z(0), est(0)], SI */
   double t_end;                  /* s */
   double dt;                     /* s: RK4 step (continuous) or plant sub-step (sampled) */

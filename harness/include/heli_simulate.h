@@ -79,20 +79,21 @@ typedef int (*heli_sim_emit)(void *ctx, long row, double t, const double x[HELI_
  * (msg says why). */
 long heli_sim_rows(const heli_sim_options *o, char *msg, size_t len);
 
-/* Run the closed loop from x0; every row goes to emit. Returns HELI_SIM_OK, HELI_SIM_ERR_INPUT (invalid
+/* Run the closed loop from x0 (the controller with its model pp, the plant with pp_true: the same values unless
+ * the scenario says true_plant.*); every row goes to emit. Returns HELI_SIM_OK, HELI_SIM_ERR_INPUT (invalid
  * options) or HELI_SIM_ERR_RUNTIME (non-finite state, step size underflow, too many steps), or emit's
  * nonzero value; msg (if non-NULL) says what happened. stats may be NULL. */
 int heli_sim_run(const double refp[HELI_NREFP], const double pc[HELI_NPC], const double pp[HELI_NPP],
-                 const double x0[HELI_NX], const heli_sim_options *o, heli_sim_emit emit, void *ctx,
+                 const double pp_true[HELI_NPP], const double x0[HELI_NX], const heli_sim_options *o, heli_sim_emit emit, void *ctx,
                  heli_sim_stats *stats, char *msg, size_t len);
 
 /* Same, into arrays: t_out[n_out], x_out[n_out * HELI_NX] (row-major); n_out must equal heli_sim_rows. */
 int heli_simulate(const double refp[HELI_NREFP], const double pc[HELI_NPC], const double pp[HELI_NPP],
-                  const double x0[HELI_NX], const heli_sim_options *o, double *t_out, double *x_out, size_t n_out,
+                  const double pp_true[HELI_NPP], const double x0[HELI_NX], const heli_sim_options *o, double *t_out, double *x_out, size_t n_out,
                   heli_sim_stats *stats, char *msg, size_t len);
 
 /* Layout facts for a foreign-function caller: 0 sizeof(heli_sim_options), 1 sizeof(heli_sim_stats),
- * 2 HELI_NX, 3 HELI_NREFP, 4 HELI_NPC, 5 HELI_NPP; -1 otherwise. */
+ * 2 HELI_NX, 3 HELI_NREFP, 4 HELI_NPC, 5 HELI_NPP, 6 the number of PP vectors taken (2); -1 otherwise. */
 long heli_sim_abi(int what);
 
 #endif /* HELI_SIMULATE_H */

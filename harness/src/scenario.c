@@ -17,7 +17,10 @@
  *      section (dotted names, unknown keys);
  *   5. every schema key in schema order (type, range, missing required);
  *   6. ts < tp, sim.dt against sim.t_end (at least 1, at most
- *      HELI_MAX_STEPS steps), Xi1, Xi2 SPD, encoder signs.
+ *      HELI_MAX_STEPS steps), Xi1, Xi2 SPD, encoder signs;
+ *   7. the parameter file plant.parameter_file (relative to the scenario
+ *      file), models/scenario.py read_parameter_file: its values take the
+ *      place of the set's where no plant.<name> is given.
  * Texts from the file (names, string values) appear in messages escaped as
  * Python's json.dumps does (ASCII only) and cut to 40 characters.
  *
@@ -53,6 +56,8 @@ static double rad(double deg) { return deg * heli_deg2rad; }
 /* The scenario's vectors are the ports of the generated conversion. */
 HELI_STATIC_ASSERT(sizeof(((heli_scenario *)0)->pp) == sizeof(((heli_scenario_vectors_out *)0)->pp), pp_port);
 HELI_STATIC_ASSERT(sizeof(((heli_scenario *)0)->x0) == sizeof(((heli_scenario_vectors_out *)0)->x0), x0_port);
+HELI_STATIC_ASSERT(sizeof(((heli_scenario *)0)->pp_true) == sizeof(((heli_scenario_vectors_out *)0)->pp_true),
+                   pp_true_port);
 
 /* ------------------------------------------------------------------------ */
 
@@ -328,22 +333,27 @@ static void choices_text(const char *choices, char *buf, size_t len) {
   buf[o] = '\0';
 }
 
-static int check_range(const heli_key *k, double x, char *err, size_t errlen) {
+/* x within k's range; messages name label (k->path when NULL). */
+static int check_range_as(const heli_key *k, const char *label, double x, char *err, size_t errlen) {
   char r[40];
   int low_bad;
+  const char *what = label ? label : k->path;
   if (!isfinite(x)) {
     heli_fmt_repr(r, sizeof r, x);
-    seterr(err, errlen, "%s: must be finite, got %s", k->path, r);
+    seterr(err, errlen, "%s: must be finite, got %s", what, r);
     return -1;
   }
   low_bad = k->lo_open ? (x <= k->lo) : (x < k->lo);
   if (low_bad || x > k->hi) {
     heli_fmt_repr(r, sizeof r, x);
-    seterr(err, errlen, "%s: %s is out of range %s%g, %g]", k->path, r, k->lo_open ? "(" : "[", k->lo,
-           k->hi);
+    seterr(err, errlen, "%s: %s is out of range %s%g, %g]", what, r, k->lo_open ? "(" : "[", k->lo, k->hi);
     return -1;
   }
   return 0;
+}
+
+static int check_range(const heli_key *k, double x, char *err, size_t errlen) {
+  return check_range_as(k, NULL, x, err, errlen);
 }
 
 static int check_value(const heli_key *k, const heli_json *j, value *out, char *err, size_t errlen) {
@@ -550,6 +560,7 @@ static int build_vectors(const value *v, heli_scenario *out, char *err, size_t e
   memcpy(out->pc, o.pc, sizeof out->pc);
   memcpy(out->pp, o.pp, sizeof out->pp);
   memcpy(out->x0, o.x0, sizeof out->x0);
+  memcpy(out->pp_true, o.pp_true, sizeof out->pp_true);
   /* the plant's K after the overrides (models/scenario.py vectors(): the same check, same order) */
   {
     const double *pp = out->pp;
@@ -597,7 +608,9 @@ static int build_vectors(const value *v, heli_scenario *out, char *err, size_t e
   return 0;
 }
 
-static int validate_tree(const heli_json *root, heli_scenario *out, char *err, size_t errlen) {
+static int load_parameter_file(const char *path, value *v, char *err, size_t errlen);
+
+static int validate_tree(const heli_json *root, const char *base, heli_scenario *out, char *err, size_t errlen) {
   const heli_json *found[HELI_SCENARIO_NKEYS];
   value v[HELI_SCENARIO_NKEYS];
   double t_end, dt;
@@ -651,12 +664,24 @@ static int validate_tree(const heli_json *root, heli_scenario *out, char *err, s
     seterr(err, errlen, "rig.enc_sign_y: must be +1 or -1");
     return -1;
   }
+  if (v[HELI_KEY_PLANT_PARAMETER_FILE].given) {
+    /* relative to the scenario's directory (models/scenario.py parameter_file_path) */
+    static char path[4096];
+    const char *name = v[HELI_KEY_PLANT_PARAMETER_FILE].str, *slash = strrchr(base, '/');
+    size_t nb = name[0] == '/' || !slash ? 0 : (size_t)(slash - base) + 1, nn = strlen(name);
+    if (nb + nn + 1 > sizeof path) {
+      seterr(err, errlen, "plant.parameter_file: path longer than %lu bytes", (unsigned long)(sizeof path - 1));
+      return -1;
+    }
+    memcpy(path, base, nb);
+    memcpy(path + nb, name, nn + 1);
+    if (load_parameter_file(path, v, err, errlen) != 0) return -1;
+  }
   return build_vectors(v, out, err, errlen);
 }
 
-static int parse_text(const char *text, size_t n, const char *src, heli_scenario *out, char *err,
-                      size_t errlen) {
-  heli_json_doc *doc = NULL;
+/* UTF-8 and JSON checks of text[0..n) (models/scenario.py _parse_text); *doc on success. */
+static int parse_doc(const char *text, size_t n, const char *src, heli_json_doc **doc, char *err, size_t errlen) {
   size_t pos = 0;
   const char *why = NULL;
   int rc;
@@ -664,7 +689,7 @@ static int parse_text(const char *text, size_t n, const char *src, heli_scenario
     seterr(err, errlen, "%s: not UTF-8 text", src);
     return -1;
   }
-  rc = heli_json_parse(text, n, &doc, &pos, &why);
+  rc = heli_json_parse(text, n, doc, &pos, &why);
   if (rc == -2) {
     seterr(err, errlen, "%s: out of memory", src);
     return -1;
@@ -675,7 +700,15 @@ static int parse_text(const char *text, size_t n, const char *src, heli_scenario
     seterr(err, errlen, "%s: invalid JSON at line %ld column %ld: %s", src, line, col, why);
     return -1;
   }
-  rc = validate_tree(heli_json_root(doc), out, err, errlen);
+  return 0;
+}
+
+static int parse_text(const char *text, size_t n, const char *src, const char *base, heli_scenario *out,
+                      char *err, size_t errlen) {
+  heli_json_doc *doc = NULL;
+  int rc;
+  if (parse_doc(text, n, src, &doc, err, errlen) != 0) return -1;
+  rc = validate_tree(heli_json_root(doc), base, out, err, errlen);
   heli_json_free(doc);
   return rc;
 }
@@ -685,18 +718,15 @@ int heli_scenario_parse(const char *json, heli_scenario *out, char *err, size_t 
     seterr(err, errlen, "scenario: no text");
     return -1;
   }
-  return parse_text(json, strlen(json), "scenario", out, err, errlen);
+  return parse_text(json, strlen(json), "scenario", "", out, err, errlen);
 }
 
-int heli_scenario_load(const char *path, heli_scenario *out, char *err, size_t errlen) {
+/* The file's bytes (at most HELI_MAX_FILE_BYTES, NUL-terminated, *buf to free) or -1 and the message of
+ * models/scenario.py _read_text. */
+static int read_file(const char *path, char **bufp, size_t *np, char *err, size_t errlen) {
   FILE *f;
   char *buf = NULL;
   size_t n = 0, cap = 0;
-  int rc;
-  if (!path || !out) {
-    seterr(err, errlen, "scenario: no file name");
-    return -1;
-  }
   errno = 0;
   f = fopen(path, "rb");
   if (!f) {
@@ -742,7 +772,276 @@ int heli_scenario_load(const char *path, heli_scenario *out, char *err, size_t e
   }
   fclose(f);
   buf[n] = '\0';
-  rc = parse_text(buf, n, path, out, err, errlen);
+  *bufp = buf;
+  *np = n;
+  return 0;
+}
+
+int heli_scenario_load(const char *path, heli_scenario *out, char *err, size_t errlen) {
+  char *buf = NULL;
+  size_t n = 0;
+  int rc;
+  if (!path || !out) {
+    seterr(err, errlen, "scenario: no file name");
+    return -1;
+  }
+  if (read_file(path, &buf, &n, err, errlen) != 0) return -1;
+  rc = parse_text(buf, n, path, path, out, err, errlen);
+  free(buf);
+  return rc;
+}
+
+/* ---- the parameter file (models/scenario.py read_parameter_file, same checks, same order) ---- */
+
+static const heli_json *member(const heli_json *obj, const char *name) {
+  const heli_json *m;
+  for (m = obj->child; m; m = m->next)
+    if (strlen(name) == m->key_len && memcmp(m->key, name, m->key_len) == 0) return m;
+  return NULL;
+}
+
+static int is_one_of(const heli_json *m, const char *const *names, int n) {
+  int i;
+  for (i = 0; i < n; ++i)
+    if (strlen(names[i]) == m->key_len && memcmp(m->key, names[i], m->key_len) == 0) return 1;
+  return 0;
+}
+
+/* The plant.<name> key of a parameter name (len bytes), or -1. */
+static int plant_key(const char *name, size_t len) {
+  char path[HELI_MAX_PATH];
+  if (len + 7 > sizeof path || memchr(name, '\0', len)) return -1;
+  memcpy(path, "plant.", 6);
+  memcpy(path + 6, name, len);
+  path[6 + len] = '\0';
+  return schema_index(path);
+}
+
+/* A plant-parameter override key: plant.<name>, an optional number. */
+static int is_param_key(int k) {
+  const heli_key *key = &heli_scenario_schema[k];
+  return strncmp(key->path, "plant.", 6) == 0 && key->kind == HELI_KEY_NUMBER && key->kv_given >= 0;
+}
+
+/* det K of the built-in set with choice index c, through the generated conversion (its only home in C). */
+static double set_det_k(int c) {
+  static heli_scenario_vectors_in in;
+  static heli_scenario_vectors_out o;
+  memset(&in, 0, sizeof in);
+  in.kv[heli_scenario_schema[HELI_KEY_PLANT_PARAMETER_SET].kv] = (double)c;
+  if (heli_scenario_vectors_eval(&in, &o) != 0) return NAN;
+  return o.pp[HELI_PP_K_PP] * o.pp[HELI_PP_K_YY] - o.pp[HELI_PP_K_PY] * o.pp[HELI_PP_K_YP];
+}
+
+static const char *const pf_top[] = {"format", "name", "parameters", "identification"};
+static const char *const pf_entry[] = {"value", "unit", "source", "std_error", "doc"};
+
+static int check_parameters(const char *pre, const heli_json *root, value *v, int set_choice, char *err,
+                            size_t errlen) {
+  static const heli_key std_key = {"std_error", HELI_KEY_NUMBER, 0, 0.0, HUGE_VAL, 0, 0, "", {0.0}, "", "", -1, -1};
+  const heli_json *m, *f, *ps, *e;
+  static char what[4300], label[4320]; /* pre (at most 4200 bytes) and a parameter's name */
+  char a[HELI_SHOW_CHARS + 4], b[HELI_SHOW_CHARS + 4], got[80];
+  double file_v[HELI_SCENARIO_NKEYS], kpp = 0, kpy = 0, kyp = 0, kyy = 0, det, det_set;
+  int have[HELI_SCENARIO_NKEYS], k, i;
+  for (k = 0; k < HELI_SCENARIO_NKEYS; ++k) file_v[k] = 0.0;
+  for (m = root->child; m; m = m->next) {
+    if (!is_one_of(m, pf_top, 4)) {
+      put_text(a, m->key, m->key_len);
+      seterr(err, errlen, "%s: %s: unknown key", pre, a);
+      return -1;
+    }
+  }
+  f = member(root, "format");
+  if (!f) {
+    seterr(err, errlen, "%s: format: required key is missing", pre);
+    return -1;
+  }
+  if (f->type != HELI_JSON_STRING || strcmp(f->str, HELI_PARAMETER_FILE_FORMAT) != 0 ||
+      f->len != strlen(HELI_PARAMETER_FILE_FORMAT)) {
+    show(got, sizeof got, f);
+    seterr(err, errlen, "%s: format: expected \"%s\", got %s", pre, HELI_PARAMETER_FILE_FORMAT, got);
+    return -1;
+  }
+  f = member(root, "name");
+  if (f && f->type != HELI_JSON_STRING) {
+    show(got, sizeof got, f);
+    seterr(err, errlen, "%s: name: expected a string, got %s", pre, got);
+    return -1;
+  }
+  ps = member(root, "parameters");
+  if (!ps) {
+    seterr(err, errlen, "%s: parameters: required key is missing", pre);
+    return -1;
+  }
+  if (ps->type != HELI_JSON_OBJECT) {
+    show(got, sizeof got, ps);
+    seterr(err, errlen, "%s: parameters: expected an object, got %s", pre, got);
+    return -1;
+  }
+  for (k = 0; k < HELI_SCENARIO_NKEYS; ++k) have[k] = 0;
+  for (m = ps->child; m; m = m->next) {
+    const heli_json *val, *unit, *src, *se, *doc;
+    put_text(a, m->key, m->key_len);
+    snprintf(what, sizeof what, "%s: parameters.%s", pre, a);
+    k = plant_key(m->key, m->key_len);
+    if (k < 0 || !is_param_key(k)) {
+      char known[400];
+      size_t o = 0;
+      known[0] = '\0';
+      for (i = 0; i < HELI_SCENARIO_NKEYS; ++i)
+        if (is_param_key(i) && o + 40 < sizeof known)
+          o += (size_t)snprintf(known + o, sizeof known - o, "%s%s", o ? ", " : "", heli_scenario_schema[i].path + 6);
+      seterr(err, errlen, "%s: unknown parameter (known: %s)", what, known);
+      return -1;
+    }
+    if (m->type != HELI_JSON_OBJECT) {
+      show(got, sizeof got, m);
+      seterr(err, errlen, "%s: expected an object, got %s", what, got);
+      return -1;
+    }
+    for (e = m->child; e; e = e->next) {
+      if (!is_one_of(e, pf_entry, 5)) {
+        put_text(b, e->key, e->key_len);
+        seterr(err, errlen, "%s.%s: unknown key", what, b);
+        return -1;
+      }
+    }
+    val = member(m, "value");
+    unit = member(m, "unit");
+    src = member(m, "source");
+    se = member(m, "std_error");
+    doc = member(m, "doc");
+    if (!val || !unit || !src) {
+      seterr(err, errlen, "%s.%s: required key is missing", what, !val ? "value" : !unit ? "unit" : "source");
+      return -1;
+    }
+    if (val->type != HELI_JSON_NUMBER) {
+      show(got, sizeof got, val);
+      seterr(err, errlen, "%s.value: expected a number, got %s", what, got);
+      return -1;
+    }
+    snprintf(label, sizeof label, "%s.value", what);
+    if (check_range_as(&heli_scenario_schema[k], label, val->num, err, errlen) != 0) return -1;
+    if (unit->type != HELI_JSON_STRING || strcmp(unit->str, heli_scenario_schema[k].unit) != 0 ||
+        unit->len != strlen(heli_scenario_schema[k].unit)) {
+      show(got, sizeof got, unit);
+      seterr(err, errlen, "%s.unit: expected \"%s\", got %s", what, heli_scenario_schema[k].unit, got);
+      return -1;
+    }
+    if (src->type != HELI_JSON_STRING) {
+      show(got, sizeof got, src);
+      seterr(err, errlen, "%s.source: expected a string, got %s", what, got);
+      return -1;
+    }
+    if (src->len == 0) {
+      seterr(err, errlen, "%s.source: must not be empty", what);
+      return -1;
+    }
+    if (se) {
+      if (se->type != HELI_JSON_NUMBER) {
+        show(got, sizeof got, se);
+        seterr(err, errlen, "%s.std_error: expected a number, got %s", what, got);
+        return -1;
+      }
+      snprintf(label, sizeof label, "%s.std_error", what);
+      if (check_range_as(&std_key, label, se->num, err, errlen) != 0) return -1;
+    }
+    if (doc && doc->type != HELI_JSON_STRING) {
+      show(got, sizeof got, doc);
+      seterr(err, errlen, "%s.doc: expected a string, got %s", what, got);
+      return -1;
+    }
+    file_v[k] = val->num;
+    have[k] = 1;
+  }
+  for (k = 0; k < HELI_SCENARIO_NKEYS; ++k) {
+    if (is_param_key(k) && !have[k]) {
+      seterr(err, errlen, "%s: parameters.%s: missing (a parameter file gives every parameter)", pre,
+             heli_scenario_schema[k].path + 6);
+      return -1;
+    }
+  }
+  kpp = file_v[HELI_KEY_PLANT_K_PP];
+  kpy = file_v[HELI_KEY_PLANT_K_PY];
+  kyp = file_v[HELI_KEY_PLANT_K_YP];
+  kyy = file_v[HELI_KEY_PLANT_K_YY];
+  det = kpp * kyy - kpy * kyp;
+  if (!(det != 0.0)) {
+    seterr(err, errlen, "%s: det K = K_pp K_yy - K_py K_yp must not be 0 (the input path inverts K)", pre);
+    return -1;
+  }
+  det_set = set_det_k(set_choice);
+  if ((det > 0.0) != (det_set > 0.0)) {
+    char r1[40], r2[40], setname[200];
+    const char *ch = heli_scenario_schema[HELI_KEY_PLANT_PARAMETER_SET].choices, *p = ch;
+    for (i = 0; i < set_choice && p; ++i) {
+      p = strchr(p, '|');
+      if (p) ++p;
+    }
+    if (!p) p = "?";
+    snprintf(setname, sizeof setname, "%.*s", (int)strcspn(p, "|"), p);
+    heli_fmt_repr(r1, sizeof r1, det);
+    heli_fmt_repr(r2, sizeof r2, det_set);
+    seterr(err, errlen, "%s: det K = %s has the sign opposite to parameter set %s's (%s): check which motor each K "
+           "belongs to", pre, r1, setname, r2);
+    return -1;
+  }
+  for (k = 0; k < HELI_SCENARIO_NKEYS; ++k) { /* plant.<name> apply on top of the file */
+    if (have[k] && !v[k].given) {
+      v[k].v[0] = file_v[k];
+      v[k].given = 1;
+    }
+  }
+  return 0;
+}
+
+/* A name given twice in an object of parameters (models/scenario.py read_parameter_file). */
+static int check_entry_duplicates(const char *pre, const heli_json *root, char *err, size_t errlen) {
+  const heli_json *ps = member(root, "parameters"), *m, *d;
+  char a[HELI_SHOW_CHARS + 4], b[HELI_SHOW_CHARS + 4];
+  int oom = 0;
+  if (!ps || ps->type != HELI_JSON_OBJECT) return 0;
+  for (m = ps->child; m; m = m->next) {
+    if (m->type != HELI_JSON_OBJECT) continue;
+    d = first_duplicate(m, &oom);
+    if (oom) {
+      seterr(err, errlen, "%s: out of memory", pre);
+      return -1;
+    }
+    if (d) {
+      put_text(a, m->key, m->key_len);
+      put_text(b, d->key, d->key_len);
+      seterr(err, errlen, "%s: parameters.%s.%s: duplicate key", pre, a, b);
+      return -1;
+    }
+  }
+  return 0;
+}
+
+static int load_parameter_file(const char *path, value *v, char *err, size_t errlen) {
+  static char pre[4200];
+  char inner[512];
+  char *buf = NULL;
+  size_t n = 0;
+  heli_json_doc *doc = NULL;
+  const heli_json *root;
+  int rc = -1;
+  snprintf(pre, sizeof pre, "plant.parameter_file: %s", path);
+  if (read_file(path, &buf, &n, inner, sizeof inner) != 0 || parse_doc(buf, n, path, &doc, inner, sizeof inner) != 0) {
+    seterr(err, errlen, "plant.parameter_file: %s", inner);
+    free(buf);
+    return -1;
+  }
+  root = heli_json_root(doc);
+  if (root->type != HELI_JSON_OBJECT) {
+    seterr(err, errlen, "%s: the top level must be a JSON object", pre);
+  } else if (check_duplicates(root, inner, sizeof inner) != 0) {
+    seterr(err, errlen, "%s: %s", pre, inner);
+  } else if (check_entry_duplicates(pre, root, err, errlen) == 0) {
+    rc = check_parameters(pre, root, v, v[HELI_KEY_PLANT_PARAMETER_SET].choice, err, errlen);
+  }
+  heli_json_free(doc);
   free(buf);
   return rc;
 }

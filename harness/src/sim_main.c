@@ -296,6 +296,7 @@ static int run_continuous(FILE *out, const heli_scenario *sc, heli_law *law, con
   memcpy(in.refp, sc->refp, sizeof in.refp);
   memcpy(in.pc, sc->pc, sizeof in.pc);
   memcpy(in.pp, sc->pp, sizeof in.pp);
+  memcpy(in.pp_true, sc->pp_true, sizeof in.pp_true); /* the plant (true_plant.*); the law keeps pp */
   for (k = 0;; ++k) {
     in.t = (double)k * in.dt; /* t_k = k*dt, not accumulated */
     if (k % decimate == 0 || k == n) {
@@ -348,7 +349,7 @@ static int run_core(FILE *out, const heli_scenario *sc, heli_law *law, long deci
   o.atol = sc->atol;
   sink.out = out;
   sink.law = law;
-  rc = heli_sim_run(sc->refp, sc->pc, sc->pp, sc->x0, &o, emit_row, &sink, &st, msg, sizeof msg);
+  rc = heli_sim_run(sc->refp, sc->pc, sc->pp, sc->pp_true, sc->x0, &o, emit_row, &sink, &st, msg, sizeof msg);
   if (rc == HELI_SIM_ERR_INPUT || rc == HELI_SIM_ERR_RUNTIME) {
     fprintf(stderr, "heli_sim: %s\n", msg);
     return rc == HELI_SIM_ERR_INPUT ? EXIT_USAGE : EXIT_RUNTIME;
@@ -370,7 +371,7 @@ static int run_sampled(FILE *out, const heli_scenario *sc, heli_law *law, const 
   int rc;
   in.dt = sc->dt;
   memcpy(in.z, sc->x0, sizeof in.z);
-  memcpy(in.pp, sc->pp, sizeof in.pp);
+  memcpy(in.pp, sc->pp_true, sizeof in.pp); /* the plant (true_plant.*); the law keeps sc->pp */
   for (j = 0;; ++j) {
     double t = (double)j * T; /* t_j = j*T, not accumulated */
     rc = heli_law_step(law, t, in.z);
@@ -428,9 +429,9 @@ static int32_t add_noise(int32_t c, double sigma) {
   return (int32_t)x;
 }
 
-/* --plant-scale NAME=F[,NAME=F...] (rig mode): the simulated plant's parameters differ from the
- * scenario's, which the law and the estimator keep (model mismatch); NAME is a PP slot, or K for all
- * four of K_pp, K_py, K_yp, K_yy. */
+/* --plant-scale NAME=F[,NAME=F...] (rig mode): the simulated plant's parameters (the scenario's pp_true,
+ * true_plant.*) times F, while the law and the estimator keep the model pp (model mismatch); NAME is a PP
+ * slot, or K for all four of K_pp, K_py, K_yp, K_yy. */
 #define MAX_PLANT_SCALES 16
 static int n_plant_scales = 0;
 static int plant_scale_slot[MAX_PLANT_SCALES];
@@ -486,9 +487,9 @@ static int run_rig(FILE *out, const heli_scenario *sc, heli_law *law, double T, 
   }
   memset(&cfg, 0, sizeof cfg);
   {
-    static heli_scenario plant_sc; /* the simulated plant: the scenario, with --plant-scale applied */
+    static heli_scenario plant_sc; /* the simulated plant: the scenario's pp_true, times --plant-scale */
     plant_sc = *sc;
-    for (i = 0; i < n_plant_scales; ++i) plant_sc.pp[plant_scale_slot[i]] *= plant_scale_f[i];
+    for (i = 0; i < n_plant_scales; ++i) plant_sc.pp_true[plant_scale_slot[i]] *= plant_scale_f[i];
     cfg.sc = &plant_sc;
   }
   cfg.period = T;

@@ -70,7 +70,7 @@ static long next_row_k(long k, long n, long decimate) {
   return k + decimate <= n ? k + decimate : n;
 }
 
-static int run_rk4(const double *refp, const double *pc, const double *pp, const double *x0,
+static int run_rk4(const double *refp, const double *pc, const double *pp, const double *pp_true, const double *x0,
                    const heli_sim_options *o, long n, heli_sim_emit emit, void *ctx, heli_sim_stats *st, char *msg,
                    size_t len) {
   heli_cl_rk4_in in;
@@ -82,6 +82,7 @@ static int run_rk4(const double *refp, const double *pc, const double *pp, const
   memcpy(in.refp, refp, sizeof in.refp);
   memcpy(in.pc, pc, sizeof in.pc);
   memcpy(in.pp, pp, sizeof in.pp);
+  memcpy(in.pp_true, pp_true, sizeof in.pp_true);
   for (k = 0;; ++k) {
     in.t = (double)k * in.dt; /* t_k = k*dt, not accumulated (as heli_sim) */
     if (k % o->decimate == 0 || k == n) {
@@ -120,7 +121,8 @@ static void dense_output(double theta, const double *x0, const heli_cl_rodas5p_o
   }
 }
 
-static int rhs_at(double t, const double *x, const double *refp, const double *pc, const double *pp, double *f) {
+static int rhs_at(double t, const double *x, const double *refp, const double *pc, const double *pp,
+                  const double *pp_true, double *f) {
   heli_cl_rhs_in in;
   heli_cl_rhs_out out;
   in.t = t;
@@ -128,12 +130,14 @@ static int rhs_at(double t, const double *x, const double *refp, const double *p
   memcpy(in.refp, refp, sizeof in.refp);
   memcpy(in.pc, pc, sizeof in.pc);
   memcpy(in.pp, pp, sizeof in.pp);
+  memcpy(in.pp_true, pp_true, sizeof in.pp_true);
   if (heli_cl_rhs_eval(&in, &out) != 0 || !all_finite(out.x_dot, HELI_NX)) return -1;
   memcpy(f, out.x_dot, sizeof out.x_dot);
   return 0;
 }
 
-static int run_rodas5p(const double *refp, const double *pc, const double *pp, const double *x0,
+static int run_rodas5p(const double *refp, const double *pc, const double *pp, const double *pp_true,
+                       const double *x0,
                       const heli_sim_options *o, long n, heli_sim_emit emit, void *ctx, heli_sim_stats *st,
                       char *msg, size_t len) {
   heli_cl_rodas5p_in in;
@@ -148,7 +152,8 @@ static int run_rodas5p(const double *refp, const double *pc, const double *pp, c
   memcpy(in.refp, refp, sizeof in.refp);
   memcpy(in.pc, pc, sizeof in.pc);
   memcpy(in.pp, pp, sizeof in.pp);
-  if (rhs_at(0.0, in.x, refp, pc, pp, in.f0) != 0) {
+  memcpy(in.pp_true, pp_true, sizeof in.pp_true);
+  if (rhs_at(0.0, in.x, refp, pc, pp, pp_true, in.f0) != 0) {
     say(msg, len, "the right-hand side is non-finite at t = 0 (rodas5p)");
     return HELI_SIM_ERR_RUNTIME;
   }
@@ -220,7 +225,7 @@ static int run_rodas5p(const double *refp, const double *pc, const double *pp, c
     if (out.pivot < st->min_pivot) st->min_pivot = out.pivot;
     memcpy(in.x, out.x_next, sizeof in.x);
     if (last && t_stop == ts && ts < t_final) { /* restart at the freeze: f in the frozen regime */
-      if (rhs_at(ts, in.x, refp, pc, pp, in.f0) != 0) {
+      if (rhs_at(ts, in.x, refp, pc, pp, pp_true, in.f0) != 0) {
         say(msg, len, "the right-hand side is non-finite at t_s = %.17g s (rodas5p)", ts);
         return HELI_SIM_ERR_RUNTIME;
       }
@@ -241,25 +246,25 @@ static int run_rodas5p(const double *refp, const double *pc, const double *pp, c
 }
 
 int heli_sim_run(const double refp[HELI_NREFP], const double pc[HELI_NPC], const double pp[HELI_NPP],
-                 const double x0[HELI_NX], const heli_sim_options *o, heli_sim_emit emit, void *ctx,
+                 const double pp_true[HELI_NPP], const double x0[HELI_NX], const heli_sim_options *o, heli_sim_emit emit, void *ctx,
                  heli_sim_stats *stats, char *msg, size_t len) {
   heli_sim_stats local;
   heli_sim_stats *st = stats ? stats : &local;
   long n;
   memset(st, 0, sizeof *st);
   if (msg && len) msg[0] = '\0';
-  if (!refp || !pc || !pp || !x0 || !emit || heli_sim_rows(o, msg, len) < 0) {
+  if (!refp || !pc || !pp || !pp_true || !x0 || !emit || heli_sim_rows(o, msg, len) < 0) {
     if (!(msg && len && msg[0])) say(msg, len, "options: a NULL argument");
     return HELI_SIM_ERR_INPUT;
   }
   if (!all_finite(x0, HELI_NX) || !all_finite(refp, HELI_NREFP) || !all_finite(pc, HELI_NPC) ||
-      !all_finite(pp, HELI_NPP)) {
+      !all_finite(pp, HELI_NPP) || !all_finite(pp_true, HELI_NPP)) {
     say(msg, len, "inputs: a parameter or x0 is not finite");
     return HELI_SIM_ERR_INPUT;
   }
   n = grid_steps(o, msg, len);
-  if (o->integrator == HELI_INTEGRATOR_RK4) return run_rk4(refp, pc, pp, x0, o, n, emit, ctx, st, msg, len);
-  return run_rodas5p(refp, pc, pp, x0, o, n, emit, ctx, st, msg, len);
+  if (o->integrator == HELI_INTEGRATOR_RK4) return run_rk4(refp, pc, pp, pp_true, x0, o, n, emit, ctx, st, msg, len);
+  return run_rodas5p(refp, pc, pp, pp_true, x0, o, n, emit, ctx, st, msg, len);
 }
 
 typedef struct {
@@ -276,7 +281,7 @@ static int to_arrays(void *ctx, long row, double t, const double x[HELI_NX]) {
 }
 
 int heli_simulate(const double refp[HELI_NREFP], const double pc[HELI_NPC], const double pp[HELI_NPP],
-                  const double x0[HELI_NX], const heli_sim_options *o, double *t_out, double *x_out, size_t n_out,
+                  const double pp_true[HELI_NPP], const double x0[HELI_NX], const heli_sim_options *o, double *t_out, double *x_out, size_t n_out,
                   heli_sim_stats *stats, char *msg, size_t len) {
   heli_sim_arrays a;
   long rows = heli_sim_rows(o, msg, len);
@@ -288,7 +293,7 @@ int heli_simulate(const double refp[HELI_NREFP], const double pc[HELI_NPC], cons
   a.t = t_out;
   a.x = x_out;
   a.n = n_out;
-  return heli_sim_run(refp, pc, pp, x0, o, to_arrays, &a, stats, msg, len);
+  return heli_sim_run(refp, pc, pp, pp_true, x0, o, to_arrays, &a, stats, msg, len);
 }
 
 long heli_sim_abi(int what) {
@@ -299,6 +304,7 @@ long heli_sim_abi(int what) {
     case 3: return HELI_NREFP;
     case 4: return HELI_NPC;
     case 5: return HELI_NPP;
+    case 6: return 2; /* plant-parameter vectors taken: the controller's model pp and the plant's pp_true */
     default: return -1;
   }
 }

@@ -74,6 +74,7 @@ static int batch(void) {
     print_bits(sc.pc, HELI_NPC);
     print_bits(sc.pp, HELI_NPP);
     print_bits(sc.x0, HELI_NX);
+    print_bits(sc.pp_true, HELI_NPP);
     print_bits(&sc.t_end, 1);
     print_bits(&sc.dt, 1);
     printf(" %d %ld\n", sc.sampled, sc.decimate);

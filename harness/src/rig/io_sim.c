@@ -14,7 +14,7 @@ static int sim_open(heli_io *io, const heli_io_config *cfg) {
     snprintf(io->msg, sizeof io->msg, "sim: unusable encoder configuration (rig.enc_*)");
     return HELI_IO_ERR_CONFIG;
   }
-  if (heli_plant_model_init(&sim_plant, sc->x0, sc->pp, cfg->period, cfg->sim_substeps, &enc) != 0) {
+  if (heli_plant_model_init(&sim_plant, sc->x0, sc->pp_true, cfg->period, cfg->sim_substeps, &enc) != 0) {
     snprintf(io->msg, sizeof io->msg, "sim: unusable plant configuration");
     return HELI_IO_ERR_CONFIG;
   }
