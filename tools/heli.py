@@ -996,6 +996,9 @@ def make_parser() -> argparse.ArgumentParser:
             p.add_argument("--frozen", action="store_true",
                            help="stop (exit 1) instead of regenerating when generated/ is stale")
             p.add_argument("--rig-time", type=float, default=3.0, help="seconds of rig loop (default 3)")
+    from heli_ptc.tools import sweep  # heli sweep (issue 15): its subparser and command live in tools/sweep.py
+
+    sweep.add_subparser(sub)
     return ap
 
 
