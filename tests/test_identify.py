@@ -177,7 +177,7 @@ def test_cli_writes_parameter_file_and_figure(logs: dict[str, Path], tmp_path: P
     assert "identified from quantised.csv" in doc["parameters"]["B_p"]["source"]
     assert doc["parameters"]["K_pp"]["source"].startswith("held")
     # the plant section pastes into a scenario as plant.<name> overrides
-    ov = {f"plant.{k}": v for k, v in doc["plant"].items()}
+    ov = {f"plant.{k}": v for k, v in doc["identification"]["plant"].items()}
     vec = S.load_vectors(SCENARIO, ov)
     assert vec.values["plant.B_y"] == pytest.approx(BASE["B_y"] * 1.20, rel=0.10)
     assert fig.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

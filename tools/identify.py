@@ -836,7 +836,12 @@ def overrides(res: Result, set_name: str) -> dict[str, Any]:
 
 
 def parameter_file(res: Result, set_name: str, yaw_inertia: str) -> dict[str, Any]:
-    """The parameter file: value, unit, source and standard error per parameter, plus the overrides.
+    """The parameter file (format :data:`models.params.PARAMETER_FILE_FORMAT`, the one a scenario names).
+
+    ``parameters`` holds value, unit, source, standard error and meaning of every PLANT_PARAMS name
+    (what both scenario readers read, ``plant.parameter_file``); ``identification`` what the fit
+    measured besides (Jt_p, mgl, ml2, the method, the same values as ``plant.<name>`` overrides),
+    which the readers do not read.
 
     Parameters
     ----------
@@ -850,14 +855,19 @@ def parameter_file(res: Result, set_name: str, yaw_inertia: str) -> dict[str, An
     dict
         JSON-ready.
     """
-    names = list(params.PLANT_PARAM_NAMES) + ["Jt_p", "mgl", "ml2"]
-    plant = overrides(res, set_name) | {"yaw_inertia": yaw_inertia}
+    def entry(n: str) -> dict[str, Any]:
+        return {"value": res.values[n], "unit": UNITS[n], "std_error": res.stderr[n], "doc": DOCS[n],
+                "source": res.sources[n]}
+
     return {
-        "format": "heli-identified-parameters/1",
-        "parameters": {n: {"value": res.values[n], "unit": UNITS[n], "std_error": res.stderr[n],
-                           "doc": DOCS[n], "source": res.sources[n]} for n in names},
-        "plant": plant,
-        "method": res.info,
+        "format": params.PARAMETER_FILE_FORMAT,
+        "name": f"identified from {res.info['log']}",
+        "parameters": {n: entry(n) for n in params.PLANT_PARAM_NAMES},
+        "identification": {
+            "derived": {n: entry(n) for n in ("Jt_p", "mgl", "ml2")},
+            "plant": overrides(res, set_name) | {"yaw_inertia": yaw_inertia},
+            "method": res.info,
+        },
     }
 
 

@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 from heli_ptc.models import signals
-from heli_ptc.models.scenario import Vectors
+from heli_ptc.models.scenario import PARAMETER_FILE, Vectors
 
 SAT_LEVEL = 0.99
 """|h|/q above which a tanh constraint counts as saturated."""
@@ -369,6 +369,9 @@ def write_report(csv_path: str | Path, vec: Vectors, out_dir: str | Path,
              f"`{vec.values.get('input_path')}`, psi `{vec.values.get('timing.psi_kind')}`, "
              f"t_p = {s['tp']:g} s, t_s = {_pc(vec, 'ts'):g} s, dt = {vec.dt:g} s, "
              f"mode `{vec.values.get('sim.mode', 'continuous')}`")
+    if (pf := vec.values.get(PARAMETER_FILE)) is not None:
+        L.append(f"- parameter file `{pf.path}` ({pf.name or 'no name'}; plant.<name> overrides on top): "
+                 + "; ".join(f"{n} = {p.value:.6g} {p.unit} ({p.source})" for n, p in pf.values.items()))
     L.append("")
     if warns:
         L += [w + "\n" for w in warns]
