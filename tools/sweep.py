@@ -29,6 +29,7 @@ The spec (JSON, every key checked; messages name the key)::
      "runs": 64, "seed": 1, "sampler": "sobol",  # or "lhs"
      "mode": "continuous",                       # or "rig"
      "integrator": "rodas5p", "rtol": 5e-8, "atol": 5e-10,   # continuous mode
+     "max_steps": 200000,                        # rodas5p: attempted steps before a run counts as failed
      "output_dt": 0.01,                          # s: the grid the metrics are taken on
      "noise_counts": 0.5, "allow_unsafe_gain": false,        # rig mode
      "set": {"sim.t_end": 12.0},                 # the same for every run (dotted scenario keys)
@@ -126,6 +127,7 @@ class Spec:
     integrator: str = "rodas5p"
     rtol: float = 5e-8
     atol: float = 5e-10
+    max_steps: int = 200000
     output_dt: float = 0.01
     noise_counts: float = 0.0
     allow_unsafe_gain: bool = False
@@ -133,8 +135,8 @@ class Spec:
     vary: tuple[Dist, ...] = ()
 
 
-_SPEC_KEYS = ("format", "scenario", "runs", "seed", "sampler", "mode", "integrator", "rtol", "atol", "output_dt",
-              "noise_counts", "allow_unsafe_gain", "set", "vary")
+_SPEC_KEYS = ("format", "scenario", "runs", "seed", "sampler", "mode", "integrator", "rtol", "atol", "max_steps",
+              "output_dt", "noise_counts", "allow_unsafe_gain", "set", "vary")
 
 
 def _num(d: dict[str, Any], key: str, default: float | None, lo: float, hi: float, *, lo_open: bool = False,
@@ -233,6 +235,7 @@ def parse_spec(doc: Any, path: str = "") -> Spec:
                 sampler=_enum(doc, "sampler", SAMPLERS, "sobol"), mode=_enum(doc, "mode", MODES, "continuous"),
                 integrator=_enum(doc, "integrator", ("rk4", "rodas5p"), "rodas5p"),
                 rtol=_num(doc, "rtol", 5e-8, 1e-14, 0.1), atol=_num(doc, "atol", 5e-10, 1e-16, 1.0),
+                max_steps=_num(doc, "max_steps", 200000, 1, 1e9, integer=True),
                 output_dt=_num(doc, "output_dt", 0.01, 0.0, 10.0, lo_open=True),
                 noise_counts=_num(doc, "noise_counts", 0.0, 0.0, 1e3), allow_unsafe_gain=aug,
                 fixed=dict(fixed), vary=dists)
@@ -398,7 +401,8 @@ def _run_continuous(spec: Spec, vec: Any) -> dict[str, Any]:
 
     dec = _decimate(spec, vec.dt)
     try:
-        r = sim_api.simulate(vec, spec.integrator, decimate=dec, rtol=spec.rtol, atol=spec.atol)
+        r = sim_api.simulate(vec, spec.integrator, decimate=dec, rtol=spec.rtol, atol=spec.atol,
+                             max_steps=spec.max_steps)
     except sim_api.SimulationError as e:
         return _failed("sim_failed", str(e))
     if _RT.lib is None:
