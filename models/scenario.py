@@ -517,6 +517,30 @@ def parameter_file_path(name: str, base: str) -> str:
     return name if name.startswith("/") else base[:base.rfind("/") + 1] + name
 
 
+def anchor_parameter_file(raw: Any, base: str) -> Any:
+    """A scenario document to be written elsewhere: its relative ``plant.parameter_file`` made absolute.
+
+    Parameters
+    ----------
+    raw : Any
+        The parsed scenario (:func:`read_json`, :func:`with_overrides`).
+    base : str
+        The path the document was read from.
+
+    Returns
+    -------
+    Any
+        A copy naming the same parameter file from any directory (``raw`` itself if it names none).
+    """
+    plant = raw.get("plant") if isinstance(raw, dict) else None
+    name = plant.get("parameter_file") if isinstance(plant, dict) else None
+    if not isinstance(name, str) or name.startswith("/"):
+        return raw
+    doc = json.loads(json.dumps(raw))
+    doc["plant"]["parameter_file"] = os.path.abspath(parameter_file_path(name, base))
+    return doc
+
+
 _PF_TOP = ("format", "name", "parameters", "identification")
 _PF_ENTRY = ("value", "unit", "source", "std_error", "doc")
 _STD_ERROR = Key("std_error", "number", "", "standard error", lo=0.0)

@@ -184,7 +184,8 @@ class Run:
 
         raw = sc.read_json(self.scenario)
         try:
-            raw = sc.with_overrides(raw, {**self.overrides, **(extra or {})})
+            raw = sc.anchor_parameter_file(sc.with_overrides(raw, {**self.overrides, **(extra or {})}),
+                                           str(self.scenario))  # written to another directory
             sc.validate(raw)
         except sc.ScenarioError as e:
             raise UsageError(str(e)) from None

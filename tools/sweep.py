@@ -428,10 +428,7 @@ def _run_rig(spec: Spec, doc: Any, vec: Any, seed: int) -> dict[str, Any]:
     from heli_ptc.models import signals
     from heli_ptc.tools import harness
 
-    doc = json.loads(json.dumps(doc))
-    pf = vec.values.get("plant.parameter_file")
-    if pf is not None:  # the run's scenario is written elsewhere: name the file absolutely
-        doc["plant"]["parameter_file"] = os.path.abspath(S.parameter_file_path(pf, spec.scenario))
+    doc = S.anchor_parameter_file(doc, spec.scenario)  # the run's scenario is written elsewhere
     rate = float(vec.values["rig.sample_rate_hz"])
     dec = _decimate(spec, 1.0 / rate)
     with tempfile.TemporaryDirectory(prefix="heli-sweep-") as tmp:

@@ -63,7 +63,8 @@ typedef struct {
  * file name for I/O and JSON syntax errors). Never aborts. */
 int heli_scenario_load(const char *path, heli_scenario *out, char *err, size_t errlen);
 
-/* Same, from a NUL-terminated JSON text (used by the fuzzer and tests). */
+/* Same, from a NUL-terminated JSON text (used by the fuzzer and tests); a relative plant.parameter_file is
+ * opened from the working directory (heli_scenario_load: from the scenario file's directory). */
 int heli_scenario_parse(const char *json, heli_scenario *out, char *err, size_t errlen);
 
 #endif /* HELI_SCENARIO_H */
