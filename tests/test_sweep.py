@@ -146,6 +146,8 @@ def test_rig_mode_run_records_the_safe_stop_cause(tmp_path) -> None:
     ({"vary": {"initial.theta_deg": {"uniform": [-100.0, 0.0]}}},
      "vary.initial.theta_deg: initial.theta_deg: -100.0 is out of range [-90, 90]"),
     ({"vary": {"rig.estimator": {"uniform": [0, 1]}}}, "vary.rig.estimator.uniform: rig.estimator is a enum key"),
+    ({"vary": {"input_path": {"choice": ["torque", "volts", "u_volts"]}}},
+     'vary.input_path: input_path: expected one of torque, tanh_volts, u_volts; got "volts"'),
     ({"set": {"timing.ts": 20.0}}, "scenario: timing.ts: must be < timing.tp"),
     ({"noise_counts": 0.5}, "noise_counts: sensor noise needs mode \"rig\""),
     ({"output_dt": 0.0}, "output_dt: 0.0 is out of range (0, 10]"),

@@ -242,8 +242,9 @@ def parse_spec(doc: Any, path: str = "") -> Spec:
     if spec.mode == "continuous" and spec.noise_counts:
         raise SpecError("noise_counts: sensor noise needs mode \"rig\" (the continuous loop has no encoders)")
     _base(spec)  # the scenario, the fixed keys and each distribution's end points must be valid
-    for dd in spec.vary:
-        for u in (0.0, 1.0 - 1e-12):
+    for dd in spec.vary:  # every choice, and both ends of every range
+        ends = [(k + 0.5) / len(dd.choices) for k in range(len(dd.choices))] if dd.kind == "choice" else [0.0, 1.0]
+        for u in ends:
             try:
                 _overrides_for(spec, {d.key: _value(spec, d, u if d is dd else 0.5) for d in spec.vary})
             except SpecError as e:
