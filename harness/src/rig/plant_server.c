@@ -286,7 +286,7 @@ static int on_hello(const heli_packet *p, const struct sockaddr_in *from) {
             HELI_SRV_MIN_PERIOD, HELI_SRV_MAX_SUBSTEPS);
     return -1;
   }
-  if (heli_plant_model_init(&plant, sc.x0, sc.pp, T, (int)n, &enc) != 0) {
+  if (heli_plant_model_init(&plant, sc.x0, sc.pp_true, T, (int)n, &enc) != 0) {
     tot.bad++;
     return -1;
   }
