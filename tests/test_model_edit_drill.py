@@ -140,7 +140,8 @@ CHECK = textwrap.dedent(r'''
     opts = load_options()["casadi_options"]
     vec = scenario.load_vectors("scenarios/paper.json")
     base = {"t": 3.0, "dt": 1e-4, "h": 1e-3, "period": 1e-3, "sensing": 1.0, "x": vec.x0, "z": vec.x0[:signals.Z.size],
-            "est": vec.x0[signals.Z.size:], "pc": vec.pc, "pp": vec.pp, "refp": vec.refp, "v": np.array([5.0, -3.0]),
+            "est": vec.x0[signals.Z.size:], "pc": vec.pc, "pp": vec.pp, "pp_true": vec.pp_true, "refp": vec.refp,
+            "v": np.array([5.0, -3.0]),
             "wc": 125.0, "zeta": 0.85, "fc": np.array([100.0, -100.0, -1.8, 0.81])}
     for e in EXPORTS:
         f = build(e, opts)
