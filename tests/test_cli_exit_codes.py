@@ -23,7 +23,7 @@ import pytest
 from heli_ptc.tools import exitcodes, heli, outputs
 
 ROOT = Path(__file__).resolve().parent.parent
-COMMANDS = ("generate", "check", "build", "sim", "report", "rig", "demo", "bench", "identify")
+COMMANDS = ("generate", "check", "build", "sim", "report", "rig", "demo", "bench", "identify", "sweep")
 PAPER = ROOT / "scenarios" / "paper.json"
 
 

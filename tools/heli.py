@@ -232,7 +232,8 @@ class Run:
 
         raw = sc.read_json(self.scenario)
         try:
-            raw = sc.with_overrides(raw, {**self.overrides, **(extra or {})})
+            raw = sc.anchor_parameter_file(sc.with_overrides(raw, {**self.overrides, **(extra or {})}),
+                                           str(self.scenario))  # written to another directory
             sc.validate(raw)
         except sc.ScenarioError as e:
             raise UsageError(str(e)) from None
@@ -1629,6 +1630,9 @@ def make_parser() -> argparse.ArgumentParser:
                            help=f"smoke test: horizon t_p + {QUICK_HORIZON_AFTER_TP:g} s, rig loop "
                            f"{QUICK_RIG_TIME:g} s, psi limits and rig-realistic runs at the rig's sample rate only, "
                            "no Lyapunov study (5.39); still writes report.md")
+    from heli_ptc.tools import sweep  # heli sweep (issue 15): its subparser and command live in tools/sweep.py
+
+    sweep.add_subparser(sub, add_subcommand)
     return ap
 
 

@@ -20,7 +20,8 @@ typedef struct {
   int param_set;                 /* index of the plant.parameter_set choice (heli_scenario_schema.h) */
   double refp[HELI_NREFP];       /* REFP, SI */
   double pc[HELI_NPC];           /* PC */
-  double pp[HELI_NPP];           /* PP */
+  double pp[HELI_NPP];           /* PP: the controller's model of the plant (the law, the estimator) */
+  double pp_true[HELI_NPP];      /* PP of the simulated plant: true_plant.* over pp (= pp unless given) */
   double x0[HELI_NX];            /* X(0) = [z(0), est(0)], SI */
   double t_end;                  /* s */
   double dt;                     /* s: RK4 step (continuous) or plant sub-step (sampled) */
@@ -62,7 +63,8 @@ typedef struct {
  * file name for I/O and JSON syntax errors). Never aborts. */
 int heli_scenario_load(const char *path, heli_scenario *out, char *err, size_t errlen);
 
-/* Same, from a NUL-terminated JSON text (used by the fuzzer and tests). */
+/* Same, from a NUL-terminated JSON text (used by the fuzzer and tests); a relative plant.parameter_file is
+ * opened from the working directory (heli_scenario_load: from the scenario file's directory). */
 int heli_scenario_parse(const char *json, heli_scenario *out, char *err, size_t errlen);
 
 #endif /* HELI_SCENARIO_H */
