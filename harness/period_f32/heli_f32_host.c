@@ -93,6 +93,7 @@ static int law_any_eval(law_any *l, double t, const double x[HELI_NX]) {
   return 0;
 }
 
+/* pp: the simulated plant's parameters (the scenario's pp_true; the law keeps its own pp) */
 static int closed_loop_rhs(law_any *l, const double pp[HELI_NPP], double t, const double x[HELI_NX],
                            double f[HELI_NX]) {
   heli_plant_rhs_in pin;
@@ -149,7 +150,7 @@ int heli_f32_run_continuous(const char *scenario, int precision, double t_end, l
   memcpy(x, sc.x0, sizeof x);
   for (k = 0;; ++k) {
     double t = (double)k * dt; /* t_k = k dt, not accumulated */
-    if (closed_loop_rhs(&law, sc.pp, t, x, k1) != 0) break; /* the first stage: the law at (t_k, X_k) */
+    if (closed_loop_rhs(&law, sc.pp_true, t, x, k1) != 0) break; /* the first stage: the law at (t_k, X_k) */
     if ((k % decimate == 0 || k == n) && put_row(emit, ctx, t, x, x + HELI_NZ, law.out.v) != 0) {
       snprintf(msg, len, "writing the row at t = %.17g s failed", t);
       return -1;
@@ -159,11 +160,11 @@ int heli_f32_run_continuous(const char *scenario, int precision, double t_end, l
       return 0;
     }
     for (i = 0; i < HELI_NX; ++i) xs[i] = x[i] + dt / 2 * k1[i];
-    if (closed_loop_rhs(&law, sc.pp, t + dt / 2, xs, k2) != 0) break;
+    if (closed_loop_rhs(&law, sc.pp_true, t + dt / 2, xs, k2) != 0) break;
     for (i = 0; i < HELI_NX; ++i) xs[i] = x[i] + dt / 2 * k2[i];
-    if (closed_loop_rhs(&law, sc.pp, t + dt / 2, xs, k3) != 0) break;
+    if (closed_loop_rhs(&law, sc.pp_true, t + dt / 2, xs, k3) != 0) break;
     for (i = 0; i < HELI_NX; ++i) xs[i] = x[i] + dt * k3[i];
-    if (closed_loop_rhs(&law, sc.pp, t + dt, xs, k4) != 0) break;
+    if (closed_loop_rhs(&law, sc.pp_true, t + dt, xs, k4) != 0) break;
     for (i = 0; i < HELI_NX; ++i) x[i] += dt / 6 * (k1[i] + 2 * k2[i] + 2 * k3[i] + k4[i]);
   }
   snprintf(msg, len, "continuous (law float%d): a law or plant evaluation failed or went non-finite at step %ld",
