@@ -9,6 +9,7 @@ a model error in a copy of the checkout, a signal). Provoked elsewhere, with the
 
 from __future__ import annotations
 
+import argparse
 import json
 import os
 import re
@@ -201,6 +202,41 @@ def test_interrupt_is_130(monkeypatch, capsys):
     monkeypatch.setattr(heli, "cmd_sim", boom)
     assert heli.main(["sim", str(PAPER)]) == 130
     assert "interrupted" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("cmd", COMMANDS)
+def test_every_subcommand_documents_and_returns_130_on_ctrl_c(cmd, monkeypatch, capsys):
+    """Ctrl-C inside any subcommand's work is exit 130 (128 + SIGINT), as its --help says."""
+    ap = heli.make_parser()
+    sub = next(a for a in ap._actions if isinstance(a, argparse._SubParsersAction))
+    parser = sub.choices[cmd]
+
+    def boom(args):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(heli, "make_parser", lambda: ap)
+    parser.set_defaults(fn=boom)
+    argv = {"report": [str(PAPER)], "identify": ["log.csv"], "sweep": ["spec.json"]}.get(cmd, [])
+    assert heli.main([cmd, *argv]) == 130
+    assert "interrupted" in capsys.readouterr().err
+    assert ("130", "interrupted (Ctrl-C)") in exitcodes.codes(cmd) or cmd == "rig"
+
+
+def test_heli_sim_mode_rig_runs_the_rigs_period_code(tmp_path):
+    """heli sim --mode rig: heli_sim's rig-realistic mode (the rig's own period code), its columns in the file."""
+    import pyarrow.parquet as pq
+
+    out = tmp_path / "o"
+    assert heli.main(["sim", str(ROOT / "scenarios" / "rig.json"), "--mode", "rig", "--t-end", "0.2",
+                      "--out", str(out), "-q"]) == 0
+    names = pq.read_table(out / "sim.parquet").column_names
+    assert {"theta_meas", "count_p", "dac_p", "motor_p"} <= set(names)
+
+
+def test_heli_sim_mode_rig_refusal_is_2_with_the_reason(tmp_path, capsys):
+    """The paper's t_s = 9 s at the rig's 1 kHz: heli_sim's gain check refuses (exit 2), the reason printed."""
+    assert heli.main(["sim", str(PAPER), "--mode", "rig", "--t-end", "0.2", "--out", str(tmp_path), "-q"]) == 2
+    assert "refusing" in capsys.readouterr().err
 
 
 # ------------------------------------------------------ generate, check, demo --

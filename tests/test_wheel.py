@@ -298,6 +298,21 @@ def test_installed_demo_quick(venv: dict) -> None:
 
 
 @needs_git
+def test_installed_python_api_example_runs_outside_the_checkout(venv: dict) -> None:
+    """The README's "Python API" block, run by the installed package's Python from a directory outside the checkout."""
+    text = (ROOT / "README.md").read_text(encoding="utf-8")
+    section = text.split("\n## Python API\n", 1)[1].split("\n## ", 1)[0]
+    m = re.search(r"```python\n(.*?)```", section, re.S)
+    assert m, "no ```python block in the README's Python API section"
+    work = venv["work"] / "api-example"
+    work.mkdir()
+    r = _run([str(venv["py"]), "-c", m.group(1)], work, {**venv["env"], "MPLBACKEND": "Agg"})
+    assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-3000:]
+    assert (work / "tracking.png").stat().st_size > 1000
+    assert re.search(r"500 Hz carries t_s <= \d\.\d{3} s", r.stdout), r.stdout
+
+
+@needs_git
 def test_installed_runs_wrote_nothing_into_site_packages_or_the_checkout(venv: dict,
                                                                          checkout_before: str) -> None:
     # runs after the tests above (pytest keeps file order)

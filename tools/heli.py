@@ -141,6 +141,8 @@ def overrides_from(args: argparse.Namespace) -> dict[str, Any]:
               ("yaw_inertia", "plant.yaw_inertia"))
     for attr, key in simple:
         v = getattr(args, attr, None)
+        if attr == "mode" and v == "rig":
+            continue  # heli_sim --mode rig is a way of running the scenario, not a value of sim.mode
         if v is not None:
             o[key] = v
     if getattr(args, "rho0_given", None):
@@ -504,7 +506,7 @@ def run_c_sim(run: Run, path: Path, decimate: int, mode: str | None = None, fmt:
     decimate : int
         A row every n-th step (sampled mode: sample), and the last.
     mode : str, optional
-        ``continuous`` or ``sampled`` (default: the scenario's).
+        ``continuous``, ``sampled`` or ``rig`` (default: the scenario's).
     fmt : str
         ``"parquet"`` or ``"csv"``.
     keep_every : int
@@ -1586,7 +1588,9 @@ def make_parser() -> argparse.ArgumentParser:
             p.add_argument("--decimate", type=_decimate_arg, metavar="N|auto",
                            help="write every N-th step (and the last); auto: what the report's figures draw "
                            f"(about {outputs.FIGURE_ROWS} rows, a multiple of sim.decimate); default: sim.decimate")
-            p.add_argument("--mode", choices=("continuous", "sampled"))
+            p.add_argument("--mode", choices=("continuous", "sampled", "rig"),
+                           help="heli_sim --mode (default: the scenario's sim.mode); rig: the rig's own period code "
+                           "on a simulated plant (encoders, filter, clip; its gain check applies)")
             p.add_argument("--reference", action="store_true",
                            help="use the Python CasADi reference instead of the C simulator (labelled as such)")
         if name == "report":
