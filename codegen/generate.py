@@ -250,6 +250,15 @@ def schema_header(digest: str) -> str:
              "} heli_key;", "",
              f'#define HELI_SCENARIO_SCHEMA_ID "{scenario.SCHEMA_ID}"',
              f'#define HELI_PARAMETER_FILE_FORMAT "{params.PARAMETER_FILE_FORMAT}"  /* plant.parameter_file */',
+             "/* the members of a parameter file (models/params.py PARAMETER_FILE_TOP, PARAMETER_FILE_ENTRY) */",
+             *(f'#define HELI_PF_KEY_{n.upper()} "{n}"' for n in params.PARAMETER_FILE_TOP),
+             *(f'#define HELI_PF_KEY_{n.upper()} "{n}"' for n in params.PARAMETER_FILE_ENTRY),
+             f"#define HELI_PF_NTOP {len(params.PARAMETER_FILE_TOP)}",
+             f"#define HELI_PF_NENTRY {len(params.PARAMETER_FILE_ENTRY)}",
+             "#define HELI_PF_TOP_NAMES {" + ", ".join(f"HELI_PF_KEY_{n.upper()}"
+                                                      for n in params.PARAMETER_FILE_TOP) + "}",
+             "#define HELI_PF_ENTRY_NAMES {" + ", ".join(f"HELI_PF_KEY_{n.upper()}"
+                                                        for n in params.PARAMETER_FILE_ENTRY) + "}",
              f"#define HELI_SCENARIO_NKEYS {len(scenario.SCHEMA)}", ""]
     for i, k in enumerate(scenario.SCHEMA):
         lines.append(f"#define HELI_KEY_{k.path.replace('.', '_').upper()} {i}")

@@ -30,6 +30,20 @@ typedef struct {
 
 #define HELI_SCENARIO_SCHEMA_ID "heli-scenario/1"
 #define HELI_PARAMETER_FILE_FORMAT "heli-parameters/1"  /* plant.parameter_file */
+/* the members of a parameter file (models/params.py PARAMETER_FILE_TOP, PARAMETER_FILE_ENTRY) */
+#define HELI_PF_KEY_FORMAT "format"
+#define HELI_PF_KEY_NAME "name"
+#define HELI_PF_KEY_PARAMETERS "parameters"
+#define HELI_PF_KEY_IDENTIFICATION "identification"
+#define HELI_PF_KEY_VALUE "value"
+#define HELI_PF_KEY_UNIT "unit"
+#define HELI_PF_KEY_SOURCE "source"
+#define HELI_PF_KEY_STD_ERROR "std_error"
+#define HELI_PF_KEY_DOC "doc"
+#define HELI_PF_NTOP 4
+#define HELI_PF_NENTRY 5
+#define HELI_PF_TOP_NAMES {HELI_PF_KEY_FORMAT, HELI_PF_KEY_NAME, HELI_PF_KEY_PARAMETERS, HELI_PF_KEY_IDENTIFICATION}
+#define HELI_PF_ENTRY_NAMES {HELI_PF_KEY_VALUE, HELI_PF_KEY_UNIT, HELI_PF_KEY_SOURCE, HELI_PF_KEY_STD_ERROR, HELI_PF_KEY_DOC}
 #define HELI_SCENARIO_NKEYS 93
 
 #define HELI_KEY_SCHEMA 0

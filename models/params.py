@@ -132,6 +132,11 @@ DEFAULT_PARAMETER_SET = "quanser"
 #: PLANT_PARAMS) and ``source`` (non-empty text) are required; ``std_error`` (number >= 0) and ``doc``
 #: (text) are optional. det K of the file must be non-zero with the sign of the scenario's parameter set.
 PARAMETER_FILE_FORMAT = "heli-parameters/1"
+#: The members of a parameter file's top-level object, and of each parameter's object (in the order the
+#: readers check them; required: format, name, parameters; value, unit, source). Both readers take
+#: these names from here (C: the generated heli_scenario_schema.h, HELI_PF_*).
+PARAMETER_FILE_TOP: tuple[str, ...] = ("format", "name", "parameters", "identification")
+PARAMETER_FILE_ENTRY: tuple[str, ...] = ("value", "unit", "source", "std_error", "doc")
 
 
 def check_sets() -> None:

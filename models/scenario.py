@@ -541,8 +541,8 @@ def anchor_parameter_file(raw: Any, base: str) -> Any:
     return doc
 
 
-_PF_TOP = ("format", "name", "parameters", "identification")
-_PF_ENTRY = ("value", "unit", "source", "std_error", "doc")
+_PF_TOP = params.PARAMETER_FILE_TOP
+_PF_ENTRY = params.PARAMETER_FILE_ENTRY
 _STD_ERROR = Key("std_error", "number", "", "standard error", lo=0.0)
 
 

@@ -833,12 +833,13 @@ static double set_det_k(int c) {
   return o.pp[HELI_PP_K_PP] * o.pp[HELI_PP_K_YY] - o.pp[HELI_PP_K_PY] * o.pp[HELI_PP_K_YP];
 }
 
-static const char *const pf_top[] = {"format", "name", "parameters", "identification"};
-static const char *const pf_entry[] = {"value", "unit", "source", "std_error", "doc"};
+/* the member names: models/params.py PARAMETER_FILE_TOP / _ENTRY, through heli_scenario_schema.h */
+static const char *const pf_top[HELI_PF_NTOP] = HELI_PF_TOP_NAMES;
+static const char *const pf_entry[HELI_PF_NENTRY] = HELI_PF_ENTRY_NAMES;
 
 static int check_parameters(const char *pre, const heli_json *root, value *v, int set_choice, char *err,
                             size_t errlen) {
-  static const heli_key std_key = {"std_error", HELI_KEY_NUMBER, 0, 0.0, HUGE_VAL, 0, 0, "", {0.0}, "", "", -1, -1};
+  static const heli_key std_key = {HELI_PF_KEY_STD_ERROR, HELI_KEY_NUMBER, 0, 0.0, HUGE_VAL, 0, 0, "", {0.0}, "", "", -1, -1};
   const heli_json *m, *f, *ps, *e;
   static char what[4300], label[4320]; /* pre (at most 4200 bytes) and a parameter's name */
   char a[HELI_SHOW_CHARS + 4], b[HELI_SHOW_CHARS + 4], got[80];
@@ -846,44 +847,44 @@ static int check_parameters(const char *pre, const heli_json *root, value *v, in
   int have[HELI_SCENARIO_NKEYS], k, i;
   for (k = 0; k < HELI_SCENARIO_NKEYS; ++k) file_v[k] = 0.0;
   for (m = root->child; m; m = m->next) {
-    if (!is_one_of(m, pf_top, 4)) {
+    if (!is_one_of(m, pf_top, HELI_PF_NTOP)) {
       put_text(a, m->key, m->key_len);
       seterr(err, errlen, "%s: %s: unknown key", pre, a);
       return -1;
     }
   }
-  f = member(root, "format");
+  f = member(root, HELI_PF_KEY_FORMAT);
   if (!f) {
-    seterr(err, errlen, "%s: format: required key is missing", pre);
+    seterr(err, errlen, "%s: " HELI_PF_KEY_FORMAT ": required key is missing", pre);
     return -1;
   }
   if (f->type != HELI_JSON_STRING || strcmp(f->str, HELI_PARAMETER_FILE_FORMAT) != 0 ||
       f->len != strlen(HELI_PARAMETER_FILE_FORMAT)) {
     show(got, sizeof got, f);
-    seterr(err, errlen, "%s: format: expected \"%s\", got %s", pre, HELI_PARAMETER_FILE_FORMAT, got);
+    seterr(err, errlen, "%s: " HELI_PF_KEY_FORMAT ": expected \"%s\", got %s", pre, HELI_PARAMETER_FILE_FORMAT, got);
     return -1;
   }
-  f = member(root, "name");
+  f = member(root, HELI_PF_KEY_NAME);
   if (f && f->type != HELI_JSON_STRING) {
     show(got, sizeof got, f);
-    seterr(err, errlen, "%s: name: expected a string, got %s", pre, got);
+    seterr(err, errlen, "%s: " HELI_PF_KEY_NAME ": expected a string, got %s", pre, got);
     return -1;
   }
-  ps = member(root, "parameters");
+  ps = member(root, HELI_PF_KEY_PARAMETERS);
   if (!ps) {
-    seterr(err, errlen, "%s: parameters: required key is missing", pre);
+    seterr(err, errlen, "%s: " HELI_PF_KEY_PARAMETERS ": required key is missing", pre);
     return -1;
   }
   if (ps->type != HELI_JSON_OBJECT) {
     show(got, sizeof got, ps);
-    seterr(err, errlen, "%s: parameters: expected an object, got %s", pre, got);
+    seterr(err, errlen, "%s: " HELI_PF_KEY_PARAMETERS ": expected an object, got %s", pre, got);
     return -1;
   }
   for (k = 0; k < HELI_SCENARIO_NKEYS; ++k) have[k] = 0;
   for (m = ps->child; m; m = m->next) {
     const heli_json *val, *unit, *src, *se, *doc;
     put_text(a, m->key, m->key_len);
-    snprintf(what, sizeof what, "%s: parameters.%s", pre, a);
+    snprintf(what, sizeof what, "%s: " HELI_PF_KEY_PARAMETERS ".%s", pre, a);
     k = plant_key(m->key, m->key_len);
     if (k < 0 || !is_param_key(k)) {
       char known[400];
@@ -901,24 +902,24 @@ static int check_parameters(const char *pre, const heli_json *root, value *v, in
       return -1;
     }
     for (e = m->child; e; e = e->next) {
-      if (!is_one_of(e, pf_entry, 5)) {
+      if (!is_one_of(e, pf_entry, HELI_PF_NENTRY)) {
         put_text(b, e->key, e->key_len);
         seterr(err, errlen, "%s.%s: unknown key", what, b);
         return -1;
       }
     }
-    val = member(m, "value");
-    unit = member(m, "unit");
-    src = member(m, "source");
-    se = member(m, "std_error");
-    doc = member(m, "doc");
+    val = member(m, HELI_PF_KEY_VALUE);
+    unit = member(m, HELI_PF_KEY_UNIT);
+    src = member(m, HELI_PF_KEY_SOURCE);
+    se = member(m, HELI_PF_KEY_STD_ERROR);
+    doc = member(m, HELI_PF_KEY_DOC);
     if (!val || !unit || !src) {
-      seterr(err, errlen, "%s.%s: required key is missing", what, !val ? "value" : !unit ? "unit" : "source");
+      seterr(err, errlen, "%s.%s: required key is missing", what, !val ? HELI_PF_KEY_VALUE : !unit ? HELI_PF_KEY_UNIT : HELI_PF_KEY_SOURCE);
       return -1;
     }
     if (val->type != HELI_JSON_NUMBER) {
       show(got, sizeof got, val);
-      seterr(err, errlen, "%s.value: expected a number, got %s", what, got);
+      seterr(err, errlen, "%s." HELI_PF_KEY_VALUE ": expected a number, got %s", what, got);
       return -1;
     }
     snprintf(label, sizeof label, "%s.value", what);
@@ -926,30 +927,30 @@ static int check_parameters(const char *pre, const heli_json *root, value *v, in
     if (unit->type != HELI_JSON_STRING || strcmp(unit->str, heli_scenario_schema[k].unit) != 0 ||
         unit->len != strlen(heli_scenario_schema[k].unit)) {
       show(got, sizeof got, unit);
-      seterr(err, errlen, "%s.unit: expected \"%s\", got %s", what, heli_scenario_schema[k].unit, got);
+      seterr(err, errlen, "%s." HELI_PF_KEY_UNIT ": expected \"%s\", got %s", what, heli_scenario_schema[k].unit, got);
       return -1;
     }
     if (src->type != HELI_JSON_STRING) {
       show(got, sizeof got, src);
-      seterr(err, errlen, "%s.source: expected a string, got %s", what, got);
+      seterr(err, errlen, "%s." HELI_PF_KEY_SOURCE ": expected a string, got %s", what, got);
       return -1;
     }
     if (src->len == 0) {
-      seterr(err, errlen, "%s.source: must not be empty", what);
+      seterr(err, errlen, "%s." HELI_PF_KEY_SOURCE ": must not be empty", what);
       return -1;
     }
     if (se) {
       if (se->type != HELI_JSON_NUMBER) {
         show(got, sizeof got, se);
-        seterr(err, errlen, "%s.std_error: expected a number, got %s", what, got);
+        seterr(err, errlen, "%s." HELI_PF_KEY_STD_ERROR ": expected a number, got %s", what, got);
         return -1;
       }
-      snprintf(label, sizeof label, "%s.std_error", what);
+      snprintf(label, sizeof label, "%s." HELI_PF_KEY_STD_ERROR, what);
       if (check_range_as(&std_key, label, se->num, err, errlen) != 0) return -1;
     }
     if (doc && doc->type != HELI_JSON_STRING) {
       show(got, sizeof got, doc);
-      seterr(err, errlen, "%s.doc: expected a string, got %s", what, got);
+      seterr(err, errlen, "%s." HELI_PF_KEY_DOC ": expected a string, got %s", what, got);
       return -1;
     }
     file_v[k] = val->num;
@@ -957,7 +958,7 @@ static int check_parameters(const char *pre, const heli_json *root, value *v, in
   }
   for (k = 0; k < HELI_SCENARIO_NKEYS; ++k) {
     if (is_param_key(k) && !have[k]) {
-      seterr(err, errlen, "%s: parameters.%s: missing (a parameter file gives every parameter)", pre,
+      seterr(err, errlen, "%s: " HELI_PF_KEY_PARAMETERS ".%s: missing (a parameter file gives every parameter)", pre,
              heli_scenario_schema[k].path + 6);
       return -1;
     }
@@ -998,7 +999,7 @@ static int check_parameters(const char *pre, const heli_json *root, value *v, in
 
 /* A name given twice in an object of parameters (models/scenario.py read_parameter_file). */
 static int check_entry_duplicates(const char *pre, const heli_json *root, char *err, size_t errlen) {
-  const heli_json *ps = member(root, "parameters"), *m, *d;
+  const heli_json *ps = member(root, HELI_PF_KEY_PARAMETERS), *m, *d;
   char a[HELI_SHOW_CHARS + 4], b[HELI_SHOW_CHARS + 4];
   int oom = 0;
   if (!ps || ps->type != HELI_JSON_OBJECT) return 0;
@@ -1012,7 +1013,7 @@ static int check_entry_duplicates(const char *pre, const heli_json *root, char *
     if (d) {
       put_text(a, m->key, m->key_len);
       put_text(b, d->key, d->key_len);
-      seterr(err, errlen, "%s: parameters.%s.%s: duplicate key", pre, a, b);
+      seterr(err, errlen, "%s: " HELI_PF_KEY_PARAMETERS ".%s.%s: duplicate key", pre, a, b);
       return -1;
     }
   }
