@@ -1024,7 +1024,8 @@ def plant_rhs(z: ArrayLike, v: ArrayLike, pp: ArrayLike) -> Outputs:
     return compiled("heli_plant_rhs")(z, v, pp)
 
 
-def closed_loop_rhs(t: ArrayLike, x: ArrayLike, refp: ArrayLike, pc: ArrayLike, pp: ArrayLike) -> Outputs:
+def closed_loop_rhs(t: ArrayLike, x: ArrayLike, refp: ArrayLike, pc: ArrayLike, pp: ArrayLike,
+                    pp_true: ArrayLike | None = None) -> Outputs:
     """The continuous closed loop's right-hand side dX/dt, from the generated C.
 
     Parameters
@@ -1034,14 +1035,17 @@ def closed_loop_rhs(t: ArrayLike, x: ArrayLike, refp: ArrayLike, pc: ArrayLike, 
     x : array_like, shape (11,) or (n, 11)
         Closed-loop state (layout :data:`heli_ptc.models.signals.X`).
     refp, pc, pp : array_like, shapes (6,), (30,), (14,) or with a leading n
-        Reference, controller and plant parameters.
+        Reference, controller parameters and the controller's plant model.
+    pp_true : array_like, shape (14,) or (n, 14), optional
+        The simulated plant's parameters (a scenario's ``vectors.pp_true``,
+        ``true_plant.*``); default ``pp`` (plant = model).
 
     Returns
     -------
     Outputs
         ``x_dot``, shape (11,) or (n, 11).
     """
-    return compiled("heli_cl_rhs")(t, x, refp, pc, pp)
+    return compiled("heli_cl_rhs")(t, x, refp, pc, pp, pp if pp_true is None else pp_true)
 
 
 # ----------------------------------------------------------------- limit --

@@ -334,9 +334,14 @@ def test_plant_and_closed_loop_rhs_equal_generated_lib(sc, clib):
     zd = api.plant_rhs(z, volts, v.pp)["z_dot"]
     x = np.hstack([z, est])
     xd = api.closed_loop_rhs(t, x, v.refp, v.pc, v.pp).x_dot
+    true = v.pp.copy()
+    true[signals.PP.index("J_p")] *= 1.2  # a plant that differs from the controller's model
+    xd_true = api.closed_loop_rhs(t, x, v.refp, v.pc, v.pp, pp_true=true).x_dot
     for i in range(16):
         assert np.array_equal(zd[i], clib.heli_plant_rhs(z[i], volts[i], v.pp)[0])
-        assert np.array_equal(xd[i], clib.heli_cl_rhs(t[i], x[i], v.refp, v.pc, v.pp)[0])
+        assert np.array_equal(xd[i], clib.heli_cl_rhs(t[i], x[i], v.refp, v.pc, v.pp, v.pp)[0])
+        assert np.array_equal(xd_true[i], clib.heli_cl_rhs(t[i], x[i], v.refp, v.pc, v.pp, true)[0])
+    assert not np.array_equal(xd_true, xd)
     f = api.compiled("heli_plant_rk4")
     assert f is api.compiled("heli_plant_rk4") and f.inputs == ("dt", "z", "v", "pp")
     assert np.array_equal(f(dt=1e-3, z=z[0], v=volts[0], pp=v.pp)["z_next"],

@@ -275,8 +275,9 @@ def test_param_edit_recompiles_only_what_changed(pristine: Path, tmp_path: Path)
     compiled = sorted({ln.rsplit("/", 1)[-1].removesuffix(".o") for ln in r.stdout.splitlines()
                        if "Building C object" in ln})
     print(f"incremental rebuild after a value edit: {took:.1f} s, compiled {compiled}")
-    # the conversion that holds the value, and the two test programs that include the default scenario
-    assert set(compiled) <= {"heli_scenario_vectors.c", "test_scenario.c", "hil_double.c"}, compiled
+    # the conversion that holds the value, the two test programs that include the default scenario, and
+    # cli.c (every program's --version prints the manifest's input hash, which a value edit changes)
+    assert set(compiled) <= {"heli_scenario_vectors.c", "test_scenario.c", "hil_double.c", "cli.c"}, compiled
     assert "heli_scenario_vectors.c" in compiled
 
 

@@ -95,7 +95,7 @@ def build(kind: str, precision: str = "float32", targets: Sequence[str] = ()) ->
         ``"m4f"`` (the Cortex-M4F image: ``heli_pil.elf``, ``heli_pil_trace.elf``
         and their ``.map``) or ``"host"`` (``heli_pil``, ``heli_pil_replay``).
     precision : str
-        ``"float32"`` (generated/*_f32.c and harness/period_f32) or ``"float64"``.
+        ``"float32"`` (``generated/*_f32.c`` and ``harness/period_f32``) or ``"float64"``.
     targets : sequence of str
         CMake targets (default: all).
 
@@ -185,17 +185,17 @@ def _dtype(precision: str) -> np.dtype:
 
 
 #: A record's layout: its fields (as the program's header declares them), each a run of ports (name, size).
-Layout = tuple[tuple[str, tuple[tuple[str, int], ...]], ...]
+_Layout = tuple[tuple[str, tuple[tuple[str, int], ...]], ...]
 #: The exports the law evaluates, in order: the reference, then the control law.
 LAW_EXPORTS: tuple[str, ...] = ("heli_reference", "heli_ctrl_step")
 
 
-def law_layout() -> tuple[Layout, Layout]:
+def law_layout() -> tuple[_Layout, _Layout]:
     """The law's records from ``codegen/exports.py``: each field a generated struct, its ports in order.
 
     Returns
     -------
-    (Layout, Layout)
+    (_Layout, _Layout)
         Input: heli_reference's inputs, heli_ctrl_step's inputs; output:
         ``status``, heli_reference's outputs, heli_ctrl_step's outputs.
     """
@@ -287,7 +287,7 @@ def write_law_points(path: Path, points: dict[str, np.ndarray], precision: str) 
     return int(n or 0)
 
 
-def read_output(path: Path, precision: str, want_in: Layout, want_out: Layout) -> dict[str, np.ndarray]:
+def read_output(path: Path, precision: str, want_in: _Layout, want_out: _Layout) -> dict[str, np.ndarray]:
     """Read a PIL output file, checking its header against the expected layout.
 
     Parameters
@@ -296,7 +296,7 @@ def read_output(path: Path, precision: str, want_in: Layout, want_out: Layout) -
         Output of ``heli_pil law`` or ``heli_pil loop``.
     precision : str
         ``"float32"`` or ``"float64"``.
-    want_in, want_out : Layout
+    want_in, want_out : _Layout
         The layout the program must have declared (its input, its output).
 
     Returns
@@ -349,7 +349,7 @@ LOOP_CONFIG_SCALARS: tuple[tuple[str, int], ...] = (
     ("theta_limit", 1), ("psi_limit", 1), ("rate_limit", 1))
 
 
-def loop_layout() -> tuple[Layout, Layout]:
+def loop_layout() -> tuple[_Layout, _Layout]:
     """The period's configuration fields and its output record fields, one port each.
 
     Returns
@@ -816,7 +816,7 @@ def host_text(exe: Path, names: Iterable[str]) -> int:
 def without_large_argument_reduction(graph: dict[str, Function]) -> dict[str, Function]:
     """The call graph without newlib's Payne-Hanek reduction (``__kernel_rem_pio2f`` / ``__kernel_rem_pio2``).
 
-    newlib's sinf/cosf call it only for |x| > 2^7 pi/2 (about 201 rad); the
+    newlib's sinf/cosf call it only for ``|x| > 2^7 pi/2`` (about 201 rad); the
     law's angles never get there, the reference's 2 pi f t does for t > 201 / (2 pi f).
     """
     big = {"__kernel_rem_pio2f", "__kernel_rem_pio2"}

@@ -38,7 +38,7 @@ The spec (JSON, every key checked; messages name the key)::
               "rig.estimator": {"choice": ["filter", "kalman"]}}}
 
 Metrics (:data:`METRICS`): x1 = theta - z_d1 and x3 = psi - z_d3 (deg) at the output row nearest
-t_p and their largest magnitude from t_p on; the largest commanded volts |V_cmd| per axis; the
+t_p and their largest magnitude from t_p on; the largest commanded volts ``|V_cmd|`` per axis; the
 fraction of rows with a command beyond its amplifier limit (clip); a chatter indicator (reversals
 per second of the applied volts' increments larger than :data:`CHATTER_DV` on both sides); the
 safe-stop cause (rig mode; ``none``, or ``sim_failed`` / ``refused`` with the message in ``error``).
