@@ -24,9 +24,13 @@ it). No option of 3.8.2 changes that (``CodeGenerator`` options checked:
    within one double ulp of a float midpoint). A constant that does not fit a
    float (overflow, or a non-zero value that would flush to zero) is an error;
 2. every call of a libm function of :data:`LIBM_FLOAT` becomes its ``f``
-   variant (``sin`` -> ``sinf``, ``pow`` -> ``powf``, ``fabs`` -> ``fabsf``,
+   variant (``tanh`` -> ``tanhf``, ``pow`` -> ``powf``, ``fabs`` -> ``fabsf``,
    also inside CasADi's runtime helpers such as ``casadi_fabs``, whose
-   argument and result are ``casadi_real`` = float);
+   argument and result are ``casadi_real`` = float), except ``sin`` and
+   ``cos``, which become the generated :data:`OWN_FUNCTIONS` (``heli_sin_f32``,
+   ``heli_cos_f32``: bounded stack and code on the target, the same bits on
+   every machine; :mod:`codegen.trig_f32`), and a file that calls them
+   includes :data:`OWN_HEADER` after ``<math.h>``;
 3. nothing else: integer literals, identifiers, the ``casadi_int`` type and
    the structure stay as CasADi wrote them.
 
@@ -51,6 +55,10 @@ LIBM_FLOAT: tuple[str, ...] = (
     "round", "trunc", "fmod", "remainder", "fmin", "fmax", "copysign", "erf", "erfc", "lgamma", "tgamma",
     "ldexp", "frexp", "nextafter",
 )
+
+#: libm functions replaced by generated float functions (codegen/trig_f32.py), and the header declaring them.
+OWN_FUNCTIONS: dict[str, str] = {"sin": "heli_sin_f32", "cos": "heli_cos_f32"}
+OWN_HEADER = "heli_trig_f32.h"
 
 # comments and strings pass through unchanged; in code, floating constants and libm calls are rewritten
 _TOKEN = re.compile(
@@ -102,7 +110,17 @@ def _rewrite(m: re.Match[str]) -> str:
         if m.group("suffix"):
             raise Float32Error(f"constant {m.group(0)}: already has a suffix (not CasADi's output)")
         return float_literal(m.group("float"))
-    return m.group("call") + "f"
+    return OWN_FUNCTIONS.get(m.group("call"), m.group("call") + "f")
+
+
+def _include_own(text: str) -> str:
+    """``text`` with ``#include "OWN_HEADER"`` after its ``#include <math.h>`` when it calls an own function."""
+    if not re.search(r"\b(?:" + "|".join(OWN_FUNCTIONS.values()) + r")\s*\(", _code_only(text)):
+        return text
+    line = "#include <math.h>\n"
+    if line not in text:
+        raise Float32Error(f"calls {sorted(OWN_FUNCTIONS.values())} but has no '#include <math.h>' to follow")
+    return text.replace(line, f'{line}#include "{OWN_HEADER}"\n', 1)
 
 
 def _code_only(text: str) -> str:
@@ -130,7 +148,7 @@ def to_float32(c_text: str) -> str:
         A constant that does not fit a float, or a double construct left over: a libm call not in
         :data:`LIBM_FLOAT`'s rewritten form, a floating constant without ``f``, the word ``double``.
     """
-    out = _TOKEN.sub(_rewrite, c_text)
+    out = _include_own(_TOKEN.sub(_rewrite, c_text))
     code = _code_only(out)
     left = re.findall(r"\b(" + "|".join(LIBM_FLOAT) + r")\s*\(", code)
     if left:

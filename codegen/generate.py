@@ -19,7 +19,7 @@ from typing import Any
 
 import casadi as ca
 import sympy
-from heli_ptc.codegen import api
+from heli_ptc.codegen import api, trig_f32
 from heli_ptc.codegen.exports import EXPORTS, Export, build
 from heli_ptc.codegen.float32 import Float32Error, to_float32
 from heli_ptc.models import params, scenario, signals
@@ -34,7 +34,7 @@ FIX_COMMAND = "make generate   (or: .venv/bin/python -m heli_ptc.codegen generat
 #: Files whose contents shape the generated output (relative to ROOT). The
 #: command line (codegen/__main__.py) and the ctypes loader do not.
 SOURCE_GLOBS = ("models/*.py", "codegen/exports.py", "codegen/api.py", "codegen/generate.py", "codegen/float32.py",
-                "codegen/options.json")
+                "codegen/trig_f32.py", "codegen/options.json")
 
 #: The precisions generated, all into generated/: every export in float64 (bit-identical to CasADi's
 #: evaluator), and the exports of a control period (exports.PERIOD_EXPORTS) in float32 (codegen/float32.py),
@@ -413,6 +413,7 @@ def render(opts: dict[str, Any]) -> tuple[dict[str, str], dict[str, Any]]:
     for var in VARIANTS:
         files.update(_casadi_files(digest, opts, var))
     b32 = _banner(digest, api.FLOAT32.precision)
+    files.update(trig_f32.files(b32))  # the float variant's sin/cos (codegen/float32.py OWN_FUNCTIONS)
     files[f"{api.FLOAT32.api}.h"] = api.header_f32(b32)
     files[f"{api.FLOAT32.api}.c"] = api.source_f32(b32)
     files["heli_layout.h"] = layout_header(digest)
@@ -434,7 +435,9 @@ def render(opts: dict[str, Any]) -> tuple[dict[str, str], dict[str, Any]]:
         "precision": api.FLOAT64.precision,
         "variants": [{"precision": var.precision, "real": var.real, "suffix": var.suffix,
                       "exports": [{"name": var.cname(e), "of": e.name, "file": f"{var.stem(e)}.c"}
-                                  for e in var.exports]} for var in VARIANTS],
+                                  for e in var.exports],
+                      # generated C the exports call besides libm (to be compiled with them)
+                      "runtime": [f"{trig_f32.STEM}.c"] if var.real == "float" else []} for var in VARIANTS],
         "fix": FIX_COMMAND,
     }
     return files, manifest

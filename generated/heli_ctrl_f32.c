@@ -25,6 +25,7 @@ extern "C" {
 #endif
 
 #include <math.h>
+#include "heli_trig_f32.h"
 
 #ifndef casadi_real
 #define casadi_real float
@@ -90,14 +91,14 @@ static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a03=arg[3]? arg[3][0] : 0;
   a03=(a02*a03);
   a04=arg[1]? arg[1][0] : 0;
-  a05=cosf(a04);
+  a05=heli_cos_f32(a04);
   a06=arg[3]? arg[3][1] : 0;
   a06=(a05*a06);
   a03=(a03+a06);
   a06=arg[1]? arg[1][3] : 0;
   a07=casadi_sq(a06);
   a07=(a07*a05);
-  a08=sinf(a04);
+  a08=heli_sin_f32(a04);
   a07=(a07*a08);
   a09=arg[3]? arg[3][2] : 0;
   a09=(a07*a09);

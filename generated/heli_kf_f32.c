@@ -25,6 +25,7 @@ extern "C" {
 #endif
 
 #include <math.h>
+#include "heli_trig_f32.h"
 
 #ifndef casadi_real
 #define casadi_real float
@@ -262,9 +263,9 @@ static int casadi_f1(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a13=arg[1]? arg[1][3] : 0;
   a14=(a10*a13);
   a14=(a14*a13);
-  a15=sinf(a00);
+  a15=heli_sin_f32(a00);
   a14=(a14*a15);
-  a16=cosf(a00);
+  a16=heli_cos_f32(a00);
   a14=(a14*a16);
   a07=(a07+a14);
   a14=arg[3]? arg[3][10] : 0;
@@ -317,9 +318,9 @@ static int casadi_f1(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a25=(a25*a16);
   a26=(a04*a03);
   a26=(a00+a26);
-  a27=sinf(a26);
+  a27=heli_sin_f32(a26);
   a25=(a25*a27);
-  a26=cosf(a26);
+  a26=heli_cos_f32(a26);
   a25=(a25*a26);
   a19=(a19+a25);
   a25=(a06*a26);
@@ -352,9 +353,9 @@ static int casadi_f1(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a26=(a26*a27);
   a04=(a04*a17);
   a04=(a00+a04);
-  a17=sinf(a04);
+  a17=heli_sin_f32(a04);
   a26=(a26*a17);
-  a04=cosf(a04);
+  a04=heli_cos_f32(a04);
   a26=(a26*a04);
   a28=(a28+a26);
   a26=(a06*a04);
@@ -393,9 +394,9 @@ static int casadi_f1(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a04=(a04*a17);
   a01=(a01*a25);
   a00=(a00+a01);
-  a01=sinf(a00);
+  a01=heli_sin_f32(a00);
   a04=(a04*a01);
-  a00=cosf(a00);
+  a00=heli_cos_f32(a00);
   a04=(a04*a00);
   a08=(a08+a04);
   a06=(a06*a00);

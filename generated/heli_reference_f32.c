@@ -25,6 +25,7 @@ extern "C" {
 #endif
 
 #include <math.h>
+#include "heli_trig_f32.h"
 
 #ifndef casadi_real
 #define casadi_real float
@@ -75,12 +76,12 @@ static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a2=(a1*a2);
   a3=arg[0]? arg[0][0] : 0;
   a4=(a2*a3);
-  a5=sinf(a4);
+  a5=heli_sin_f32(a4);
   a6=(a0*a5);
   a7=arg[1]? arg[1][2] : 0;
   a6=(a6+a7);
   if (res[0]!=0) res[0][0]=a6;
-  a4=cosf(a4);
+  a4=heli_cos_f32(a4);
   a4=(a4*a2);
   a4=(a0*a4);
   if (res[0]!=0) res[0][1]=a4;
@@ -93,12 +94,12 @@ static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a2=arg[1]? arg[1][4] : 0;
   a1=(a1*a2);
   a3=(a1*a3);
-  a2=sinf(a3);
+  a2=heli_sin_f32(a3);
   a5=(a0*a2);
   a4=arg[1]? arg[1][5] : 0;
   a5=(a5+a4);
   if (res[0]!=0) res[0][3]=a5;
-  a3=cosf(a3);
+  a3=heli_cos_f32(a3);
   a3=(a3*a1);
   a3=(a0*a3);
   if (res[0]!=0) res[0][4]=a3;

@@ -10,10 +10,11 @@ write their outputs to one. The comparisons and their bounds:
   ``src/pil_libm_hook.h``) equals the target in every bit of every output, at
   stress points of the law and over a period sequence; the tracing build
   equals the plain target build bit for bit (the hook changes nothing);
-* **where libm differs** (newlib's sinf/cosf/tanhf/powf against glibc's), on
-  the very arguments the target's law passed: at most 1 ulp for |x| <= 201 rad
-  (the end of fdlibm's medium argument reduction, 2^7 pi/2) and, beyond,
-  sinf/cosf differ by at most 2^-23 absolute (LIBM_ULP, LIBM_ABS_LARGE);
+  the law's sin/cos are generated C (``heli_sin_f32``/``heli_cos_f32``,
+  codegen/trig_f32.py), so they are among the same operations: only tanhf
+  and powf are replayed;
+* **where libm differs** (newlib's tanhf/powf against glibc's), on the very
+  arguments the target's law passed: at most 1 ulp (LIBM_ULP);
 * **against the host double build**: along the rig scenario's trajectory
   (``scenarios/rig.json``), every output port of the float32 target law within
   REL_F64 of the float64 law, relative to the port's largest magnitude over the
@@ -23,7 +24,7 @@ Also: the no-heap proof (no heap symbol in the image; a program that calls
 malloc fails to link), no libm double symbol in the float32 image (and the
 check finds them in a probe that calls ``sin``), the static stack analysis
 against ``-fstack-usage``, the instruction counting, and the footprint goals
-of issue 16 (the missed ones as strict xfails with the measured values).
+of issue 16 (law .text with its libm <= 8 KiB, worst-case stack <= 512 B).
 
 Skipped only when the cross compiler or QEMU is not installed
 (``tools/bootstrap.sh`` installs them).
@@ -45,10 +46,8 @@ pytestmark = pytest.mark.skipif(bool(be.tools_missing()),
                                 reason=f"processor-in-the-loop needs {', '.join(be.tools_missing())} "
                                        "(install: tools/bootstrap.sh)")
 
-#: newlib vs glibc on the law's arguments (measured: 1, 1, 1, 1 ulp; large arguments 1.09 * 2^-24 absolute).
+#: newlib vs glibc (tanhf, powf) on the law's arguments (measured: 1, 1 ulp).
 LIBM_ULP = 1
-LARGE_ARG = 2.0 ** 7 * np.pi / 2
-LIBM_ABS_LARGE = 2.0 ** -23
 #: float32 target law vs the float64 host law along the rig trajectory, relative to each port's
 #: largest magnitude (measured 1.6e-6, on u, over the first 10 s).
 REL_F64 = 1e-4
@@ -147,6 +146,13 @@ def test_replaying_the_targets_libm_the_host_is_bit_identical(stress):
                                       err_msg=f"port {port} (the trace hook changed a result)")
 
 
+def test_the_reference_is_bit_identical_without_a_replay(stress):
+    """heli_reference_f32 calls no libm (sin/cos are generated C): the plain host build (glibc) and the
+    target agree in every bit of the reference at the stress points (t up to 1000 t_p)."""
+    out, _, _ = stress
+    np.testing.assert_array_equal(out["host"]["r"].view(np.uint32), out["m4f"]["r"].view(np.uint32))
+
+
 def _glibc():
     name = ctypes.util.find_library("m")
     if name is None:
@@ -168,14 +174,8 @@ def test_newlib_and_glibc_libm_on_the_laws_arguments(stress, record_property):
         host = np.array([f(*(float(a) for a in row[1:1 + nargs])) for row in sel], dtype=np.float32)
         target = sel[:, 3].astype(np.float32)
         ulp = be.ulp_distance(target, host)
-        # the trigonometric functions' large-argument reduction: an absolute bound (a ulp bound elsewhere)
-        large = (np.abs(sel[:, 1]) > LARGE_ARG) & (name in ("sinf", "cosf"))
-        record_property(f"{name}_ulp_max", int(ulp[~large].max()))
-        assert ulp[~large].max() <= LIBM_ULP, (name, sel[~large][np.argmax(ulp[~large])])
-        if large.any():
-            diff = np.abs(target[large].astype(float) - host[large].astype(float))
-            record_property(f"{name}_large_arg_abs_max", float(diff.max()))
-            assert diff.max() <= LIBM_ABS_LARGE, (name, sel[large][np.argmax(diff)])
+        record_property(f"{name}_ulp_max", int(ulp.max()))
+        assert ulp.max() <= LIBM_ULP, (name, sel[np.argmax(ulp)])
 
 
 def test_float32_target_against_the_float64_host_law(builds, work, record_property):
@@ -346,21 +346,21 @@ def test_law_own_code_within_8_kib(law_fp, record_property):
     assert fp.data == 0 and fp.bss == 0
 
 
-@pytest.mark.xfail(strict=True, reason="missed (docs/embedded.md): 10.5 KiB with newlib's powf (1.9 KiB) and "
-                                       "the large-argument reduction of sinf/cosf (2.3 KiB)")
-def test_law_text_with_its_libm_within_8_kib(law_fp):
+def test_law_text_with_its_libm_within_8_kib(law_fp, record_property):
+    record_property("law_text_with_libm", law_fp[0].text)
     assert law_fp[0].text <= be.GOAL_LAW_TEXT
 
 
-@pytest.mark.xfail(strict=True, reason="missed (docs/embedded.md): 736 B through cosf's large-argument "
-                                       "reduction __kernel_rem_pio2f (416 B frame); 336 B without it")
-def test_law_worst_case_stack_within_512_bytes(law_fp):
-    assert max(be.worst_stack(law_fp[1], e)[0] for e in be.LAW_ENTRIES["float32"]) <= be.GOAL_STACK
-
-
-def test_law_stack_without_the_large_argument_reduction(law_fp, record_property):
-    graph = be.without_large_argument_reduction(law_fp[1])
-    worst = max(be.worst_stack(graph, e)[0] for e in be.LAW_ENTRIES["float32"])
-    record_property("law_stack_small_arguments", worst)
+def test_law_worst_case_stack_within_512_bytes(law_fp, record_property):
+    worst = max(be.worst_stack(law_fp[1], e)[0] for e in be.LAW_ENTRIES["float32"])
+    record_property("law_stack", worst)
     assert worst <= be.GOAL_STACK
 
+
+def test_float32_law_reaches_no_libm_trigonometry(law_fp):
+    """sin/cos are the generated heli_sin_f32/heli_cos_f32 (codegen/trig_f32.py): newlib's sinf/cosf and their
+    Payne-Hanek reduction (a 416 B frame, 1.7 KiB; what missed both goals before) are not in the law's graph."""
+    reach = be.reachable(law_fp[1], be.LAW_ENTRIES["float32"])
+    assert {"heli_sin_f32", "heli_cos_f32"} <= reach, sorted(reach)
+    libm_trig = {"sinf", "cosf", "__ieee754_rem_pio2f", "__kernel_rem_pio2f", "__kernel_sinf", "__kernel_cosf"}
+    assert not reach & libm_trig, sorted(reach & libm_trig)

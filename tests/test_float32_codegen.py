@@ -59,9 +59,14 @@ def test_float_literal_rounds_to_nearest_float_and_refuses_what_does_not_fit():
 
 
 def test_rewrite_touches_code_only_and_refuses_leftover_double():
-    src = 'x=sin(a)+casadi_sq(2.5e-01); /* sin(1.0) 3.8.2 */ s="pow(1.5)"; y=fabs(x)*1.;'
+    src = 'x=tanh(a)+casadi_sq(2.5e-01); /* sin(1.0) 3.8.2 */ s="pow(1.5)"; y=fabs(x)*1.;'
     out = to_float32(src)
-    assert out == 'x=sinf(a)+casadi_sq(2.5e-01f); /* sin(1.0) 3.8.2 */ s="pow(1.5)"; y=fabsf(x)*1.e+00f;'
+    assert out == 'x=tanhf(a)+casadi_sq(2.5e-01f); /* sin(1.0) 3.8.2 */ s="pow(1.5)"; y=fabsf(x)*1.e+00f;'
+    # sin and cos become the generated float functions (codegen/trig_f32.py), declared by their header
+    out = to_float32('#include <math.h>\n\nx=sin(a)*cos(b); /* sin(1.0) */')
+    assert out == '#include <math.h>\n#include "heli_trig_f32.h"\n\nx=heli_sin_f32(a)*heli_cos_f32(b); /* sin(1.0) */'
+    with pytest.raises(Float32Error, match="no '#include <math.h>'"):
+        to_float32("x=cos(a);")
     with pytest.raises(Float32Error, match="'double'"):
         to_float32("double x = 1;")
     with pytest.raises(Float32Error, match="suffix"):
@@ -87,7 +92,8 @@ def test_f32_c_compiles_with_double_promotion_as_error_and_calls_no_double_libm(
     nm = subprocess.run(["nm", "-u", *map(str, objs)], capture_output=True, text=True, check=True).stdout
     undefined = {ln.split()[-1] for ln in nm.splitlines() if ln.strip() and not ln.endswith(":")}
     assert not undefined & set(DOUBLE_LIBM), sorted(undefined & set(DOUBLE_LIBM))
-    assert {"sinf", "cosf", "tanhf", "powf"} <= undefined, sorted(undefined)
+    assert {"tanhf", "powf"} <= undefined, sorted(undefined)
+    assert not {"sinf", "cosf"} & undefined, "sin/cos are the generated heli_sin_f32/heli_cos_f32 (trig_f32.py)"
 
 
 def test_casadi_real_float_alone_fails_the_strict_compile(tmp_path):
@@ -104,7 +110,8 @@ def test_casadi_real_float_alone_fails_the_strict_compile(tmp_path):
     r = _compile([tmp_path / "plain_ctrl.c"], [], (*FLOAT32_FLAGS, "-Wno-unused-parameter"), tmp_path)
     assert r.returncode != 0 and "double-promotion" in r.stderr, r.stderr[-2000:]
     (tmp_path / "rewritten.c").write_text(to_float32(text))
-    r = _compile([tmp_path / "rewritten.c"], [], (*FLOAT32_FLAGS, "-Wno-unused-parameter"), tmp_path)
+    r = _compile([tmp_path / "rewritten.c"], [ROOT / "generated"], (*FLOAT32_FLAGS, "-Wno-unused-parameter"),
+                 tmp_path)
     assert r.returncode == 0, r.stderr
 
 
@@ -117,6 +124,7 @@ def test_f32_rewrite_leaves_structure_as_casadi_wrote_it(rendered):
     def body(text: str) -> str:
         text = text.split("*/", 1)[1]  # after our banner
         text = text.replace("_f32", "").replace("casadi_real float", "casadi_real double")
+        text = text.replace('#include "heli_trig.h"\n', "").replace("heli_sin(", "sin(").replace("heli_cos(", "cos(")
         return norm_fn.sub(r"\1(", norm_lit.sub("L", text))
 
     assert body(files["heli_ctrl_f32.c"]) == body(files["heli_ctrl.c"])

@@ -816,8 +816,9 @@ def host_text(exe: Path, names: Iterable[str]) -> int:
 def without_large_argument_reduction(graph: dict[str, Function]) -> dict[str, Function]:
     """The call graph without newlib's Payne-Hanek reduction (``__kernel_rem_pio2f`` / ``__kernel_rem_pio2``).
 
-    newlib's sinf/cosf call it only for ``|x| > 2^7 pi/2`` (about 201 rad); the
-    law's angles never get there, the reference's 2 pi f t does for t > 201 / (2 pi f).
+    newlib's sin/cos call it only for ``|x| > 2^7 pi/2`` (about 201 rad); the
+    law's angles never get there, the reference's 2 pi f t does for t > 201 / (2 pi f). The float32 law
+    does not call them (codegen/trig_f32.py); the float64 law does.
     """
     big = {"__kernel_rem_pio2f", "__kernel_rem_pio2"}
     return {k: Function(v.name, v.frame, v.calls - big, v.indirect) for k, v in graph.items()}
@@ -861,7 +862,6 @@ def footprint_report(precision: str = "float32") -> dict[str, object]:
     if precision == "float32":
         res["loop"] = part_footprint(sections, graph, LOOP_ENTRIES)
         res["loop_stack"] = worst_stack(graph, LOOP_ENTRIES[0])[0]
-        res["loop_stack_small_args"] = worst_stack(small, LOOP_ENTRIES[0])[0]
     with tempfile.TemporaryDirectory() as tmp:
         t = Path(tmp)
         from heli_ptc.models import scenario
@@ -910,16 +910,16 @@ def benchmark_lines() -> list[str]:
         path = " > ".join(r["law_stack_path"])
         rows.append(f"| {prec} law worst-case stack | {r['law_stack']} B static (path {path}); "
                     f"{r['law_stack_painted']} B painted | | <= 512 B: {verdict(r['law_stack'], GOAL_STACK)} |")
-        rows.append(f"| {prec} law stack, sin/cos arguments within 201 rad | {r['law_stack_small_args']} B static "
-                    f"| | <= 512 B: {verdict(r['law_stack_small_args'], GOAL_STACK)} |")
+        if r["law_stack_small_args"] != r["law_stack"]:  # libm's Payne-Hanek path is in the graph (float64)
+            rows.append(f"| {prec} law stack, sin/cos arguments within 201 rad | {r['law_stack_small_args']} B "
+                        f"static | | <= 512 B: {verdict(r['law_stack_small_args'], GOAL_STACK)} |")
         rows.append(f"| {prec} law step | {r['law_insns']:.0f} instructions (QEMU -icount) | "
                     f"{r['host_law_ns']:.0f} ns (host build of the same C, median of 11) | |")
         if "loop" in r:
             loop = r["loop"]
             assert isinstance(loop, Footprint)
             rows.append(f"| {prec} period (heli_period_f32_step, the law included) | {loop.text} B / {loop.data} B / "
-                        f"{loop.bss} B ({loop.code_own} B own code); stack {r['loop_stack']} B static, "
-                        f"{r['loop_stack_small_args']} B within 201 rad | | |")
+                        f"{loop.bss} B ({loop.code_own} B own code); stack {r['loop_stack']} B static | | |")
         rows.append(f"| {prec} whole PIL image | {img.text} B / {img.data} B / {img.bss} B | | |")
         if prec == "float32":
             rows.append(f"| float32 image: double libm / soft-double symbols | "

@@ -58,7 +58,7 @@ def _build(name: str) -> Any:
     BUILD.mkdir(parents=True, exist_ok=True)
     exe = BUILD / f"bench_law_f32_{name}"
     srcs = [DRIVER, GENERATED / "heli_reference.c", GENERATED / "heli_ctrl.c",
-            GENERATED / "heli_reference_f32.c", GENERATED / "heli_ctrl_f32.c"]
+            GENERATED / "heli_reference_f32.c", GENERATED / "heli_ctrl_f32.c", GENERATED / "heli_trig_f32.c"]
     cmd = ["cc", *STRICT, *FLAGS[name], "-I", str(GENERATED), *map(str, srcs), "-o", str(exe), "-lm"]
     subprocess.run(cmd, check=True, capture_output=True, text=True)
     return exe
