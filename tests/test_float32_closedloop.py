@@ -46,9 +46,23 @@ def paper_runs(bdir):
     return {p: _f32sim(bdir, PAPER, "continuous", p) for p in ("float32", "float64")}
 
 
+@pytest.fixture(scope="module", params=["filter", "kalman"])
+def rig_scen(request, tmp_path_factory):
+    """scenarios/rig.json with rig.estimator = filter (as shipped) or kalman (the float period's estimator)."""
+    if request.param == "filter":
+        return RIG
+    import json
+
+    d = json.loads(RIG.read_text())
+    d["rig"]["estimator"] = "kalman"
+    p = tmp_path_factory.mktemp("rig_kalman") / "rig_kalman.json"
+    p.write_text(json.dumps(d))
+    return p
+
+
 @pytest.fixture(scope="module")
-def rig_runs(bdir):
-    return {p: _f32sim(bdir, RIG, "rig", p) for p in ("float32", "float64")}
+def rig_runs(bdir, rig_scen):
+    return {p: _f32sim(bdir, rig_scen, "rig", p) for p in ("float32", "float64")}
 
 
 def test_float64_driver_is_the_continuous_simulator(bdir, paper_runs):
@@ -74,14 +88,15 @@ def test_paper_float32_law_vs_float64(paper_runs, record_property):
     assert dx1 <= DX1_GOAL_DEG, f"|dx1| after t_p = {dx1:.3g} deg > {DX1_GOAL_DEG:g} deg (|dx3| {dx3:.3g}, dV {dv})"
 
 
-def test_float64_period_is_the_rig_realistic_simulator(bdir, rig_runs):
-    """The float64 rig run of heli_f32_sim is heli_sim --mode rig bit for bit (the rig's own period code)."""
-    b, h = rig_runs["float64"][::10], _heli_sim(bdir, RIG, "--mode", "rig", "--decimate", "10")
+def test_float64_period_is_the_rig_realistic_simulator(bdir, rig_scen, rig_runs):
+    """The float64 rig run of heli_f32_sim is heli_sim --mode rig bit for bit (the rig's own period code),
+    with either estimator."""
+    b, h = rig_runs["float64"][::10], _heli_sim(bdir, rig_scen, "--mode", "rig", "--decimate", "10")
     for k in ("t", "theta", "psi", "V_p", "V_y", "rho1", "phi1_1"):
         assert np.array_equal(b[k], h[k]), k
 
 
-def test_rig_float32_period_vs_float64(rig_runs, record_property):
+def test_rig_float32_period_vs_float64(rig_scen, rig_runs, record_property):
     """The whole period in float32 on the rig-realistic run: no safe stop, the same tracking. Pointwise the
     runs part once an encoder count flips (the quantised loop then follows another, equally valid,
     trajectory: a 1e-7 relative change of one gain in double does the same, docs/float32.md)."""
@@ -101,6 +116,6 @@ def test_rig_float32_period_vs_float64(rig_runs, record_property):
     dth = float(np.degrees(np.abs(a["theta"] - b["theta"]).max()))
     dv = float(np.abs(a["V_p"] - b["V_p"]).max())
     record_property("rig_float32", {"rms_e1_deg": [e32, e64], "max_dtheta_deg": dth, "max_dVp": dv})
-    print(f"\nrig run, float32 period vs float64: RMS e1 after t_p {e32:.4f} vs {e64:.4f} deg; max |dtheta| "
-          f"{dth:.3g} deg, max |dV_p| {dv:.3g} V")
+    print(f"\nrig run ({rig_scen.name}), float32 period vs float64: RMS e1 after t_p {e32:.4f} vs {e64:.4f} deg; "
+          f"max |dtheta| {dth:.3g} deg, max |dV_p| {dv:.3g} V")
     assert abs(e32 - e64) <= 0.01 * e64, (e32, e64)

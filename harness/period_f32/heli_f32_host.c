@@ -7,6 +7,7 @@
 #include <string.h>
 
 #include "heli_api.h"
+#include "heli_estimator.h"
 #include "heli_io.h"
 #include "heli_law.h"
 #include "heli_plant_model.h"
@@ -23,7 +24,7 @@ static void to_d(double *dst, const float *src, int n) {
   for (i = 0; i < n; ++i) dst[i] = (double)src[i];
 }
 
-void heli_f32_config_from_scenario(const heli_scenario *sc, heli_period_f32_config *c) {
+int heli_f32_config_from_scenario(const heli_scenario *sc, heli_period_f32_config *c, char *msg, size_t len) {
   memset(c, 0, sizeof *c);
   to_f(c->refp, sc->refp, HELI_NREFP);
   to_f(c->pc, sc->pc, HELI_NPC);
@@ -40,6 +41,21 @@ void heli_f32_config_from_scenario(const heli_scenario *sc, heli_period_f32_conf
   c->theta_limit = (float)sc->rig.theta_limit;
   c->psi_limit = (float)sc->rig.psi_limit;
   c->rate_limit = (float)sc->rig.rate_limit;
+  if (sc->rig.estimator == HELI_ESTIMATOR_KALMAN) {
+    double l[HELI_NKL];
+    long iterations;
+    /* the gain in double, as the double rig computes it at start-up (heli_estimator.h), rounded to float */
+    if (heli_kf_gain(sc, 1.0 / sc->rig.sample_rate_hz, l, &iterations, msg, len) != 0) return -1;
+    c->kalman = 1;
+    to_f(c->kf_gain, l, HELI_NKL);
+    c->kf_substeps = (int32_t)sc->est.substeps;
+    c->kf_innov_limit_counts = (float)sc->est.innov_limit_counts;
+    c->kf_innov_periods = (int32_t)sc->est.innov_periods;
+  } else if (sc->rig.estimator != HELI_ESTIMATOR_FILTER) {
+    snprintf(msg, len, "rig.estimator: the float32 period has the velocity filter and the Kalman estimator");
+    return -1;
+  }
+  return 0;
 }
 
 /* ---- the law at one instant, in either precision ------------------------------ */
@@ -188,10 +204,6 @@ int heli_f32_run_rig(const char *scenario, int precision, double t_end, long dec
   int cause = 0, rc;
   if (!args_ok(scenario, precision, decimate, emit, msg, len)) return -1;
   if (heli_scenario_load(scenario, &sc, msg, len) != 0) return -1;
-  if (sc.rig.estimator != HELI_ESTIMATOR_FILTER) {
-    snprintf(msg, len, "rig.estimator: the float32 period has the velocity filter only");
-    return -1;
-  }
   if (t_end <= 0.0) t_end = sc.t_end;
   T = 1.0 / sc.rig.sample_rate_hz;
   n = lround(t_end / T);
@@ -199,7 +211,7 @@ int heli_f32_run_rig(const char *scenario, int precision, double t_end, long dec
     if (heli_law_init(&law, &sc, msg, len) != HELI_LAW_OK || heli_rig_sensor_init(&sens, &sc, T, msg, len) != 0)
       return -1;
   } else {
-    heli_f32_config_from_scenario(&sc, &cfg32);
+    if (heli_f32_config_from_scenario(&sc, &cfg32, msg, len) != 0) return -1;
     rc = heli_period_f32_init(&p32, &cfg32);
     if (rc != HELI_PERIOD_F32_OK) {
       snprintf(msg, len, "heli_period_f32_init: %s (%s)", heli_period_f32_strerror(rc), p32.bad ? p32.bad : "-");
@@ -243,7 +255,20 @@ int heli_f32_run_rig(const char *scenario, int precision, double t_end, long dec
       to_d(v, v32, HELI_NV);
       est = est32;
     }
-    if (k < n && (cause = heli_rig_write(&rig_io, t, v, msg, len)) != 0) break;
+    if (k < n) {
+      if ((cause = heli_rig_write(&rig_io, t, v, msg, len)) != 0) break;
+      if (precision == 64) { /* the estimator's prediction with the volts written (as heli_sim --mode rig) */
+        if ((cause = heli_rig_written(&sens, &rig_io, t, msg, len)) != 0) break;
+      } else {
+        float motor[HELI_NV];
+        to_f(motor, rig_io.last_motor, HELI_NV);
+        if ((rc = heli_period_f32_written(&p32, motor)) != HELI_PERIOD_F32_OK) {
+          snprintf(msg, len, "heli_period_f32_written at t = %.6g s: %s", t, heli_period_f32_strerror(rc));
+          cause = HELI_RIG_FAULT_NONFINITE;
+          break;
+        }
+      }
+    }
     if ((k % decimate == 0 || k == n) && put_row(emit, ctx, t, ztrue, est, v) != 0) {
       snprintf(msg, len, "writing the row at t = %.17g s failed", t);
       cause = -1;

@@ -22,8 +22,9 @@
  *   clip, cable gain and DAC), period T = 1 / rig.sample_rate_hz, n =
  *   round(t_end / T): precision 64 the rig's own double period (heli_rig_step.h:
  *   jump check, sense, check, law, write, heli_law_integrate), precision 32
- *   heli_period_f32_step (counts -> float volts, widened for the write).
- *   rig.estimator must be filter.
+ *   heli_period_f32_step (counts -> float volts, widened for the write), then,
+ *   with rig.estimator = kalman, heli_period_f32_written with the volts the
+ *   write path sent to the motors (as heli_rig_written in double).
  *
  * Rows (row-major, HELI_F32_NCOL doubles each): t, the plant state z
  * (HELI_NZ), the estimates (HELI_NEST), the clipped volts of the law at t
@@ -40,8 +41,9 @@
 
 #define HELI_F32_NCOL (1 + HELI_NZ + HELI_NEST + HELI_NV)
 
-/* The float configuration of a scenario at T = 1 / rig.sample_rate_hz (every value rounded to float). */
-void heli_f32_config_from_scenario(const heli_scenario *sc, heli_period_f32_config *cfg);
+/* The float configuration of a scenario at T = 1 / rig.sample_rate_hz (every value rounded to float;
+ * rig.estimator = kalman: its gain from heli_kf_gain in double). Returns 0, or -1 with msg (the gain). */
+int heli_f32_config_from_scenario(const heli_scenario *sc, heli_period_f32_config *cfg, char *msg, size_t len);
 
 /* Called with every row; nonzero stops the run (an error). */
 typedef int (*heli_f32_emit)(void *ctx, const double row[HELI_F32_NCOL]);

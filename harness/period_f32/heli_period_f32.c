@@ -44,6 +44,15 @@ static int config_ok(heli_period_f32 *p, const heli_period_f32_config *c) {
     if (!(isfinite(c->counts_per_rev[ax]) && c->counts_per_rev[ax] > 0.0f)) p->bad = "counts_per_rev";
     else if (!(c->sign[ax] == 1.0f || c->sign[ax] == -1.0f)) p->bad = "sign";
   }
+  if (p->bad) return 0;
+  if (c->kalman != 0 && c->kalman != 1) p->bad = "kalman";
+  else if (c->kalman == 1) {
+    if (!all_finite(c->kf_gain, HELI_NKL)) p->bad = "kf_gain";
+    else if (c->kf_substeps < 1) p->bad = "kf_substeps";
+    /* SAFETY: the innovation test must be able to fire */
+    else if (!(isfinite(c->kf_innov_limit_counts) && c->kf_innov_limit_counts > 0.0f)) p->bad = "kf_innov_limit_counts";
+    else if (c->kf_innov_periods < 1) p->bad = "kf_innov_periods";
+  }
   return p->bad == 0;
 }
 
@@ -70,6 +79,13 @@ int heli_period_f32_init(heli_period_f32 *p, const heli_period_f32_config *cfg) 
     p->vf[ax].a1 = fout.fc[HELI_FC_A1];
     p->vf[ax].a2 = fout.fc[HELI_FC_A2];
   }
+  if (cfg->kalman == 1) {
+    p->kf.pin.h = cfg->period / (float)cfg->kf_substeps; /* models/estimator.py predict: h = T / substeps */
+    memcpy(p->kf.pin.pp, cfg->pp, sizeof p->kf.pin.pp);  /* the model's plant: the controller's parameters */
+    memcpy(p->kf.cin.l, cfg->kf_gain, sizeof p->kf.cin.l);
+    p->kf.innov_lim[HELI_AXIS_PITCH_F32] = cfg->kf_innov_limit_counts * fabsf(p->gain[HELI_AXIS_PITCH_F32]);
+    p->kf.innov_lim[HELI_AXIS_YAW_F32] = cfg->kf_innov_limit_counts * fabsf(p->gain[HELI_AXIS_YAW_F32]);
+  }
   p->offset[HELI_AXIS_PITCH_F32] = cfg->theta_rest;
   p->offset[HELI_AXIS_YAW_F32] = 0.0f;
   memcpy(p->ref_in.refp, cfg->refp, sizeof p->ref_in.refp);
@@ -85,6 +101,62 @@ void heli_period_f32_reset(heli_period_f32 *p) {
   p->k_prev = -1;
   memset(p->counts_prev, 0, sizeof p->counts_prev);
   memset(p->ang_prev, 0, sizeof p->ang_prev);
+  memset(p->kf.cin.xh, 0, sizeof p->kf.cin.xh);
+  memset(p->kf.pin.v, 0, sizeof p->kf.pin.v);
+  memset(&p->kf.cout, 0, sizeof p->kf.cout);
+  p->kf.innov_streak = 0;
+}
+
+/* ---- rig.estimator = kalman (heli_estimator.h in float) ---- */
+
+/* The prior from x0 over `periods` periods with the volts pin.v held (heli_kf_advance / heli_kf_coast).
+ * Returns 0 or -1 (a failed or non-finite prediction). */
+static int kf_predict(heli_kf_f32 *kf, const float x0[HELI_NXH], long periods, int32_t substeps) {
+  heli_kf_predict_f32_out out;
+  long j;
+  int32_t i;
+  memcpy(kf->pin.xh, x0, sizeof kf->pin.xh);
+  for (j = 0; j < periods; ++j)
+    for (i = 0; i < substeps; ++i) {
+      if (heli_kf_predict_f32_eval(&kf->pin, &out) != 0) return -1;
+      memcpy(kf->pin.xh, out.xh_next, sizeof kf->pin.xh);
+    }
+  if (!all_finite(kf->pin.xh, HELI_NXH)) return -1;
+  memcpy(kf->cin.xh, kf->pin.xh, sizeof kf->cin.xh);
+  return 0;
+}
+
+/* The correction with the angles of period k: z from the posterior, the innovation streak.
+ * Returns 0 or HELI_PERIOD_F32_ERR_NONFINITE. */
+static int kf_sense(heli_period_f32 *p, long k, const float ang[2]) {
+  heli_kf_f32 *kf = &p->kf;
+  int ax;
+  if (p->k_prev < 0 || k == 0) { /* start at rest: x_prior = [theta, 0, psi, 0, 0, 0] */
+    memset(kf->cin.xh, 0, sizeof kf->cin.xh);
+    kf->cin.xh[HELI_XH_THETA] = ang[HELI_AXIS_PITCH_F32];
+    kf->cin.xh[HELI_XH_PSI] = ang[HELI_AXIS_YAW_F32];
+    kf->innov_streak = 0;
+  } else if (k - p->k_prev > 1) { /* skipped periods: coast with the last volts held */
+    float x0[HELI_NXH];
+    memcpy(x0, kf->cin.xh, sizeof x0);
+    if (kf_predict(kf, x0, k - p->k_prev - 1, p->cfg.kf_substeps) != 0) return HELI_PERIOD_F32_ERR_NONFINITE;
+  }
+  kf->cin.y[HELI_YM_THETA] = ang[HELI_AXIS_PITCH_F32];
+  kf->cin.y[HELI_YM_PSI] = ang[HELI_AXIS_YAW_F32];
+  if (heli_kf_correct_f32_eval(&kf->cin, &kf->cout) != 0 || heli_kf_correct_f32_out_nonfinite(&kf->cout) >= 0)
+    return HELI_PERIOD_F32_ERR_NONFINITE;
+  /* SAFETY: a measurement the model cannot explain, period after period, is a fault */
+  if (fabsf(kf->cout.innov[HELI_YM_THETA]) > kf->innov_lim[HELI_AXIS_PITCH_F32] ||
+      fabsf(kf->cout.innov[HELI_YM_PSI]) > kf->innov_lim[HELI_AXIS_YAW_F32])
+    kf->innov_streak++;
+  else
+    kf->innov_streak = 0;
+  for (ax = 0; ax < 2; ++ax) p->ang_prev[ax] = ang[ax];
+  p->z[HELI_Z_THETA] = kf->cout.xh_post[HELI_XH_THETA];
+  p->z[HELI_Z_THETA_DOT] = kf->cout.xh_post[HELI_XH_THETA_DOT];
+  p->z[HELI_Z_PSI] = kf->cout.xh_post[HELI_XH_PSI];
+  p->z[HELI_Z_PSI_DOT] = kf->cout.xh_post[HELI_XH_PSI_DOT];
+  return 0;
 }
 
 /* the Tustin biquad (heli_velfilt_reset / heli_velfilt_step in float) */
@@ -113,6 +185,12 @@ static int sense(heli_period_f32 *p, long k, const int32_t counts[2]) {
     }
   }
   for (ax = 0; ax < 2; ++ax) ang[ax] = (float)counts[ax] * p->gain[ax] + p->offset[ax];
+  if (p->cfg.kalman == 1) {
+    int rc = kf_sense(p, k, ang);
+    for (ax = 0; ax < 2; ++ax) p->counts_prev[ax] = counts[ax];
+    p->k_prev = k;
+    return rc;
+  }
   if (p->k_prev < 0 || k == 0) { /* start at rest: no filter transient */
     vf_reset(&p->vf[HELI_AXIS_PITCH_F32], ang[HELI_AXIS_PITCH_F32]);
     vf_reset(&p->vf[HELI_AXIS_YAW_F32], ang[HELI_AXIS_YAW_F32]);
@@ -144,7 +222,12 @@ int heli_period_f32_step(heli_period_f32 *p, long k, const int32_t counts[2], fl
   if (rc) return fail(p, rc, v);
   /* SAFETY: the measured state must be finite and within the rig's limits (as heli_rig_check) */
   if (!all_finite(p->z, HELI_NZ)) return fail(p, HELI_PERIOD_F32_ERR_NONFINITE, v);
+  /* SAFETY: the estimator's innovation streak, before the limits it may explain (as heli_rig_check) */
+  if (c->kalman == 1 && p->kf.innov_streak >= c->kf_innov_periods) return fail(p, HELI_PERIOD_F32_ERR_INNOVATION, v);
   if (fabsf(p->z[HELI_Z_THETA]) > c->theta_limit || fabsf(p->z[HELI_Z_PSI]) > c->psi_limit)
+    return fail(p, HELI_PERIOD_F32_ERR_ANGLE, v);
+  /* SAFETY: with the estimator, the measured angles too (the posterior may lag a real excursion) */
+  if (fabsf(p->ang_prev[HELI_AXIS_PITCH_F32]) > c->theta_limit || fabsf(p->ang_prev[HELI_AXIS_YAW_F32]) > c->psi_limit)
     return fail(p, HELI_PERIOD_F32_ERR_ANGLE, v);
   if (fabsf(p->z[HELI_Z_THETA_DOT]) > c->rate_limit || fabsf(p->z[HELI_Z_PSI_DOT]) > c->rate_limit)
     return fail(p, HELI_PERIOD_F32_ERR_RATE, v);
@@ -167,6 +250,22 @@ int heli_period_f32_step(heli_period_f32 *p, long k, const int32_t counts[2], fl
     return fail(p, HELI_PERIOD_F32_ERR_NONFINITE, v);
   for (i = 0; i < HELI_NV; ++i) v[i] = p->out.v[i];
   for (i = 0; i < HELI_NEST; ++i) p->in.est[i] += c->period * p->out.est_dot[i]; /* as heli_law_integrate */
+  if (c->kalman == 1) { /* the next prior, with the volts returned (heli_period_f32_written: those written) */
+    memcpy(p->kf.pin.v, v, sizeof p->kf.pin.v);
+    if (kf_predict(&p->kf, p->kf.cout.xh_post, 1, c->kf_substeps) != 0)
+      return fail(p, HELI_PERIOD_F32_ERR_NONFINITE, v); /* SAFETY: as heli_rig_written: stop now, 0 V */
+  }
+  return HELI_PERIOD_F32_OK;
+}
+
+int heli_period_f32_written(heli_period_f32 *p, const float motor[HELI_NV]) {
+  if (p->cfg.kalman != 1) return HELI_PERIOD_F32_OK;
+  if (p->k_prev < 0) return HELI_PERIOD_F32_ERR_ORDER;
+  memcpy(p->kf.pin.v, motor, sizeof p->kf.pin.v);
+  if (kf_predict(&p->kf, p->kf.cout.xh_post, 1, p->cfg.kf_substeps) != 0) {
+    p->kf.cin.xh[HELI_XH_THETA] = NAN; /* SAFETY: the next step fails with 0 V */
+    return HELI_PERIOD_F32_ERR_NONFINITE;
+  }
   return HELI_PERIOD_F32_OK;
 }
 
@@ -181,6 +280,8 @@ const char *heli_period_f32_strerror(int code) {
     case HELI_PERIOD_F32_ERR_ESTIMATE: return "rho_hat <= 0: the law would reverse the input's sign (not written)";
     case HELI_PERIOD_F32_ERR_LAW: return "a generated function failed or its layout does not match";
     case HELI_PERIOD_F32_ERR_ORDER: return "period index not after the last one";
+    case HELI_PERIOD_F32_ERR_INNOVATION:
+      return "estimator innovation beyond kf_innov_limit_counts for kf_innov_periods periods (an encoder or model fault)";
     default: return "unknown error";
   }
 }

@@ -9,19 +9,28 @@
  * init gives none).
  *
  * The same period as the double rig code (harness/src/rig_step.c,
- * harness/src/rig/sensing.c, harness/src/law.c) with rig.estimator = filter:
+ * harness/src/rig/sensing.c, harness/src/estimator.c, harness/src/law.c):
  *   theta = count_p * gain_p + theta_rest, psi = count_y * gain_y,
  *     gain = sign * 2 pi / counts_per_rev (heli_sensing.h);
- *   the rates from Quanser's filter, Tustin biquad, coefficients from the
- *     generated heli_velfilt_coeffs_f32 at init (heli_sensing.h for the maths);
- *     started at rest at the first reading; skipped periods stepped through with
- *     the angle interpolated (as heli_rig_sense);
+ *   rig.estimator = filter (cfg.kalman = 0): the rates from Quanser's filter,
+ *     Tustin biquad, coefficients from the generated heli_velfilt_coeffs_f32 at
+ *     init (heli_sensing.h for the maths); started at rest at the first reading;
+ *     skipped periods stepped through with the angle interpolated (as heli_rig_sense);
+ *   rig.estimator = kalman (cfg.kalman = 1, heli_estimator.h): the prior
+ *     corrected with the angles (heli_kf_correct_f32, gain cfg.kf_gain computed in
+ *     double by heli_kf_gain at start-up or on the host), z = the posterior's
+ *     plant part; after the law, the prior of the next period predicted with the
+ *     volts returned (cfg.kf_substeps RK4 sub-steps of heli_kf_predict_f32), or
+ *     with the volts really written if the caller reports them
+ *     (heli_period_f32_written: cable gain, DAC); skipped periods coasted with
+ *     the last volts held; started at rest at the first reading; SAFETY: the
+ *     innovation beyond cfg.kf_innov_limit_counts for cfg.kf_innov_periods
+ *     periods in a row stops (HELI_PERIOD_F32_ERR_INNOVATION);
  *   SAFETY: encoder jump, finite state, angle and rate limits, rho_hat > 0,
  *     every law output finite, |v| <= V_max: otherwise the step fails and the
  *     volts are 0;
  *   t = k T (a product, never accumulated), the law at (t, z, est);
  *   est += T est_dot (forward Euler, as heli_law_integrate).
- * The Kalman estimator (rig.estimator = kalman) is not part of this period.
  *
  * Use (Crazyflie style):
  *   heli_period_f32 p;  heli_period_f32_config c = {...};
@@ -49,7 +58,8 @@ enum {
   HELI_PERIOD_F32_ERR_RATE = 5,      /* SAFETY: a rate beyond rate_limit */
   HELI_PERIOD_F32_ERR_ESTIMATE = 6,  /* SAFETY: rho_hat <= 0 (the input sign would flip) */
   HELI_PERIOD_F32_ERR_LAW = 7,       /* a generated function failed or the layout does not match */
-  HELI_PERIOD_F32_ERR_ORDER = 8      /* step called with k not after the last period */
+  HELI_PERIOD_F32_ERR_ORDER = 8,     /* step called with k not after the last period */
+  HELI_PERIOD_F32_ERR_INNOVATION = 9 /* SAFETY: the estimator's innovation beyond its limit, periods in a row */
 };
 
 /* the axes of counts[2], counts_per_rev, sign (as HELI_AXIS_* of heli_sensing.h, which a target need not include) */
@@ -69,12 +79,26 @@ typedef struct {
   float theta_rest;            /* rad: pitch angle at count 0 */
   float vel_wc, vel_zeta;      /* velocity filter: rad/s, 1 */
   float theta_limit, psi_limit, rate_limit; /* SAFETY: rad, rad, rad/s */
+  /* rig.estimator = kalman (all zero: the velocity filter above) */
+  int32_t kalman;              /* 1: the Kalman estimator instead of the velocity filter */
+  float kf_gain[HELI_NKL];     /* its steady-state gain L (HELI_KL_*; heli_kf_gain, in double) */
+  int32_t kf_substeps;         /* prediction sub-steps per period (estimator.substeps) */
+  float kf_innov_limit_counts; /* SAFETY: estimator.innov_limit_counts */
+  int32_t kf_innov_periods;    /* SAFETY: estimator.innov_periods */
 } heli_period_f32_config;
 
 typedef struct {
   float b0, b2, a1, a2;        /* Tustin coefficients (b1 = 0) */
   float s1, s2;                /* transposed direct form II states */
 } heli_velfilt_f32;
+
+typedef struct {
+  heli_kf_correct_f32_in cin;  /* xh: the prior; y: the angles; l: the gain */
+  heli_kf_correct_f32_out cout; /* xh_post: what the law sees; innov */
+  heli_kf_predict_f32_in pin;  /* h, pp (the model's: cfg.pp), xh, v: the volts held */
+  float innov_lim[2];          /* SAFETY: rad [pitch, yaw] */
+  int32_t innov_streak;        /* periods in a row beyond innov_lim */
+} heli_kf_f32;
 
 typedef struct {
   heli_period_f32_config cfg;
@@ -84,6 +108,7 @@ typedef struct {
   int32_t counts_prev[2];      /* last accepted reading */
   long k_prev;                 /* its period, -1 before the first */
   float ang_prev[2];           /* angles of that period */
+  heli_kf_f32 kf;              /* cfg.kalman = 1 */
   float z[HELI_NZ];            /* the state the law saw last */
   heli_reference_f32_in ref_in;
   heli_reference_f32_out ref;
@@ -104,6 +129,12 @@ void heli_period_f32_reset(heli_period_f32 *p);
  * integrate the estimates over T. v[2] (HELI_V_*: pitch, yaw) gets the volts to write, within
  * +-V_max. Returns HELI_PERIOD_F32_OK, or an error code with v = 0 V (SAFETY: write nothing else). */
 int heli_period_f32_step(heli_period_f32 *p, long k, const int32_t counts[2], float v[HELI_NV]);
+
+/* cfg.kalman = 1, optional: after a successful step, the volts that really reached the motors (the
+ * caller's write path: cable gain, DAC) instead of those the step returned; the estimator's next prior
+ * is predicted again from them. Returns HELI_PERIOD_F32_OK, or _ERR_NONFINITE (SAFETY: the next step
+ * then fails), or _ERR_ORDER without a step to follow. No effect with the velocity filter. */
+int heli_period_f32_written(heli_period_f32 *p, const float motor[HELI_NV]);
 
 /* A short description of an error code. */
 const char *heli_period_f32_strerror(int code);

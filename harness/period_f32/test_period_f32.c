@@ -1,8 +1,10 @@
 /*
  * heli_test_period_f32 SCENARIO: the SAFETY behaviour of heli_period_f32 (tests/test_float32_period.py).
  * Every refusal leaves 0 V and names its cause; a good period's volts are within +-V_max and equal the
- * double rig period's (heli_rig_sense + heli_law_step) to float accuracy. Prints one line per check;
- * exit 0 when all pass, 1 otherwise, 2 on bad usage.
+ * double rig period's (heli_rig_sense + heli_law_step) to float accuracy. With rig.estimator = kalman
+ * also: the estimator's configuration refusals, its first periods against the double estimator, and the
+ * innovation stop (a pitch encoder that slips by a constant, within the jump test). Prints one line per
+ * check; exit 0 when all pass, 1 otherwise, 2 on bad usage.
  */
 #include <math.h>
 #include <stdio.h>
@@ -34,6 +36,63 @@ static void ts_at_tp(heli_period_f32_config *c) { c->pc[HELI_PC_TS] = c->pc[HELI
 static void rho_zero(heli_period_f32_config *c) { c->est0[HELI_EST_RHO1] = 0.0f; }
 static void sign_two(heli_period_f32_config *c) { c->sign[1] = 2.0f; }
 static void period_zero(heli_period_f32_config *c) { c->period = 0.0f; }
+static void kalman_two(heli_period_f32_config *c) { c->kalman = 2; }
+static void kf_gain_nan(heli_period_f32_config *c) { c->kf_gain[0] = NAN; }
+static void kf_substeps_zero(heli_period_f32_config *c) { c->kf_substeps = 0; }
+static void kf_limit_zero(heli_period_f32_config *c) { c->kf_innov_limit_counts = 0.0f; }
+static void kf_periods_zero(heli_period_f32_config *c) { c->kf_innov_periods = 0; }
+
+/* rig.estimator = kalman: 20 periods against the double rig period (sense, law, write = the law's volts,
+ * the estimator's prediction), then the innovation stop. */
+static void kalman_checks(heli_period_f32 *p, const heli_period_f32_config *cfg, heli_rig_sensor *sens,
+                          heli_law *law, const int32_t counts0[2], double T) {
+  static heli_io io; /* only last_motor is read by heli_rig_written */
+  double zm[HELI_NZ], dmax = 0.0;
+  float v[HELI_NV];
+  int32_t c[2];
+  long k, stop_k = -1;
+  int rc = HELI_PERIOD_F32_OK, ok = 1;
+  char msg[256];
+  check(init_with(cfg, kalman_two, "kalman"), "kalman: init refuses kalman = 2 (bad = kalman)");
+  check(init_with(cfg, kf_gain_nan, "kf_gain"), "kalman: init refuses a non-finite gain (bad = kf_gain)");
+  check(init_with(cfg, kf_substeps_zero, "kf_substeps"), "kalman: init refuses 0 sub-steps");
+  check(init_with(cfg, kf_limit_zero, "kf_innov_limit_counts"), "kalman: init refuses an innovation limit of 0");
+  check(init_with(cfg, kf_periods_zero, "kf_innov_periods"), "kalman: init refuses 0 innovation periods");
+  heli_period_f32_reset(p);
+  for (k = 0; k < 20 && ok; ++k) {
+    c[0] = counts0[0] + (int32_t)k / 4; /* some motion, so that the prediction matters */
+    c[1] = counts0[1] - (int32_t)k / 5;
+    heli_rig_sense(sens, k, c, zm);
+    ok = heli_rig_check(sens, (double)k * T, k, zm, msg, sizeof msg) == 0 &&
+         heli_law_step(law, (double)k * T, zm) == HELI_LAW_OK;
+    rc = heli_period_f32_step(p, k, c, v);
+    ok = ok && rc == HELI_PERIOD_F32_OK;
+    if (!ok) break;
+    dmax = fmax(dmax, fabs((double)v[HELI_V_V_P] - law->out.v[HELI_V_V_P]) / (1.0 + fabs(law->out.v[HELI_V_V_P])));
+    dmax = fmax(dmax, fabs((double)v[HELI_V_V_Y] - law->out.v[HELI_V_V_Y]) / (1.0 + fabs(law->out.v[HELI_V_V_Y])));
+    io.last_motor[0] = law->out.v[HELI_V_V_P];
+    io.last_motor[1] = law->out.v[HELI_V_V_Y];
+    ok = heli_rig_written(sens, &io, (double)k * T, msg, sizeof msg) == 0 && heli_period_f32_written(p, v) == 0;
+    heli_law_integrate(law, T);
+  }
+  check(ok, "kalman: 20 periods run in float and in double");
+  check(dmax <= 1e-4, "kalman: their volts agree to 1e-4 (relative)");
+  printf("     kalman: max relative |dV| over 20 periods %.3g\n", dmax);
+  /* SAFETY: the pitch encoder slips by 3 counts a period (inside the jump test) up to twice the innovation
+   * limit and stays there: the innovation streak must stop the period with 0 V */
+  for (; k < 20 + 200 && stop_k < 0; ++k) {
+    long d = (k - 19) * 3;
+    if (d > (long)(2.0f * cfg->kf_innov_limit_counts)) d = (long)(2.0f * cfg->kf_innov_limit_counts);
+    c[0] = counts0[0] + 4 + (int32_t)d;
+    c[1] = counts0[1] - 4;
+    rc = heli_period_f32_step(p, k, c, v);
+    if (rc != HELI_PERIOD_F32_OK) stop_k = k;
+    else (void)heli_period_f32_written(p, v);
+  }
+  check(rc == HELI_PERIOD_F32_ERR_INNOVATION && zero_volts(v), "SAFETY kalman: a slipping encoder stops on the "
+        "innovation (HELI_PERIOD_F32_ERR_INNOVATION), 0 V");
+  printf("     kalman: stopped at period %ld: %s\n", stop_k, heli_period_f32_strerror(rc));
+}
 
 int main(int argc, char **argv) {
   static heli_scenario sc;
@@ -54,7 +113,10 @@ int main(int argc, char **argv) {
     fprintf(stderr, "heli_test_period_f32: %s\n", msg);
     return 2;
   }
-  heli_f32_config_from_scenario(&sc, &cfg);
+  if (heli_f32_config_from_scenario(&sc, &cfg, msg, sizeof msg) != 0) {
+    fprintf(stderr, "heli_test_period_f32: %s\n", msg);
+    return 2;
+  }
   check(init_with(&cfg, nan_refp, "refp"), "init refuses a non-finite reference parameter (bad = refp)");
   check(init_with(&cfg, ts_at_tp, "pc[ts]"), "init refuses ts >= tp (bad = pc[ts])");
   check(init_with(&cfg, rho_zero, "est0[rho]"), "init refuses rho_hat(0) <= 0 (bad = est0[rho])");
@@ -76,7 +138,7 @@ int main(int argc, char **argv) {
   rc = heli_period_f32_step(&p, 0, counts, v);
   check(rc == HELI_PERIOD_F32_OK, "a good period: OK");
   check(fabsf(v[0]) <= cfg.pp[HELI_PP_V_MAX_P] && fabsf(v[1]) <= cfg.pp[HELI_PP_V_MAX_Y], "volts within +-V_max");
-  check(p.z[HELI_Z_THETA_DOT] == 0.0f && p.z[HELI_Z_PSI_DOT] == 0.0f, "the filter starts at rest (rates 0)");
+  check(p.z[HELI_Z_THETA_DOT] == 0.0f && p.z[HELI_Z_PSI_DOT] == 0.0f, "the estimate starts at rest (rates 0)");
   check(fabs((double)v[HELI_V_V_P] - law.out.v[HELI_V_V_P]) <= 1e-5 * (1.0 + fabs(law.out.v[HELI_V_V_P])) &&
             fabs((double)v[HELI_V_V_Y] - law.out.v[HELI_V_V_Y]) <= 1e-5 * (1.0 + fabs(law.out.v[HELI_V_V_Y])),
         "volts equal the double rig period's to 1e-5 (relative)");
@@ -88,6 +150,7 @@ int main(int argc, char **argv) {
   far[1] = counts[1];
   check(heli_period_f32_step(&p, 1, far, v) == HELI_PERIOD_F32_ERR_JUMP && zero_volts(v),
         "SAFETY: an encoder jump of 1000 counts in one period is refused, 0 V");
+  /* with the estimator the posterior may stay inside the limit: the measured angle must stop it */
   check(heli_period_f32_step(&p, 1000, far, v) == HELI_PERIOD_F32_ERR_ANGLE && zero_volts(v),
         "SAFETY: the same counts 999 periods later pass the jump test but the pitch limit stops, 0 V");
   heli_period_f32_reset(&p);
@@ -100,6 +163,13 @@ int main(int argc, char **argv) {
         "SAFETY: a non-finite estimate is refused, 0 V");
   heli_period_f32_reset(&p);
   check(heli_period_f32_step(&p, 0, counts, v) == HELI_PERIOD_F32_OK, "after reset the period runs again");
+  if (cfg.kalman) {
+    if (heli_rig_sensor_init(&sens, &sc, T, msg, sizeof msg) != 0 || heli_law_init(&law, &sc, msg, sizeof msg) != 0) {
+      fprintf(stderr, "heli_test_period_f32: %s\n", msg);
+      return 2;
+    }
+    kalman_checks(&p, &cfg, &sens, &law, counts, T);
+  }
   printf("%d of %d checks passed\n", checks - failures, checks);
   return failures ? 1 : 0;
 }
