@@ -12,6 +12,7 @@
 
 #include "heli_f32_host.h"
 #include "heli_law.h"
+#include "heli_rig.h"
 #include "heli_rig_step.h"
 
 static int failures, checks;
@@ -45,7 +46,7 @@ static void kf_periods_zero(heli_period_f32_config *c) { c->kf_innov_periods = 0
 /* rig.estimator = kalman: 20 periods against the double rig period (sense, law, write = the law's volts,
  * the estimator's prediction), then the innovation stop. */
 static void kalman_checks(heli_period_f32 *p, const heli_period_f32_config *cfg, heli_rig_sensor *sens,
-                          heli_law *law, const int32_t counts0[2], double T) {
+                          heli_law *law, const int32_t counts0[2], double T, const heli_scenario *sc) {
   static heli_io io; /* only last_motor is read by heli_rig_written */
   double zm[HELI_NZ], dmax = 0.0;
   float v[HELI_NV];
@@ -92,6 +93,20 @@ static void kalman_checks(heli_period_f32 *p, const heli_period_f32_config *cfg,
   check(rc == HELI_PERIOD_F32_ERR_INNOVATION && zero_volts(v), "SAFETY kalman: a slipping encoder stops on the "
         "innovation (HELI_PERIOD_F32_ERR_INNOVATION), 0 V");
   printf("     kalman: stopped at period %ld: %s\n", stop_k, heli_period_f32_strerror(rc));
+  /* SAFETY, the double rig period: a reading 88 deg away in the next period (the jump test, which runs
+   * first, is left out here) gives a posterior inside the limit; the measured angle must stop it */
+  if (heli_rig_sensor_init(sens, sc, T, msg, sizeof msg) != 0) {
+    check(0, msg);
+    return;
+  }
+  heli_rig_sense(sens, 0, counts0, zm);
+  c[0] = counts0[0] + 1000;
+  c[1] = counts0[1];
+  heli_rig_sense(sens, 1, c, zm);
+  check(fabs(zm[HELI_Z_THETA]) < sens->theta_limit, "kalman (double): the posterior is inside the pitch limit");
+  check(heli_rig_check(sens, T, 1, zm, msg, sizeof msg) == HELI_RIG_FAULT_ANGLE,
+        "SAFETY kalman (double rig period): the measured angle beyond the limit stops");
+  printf("     %s\n", msg);
 }
 
 int main(int argc, char **argv) {
@@ -168,7 +183,7 @@ int main(int argc, char **argv) {
       fprintf(stderr, "heli_test_period_f32: %s\n", msg);
       return 2;
     }
-    kalman_checks(&p, &cfg, &sens, &law, counts, T);
+    kalman_checks(&p, &cfg, &sens, &law, counts, T, &sc);
   }
   printf("%d of %d checks passed\n", checks - failures, checks);
   return failures ? 1 : 0;

@@ -45,6 +45,8 @@ static void sense_kalman(heli_rig_sensor *s, long k, double z[HELI_NZ]) {
   double y[HELI_NYM];
   y[HELI_YM_THETA] = z[HELI_Z_THETA];
   y[HELI_YM_PSI] = z[HELI_Z_PSI];
+  s->ang_sensed[0] = y[HELI_YM_THETA]; /* the measured angles, for heli_rig_check's SAFETY limits */
+  s->ang_sensed[1] = y[HELI_YM_PSI];
   if (k == 0 || s->k_sensed < 0 || !s->kf.started) {
     heli_kf_start(&s->kf, y);
   } else if (k - s->k_sensed > 1 && heli_kf_coast(&s->kf, k - s->k_sensed - 1) != 0) {
@@ -142,6 +144,14 @@ int heli_rig_check(const heli_rig_sensor *s, double t, long k, const double z[HE
   }
   if (fabs(z[HELI_Z_THETA]) > s->theta_limit || fabs(z[HELI_Z_PSI]) > s->psi_limit) {
     snprintf(msg, msglen, "angle limit at t = %.6g s: theta %.4g deg, psi %.4g deg", t,
+             z[HELI_Z_THETA] * 57.29577951308232, z[HELI_Z_PSI] * 57.29577951308232);
+    return HELI_RIG_FAULT_ANGLE;
+  }
+  /* SAFETY: with the estimator, the measured angles too (the posterior may lag a real excursion) */
+  if (s->estimator == HELI_ESTIMATOR_KALMAN &&
+      (fabs(s->ang_sensed[0]) > s->theta_limit || fabs(s->ang_sensed[1]) > s->psi_limit)) {
+    snprintf(msg, msglen, "angle limit at t = %.6g s: measured theta %.4g deg, psi %.4g deg (the estimate: %.4g, %.4g)",
+             t, s->ang_sensed[0] * 57.29577951308232, s->ang_sensed[1] * 57.29577951308232,
              z[HELI_Z_THETA] * 57.29577951308232, z[HELI_Z_PSI] * 57.29577951308232);
     return HELI_RIG_FAULT_ANGLE;
   }
