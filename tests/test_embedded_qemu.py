@@ -201,35 +201,39 @@ def test_float32_target_against_the_float64_host_law(builds, work, record_proper
 
 # ---- the period -------------------------------------------------------------------------------------------
 
-def _rig_period_inputs(work: Path, t_end: float = 2.0) -> int:
-    """The rig scenario's period configuration and encoder counts of its closed-loop trajectory at 1 kHz."""
+def _rig_period_inputs(work: Path, scen: Path, t_end: float = 2.0) -> tuple[int, int]:
+    """The scenario's period configuration (heli_f32_sim --dump-config: the C's) and the encoder counts of
+    its closed-loop trajectory at its sample rate; returns (periods, configuration words)."""
     from heli_ptc.models import scenario, signals
     from heli_ptc.tools import sim_api
 
-    v = scenario.load_vectors(ROOT / "scenarios" / "rig.json")
+    v = scenario.load_vectors(scen)
     val = v.values
-    deg = np.pi / 180.0
+    words = be.period_config(scen, work / "cfg.bin")
     period = 1.0 / val["rig.sample_rate_hz"]
     counts_rev = np.array([val["rig.enc_counts_p"], val["rig.enc_counts_y"]])
     sign = np.array([val["rig.enc_sign_p"], val["rig.enc_sign_y"]])
-    est0 = np.array(signals.X.pick(v.x0, *signals.EST.names))
-    cfg = {"refp": v.refp, "pc": v.pc, "pp": v.pp, "est0": est0, "period": period, "counts_per_rev": counts_rev,
-           "sign": sign, "theta_rest": val["rig.theta_rest_deg"] * deg, "vel_wc": val["rig.vel_filter_wc"],
-           "vel_zeta": val["rig.vel_filter_zeta"], "theta_limit": val["rig.theta_limit_deg"] * deg,
-           "psi_limit": val["rig.psi_limit_deg"] * deg, "rate_limit": val["rig.rate_limit_deg_s"] * deg}
     res = sim_api.simulate(v, integrator="rk4", t_end=t_end, dt=1e-4, decimate=int(round(period / 1e-4)))
     gain = sign * 2.0 * np.pi / counts_rev
     theta, psi = (res.x[:, signals.X.index(name)] for name in ("theta", "psi"))
-    ang = np.column_stack([theta - cfg["theta_rest"], psi])
+    ang = np.column_stack([theta - np.radians(val["rig.theta_rest_deg"]), psi])
     counts = np.floor(ang / gain + 0.5).astype(np.int64)
     k = np.arange(len(res.t))
-    be.write_loop_inputs(work / "cfg.bin", work / "seq.bin", cfg, k, counts)
-    return len(k)
+    be.write_loop_sequence(work / "seq.bin", k, counts)
+    return len(k), words
 
 
-@pytest.fixture(scope="module")
-def period(builds, work):
-    n = _rig_period_inputs(work)
+@pytest.fixture(scope="module", params=["filter", "kalman"])
+def period(request, builds, tmp_path_factory):
+    """The period over the rig scenario's readings with either estimator (rig.estimator), on the target plain
+    and tracing, on the host plain and replaying the target's libm."""
+    import json
+
+    work = tmp_path_factory.mktemp(f"loop_{request.param}")
+    d = json.loads((ROOT / "scenarios" / "rig.json").read_text())
+    d["rig"]["estimator"] = request.param
+    (work / "scenario.json").write_text(json.dumps(d))
+    n, words = _rig_period_inputs(work, work / "scenario.json")
     log = {
         "m4f": be.run_target(builds["m4f"] / "heli_pil.elf", ["loop", "cfg.bin", "seq.bin", "l_m4f.bin"], work),
         "trace": be.run_target(builds["m4f"] / "heli_pil_trace.elf", ["loop", "cfg.bin", "seq.bin", "l_trace.bin",
@@ -238,7 +242,7 @@ def period(builds, work):
         "replay": be.run_host(builds["host"] / "heli_pil_replay", ["loop", "cfg.bin", "seq.bin", "l_replay.bin",
                                                                    "ltrace.bin"], work),
     }
-    fc, fo = be.loop_layout()
+    fc, fo = be.loop_layout(words)
     return n, {k: be.read_output(work / f"l_{k}.bin", "float32", fc, fo) for k in log}, log
 
 

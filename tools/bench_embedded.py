@@ -343,39 +343,68 @@ def read_output(path: Path, precision: str, want_in: _Layout, want_out: _Layout)
     return out
 
 
-#: heli_period_f32_config's fields in order (harness/period_f32/heli_period_f32.h), scalars and pairs.
-LOOP_CONFIG_SCALARS: tuple[tuple[str, int], ...] = (
-    ("period", 1), ("counts_per_rev", 2), ("sign", 2), ("theta_rest", 1), ("vel_wc", 1), ("vel_zeta", 1),
-    ("theta_limit", 1), ("psi_limit", 1), ("rate_limit", 1))
+def loop_layout(config_words: int) -> tuple[_Layout, _Layout]:
+    """The period's configuration field and its output record fields, one port each.
 
-
-def loop_layout() -> tuple[_Layout, _Layout]:
-    """The period's configuration fields and its output record fields, one port each.
+    Parameters
+    ----------
+    config_words : int
+        Size of ``heli_period_f32_config`` in 4-byte words (the size of the file
+        :func:`period_config` wrote, over 4): the configuration's layout is the C's alone.
 
     Returns
     -------
     tuple
-        Configuration ``refp, pc, pp, est0, period, ...`` (heli_period_f32_config);
-        output ``status, v, z, est`` after each heli_period_f32_step.
+        Configuration (one field: the struct); output ``status, v, z, est`` after each
+        heli_period_f32_step.
     """
     from heli_ptc.models import signals
 
-    cfg = (("refp", signals.REFP.size), ("pc", signals.PC.size), ("pp", signals.PP.size),
-           ("est0", signals.EST.size), *LOOP_CONFIG_SCALARS)
     out = (("status", 1), ("v", signals.V.size), ("z", signals.Z.size), ("est", signals.EST.size))
-    return tuple((n, ((n, s),)) for n, s in cfg), tuple((n, ((n, s),)) for n, s in out)
+    return (("config", (("config", config_words),)),), tuple((n, ((n, s),)) for n, s in out)
 
 
-def write_loop_inputs(cfg_path: Path, seq_path: Path, config: dict[str, object], k: np.ndarray,
-                      counts: np.ndarray) -> None:
-    """Write the period's configuration (float32) and its sequence of readings (int32 k, pitch, yaw counts).
+def period_config(scenario_path: Path, cfg_path: Path) -> int:
+    """Write a scenario's float32 period configuration with ``heli_f32_sim --dump-config``.
+
+    The C's ``heli_f32_config_from_scenario`` makes it (the struct's bytes; ``heli_pil loop`` reads them).
 
     Parameters
     ----------
-    cfg_path, seq_path : Path
-        Files to write.
-    config : dict
-        One value (array of the field's size) per field of :func:`loop_layout`.
+    scenario_path : Path
+        The scenario.
+    cfg_path : Path
+        File to write.
+
+    Returns
+    -------
+    int
+        The configuration's size in 4-byte words.
+
+    Raises
+    ------
+    EmbeddedError
+        If heli_f32_sim refuses the scenario (its message).
+    """
+    from heli_ptc.tools import harness
+
+    exe = harness.build("equiv", targets=("heli_f32_sim",)) / "heli_f32_sim"
+    r = _run([str(exe), "--dump-config", str(cfg_path), str(scenario_path)])
+    if r.returncode != 0:
+        raise EmbeddedError(f"heli_f32_sim --dump-config {scenario_path}: {r.stderr.strip()}")
+    size = cfg_path.stat().st_size
+    if size % 4:
+        raise EmbeddedError(f"{cfg_path}: {size} bytes, not a whole number of 4-byte words")
+    return size // 4
+
+
+def write_loop_sequence(seq_path: Path, k: np.ndarray, counts: np.ndarray) -> None:
+    """Write the period's sequence of readings (int32 k, pitch, yaw counts per record).
+
+    Parameters
+    ----------
+    seq_path : Path
+        File to write.
     k : ndarray, shape (n,)
         Period indices.
     counts : ndarray, shape (n, 2)
@@ -384,18 +413,8 @@ def write_loop_inputs(cfg_path: Path, seq_path: Path, config: dict[str, object],
     Raises
     ------
     ValueError
-        If a field is missing or has the wrong size (the message names it).
+        If ``counts`` is not (n, 2).
     """
-    fields, _ = loop_layout()
-    parts = []
-    for name, ((_, size),) in fields:
-        if name not in config:
-            raise ValueError(f"config: no field {name!r}")
-        a = np.atleast_1d(np.asarray(config[name], dtype=float))
-        if a.size != size:
-            raise ValueError(f"config[{name!r}]: {a.size} values, need {size}")
-        parts.append(a)
-    np.concatenate(parts).astype("<f4").tofile(cfg_path)
     counts = np.asarray(counts)
     if counts.shape != (len(k), 2):
         raise ValueError(f"counts: shape {counts.shape}, need ({len(k)}, 2)")

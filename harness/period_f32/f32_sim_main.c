@@ -13,16 +13,21 @@
 
 #include "heli_api.h"
 #include "heli_f32_host.h"
+#include "heli_scenario.h"
 
 static const char USAGE[] =
     "usage: heli_f32_sim [--mode continuous|rig] [--precision float32|float64] [--t-end S] [--decimate N]\n"
     "                    [-o FILE] SCENARIO\n"
+    "       heli_f32_sim --dump-config FILE SCENARIO\n"
     "  --mode M        continuous: RK4 closed loop, the law in the given precision at every stage (default)\n"
     "                  rig: the rig-realistic run (sim backend), the whole period in the given precision\n"
     "  --precision P   float32 (default) or float64\n"
     "  --t-end S       end time, s (default: the scenario's sim.t_end)\n"
     "  --decimate N    a row every N-th step (default 10) and the last\n"
     "  -o, --output F  CSV file (default: standard output)\n"
+    "  --dump-config F write the scenario's heli_period_f32_config (heli_f32_config_from_scenario) to F as\n"
+    "                  its raw bytes (what a target's period is initialised with; harness/embedded's PIL\n"
+    "                  reads it) and exit\n"
     "  -h, --help      this text\n"
     "Columns: t, z, the estimates, the clipped volts of the law at t (SI units).\n";
 
@@ -32,6 +37,29 @@ static int emit_csv(void *ctx, const double row[HELI_F32_NCOL]) {
   for (i = 0; i < HELI_F32_NCOL; ++i)
     if (fprintf(f, i ? ",%.17g" : "%.17g", row[i]) < 0) return -1;
   return fputc('\n', f) == EOF ? -1 : 0;
+}
+
+/* --dump-config: the period's configuration of a scenario as the struct's bytes. Exit code as main's. */
+static int dump_config(const char *scenario, const char *path) {
+  static heli_scenario sc;
+  heli_period_f32_config cfg;
+  char msg[512];
+  FILE *f;
+  if (heli_scenario_load(scenario, &sc, msg, sizeof msg) != 0 ||
+      heli_f32_config_from_scenario(&sc, &cfg, msg, sizeof msg) != 0) {
+    fprintf(stderr, "heli_f32_sim: %s\n", msg);
+    return 1;
+  }
+  f = fopen(path, "wb");
+  if (!f) {
+    fprintf(stderr, "heli_f32_sim: --dump-config %s: cannot open for writing\n", path);
+    return 2;
+  }
+  if (fwrite(&cfg, sizeof cfg, 1, f) != 1 || fclose(f) != 0) {
+    fprintf(stderr, "heli_f32_sim: --dump-config %s: write failed\n", path);
+    return 1;
+  }
+  return 0;
 }
 
 static int usage_error(const char *what) {
@@ -45,9 +73,10 @@ int main(int argc, char **argv) {
                                        {"t-end", required_argument, 0, 't'},
                                        {"decimate", required_argument, 0, 'd'},
                                        {"output", required_argument, 0, 'o'},
+                                       {"dump-config", required_argument, 0, 'c'},
                                        {"help", no_argument, 0, 'h'},
                                        {0, 0, 0, 0}};
-  const char *mode = "continuous", *out_path = 0;
+  const char *mode = "continuous", *out_path = 0, *cfg_path = 0;
   int precision = 32, c, i, rc;
   double t_end = 0.0;
   long decimate = 10;
@@ -76,6 +105,9 @@ int main(int argc, char **argv) {
       case 'o':
         out_path = optarg;
         break;
+      case 'c':
+        cfg_path = optarg;
+        break;
       case 'h':
         fputs(USAGE, stdout);
         return 0;
@@ -84,6 +116,7 @@ int main(int argc, char **argv) {
     }
   }
   if (optind != argc - 1) return usage_error("exactly one SCENARIO file expected");
+  if (cfg_path) return dump_config(argv[optind], cfg_path);
   out = out_path ? fopen(out_path, "w") : stdout;
   if (!out) {
     fprintf(stderr, "heli_f32_sim: -o %s: cannot open for writing\n", out_path);

@@ -16,7 +16,7 @@
  *                            pil_libm_hook.h): the libm calls' trace is written /
  *                            replayed; prints also "libm calls=.. mismatches=.."
  *   heli_pil loop CFG IN OUT (float32) the rig period (harness/period_f32): CFG holds
- *                            heli_period_f32_config's fields in order; each record
+ *                            heli_period_f32_config's bytes (heli_f32_sim --dump-config); each record
  *                            of IN: int32 k, pitch counts, yaw counts; each record
  *                            of OUT: status, v, z, est after heli_period_f32_step;
  *                            prints "loop periods=.. stack_bytes=.."; with the
@@ -291,14 +291,16 @@ static int cmd_law(const char *in_name, const char *out_name, const char *trace_
 #ifdef HELI_PIL_F32
 /* ---- the period (harness/period_f32): a sequence of encoder readings ------------ */
 
-enum { PIL_CFG_N = 13, PIL_LOOP_NOUT = 4 };
+enum { PIL_CFG_N = 1, PIL_LOOP_NOUT = 4 };
+
+/* CFG is heli_period_f32_config's bytes as the host wrote them (heli_f32_sim --dump-config, from
+ * heli_f32_config_from_scenario: the configuration has one home, that C). Every member is a 4-byte float
+ * or int32_t, so the struct has no padding and the same layout on the host (x86-64) and the target (Arm
+ * EABI), both little-endian; its size in 4-byte words goes into the output header for the host to check. */
+PIL_ALL_REALS(heli_period_f32_config);
 
 static void cfg_fields(heli_period_f32_config *c, pil_field f[PIL_CFG_N]) {
-  const pil_field fc[PIL_CFG_N] = {
-      PIL_FIELD(c->refp),           PIL_FIELD(c->pc),   PIL_FIELD(c->pp),         PIL_FIELD(c->est0),
-      PIL_SCALAR(c->period),        PIL_FIELD(c->counts_per_rev), PIL_FIELD(c->sign), PIL_SCALAR(c->theta_rest),
-      PIL_SCALAR(c->vel_wc),        PIL_SCALAR(c->vel_zeta), PIL_SCALAR(c->theta_limit), PIL_SCALAR(c->psi_limit),
-      PIL_SCALAR(c->rate_limit)};
+  const pil_field fc[PIL_CFG_N] = {PIL_STRUCT(*c)};
   memcpy(f, fc, sizeof fc);
 }
 
