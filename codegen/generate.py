@@ -340,6 +340,35 @@ def default_scenario_header(digest: str, vec: scenario.Vectors, default_scenario
     return "\n".join(lines) + "\n"
 
 
+def _include_own_header(c_text: str, stem: str) -> str:
+    """CasADi's ``.c`` with ``#include "<stem>.h"`` after its ``#include <math.h>``.
+
+    CasADi does not include a file's own header; with it the compiler checks every definition against its
+    declaration (MISRA C:2012 rule 8.4).
+
+    Parameters
+    ----------
+    c_text : str
+        The source CasADi wrote.
+    stem : str
+        Its file stem.
+
+    Returns
+    -------
+    str
+        The source with the include.
+
+    Raises
+    ------
+    GenerateError
+        If the source has no ``#include <math.h>`` line to follow (a CasADi that writes another prologue).
+    """
+    line = "#include <math.h>\n"
+    if line not in c_text:
+        raise GenerateError(f"{stem}.c: no '#include <math.h>' after which to include {stem}.h")
+    return c_text.replace(line, f'{line}#include "{stem}.h"\n', 1)
+
+
 def _casadi_files(digest: str, opts: dict[str, Any], var: api.Variant) -> dict[str, str]:
     """CasADi's C of the exports of one precision variant, by file name.
 
@@ -382,6 +411,7 @@ def _casadi_files(digest: str, opts: dict[str, Any], var: api.Variant) -> dict[s
                 c_text, h_text = to_float32(c_text), to_float32(h_text)
             except Float32Error as err:
                 raise GenerateError(f"{stem}.c: float32: {err}") from None
+        c_text = _include_own_header(c_text, stem)
         files[f"{stem}.c"] = banner + c_text
         guard = f"{stem.upper()}_H"
         files[f"{stem}.h"] = f"{banner}#ifndef {guard}\n#define {guard}\n{h_text}#endif /* {guard} */\n"

@@ -25,6 +25,7 @@ extern "C" {
 #endif
 
 #include <math.h>
+#include "heli_ctrl_f32.h"
 #include "heli_trig_f32.h"
 
 #ifndef casadi_real

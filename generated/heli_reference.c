@@ -25,6 +25,7 @@ extern "C" {
 #endif
 
 #include <math.h>
+#include "heli_reference.h"
 
 #ifndef casadi_real
 #define casadi_real double

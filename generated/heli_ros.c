@@ -25,6 +25,7 @@ extern "C" {
 #endif
 
 #include <math.h>
+#include "heli_ros.h"
 
 #ifndef casadi_real
 #define casadi_real double

@@ -25,6 +25,7 @@ extern "C" {
 #endif
 
 #include <math.h>
+#include "heli_velfilt_f32.h"
 
 #ifndef casadi_real
 #define casadi_real float

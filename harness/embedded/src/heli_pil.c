@@ -300,7 +300,7 @@ enum { PIL_CFG_N = 1, PIL_LOOP_NOUT = 4 };
 PIL_ALL_REALS(heli_period_f32_config);
 
 static void cfg_fields(heli_period_f32_config *c, pil_field f[PIL_CFG_N]) {
-  const pil_field fc[PIL_CFG_N] = {PIL_STRUCT(*c)};
+  const pil_field fc[PIL_CFG_N] = {{c, (int32_t)(sizeof *c / sizeof(pil_real))}};
   memcpy(f, fc, sizeof fc);
 }
 
