@@ -119,6 +119,7 @@ def header(banner: str) -> str:
         " * field's size, the port's name) and the work sizes against CasADi's _work query. Returns 0, or -1",
         " * with a message naming the function, the port and what to run. */",
         "int heli_api_layout_check(char *msg, size_t len);", "",
+        *_mismatch_decl("heli_api"),
         "/* Slot names of every vector (models/signals.py). */"]
     for v in VECTORS:
         lines.append(f"extern const char *const heli_names_{v.key}[HELI_N{v.key}];")
@@ -182,50 +183,101 @@ def _check_table(var: Variant = FLOAT64) -> list[str]:
     return lines
 
 
-_CHECK_FN = r'''static int heli_api_port_ok(const heli_api_fn *f, const char *io, int i, const char *want_name,
-                            const char *got_name, const casadi_int *sp, int want, char *msg, size_t len) {
-  if (!sp || sp[0] != want || sp[1] != 1 || sp[2] != 1 || !got_name || strcmp(got_name, want_name) != 0) {
-    if (msg && len)
-      snprintf(msg, len,
-               "layout mismatch: %s %s %d is '%s' %lldx%lld%s in the generated C, heli_api.h says '%s' [%d]; "
-               "rebuild the harness against one consistent generated/ (make generate)",
-               f->name, io, i, got_name ? got_name : "?", sp ? (long long)sp[0] : -1LL, sp ? (long long)sp[1] : -1LL,
-               (sp && sp[2] != 1) ? " sparse" : "", want_name, want);
-    return 0;
-  }
-  return 1;
+def _mismatch_decl(api_name: str) -> list[str]:
+    """Declarations of ``<api>_mismatch`` and ``<api>_layout_find`` (the check without stdio).
+
+    Parameters
+    ----------
+    api_name : str
+        ``heli_api`` or ``heli_api_f32``.
+
+    Returns
+    -------
+    list of str
+        Header lines.
+    """
+    return ["/* The same check without formatting a message (no stdio: for targets). what: 0 none, 1 the number",
+            " * of ports, 2 an input, 3 an output, 4 the work sizes; fn: index of the function in the check's",
+            " * table, port: the port (2, 3). */",
+            f"typedef struct {{ int what; int fn; int port; }} {api_name}_mismatch;",
+            "/* Returns 0, or -1 with *m (m may be NULL) naming the first mismatch. */",
+            f"int {api_name}_layout_find({api_name}_mismatch *m);", ""]
+
+
+_CHECK_FN = r'''/* the first mismatch's place (heli_api_mismatch.what: 1 counts, 2 an input, 3 an output, 4 work) */
+static int heli_api_port_ok(const char *want_name, const char *got_name, const casadi_int *sp, int want) {
+  return sp && sp[0] == want && sp[1] == 1 && sp[2] == 1 && got_name && strcmp(got_name, want_name) == 0;
 }
 
-int heli_api_layout_check(char *msg, size_t len) {
+int heli_api_layout_find(heli_api_mismatch *m) {
   size_t k;
   int i;
+  heli_api_mismatch none;
+  if (!m) m = &none;
+  m->what = 0;
+  m->fn = -1;
+  m->port = -1;
   for (k = 0; k < sizeof heli_api_fns / sizeof heli_api_fns[0]; ++k) {
     const heli_api_fn *f = &heli_api_fns[k];
     casadi_int sz[4];
+    m->fn = (int)k;
     if (f->n_in() != f->nin || f->n_out() != f->nout) {
-      if (msg && len)
-        snprintf(msg, len, "layout mismatch: %s has %lld inputs and %lld outputs in the generated C, heli_api.h "
-                 "says %d and %d; make generate", f->name, (long long)f->n_in(), (long long)f->n_out(), f->nin,
-                 f->nout);
+      m->what = 1;
       return -1;
     }
     for (i = 0; i < f->nin; ++i)
-      if (!heli_api_port_ok(f, "input", i, f->in_names[i], f->name_in(i), f->sp_in(i), f->in_sizes[i], msg, len))
+      if (!heli_api_port_ok(f->in_names[i], f->name_in(i), f->sp_in(i), f->in_sizes[i])) {
+        m->what = 2;
+        m->port = i;
         return -1;
+      }
     for (i = 0; i < f->nout; ++i)
-      if (!heli_api_port_ok(f, "output", i, f->out_names[i], f->name_out(i), f->sp_out(i), f->out_sizes[i], msg,
-                            len))
+      if (!heli_api_port_ok(f->out_names[i], f->name_out(i), f->sp_out(i), f->out_sizes[i])) {
+        m->what = 3;
+        m->port = i;
         return -1;
+      }
     if (f->work(&sz[0], &sz[1], &sz[2], &sz[3]) != 0 || sz[0] > f->sz[0] || sz[1] > f->sz[1] || sz[2] > f->sz[2] ||
         sz[3] > f->sz[3]) {
-      if (msg && len)
-        snprintf(msg, len, "layout mismatch: %s needs work arrays larger than its header's SZ_* macros; make generate",
-                 f->name);
+      m->what = 4;
       return -1;
     }
   }
-  if (msg && len) msg[0] = '\0';
+  m->fn = -1;
   return 0;
+}
+
+int heli_api_layout_check(char *msg, size_t len) {
+  heli_api_mismatch m;
+  const heli_api_fn *f;
+  const casadi_int *sp;
+  const char *got, *want_name, *io;
+  int want;
+  if (heli_api_layout_find(&m) == 0) {
+    if (msg && len) msg[0] = '\0';
+    return 0;
+  }
+  if (!msg || !len) return -1;
+  f = &heli_api_fns[m.fn];
+  if (m.what == 1) {
+    snprintf(msg, len, "layout mismatch: %s has %lld inputs and %lld outputs in the generated C, heli_api.h "
+             "says %d and %d; make generate", f->name, (long long)f->n_in(), (long long)f->n_out(), f->nin, f->nout);
+  } else if (m.what == 4) {
+    snprintf(msg, len, "layout mismatch: %s needs work arrays larger than its header's SZ_* macros; make generate",
+             f->name);
+  } else {
+    io = m.what == 2 ? "input" : "output";
+    got = m.what == 2 ? f->name_in(m.port) : f->name_out(m.port);
+    sp = m.what == 2 ? f->sp_in(m.port) : f->sp_out(m.port);
+    want_name = m.what == 2 ? f->in_names[m.port] : f->out_names[m.port];
+    want = m.what == 2 ? f->in_sizes[m.port] : f->out_sizes[m.port];
+    snprintf(msg, len,
+             "layout mismatch: %s %s %d is '%s' %lldx%lld%s in the generated C, heli_api.h says '%s' [%d]; "
+             "rebuild the harness against one consistent generated/ (make generate)",
+             f->name, io, m.port, got ? got : "?", sp ? (long long)sp[0] : -1LL, sp ? (long long)sp[1] : -1LL,
+             (sp && sp[2] != 1) ? " sparse" : "", want_name, want);
+  }
+  return -1;
 }
 '''
 
@@ -318,7 +370,8 @@ def header_f32(banner: str, var: Variant = FLOAT32) -> str:
     lines += [
         "/* Check every port of every generated function of this precision against the structs above (see",
         " * heli_api_layout_check). Returns 0, or -1 with a message naming the function and the port. */",
-        f"int {var.api}_layout_check(char *msg, size_t len);", "", f"#endif /* {guard} */"]
+        f"int {var.api}_layout_check(char *msg, size_t len);", "", *_mismatch_decl(var.api),
+        f"#endif /* {guard} */"]
     return "\n".join(lines) + "\n"
 
 
@@ -353,5 +406,7 @@ def source_f32(banner: str, var: Variant = FLOAT32) -> str:
     lines += _check_table(var)
     lines.append(_CHECK_FN.replace("heli_api_fn", f"{var.api}_fn").replace("heli_api_port_ok", f"{var.api}_port_ok")
                  .replace("heli_api_layout_check", f"{var.api}_layout_check")
+                 .replace("heli_api_layout_find", f"{var.api}_layout_find")
+                 .replace("heli_api_mismatch", f"{var.api}_mismatch")
                  .replace("heli_api.h says", f"{var.api}.h says"))
     return "\n".join(lines)

@@ -307,6 +307,13 @@ int heli_cl_rodas5p_out_nonfinite(const heli_cl_rodas5p_out *out);
  * with a message naming the function, the port and what to run. */
 int heli_api_layout_check(char *msg, size_t len);
 
+/* The same check without formatting a message (no stdio: for targets). what: 0 none, 1 the number
+ * of ports, 2 an input, 3 an output, 4 the work sizes; fn: index of the function in the check's
+ * table, port: the port (2, 3). */
+typedef struct { int what; int fn; int port; } heli_api_mismatch;
+/* Returns 0, or -1 with *m (m may be NULL) naming the first mismatch. */
+int heli_api_layout_find(heli_api_mismatch *m);
+
 /* Slot names of every vector (models/signals.py). */
 extern const char *const heli_names_Z[HELI_NZ];
 extern const char *const heli_names_EST[HELI_NEST];

@@ -105,4 +105,11 @@ int heli_kf_predict_f32_out_nonfinite(const heli_kf_predict_f32_out *out);
  * heli_api_layout_check). Returns 0, or -1 with a message naming the function and the port. */
 int heli_api_f32_layout_check(char *msg, size_t len);
 
+/* The same check without formatting a message (no stdio: for targets). what: 0 none, 1 the number
+ * of ports, 2 an input, 3 an output, 4 the work sizes; fn: index of the function in the check's
+ * table, port: the port (2, 3). */
+typedef struct { int what; int fn; int port; } heli_api_f32_mismatch;
+/* Returns 0, or -1 with *m (m may be NULL) naming the first mismatch. */
+int heli_api_f32_layout_find(heli_api_f32_mismatch *m);
+
 #endif /* HELI_API_F32_H */

@@ -300,18 +300,12 @@ def test_the_double_check_finds_double(builds):
 
 
 def test_static_stack_analysis_agrees_with_gcc(builds):
-    """Every frame the analyser reads from the disassembly equals GCC's -fstack-usage one (variadic: larger,
-    GCC leaves out the register save area)."""
+    """Every frame the analyser reads from the disassembly equals GCC's -fstack-usage one."""
     graph = be.call_graph(builds["m4f"] / "heli_pil.elf")
     su = be.stack_usage_files(builds["m4f"])
     common = [f for f in su if f in graph]
     assert len(common) > 40
-    variadic = {"__wrap_snprintf"}
-
-    def agrees(f: str) -> bool:
-        return graph[f].frame >= su[f] if f in variadic else graph[f].frame == su[f]
-
-    wrong = [(f, graph[f].frame, su[f]) for f in common if not agrees(f)]
+    wrong = [(f, graph[f].frame, su[f]) for f in common if graph[f].frame != su[f]]
     assert not wrong, wrong
 
 

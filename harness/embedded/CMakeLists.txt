@@ -146,7 +146,7 @@ if(CMAKE_CROSSCOMPILING)
   set(HELI_TARGET_DIR "${CMAKE_CURRENT_SOURCE_DIR}/target")
   set(HELI_LINKER_SCRIPT "${HELI_TARGET_DIR}/mps2_an386.ld")
   set(HELI_TARGET_COMPILE -fstack-usage)
-  add_library(heli_target_rt STATIC target/startup.c target/semihost.c target/heli_snprintf.c)
+  add_library(heli_target_rt STATIC target/startup.c target/semihost.c)
   target_include_directories(heli_target_rt PUBLIC "${HELI_TARGET_DIR}")
   target_compile_options(heli_target_rt PRIVATE ${HELI_OPT_FLAGS} ${HELI_STRICT_FLAGS} ${HELI_SECTIONS}
                          ${HELI_TARGET_COMPILE})
@@ -155,9 +155,10 @@ if(CMAKE_CROSSCOMPILING)
   # deliberately no libgloss (no system calls, no _sbrk: nothing can allocate)
   function(heli_target_link tgt)
     set_target_properties(${tgt} PROPERTIES SUFFIX ".elf" LINK_DEPENDS "${HELI_LINKER_SCRIPT}")
-    # --wrap=snprintf: target/heli_snprintf.c (newlib's allocates)
+    # no stdio at all: the period's layout check is heli_api_f32_layout_find (newlib's snprintf allocates,
+    # and an image that referenced it would fail this no-heap link)
     target_link_options(${tgt} PRIVATE -nostartfiles -T "${HELI_LINKER_SCRIPT}" -Wl,--gc-sections
-                        -Wl,--wrap=snprintf "-Wl,-Map=$<TARGET_FILE_DIR:${tgt}>/${tgt}.map")
+                        "-Wl,-Map=$<TARGET_FILE_DIR:${tgt}>/${tgt}.map")
     target_link_libraries(${tgt} PRIVATE heli_target_rt -Wl,--start-group m c gcc -Wl,--end-group)
   endfunction()
 

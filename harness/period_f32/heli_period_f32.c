@@ -62,7 +62,7 @@ int heli_period_f32_init(heli_period_f32 *p, const heli_period_f32_config *cfg) 
   int ax;
   memset(p, 0, sizeof *p);
   if (!config_ok(p, cfg)) return HELI_PERIOD_F32_ERR_CONFIG;
-  if (heli_api_f32_layout_check(0, 0) != 0) return HELI_PERIOD_F32_ERR_LAW;
+  if (heli_api_f32_layout_find(0) != 0) return HELI_PERIOD_F32_ERR_LAW; /* no stdio: heli_api_f32.h */
   p->cfg = *cfg;
   fin.wc = cfg->vel_wc;
   fin.zeta = cfg->vel_zeta;

@@ -4,9 +4,8 @@
  * checks, reference + law (generated/heli_*_f32.c, heli_api_f32.h), the volts clipped
  * to the amplifier limits, the estimates integrated. Every operation is on
  * float (compiled with -Wdouble-promotion -Wfloat-conversion -Werror); no
- * heap, no globals, no libm double symbol, no stdio here (the generated
- * heli_api_f32_layout_check calls snprintf only when given a message buffer;
- * init gives none).
+ * heap, no globals, no libm double symbol, no stdio (init runs the generated
+ * layout check heli_api_f32_layout_find, which formats no message).
  *
  * The same period as the double rig code (harness/src/rig_step.c,
  * harness/src/rig/sensing.c, harness/src/estimator.c, harness/src/law.c):
