@@ -2,16 +2,14 @@
 #include "heli_period_f32.h"
 
 #include <math.h>
+#include <stddef.h>
 #include <string.h>
-
-/* 2 pi rounded to float (the encoder gain is sign * 2 pi / counts, heli_sensing.h) */
-static const float HELI_F32_TWO_PI = 6.28318548f;
 
 /* SAFETY: the volts of a failed period */
 static int fail(heli_period_f32 *p, int code, float v[HELI_NV]) {
   int i;
   for (i = 0; i < HELI_NV; ++i) v[i] = 0.0f;
-  memset(p->out.v, 0, sizeof p->out.v);
+  (void)memset(p->out.v, 0, sizeof p->out.v);
   return code;
 }
 
@@ -24,7 +22,7 @@ static int all_finite(const float *x, int n) {
 
 static int config_ok(heli_period_f32 *p, const heli_period_f32_config *c) {
   int ax;
-  p->bad = 0;
+  p->bad = NULL;
   if (!all_finite(c->refp, HELI_NREFP)) p->bad = "refp";
   else if (!all_finite(c->pc, HELI_NPC)) p->bad = "pc";
   else if (!all_finite(c->pp, HELI_NPP)) p->bad = "pp";
@@ -40,11 +38,17 @@ static int config_ok(heli_period_f32 *p, const heli_period_f32_config *c) {
   else if (!(c->theta_limit > 0.0f && c->psi_limit > 0.0f && c->rate_limit > 0.0f && isfinite(c->theta_limit) &&
              isfinite(c->psi_limit) && isfinite(c->rate_limit)))
     p->bad = "limits";
-  for (ax = 0; ax < 2 && !p->bad; ++ax) {
+  else {
+    /* every field above is usable */
+  }
+  for (ax = 0; ax < 2 && p->bad == NULL; ++ax) {
     if (!(isfinite(c->counts_per_rev[ax]) && c->counts_per_rev[ax] > 0.0f)) p->bad = "counts_per_rev";
     else if (!(c->sign[ax] == 1.0f || c->sign[ax] == -1.0f)) p->bad = "sign";
+    else {
+      /* this axis is usable */
+    }
   }
-  if (p->bad) return 0;
+  if (p->bad != NULL) return 0;
   if (c->kalman != 0 && c->kalman != 1) p->bad = "kalman";
   else if (c->kalman == 1) {
     if (!all_finite(c->kf_gain, HELI_NKL)) p->bad = "kf_gain";
@@ -52,15 +56,21 @@ static int config_ok(heli_period_f32 *p, const heli_period_f32_config *c) {
     /* SAFETY: the innovation test must be able to fire */
     else if (!(isfinite(c->kf_innov_limit_counts) && c->kf_innov_limit_counts > 0.0f)) p->bad = "kf_innov_limit_counts";
     else if (c->kf_innov_periods < 1) p->bad = "kf_innov_periods";
+    else {
+      /* the estimator's fields are usable */
+    }
+  } else {
+    /* the velocity filter: the estimator's fields are not used */
   }
-  return p->bad == 0;
+  return p->bad == NULL;
 }
 
 int heli_period_f32_init(heli_period_f32 *p, const heli_period_f32_config *cfg) {
+  const float two_pi = 6.28318548f; /* 2 pi rounded to float (the encoder gain: sign 2 pi / counts, heli_sensing.h) */
   heli_velfilt_coeffs_f32_in fin;
   heli_velfilt_coeffs_f32_out fout;
   int ax;
-  memset(p, 0, sizeof *p);
+  (void)memset(p, 0, sizeof *p);
   if (!config_ok(p, cfg)) return HELI_PERIOD_F32_ERR_CONFIG;
   if (heli_api_f32_layout_find(0) != 0) return HELI_PERIOD_F32_ERR_LAW; /* no stdio: heli_api_f32.h */
   p->cfg = *cfg;
@@ -72,7 +82,7 @@ int heli_period_f32_init(heli_period_f32 *p, const heli_period_f32_config *cfg) 
     return HELI_PERIOD_F32_ERR_CONFIG;
   }
   for (ax = 0; ax < 2; ++ax) {
-    p->gain[ax] = cfg->sign[ax] * HELI_F32_TWO_PI / cfg->counts_per_rev[ax];
+    p->gain[ax] = cfg->sign[ax] * two_pi / cfg->counts_per_rev[ax];
     p->jump_lim[ax] = cfg->rate_limit * cfg->period / fabsf(p->gain[ax]);
     p->vf[ax].b0 = fout.fc[HELI_FC_B0];
     p->vf[ax].b2 = fout.fc[HELI_FC_B2];
@@ -81,29 +91,29 @@ int heli_period_f32_init(heli_period_f32 *p, const heli_period_f32_config *cfg) 
   }
   if (cfg->kalman == 1) {
     p->kf.pin.h = cfg->period / (float)cfg->kf_substeps; /* models/estimator.py predict: h = T / substeps */
-    memcpy(p->kf.pin.pp, cfg->pp, sizeof p->kf.pin.pp);  /* the model's plant: the controller's parameters */
-    memcpy(p->kf.cin.l, cfg->kf_gain, sizeof p->kf.cin.l);
+    (void)memcpy(p->kf.pin.pp, cfg->pp, sizeof p->kf.pin.pp);  /* the model's plant: the controller's parameters */
+    (void)memcpy(p->kf.cin.l, cfg->kf_gain, sizeof p->kf.cin.l);
     p->kf.innov_lim[HELI_AXIS_PITCH_F32] = cfg->kf_innov_limit_counts * fabsf(p->gain[HELI_AXIS_PITCH_F32]);
     p->kf.innov_lim[HELI_AXIS_YAW_F32] = cfg->kf_innov_limit_counts * fabsf(p->gain[HELI_AXIS_YAW_F32]);
   }
   p->offset[HELI_AXIS_PITCH_F32] = cfg->theta_rest;
   p->offset[HELI_AXIS_YAW_F32] = 0.0f;
-  memcpy(p->ref_in.refp, cfg->refp, sizeof p->ref_in.refp);
-  memcpy(p->in.pc, cfg->pc, sizeof p->in.pc);
-  memcpy(p->in.pp, cfg->pp, sizeof p->in.pp);
+  (void)memcpy(p->ref_in.refp, cfg->refp, sizeof p->ref_in.refp);
+  (void)memcpy(p->in.pc, cfg->pc, sizeof p->in.pc);
+  (void)memcpy(p->in.pp, cfg->pp, sizeof p->in.pp);
   heli_period_f32_reset(p);
   return HELI_PERIOD_F32_OK;
 }
 
 void heli_period_f32_reset(heli_period_f32 *p) {
-  memcpy(p->in.est, p->cfg.est0, sizeof p->in.est);
-  memset(&p->out, 0, sizeof p->out);
+  (void)memcpy(p->in.est, p->cfg.est0, sizeof p->in.est);
+  (void)memset(&p->out, 0, sizeof p->out);
   p->k_prev = -1;
-  memset(p->counts_prev, 0, sizeof p->counts_prev);
-  memset(p->ang_prev, 0, sizeof p->ang_prev);
-  memset(p->kf.cin.xh, 0, sizeof p->kf.cin.xh);
-  memset(p->kf.pin.v, 0, sizeof p->kf.pin.v);
-  memset(&p->kf.cout, 0, sizeof p->kf.cout);
+  (void)memset(p->counts_prev, 0, sizeof p->counts_prev);
+  (void)memset(p->ang_prev, 0, sizeof p->ang_prev);
+  (void)memset(p->kf.cin.xh, 0, sizeof p->kf.cin.xh);
+  (void)memset(p->kf.pin.v, 0, sizeof p->kf.pin.v);
+  (void)memset(&p->kf.cout, 0, sizeof p->kf.cout);
   p->kf.innov_streak = 0;
 }
 
@@ -115,14 +125,14 @@ static int kf_predict(heli_kf_f32 *kf, const float x0[HELI_NXH], long periods, i
   heli_kf_predict_f32_out out;
   long j;
   int32_t i;
-  memcpy(kf->pin.xh, x0, sizeof kf->pin.xh);
+  (void)memcpy(kf->pin.xh, x0, sizeof kf->pin.xh);
   for (j = 0; j < periods; ++j)
     for (i = 0; i < substeps; ++i) {
       if (heli_kf_predict_f32_eval(&kf->pin, &out) != 0) return -1;
-      memcpy(kf->pin.xh, out.xh_next, sizeof kf->pin.xh);
+      (void)memcpy(kf->pin.xh, out.xh_next, sizeof kf->pin.xh);
     }
   if (!all_finite(kf->pin.xh, HELI_NXH)) return -1;
-  memcpy(kf->cin.xh, kf->pin.xh, sizeof kf->cin.xh);
+  (void)memcpy(kf->cin.xh, kf->pin.xh, sizeof kf->cin.xh);
   return 0;
 }
 
@@ -132,14 +142,16 @@ static int kf_sense(heli_period_f32 *p, long k, const float ang[2]) {
   heli_kf_f32 *kf = &p->kf;
   int ax;
   if (p->k_prev < 0 || k == 0) { /* start at rest: x_prior = [theta, 0, psi, 0, 0, 0] */
-    memset(kf->cin.xh, 0, sizeof kf->cin.xh);
+    (void)memset(kf->cin.xh, 0, sizeof kf->cin.xh);
     kf->cin.xh[HELI_XH_THETA] = ang[HELI_AXIS_PITCH_F32];
     kf->cin.xh[HELI_XH_PSI] = ang[HELI_AXIS_YAW_F32];
     kf->innov_streak = 0;
   } else if (k - p->k_prev > 1) { /* skipped periods: coast with the last volts held */
     float x0[HELI_NXH];
-    memcpy(x0, kf->cin.xh, sizeof x0);
+    (void)memcpy(x0, kf->cin.xh, sizeof x0);
     if (kf_predict(kf, x0, k - p->k_prev - 1, p->cfg.kf_substeps) != 0) return HELI_PERIOD_F32_ERR_NONFINITE;
+  } else {
+    /* the next period: the prior predicted after the last step */
   }
   kf->cin.y[HELI_YM_THETA] = ang[HELI_AXIS_PITCH_F32];
   kf->cin.y[HELI_YM_PSI] = ang[HELI_AXIS_YAW_F32];
@@ -177,10 +189,12 @@ static int sense(heli_period_f32 *p, long k, const int32_t counts[2]) {
   float ang[2];
   int ax;
   if (p->k_prev >= 0) {
-    float periods = (float)(k - p->k_prev);
+    const long dk = k - p->k_prev;
+    const float periods = (float)dk;
     for (ax = 0; ax < 2; ++ax) {
       /* the difference of two int32 in int64 is exact; its float rounding is far below the margin */
-      float step = fabsf((float)((int64_t)counts[ax] - (int64_t)p->counts_prev[ax]));
+      const int64_t dc = (int64_t)counts[ax] - (int64_t)p->counts_prev[ax];
+      const float step = fabsf((float)dc);
       if (step > p->jump_lim[ax] * periods + HELI_PERIOD_F32_JUMP_MARGIN_COUNTS) return HELI_PERIOD_F32_ERR_JUMP;
     }
   }
@@ -195,11 +209,14 @@ static int sense(heli_period_f32 *p, long k, const int32_t counts[2]) {
     vf_reset(&p->vf[HELI_AXIS_PITCH_F32], ang[HELI_AXIS_PITCH_F32]);
     vf_reset(&p->vf[HELI_AXIS_YAW_F32], ang[HELI_AXIS_YAW_F32]);
   } else if (k - p->k_prev > 1) { /* skipped periods: step the filter through them (as heli_rig_sense) */
-    long j, n = k - p->k_prev;
+    const long n = k - p->k_prev;
+    long j;
     for (j = 1; j < n; ++j) {
       float a = (float)j / (float)n;
       for (ax = 0; ax < 2; ++ax) (void)vf_step(&p->vf[ax], p->ang_prev[ax] + a * (ang[ax] - p->ang_prev[ax]));
     }
+  } else {
+    /* the next period */
   }
   p->z[HELI_Z_THETA] = ang[HELI_AXIS_PITCH_F32];
   p->z[HELI_Z_PSI] = ang[HELI_AXIS_YAW_F32];
@@ -216,10 +233,11 @@ static int sense(heli_period_f32 *p, long k, const int32_t counts[2]) {
 int heli_period_f32_step(heli_period_f32 *p, long k, const int32_t counts[2], float v[HELI_NV]) {
   const heli_period_f32_config *c = &p->cfg;
   float t;
-  int rc, i;
+  int rc;
+  int i;
   if (k < 0 || k <= p->k_prev) return fail(p, HELI_PERIOD_F32_ERR_ORDER, v);
   rc = sense(p, k, counts);
-  if (rc) return fail(p, rc, v);
+  if (rc != 0) return fail(p, rc, v);
   /* SAFETY: the measured state must be finite and within the rig's limits (as heli_rig_check) */
   if (!all_finite(p->z, HELI_NZ)) return fail(p, HELI_PERIOD_F32_ERR_NONFINITE, v);
   /* SAFETY: the estimator's innovation streak, before the limits it may explain (as heli_rig_check) */
@@ -239,8 +257,8 @@ int heli_period_f32_step(heli_period_f32 *p, long k, const int32_t counts[2], fl
   p->ref_in.t = t;
   if (heli_reference_f32_eval(&p->ref_in, &p->ref) != 0) return fail(p, HELI_PERIOD_F32_ERR_LAW, v);
   p->in.t = t;
-  memcpy(p->in.z, p->z, sizeof p->in.z);
-  memcpy(p->in.r, p->ref.r, sizeof p->in.r);
+  (void)memcpy(p->in.z, p->z, sizeof p->in.z);
+  (void)memcpy(p->in.r, p->ref.r, sizeof p->in.r);
   if (heli_ctrl_step_f32_eval(&p->in, &p->out) != 0) return fail(p, HELI_PERIOD_F32_ERR_LAW, v);
   /* SAFETY: never hand out a non-finite voltage or estimate derivative (every output of the law) */
   if (heli_reference_f32_out_nonfinite(&p->ref) >= 0 || heli_ctrl_step_f32_out_nonfinite(&p->out) >= 0)
@@ -251,7 +269,7 @@ int heli_period_f32_step(heli_period_f32 *p, long k, const int32_t counts[2], fl
   for (i = 0; i < HELI_NV; ++i) v[i] = p->out.v[i];
   for (i = 0; i < HELI_NEST; ++i) p->in.est[i] += c->period * p->out.est_dot[i]; /* as heli_law_integrate */
   if (c->kalman == 1) { /* the next prior, with the volts returned (heli_period_f32_written: those written) */
-    memcpy(p->kf.pin.v, v, sizeof p->kf.pin.v);
+    (void)memcpy(p->kf.pin.v, v, sizeof p->kf.pin.v);
     if (kf_predict(&p->kf, p->kf.cout.xh_post, 1, c->kf_substeps) != 0)
       return fail(p, HELI_PERIOD_F32_ERR_NONFINITE, v); /* SAFETY: as heli_rig_written: stop now, 0 V */
   }
@@ -261,7 +279,7 @@ int heli_period_f32_step(heli_period_f32 *p, long k, const int32_t counts[2], fl
 int heli_period_f32_written(heli_period_f32 *p, const float motor[HELI_NV]) {
   if (p->cfg.kalman != 1) return HELI_PERIOD_F32_OK;
   if (p->k_prev < 0) return HELI_PERIOD_F32_ERR_ORDER;
-  memcpy(p->kf.pin.v, motor, sizeof p->kf.pin.v);
+  (void)memcpy(p->kf.pin.v, motor, sizeof p->kf.pin.v);
   if (kf_predict(&p->kf, p->kf.cout.xh_post, 1, p->cfg.kf_substeps) != 0) {
     p->kf.cin.xh[HELI_XH_THETA] = NAN; /* SAFETY: the next step fails with 0 V */
     return HELI_PERIOD_F32_ERR_NONFINITE;

@@ -76,8 +76,11 @@ typedef struct {
   float counts_per_rev[2];     /* [pitch, yaw] counts/rev (4X quadrature) */
   float sign[2];               /* +1 / -1 */
   float theta_rest;            /* rad: pitch angle at count 0 */
-  float vel_wc, vel_zeta;      /* velocity filter: rad/s, 1 */
-  float theta_limit, psi_limit, rate_limit; /* SAFETY: rad, rad, rad/s */
+  float vel_wc;                /* velocity filter: rad/s */
+  float vel_zeta;              /* velocity filter: 1 */
+  float theta_limit;           /* SAFETY: rad */
+  float psi_limit;             /* SAFETY: rad */
+  float rate_limit;            /* SAFETY: rad/s */
   /* rig.estimator = kalman (all zero: the velocity filter above) */
   int32_t kalman;              /* 1: the Kalman estimator instead of the velocity filter */
   float kf_gain[HELI_NKL];     /* its steady-state gain L (HELI_KL_*; heli_kf_gain, in double) */
@@ -87,8 +90,12 @@ typedef struct {
 } heli_period_f32_config;
 
 typedef struct {
-  float b0, b2, a1, a2;        /* Tustin coefficients (b1 = 0) */
-  float s1, s2;                /* transposed direct form II states */
+  float b0;                    /* Tustin coefficients (b1 = 0) */
+  float b2;
+  float a1;
+  float a2;
+  float s1;                    /* transposed direct form II states */
+  float s2;
 } heli_velfilt_f32;
 
 typedef struct {
@@ -101,7 +108,8 @@ typedef struct {
 
 typedef struct {
   heli_period_f32_config cfg;
-  float gain[2], offset[2];    /* rad/count, rad at count 0 */
+  float gain[2];               /* rad/count */
+  float offset[2];             /* rad at count 0 */
   float jump_lim[2];           /* SAFETY: counts per period at rate_limit */
   heli_velfilt_f32 vf[2];
   int32_t counts_prev[2];      /* last accepted reading */
