@@ -82,8 +82,10 @@ def _run(cmd: Sequence[str], cwd: Path | None = None, timeout: float = 600.0) ->
 
 
 def build_dir(kind: str, precision: str) -> Path:
-    """The binary directory of a build: ``build/embedded-<kind>-<precision>``."""
-    return ROOT / "build" / f"embedded-{kind}-{precision}"
+    """The binary directory of a build: ``embedded-<kind>-<precision>`` under :func:`heli_ptc.build_dir`."""
+    from heli_ptc import build_dir as builds
+
+    return builds(f"embedded-{kind}-{precision}")
 
 
 def build(kind: str, precision: str = "float32", targets: Sequence[str] = ()) -> Path:

@@ -231,36 +231,70 @@ static void print_libm_summary(void) {
 }
 #endif
 
+/* ---- the files of a command ------------------------------------------------------ */
+
+typedef struct {
+  int hin, hout, htr; /* input, output, libm trace (-1: none) */
+} pil_files;
+
+/* Open IN and OUT (its header written) and, in the builds with the libm hook, TRACE (attached to the
+ * hook). Returns 0, or the failure with every file opened closed again (rc of fail). */
+static int files_open(pil_files *f, const char *in_name, const char *out_name, const char *trace_name,
+                      const pil_field *in, int nin, const pil_field *out, int nout) {
+  int rc = 0;
+  f->htr = -1;
+  f->hout = -1;
+  f->hin = pil_open(in_name, 0);
+  if (f->hin < 0) return fail("cannot open the input", in_name);
+  f->hout = pil_open(out_name, 1);
+  if (f->hout < 0) {
+    (void)pil_close(f->hin);
+    return fail("cannot open the output", out_name);
+  }
+  if (write_header(f->hout, in, nin, out, nout) != 0) rc = fail("cannot write", out_name);
+#ifdef HELI_PIL_LIBM
+  f->htr = pil_open(trace_name, HELI_PIL_LIBM_TRACE_WRITES);
+  if (f->htr < 0) rc = fail("cannot open the libm trace", trace_name);
+  pil_libm_attach(f->htr);
+#else
+  (void)trace_name;
+#endif
+  return rc;
+}
+
+/* Close the files, print "<what>=N stack_bytes=S" (and the libm summary). Returns rc, or a failure to
+ * close OUT when rc was 0. */
+static int files_close(pil_files *f, int rc, const char *out_name, const char *what, uint32_t n, size_t stack) {
+  char line[120], *p;
+  if (pil_close(f->hout) != 0 && rc == 0) rc = fail("cannot close", out_name);
+  (void)pil_close(f->hin);
+  if (f->htr >= 0) (void)pil_close(f->htr);
+  p = fmt_u32(put(line, what), n);
+  (void)fmt_u32(put(p, " stack_bytes="), (uint32_t)stack);
+  pil_puts(line);
+#ifdef HELI_PIL_LIBM
+  print_libm_summary();
+#endif
+  return rc;
+}
+
 /* ---- commands ------------------------------------------------------------------- */
 
 static int cmd_law(const char *in_name, const char *out_name, const char *trace_name) {
   static pil_law law; /* static: the stack measurement sees only the law's own frames */
   pil_field fin[PIL_LAW_NIN], fout[PIL_LAW_NOUT];
-  int hin, hout, htr = -1, rc = 0;
+  pil_files f;
+  int rc;
   uint32_t n = 0;
   size_t stack = 0;
   uintptr_t sp;
-  char line[120], *p;
   law_fields(&law, fin, fout);
-  hin = pil_open(in_name, 0);
-  if (hin < 0) return fail("cannot open the input", in_name);
-  hout = pil_open(out_name, 1);
-  if (hout < 0) {
-    (void)pil_close(hin);
-    return fail("cannot open the output", out_name);
-  }
-  if (write_header(hout, fin, PIL_LAW_NIN, fout, PIL_LAW_NOUT) != 0) rc = fail("cannot write", out_name);
-#ifdef HELI_PIL_LIBM
-  htr = pil_open(trace_name, HELI_PIL_LIBM_TRACE_WRITES);
-  if (htr < 0) rc = fail("cannot open the libm trace", trace_name);
-  pil_libm_attach(htr);
-#else
-  (void)trace_name;
-#endif
+  rc = files_open(&f, in_name, out_name, trace_name, fin, PIL_LAW_NIN, fout, PIL_LAW_NOUT);
+  if (f.hin < 0 || f.hout < 0) return rc;
   sp = pil_sp();
   while (rc == 0) {
     size_t used;
-    int r = read_record(hin, fin, PIL_LAW_NIN);
+    int r = read_record(f.hin, fin, PIL_LAW_NIN);
     if (r == 1) break;
     if (r < 0) {
       rc = fail("truncated record in", in_name);
@@ -270,22 +304,13 @@ static int cmd_law(const char *in_name, const char *out_name, const char *trace_
     law_eval(&law);
     used = pil_stack_used_below(sp);
     if (used > stack) stack = used;
-    if (write_record(hout, fout, PIL_LAW_NOUT) != 0) rc = fail("cannot write", out_name);
+    if (write_record(f.hout, fout, PIL_LAW_NOUT) != 0) rc = fail("cannot write", out_name);
 #ifdef HELI_PIL_LIBM
     if (pil_libm_flush() != 0) rc = fail("cannot write the libm trace", trace_name);
 #endif
     ++n;
   }
-  if (pil_close(hout) != 0 && rc == 0) rc = fail("cannot close", out_name);
-  (void)pil_close(hin);
-  if (htr >= 0) (void)pil_close(htr);
-  p = fmt_u32(put(line, "law points="), n);
-  (void)fmt_u32(put(p, " stack_bytes="), (uint32_t)stack);
-  pil_puts(line);
-#ifdef HELI_PIL_LIBM
-  print_libm_summary();
-#endif
-  return rc;
+  return files_close(&f, rc, out_name, "law points=", n, stack);
 }
 
 #ifdef HELI_PIL_F32
@@ -309,12 +334,12 @@ static int cmd_loop(const char *cfg_name, const char *in_name, const char *out_n
   static heli_period_f32_config cfg;
   static pil_real status, v[HELI_NV];
   pil_field fc[PIL_CFG_N], fo[PIL_LOOP_NOUT];
-  int h, hin, hout, htr = -1, rc = 0, ok;
+  pil_files f;
+  int h, rc, ok;
   int32_t rec[3]; /* k, pitch counts, yaw counts */
   uint32_t n = 0;
   size_t stack = 0;
   uintptr_t sp;
-  char line[120], *p;
   cfg_fields(&cfg, fc);
   h = pil_open(cfg_name, 0);
   if (h < 0) return fail("cannot open the configuration", cfg_name);
@@ -325,27 +350,14 @@ static int cmd_loop(const char *cfg_name, const char *in_name, const char *out_n
     return fail("heli_period_f32_init refused the configuration", per.bad ? per.bad : "layout");
   heli_period_f32_reset(&per);
   {
-    const pil_field f[PIL_LOOP_NOUT] = {PIL_SCALAR(status), PIL_FIELD(v), PIL_FIELD(per.z), PIL_FIELD(per.in.est)};
-    memcpy(fo, f, sizeof f);
+    const pil_field fl[PIL_LOOP_NOUT] = {PIL_SCALAR(status), PIL_FIELD(v), PIL_FIELD(per.z), PIL_FIELD(per.in.est)};
+    memcpy(fo, fl, sizeof fl);
   }
-  hin = pil_open(in_name, 0);
-  if (hin < 0) return fail("cannot open the input", in_name);
-  hout = pil_open(out_name, 1);
-  if (hout < 0) {
-    (void)pil_close(hin);
-    return fail("cannot open the output", out_name);
-  }
-  if (write_header(hout, fc, PIL_CFG_N, fo, PIL_LOOP_NOUT) != 0) rc = fail("cannot write", out_name);
-#ifdef HELI_PIL_LIBM
-  htr = pil_open(trace_name, HELI_PIL_LIBM_TRACE_WRITES);
-  if (htr < 0) rc = fail("cannot open the libm trace", trace_name);
-  pil_libm_attach(htr);
-#else
-  (void)trace_name;
-#endif
+  rc = files_open(&f, in_name, out_name, trace_name, fc, PIL_CFG_N, fo, PIL_LOOP_NOUT);
+  if (f.hin < 0 || f.hout < 0) return rc;
   sp = pil_sp();
   while (rc == 0) {
-    size_t used, got = pil_read(hin, rec, sizeof rec);
+    size_t used, got = pil_read(f.hin, rec, sizeof rec);
     if (got == 0u) break;
     if (got != sizeof rec) {
       rc = fail("truncated record in", in_name);
@@ -355,22 +367,13 @@ static int cmd_loop(const char *cfg_name, const char *in_name, const char *out_n
     status = (pil_real)heli_period_f32_step(&per, (long)rec[0], &rec[1], v);
     used = pil_stack_used_below(sp);
     if (used > stack) stack = used;
-    if (write_record(hout, fo, PIL_LOOP_NOUT) != 0) rc = fail("cannot write", out_name);
+    if (write_record(f.hout, fo, PIL_LOOP_NOUT) != 0) rc = fail("cannot write", out_name);
 #ifdef HELI_PIL_LIBM
     if (pil_libm_flush() != 0) rc = fail("cannot write the libm trace", trace_name);
 #endif
     ++n;
   }
-  if (pil_close(hout) != 0 && rc == 0) rc = fail("cannot close", out_name);
-  (void)pil_close(hin);
-  if (htr >= 0) (void)pil_close(htr);
-  p = fmt_u32(put(line, "loop periods="), n);
-  (void)fmt_u32(put(p, " stack_bytes="), (uint32_t)stack);
-  pil_puts(line);
-#ifdef HELI_PIL_LIBM
-  print_libm_summary();
-#endif
-  return rc;
+  return files_close(&f, rc, out_name, "loop periods=", n, stack);
 }
 #endif
 
