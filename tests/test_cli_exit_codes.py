@@ -1,6 +1,6 @@
 """Exit codes of every subcommand of ``python -m heli_ptc.tools.heli``, ``--help`` epilogs, ``--json``, size guard.
 
-Each exit code documented in :mod:`heli_ptc.tools.exitcodes` is provoked once with a cheap input, in process
+Each exit code documented in :mod:`heli_ptc.tools.exit_codes` is provoked once with a cheap input, in process
 (``heli.main``) where that is enough and as a subprocess where the code comes from another process (heli_rig,
 a model error in a copy of the checkout, a signal). Provoked elsewhere, with their own budget: ``demo`` 0 (the
 ``--quick`` run below; the whole demo in tests/test_cli.py), ``identify`` 0 (tests/test_identify.py), ``bench``
@@ -21,7 +21,7 @@ import time
 from pathlib import Path
 
 import pytest
-from heli_ptc.tools import exitcodes, heli, outputs
+from heli_ptc.tools import exit_codes, heli, outputs
 
 ROOT = Path(__file__).resolve().parent.parent
 COMMANDS = ("generate", "check", "build", "sim", "report", "rig", "demo", "bench", "identify", "sweep")
@@ -36,7 +36,7 @@ def run_heli(*args: str, cwd: Path | None = None, root: Path = ROOT, timeout: fl
 
 
 def documented(cmd: str) -> set[str]:
-    return {c for c, _ in exitcodes.codes(cmd)}
+    return {c for c, _ in exit_codes.codes(cmd)}
 
 
 @pytest.fixture(scope="module")
@@ -53,7 +53,7 @@ def test_help_exits_0_and_lists_exit_codes(cmd, capsys):
     assert heli.main([cmd, "--help"]) == 0
     out = capsys.readouterr().out
     assert "exit codes:" in out
-    for code, meaning in exitcodes.codes(cmd):
+    for code, meaning in exit_codes.codes(cmd):
         assert re.search(rf"^\s+{re.escape(code)}\s+{re.escape(meaning[:30])}", out, re.M), (code, out)
 
 
@@ -62,7 +62,7 @@ def test_exit_code_table_is_the_c_programs_table():
     from heli_ptc.tools import exit_codes
 
     rows = {r.status: r.meaning for r in exit_codes.table() if r.program == "heli_rig"}
-    assert {v: why for v, why in exitcodes.rig_codes().values()} == rows
+    assert {v: why for v, why in exit_codes.rig_codes().values()} == rows
     assert documented("rig") >= {"0", "1", "2", "128+N"}
 
 
@@ -219,7 +219,7 @@ def test_every_subcommand_documents_and_returns_130_on_ctrl_c(cmd, monkeypatch, 
     argv = {"report": [str(PAPER)], "identify": ["log.csv"], "sweep": ["spec.json"]}.get(cmd, [])
     assert heli.main([cmd, *argv]) == 130
     assert "interrupted" in capsys.readouterr().err
-    assert ("130", "interrupted (Ctrl-C)") in exitcodes.codes(cmd) or cmd == "rig"
+    assert ("130", "interrupted (Ctrl-C)") in exit_codes.codes(cmd) or cmd == "rig"
 
 
 def test_heli_sim_mode_rig_runs_the_rigs_period_code(tmp_path):

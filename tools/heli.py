@@ -14,7 +14,7 @@ is refused with exit code 2. Progress bars (standard error) appear only on a
 terminal and never with ``--quiet``; ``--json`` prints the results as one JSON
 document on standard output.
 
-Exit codes (:mod:`heli_ptc.tools.exitcodes`, also in every subcommand's
+Exit codes (:mod:`heli_ptc.tools.exit_codes`, also in every subcommand's
 ``--help``): 0 success; 1 a check or a step failed; 2 usage error or bad input
 (including the size guard and a model error under models/, printed as one
 line: ``--debug`` shows the traceback); 130 interrupted. ``heli rig`` returns
@@ -1539,9 +1539,9 @@ def add_subcommand(sub: Any, name: str, fn: Callable[[argparse.Namespace], int],
     argparse.ArgumentParser
         The subcommand's parser (add its own arguments).
     """
-    from heli_ptc.tools import exitcodes
+    from heli_ptc.tools import exit_codes
 
-    p = sub.add_parser(name, help=hlp, description=hlp, epilog=exitcodes.epilog(name),
+    p = sub.add_parser(name, help=hlp, description=hlp, epilog=exit_codes.epilog(name),
                        formatter_class=argparse.RawDescriptionHelpFormatter)
     p.set_defaults(fn=fn)
     add_common_args(p, name)
@@ -1666,10 +1666,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     Returns
     -------
     int
-        Exit code (:mod:`heli_ptc.tools.exitcodes`): 0 ok, 1 a check or step failed, 2 usage or bad input
+        Exit code (:mod:`heli_ptc.tools.exit_codes`): 0 ok, 1 a check or step failed, 2 usage or bad input
         (a model error under models/ included: one line), 130 interrupted; ``rig``: heli_rig's code.
     """
-    from heli_ptc.tools import exitcodes, progress
+    from heli_ptc.tools import exit_codes, progress
 
     argv = list(argv) if argv is not None else sys.argv[1:]
     cmd = next((a for a in argv if not a.startswith("-")), "?")
@@ -1677,34 +1677,34 @@ def main(argv: Sequence[str] | None = None) -> int:
         ap = make_parser()
         args = ap.parse_args(argv)
     except SystemExit as e:  # --help (0) and usage errors (2)
-        return int(e.code or 0) if isinstance(e.code, int | None) else exitcodes.USAGE
+        return int(e.code or 0) if isinstance(e.code, int | None) else exit_codes.USAGE
     except Exception as e:  # noqa: BLE001 -- a model error while building the parser is one line, too
         if "--debug" in argv or not _is_model_error(e):
             raise
         from heli_ptc.codegen.__main__ import model_error_message
 
         print(f"heli {cmd}: error: {model_error_message(e)} (--debug shows the traceback)", file=sys.stderr)
-        return exitcodes.USAGE
+        return exit_codes.USAGE
     _STATE["json"] = bool(getattr(args, "json", False))
     progress.set_quiet(args.quiet)
     try:
         return int(args.fn(args))
     except UsageError as e:
         print(f"heli {args.cmd}: error: {e}", file=sys.stderr)
-        return exitcodes.USAGE
+        return exit_codes.USAGE
     except StepFailed as e:
         print(f"heli {args.cmd}: FAILED: {e}", file=sys.stderr)
-        return exitcodes.FAILED
+        return exit_codes.FAILED
     except KeyboardInterrupt:
         print(f"heli {args.cmd}: interrupted", file=sys.stderr)
-        return exitcodes.INTERRUPTED
+        return exit_codes.INTERRUPTED
     except Exception as e:  # noqa: BLE001 -- model errors become one line; anything else is a bug: traceback
         if args.debug or not _is_model_error(e):
             raise
         from heli_ptc.codegen.__main__ import model_error_message
 
         print(f"heli {args.cmd}: error: {model_error_message(e)} (--debug shows the traceback)", file=sys.stderr)
-        return exitcodes.USAGE
+        return exit_codes.USAGE
 
 
 if __name__ == "__main__":

@@ -758,7 +758,7 @@ def add_subparser(sub: Any, add: Callable[..., argparse.ArgumentParser]) -> None
         The subcommands of ``heli``.
     add : callable
         ``heli``'s ``add_subcommand(sub, name, fn, help)``: the common flags
-        and the exit codes in the ``--help`` epilog (tools/exitcodes.py).
+        and the exit codes in the ``--help`` epilog (tools/exit_codes.py).
     """
     hlp = "Monte Carlo robustness sweep over a scenario (tools/sweep.py): Parquet table, report, histograms"
     p = add(sub, "sweep", cmd_sweep, hlp)
