@@ -270,8 +270,10 @@ int heli_period_f32_step(heli_period_f32 *p, long k, const int32_t counts[2], fl
   for (i = 0; i < HELI_NEST; ++i) p->in.est[i] += c->period * p->out.est_dot[i]; /* as heli_law_integrate */
   if (c->kalman == 1) { /* the next prior, with the volts returned (heli_period_f32_written: those written) */
     (void)memcpy(p->kf.pin.v, v, sizeof p->kf.pin.v);
-    if (kf_predict(&p->kf, p->kf.cout.xh_post, 1, c->kf_substeps) != 0)
-      return fail(p, HELI_PERIOD_F32_ERR_NONFINITE, v); /* SAFETY: as heli_rig_written: stop now, 0 V */
+    if (kf_predict(&p->kf, p->kf.cout.xh_post, 1, c->kf_substeps) != 0) {
+      p->kf.cin.xh[HELI_XH_THETA] = NAN; /* SAFETY: as heli_rig_written (kf_failed): the next step fails too */
+      return fail(p, HELI_PERIOD_F32_ERR_NONFINITE, v); /* SAFETY: stop now, 0 V */
+    }
   }
   return HELI_PERIOD_F32_OK;
 }

@@ -107,6 +107,22 @@ static void kalman_checks(heli_period_f32 *p, const heli_period_f32_config *cfg,
   check(heli_rig_check(sens, T, 1, zm, msg, sizeof msg) == HELI_RIG_FAULT_ANGLE,
         "SAFETY kalman (double rig period): the measured angle beyond the limit stops");
   printf("     %s\n", msg);
+  /* SAFETY: a non-finite prediction at the end of a step stops for good, as heli_rig_written's kf_failed
+   * (the double rig) and heli_period_f32_written: the next step must not run on the stale prior */
+  {
+    float pp0[HELI_NPP];
+    int i;
+    (void)memcpy(pp0, p->kf.pin.pp, sizeof pp0);
+    heli_period_f32_reset(p);
+    rc = heli_period_f32_step(p, 0, counts0, v);
+    for (i = 0; i < HELI_NPP; ++i) p->kf.pin.pp[i] = NAN; /* the estimator model's plant only, not the law's */
+    check(rc == HELI_PERIOD_F32_OK && heli_period_f32_step(p, 1, counts0, v) == HELI_PERIOD_F32_ERR_NONFINITE &&
+              zero_volts(v),
+          "SAFETY kalman: a non-finite prediction in the step stops, 0 V");
+    (void)memcpy(p->kf.pin.pp, pp0, sizeof pp0); /* the prediction would be finite again */
+    check(heli_period_f32_step(p, 2, counts0, v) == HELI_PERIOD_F32_ERR_NONFINITE && zero_volts(v),
+          "SAFETY kalman: ... and the next step stops too (no volts from the stale prior)");
+  }
 }
 
 int main(int argc, char **argv) {
