@@ -281,6 +281,8 @@ int heli_period_f32_step(heli_period_f32 *p, long k, const int32_t counts[2], fl
 int heli_period_f32_written(heli_period_f32 *p, const float motor[HELI_NV]) {
   if (p->cfg.kalman != 1) return HELI_PERIOD_F32_OK;
   if (p->k_prev < 0) return HELI_PERIOD_F32_ERR_ORDER;
+  /* SAFETY: a failed prediction stays failed (as heli_rig_written's kf_failed): not predicted over */
+  if (!all_finite(p->kf.cin.xh, HELI_NXH)) return HELI_PERIOD_F32_ERR_NONFINITE;
   (void)memcpy(p->kf.pin.v, motor, sizeof p->kf.pin.v);
   if (kf_predict(&p->kf, p->kf.cout.xh_post, 1, p->cfg.kf_substeps) != 0) {
     p->kf.cin.xh[HELI_XH_THETA] = NAN; /* SAFETY: the next step fails with 0 V */

@@ -140,7 +140,8 @@ int heli_period_f32_step(heli_period_f32 *p, long k, const int32_t counts[2], fl
 /* cfg.kalman = 1, optional: after a successful step, the volts that really reached the motors (the
  * caller's write path: cable gain, DAC) instead of those the step returned; the estimator's next prior
  * is predicted again from them. Returns HELI_PERIOD_F32_OK, or _ERR_NONFINITE (SAFETY: the next step
- * then fails), or _ERR_ORDER without a step to follow. No effect with the velocity filter. */
+ * then fails; also when a prediction has failed before, which stays failed until reset), or _ERR_ORDER
+ * without a step to follow. No effect with the velocity filter. */
 int heli_period_f32_written(heli_period_f32 *p, const float motor[HELI_NV]);
 
 /* A short description of an error code. */

@@ -120,6 +120,8 @@ static void kalman_checks(heli_period_f32 *p, const heli_period_f32_config *cfg,
               zero_volts(v),
           "SAFETY kalman: a non-finite prediction in the step stops, 0 V");
     (void)memcpy(p->kf.pin.pp, pp0, sizeof pp0); /* the prediction would be finite again */
+    check(heli_period_f32_written(p, v) == HELI_PERIOD_F32_ERR_NONFINITE,
+          "SAFETY kalman: ... reporting the 0 V written then is refused (it would predict a finite prior again)");
     check(heli_period_f32_step(p, 2, counts0, v) == HELI_PERIOD_F32_ERR_NONFINITE && zero_volts(v),
           "SAFETY kalman: ... and the next step stops too (no volts from the stale prior)");
   }
