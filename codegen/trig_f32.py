@@ -15,12 +15,15 @@ nearest to it (:func:`codegen.float32.float_literal`):
    beyond where float32 time itself loses the period index, 4.7 h at 1 kHz: docs/float32.md). Outside it, and for inf
    and NaN, the result is NaN (``NAN``): the float32 period's non-finite check then stops the rig with
    0 V; a wrong number is never returned.
-2. **Reduction** (Cody-Waite): ``k = (int)(|x| 2/pi + 1/2)``, ``r = |x| - k (C1 + C2 + C3 + C4 + C5)``
-   evaluated term by term, where C1..C4 are pi/2 and its successive remainders rounded to
-   :data:`PART_BITS` significant bits and C5 the float nearest the rest. With ``k < 2^18`` every product
-   ``k C1``..``k C4`` is exact (18 + 6 = 24 bits) and the leading subtractions cancel exactly, so the
-   error of r is that of the last terms: :func:`reduction_error_bound` (8e-13 rad at ``|x|`` = 2^18) plus
-   two roundings relative to ``|r|``. ``|r|`` <= pi/4 up to the rounding of ``|x|`` 2/pi.
+2. **Reduction** (Cody-Waite): ``k = (int)(|x| 2/pi + 1/2)``, ``r = |x| - k (C1 + ... + C6)``
+   evaluated term by term, where C1..C5 are pi/2 and its successive remainders rounded to
+   :data:`PART_BITS` significant bits and C6 the float nearest the rest. With ``k < 2^18`` every product
+   ``k C1``..``k C5`` is exact (18 + 6 = 24 bits) and the leading subtractions (C1..C3) cancel exactly;
+   the last two exact parts are subtracted with 2Sum (the rounding error of each subtraction kept and
+   added back with ``k C6``), so r is rounded once: the error of r is :func:`reduction_error_bound`
+   (1e-14 rad at ``|x|`` = 2^18) plus about one rounding relative to ``|r|``, also next to the zeros
+   (a plain ``r - k C5`` with C5 the rest rounded ``k C5`` by 6e-13 rad: up to 20.5 ulps there).
+   ``|r|`` <= pi/4 up to the rounding of ``|x|`` 2/pi.
 3. **Kernels** on ``|r| <= R_MAX`` (pi/4 and a margin for that rounding): the Taylor polynomials of sin to
    degree 9 and of cos to degree 10, in Horner form on r^2 (their truncation errors at R_MAX,
    :func:`kernel_truncation_bounds`, are below 0.1 float ulp of the result).
@@ -47,7 +50,7 @@ MAX_ARG_LOG2 = 18
 MAX_ARG = float(2 ** MAX_ARG_LOG2)
 #: Significant bits of the exact parts C1..C4 of pi/2 (k C_i exact needs bits(k) + PART_BITS <= 24).
 PART_BITS = 24 - MAX_ARG_LOG2
-N_EXACT_PARTS = 4
+N_EXACT_PARTS = 5
 #: Taylor degrees of the kernels.
 SIN_DEGREE, COS_DEGREE = 9, 10
 
@@ -63,12 +66,12 @@ def _round_bits(x: mpmath.mpf, bits: int) -> mpmath.mpf:
 
 
 def pio2_parts() -> list[float]:
-    """pi/2 as C1 + C2 + C3 + C4 (PART_BITS significant bits each) + C5 (the nearest float of the rest).
+    """pi/2 as C1 + ... + C5 (PART_BITS significant bits each) + C6 (the nearest float of the rest).
 
     Returns
     -------
     list of float
-        The five parts, each exactly a float32 value.
+        The N_EXACT_PARTS + 1 parts, each exactly a float32 value.
     """
     rest = mpmath.pi / 2
     parts: list[float] = []
@@ -83,10 +86,9 @@ def pio2_parts() -> list[float]:
 def reduction_error_bound(ax: float = MAX_ARG) -> float:
     """Bound of the absolute error of the reduced argument r at ``|x|`` = ``ax``.
 
-    Besides the rounding of the last subtractions relative to r itself (at most 2 float roundings of ``|r|``):
-    k times the representation error
-    of C1 + ... + C5, plus the rounding of ``k C5``. The subtractions before are exact (Sterbenz: each
-    ``k C_i`` is exact and within a factor 2 of what it is subtracted from).
+    Besides the final rounding of r (one float rounding of ``|r|``; the 2Sum errors are added back):
+    k times the representation error of C1 + ... + C6, plus the rounding of ``k C6``. The subtractions
+    of the exact parts are exact or their errors kept (2Sum).
 
     Parameters
     ----------
@@ -187,16 +189,31 @@ def source(banner: str) -> str:
             expr = f"({t} + (r2 * {expr}))"
         return expr
 
-    subs = "\n".join(f"    r = r - (kf * HELI_TRIG_F32_C{i + 1});" for i in range(1, len(c)))
+    n_plain = len(c) - 3  # C2 .. C(n-3) plain (exact); the last two exact parts with 2Sum; the rest
+    subs = "\n".join(f"    r = r - (kf * HELI_TRIG_F32_C{i + 1});" for i in range(1, n_plain))
+    two_sum = f"""
+    {{
+        /* r - k C{n_plain + 1} - k C{n_plain + 2} - k C{n_plain + 3}, rounded once: the errors of the two
+         * subtractions (2Sum, exact in round-to-nearest) added back with k C{n_plain + 3} */
+        const float p1 = kf * HELI_TRIG_F32_C{n_plain + 1};
+        const float p2 = kf * HELI_TRIG_F32_C{n_plain + 2};
+        const float s1 = r - p1;
+        const float b1 = s1 - r;
+        const float e1 = (r - (s1 - b1)) + ((-p1) - b1);
+        const float s2 = s1 - p2;
+        const float b2 = s2 - s1;
+        const float e2 = (s1 - (s2 - b2)) + ((-p2) - b2);
+        r = s2 + ((e1 + e2) - (kf * HELI_TRIG_F32_C{n_plain + 3}));
+    }}"""
     parts = "\n".join(f"#define HELI_TRIG_F32_C{i + 1} {v}" for i, v in enumerate(c))
     return f"""{banner}#include "{STEM}.h"
 
 #include <math.h>
 #include <stdint.h>
 
-/* pi/2 = C1 + C2 + C3 + C4 + C5: C1..C4 have {PART_BITS} significant bits (k * Ci is exact for k < 2^{MAX_ARG_LOG2}),
- * C5 is the float nearest the rest. Error of the reduced argument r: <= {eb:.1e} rad at |x| = 2^{MAX_ARG_LOG2}
- * plus two roundings relative to |r|. */
+/* pi/2 = C1 + ... + C{len(c)}: C1..C{len(c) - 1} have {PART_BITS} significant bits (k * Ci is exact for
+ * k < 2^{MAX_ARG_LOG2}), C{len(c)} is the float nearest the rest. Error of the reduced argument r:
+ * <= {eb:.1e} rad at |x| = 2^{MAX_ARG_LOG2} plus one rounding relative to |r|. */
 {parts}
 #define HELI_TRIG_F32_TWO_OVER_PI {two_over_pi}
 /* below 2^-12, |sin x - x| / |x| <= x^2 / 6 < 2^-24 / 6: x itself is sin x rounded to float */
@@ -209,7 +226,7 @@ static float heli_trig_f32_reduce(float ax, uint32_t *quadrant)
     const int32_t k = (int32_t)y;  /* 0 <= y < 2^{MAX_ARG_LOG2}: in range */
     const float kf = (float)k;
     float r = ax - (kf * HELI_TRIG_F32_C1);
-{subs}
+{subs}{two_sum}
     *quadrant = ((uint32_t)k) & 3u;
     return r;
 }}

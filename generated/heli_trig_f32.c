@@ -9,14 +9,15 @@
 #include <math.h>
 #include <stdint.h>
 
-/* pi/2 = C1 + C2 + C3 + C4 + C5: C1..C4 have 6 significant bits (k * Ci is exact for k < 2^18),
- * C5 is the float nearest the rest. Error of the reduced argument r: <= 8.1e-13 rad at |x| = 2^18
- * plus two roundings relative to |r|. */
+/* pi/2 = C1 + ... + C6: C1..C5 have 6 significant bits (k * Ci is exact for
+ * k < 2^18), C6 is the float nearest the rest. Error of the reduced argument r:
+ * <= 1.2e-14 rad at |x| = 2^18 plus one rounding relative to |r|. */
 #define HELI_TRIG_F32_C1 1.5625e+00f
 #define HELI_TRIG_F32_C2 8.300781e-03f
 #define HELI_TRIG_F32_C3 -4.4107437e-06f
 #define HELI_TRIG_F32_C4 -4.377216e-08f
-#define HELI_TRIG_F32_C5 6.0771006e-11f
+#define HELI_TRIG_F32_C5 6.002665e-11f
+#define HELI_TRIG_F32_C6 7.443548e-13f
 #define HELI_TRIG_F32_TWO_OVER_PI 6.3661975e-01f
 /* below 2^-12, |sin x - x| / |x| <= x^2 / 6 < 2^-24 / 6: x itself is sin x rounded to float */
 #define HELI_TRIG_F32_SIN_TINY 2.4414062e-04f
@@ -30,8 +31,19 @@ static float heli_trig_f32_reduce(float ax, uint32_t *quadrant)
     float r = ax - (kf * HELI_TRIG_F32_C1);
     r = r - (kf * HELI_TRIG_F32_C2);
     r = r - (kf * HELI_TRIG_F32_C3);
-    r = r - (kf * HELI_TRIG_F32_C4);
-    r = r - (kf * HELI_TRIG_F32_C5);
+    {
+        /* r - k C4 - k C5 - k C6, rounded once: the errors of the two
+         * subtractions (2Sum, exact in round-to-nearest) added back with k C6 */
+        const float p1 = kf * HELI_TRIG_F32_C4;
+        const float p2 = kf * HELI_TRIG_F32_C5;
+        const float s1 = r - p1;
+        const float b1 = s1 - r;
+        const float e1 = (r - (s1 - b1)) + ((-p1) - b1);
+        const float s2 = s1 - p2;
+        const float b2 = s2 - s1;
+        const float e2 = (s1 - (s2 - b2)) + ((-p2) - b2);
+        r = s2 + ((e1 + e2) - (kf * HELI_TRIG_F32_C6));
+    }
     *quadrant = ((uint32_t)k) & 3u;
     return r;
 }

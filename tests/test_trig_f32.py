@@ -2,9 +2,9 @@
 
 Measured in float ulps of the exact value at the float input, over the whole domain |x| <= 2^18 (uniform,
 log-uniform from 1e-6, and the floats nearest to k pi/2, where the reduction cancels most), plus the
-domain's edges and what lies outside it (NaN, never a wrong number). Measured when written (50,000
-points each): at most 2.1 ulps for |sin|, |cos| >= 1e-3, 2.9 ulps next to the zeros; the bound asserted
-is 3 ulps (newlib's sinf/cosf, which these replace on the target, are within 1 ulp of glibc's).
+domain's edges and what lies outside it (NaN, never a wrong number), and the worst floats of an exhaustive
+sweep (docs/float32.md: at most 1.58 ulps over every float of [2^-12, 2^18]); the bound asserted is 3 ulps
+(newlib's sinf/cosf, which these replace on the target, are within 1 ulp of glibc's).
 """
 
 from __future__ import annotations
@@ -62,6 +62,19 @@ def test_within_3_ulps_over_the_domain(trig, fn, record_property):
         worst[label] = round(float(e.max()), 3)
         assert e.max() <= ULP_BOUND, (fn, label, xs[np.argmax(e)], e.max())
     record_property(f"{fn}_ulps", worst)
+
+
+#: The worst floats of an exhaustive sweep of [2^-12, 2^18] (both signs, against glibc's double sin/cos)
+#: with the reduction before its 2Sum tail: floats within 1e-7 rad of a multiple of pi/2 at large k, where
+#: the rounding of k C5 (6e-13 rad) was 4 to 20.5 ulps of the result (x, function).
+WORST_BEFORE_2SUM = [(105032.867, "sin"), (210065.734, "sin"), (52516.4336, "cos"), (153072.531, "cos"),
+                     (249151.859, "cos"), (231244.781, "cos"), (252423.828, "sin"), (96079.3281, "sin")]
+
+
+@pytest.mark.parametrize("x, fn", WORST_BEFORE_2SUM)
+def test_within_3_ulps_next_to_the_zeros_at_large_k(trig, x, fn):
+    e = _ulps(trig[fn], getattr(mpmath, fn), np.array([x, -x]))
+    assert e.max() <= ULP_BOUND, (fn, x, e)
 
 
 def test_special_values_and_outside_the_domain_are_nan_or_exact(trig):
