@@ -5,11 +5,13 @@
 #include <stddef.h>
 #include <string.h>
 
-/* SAFETY: the volts of a failed period */
+/* SAFETY: the volts of a failed period; the first error is latched (every later step returns it, 0 V,
+ * until heli_period_f32_reset), as the double rig loop ends at its first fault */
 static int fail(heli_period_f32 *p, int code, float v[HELI_NV]) {
   int i;
   for (i = 0; i < HELI_NV; ++i) v[i] = 0.0f;
   (void)memset(p->out.v, 0, sizeof p->out.v);
+  if (p->fault == HELI_PERIOD_F32_OK) p->fault = code;
   return code;
 }
 
@@ -115,6 +117,7 @@ void heli_period_f32_reset(heli_period_f32 *p) {
   (void)memset(p->kf.pin.v, 0, sizeof p->kf.pin.v);
   (void)memset(&p->kf.cout, 0, sizeof p->kf.cout);
   p->kf.innov_streak = 0;
+  p->fault = HELI_PERIOD_F32_OK;
 }
 
 /* ---- rig.estimator = kalman (heli_estimator.h in float) ---- */
@@ -235,6 +238,7 @@ int heli_period_f32_step(heli_period_f32 *p, long k, const int32_t counts[2], fl
   float t;
   int rc;
   int i;
+  if (p->fault != HELI_PERIOD_F32_OK) return fail(p, p->fault, v); /* SAFETY: stopped until reset */
   if (k < 0 || k <= p->k_prev) return fail(p, HELI_PERIOD_F32_ERR_ORDER, v);
   rc = sense(p, k, counts);
   if (rc != 0) return fail(p, rc, v);
@@ -280,12 +284,14 @@ int heli_period_f32_step(heli_period_f32 *p, long k, const int32_t counts[2], fl
 
 int heli_period_f32_written(heli_period_f32 *p, const float motor[HELI_NV]) {
   if (p->cfg.kalman != 1) return HELI_PERIOD_F32_OK;
+  if (p->fault != HELI_PERIOD_F32_OK) return p->fault; /* SAFETY: stopped until reset: nothing predicted */
   if (p->k_prev < 0) return HELI_PERIOD_F32_ERR_ORDER;
   /* SAFETY: a failed prediction stays failed (as heli_rig_written's kf_failed): not predicted over */
   if (!all_finite(p->kf.cin.xh, HELI_NXH)) return HELI_PERIOD_F32_ERR_NONFINITE;
   (void)memcpy(p->kf.pin.v, motor, sizeof p->kf.pin.v);
   if (kf_predict(&p->kf, p->kf.cout.xh_post, 1, p->cfg.kf_substeps) != 0) {
     p->kf.cin.xh[HELI_XH_THETA] = NAN; /* SAFETY: the next step fails with 0 V */
+    p->fault = HELI_PERIOD_F32_ERR_NONFINITE;
     return HELI_PERIOD_F32_ERR_NONFINITE;
   }
   return HELI_PERIOD_F32_OK;

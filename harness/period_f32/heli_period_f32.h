@@ -122,6 +122,7 @@ typedef struct {
   heli_ctrl_step_f32_in in;    /* in.est: the estimates (integrated by step) */
   heli_ctrl_step_f32_out out;  /* outputs of the last law evaluation */
   const char *bad;             /* init: the name of the unusable field, or 0 */
+  int32_t fault;               /* SAFETY: the first error of this run (latched until reset), or _OK */
 } heli_period_f32;
 
 /* Check the configuration and the generated layout, compute the filter's
@@ -129,19 +130,21 @@ typedef struct {
  * the field) or _ERR_LAW. */
 int heli_period_f32_init(heli_period_f32 *p, const heli_period_f32_config *cfg);
 
-/* Before a run: estimates from cfg.est0, no reading yet (the filter starts at rest at the first). */
+/* Before a run: estimates from cfg.est0, no reading yet (the filter starts at rest at the first), no fault. */
 void heli_period_f32_reset(heli_period_f32 *p);
 
 /* Period k (k = 0, 1, ...; gaps are skipped periods): sense counts [pitch, yaw], check, law, clip,
  * integrate the estimates over T. v[2] (HELI_V_*: pitch, yaw) gets the volts to write, within
- * +-V_max. Returns HELI_PERIOD_F32_OK, or an error code with v = 0 V (SAFETY: write nothing else). */
+ * +-V_max. Returns HELI_PERIOD_F32_OK, or an error code with v = 0 V (SAFETY: write nothing else).
+ * SAFETY: the first error stops the run: every later step returns it with 0 V until reset. */
 int heli_period_f32_step(heli_period_f32 *p, long k, const int32_t counts[2], float v[HELI_NV]);
 
 /* cfg.kalman = 1, optional: after a successful step, the volts that really reached the motors (the
  * caller's write path: cable gain, DAC) instead of those the step returned; the estimator's next prior
  * is predicted again from them. Returns HELI_PERIOD_F32_OK, or _ERR_NONFINITE (SAFETY: the next step
  * then fails; also when a prediction has failed before, which stays failed until reset), or _ERR_ORDER
- * without a step to follow. No effect with the velocity filter. */
+ * without a step to follow, or the latched error of a stopped run (nothing predicted). No effect with the
+ * velocity filter. */
 int heli_period_f32_written(heli_period_f32 *p, const float motor[HELI_NV]);
 
 /* A short description of an error code. */

@@ -179,10 +179,18 @@ int main(int argc, char **argv) {
          law.out.v[HELI_V_V_P], law.out.v[HELI_V_V_Y]);
   check(heli_period_f32_step(&p, 0, counts, v) == HELI_PERIOD_F32_ERR_ORDER && zero_volts(v),
         "SAFETY: a repeated period index is refused, 0 V");
+  check(heli_period_f32_step(&p, 1, counts, v) == HELI_PERIOD_F32_ERR_ORDER && zero_volts(v),
+        "SAFETY: an error stops the run: the next period returns it again, 0 V (until reset)");
+  heli_period_f32_reset(&p);
+  check(heli_period_f32_step(&p, 0, counts, v) == HELI_PERIOD_F32_OK, "after reset the period runs again");
   far[0] = counts[0] + 1000;
   far[1] = counts[1];
   check(heli_period_f32_step(&p, 1, far, v) == HELI_PERIOD_F32_ERR_JUMP && zero_volts(v),
         "SAFETY: an encoder jump of 1000 counts in one period is refused, 0 V");
+  check(heli_period_f32_step(&p, 2, counts, v) == HELI_PERIOD_F32_ERR_JUMP && zero_volts(v),
+        "SAFETY: ... and the good reading of the next period gets no volts either (the fault is latched)");
+  heli_period_f32_reset(&p);
+  check(heli_period_f32_step(&p, 0, counts, v) == HELI_PERIOD_F32_OK, "after reset the period runs again");
   /* with the estimator the posterior may stay inside the limit: the measured angle must stop it */
   check(heli_period_f32_step(&p, 1000, far, v) == HELI_PERIOD_F32_ERR_ANGLE && zero_volts(v),
         "SAFETY: the same counts 999 periods later pass the jump test but the pitch limit stops, 0 V");
