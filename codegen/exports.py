@@ -85,6 +85,7 @@ Sp = _vp("s", signals.S, "sampled-loop state [z, est, filter states]")
 FCp = _vp("fc", signals.FC, "velocity filter coefficients")
 SENSp = _sp("sensing", "enum", "0 ideal (exact state), 1 velocity filter")
 KVp = _vp("kv", scenario.KV, "scenario values (models/scenario.py KV)")
+MODEp = Port("mode", signals.V.size, "V", "amplifier clip branch per channel: 1 at +V_max, -1 at -V_max, 0 passing")
 
 EXPORTS: tuple[Export, ...] = (
     Export("heli_reference", "heli_reference",
@@ -167,14 +168,23 @@ EXPORTS: tuple[Export, ...] = (
     Export("heli_cl_rodas5p", "heli_ros",
            "one RODAS5P step (linearly implicit, order 5, embedded order 4) of the continuous closed loop, "
            "LU of I/(gamma h) - J inside (models/rosenbrock.py)",
-           (T, _sp("h", "s", "step"), Xp, Port("f0", signals.X.size, "X", "dX/dt at (t, x)"), REFPp, PCp, PPMp,
-            PPTp),
+           (T, _sp("h", "s", "step"), Xp, Port("f0", signals.X.size, "X", "dX/dt at (t, x) in mode"), MODEp,
+            REFPp, PCp, PPMp, PPTp),
            (Port("x_next", signals.X.size, "X", "X at t + h (order 5)"),
             Port("err", signals.X.size, "X", "x_next minus the embedded order-4 solution"),
             Port("f_next", signals.X.size, "X", "dX/dt at (t + h, x_next), regime of the step's start"),
             *(Port(f"dense{m}", signals.X.size, "X", f"dense-output vector K_{m} (models/rosenbrock.py Tableau)")
               for m in range(len(rosenbrock.METHOD.dense))),
-            _sp("pivot", "1", "smallest LU pivot relative to its row of I/(gamma h) - J"))),
+            _sp("pivot", "1", "smallest LU pivot relative to its row of I/(gamma h) - J"),
+            Port("margin", signals.V.size, "V", "clip margins at (t + h, x_next) in mode (>= 0: mode holds)"),
+            Port("own", signals.V.size, "V", "the clip's own branch at (t + h, x_next): 1, -1 or 0 per channel"))),
+    Export("heli_cl_clip", "heli_ros",
+           "the continuous closed loop with the amplifier clip's branch frozen: dX/dt, the branch's margins and "
+           "the clip's own branch (models/closedloop.py clip_margins)",
+           (T, Xp, MODEp, REFPp, PCp, PPMp, PPTp),
+           (Port("x_dot", signals.X.size, "X", "dX/dt with the clip in mode"),
+            Port("margin", signals.V.size, "V", "clip margins in mode, V (>= 0 while mode is the clip's own)"),
+            Port("own", signals.V.size, "V", "the clip's own branch at (t, x): 1, -1 or 0 per channel"))),
 )
 
 
@@ -233,6 +243,11 @@ def build(e: Export, options: dict[str, object], name: str | None = None) -> ca.
         out = [ca.vertcat(*sampled.velfilt_coefficients(*a))]
     elif e.name == "heli_cl_rodas5p":
         out = rosenbrock.closed_loop_step(rosenbrock.METHOD, *a)
+    elif e.name == "heli_cl_clip":
+        t, x, mode, refp, pc, pp, pp_true = a
+        margin, own = closedloop.clip_margins(B, t, x, refp, pc, pp, pp_true, mode)
+        out = [ca.vertcat(*closedloop.rhs(B, t, x, refp, pc, pp, pp_true, mode=mode)), ca.vertcat(*margin),
+               ca.vertcat(*own)]
     elif e.name == "heli_scenario_vectors":
         o = scenario.to_vectors(B, a[0])
         out = [ca.vertcat(*o[k]) for k in scenario.TARGETS]

@@ -352,10 +352,11 @@ int heli_cl_rodas5p_eval(const heli_cl_rodas5p_in *in, heli_cl_rodas5p_out *out)
   arg[1] = &in->h;
   arg[2] = in->x;
   arg[3] = in->f0;
-  arg[4] = in->refp;
-  arg[5] = in->pc;
-  arg[6] = in->pp;
-  arg[7] = in->pp_true;
+  arg[4] = in->mode;
+  arg[5] = in->refp;
+  arg[6] = in->pc;
+  arg[7] = in->pp;
+  arg[8] = in->pp_true;
   res[0] = out->x_next;
   res[1] = out->err;
   res[2] = out->f_next;
@@ -363,6 +364,8 @@ int heli_cl_rodas5p_eval(const heli_cl_rodas5p_in *in, heli_cl_rodas5p_out *out)
   res[4] = out->dense1;
   res[5] = out->dense2;
   res[6] = &out->pivot;
+  res[7] = out->margin;
+  res[8] = out->own;
   return heli_cl_rodas5p(arg, res, iw, w, 0);
 }
 
@@ -374,6 +377,33 @@ int heli_cl_rodas5p_out_nonfinite(const heli_cl_rodas5p_out *out) {
   if (heli_api_nonfinite(out->dense1, sizeof out->dense1 / sizeof(double))) return 4;
   if (heli_api_nonfinite(out->dense2, sizeof out->dense2 / sizeof(double))) return 5;
   if (!isfinite(out->pivot)) return 6;
+  if (heli_api_nonfinite(out->margin, sizeof out->margin / sizeof(double))) return 7;
+  if (heli_api_nonfinite(out->own, sizeof out->own / sizeof(double))) return 8;
+  return -1;
+}
+
+int heli_cl_clip_eval(const heli_cl_clip_in *in, heli_cl_clip_out *out) {
+  const casadi_real *arg[HELI_API_MAX1(heli_cl_clip_SZ_ARG)];
+  casadi_real *res[HELI_API_MAX1(heli_cl_clip_SZ_RES)];
+  casadi_int iw[HELI_API_MAX1(heli_cl_clip_SZ_IW)];
+  casadi_real w[HELI_API_MAX1(heli_cl_clip_SZ_W)];
+  arg[0] = &in->t;
+  arg[1] = in->x;
+  arg[2] = in->mode;
+  arg[3] = in->refp;
+  arg[4] = in->pc;
+  arg[5] = in->pp;
+  arg[6] = in->pp_true;
+  res[0] = out->x_dot;
+  res[1] = out->margin;
+  res[2] = out->own;
+  return heli_cl_clip(arg, res, iw, w, 0);
+}
+
+int heli_cl_clip_out_nonfinite(const heli_cl_clip_out *out) {
+  if (heli_api_nonfinite(out->x_dot, sizeof out->x_dot / sizeof(double))) return 0;
+  if (heli_api_nonfinite(out->margin, sizeof out->margin / sizeof(double))) return 1;
+  if (heli_api_nonfinite(out->own, sizeof out->own / sizeof(double))) return 2;
   return -1;
 }
 
@@ -449,10 +479,14 @@ static const int heli_kf_predict_in_sizes[4] = {(int)(sizeof ((heli_kf_predict_i
 static const char *const heli_kf_predict_in_names[4] = {"h", "xh", "v", "pp"};
 static const int heli_kf_predict_out_sizes[1] = {(int)(sizeof ((heli_kf_predict_out *)0)->xh_next / sizeof(double))};
 static const char *const heli_kf_predict_out_names[1] = {"xh_next"};
-static const int heli_cl_rodas5p_in_sizes[8] = {(int)(sizeof ((heli_cl_rodas5p_in *)0)->t / sizeof(double)), (int)(sizeof ((heli_cl_rodas5p_in *)0)->h / sizeof(double)), (int)(sizeof ((heli_cl_rodas5p_in *)0)->x / sizeof(double)), (int)(sizeof ((heli_cl_rodas5p_in *)0)->f0 / sizeof(double)), (int)(sizeof ((heli_cl_rodas5p_in *)0)->refp / sizeof(double)), (int)(sizeof ((heli_cl_rodas5p_in *)0)->pc / sizeof(double)), (int)(sizeof ((heli_cl_rodas5p_in *)0)->pp / sizeof(double)), (int)(sizeof ((heli_cl_rodas5p_in *)0)->pp_true / sizeof(double))};
-static const char *const heli_cl_rodas5p_in_names[8] = {"t", "h", "x", "f0", "refp", "pc", "pp", "pp_true"};
-static const int heli_cl_rodas5p_out_sizes[7] = {(int)(sizeof ((heli_cl_rodas5p_out *)0)->x_next / sizeof(double)), (int)(sizeof ((heli_cl_rodas5p_out *)0)->err / sizeof(double)), (int)(sizeof ((heli_cl_rodas5p_out *)0)->f_next / sizeof(double)), (int)(sizeof ((heli_cl_rodas5p_out *)0)->dense0 / sizeof(double)), (int)(sizeof ((heli_cl_rodas5p_out *)0)->dense1 / sizeof(double)), (int)(sizeof ((heli_cl_rodas5p_out *)0)->dense2 / sizeof(double)), (int)(sizeof ((heli_cl_rodas5p_out *)0)->pivot / sizeof(double))};
-static const char *const heli_cl_rodas5p_out_names[7] = {"x_next", "err", "f_next", "dense0", "dense1", "dense2", "pivot"};
+static const int heli_cl_rodas5p_in_sizes[9] = {(int)(sizeof ((heli_cl_rodas5p_in *)0)->t / sizeof(double)), (int)(sizeof ((heli_cl_rodas5p_in *)0)->h / sizeof(double)), (int)(sizeof ((heli_cl_rodas5p_in *)0)->x / sizeof(double)), (int)(sizeof ((heli_cl_rodas5p_in *)0)->f0 / sizeof(double)), (int)(sizeof ((heli_cl_rodas5p_in *)0)->mode / sizeof(double)), (int)(sizeof ((heli_cl_rodas5p_in *)0)->refp / sizeof(double)), (int)(sizeof ((heli_cl_rodas5p_in *)0)->pc / sizeof(double)), (int)(sizeof ((heli_cl_rodas5p_in *)0)->pp / sizeof(double)), (int)(sizeof ((heli_cl_rodas5p_in *)0)->pp_true / sizeof(double))};
+static const char *const heli_cl_rodas5p_in_names[9] = {"t", "h", "x", "f0", "mode", "refp", "pc", "pp", "pp_true"};
+static const int heli_cl_rodas5p_out_sizes[9] = {(int)(sizeof ((heli_cl_rodas5p_out *)0)->x_next / sizeof(double)), (int)(sizeof ((heli_cl_rodas5p_out *)0)->err / sizeof(double)), (int)(sizeof ((heli_cl_rodas5p_out *)0)->f_next / sizeof(double)), (int)(sizeof ((heli_cl_rodas5p_out *)0)->dense0 / sizeof(double)), (int)(sizeof ((heli_cl_rodas5p_out *)0)->dense1 / sizeof(double)), (int)(sizeof ((heli_cl_rodas5p_out *)0)->dense2 / sizeof(double)), (int)(sizeof ((heli_cl_rodas5p_out *)0)->pivot / sizeof(double)), (int)(sizeof ((heli_cl_rodas5p_out *)0)->margin / sizeof(double)), (int)(sizeof ((heli_cl_rodas5p_out *)0)->own / sizeof(double))};
+static const char *const heli_cl_rodas5p_out_names[9] = {"x_next", "err", "f_next", "dense0", "dense1", "dense2", "pivot", "margin", "own"};
+static const int heli_cl_clip_in_sizes[7] = {(int)(sizeof ((heli_cl_clip_in *)0)->t / sizeof(double)), (int)(sizeof ((heli_cl_clip_in *)0)->x / sizeof(double)), (int)(sizeof ((heli_cl_clip_in *)0)->mode / sizeof(double)), (int)(sizeof ((heli_cl_clip_in *)0)->refp / sizeof(double)), (int)(sizeof ((heli_cl_clip_in *)0)->pc / sizeof(double)), (int)(sizeof ((heli_cl_clip_in *)0)->pp / sizeof(double)), (int)(sizeof ((heli_cl_clip_in *)0)->pp_true / sizeof(double))};
+static const char *const heli_cl_clip_in_names[7] = {"t", "x", "mode", "refp", "pc", "pp", "pp_true"};
+static const int heli_cl_clip_out_sizes[3] = {(int)(sizeof ((heli_cl_clip_out *)0)->x_dot / sizeof(double)), (int)(sizeof ((heli_cl_clip_out *)0)->margin / sizeof(double)), (int)(sizeof ((heli_cl_clip_out *)0)->own / sizeof(double))};
+static const char *const heli_cl_clip_out_names[3] = {"x_dot", "margin", "own"};
 
 static const heli_api_fn heli_api_fns[] = {
   {"heli_reference", heli_reference_n_in, heli_reference_n_out, heli_reference_sparsity_in, heli_reference_sparsity_out, heli_reference_name_in, heli_reference_name_out, heli_reference_work, {heli_reference_SZ_ARG, heli_reference_SZ_RES, heli_reference_SZ_IW, heli_reference_SZ_W}, 2, 1, heli_reference_in_names, heli_reference_out_names, heli_reference_in_sizes, heli_reference_out_sizes},
@@ -470,7 +504,8 @@ static const heli_api_fn heli_api_fns[] = {
   {"heli_kf_riccati", heli_kf_riccati_n_in, heli_kf_riccati_n_out, heli_kf_riccati_sparsity_in, heli_kf_riccati_sparsity_out, heli_kf_riccati_name_in, heli_kf_riccati_name_out, heli_kf_riccati_work, {heli_kf_riccati_SZ_ARG, heli_kf_riccati_SZ_RES, heli_kf_riccati_SZ_IW, heli_kf_riccati_SZ_W}, 4, 4, heli_kf_riccati_in_names, heli_kf_riccati_out_names, heli_kf_riccati_in_sizes, heli_kf_riccati_out_sizes},
   {"heli_kf_correct", heli_kf_correct_n_in, heli_kf_correct_n_out, heli_kf_correct_sparsity_in, heli_kf_correct_sparsity_out, heli_kf_correct_name_in, heli_kf_correct_name_out, heli_kf_correct_work, {heli_kf_correct_SZ_ARG, heli_kf_correct_SZ_RES, heli_kf_correct_SZ_IW, heli_kf_correct_SZ_W}, 3, 2, heli_kf_correct_in_names, heli_kf_correct_out_names, heli_kf_correct_in_sizes, heli_kf_correct_out_sizes},
   {"heli_kf_predict", heli_kf_predict_n_in, heli_kf_predict_n_out, heli_kf_predict_sparsity_in, heli_kf_predict_sparsity_out, heli_kf_predict_name_in, heli_kf_predict_name_out, heli_kf_predict_work, {heli_kf_predict_SZ_ARG, heli_kf_predict_SZ_RES, heli_kf_predict_SZ_IW, heli_kf_predict_SZ_W}, 4, 1, heli_kf_predict_in_names, heli_kf_predict_out_names, heli_kf_predict_in_sizes, heli_kf_predict_out_sizes},
-  {"heli_cl_rodas5p", heli_cl_rodas5p_n_in, heli_cl_rodas5p_n_out, heli_cl_rodas5p_sparsity_in, heli_cl_rodas5p_sparsity_out, heli_cl_rodas5p_name_in, heli_cl_rodas5p_name_out, heli_cl_rodas5p_work, {heli_cl_rodas5p_SZ_ARG, heli_cl_rodas5p_SZ_RES, heli_cl_rodas5p_SZ_IW, heli_cl_rodas5p_SZ_W}, 8, 7, heli_cl_rodas5p_in_names, heli_cl_rodas5p_out_names, heli_cl_rodas5p_in_sizes, heli_cl_rodas5p_out_sizes},
+  {"heli_cl_rodas5p", heli_cl_rodas5p_n_in, heli_cl_rodas5p_n_out, heli_cl_rodas5p_sparsity_in, heli_cl_rodas5p_sparsity_out, heli_cl_rodas5p_name_in, heli_cl_rodas5p_name_out, heli_cl_rodas5p_work, {heli_cl_rodas5p_SZ_ARG, heli_cl_rodas5p_SZ_RES, heli_cl_rodas5p_SZ_IW, heli_cl_rodas5p_SZ_W}, 9, 9, heli_cl_rodas5p_in_names, heli_cl_rodas5p_out_names, heli_cl_rodas5p_in_sizes, heli_cl_rodas5p_out_sizes},
+  {"heli_cl_clip", heli_cl_clip_n_in, heli_cl_clip_n_out, heli_cl_clip_sparsity_in, heli_cl_clip_sparsity_out, heli_cl_clip_name_in, heli_cl_clip_name_out, heli_cl_clip_work, {heli_cl_clip_SZ_ARG, heli_cl_clip_SZ_RES, heli_cl_clip_SZ_IW, heli_cl_clip_SZ_W}, 7, 3, heli_cl_clip_in_names, heli_cl_clip_out_names, heli_cl_clip_in_sizes, heli_cl_clip_out_sizes},
 };
 
 static int heli_api_port_ok(const heli_api_fn *f, const char *io, int i, const char *want_name,

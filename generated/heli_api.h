@@ -281,7 +281,8 @@ typedef struct {
   double t;                    /* s: time */
   double h;                    /* s: step */
   double x[HELI_NX];           /* X: closed-loop state [z, est] */
-  double f0[HELI_NX];          /* X: dX/dt at (t, x) */
+  double f0[HELI_NX];          /* X: dX/dt at (t, x) in mode */
+  double mode[HELI_NV];        /* V: amplifier clip branch per channel: 1 at +V_max, -1 at -V_max, 0 passing */
   double refp[HELI_NREFP];     /* REFP: reference parameters */
   double pc[HELI_NPC];         /* PC: controller parameters */
   double pp[HELI_NPP];         /* PP: the controller's model of the plant (K^-1, amplifier limits) */
@@ -296,11 +297,34 @@ typedef struct {
   double dense1[HELI_NX];      /* X: dense-output vector K_1 (models/rosenbrock.py Tableau) */
   double dense2[HELI_NX];      /* X: dense-output vector K_2 (models/rosenbrock.py Tableau) */
   double pivot;                /* 1: smallest LU pivot relative to its row of I/(gamma h) - J */
+  double margin[HELI_NV];      /* V: clip margins at (t + h, x_next) in mode (>= 0: mode holds) */
+  double own[HELI_NV];         /* V: the clip's own branch at (t + h, x_next): 1, -1 or 0 per channel */
 } heli_cl_rodas5p_out;
 /* heli_cl_rodas5p: one RODAS5P step (linearly implicit, order 5, embedded order 4) of the continuous closed loop, LU of I/(gamma h) - J inside (models/rosenbrock.py). Returns 0 on success (CasADi's status otherwise). */
 int heli_cl_rodas5p_eval(const heli_cl_rodas5p_in *in, heli_cl_rodas5p_out *out);
 /* Index of the first output port holding a NaN or Inf, or -1 (SAFETY checks). */
 int heli_cl_rodas5p_out_nonfinite(const heli_cl_rodas5p_out *out);
+
+/* heli_cl_clip ins: the continuous closed loop with the amplifier clip's branch frozen: dX/dt, the branch's margins and the clip's own branch (models/closedloop.py clip_margins) */
+typedef struct {
+  double t;                    /* s: time */
+  double x[HELI_NX];           /* X: closed-loop state [z, est] */
+  double mode[HELI_NV];        /* V: amplifier clip branch per channel: 1 at +V_max, -1 at -V_max, 0 passing */
+  double refp[HELI_NREFP];     /* REFP: reference parameters */
+  double pc[HELI_NPC];         /* PC: controller parameters */
+  double pp[HELI_NPP];         /* PP: the controller's model of the plant (K^-1, amplifier limits) */
+  double pp_true[HELI_NPP];    /* PP: the integrated plant's parameters (= pp unless the scenario says true_plant.*) */
+} heli_cl_clip_in;
+/* heli_cl_clip outs: the continuous closed loop with the amplifier clip's branch frozen: dX/dt, the branch's margins and the clip's own branch (models/closedloop.py clip_margins) */
+typedef struct {
+  double x_dot[HELI_NX];       /* X: dX/dt with the clip in mode */
+  double margin[HELI_NV];      /* V: clip margins in mode, V (>= 0 while mode is the clip's own) */
+  double own[HELI_NV];         /* V: the clip's own branch at (t, x): 1, -1 or 0 per channel */
+} heli_cl_clip_out;
+/* heli_cl_clip: the continuous closed loop with the amplifier clip's branch frozen: dX/dt, the branch's margins and the clip's own branch (models/closedloop.py clip_margins). Returns 0 on success (CasADi's status otherwise). */
+int heli_cl_clip_eval(const heli_cl_clip_in *in, heli_cl_clip_out *out);
+/* Index of the first output port holding a NaN or Inf, or -1 (SAFETY checks). */
+int heli_cl_clip_out_nonfinite(const heli_cl_clip_out *out);
 
 /* Check every port of every generated function against the structs above (dense column of the
  * field's size, the port's name) and the work sizes against CasADi's _work query. Returns 0, or -1

@@ -726,11 +726,12 @@
  *   arg[0] t[1] (s): time
  *   arg[1] h[1] (s): step
  *   arg[2] x[11] (X): closed-loop state [z, est]
- *   arg[3] f0[11] (X): dX/dt at (t, x)
- *   arg[4] refp[6] (REFP): reference parameters
- *   arg[5] pc[30] (PC): controller parameters
- *   arg[6] pp[14] (PP): the controller's model of the plant (K^-1, amplifier limits)
- *   arg[7] pp_true[14] (PP): the integrated plant's parameters (= pp unless the scenario says true_plant.*)
+ *   arg[3] f0[11] (X): dX/dt at (t, x) in mode
+ *   arg[4] mode[2] (V): amplifier clip branch per channel: 1 at +V_max, -1 at -V_max, 0 passing
+ *   arg[5] refp[6] (REFP): reference parameters
+ *   arg[6] pc[30] (PC): controller parameters
+ *   arg[7] pp[14] (PP): the controller's model of the plant (K^-1, amplifier limits)
+ *   arg[8] pp_true[14] (PP): the integrated plant's parameters (= pp unless the scenario says true_plant.*)
  *   res[0] x_next[11] (X): X at t + h (order 5)
  *   res[1] err[11] (X): x_next minus the embedded order-4 solution
  *   res[2] f_next[11] (X): dX/dt at (t + h, x_next), regime of the step's start
@@ -738,9 +739,11 @@
  *   res[4] dense1[11] (X): dense-output vector K_1 (models/rosenbrock.py Tableau)
  *   res[5] dense2[11] (X): dense-output vector K_2 (models/rosenbrock.py Tableau)
  *   res[6] pivot[1] (1): smallest LU pivot relative to its row of I/(gamma h) - J
+ *   res[7] margin[2] (V): clip margins at (t + h, x_next) in mode (>= 0: mode holds)
+ *   res[8] own[2] (V): the clip's own branch at (t + h, x_next): 1, -1 or 0 per channel
  */
-#define HELI_CL_RODAS5P_N_IN 8
-#define HELI_CL_RODAS5P_N_OUT 7
+#define HELI_CL_RODAS5P_N_IN 9
+#define HELI_CL_RODAS5P_N_OUT 9
 #define HELI_CL_RODAS5P_IN_T 0
 #define HELI_CL_RODAS5P_SIZE_IN_T 1
 #define HELI_CL_RODAS5P_IN_H 1
@@ -749,13 +752,15 @@
 #define HELI_CL_RODAS5P_SIZE_IN_X 11
 #define HELI_CL_RODAS5P_IN_F0 3
 #define HELI_CL_RODAS5P_SIZE_IN_F0 11
-#define HELI_CL_RODAS5P_IN_REFP 4
+#define HELI_CL_RODAS5P_IN_MODE 4
+#define HELI_CL_RODAS5P_SIZE_IN_MODE 2
+#define HELI_CL_RODAS5P_IN_REFP 5
 #define HELI_CL_RODAS5P_SIZE_IN_REFP 6
-#define HELI_CL_RODAS5P_IN_PC 5
+#define HELI_CL_RODAS5P_IN_PC 6
 #define HELI_CL_RODAS5P_SIZE_IN_PC 30
-#define HELI_CL_RODAS5P_IN_PP 6
+#define HELI_CL_RODAS5P_IN_PP 7
 #define HELI_CL_RODAS5P_SIZE_IN_PP 14
-#define HELI_CL_RODAS5P_IN_PP_TRUE 7
+#define HELI_CL_RODAS5P_IN_PP_TRUE 8
 #define HELI_CL_RODAS5P_SIZE_IN_PP_TRUE 14
 #define HELI_CL_RODAS5P_OUT_X_NEXT 0
 #define HELI_CL_RODAS5P_SIZE_OUT_X_NEXT 11
@@ -771,7 +776,47 @@
 #define HELI_CL_RODAS5P_SIZE_OUT_DENSE2 11
 #define HELI_CL_RODAS5P_OUT_PIVOT 6
 #define HELI_CL_RODAS5P_SIZE_OUT_PIVOT 1
+#define HELI_CL_RODAS5P_OUT_MARGIN 7
+#define HELI_CL_RODAS5P_SIZE_OUT_MARGIN 2
+#define HELI_CL_RODAS5P_OUT_OWN 8
+#define HELI_CL_RODAS5P_SIZE_OUT_OWN 2
 /* work array sizes: heli_cl_rodas5p_SZ_ARG/RES/IW/W in heli_ros.h */
+
+/* heli_cl_clip: the continuous closed loop with the amplifier clip's branch frozen: dX/dt, the branch's margins and the clip's own branch (models/closedloop.py clip_margins)
+ *   arg[0] t[1] (s): time
+ *   arg[1] x[11] (X): closed-loop state [z, est]
+ *   arg[2] mode[2] (V): amplifier clip branch per channel: 1 at +V_max, -1 at -V_max, 0 passing
+ *   arg[3] refp[6] (REFP): reference parameters
+ *   arg[4] pc[30] (PC): controller parameters
+ *   arg[5] pp[14] (PP): the controller's model of the plant (K^-1, amplifier limits)
+ *   arg[6] pp_true[14] (PP): the integrated plant's parameters (= pp unless the scenario says true_plant.*)
+ *   res[0] x_dot[11] (X): dX/dt with the clip in mode
+ *   res[1] margin[2] (V): clip margins in mode, V (>= 0 while mode is the clip's own)
+ *   res[2] own[2] (V): the clip's own branch at (t, x): 1, -1 or 0 per channel
+ */
+#define HELI_CL_CLIP_N_IN 7
+#define HELI_CL_CLIP_N_OUT 3
+#define HELI_CL_CLIP_IN_T 0
+#define HELI_CL_CLIP_SIZE_IN_T 1
+#define HELI_CL_CLIP_IN_X 1
+#define HELI_CL_CLIP_SIZE_IN_X 11
+#define HELI_CL_CLIP_IN_MODE 2
+#define HELI_CL_CLIP_SIZE_IN_MODE 2
+#define HELI_CL_CLIP_IN_REFP 3
+#define HELI_CL_CLIP_SIZE_IN_REFP 6
+#define HELI_CL_CLIP_IN_PC 4
+#define HELI_CL_CLIP_SIZE_IN_PC 30
+#define HELI_CL_CLIP_IN_PP 5
+#define HELI_CL_CLIP_SIZE_IN_PP 14
+#define HELI_CL_CLIP_IN_PP_TRUE 6
+#define HELI_CL_CLIP_SIZE_IN_PP_TRUE 14
+#define HELI_CL_CLIP_OUT_X_DOT 0
+#define HELI_CL_CLIP_SIZE_OUT_X_DOT 11
+#define HELI_CL_CLIP_OUT_MARGIN 1
+#define HELI_CL_CLIP_SIZE_OUT_MARGIN 2
+#define HELI_CL_CLIP_OUT_OWN 2
+#define HELI_CL_CLIP_SIZE_OUT_OWN 2
+/* work array sizes: heli_cl_clip_SZ_ARG/RES/IW/W in heli_ros.h */
 
 /* Trajectory CSV header (models/signals.py CSV), SI units; rows by heli_csv_fill (heli_api.h). */
 #define HELI_NCSV 36
@@ -814,8 +859,8 @@
 #define HELI_CSV_COL_RHO2 35
 
 /* Hash of the layout above: the harness checks it at build time and start-up. */
-#define HELI_LAYOUT_HASH "75f21e4fd5d85ad300fbe65fbbb2c06f18892e29ed7696b8c685162462f70463"
-#define HELI_LAYOUT_HASH32 0x75f21e4fu
+#define HELI_LAYOUT_HASH "c4697ea7efa5fb2f399422489b8d2a70b18c96a8ddb9e55ae9013f4ec5b4c7fb"
+#define HELI_LAYOUT_HASH32 0xc4697ea7u
 #define HELI_CASADI_VERSION "3.8.2"
 #define HELI_SYMPY_VERSION "1.14.0"
 

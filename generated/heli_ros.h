@@ -39,10 +39,28 @@ const casadi_int* heli_cl_rodas5p_sparsity_in(casadi_int i);
 const casadi_int* heli_cl_rodas5p_sparsity_out(casadi_int i);
 int heli_cl_rodas5p_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int heli_cl_rodas5p_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define heli_cl_rodas5p_SZ_ARG 8
-#define heli_cl_rodas5p_SZ_RES 7
+#define heli_cl_rodas5p_SZ_ARG 9
+#define heli_cl_rodas5p_SZ_RES 9
 #define heli_cl_rodas5p_SZ_IW 0
 #define heli_cl_rodas5p_SZ_W 0
+int heli_cl_clip(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int heli_cl_clip_checkout(void);
+void heli_cl_clip_release(int mem);
+void heli_cl_clip_incref(void);
+void heli_cl_clip_decref(void);
+casadi_int heli_cl_clip_n_in(void);
+casadi_int heli_cl_clip_n_out(void);
+casadi_real heli_cl_clip_default_in(casadi_int i);
+const char* heli_cl_clip_name_in(casadi_int i);
+const char* heli_cl_clip_name_out(casadi_int i);
+const casadi_int* heli_cl_clip_sparsity_in(casadi_int i);
+const casadi_int* heli_cl_clip_sparsity_out(casadi_int i);
+int heli_cl_clip_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int heli_cl_clip_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define heli_cl_clip_SZ_ARG 7
+#define heli_cl_clip_SZ_RES 3
+#define heli_cl_clip_SZ_IW 0
+#define heli_cl_clip_SZ_W 0
 void heli_ros_casadi_version(int* major, int* minor, int* patch);
 int heli_ros_casadi_int_size(void);
 int heli_ros_casadi_real_size(void);

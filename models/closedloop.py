@@ -20,7 +20,7 @@ from heli_ptc.models.reference import reference
 
 
 def rhs(b: Backend, t: Expr, x: Expr, refp: Expr, pc: Expr, pp: Expr, pp_true: Expr,
-        t_regime: Expr | None = None) -> list[Expr]:
+        t_regime: Expr | None = None, mode: Expr | None = None) -> list[Expr]:
     """dX/dt of the closed loop.
 
     Parameters
@@ -40,6 +40,10 @@ def rhs(b: Backend, t: Expr, x: Expr, refp: Expr, pc: Expr, pp: Expr, pp_true: E
     t_regime : Expr, optional
         Start of the integrator step: decides the side of the freeze time t_s
         for every stage of the step (:func:`models.timing.psi_frozen`).
+    mode : Expr, optional
+        Shape (2,): the amplifier clip's branch per channel, frozen
+        (:func:`models.plant.clip_in_mode`; the variable-step integrator);
+        default the exact clip.
 
     Returns
     -------
@@ -49,7 +53,43 @@ def rhs(b: Backend, t: Expr, x: Expr, refp: Expr, pc: Expr, pp: Expr, pp_true: E
     r = reference(b, t, refp)
     z, est = split_x(x)
     c = controller(b, t, z, r, est, pc, pp, t_regime)
-    return list(plant.rhs(b, z, c["v_cmd"], pp_true)) + list(c["est_dot"])
+    return list(plant.rhs(b, z, c["v_cmd"], pp_true, mode)) + list(c["est_dot"])
+
+
+def clip_margins(b: Backend, t: Expr, x: Expr, refp: Expr, pc: Expr, pp: Expr, pp_true: Expr, mode: Expr,
+                 t_regime: Expr | None = None) -> tuple[list[Expr], list[Expr]]:
+    """The switching functions of the plant's amplifier clip along the closed loop.
+
+    The commanded voltages of the controller (its model ``pp``) against the
+    limits of the integrated plant (``pp_true``, whose amplifier clips):
+    :func:`models.plant.amplifier_mode`.
+
+    Parameters
+    ----------
+    b : Backend
+        Symbolic backend.
+    t : Expr
+        Time (s), scalar.
+    x : Expr
+        Closed-loop state X, shape (11,).
+    refp, pc, pp, pp_true : Expr
+        As :func:`rhs`.
+    mode : Expr
+        The clip's branch per channel, shape (2,).
+    t_regime : Expr, optional
+        As :func:`rhs`.
+
+    Returns
+    -------
+    margin, own : list of Expr
+        Shape (2,) each: :func:`models.plant.clip_margin` of each channel in
+        ``mode`` (V; >= 0 while the branch is the clip's own) and the clip's own
+        branch at (t, x) (:func:`models.plant.clip_mode`).
+    """
+    r = reference(b, t, refp)
+    z, est = split_x(x)
+    c = controller(b, t, z, r, est, pc, pp, t_regime)
+    return plant.amplifier_mode(b, c["v_cmd"], pp_true, mode)
 
 
 def split_x(x: Expr) -> tuple[list[Expr], list[Expr]]:

@@ -46,7 +46,77 @@ def clip(b: Backend, v: Expr, lim: Expr) -> Expr:
     return b.if_else(b.lt(lim, v), lim, b.if_else(b.lt(v, -lim), -lim, v))
 
 
-def amplifier(b: Backend, v: Expr, pp: Expr) -> list[Expr]:
+def clip_mode(b: Backend, v: Expr, lim: Expr) -> Expr:
+    """The branch :func:`clip` takes: +1 (v > lim), -1 (v < -lim), 0 (passes).
+
+    The same comparisons as :func:`clip` (so ``clip(v) == clip_in_mode(v, clip_mode(v))``
+    for every finite v; a NaN passes, as in :func:`clip`).
+
+    Parameters
+    ----------
+    b : Backend
+        Symbolic backend.
+    v, lim : Expr
+        Scalar value and positive limit.
+
+    Returns
+    -------
+    Expr
+        1, -1 or 0.
+    """
+    return b.if_else(b.lt(lim, v), 1.0, b.if_else(b.lt(v, -lim), -1.0, 0.0))
+
+
+def clip_in_mode(b: Backend, v: Expr, lim: Expr, mode: Expr) -> Expr:
+    """One branch of :func:`clip`, chosen by ``mode`` instead of by ``v`` (SAFETY: the amplifier limit).
+
+    For the variable-step integrator (harness/src/simulate.c): inside a step the
+    branch is frozen, so the right-hand side is smooth there; the driver keeps
+    the branch equal to :func:`clip_mode` by locating every change of branch
+    (:func:`clip_margin` crossing zero) and restarting there. It is the exact
+    clip wherever the mode is the clip's own, never a smoothed one.
+
+    Parameters
+    ----------
+    b : Backend
+        Symbolic backend.
+    v, lim : Expr
+        Scalar value and positive limit.
+    mode : Expr
+        1 (saturated high: lim), -1 (saturated low: -lim) or 0 (v passes).
+
+    Returns
+    -------
+    Expr
+        ``v`` if mode is 0, else ``mode * lim``.
+    """
+    return b.if_else(b.eq(mode, 0), v, mode * lim)
+
+
+def clip_margin(b: Backend, v: Expr, lim: Expr, mode: Expr) -> Expr:
+    """How far ``v`` is inside the branch ``mode`` of :func:`clip` (>= 0 while the branch is the clip's own).
+
+    ``lim - |v|`` for mode 0, ``v - lim`` for mode 1, ``-lim - v`` for mode -1
+    (volts): continuous in v, zero on the switching surface |v| = lim.
+
+    Parameters
+    ----------
+    b : Backend
+        Symbolic backend.
+    v, lim : Expr
+        Scalar value and positive limit.
+    mode : Expr
+        1, -1 or 0 (:func:`clip_in_mode`).
+
+    Returns
+    -------
+    Expr
+        The margin (same unit as v).
+    """
+    return b.if_else(b.eq(mode, 0), lim - b.if_else(b.lt(v, 0.0), -v, v), mode * v - lim)
+
+
+def amplifier(b: Backend, v: Expr, pp: Expr, mode: Expr | None = None) -> list[Expr]:
     """The hardware clip of both motor voltages.
 
     Parameters
@@ -57,6 +127,9 @@ def amplifier(b: Backend, v: Expr, pp: Expr) -> list[Expr]:
         Commanded voltages, shape (2,).
     pp : Expr
         Plant parameters PP, shape (14,).
+    mode : Expr, optional
+        Shape (2,): the clip's branch per channel, frozen (:func:`clip_in_mode`);
+        default: the exact clip (:func:`clip`).
 
     Returns
     -------
@@ -64,7 +137,33 @@ def amplifier(b: Backend, v: Expr, pp: Expr) -> list[Expr]:
         Applied voltages, shape (2,).
     """
     vmp, vmy = _pp(pp, "V_max_p", "V_max_y")
-    return [clip(b, v[0], vmp), clip(b, v[1], vmy)]
+    if mode is None:
+        return [clip(b, v[0], vmp), clip(b, v[1], vmy)]
+    return [clip_in_mode(b, v[0], vmp, mode[0]), clip_in_mode(b, v[1], vmy, mode[1])]
+
+
+def amplifier_mode(b: Backend, v: Expr, pp: Expr, mode: Expr) -> tuple[list[Expr], list[Expr]]:
+    """Margins (:func:`clip_margin`) of both channels in ``mode``, and the clip's own branches (:func:`clip_mode`).
+
+    Parameters
+    ----------
+    b : Backend
+        Symbolic backend.
+    v : Expr
+        Commanded voltages, shape (2,).
+    pp : Expr
+        Plant parameters PP, shape (14,) (the amplifier limits).
+    mode : Expr
+        Branches, shape (2,).
+
+    Returns
+    -------
+    margin, own : list of Expr
+        Shapes (2,) and (2,).
+    """
+    lims = _pp(pp, "V_max_p", "V_max_y")
+    return ([clip_margin(b, v[k], lims[k], mode[k]) for k in range(2)],
+            [clip_mode(b, v[k], lims[k]) for k in range(2)])
 
 
 def torques(v: Expr, pp: Expr) -> list[Expr]:
@@ -106,7 +205,7 @@ def k_inverse(v: Expr, pp: Expr) -> list[Expr]:
     return [(kyy * v[0] - kpy * v[1]) / det, (kpp * v[1] - kyp * v[0]) / det]
 
 
-def rhs(b: Backend, z: Expr, v_cmd: Expr, pp: Expr) -> list[Expr]:
+def rhs(b: Backend, z: Expr, v_cmd: Expr, pp: Expr, mode: Expr | None = None) -> list[Expr]:
     """Plant right-hand side (5.9)-(5.10), driven by the commanded voltages.
 
     Parameters
@@ -120,6 +219,8 @@ def rhs(b: Backend, z: Expr, v_cmd: Expr, pp: Expr) -> list[Expr]:
     pp : Expr
         Plant parameters PP, shape (14,). ``yaw_inertia`` = 0 uses J_y as in
         (5.10); 1 uses J_y + m l^2 cos^2(theta) (Lagrangian of the rig).
+    mode : Expr, optional
+        Shape (2,): the amplifier's branch frozen per channel (:func:`amplifier`); default the exact clip.
 
     Returns
     -------
@@ -128,7 +229,7 @@ def rhs(b: Backend, z: Expr, v_cmd: Expr, pp: Expr) -> list[Expr]:
     """
     jp, jy, bp, by, m, lc, g, yaw_model = _pp(
         pp, "J_p", "J_y", "B_p", "B_y", "m_h", "l_cm", "g", "yaw_inertia")
-    v = amplifier(b, v_cmd, pp)
+    v = amplifier(b, v_cmd, pp, mode)
     tau = torques(v, pp)
     th, thd, psd = _z(z, "theta", "theta_dot", "psi_dot")
     s, c = b.sin(th), b.cos(th)

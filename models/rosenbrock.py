@@ -30,6 +30,16 @@ whose pivot ratio is below ``HELI_ROS_MIN_PIVOT`` (harness/include/heli_simulate
 and retries with h / 4 (measured on the paper scenario: smallest ratio 3.4e-3).
 The regime of the freeze (t_s) is decided by the step's start, as
 :func:`models.closedloop.rk4` does.
+
+The amplifier clip (a kink of the right-hand side in x: |V_cmd| = V_max) is
+not smoothed: each step integrates one branch of it, ``mode`` per channel
+(:func:`models.plant.clip_in_mode`: passing, or held at +V_max / -V_max), with
+the Jacobian of that branch, and returns the branch's margins at the step's
+end (:func:`models.plant.clip_margin`, >= 0 while the branch is the clip's
+own). The driver (harness/src/simulate.c) locates a sign change of a margin
+on the step's dense output, redoes the step to end there, and restarts in the
+new branch; so the integrated trajectory is the one of the exact clip, with a
+smooth right-hand side inside every step.
 """
 
 from __future__ import annotations
@@ -299,13 +309,17 @@ def dense_eval(theta: float, x: Sequence[float], x_next: Sequence[float],
 METHOD = RODAS5P
 
 
-def closed_loop_step(tab: Tableau, t: object, h: object, x: object, f0: object, refp: object, pc: object,
-                     pp: object, pp_true: object) -> list[object]:
+def closed_loop_step(tab: Tableau, t: object, h: object, x: object, f0: object, mode: object, refp: object,
+                     pc: object, pp: object, pp_true: object) -> list[object]:
     """One step of a Rosenbrock method on the continuous closed loop, symbolic (CasADi SX).
 
     Every stage, the Jacobian and f_t use the regime of the freeze time decided
     by the step's start ``t`` (``t_regime = t``, as :func:`models.closedloop.rk4`):
-    a step that ends at t_s integrates the live psi up to t_s.
+    a step that ends at t_s integrates the live psi up to t_s. The amplifier
+    clip's branch is ``mode`` for the whole step (:func:`models.plant.clip_in_mode`):
+    the right-hand side, its Jacobian and every stage are those of one smooth
+    branch; the driver locates where the branch stops being the clip's own
+    (``margin`` < 0) and restarts there (harness/src/simulate.c).
 
     Parameters
     ----------
@@ -316,8 +330,10 @@ def closed_loop_step(tab: Tableau, t: object, h: object, x: object, f0: object, 
     x : casadi.SX
         Closed-loop state X at t, shape (11,).
     f0 : casadi.SX
-        dX/dt at (t, x) (the caller has it: ``heli_cl_rhs`` at a start or
-        restart, ``f_next`` of the previous step otherwise).
+        dX/dt at (t, x) in ``mode`` (the caller has it: ``heli_cl_clip`` at a
+        start or restart, ``f_next`` of the previous step otherwise).
+    mode : casadi.SX
+        The clip's branch per channel (1, -1, 0), shape (2,).
     refp, pc, pp, pp_true : casadi.SX
         Parameters (``pp`` the controller's model, ``pp_true`` the plant: :func:`models.closedloop.rhs`).
 
@@ -325,10 +341,11 @@ def closed_loop_step(tab: Tableau, t: object, h: object, x: object, f0: object, 
     -------
     list of casadi.SX
         ``x_next`` (11), ``err`` (11, the last stage k), ``f_next`` (11, dX/dt
-        at (t + h, x_next) in the step's regime), the dense-output vectors
+        at (t + h, x_next) in the step's regime and mode), the dense-output vectors
         (11 each, :func:`dense_terms`), ``pivot`` (scalar: min over rows of
         ``|u_kk| / max_j |E_kj|``, the smallest pivot of the LU relative to its
-        row of E).
+        row of E), ``margin`` and ``own`` (2 each: :func:`models.closedloop.clip_margins`
+        at (t + h, x_next) in ``mode``).
     """
     import casadi as ca
     from heli_ptc.models import closedloop, signals
@@ -337,21 +354,23 @@ def closed_loop_step(tab: Tableau, t: object, h: object, x: object, f0: object, 
     n = signals.X.size
     tt = ca.SX.sym("tt")
     xx = ca.SX.sym("xx", n)
-    rhs = ca.vertcat(*closedloop.rhs(CasadiBackend, tt, xx, refp, pc, pp, pp_true, t_regime=t))
+    rhs = ca.vertcat(*closedloop.rhs(CasadiBackend, tt, xx, refp, pc, pp, pp_true, t_regime=t, mode=mode))
+    margin, own = closedloop.clip_margins(CasadiBackend, tt, xx, refp, pc, pp, pp_true, mode, t_regime=t)
     jx = ca.densify(ca.jacobian(rhs, xx))
     jt = ca.jacobian(rhs, tt)
-    fun = ca.Function("f", [tt, xx, t, refp, pc, pp, pp_true], [rhs, jx, jt])
-    _, jac, f_t = fun(t, x, t, refp, pc, pp, pp_true)
+    fun = ca.Function("f", [tt, xx, t, mode, refp, pc, pp, pp_true],
+                      [rhs, jx, jt, ca.vertcat(*margin), ca.vertcat(*own)])
+    _, jac, f_t, _, _ = fun(t, x, t, mode, refp, pc, pp, pp_true)
     e = [[(1.0 / (tab.gamma * h) if i == j else 0.0) - jac[i, j] for j in range(n)] for i in range(n)]
     solve, u = lu_solver(e)
 
     def f(ti: object, xi: list[object]) -> list[object]:
-        v = fun(ti, ca.vertcat(*xi), t, refp, pc, pp, pp_true)[0]
+        v = fun(ti, ca.vertcat(*xi), t, mode, refp, pc, pp, pp_true)[0]
         return [v[q] for q in range(n)]
 
     xs = [x[q] for q in range(n)]
     x_next, err, ks = step(tab, f, [f_t[q] for q in range(n)], [f0[q] for q in range(n)], t, h, xs, solve)
-    f_next = f(t + h, x_next)
+    f_next, _, _, margin_next, own_next = fun(t + h, ca.vertcat(*x_next), t, mode, refp, pc, pp, pp_true)
     pivot = None
     for k in range(n):
         row = ca.fabs(e[k][0])
@@ -360,4 +379,4 @@ def closed_loop_step(tab: Tableau, t: object, h: object, x: object, f0: object, 
         r = ca.fabs(u[k][k]) / row
         pivot = r if pivot is None else ca.fmin(pivot, r)
     dense = [ca.vertcat(*d) for d in dense_terms(tab, ks)]
-    return [ca.vertcat(*x_next), ca.vertcat(*err), ca.vertcat(*f_next), *dense, pivot]
+    return [ca.vertcat(*x_next), ca.vertcat(*err), f_next, *dense, pivot, margin_next, own_next]

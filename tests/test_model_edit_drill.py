@@ -101,8 +101,8 @@ def edit_motor_lag(repo: Path) -> None:
                         '        "tau_m": Param(0.05, "s", "drill"),')
     p.write_text(text)
     plant = repo / "models/plant.py"
-    _sub(plant, "    v = amplifier(b, v_cmd, pp)\n    tau = torques(v, pp)\n    th, thd, psd",
-         "    v = amplifier(b, v_cmd, pp)\n"
+    _sub(plant, "    v = amplifier(b, v_cmd, pp, mode)\n    tau = torques(v, pp)\n    th, thd, psd",
+         "    v = amplifier(b, v_cmd, pp, mode)\n"
          '    vlp, vly, tau_m = _z(z, "v_lag_p", "v_lag_y") + _pp(pp, "tau_m")\n'
          "    tau = torques([vlp, vly], pp)\n    th, thd, psd")
     _sub(plant, '    return signals.Z.pack({"theta": thd, "theta_dot": thdd, "psi": psd, "psi_dot": psdd})',

@@ -170,6 +170,7 @@ def make_points(name, n, seed=SEED):
         "dt": lambda: 10.0 ** rng.uniform(-5, -2, n),
         "h": lambda: 10.0 ** rng.uniform(-6, -2, n),  # a RODAS5P step, an estimator sub-step
         "f0": lambda: rng.uniform(-50, 50, (n, signals.X.size)),
+        "mode": lambda: rng.integers(-1, 2, (n, signals.V.size)).astype(float),  # the clip's branch per channel
         "T": lambda: period,
         "period": lambda: period,
         "z": lambda: z,
@@ -211,6 +212,27 @@ def make_points(name, n, seed=SEED):
         a = np.asarray(gen[p.name](), dtype=float).reshape(n, -1)
         assert a.shape == (n, p.size), (name, p.name, a.shape)
         out.append(a)
+    if name == "heli_cl_rodas5p":
+        # the branch a step starts in is the clip's own at (t, x) (harness/src/simulate.c); a passing branch far
+        # outside the limit would apply unbounded volts. A fifth of the saturated points hold the opposite branch.
+        from heli_ptc.codegen.exports import build, by_name
+
+        d = dict(zip([p.name for p in export.inputs], out, strict=True))
+        clip = build(by_name("heli_cl_clip"), {"cse": True}).map(n)
+        args = (d["refp"].T, d["pc"].T, d["pp"].T, d["pp_true"].T)
+        own = np.array(clip(d["t"].T, d["x"].T, d["mode"].T, *args)[2]).T
+        held = rng.random(n) < 0.2
+        d["mode"][:] = np.where(held[:, None] & (own != 0.0), -own, own)
+        # and f0 = dX/dt in that branch, as the driver passes it (a random f0 with a passing branch can drive a
+        # stage to unbounded volts)
+        d["f0"][:] = np.array(clip(d["t"].T, d["x"].T, d["mode"].T, *args)[0]).T
+        # where the step is non-finite the driver retries with h / 4: so do the points (2 of 10,000 here)
+        step = build(export, {"cse": True}).map(n)
+        for _ in range(8):
+            bad = ~np.all(np.isfinite(np.array(step(*[a.T for a in out])[0])), axis=0)
+            if not bad.any():
+                break
+            d["h"][bad] *= 0.25
     return out
 
 

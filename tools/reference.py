@@ -10,8 +10,9 @@ Three references, all built from the CasADi Functions of :mod:`heli_ptc.codegen.
   the same expression graph in the same order.
 * :func:`stiff_trajectory` integrates ``heli_cl_rhs`` with an independent
   implicit method (SciPy's Radau, Jacobian from CasADi) at tight tolerances,
-  restarting at the freeze time t_s (psi_dot jumps there) and at every crossing
-  of an amplifier clip (the right-hand side has a kink there).
+  restarting at the freeze time t_s (psi_dot jumps there) and at every switch
+  of an amplifier clip's branch (the right-hand side has a kink there; between
+  switches the branch is frozen, as in the C simulator).
 * :func:`diagnostics` evaluates ``heli_reference`` and ``heli_ctrl_step`` at
   every row of a trajectory to produce the columns of the C CSV.
 """
@@ -148,35 +149,45 @@ class StiffResult:
 
 
 @cache
-def _stiff_funcs() -> tuple[ca.Function, ca.Function, ca.Function]:
+def _stiff_funcs() -> tuple[ca.Function, ca.Function, ca.Function, ca.Function]:
+    """heli_cl_rhs and, with the clip's branch frozen (heli_cl_clip): dX/dt with its Jacobian, the margins, V_cmd."""
     rhs = function("heli_cl_rhs")
+    clip = function("heli_cl_clip")
     t = ca.SX.sym("t")
     x = ca.SX.sym("x", signals.X.size)
+    mode = ca.SX.sym("mode", signals.V.size)
     refp = ca.SX.sym("refp", signals.REFP.size)
     pc = ca.SX.sym("pc", signals.PC.size)
     pp = ca.SX.sym("pp", signals.PP.size)
     pp_true = ca.SX.sym("pp_true", signals.PP.size)
-    f = rhs(t, x, refp, pc, pp, pp_true)
-    jac = ca.Function("heli_cl_rhs_jac", [t, x, refp, pc, pp, pp_true], [ca.jacobian(f, x)])
+    f, margin, _own = clip(t, x, mode, refp, pc, pp, pp_true)
+    args = [t, x, mode, refp, pc, pp, pp_true]
+    fj = ca.Function("heli_cl_clip_f_jac", args, [f, ca.jacobian(f, x)])
+    g = ca.Function("heli_cl_clip_margin", args, [margin])
     ref = function("heli_reference")
     ctrl = function("heli_ctrl_step")
-    r = ref(t, refp)
-    outs = ctrl(t, x[:signals.Z.size], r, x[signals.Z.size:], pc, pp)
-    vmax = ca.vertcat(pp[signals.PP.index("V_max_p")], pp[signals.PP.index("V_max_y")])
-    # Zero where a commanded voltage crosses its amplifier limit (|V_cmd| = V_max).
-    g = ca.Function("heli_clip_events", [t, x, refp, pc, pp, pp_true], [ca.fabs(outs[2]) - vmax])
-    return rhs, jac, g
+    v_cmd = ca.Function("heli_v_cmd", [t, x, refp, pc, pp],
+                        [ctrl(t, x[:signals.Z.size], ref(t, refp), x[signals.Z.size:], pc, pp)[2]])
+    return rhs, fj, g, v_cmd
 
 
 def stiff_trajectory(vec: Vectors, t_eval: np.ndarray, rtol: float = 1e-10, atol: float = 1e-12,
-                     max_restarts: int = 400) -> StiffResult:
+                     max_restarts: int = 2000) -> StiffResult:
     """High-accuracy stiff integration of the continuous closed loop ``heli_cl_rhs``.
 
     SciPy's Radau IIA (order 5) with the exact Jacobian from CasADi. The
     integration is restarted at t_s (psi_dot jumps to 0 there) and at every
-    crossing of an amplifier clip (kink of the right-hand side), so that no
-    step straddles a non-smooth point. After ``max_restarts`` clip crossings
-    (a chattering clip) the remaining kinks are left to the step-size control.
+    switch of the amplifier clip's branch, the same treatment as the C
+    simulator's (harness/include/heli_simulate.h; the integrator is
+    independent): between switches each channel's branch is frozen
+    (``heli_cl_clip``: passing, or held at +-V_max), so the right-hand side is
+    smooth on every segment; the switches are SciPy's located events (a
+    margin of the current branch falling through zero, ``heli_cl_clip``), the
+    crossing channel then enters its neighbouring branch (a passing one the
+    side of sign(V_cmd)) and every other channel the clip's own. The branch at
+    the start and after t_s is the clip's own. After ``max_restarts`` switches
+    (a chattering clip) the remaining kinks are left to the step-size control
+    on the exact clip (``heli_cl_rhs``).
 
     Parameters
     ----------
@@ -187,17 +198,17 @@ def stiff_trajectory(vec: Vectors, t_eval: np.ndarray, rtol: float = 1e-10, atol
     rtol, atol : float
         Relative and absolute tolerances.
     max_restarts : int
-        Cap on clip-crossing restarts.
+        Cap on clip switches.
 
     Returns
     -------
     StiffResult
-        X at ``t_eval`` and solver statistics.
+        X at ``t_eval`` and solver statistics (``n_restarts``: located clip switches).
 
     """
     from scipy.integrate import solve_ivp
 
-    rhs, jac, g = _stiff_funcs()
+    rhs, fj, g, v_cmd = _stiff_funcs()
     args = (vec.refp, vec.pc, vec.pp, vec.pp_true)
     t_eval = np.asarray(t_eval, dtype=float)
     ts = float(vec.pc[signals.PC.index("ts")])
@@ -208,20 +219,30 @@ def stiff_trajectory(vec: Vectors, t_eval: np.ndarray, rtol: float = 1e-10, atol
     # the law has already switched (psi_dot = 0 for t >= t_s): evaluate the
     # left-hand law there by taking t one ulp below t_s.
     t_cap = [np.inf]
+    mode = np.zeros(signals.V.size)
+    frozen = [True]
 
     def f(t: float, x: np.ndarray) -> np.ndarray:
-        return np.array(rhs(min(t, t_cap[0]), x, *args)).ravel()
+        if not frozen[0]:
+            return np.array(rhs(min(t, t_cap[0]), x, *args)).ravel()
+        return np.array(fj(min(t, t_cap[0]), x, mode, *args)[0]).ravel()
 
     def jf(t: float, x: np.ndarray) -> np.ndarray:
-        return np.array(jac(min(t, t_cap[0]), x, *args))
+        m = mode if frozen[0] else own(t, x)
+        return np.array(fj(min(t, t_cap[0]), x, m, *args)[1])
+
+    def own(t: float, x: np.ndarray) -> np.ndarray:
+        _f, _m, o = function("heli_cl_clip")(t, x, mode, *args)
+        return np.array(o).ravel()
 
     def event(i: int) -> object:
         def ev(t: float, x: np.ndarray) -> float:
-            return float(g(t, x, *args)[i])
+            return float(g(min(t, t_cap[0]), x, mode, *args)[i])
         ev.terminal = True  # type: ignore[attr-defined]
+        ev.direction = -1  # type: ignore[attr-defined]
         return ev
 
-    events = [event(0), event(1)]
+    events = [event(k) for k in range(signals.V.size)]
     breaks = sorted({0.0, t_end} | ({ts} if 0.0 < ts < t_end else set()))
     x = np.asarray(vec.x0, dtype=float)
     mask0 = t_eval <= 0.0
@@ -231,11 +252,12 @@ def stiff_trajectory(vec: Vectors, t_eval: np.ndarray, rtol: float = 1e-10, atol
     for a, b in zip(breaks[:-1], breaks[1:], strict=True):
         t0 = a
         t_cap[0] = float(np.nextafter(ts, -np.inf)) if b == ts else np.inf
+        mode[:] = own(a, x)
         while t0 < b:
             sel = (t_eval > t0) & (t_eval <= b)
-            use_events = events if restarts < max_restarts else None
+            frozen[0] = restarts < max_restarts
             sol = solve_ivp(f, (t0, b), x, method="Radau", jac=jf, rtol=rtol, atol=atol,
-                            dense_output=True, events=use_events)
+                            dense_output=True, events=events if frozen[0] else None)
             if not sol.success:
                 raise RuntimeError(f"stiff reference failed at t = {sol.t[-1]:.6g}: {sol.message}")
             nfev += int(sol.nfev)
@@ -244,15 +266,17 @@ def stiff_trajectory(vec: Vectors, t_eval: np.ndarray, rtol: float = 1e-10, atol
             if done.any():
                 out[done] = sol.sol(t_eval[done]).T
             x = sol.y[:, -1].copy()
-            if t1 < b:  # stopped at a clip crossing
+            if t1 < b:  # stopped at a switch of the clip's branch
                 restarts += 1
-                # restart just past the crossing so the event does not fire again at t0
-                nudge = min(1e-9 * max(1.0, abs(t1)), (b - t1) / 2)
-                x = x + nudge * f(t1, x)
-                t0 = t1 + nudge
-                close = sel & (t_eval > t1) & (t_eval <= t0)
-                if close.any():
-                    out[close] = x
+                hit = [k for k in range(signals.V.size) if sol.t_events[k].size]
+                now = own(t1, x)
+                v = np.array(v_cmd(t1, x, vec.refp, vec.pc, vec.pp)).ravel()
+                for k in range(signals.V.size):
+                    if k in hit:
+                        mode[k] = 0.0 if mode[k] != 0.0 else float(np.sign(v[k]))
+                    else:
+                        mode[k] = now[k]
+                t0 = t1
             else:
                 t0 = b
     return StiffResult(t_eval, out, restarts, nfev, rtol, atol)

@@ -46,7 +46,8 @@ class _Options(ctypes.Structure):
 class _Stats(ctypes.Structure):
     _fields_ = [("steps", ctypes.c_long), ("rejected", ctypes.c_long), ("failed", ctypes.c_long),
                 ("rhs_evals", ctypes.c_long), ("jac_evals", ctypes.c_long), ("lu", ctypes.c_long),
-                ("h_min", ctypes.c_double), ("h_max", ctypes.c_double), ("min_pivot", ctypes.c_double)]
+                ("h_min", ctypes.c_double), ("h_max", ctypes.c_double), ("min_pivot", ctypes.c_double),
+                ("events", ctypes.c_long), ("clip_evals", ctypes.c_long), ("max_overshoot", ctypes.c_double)]
 
 
 class _LimitResult(ctypes.Structure):
@@ -71,7 +72,9 @@ class Result:
         Closed-loop state X at those times (layout :data:`models.signals.X`).
     stats : dict of str to float
         Integrator counts: ``steps``, ``rejected``, ``failed``, ``rhs_evals``,
-        ``jac_evals``, ``lu``, ``h_min``, ``h_max``, ``min_pivot``.
+        ``jac_evals``, ``lu``, ``h_min``, ``h_max``, ``min_pivot``, ``events``
+        (steps ended at a located switch of the amplifier clip), ``clip_evals``
+        (margin evaluations to locate them), ``max_overshoot`` (V past the switch).
     """
 
     t: np.ndarray

@@ -21,10 +21,25 @@
  *   to its row) is rejected and h divided by 4.
  *   Breakpoints: t_s (when 0 < t_s < N dt): a step ends exactly at t_s, the
  *   regime of every step is decided by its start (as heli_cl_rk4), and the
- *   integration restarts at t_s with f = heli_cl_rhs(t_s, x) (frozen psi). The
- *   reference is a sum of sinusoids: no other non-smooth point in time. The
- *   amplifier clip (a kink of the right-hand side in x) is handled by the
- *   error control (step rejection), not by event location.
+ *   integration restarts at t_s with f = heli_cl_clip(t_s, x) (frozen psi). The
+ *   reference is a sum of sinusoids: no other non-smooth point in time.
+ *   The amplifier clip (the exact min/max of the plant, a kink of the right-hand side in x at
+ *   |V_cmd| = V_max; never smoothed): every step integrates one branch of it per channel, in.mode
+ *   (+1 held at +V_max, -1 at -V_max, 0 passing; models/plant.py clip_in_mode), with that branch's
+ *   Jacobian, so the right-hand side is smooth inside every step. The step returns the branch's margins
+ *   at its end (clip_margin: >= 0 while the branch is the clip's own) and the clip's own branch there.
+ *   An accepted step whose end margin is < 0 is not taken: the first zero of the smallest margin is
+ *   located on the step's dense output (heli_cl_clip evaluated there; Illinois regula falsi to
+ *   HELI_ROS_EVENT_TOL_T in time), the step is redone from its start to end just past it (not stretched
+ *   to a breakpoint, error-tested again), and the integration restarts there in the new branch with f
+ *   recomputed in it (heli_cl_clip); the next step size is the one proposed before the switch. The
+ *   channel at the surface enters its neighbouring branch even if the redone step ended a hair before it
+ *   (its |margin| is reported as max_overshoot); every other channel takes the clip's own branch. The
+ *   right-hand side is continuous across the surface (the clip is), so the surface is crossed, not slid
+ *   along (no Filippov sliding mode); a loop that chatters across the limit gets a located switch per
+ *   crossing, each step at least 10 HELI_ROS_EVENT_TOL_T long. A double crossing inside one step (out and
+ *   back) is not seen (as in any event location by end-of-step signs). The branch at the start and after
+ *   the restart at t_s (where V_cmd jumps) is the clip's own there.
  *   Output: rows at t_k = k dt for k % decimate == 0 and k = N (the RK4 rows);
  *   inside a step by the method's own dense output (Steinebach's continuous
  *   extension, three vectors from the stages, generated with the step); a row
@@ -48,6 +63,8 @@ enum { HELI_SIM_OK = 0, HELI_SIM_ERR_RUNTIME = 1, HELI_SIM_ERR_INPUT = 2 };
 #define HELI_ROS_FAC_MAX 6.0
 #define HELI_ROS_MIN_PIVOT 1e-8
 #define HELI_ROS_MAX_STEPS_DEFAULT 10000000L
+#define HELI_ROS_EVENT_TOL_T 1e-13  /* a switch of the clip located to this (relative to max(1, t)) in time */
+#define HELI_ROS_EVENT_MAX_ITER 100 /* cap on margin evaluations per located switch */
 
 typedef struct {
   int integrator;  /* HELI_INTEGRATOR_* */
@@ -70,6 +87,9 @@ typedef struct {
   long lu;             /* rodas5p: LU factorisations (one per attempted step) */
   double h_min, h_max; /* rodas5p: smallest and largest accepted step, s */
   double min_pivot;    /* rodas5p: smallest relative LU pivot of an accepted step */
+  long events;         /* rodas5p: steps ended at a located switch of the amplifier clip */
+  long clip_evals;     /* rodas5p: margin evaluations (heli_cl_clip) to locate them */
+  double max_overshoot; /* rodas5p: largest |margin| (V) past a switch at the end of such a step */
 } heli_sim_stats;
 
 /* Called for every output row (row = 0, 1, ...): t and X(t). Nonzero stops the run (returned). */

@@ -404,9 +404,10 @@ static int run_core(FILE *out, const heli_scenario *sc, heli_law *law, long deci
   if (stats)
     fprintf(stderr,
             "heli_sim: %s: steps %ld, rejected %ld (+%ld failed), rhs evaluations %ld, Jacobians %ld, "
-            "LU factorisations %ld, h in [%.3g, %.3g] s, smallest pivot %.3g\n",
+            "LU factorisations %ld, h in [%.3g, %.3g] s, smallest pivot %.3g, clip switches %ld (%ld margin "
+            "evaluations)\n",
             integrator == HELI_INTEGRATOR_RODAS5P ? "rodas5p" : "rk4", st.steps, st.rejected, st.failed,
-            st.rhs_evals, st.jac_evals, st.lu, st.h_min, st.h_max, st.min_pivot);
+            st.rhs_evals, st.jac_evals, st.lu, st.h_min, st.h_max, st.min_pivot, st.events, st.clip_evals);
   return rc;
 }
 

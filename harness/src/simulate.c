@@ -121,19 +121,59 @@ static void dense_output(double theta, const double *x0, const heli_cl_rodas5p_o
   }
 }
 
-static int rhs_at(double t, const double *x, const double *refp, const double *pc, const double *pp,
-                  const double *pp_true, double *f) {
-  heli_cl_rhs_in in;
-  heli_cl_rhs_out out;
+/* The clip-branch view of the closed loop at (t, x) in mode: dX/dt, margins, the clip's own branch. */
+static int clip_at(double t, const double *x, const double *mode, const double *refp, const double *pc,
+                   const double *pp, const double *pp_true, heli_cl_clip_out *out) {
+  heli_cl_clip_in in;
   in.t = t;
   memcpy(in.x, x, sizeof in.x);
+  memcpy(in.mode, mode, sizeof in.mode);
   memcpy(in.refp, refp, sizeof in.refp);
   memcpy(in.pc, pc, sizeof in.pc);
   memcpy(in.pp, pp, sizeof in.pp);
   memcpy(in.pp_true, pp_true, sizeof in.pp_true);
-  if (heli_cl_rhs_eval(&in, &out) != 0 || !all_finite(out.x_dot, HELI_NX)) return -1;
-  memcpy(f, out.x_dot, sizeof out.x_dot);
+  if (heli_cl_clip_eval(&in, out) != 0 || heli_cl_clip_out_nonfinite(out) >= 0) return -1;
   return 0;
+}
+
+static double min_margin(const double *m) {
+  double v = m[0];
+  int k;
+  for (k = 1; k < HELI_NV; ++k) v = fmin(v, m[k]);
+  return v;
+}
+
+/* Where in the accepted step (t, h; margin m0 >= 0 at its start, m1 < 0 at its end, both the minimum over the
+ * channels in the step's mode) a margin first crosses zero, on the step's dense output: Illinois' regula falsi
+ * on theta in (0, 1], to HELI_ROS_EVENT_TOL_T in time. Returns theta_hi, the end of the last bracket (the margin
+ * < 0 there: past the switch), or -1 if the right-hand side became non-finite. */
+static double locate_switch(double t, double h, const double *x0, const heli_cl_rodas5p_out *o, const double *mode,
+                            double m0, double m1, const double *refp, const double *pc, const double *pp,
+                            const double *pp_true, heli_sim_stats *st) {
+  double lo = 0.0, hi = 1.0, flo = m0, fhi = m1, xo[HELI_NX];
+  int side = 0, it;
+  heli_cl_clip_out c;
+  for (it = 0; it < HELI_ROS_EVENT_MAX_ITER && (hi - lo) * h > HELI_ROS_EVENT_TOL_T * fmax(1.0, fabs(t)); ++it) {
+    double th = (it % 8 == 7) ? 0.5 * (lo + hi) : hi - fhi * (hi - lo) / (fhi - flo); /* a bisection now and then */
+    double f;
+    if (!(th > lo && th < hi)) th = 0.5 * (lo + hi);
+    dense_output(th, x0, o, xo);
+    if (clip_at(t + th * h, xo, mode, refp, pc, pp, pp_true, &c) != 0) return -1.0;
+    st->clip_evals++;
+    f = min_margin(c.margin);
+    if (f < 0.0) {
+      hi = th;
+      fhi = f;
+      if (side == -1) flo *= 0.5; /* Illinois: the retained end's value halved */
+      side = -1;
+    } else {
+      lo = th;
+      flo = f;
+      if (side == 1) fhi *= 0.5;
+      side = 1;
+    }
+  }
+  return hi;
 }
 
 static int run_rodas5p(const double *refp, const double *pc, const double *pp, const double *pp_true,
@@ -142,22 +182,28 @@ static int run_rodas5p(const double *refp, const double *pc, const double *pp, c
                       char *msg, size_t len) {
   heli_cl_rodas5p_in in;
   heli_cl_rodas5p_out out;
+  heli_cl_clip_out c;
   const double dt = o->dt, t_final = (double)n * o->dt, ts = pc[HELI_PC_TS];
   const long max_steps = o->max_steps > 0 ? o->max_steps : HELI_ROS_MAX_STEPS_DEFAULT;
-  double t = 0.0, h, xo[HELI_NX];
+  double t = 0.0, h, h_resume = 0.0, m_start, xo[HELI_NX], pending[HELI_NV] = {0.0};
   long k_next, row = 0, attempts = 0;
-  int rc, rejected_last = 0;
+  int rc, k, rejected_last = 0, event_step = 0;
 
   memcpy(in.x, x0, sizeof in.x);
   memcpy(in.refp, refp, sizeof in.refp);
   memcpy(in.pc, pc, sizeof in.pc);
   memcpy(in.pp, pp, sizeof in.pp);
   memcpy(in.pp_true, pp_true, sizeof in.pp_true);
-  if (rhs_at(0.0, in.x, refp, pc, pp, pp_true, in.f0) != 0) {
+  memset(in.mode, 0, sizeof in.mode);
+  /* the clip's own branch at the start, then f in it (= heli_cl_rhs: the branch is the clip's own) */
+  if (clip_at(0.0, in.x, in.mode, refp, pc, pp, pp_true, &c) != 0 ||
+      (memcpy(in.mode, c.own, sizeof in.mode), clip_at(0.0, in.x, in.mode, refp, pc, pp, pp_true, &c)) != 0) {
     say(msg, len, "the right-hand side is non-finite at t = 0 (rodas5p)");
     return HELI_SIM_ERR_RUNTIME;
   }
-  st->rhs_evals++;
+  memcpy(in.f0, c.x_dot, sizeof in.f0);
+  m_start = min_margin(c.margin);
+  st->rhs_evals += 2;
   if ((rc = emit(ctx, row++, 0.0, in.x)) != 0) return rc;
   k_next = next_row_k(0, n, o->decimate);
   if (o->h0 > 0.0) {
@@ -172,11 +218,18 @@ static int run_rodas5p(const double *refp, const double *pc, const double *pp, c
   while (t < t_final) {
     const double t_stop = (t < ts && ts < t_final) ? ts : t_final;
     double err, t_new;
-    int last = 0;
-    if (o->h_max > 0.0 && h > o->h_max) h = o->h_max;
-    if (t + 1.05 * h >= t_stop) { /* land on the breakpoint exactly (no sliver step after it) */
-      h = t_stop - t;
-      last = 1;
+    int last = 0, changed = 0;
+    if (event_step) { /* ending at a located switch: no stretching to the breakpoint */
+      if (t + h >= t_stop) {
+        h = t_stop - t;
+        last = 1;
+      }
+    } else {
+      if (o->h_max > 0.0 && h > o->h_max) h = o->h_max;
+      if (t + 1.05 * h >= t_stop) { /* land on the breakpoint exactly (no sliver step after it) */
+        h = t_stop - t;
+        last = 1;
+      }
     }
     if (!(h > 1e-14 * fmax(1.0, fabs(t)))) {
       say(msg, len, "rodas5p: step size %.3g s too small at t = %.17g s", h, t);
@@ -196,6 +249,7 @@ static int run_rodas5p(const double *refp, const double *pc, const double *pp, c
       st->failed++;
       h *= 0.25;
       rejected_last = 1;
+      event_step = 0;
       continue;
     }
     err = wrms(out.err, in.x, out.x_next, o->rtol, o->atol);
@@ -203,6 +257,27 @@ static int run_rodas5p(const double *refp, const double *pc, const double *pp, c
       st->rejected++;
       h *= fmax(HELI_ROS_FAC_MIN, HELI_ROS_SAFETY * pow(err, -HELI_ROS_EXP));
       rejected_last = 1;
+      event_step = 0;
+      continue;
+    }
+    if (!event_step && min_margin(out.margin) < 0.0) {
+      /* the clip's branch changes inside the step: end the step where it does (and restart there) */
+      double th = locate_switch(t, h, in.x, &out, in.mode, fmax(m_start, 0.0), min_margin(out.margin), refp, pc,
+                                pp, pp_true, st);
+      if (th < 0.0) {
+        say(msg, len, "the right-hand side is non-finite near t = %.17g s (rodas5p switch location)", t);
+        return HELI_SIM_ERR_RUNTIME;
+      }
+      {
+        double fac = err > 0.0 ? HELI_ROS_SAFETY * pow(err, -HELI_ROS_EXP) : HELI_ROS_FAC_MAX;
+        h_resume = h * fmin(HELI_ROS_FAC_MAX, fmax(HELI_ROS_FAC_MIN, fac)); /* the step size after the switch */
+      }
+      for (k = 0; k < HELI_NV; ++k) /* the branch each crossing channel enters: the neighbouring one */
+        pending[k] = !(out.margin[k] < 0.0) ? in.mode[k] : in.mode[k] != 0.0 ? 0.0 : out.own[k];
+      /* a switch right at the start (a branch entered a hair before the surface and left again: the loop chatters
+       * across the limit) still advances by HELI_ROS_EVENT_TOL_T x 10 */
+      h = fmin(h, fmax(h * th, 10.0 * HELI_ROS_EVENT_TOL_T * fmax(1.0, fabs(t))));
+      event_step = 1;
       continue;
     }
     /* accepted: rows in (t, t_new] */
@@ -224,23 +299,60 @@ static int run_rodas5p(const double *refp, const double *pc, const double *pp, c
     if (h > st->h_max) st->h_max = h;
     if (out.pivot < st->min_pivot) st->min_pivot = out.pivot;
     memcpy(in.x, out.x_next, sizeof in.x);
-    if (last && t_stop == ts && ts < t_final) { /* restart at the freeze: f in the frozen regime */
-      if (rhs_at(ts, in.x, refp, pc, pp, pp_true, in.f0) != 0) {
+    if (event_step) st->events++;
+    {
+      /* the next step's branch: the clip's own at its start (out.own). After a located switch the channel at
+       * the surface (the smallest margin) may have ended a hair before it (within HELI_ROS_EVENT_TOL_T, margin
+       * >= 0): it enters its neighbouring branch all the same (|margin| there: st->max_overshoot). */
+      int kmin = 0;
+      for (k = 1; k < HELI_NV; ++k)
+        if (out.margin[k] < out.margin[kmin]) kmin = k;
+      for (k = 0; k < HELI_NV; ++k) {
+        double next = out.own[k];
+        if (event_step && k == kmin) {
+          if (out.margin[k] >= 0.0 && (in.mode[k] != 0.0 || pending[k] != 0.0))
+            next = in.mode[k] != 0.0 ? 0.0 : pending[k];
+          if (fabs(out.margin[k]) > st->max_overshoot) st->max_overshoot = fabs(out.margin[k]);
+        }
+        if (next != in.mode[k]) {
+          in.mode[k] = next;
+          changed = 1;
+        }
+      }
+    }
+    if (last && t_stop == ts && ts < t_final) {
+      /* restart at the freeze: psi_dot jumps to 0, so V_cmd jumps: the clip's own branch there, f in it */
+      if (clip_at(ts, in.x, in.mode, refp, pc, pp, pp_true, &c) != 0 ||
+          (memcpy(in.mode, c.own, sizeof in.mode), clip_at(ts, in.x, in.mode, refp, pc, pp, pp_true, &c)) != 0) {
         say(msg, len, "the right-hand side is non-finite at t_s = %.17g s (rodas5p)", ts);
         return HELI_SIM_ERR_RUNTIME;
       }
+      st->rhs_evals += 2;
+      memcpy(in.f0, c.x_dot, sizeof in.f0);
+      m_start = min_margin(c.margin);
+    } else if (changed) { /* restart in the new branch of the clip */
+      if (clip_at(t_new, in.x, in.mode, refp, pc, pp, pp_true, &c) != 0) {
+        say(msg, len, "the right-hand side is non-finite at t = %.17g s (rodas5p restart)", t_new);
+        return HELI_SIM_ERR_RUNTIME;
+      }
       st->rhs_evals++;
+      memcpy(in.f0, c.x_dot, sizeof in.f0);
+      m_start = min_margin(c.margin);
     } else {
       memcpy(in.f0, out.f_next, sizeof in.f0);
+      m_start = min_margin(out.margin);
     }
     t = t_new;
-    {
+    if (event_step) {
+      h = h_resume;
+    } else {
       double fac = err > 0.0 ? HELI_ROS_SAFETY * pow(err, -HELI_ROS_EXP) : HELI_ROS_FAC_MAX;
       fac = fmin(HELI_ROS_FAC_MAX, fmax(HELI_ROS_FAC_MIN, fac));
       if (rejected_last && fac > 1.0) fac = 1.0;
       h *= fac;
     }
     rejected_last = 0;
+    event_step = 0;
   }
   return HELI_SIM_OK;
 }
