@@ -127,6 +127,12 @@ if(HELI_TEST_HOOKS)
 endif()
 target_link_libraries(heli_core PUBLIC m)
 set_target_properties(heli_core PROPERTIES POSITION_INDEPENDENT_CODE ON)
+# Position-independent (it is linked into libheli_simulate.so), without ELF's semantic interposition: the
+# generated code's helpers (casadi_fmax, casadi_fabs, ...) are called directly or inlined, not through the
+# PLT (no change to any result: the same operations in the same order).
+if(CMAKE_C_COMPILER_ID MATCHES "GNU|Clang")
+  target_compile_options(heli_core PRIVATE -fno-semantic-interposition)
+endif()
 
 # ---- cJSON (Debian libcjson-dev): the programs WRITE their JSON through it -----
 # (reading is src/json_reader.c, the reading of Python's json module)

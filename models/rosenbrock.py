@@ -373,9 +373,12 @@ def closed_loop_step(tab: Tableau, t: object, h: object, x: object, f0: object, 
     f_next, _, _, margin_next, own_next = fun(t + h, ca.vertcat(*x_next), t, mode, refp, pc, pp, pp_true)
     pivot = None
     for k in range(n):
-        row = ca.fabs(e[k][0])
-        for j in range(1, n):
-            row = ca.fmax(row, ca.fabs(e[k][j]))
+        # max_j |E_kj| over the row's structural nonzeros only (the same value: the diagonal entry is one
+        # of them; about half the fabs/fmax calls of the whole row)
+        nz = [e[k][j] for j in range(n) if j == k or not ca.SX(e[k][j]).is_zero()]
+        row = ca.fabs(nz[0])
+        for entry in nz[1:]:
+            row = ca.fmax(row, ca.fabs(entry))
         r = ca.fabs(u[k][k]) / row
         pivot = r if pivot is None else ca.fmin(pivot, r)
     dense = [ca.vertcat(*d) for d in dense_terms(tab, ks)]

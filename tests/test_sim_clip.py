@@ -18,7 +18,7 @@ import json
 import casadi as ca
 import numpy as np
 import pytest
-from heli_ptc.models import plant, scenario, signals
+from heli_ptc.models import plant, scenario
 from heli_ptc.models.backend import CasadiBackend as B
 
 from heli_ptc import ROOT
