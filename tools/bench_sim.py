@@ -34,11 +34,18 @@ from heli_ptc import ROOT
 PAPER = ROOT / "scenarios" / "paper.json"
 TARGET = 1e-8
 GRID_DECIMATE = 100  # rows every 100 dt = 10 ms
-SCENARIOS: dict[str, dict[str, dict[str, Any]]] = {
-    "paper": {},
-    "fast: 0.5 Hz, pitch 30 deg, yaw 60 deg": {"reference": {"pitch_freq_hz": 0.5, "yaw_freq_hz": 0.5,
-                                                            "pitch_amp_deg": 30.0, "yaw_amp_deg": 60.0}},
-    "t_p = 3 s, t_s = 2.9 s": {"timing": {"tp": 3.0, "ts": 2.9}},
+_FAST = {"reference": {"pitch_freq_hz": 0.5, "yaw_freq_hz": 0.5, "pitch_amp_deg": 30.0, "yaw_amp_deg": 60.0}}
+#: name -> (scenario changes, horizon in s, truth by Radau (True) or RODAS5P at rtol 1e-12 (False)).
+#: The fast reference saturates both amplifiers (located clip switches); from about 10.6 s on its yaw
+#: estimate rho2 winds up under the clip (51 at t_s, 1e4 at 30 s) and the loop chatters across the
+#: limit on a 1e-8 s scale (eigenvalues -2.6e7 1/s passing, +2.6e5 1/s clipped, measured): Radau's
+#: located switches take hours there, so the 30 s run's truth is RODAS5P at 1e-12, and the part Radau
+#: can check (0..10.5 s: 18 switches, 27 s of Radau) is a scenario of its own.
+SCENARIOS: dict[str, tuple[dict[str, dict[str, Any]], float, bool]] = {
+    "paper": ({}, 30.0, True),
+    "fast: 0.5 Hz, pitch 30 deg, yaw 60 deg": (_FAST, 30.0, False),
+    "fast, 0..10.5 s (before the windup)": (_FAST, 10.5, True),
+    "t_p = 3 s, t_s = 2.9 s": ({"timing": {"tp": 3.0, "ts": 2.9}}, 30.0, False),
 }
 RODAS_RTOLS = (1e-6, 3e-7, 1e-7, 5e-8, 2e-8, 1e-8, 3e-9, 1e-9)
 CVODES_RTOLS = (1e-7, 3e-8, 1e-8, 3e-9, 1e-9, 3e-10, 1e-10, 3e-11, 1e-11)
@@ -113,7 +120,7 @@ def one_scenario(name: str, changes: dict[str, dict[str, Any]], t_end: float, si
     if radau_truth:
         log(f"{name}: Radau truth (rtol 1e-12)")
         truth = R.stiff_trajectory(vec, grid, rtol=1e-12, atol=1e-14).x
-    else:  # Radau restarts at every clip crossing and takes minutes here: RODAS5P at rtol 1e-12 instead
+    else:  # Radau would take minutes to hours here (SCENARIOS): RODAS5P at rtol 1e-12 instead
         log(f"{name}: rodas5p truth (rtol 1e-12)")
         truth = sim_api.simulate(vec, "rodas5p", decimate=GRID_DECIMATE, rtol=1e-12, atol=1e-14).x
     t_truth = time.perf_counter() - t0
@@ -234,11 +241,11 @@ def run(sim: Path, tmp: Path, quick: bool, log: Callable[[str], None]) -> dict[s
     items = list(SCENARIOS.items())[:1] if quick else list(SCENARIOS.items())
     from heli_ptc.tools.sim_api import SimulationError
 
-    for i, (name, ch) in enumerate(items):
+    for name, (ch, t_end, radau_truth) in items:
         try:
-            res["scenarios"].append(one_scenario(name, ch, 12.0 if quick else 30.0, sim, tmp, 3 if quick else 7,
-                                                 log, radau_truth=i == 0))
-        except SimulationError as e:  # reported, not hidden: e.g. the step size collapsing on a chattering clip
+            res["scenarios"].append(one_scenario(name, ch, 12.0 if quick else t_end, sim, tmp, 3 if quick else 7,
+                                                 log, radau_truth=radau_truth))
+        except SimulationError as e:  # reported, not hidden
             log(f"{name}: FAILED: {e}")
             res["scenarios"].append({"name": name, "failed": str(e)})
     res["many"] = many_runs(sim, tmp, 20 if quick else 1000, log)
@@ -253,7 +260,8 @@ def summary_rows(res: dict[str, Any], verdict: Callable[[float, float, bool], st
             L.append(f"| simulate() rodas5p, {s['name']} | — | failed: {s['failed']} | runs | missed |")
             continue
         r, t = s["ratios_inproc"], s["times"]
-        what = f"simulate() rodas5p, {s['name']}, error {s['rodas_err']:.1e} <= {res['target']:g}"
+        rel = "<=" if s["rodas_err"] <= res["target"] else "> (no rtol of the sweep reached)"
+        what = f"simulate() rodas5p, {s['name']}, error {s['rodas_err']:.1e} {rel} {res['target']:g}"
         for label, goal in (("CasADi cvodes + jit", 3.0), ("heli_sim rk4", 20.0)):
             if label in r:
                 L.append(f"| {what}: {t['simulate() rodas5p'] * 1e3:.1f} ms | {label} {t[label] * 1e3:.1f} ms | "
@@ -278,16 +286,14 @@ def render(res: dict[str, Any]) -> list[str]:
     tgt = res["target"]
     L = ["## Variable-step simulator (issue 13)", "",
          f"Accuracy matched: each simulator at the loosest tolerance of its sweep whose max-norm state error on "
-         f"the 10 ms output grid, against SciPy Radau at rtol 1e-12/atol 1e-14, is <= {tgt:g} (atol = rtol x "
+         f"the 10 ms output grid, against the scenario's truth (SciPy Radau at rtol 1e-12/atol 1e-14 unless "
+         f"stated), is <= {tgt:g} (atol = rtol x "
          f"1e-2 everywhere). Times interleaved, medians; heli_sim = the whole process (start-up, parse, 10 ms "
          f"CSV rows); simulate() and CasADi cvodes = in-process calls (construction not timed). Ratios: "
          f"median of per-repetition ratios.", ""]
     for s in res["scenarios"]:
         if "failed" in s:
-            L += [f"### {s['name']}", "", f"rodas5p FAILED: {s['failed']} (the reference run at rtol 1e-12; also "
-                  "measured at rtol 1e-6, 1e-8 and 1e-10: the amplifier clip is active and the step size "
-                  "collapses where the commanded voltage chatters across the limit, which step rejection "
-                  "alone does not get past; event location or a smoothed clip is needed).", ""]
+            L += [f"### {s['name']}", "", f"rodas5p FAILED: {s['failed']}.", ""]
             continue
         st = s["rodas_stats"]
         t = s["times"]
@@ -316,7 +322,9 @@ def render(res: dict[str, Any]) -> list[str]:
                      f"{ra['wall'] / t['heli_sim rodas5p']:.0f}x | {ra['wall'] / t['simulate() rodas5p']:.0f}x |")
         L += ["", f"- rodas5p counts: {st['steps']} steps, {st['rejected']} rejected (+{st['failed']} failed), "
               f"{st['rhs_evals']} rhs evaluations, {st['jac_evals']} Jacobians, {st['lu']} LU factorisations; "
-              f"h in [{st['h_min']:.2g}, {st['h_max']:.2g}] s; smallest pivot ratio {st['min_pivot']:.2g}.",
+              f"h in [{st['h_min']:.2g}, {st['h_max']:.2g}] s; smallest pivot ratio {st['min_pivot']:.2g}; "
+              f"{st['events']} located switches of the amplifier clip ({st['clip_evals']} margin evaluations, "
+              f"largest margin past the surface {st['max_overshoot']:.1e} V).",
               "- rodas5p error by window: " + ", ".join(f"{k}: {v:.1e}" for k, v in s["rodas_windows"].items())
               + "; sweep (rtol, error): " + ", ".join(f"({a:g}, {e:.1e})" for a, e in s["rodas_sweep"]) + "."]
         for key in ("cvodes", "cvodes_jit"):
