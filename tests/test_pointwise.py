@@ -357,6 +357,8 @@ ULP_BOUND = {
     "heli_plant_rk4": 2,
     "heli_cl_rhs": 4,
     "heli_cl_rk4": 4,
+    "heli_cl_clip": 4,
+    "heli_cl_rodas5p": 32,
     "heli_sampled_step": 4,
     "heli_sampled_jac": 4,
     "heli_psi": 4,
@@ -368,9 +370,16 @@ ULP_BOUND = {
     "heli_kf_predict": 2,
 }
 
+#: Per-output bounds where an output is a combination of the stages with large coefficients (RODAS5P's
+#: error estimate, the last stage, and its dense-output vectors: coefficients up to 112, so their own
+#: cancellation, not seen by the input-sensitivity floor; measured at the default seed: err 242,
+#: dense0 9.4, dense1 715, dense2 341). A wrong coefficient or stage would be off by ~1e13 ulps.
+ULP_BOUND_PORT = {"heli_cl_rodas5p": {"err": 2048, "dense0": 2048, "dense1": 2048, "dense2": 2048}}
+
 #: Fewer 50-digit points where the reference is slow (lazy numeric SymPy, ~0.2 s a point; the
 #: Jacobian takes 16 of those).
-N_MP_BY = {"heli_sampled_step": 40, "heli_sampled_jac": 6, "heli_kf_setup": 20, "heli_kf_riccati": 200}
+N_MP_BY = {"heli_cl_rodas5p": 40, "heli_sampled_step": 40,
+            "heli_sampled_jac": 6, "heli_kf_setup": 20, "heli_kf_riccati": 200}
 
 
 def _sigma_dot_floor(inputs, diag):
@@ -424,7 +433,7 @@ def test_c_vs_50_digits(name, clib, cfuncs, mpref, record_property):
             floor = np.maximum(floor, 1.0)
         err = ulp_error(c[:n_mp], ex, floor)
         worst[port.name] = float(err.max())
-    overall = max(worst.values())
+    bound = {port: ULP_BOUND_PORT.get(name, {}).get(port, ULP_BOUND[name]) for port in worst}
     record_property("max_ulps", worst)
     print(f"\n{name}: max ulps by output {worst}")
-    assert overall <= ULP_BOUND[name], f"{name}: {worst}"
+    assert all(worst[port] <= bound[port] for port in worst), f"{name}: {worst} (bounds {bound})"

@@ -28,7 +28,7 @@ import mpmath
 import numpy as np
 import sympy as sp
 from heli_ptc.codegen.exports import EXPORTS, Export, by_name
-from heli_ptc.models import closedloop, controller, plant, reference, sampled, scenario, signals, timing
+from heli_ptc.models import closedloop, controller, plant, reference, rosenbrock, sampled, scenario, signals, timing
 from heli_ptc.models import estimator as kf
 from heli_ptc.models.backend import SympyBackend
 
@@ -193,6 +193,8 @@ class MpReference:
                 return [_rk4(lambda tt, xx: list(rfn(tt, *xx, *refp, *pc, *pp, *ppt, t)), t, dt, x)]
 
             return cl_rk4
+        if name == "heli_cl_rodas5p":
+            return self._cl_rodas5p()
         if name == "heli_kf_predict":
             rhs_e = _symbols(by_name("heli_kf_predict"))
             _h, xh_s, v_s, pp_s = rhs_e
@@ -221,6 +223,10 @@ class MpReference:
         elif name == "heli_cl_rhs":
             t, x, refp, pc, pp, ppt = args
             outs = closedloop.rhs(S, t[0], x, refp, pc, pp, ppt)
+        elif name == "heli_cl_clip":
+            t, x, mode, refp, pc, pp, ppt = args
+            margin, own = closedloop.clip_margins(S, t[0], x, refp, pc, pp, ppt, mode)
+            outs = list(closedloop.rhs(S, t[0], x, refp, pc, pp, ppt, mode=mode)) + list(margin) + list(own)
         elif name == "heli_psi":
             t, pc = args
             outs = list(timing.psi_frozen(S, t[0], *signals.PC.pick(pc, "tp", "ts", "psi_kind", "psi_m")))
@@ -246,6 +252,58 @@ class MpReference:
             return res
 
         return evaluate
+
+    def _cl_rodas5p(self) -> Callable[[list[list[Any]]], list[list[Any]]]:
+        """heli_cl_rodas5p at ``dps`` digits: the step formula of models/rosenbrock.py evaluated in mpmath.
+
+        The right-hand side (branch ``mode``, regime of the step's start), the margins and the own branch
+        are lambdified from the models; the Jacobian and df/dt (CasADi's AD in the export) by 50-digit
+        central differences (step 10^-(dps/2) relative: error far below a double's ulp; the frozen branch
+        and regime make the right-hand side smooth there); the LU, the stages and the dense terms are the
+        same generic functions the export is built from (:func:`models.rosenbrock.lu_solver`,
+        :func:`~models.rosenbrock.step`, :func:`~models.rosenbrock.dense_terms`), with the tableau's double
+        coefficients.
+        """
+        tab = rosenbrock.METHOD
+        e_clip = by_name("heli_cl_clip")
+        rargs = _symbols(e_clip) + [S.sym("t_regime", 1)]
+        t_s, x_s, m_s, refp_s, pc_s, pp_s, ppt_s, tr_s = rargs
+        margin, own = closedloop.clip_margins(S, t_s[0], x_s, refp_s, pc_s, pp_s, ppt_s, m_s, t_regime=tr_s[0])
+        exprs = list(closedloop.rhs(S, t_s[0], x_s, refp_s, pc_s, pp_s, ppt_s, t_regime=tr_s[0], mode=m_s))
+        fn = _lambdify(rargs, [sp.sympify(o) for o in exprs + list(margin) + list(own)])
+        n = signals.X.size
+
+        def cl_rodas5p(a: list[list[Any]]) -> list[list[Any]]:
+            (t,), (h,), x, f0, mode, refp, pc, pp, ppt = a
+
+            def g(tt: Any, xx: list[Any]) -> list[Any]:
+                return list(fn(tt, *xx, *mode, *refp, *pc, *pp, *ppt, t))
+
+            def f(tt: Any, xx: list[Any]) -> list[Any]:
+                return g(tt, xx)[:n]
+
+            eps = mpmath.mpf(10) ** (-(self.dps // 2))
+            jac = [[mpmath.mpf(0)] * n for _ in range(n)]
+            for j in range(n):
+                d = eps * max(1, abs(x[j]))
+                xp, xm = list(x), list(x)
+                xp[j] += d
+                xm[j] -= d
+                fp, fm = f(t, xp), f(t, xm)
+                for i in range(n):
+                    jac[i][j] = (fp[i] - fm[i]) / (2 * d)
+            d = eps * max(1, abs(t))
+            fp, fm = f(t + d, x), f(t - d, x)
+            f_t = [(fp[i] - fm[i]) / (2 * d) for i in range(n)]
+            e = [[(1 / (mpmath.mpf(tab.gamma) * h) if i == j else 0) - jac[i][j] for j in range(n)]
+                 for i in range(n)]
+            solve, u = rosenbrock.lu_solver(e)
+            x_next, err, ks = rosenbrock.step(tab, f, f_t, f0, t, h, list(x), solve)
+            end = g(t + h, x_next)
+            pivot = min(abs(u[k][k]) / max(abs(v) for v in e[k]) for k in range(n))
+            return [x_next, err, end[:n], *rosenbrock.dense_terms(tab, ks), [pivot], end[n:n + 2], end[n + 2:]]
+
+        return cl_rodas5p
 
     def _kf_lazy(self, name: str, a: list[list[Any]]) -> list[list[Any]]:
         """heli_kf_setup / heli_kf_riccati by lazy numeric SymPy at ``dps`` digits.
