@@ -433,8 +433,8 @@ class SimulationResult:
         Unit of every column (``"1"`` dimensionless, ``"enum"`` a selector, ``""`` unknown).
     stats : Mapping of str to float
         Integrator counts (continuous: ``steps``, ``rejected``, ``failed``, ``rhs_evals``,
-        ``jac_evals``, ``lu``, ``h_min``, ``h_max``, ``min_pivot``; every mode: ``rows``,
-        ``wall_s``).
+        ``jac_evals``, ``lu``, ``h_min``, ``h_max``, ``min_pivot``, ``events``, ``clip_evals``,
+        ``max_overshoot`` (:func:`heli_ptc.tools.sim_api.simulate`); every mode: ``rows``, ``wall_s``).
     log : str
         What ``heli_sim`` printed on standard error (sampled and rig modes; notes, rig stops).
     """

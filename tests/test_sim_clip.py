@@ -93,3 +93,29 @@ def test_fast_reference_switches_located(fast_vec: scenario.Vectors, radau) -> N
     assert r.stats["events"] == radau.n_restarts
     assert r.stats["max_overshoot"] < 1e-6  # volts past the surface where a branch changed
     assert err <= BOUND, err
+
+
+def test_no_heap_allocation_at_switches(tmp_path) -> None:
+    """The switch location and restarts allocate nothing: heli_sim's malloc count does not grow with the
+    number of located switches (0.5 s: 2 switches; 2 s: 5)."""
+    import subprocess
+
+    from heli_ptc.tools import harness
+
+    rigbin = harness.build("rig", targets=("heli_sim", "heli_alloc_probe"))
+    counts = []
+    for t_end in (0.5, 2.0):
+        d = json.loads((ROOT / "scenarios" / "paper.json").read_text())
+        d["reference"].update(FAST)
+        d["sim"].update(t_end=t_end, integrator="rodas5p", rtol=RTOL, atol=RTOL * 1e-2)
+        sc = tmp_path / f"f{t_end:g}.json"
+        sc.write_text(json.dumps(d))
+        out = tmp_path / f"f{t_end:g}.alloc"
+        r = subprocess.run([str(rigbin / "heli_sim"), str(sc), "-o", str(tmp_path / "f.csv"), "--decimate", "100",
+                            "--stats"], capture_output=True, text=True,
+                           env={"LD_PRELOAD": str(rigbin / "libheli_alloc_probe.so"), "HELI_ALLOC_PROBE_OUT": str(out)})
+        assert r.returncode == 0, r.stderr
+        assert "clip switches" in r.stderr and "clip switches 0 " not in r.stderr, r.stderr
+        words = out.read_text().split()
+        counts.append({words[i]: int(words[i + 1]) for i in range(0, len(words), 2)})
+    assert counts[0]["malloc"] > 0 and counts[0] == counts[1], counts

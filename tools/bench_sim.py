@@ -47,7 +47,7 @@ SCENARIOS: dict[str, tuple[dict[str, dict[str, Any]], float, bool]] = {
     "fast, 0..10.5 s (before the windup)": (_FAST, 10.5, True),
     "t_p = 3 s, t_s = 2.9 s": ({"timing": {"tp": 3.0, "ts": 2.9}}, 30.0, False),
 }
-RODAS_RTOLS = (1e-6, 3e-7, 1e-7, 5e-8, 2e-8, 1e-8, 3e-9, 1e-9)
+RODAS_RTOLS = (1e-6, 3e-7, 1e-7, 5e-8, 2e-8, 1e-8, 3e-9, 1e-9, 3e-10, 1e-10, 3e-11, 1e-11)
 CVODES_RTOLS = (1e-7, 3e-8, 1e-8, 3e-9, 1e-9, 3e-10, 1e-10, 3e-11, 1e-11)
 RADAU_RTOLS = (1e-7, 3e-8, 1e-8, 3e-9, 1e-9)
 
