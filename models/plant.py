@@ -97,7 +97,7 @@ def clip_margin(b: Backend, v: Expr, lim: Expr, mode: Expr) -> Expr:
     """How far ``v`` is inside the branch ``mode`` of :func:`clip` (>= 0 while the branch is the clip's own).
 
     ``lim - |v|`` for mode 0, ``v - lim`` for mode 1, ``-lim - v`` for mode -1
-    (volts): continuous in v, zero on the switching surface |v| = lim.
+    (volts): continuous in v, zero on the switching surface ``|v| = lim``.
 
     Parameters
     ----------

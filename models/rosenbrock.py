@@ -31,7 +31,7 @@ and retries with h / 4 (measured on the paper scenario: smallest ratio 3.4e-3).
 The regime of the freeze (t_s) is decided by the step's start, as
 :func:`models.closedloop.rk4` does.
 
-The amplifier clip (a kink of the right-hand side in x: |V_cmd| = V_max) is
+The amplifier clip (a kink of the right-hand side in x: ``|V_cmd| = V_max``) is
 not smoothed: each step integrates one branch of it, ``mode`` per channel
 (:func:`models.plant.clip_in_mode`: passing, or held at +V_max / -V_max), with
 the Jacobian of that branch, and returns the branch's margins at the step's
