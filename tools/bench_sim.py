@@ -11,7 +11,8 @@ grid, then for each simulator the loosest tolerance of a sweep whose max-norm st
   a JIT-compiled right-hand side (construction not timed; the baseline of ../shared/baselines/cvodes_paper.py,
   reproduced here);
 * heli_sim RK4 at the scenario's dt (1e-4), its error stated;
-* SciPy Radau (CasADi rhs and Jacobian from Python).
+* SciPy Radau (CasADi rhs and Jacobian from Python), in the interleaved timing when a tolerance of its sweep
+  reaches the target (else its one sweep run, at a larger error, says so).
 
 Also: 1,000 paper runs with perturbed initial states through simulate() vs heli_sim's own run time.
 """
@@ -188,6 +189,9 @@ def one_scenario(name: str, changes: dict[str, dict[str, Any]], t_end: float, si
         "heli_sim rk4": lambda: _wall([str(sim), str(path), "-o", str(tmp / "k.csv"), "--decimate",
                                        str(GRID_DECIMATE)]),
     }
+    ra = out["radau"]
+    if ra is not None and ra["err"] <= TARGET:  # Radau at its matched tolerance: interleaved like the others
+        subj["SciPy Radau"] = lambda: R.stiff_trajectory(vec, grid, rtol=ra["rtol"], atol=ra["rtol"] * 1e-2)
     cv = {}
     for jit in (False, True):
         key = f"cvodes{'_jit' if jit else ''}"
@@ -269,9 +273,12 @@ def summary_rows(res: dict[str, Any], verdict: Callable[[float, float, bool], st
             else:
                 L.append(f"| {what} | {label}: no tolerance reached the error | — | >= {goal:g}x | not measured |")
         if s["radau"] is not None:
-            rr = s["radau"]["wall"] / t["simulate() rodas5p"]
-            L.append(f"| {what} | SciPy Radau {s['radau']['wall']:.2f} s | {rr:.0f}x faster | >= 100x | "
-                     f"{verdict(rr, 100.0, False)} |")
+            if "SciPy Radau" in r:  # interleaved, median of per-repetition ratios
+                rr, label = r["SciPy Radau"], f"SciPy Radau {t['SciPy Radau']:.2f} s"
+            else:  # one run, and Radau did not reach the target: a comparison at unequal error
+                rr = s["radau"]["wall"] / t["simulate() rodas5p"]
+                label = f"SciPy Radau {s['radau']['wall']:.2f} s (one run, its error {s['radau']['err']:.1e})"
+            L.append(f"| {what} | {label} | {rr:.0f}x faster | >= 100x | {verdict(rr, 100.0, False)} |")
         rh = s["ratios"]["heli_sim rk4"]
         L.append(f"| heli_sim rodas5p process, {s['name']}: {t['heli_sim rodas5p'] * 1e3:.1f} ms | heli_sim rk4 "
                  f"{t['heli_sim rk4'] * 1e3:.1f} ms | {rh:.1f}x faster | >= 20x | {verdict(rh, 20.0, False)} |")
@@ -318,8 +325,12 @@ def render(res: dict[str, Any]) -> list[str]:
                  f"{s['ratios']['heli_sim rk4']:.1f}x | {s['ratios_inproc']['heli_sim rk4']:.1f}x |")
         ra = s["radau"]
         if ra is not None:
-            L.append(f"| SciPy Radau | rtol {ra['rtol']:g} | {ra['err']:.1e} | {ra['wall'] * 1e3:.0f} ms (one run) | "
-                     f"{ra['wall'] / t['heli_sim rodas5p']:.0f}x | {ra['wall'] / t['simulate() rodas5p']:.0f}x |")
+            if "SciPy Radau" in t:
+                L.append(f"| SciPy Radau | rtol {ra['rtol']:g} | {ra['err']:.1e} | {t['SciPy Radau'] * 1e3:.0f} ms | "
+                         f"{s['ratios']['SciPy Radau']:.0f}x | {s['ratios_inproc']['SciPy Radau']:.0f}x |")
+            else:
+                L.append(f"| SciPy Radau | rtol {ra['rtol']:g} | {ra['err']:.1e} | {ra['wall'] * 1e3:.0f} ms (one run) "
+                         f"| {ra['wall'] / t['heli_sim rodas5p']:.0f}x | {ra['wall'] / t['simulate() rodas5p']:.0f}x |")
         L += ["", f"- rodas5p counts: {st['steps']} steps, {st['rejected']} rejected (+{st['failed']} failed), "
               f"{st['rhs_evals']} rhs evaluations, {st['jac_evals']} Jacobians, {st['lu']} LU factorisations; "
               f"h in [{st['h_min']:.2g}, {st['h_max']:.2g}] s; smallest pivot ratio {st['min_pivot']:.2g}; "
