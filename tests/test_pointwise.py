@@ -170,6 +170,7 @@ def make_points(name, n, seed=SEED):
         "dt": lambda: 10.0 ** rng.uniform(-5, -2, n),
         "h": lambda: 10.0 ** rng.uniform(-6, -2, n),  # a RODAS5P step, an estimator sub-step
         "f0": lambda: rng.uniform(-50, 50, (n, signals.X.size)),
+        "mode": lambda: rng.integers(-1, 2, (n, signals.V.size)).astype(float),  # the clip's branch per channel
         "T": lambda: period,
         "period": lambda: period,
         "z": lambda: z,
@@ -211,6 +212,27 @@ def make_points(name, n, seed=SEED):
         a = np.asarray(gen[p.name](), dtype=float).reshape(n, -1)
         assert a.shape == (n, p.size), (name, p.name, a.shape)
         out.append(a)
+    if name == "heli_cl_rodas5p":
+        # the branch a step starts in is the clip's own at (t, x) (harness/src/simulate.c); a passing branch far
+        # outside the limit would apply unbounded volts. A fifth of the saturated points hold the opposite branch.
+        from heli_ptc.codegen.exports import build, by_name
+
+        d = dict(zip([p.name for p in export.inputs], out, strict=True))
+        clip = build(by_name("heli_cl_clip"), {"cse": True}).map(n)
+        args = (d["refp"].T, d["pc"].T, d["pp"].T, d["pp_true"].T)
+        own = np.array(clip(d["t"].T, d["x"].T, d["mode"].T, *args)[2]).T
+        held = rng.random(n) < 0.2
+        d["mode"][:] = np.where(held[:, None] & (own != 0.0), -own, own)
+        # and f0 = dX/dt in that branch, as the driver passes it (a random f0 with a passing branch can drive a
+        # stage to unbounded volts)
+        d["f0"][:] = np.array(clip(d["t"].T, d["x"].T, d["mode"].T, *args)[0]).T
+        # where the step is non-finite the driver retries with h / 4: so do the points (2 of 10,000 here)
+        step = build(export, {"cse": True}).map(n)
+        for _ in range(8):
+            bad = ~np.all(np.isfinite(np.array(step(*[a.T for a in out])[0])), axis=0)
+            if not bad.any():
+                break
+            d["h"][bad] *= 0.25
     return out
 
 
@@ -335,6 +357,8 @@ ULP_BOUND = {
     "heli_plant_rk4": 2,
     "heli_cl_rhs": 4,
     "heli_cl_rk4": 4,
+    "heli_cl_clip": 4,
+    "heli_cl_rodas5p": 32,
     "heli_sampled_step": 4,
     "heli_sampled_jac": 4,
     "heli_psi": 4,
@@ -346,9 +370,16 @@ ULP_BOUND = {
     "heli_kf_predict": 2,
 }
 
+#: Per-output bounds where an output is a combination of the stages with large coefficients (RODAS5P's
+#: error estimate, the last stage, and its dense-output vectors: coefficients up to 112, so their own
+#: cancellation, not seen by the input-sensitivity floor; measured at the default seed: err 242,
+#: dense0 9.4, dense1 715, dense2 341). A wrong coefficient or stage would be off by ~1e13 ulps.
+ULP_BOUND_PORT = {"heli_cl_rodas5p": {"err": 2048, "dense0": 2048, "dense1": 2048, "dense2": 2048}}
+
 #: Fewer 50-digit points where the reference is slow (lazy numeric SymPy, ~0.2 s a point; the
 #: Jacobian takes 16 of those).
-N_MP_BY = {"heli_sampled_step": 40, "heli_sampled_jac": 6, "heli_kf_setup": 20, "heli_kf_riccati": 200}
+N_MP_BY = {"heli_cl_rodas5p": 40, "heli_sampled_step": 40,
+            "heli_sampled_jac": 6, "heli_kf_setup": 20, "heli_kf_riccati": 200}
 
 
 def _sigma_dot_floor(inputs, diag):
@@ -402,7 +433,7 @@ def test_c_vs_50_digits(name, clib, cfuncs, mpref, record_property):
             floor = np.maximum(floor, 1.0)
         err = ulp_error(c[:n_mp], ex, floor)
         worst[port.name] = float(err.max())
-    overall = max(worst.values())
+    bound = {port: ULP_BOUND_PORT.get(name, {}).get(port, ULP_BOUND[name]) for port in worst}
     record_property("max_ulps", worst)
     print(f"\n{name}: max ulps by output {worst}")
-    assert overall <= ULP_BOUND[name], f"{name}: {worst}"
+    assert all(worst[port] <= bound[port] for port in worst), f"{name}: {worst} (bounds {bound})"
