@@ -85,6 +85,12 @@ Sp = _vp("s", signals.S, "sampled-loop state [z, est, filter states]")
 FCp = _vp("fc", signals.FC, "velocity filter coefficients")
 SENSp = _sp("sensing", "enum", "0 ideal (exact state), 1 velocity filter")
 KVp = _vp("kv", scenario.KV, "scenario values (models/scenario.py KV)")
+# the sampled loop with the Kalman estimator (models/sampled.py step_kalman)
+SKp = _vp("sk", signals.SK, "sampled-loop state [z, est, estimator prior]")
+PPKp = _vp("pp", signals.PP, "the model of the plant: the law's and the estimator's")
+KLp = _vp("l", signals.KL, "estimator gain L (heli_kf_riccati at the fixed point)")
+SUBp = _sp("substeps", "1", "estimator.substeps: RK4 sub-steps of the prediction (1 .. 4)")
+_KF_MAP_IN = (T, _sp("period", "s", "sample period T"), SKp, REFPp, PCp, PPKp, PPTp, KLp, SUBp)
 
 EXPORTS: tuple[Export, ...] = (
     Export("heli_reference", "heli_reference",
@@ -120,6 +126,18 @@ EXPORTS: tuple[Export, ...] = (
            (T, _sp("period", "s", "sample period T"), Sp, REFPp, PCp, PPp, FCp, SENSp),
            (Port("jac", len(sampled.FAST) ** 2, f"{len(sampled.FAST)}x{len(sampled.FAST)} column-major",
                  "d s_next[FAST] / d s[FAST], FAST = (z, filter states)"),)),
+    Export("heli_sampled_kf_step", "heli_sampled_kf",
+           "one sample period of the rig's sampled loop with the Kalman estimator (correct, ZOH law, plant, "
+           "prediction, forward-Euler estimates)",
+           _KF_MAP_IN,
+           (Port("sk_next", signals.SK.size, "SK", "SK at t + T"),
+            Port("v_cmd", signals.V.size, "V", "voltages commanded at t, before the clip"))),
+    Export("heli_sampled_kf_jac", "heli_sampled_kf",
+           "Jacobian of the fast part (z, estimator prior) of heli_sampled_kf_step, estimates held; column-major",
+           _KF_MAP_IN,
+           (Port("jac", len(sampled.FAST_KALMAN) ** 2,
+                 f"{len(sampled.FAST_KALMAN)}x{len(sampled.FAST_KALMAN)} column-major",
+                 "d sk_next[FAST_KALMAN] / d sk[FAST_KALMAN], FAST_KALMAN = (z, estimator prior)"),)),
     Export("heli_psi", "heli_timing",
            "the prescribed-time function psi(t, t_p) held from t_s on, and its time derivative",
            (T, PCp), (_sp("psi", "1", "psi(t) (psi(t_s) from t_s on)"), _sp("psi_dot", "1/s", "d psi/dt"))),
@@ -223,6 +241,14 @@ def build(e: Export, options: dict[str, object], name: str | None = None) -> ca.
     elif e.name == "heli_sampled_jac":
         s_next, _ = sampled.step(B, *a)
         fast = list(sampled.FAST)
+        jac = ca.jacobian(ca.vertcat(*s_next)[fast], a[2][fast])
+        out = [ca.reshape(ca.densify(jac), -1, 1)]
+    elif e.name == "heli_sampled_kf_step":
+        s_next, v_cmd = sampled.step_kalman(B, *a)
+        out = [ca.vertcat(*s_next), ca.vertcat(*v_cmd)]
+    elif e.name == "heli_sampled_kf_jac":
+        s_next, _ = sampled.step_kalman(B, *a)
+        fast = list(sampled.FAST_KALMAN)
         jac = ca.jacobian(ca.vertcat(*s_next)[fast], a[2][fast])
         out = [ca.reshape(ca.densify(jac), -1, 1)]
     elif e.name == "heli_psi":

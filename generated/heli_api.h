@@ -158,6 +158,49 @@ int heli_sampled_jac_eval(const heli_sampled_jac_in *in, heli_sampled_jac_out *o
 /* Index of the first output port holding a NaN or Inf, or -1 (SAFETY checks). */
 int heli_sampled_jac_out_nonfinite(const heli_sampled_jac_out *out);
 
+/* heli_sampled_kf_step ins: one sample period of the rig's sampled loop with the Kalman estimator (correct, ZOH law, plant, prediction, forward-Euler estimates) */
+typedef struct {
+  double t;                    /* s: time */
+  double period;               /* s: sample period T */
+  double sk[HELI_NSK];         /* SK: sampled-loop state [z, est, estimator prior] */
+  double refp[HELI_NREFP];     /* REFP: reference parameters */
+  double pc[HELI_NPC];         /* PC: controller parameters */
+  double pp[HELI_NPP];         /* PP: the model of the plant: the law's and the estimator's */
+  double pp_true[HELI_NPP];    /* PP: the integrated plant's parameters (= pp unless the scenario says true_plant.*) */
+  double l[HELI_NKL];          /* KL: estimator gain L (heli_kf_riccati at the fixed point) */
+  double substeps;             /* 1: estimator.substeps: RK4 sub-steps of the prediction (1 .. 4) */
+} heli_sampled_kf_step_in;
+/* heli_sampled_kf_step outs: one sample period of the rig's sampled loop with the Kalman estimator (correct, ZOH law, plant, prediction, forward-Euler estimates) */
+typedef struct {
+  double sk_next[HELI_NSK];    /* SK: SK at t + T */
+  double v_cmd[HELI_NV];       /* V: voltages commanded at t, before the clip */
+} heli_sampled_kf_step_out;
+/* heli_sampled_kf_step: one sample period of the rig's sampled loop with the Kalman estimator (correct, ZOH law, plant, prediction, forward-Euler estimates). Returns 0 on success (CasADi's status otherwise). */
+int heli_sampled_kf_step_eval(const heli_sampled_kf_step_in *in, heli_sampled_kf_step_out *out);
+/* Index of the first output port holding a NaN or Inf, or -1 (SAFETY checks). */
+int heli_sampled_kf_step_out_nonfinite(const heli_sampled_kf_step_out *out);
+
+/* heli_sampled_kf_jac ins: Jacobian of the fast part (z, estimator prior) of heli_sampled_kf_step, estimates held; column-major */
+typedef struct {
+  double t;                    /* s: time */
+  double period;               /* s: sample period T */
+  double sk[HELI_NSK];         /* SK: sampled-loop state [z, est, estimator prior] */
+  double refp[HELI_NREFP];     /* REFP: reference parameters */
+  double pc[HELI_NPC];         /* PC: controller parameters */
+  double pp[HELI_NPP];         /* PP: the model of the plant: the law's and the estimator's */
+  double pp_true[HELI_NPP];    /* PP: the integrated plant's parameters (= pp unless the scenario says true_plant.*) */
+  double l[HELI_NKL];          /* KL: estimator gain L (heli_kf_riccati at the fixed point) */
+  double substeps;             /* 1: estimator.substeps: RK4 sub-steps of the prediction (1 .. 4) */
+} heli_sampled_kf_jac_in;
+/* heli_sampled_kf_jac outs: Jacobian of the fast part (z, estimator prior) of heli_sampled_kf_step, estimates held; column-major */
+typedef struct {
+  double jac[100];             /* 10x10 column-major: d sk_next[FAST_KALMAN] / d sk[FAST_KALMAN], FAST_KALMAN = (z, estimator prior) */
+} heli_sampled_kf_jac_out;
+/* heli_sampled_kf_jac: Jacobian of the fast part (z, estimator prior) of heli_sampled_kf_step, estimates held; column-major. Returns 0 on success (CasADi's status otherwise). */
+int heli_sampled_kf_jac_eval(const heli_sampled_kf_jac_in *in, heli_sampled_kf_jac_out *out);
+/* Index of the first output port holding a NaN or Inf, or -1 (SAFETY checks). */
+int heli_sampled_kf_jac_out_nonfinite(const heli_sampled_kf_jac_out *out);
+
 /* heli_psi ins: the prescribed-time function psi(t, t_p) held from t_s on, and its time derivative */
 typedef struct {
   double t;                    /* s: time */
@@ -324,6 +367,7 @@ extern const char *const heli_names_FC[HELI_NFC];
 extern const char *const heli_names_XH[HELI_NXH];
 extern const char *const heli_names_YM[HELI_NYM];
 extern const char *const heli_names_KL[HELI_NKL];
+extern const char *const heli_names_SK[HELI_NSK];
 extern const char *const heli_names_KV[HELI_NKV];
 
 /* One trajectory CSV row (models/signals.py CSV, header HELI_CSV_HEADER) from its sources:

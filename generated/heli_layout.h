@@ -193,6 +193,26 @@
 #define HELI_KL_D_Y_BY_THETA 10  /* (rad/s^2)/(rad): gain from the theta innovation to d_y */
 #define HELI_KL_D_Y_BY_PSI 11  /* (rad/s^2)/(rad): gain from the psi innovation to d_y */
 
+/* SK: sampled-loop state with the Kalman estimator (models/sampled.py step_kalman): X then the estimator's prior XH */
+#define HELI_NSK 17
+#define HELI_SK_THETA 0  /* rad: pitch angle z1 (0 = level, positive nose up) */
+#define HELI_SK_THETA_DOT 1  /* rad/s: pitch rate z2 */
+#define HELI_SK_PSI 2  /* rad: yaw angle z3 */
+#define HELI_SK_PSI_DOT 3  /* rad/s: yaw rate z4 */
+#define HELI_SK_PHI1_0 4  /* 1/s: estimate of B_p/(J_p+m l^2) */
+#define HELI_SK_PHI1_1 5  /* 1/s^2: estimate of m g l/(J_p+m l^2) */
+#define HELI_SK_PHI1_2 6  /* 1: estimate of m l^2/(J_p+m l^2) */
+#define HELI_SK_PHI2_0 7  /* 1/s: estimate of B_y/J_y */
+#define HELI_SK_PHI2_1 8  /* 1: estimate of 2 m l^2/J_y */
+#define HELI_SK_RHO1 9  /* kg m^2: estimate of rho1 = 1/b_p = J_p + m l^2 */
+#define HELI_SK_RHO2 10  /* kg m^2: estimate of rho2 = 1/b_y = J_y */
+#define HELI_SK_KF_THETA 11  /* rad: estimator prior: pitch angle z1 (0 = level, positive nose up) */
+#define HELI_SK_KF_THETA_DOT 12  /* rad/s: estimator prior: pitch rate z2 */
+#define HELI_SK_KF_PSI 13  /* rad: estimator prior: yaw angle z3 */
+#define HELI_SK_KF_PSI_DOT 14  /* rad/s: estimator prior: yaw rate z4 */
+#define HELI_SK_KF_D_P 15  /* rad/s^2: estimator prior: pitch acceleration disturbance (random walk) */
+#define HELI_SK_KF_D_Y 16  /* rad/s^2: estimator prior: yaw acceleration disturbance (random walk) */
+
 /* KV: scenario values (models/scenario.py SCHEMA order; enum = choice index) */
 #define HELI_NKV 128
 #define HELI_KV_SCHEMA 0  /* enum: schema */
@@ -557,6 +577,81 @@
 #define HELI_SAMPLED_JAC_SIZE_OUT_JAC 64
 /* work array sizes: heli_sampled_jac_SZ_ARG/RES/IW/W in heli_sampled.h */
 
+/* heli_sampled_kf_step: one sample period of the rig's sampled loop with the Kalman estimator (correct, ZOH law, plant, prediction, forward-Euler estimates)
+ *   arg[0] t[1] (s): time
+ *   arg[1] period[1] (s): sample period T
+ *   arg[2] sk[17] (SK): sampled-loop state [z, est, estimator prior]
+ *   arg[3] refp[6] (REFP): reference parameters
+ *   arg[4] pc[30] (PC): controller parameters
+ *   arg[5] pp[14] (PP): the model of the plant: the law's and the estimator's
+ *   arg[6] pp_true[14] (PP): the integrated plant's parameters (= pp unless the scenario says true_plant.*)
+ *   arg[7] l[12] (KL): estimator gain L (heli_kf_riccati at the fixed point)
+ *   arg[8] substeps[1] (1): estimator.substeps: RK4 sub-steps of the prediction (1 .. 4)
+ *   res[0] sk_next[17] (SK): SK at t + T
+ *   res[1] v_cmd[2] (V): voltages commanded at t, before the clip
+ */
+#define HELI_SAMPLED_KF_STEP_N_IN 9
+#define HELI_SAMPLED_KF_STEP_N_OUT 2
+#define HELI_SAMPLED_KF_STEP_IN_T 0
+#define HELI_SAMPLED_KF_STEP_SIZE_IN_T 1
+#define HELI_SAMPLED_KF_STEP_IN_PERIOD 1
+#define HELI_SAMPLED_KF_STEP_SIZE_IN_PERIOD 1
+#define HELI_SAMPLED_KF_STEP_IN_SK 2
+#define HELI_SAMPLED_KF_STEP_SIZE_IN_SK 17
+#define HELI_SAMPLED_KF_STEP_IN_REFP 3
+#define HELI_SAMPLED_KF_STEP_SIZE_IN_REFP 6
+#define HELI_SAMPLED_KF_STEP_IN_PC 4
+#define HELI_SAMPLED_KF_STEP_SIZE_IN_PC 30
+#define HELI_SAMPLED_KF_STEP_IN_PP 5
+#define HELI_SAMPLED_KF_STEP_SIZE_IN_PP 14
+#define HELI_SAMPLED_KF_STEP_IN_PP_TRUE 6
+#define HELI_SAMPLED_KF_STEP_SIZE_IN_PP_TRUE 14
+#define HELI_SAMPLED_KF_STEP_IN_L 7
+#define HELI_SAMPLED_KF_STEP_SIZE_IN_L 12
+#define HELI_SAMPLED_KF_STEP_IN_SUBSTEPS 8
+#define HELI_SAMPLED_KF_STEP_SIZE_IN_SUBSTEPS 1
+#define HELI_SAMPLED_KF_STEP_OUT_SK_NEXT 0
+#define HELI_SAMPLED_KF_STEP_SIZE_OUT_SK_NEXT 17
+#define HELI_SAMPLED_KF_STEP_OUT_V_CMD 1
+#define HELI_SAMPLED_KF_STEP_SIZE_OUT_V_CMD 2
+/* work array sizes: heli_sampled_kf_step_SZ_ARG/RES/IW/W in heli_sampled_kf.h */
+
+/* heli_sampled_kf_jac: Jacobian of the fast part (z, estimator prior) of heli_sampled_kf_step, estimates held; column-major
+ *   arg[0] t[1] (s): time
+ *   arg[1] period[1] (s): sample period T
+ *   arg[2] sk[17] (SK): sampled-loop state [z, est, estimator prior]
+ *   arg[3] refp[6] (REFP): reference parameters
+ *   arg[4] pc[30] (PC): controller parameters
+ *   arg[5] pp[14] (PP): the model of the plant: the law's and the estimator's
+ *   arg[6] pp_true[14] (PP): the integrated plant's parameters (= pp unless the scenario says true_plant.*)
+ *   arg[7] l[12] (KL): estimator gain L (heli_kf_riccati at the fixed point)
+ *   arg[8] substeps[1] (1): estimator.substeps: RK4 sub-steps of the prediction (1 .. 4)
+ *   res[0] jac[100] (10x10 column-major): d sk_next[FAST_KALMAN] / d sk[FAST_KALMAN], FAST_KALMAN = (z, estimator prior)
+ */
+#define HELI_SAMPLED_KF_JAC_N_IN 9
+#define HELI_SAMPLED_KF_JAC_N_OUT 1
+#define HELI_SAMPLED_KF_JAC_IN_T 0
+#define HELI_SAMPLED_KF_JAC_SIZE_IN_T 1
+#define HELI_SAMPLED_KF_JAC_IN_PERIOD 1
+#define HELI_SAMPLED_KF_JAC_SIZE_IN_PERIOD 1
+#define HELI_SAMPLED_KF_JAC_IN_SK 2
+#define HELI_SAMPLED_KF_JAC_SIZE_IN_SK 17
+#define HELI_SAMPLED_KF_JAC_IN_REFP 3
+#define HELI_SAMPLED_KF_JAC_SIZE_IN_REFP 6
+#define HELI_SAMPLED_KF_JAC_IN_PC 4
+#define HELI_SAMPLED_KF_JAC_SIZE_IN_PC 30
+#define HELI_SAMPLED_KF_JAC_IN_PP 5
+#define HELI_SAMPLED_KF_JAC_SIZE_IN_PP 14
+#define HELI_SAMPLED_KF_JAC_IN_PP_TRUE 6
+#define HELI_SAMPLED_KF_JAC_SIZE_IN_PP_TRUE 14
+#define HELI_SAMPLED_KF_JAC_IN_L 7
+#define HELI_SAMPLED_KF_JAC_SIZE_IN_L 12
+#define HELI_SAMPLED_KF_JAC_IN_SUBSTEPS 8
+#define HELI_SAMPLED_KF_JAC_SIZE_IN_SUBSTEPS 1
+#define HELI_SAMPLED_KF_JAC_OUT_JAC 0
+#define HELI_SAMPLED_KF_JAC_SIZE_OUT_JAC 100
+/* work array sizes: heli_sampled_kf_jac_SZ_ARG/RES/IW/W in heli_sampled_kf.h */
+
 /* heli_psi: the prescribed-time function psi(t, t_p) held from t_s on, and its time derivative
  *   arg[0] t[1] (s): time
  *   arg[1] pc[30] (PC): controller parameters
@@ -814,8 +909,8 @@
 #define HELI_CSV_COL_RHO2 35
 
 /* Hash of the layout above: the harness checks it at build time and start-up. */
-#define HELI_LAYOUT_HASH "75f21e4fd5d85ad300fbe65fbbb2c06f18892e29ed7696b8c685162462f70463"
-#define HELI_LAYOUT_HASH32 0x75f21e4fu
+#define HELI_LAYOUT_HASH "745a3d1d0e8439494b75b175c3a0e8b7605f9462fca8adbbb3d6d4cd2a3a169b"
+#define HELI_LAYOUT_HASH32 0x745a3d1du
 #define HELI_CASADI_VERSION "3.8.2"
 #define HELI_SYMPY_VERSION "1.14.0"
 

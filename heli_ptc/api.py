@@ -68,7 +68,7 @@ __all__ = [
 MODES: tuple[str, ...] = ("continuous", "sampled", "rig")
 
 #: Sensing models of :func:`limit` (``heli_sim --sensing``).
-SENSINGS: tuple[str, ...] = ("filter", "ideal")
+SENSINGS: tuple[str, ...] = ("filter", "ideal", "kalman")
 
 #: Reference trajectories of :func:`reference` (:mod:`heli_ptc.tools.reference`).
 REFERENCES: tuple[str, ...] = ("casadi", "stiff")
@@ -1117,8 +1117,9 @@ def limit(scenario: Scenario, rate_hz: float | None = None, sensing: str = "filt
     rate_hz : float, optional
         Sample rate, Hz, as the scenario key ``rig.sample_rate_hz`` (its range); default the
         scenario's.
-    sensing : {"filter", "ideal"}
-        Encoder angles through the velocity filter, or the true state.
+    sensing : {"filter", "ideal", "kalman"}
+        Encoder angles through the velocity filter, the true state, or the encoder angles through the
+        Kalman estimator (``rig.estimator = "kalman"``, its ``estimator.*`` keys).
 
     Returns
     -------

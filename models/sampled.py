@@ -16,11 +16,26 @@ The map's state is S = [z (4), estimates (7), filter states (4: s1, s2 of
 pitch, then of yaw)] (:data:`models.signals.S`). Encoder quantisation is not
 part of this smooth map; the rig-realistic simulator adds it with the rig's
 own sensing code.
+
+With ``rig.estimator = "kalman"`` the rig runs the state estimator of
+:mod:`heli_ptc.models.estimator` instead, and its sampled loop is a map of its
+own (:func:`step_kalman`, state SK = [z (4), estimates (7), the estimator's
+prior (6)], :data:`models.signals.SK`), in the order of one rig period
+(harness/src/rig_step.c, heli_estimator.h): the exact angles of z(t_k)
+correct the prior (constant gain L), the law runs on the posterior's plant
+part, the clipped volts are held over the period on the plant (the scenario's
+``pp_true``, the simulated or real plant) and drive the estimator's
+prediction (its model ``pp``, ``estimator.substeps`` RK4 sub-steps), the
+estimates take their Euler step. What the smooth map leaves out, besides the
+encoder quantisation: the DAC's rounding of the written volts (the rig's
+prediction uses the volts after the cable/DAC path) and the computation
+delay (``heli_sim --delay 1``).
 """
 
 from __future__ import annotations
 
 from heli_ptc.models import closedloop, controller, plant, reference, signals
+from heli_ptc.models import estimator as kf
 from heli_ptc.models.backend import Backend, Expr
 
 #: Plant RK4 sub-steps per sample period in the sampled map.
@@ -36,6 +51,11 @@ FILTERED: tuple[tuple[str, str, str, str], ...] = (
 #: stability analysis linearises, the estimates held.
 FAST: tuple[int, ...] = tuple(
     [signals.S.index(n) for n in signals.Z.names] + [signals.S.index(f[k]) for f in FILTERED for k in (2, 3)])
+
+
+#: Indices of the fast part of SK (plant and estimator prior) for the Kalman loop's stability analysis.
+FAST_KALMAN: tuple[int, ...] = tuple(
+    [signals.SK.index(n) for n in signals.Z.names] + [signals.SK.index(signals.SK_PREFIX + n) for n in signals.XH.names])
 
 
 def velfilt_coefficients(wc: Expr, zeta: Expr, T: Expr) -> list[Expr]:
@@ -105,3 +125,57 @@ def step(b: Backend, t: Expr, T: Expr, s: Expr, refp: Expr, pc: Expr, pp: Expr,
     est_next = [est[i] + T * c["est_dot"][i] for i in range(signals.EST.size)]
     nxt = dict(zip(signals.Z.names, z, strict=True)) | dict(zip(signals.EST.names, est_next, strict=True))
     return signals.S.pack(nxt | filt_next), list(c["v_cmd"])
+
+
+def step_kalman(b: Backend, t: Expr, T: Expr, s: Expr, refp: Expr, pc: Expr, pp: Expr, pp_true: Expr,
+                gain: Expr, substeps: Expr) -> tuple[list[Expr], list[Expr]]:
+    """One sample period of the sampled loop with the Kalman estimator (the rig's period order).
+
+    Parameters
+    ----------
+    b : Backend
+        Symbolic backend.
+    t, T : Expr
+        Sample instant and period (s).
+    s : Expr
+        State SK = [z, estimates, estimator prior], shape (17,).
+    refp, pc : Expr
+        Reference (6,) and controller (30,) parameters.
+    pp : Expr
+        The model's plant parameters (14,): the law's and the estimator's.
+    pp_true : Expr
+        The plant's parameters (14,) (= pp unless the scenario says ``true_plant.*``).
+    gain : Expr
+        Estimator gain L (layout :data:`models.signals.KL`), shape (12,).
+    substeps : Expr
+        ``estimator.substeps``, 1 .. :data:`models.estimator.MAX_SUBSTEPS`: the prediction takes that many
+        RK4 sub-steps of T/substeps (the sub-steps beyond it are masked).
+
+    Returns
+    -------
+    s_next : list of Expr
+        SK at t + T, shape (17,).
+    v_cmd : list of Expr
+        Voltages commanded at t (before the clip), shape (2,).
+    """
+    z = signals.SK.pick(s, *signals.Z.names)
+    est = signals.SK.pick(s, *signals.EST.names)
+    prior = signals.SK.pick(s, *(signals.SK_PREFIX + n for n in signals.XH.names))
+    y = signals.YM.pack({m: z[signals.Z.index(slot)] for m, slot in kf.MEASURED})
+    post, _ = kf.correct(prior, y, gain)
+    zm = signals.XH.pick(post, *signals.Z.names)
+    r = reference.reference(b, t, refp)
+    c = controller.controller(b, t, zm, r, est, pc, pp)
+    v = c["v"]
+    h = T / N_SUB
+    for _ in range(N_SUB):
+        z = closedloop.rk4(lambda _t, zz: plant.rhs(b, zz, v, pp_true), 0, h, z)
+    hk = T / substeps
+    x = list(post)
+    for i in range(kf.MAX_SUBSTEPS):
+        xn = kf.predict_substep(b, x, v, pp, hk)
+        x = [b.if_else(b.lt(float(i), substeps), xn[j], x[j]) for j in range(kf.NX)]
+    est_next = [est[i] + T * c["est_dot"][i] for i in range(signals.EST.size)]
+    nxt = (dict(zip(signals.Z.names, z, strict=True)) | dict(zip(signals.EST.names, est_next, strict=True))
+           | {signals.SK_PREFIX + n: x[j] for j, n in enumerate(signals.XH.names)})
+    return signals.SK.pack(nxt), list(c["v_cmd"])

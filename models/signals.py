@@ -294,11 +294,18 @@ YM = _v(
     ("psi", "rad", "yaw angle from the yaw encoder"),
 )
 
+#: Prefix of the estimator's slots in :data:`SK` (its names repeat those of Z).
+SK_PREFIX = "kf_"
+
+SK = Vector("SK", "sampled-loop state with the Kalman estimator (models/sampled.py step_kalman): X then the "
+            "estimator's prior XH", X.entries + tuple(
+                Entry(f"{SK_PREFIX}{e.name}", e.unit, f"estimator prior: {e.doc}") for e in XH.entries))
+
 KL = Vector("KL", "estimator gain L[state, measured] (models/estimator.py correct)", tuple(
     Entry(f"{s.name}_by_{m.name}", f"({s.unit})/({m.unit})", f"gain from the {m.name} innovation to {s.name}")
     for s in XH.entries for m in YM.entries))
 
-ALL: tuple[Vector, ...] = (Z, EST, REF, REFP, PC, PP, U, HU, V, DIAG, X, S, FC, XH, YM, KL)
+ALL: tuple[Vector, ...] = (Z, EST, REF, REFP, PC, PP, U, HU, V, DIAG, X, S, FC, XH, YM, KL, SK)
 
 #: Where each CSV column comes from: a port of the row's sources (``t``; ``x`` = X(t_k), the state the
 #: law saw and the estimates it used; ``r`` = the reference; ``u``, ``hu``, ``v_cmd``, ``v``, ``diag`` =

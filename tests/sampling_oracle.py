@@ -55,7 +55,7 @@ PC_TP = signals.PC.index("tp")
 
 
 N_FILT = signals.S.size - signals.X.size  # filter states of S (models/sampled.py)
-SENSING = {"ideal": 0.0, "filter": 1.0}
+SENSING = {"ideal": 0.0, "filter": 1.0, "kalman": 2.0}
 
 
 def velfilt_coefficients(wc: float, zeta: float, T: float) -> np.ndarray:
@@ -117,15 +117,61 @@ class SampledRun:
 _CACHE: dict[str, ca.Function] = {}
 
 
-def _functions() -> tuple[ca.Function, ca.Function]:
-    """The exported heli_sampled_step and heli_sampled_jac (as generated to C)."""
+def _functions(kalman: bool = False) -> tuple[ca.Function, ca.Function]:
+    """The exported heli_sampled_step and heli_sampled_jac, or their Kalman versions (as generated to C)."""
     if not _CACHE:
         from heli_ptc.codegen.generate import load_options
 
         opts = load_options()["casadi_options"]
-        _CACHE["f"] = build(by_name("heli_sampled_step"), opts)
-        _CACHE["j"] = build(by_name("heli_sampled_jac"), opts)
-    return _CACHE["f"], _CACHE["j"]
+        for key, name in (("f", "heli_sampled_step"), ("j", "heli_sampled_jac"), ("kf", "heli_sampled_kf_step"),
+                          ("kj", "heli_sampled_kf_jac"), ("setup", "heli_kf_setup"), ("ric", "heli_kf_riccati")):
+            _CACHE[key] = build(by_name(name), opts)
+    return (_CACHE["kf"], _CACHE["kj"]) if kalman else (_CACHE["f"], _CACHE["j"])
+
+
+def kalman_gain(vec: Vectors, T: float) -> np.ndarray:
+    """The estimator's gain at T as heli_rig computes it (models/estimator.py steady_gain on the generated steps).
+
+    Parameters
+    ----------
+    vec : Vectors
+        Scenario vectors (the model pp, ``estimator.*``, the encoder counts).
+    T : float
+        Sample period (s).
+
+    Returns
+    -------
+    ndarray, shape (12,)
+        L (layout KL).
+    """
+    from heli_ptc.models import estimator
+
+    _functions()
+    v = vec.values
+    ad, qd, r = (np.array(o).ravel() for o in _CACHE["setup"](
+        vec.pp, T, v["estimator.q_acc"], v["estimator.q_dist"], v["rig.enc_counts_p"], v["rig.enc_counts_y"]))
+    return estimator.steady_gain(lambda *a: _CACHE["ric"](*a), ad, qd, r)[0]
+
+
+def _map(vec: Vectors, T: float, sensing: str) -> tuple[ca.Function, ca.Function, list, np.ndarray, int]:
+    """The map of a sensing: step, Jacobian, its parameter ports after (t, T, state), S(0), fast size."""
+    x0 = vec.x0.copy()
+    if sensing == "kalman":
+        f, jac = _functions(kalman=True)
+        # the prior at rest at the initial angles (heli_kf_start)
+        prior = np.zeros(signals.XH.size)
+        for n in ("theta", "psi"):
+            prior[signals.XH.index(n)] = x0[signals.X.index(n)]
+        tail = [vec.refp, vec.pc, vec.pp, vec.pp_true, kalman_gain(vec, T), float(vec.values["estimator.substeps"])]
+        return f, jac, tail, np.concatenate([x0, prior]), len(sampled.FAST_KALMAN)
+    f, jac = _functions()
+    fc = velfilt_coefficients(vec.values["rig.vel_filter_wc"], vec.values["rig.vel_filter_zeta"], T)
+    # at rest at the initial angles: s1 = s2 = b2 * angle (heli_velfilt_reset)
+    filt = {n: 0.0 for n in signals.S.names[signals.X.size:]}
+    for ang, _rate, s1, s2 in sampled.FILTERED:
+        filt[s1] = filt[s2] = fc[signals.FC.index("b2")] * x0[signals.X.index(ang)]
+    s0 = np.concatenate([x0, [filt[n] for n in signals.S.names[signals.X.size:]]])
+    return f, jac, [vec.refp, vec.pc, vec.pp, fc, SENSING[sensing]], s0, len(sampled.FAST)
 
 
 def simulate(vec: Vectors, T: float, t_end: float | None = None,
@@ -142,10 +188,12 @@ def simulate(vec: Vectors, T: float, t_end: float | None = None,
         End time (default: the scenario's).
     jac_every : int
         Evaluate the Jacobian every this many samples from t_s on.
-    sensing : {"ideal", "filter"}
+    sensing : {"ideal", "filter", "kalman"}
         See :mod:`heli_ptc.models.sampled`. The filter coefficients come from the
         scenario's ``rig.vel_filter_wc/zeta``; the filter starts at rest at
-        the initial angles (``heli_velfilt_reset``).
+        the initial angles (``heli_velfilt_reset``). kalman: the estimator's
+        map (``heli_sampled_kf_step``), its gain by :func:`kalman_gain`, its prior
+        at rest at the initial angles.
 
     Returns
     -------
@@ -153,16 +201,8 @@ def simulate(vec: Vectors, T: float, t_end: float | None = None,
         The run; ``x`` has 11 columns (filter states dropped).
     """
     if sensing not in SENSING:
-        raise ValueError(f"sensing: expected ideal or filter, got {sensing!r}")
-    f, jac = _functions()
-    sens = SENSING[sensing]
-    fc = velfilt_coefficients(vec.values["rig.vel_filter_wc"], vec.values["rig.vel_filter_zeta"], T)
-    x0 = vec.x0.copy()
-    # at rest at the initial angles: s1 = s2 = b2 * angle (heli_velfilt_reset)
-    filt = {n: 0.0 for n in signals.S.names[signals.X.size:]}
-    for ang, _rate, s1, s2 in sampled.FILTERED:
-        filt[s1] = filt[s2] = fc[signals.FC.index("b2")] * x0[signals.X.index(ang)]
-    x0 = np.concatenate([x0, [filt[n] for n in signals.S.names[signals.X.size:]]])
+        raise ValueError(f"sensing: expected ideal, filter or kalman, got {sensing!r}")
+    f, jac, tail, x0, nf = _map(vec, T, sensing)
     t_end = vec.t_end if t_end is None else t_end
     n = int(round(t_end / T))
     tk = np.arange(n + 1) * T
@@ -179,7 +219,7 @@ def simulate(vec: Vectors, T: float, t_end: float | None = None,
         if m not in acc:
             xsym = ca.MX.sym("x", x0.size)
             tsym = ca.MX.sym("t")
-            step = ca.Function("s", [xsym, tsym], list(f(tsym, T, xsym, vec.refp, vec.pc, vec.pp, fc, sens)))
+            step = ca.Function("s", [xsym, tsym], list(f(tsym, T, xsym, *tail)))
             acc[m] = step.mapaccum("acc", m, [0], [0])
         res = acc[m](xcur, tk[k:k + m].reshape(1, -1))
         out = np.array(res[0])
@@ -205,7 +245,6 @@ def simulate(vec: Vectors, T: float, t_end: float | None = None,
         # exponent of the sampled loop (per second), the right test for a
         # time-varying loop (a frozen-time radius above 1 at some instants is
         # neither necessary nor sufficient).
-        nf = len(sampled.FAST)
         d = np.ones(nf)  # the unit vector with equal entries, as harness/src/limit.c
         d /= np.linalg.norm(d)
         logsum = 0.0
@@ -216,8 +255,8 @@ def simulate(vec: Vectors, T: float, t_end: float | None = None,
             ks = np.arange(c0, min(c0 + chunk_j, len(tk) - 1))
             pad = chunk_j - ks.size
             kk = np.concatenate([ks, np.full(pad, ks[-1])])
-            Js = np.array(jm(tk[kk].reshape(1, -1), T, xs[kk].T, vec.refp, vec.pc, vec.pp, fc, sens))
-            # column j of the output is the column-major 8x8 Jacobian at sample kk[j]
+            Js = np.array(jm(tk[kk].reshape(1, -1), T, xs[kk].T, *tail))
+            # column j of the output is the column-major nf x nf Jacobian at sample kk[j]
             Js = Js.T.reshape(chunk_j, nf, nf).transpose(0, 2, 1)[: ks.size]
             if not np.all(np.isfinite(Js)):
                 logsum = math.inf
@@ -319,7 +358,7 @@ def ts_limit(vec: Vectors, T: float, tol: float = 0.01,
     t_after : float
         How long after t_s each candidate is simulated (s) (at least to the
         scenario's end time when that is later).
-    sensing : {"ideal", "filter"}
+    sensing : {"ideal", "filter", "kalman"}
         See :mod:`heli_ptc.models.sampled`.
 
     Returns

@@ -1,8 +1,10 @@
 """Rig-realistic validation of the state estimator (``heli_sim --mode rig``, rig.estimator = kalman).
 
 The paper scenario with the rig's values (scenarios/rig.json) at 1 kHz, 0.5-count encoder noise.
-The gain check does not model the estimator yet (it checks the velocity filter, which carries only
-t_s <= 2.57 s), so the runs at t_s = 9 s use --allow-unsafe-gain: simulation only.
+The gain check analyses the configured estimator (heli_sampled_kf_step: 1 kHz with the Kalman
+estimator carries t_s <= 9.396 s, psi 16.55; tests/test_limit_kalman.py), so the runs at t_s = 9 s
+pass it without --allow-unsafe-gain (the check runs on the scenario's plant; --plant-scale changes
+only the simulated one).
 
 Measured (this machine, seed 1): t_s = 9.0 (psi = 10): max |x1| 0.083 deg, |x3| 0.021 deg after t_p,
 peak 16.2 / 12.4 V, clip 0 %, median |dV| per sample 0.11 V. Under a 20 % K mismatch the start-up
@@ -75,8 +77,9 @@ def test_paper_scenario_at_ts_9_within_the_amplifiers(sim, tmp_path) -> None:
     """t_s = 9.0 s (psi = 10) at 1 kHz: volts within +-24 / +-15 V, clip < 1 %, tracking after t_p
     below 0.15 / 0.05 deg (the issue's goal 0.05 / 0.02 deg is NOT met: measured 0.083 / 0.021)."""
     out = tmp_path / "p.csv"
-    r = run(sim, scen(tmp_path, timing__ts=9.0), out, "--allow-unsafe-gain")
+    r = run(sim, scen(tmp_path, timing__ts=9.0), out)
     assert r.returncode == EXIT_OK, r.stderr
+    assert "carried at 1000 Hz with the Kalman estimator" in r.stderr
     m = _metrics(np.genfromtxt(out, delimiter=",", names=True), 10.0)
     assert m["vp"] <= 24.0 and m["vy"] <= 15.0 and m["clip"] < 0.01, m
     assert m["x1"] < 0.15 and m["x3"] < 0.05, m
@@ -88,8 +91,8 @@ def test_mismatch_with_the_bound_opened_tracks_to_0p1_deg(sim, tmp_path, scale) 
     """+-20 % plant mismatch (the estimator and the law keep the scenario's values), innovation bound
     opened: stays within 0.1 deg after t_p (measured 0.081-0.084 / 0.018-0.026 deg)."""
     out = tmp_path / "m.csv"
-    r = run(sim, scen(tmp_path, timing__ts=9.0, estimator__innov_limit_counts=1e6), out, "--allow-unsafe-gain",
-            "--plant-scale", scale)
+    r = run(sim, scen(tmp_path, timing__ts=9.0, estimator__innov_limit_counts=1e6), out, "--plant-scale",
+            scale)
     assert r.returncode == EXIT_OK, r.stderr
     m = _metrics(np.genfromtxt(out, delimiter=",", names=True), 10.0)
     assert m["x1"] <= 0.1 and m["x3"] <= 0.1, m
@@ -97,7 +100,7 @@ def test_mismatch_with_the_bound_opened_tracks_to_0p1_deg(sim, tmp_path, scale) 
 
 def test_k_mismatch_trips_the_default_innovation_bound(sim, tmp_path) -> None:
     """K 20 % low: the default bound (4 counts, 20 periods) stops safely in the start-up transient."""
-    r = run(sim, scen(tmp_path, timing__ts=9.0), tmp_path / "k.csv", "--allow-unsafe-gain", "--plant-scale", "K=0.8")
+    r = run(sim, scen(tmp_path, timing__ts=9.0), tmp_path / "k.csv", "--plant-scale", "K=0.8")
     assert r.returncode == EXIT_RUNTIME
     m = re.search(r"safe stop \(([a-z_]+)\).*last write: dac (\S+) / (\S+) V", r.stderr)
     assert m and m.group(1) == "estimator_innovation" and float(m.group(2)) == 0.0 and float(m.group(3)) == 0.0

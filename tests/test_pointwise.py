@@ -200,6 +200,9 @@ def make_points(name, n, seed=SEED):
         "xh": lambda: np.column_stack([z, rng.uniform(-50, 50, (n, 2))]),
         "y": lambda: np.column_stack([rng.uniform(-1.5, 1.5, n), rng.uniform(-7, 7, n)]),
         "l": lambda: rng.uniform(-2, 2, (n, signals.KL.size)) * 10.0 ** rng.uniform(-3, 1, (n, 1)),
+        # the sampled loop with the estimator (models/sampled.py step_kalman): [z, est, prior], every sub-step count
+        "sk": lambda: np.column_stack([z, est, z + 1e-2 * rng.normal(size=z.shape), rng.uniform(-50, 50, (n, 2))]),
+        "substeps": lambda: rng.integers(1, 5, n),
     }
     if name == "heli_kf_riccati":
         kfp = _kf_riccati_points(rng, pp, n)
@@ -261,6 +264,10 @@ def test_points_cover_the_edge_cases(name):
     for k in ("est", "x"):
         if k in d:
             assert np.all(d[k][:, -2:] > 0)
+    if "substeps" in d:  # every sub-step count the map masks (models/estimator.py MAX_SUBSTEPS)
+        from heli_ptc.models.estimator import MAX_SUBSTEPS
+
+        assert set(np.unique(d["substeps"])) == set(range(1, MAX_SUBSTEPS + 1))
 
 
 @pytest.mark.parametrize("name", [e.name for e in EXPORTS])

@@ -7,8 +7,8 @@ combination (max ``|x1|``, ``|x3|`` after t_p in deg, the cause if a safe stop f
 
     .venv/bin/python -m heli_ptc.tools.estimator_sweep --n 50 --ts 9.0 [--innov-limit 1e6]
 
-The gain check does not know the estimator yet (it checks the velocity filter), so the runs use
-``--allow-unsafe-gain``; simulation only.
+The runs pass the gain check of the Kalman estimator (``heli_sim --limit --sensing kalman``) on the
+scenario's (nominal) plant; the mismatch is only in the simulated plant (``--plant-scale``).
 """
 
 from __future__ import annotations
@@ -51,7 +51,7 @@ def main() -> int:
             f = rng.uniform(0.8, 1.2, len(NAMES))
             scale = ",".join(f"{n}={x:.6f}" for n, x in zip(NAMES, f, strict=True))
             out = Path(tmp) / "r.csv"
-            r = subprocess.run([str(sim), str(scen), "--mode", "rig", "--allow-unsafe-gain", "--noise-counts", "0.5",
+            r = subprocess.run([str(sim), str(scen), "--mode", "rig", "--noise-counts", "0.5",
                                 "--seed", str(i + 1), "--plant-scale", scale, "-o", str(out)],
                                capture_output=True, text=True, timeout=600)
             m = re.search(r"safe stop \(([a-z_]+)\)", r.stderr)

@@ -56,7 +56,7 @@ class _LimitResult(ctypes.Structure):
 
 
 #: Sensing models of :func:`limit`, in the order of heli_limit.h HELI_LIMIT_SENSING_* (checked on load).
-SENSINGS: tuple[str, ...] = ("ideal", "filter")
+SENSINGS: tuple[str, ...] = ("ideal", "filter", "kalman")
 
 
 @dataclass
@@ -139,7 +139,8 @@ def _load(path: str) -> ctypes.CDLL:
     lib.heli_simulate.restype = ctypes.c_int
     lib.heli_limit_abi.argtypes = [ctypes.c_int]
     lib.heli_limit_abi.restype = ctypes.c_long
-    want = {0: ctypes.sizeof(_LimitResult), 1: SENSINGS.index("ideal"), 2: SENSINGS.index("filter")}
+    want = {0: ctypes.sizeof(_LimitResult), 1: SENSINGS.index("ideal"), 2: SENSINGS.index("filter"),
+            3: SENSINGS.index("kalman")}
     got = {k: lib.heli_limit_abi(k) for k in want}
     if got != want:
         raise RuntimeError(f"libheli_simulate.so limit ABI {got} differs from tools/sim_api.py {want}: "

@@ -6,10 +6,16 @@
  * S = [z (4), estimates (7), velocity-filter states (4)], exported to C as
  * heli_sampled_step (S_{k+1}, v_cmd_k) and heli_sampled_jac (the 8x8
  * column-major Jacobian of its fast part, FAST = z + filter states, the
- * estimates held). One run (heli_limit_simulate):
+ * estimates held) for sensing ideal and filter; with the Kalman estimator
+ * (sensing kalman, rig.estimator = kalman) a map of SK = [z (4), estimates
+ * (7), the estimator's prior (6)], heli_sampled_kf_step and heli_sampled_kf_jac
+ * (10x10: z + prior), with the estimator's gain at T computed as heli_rig
+ * computes it (heli_kf_gain), the law's and the estimator's model pp and the
+ * plant pp_true. One run (heli_limit_simulate):
  *
  *   S(0) = [X(0), b2 theta0, b2 theta0, b2 psi0, b2 psi0]  (filter at rest,
- *          heli_velfilt_reset);
+ *          heli_velfilt_reset); kalman: SK(0) = [X(0), theta0, 0, psi0, 0, 0, 0]
+ *          (the prior at rest at the first reading, heli_kf_start);
  *   S_{k+1} = heli_sampled_step(k T, T, S_k, ...),  k = 0 .. n-1,
  *          n = round(horizon / T);
  *   diverged: non-finite, or at the end of every 500 samples (and the last)
@@ -51,11 +57,15 @@
 
 #define HELI_LIMIT_SENSING_IDEAL 0
 #define HELI_LIMIT_SENSING_FILTER 1
+#define HELI_LIMIT_SENSING_KALMAN 2 /* rig.estimator = kalman: heli_sampled_kf_step / _jac */
 #define HELI_LIMIT_T_AFTER 5.0    /* s: the oracle's ts_limit t_after */
 #define HELI_LIMIT_TOL 0.01       /* s: the oracle's ts_limit tol */
 #define HELI_LIMIT_CLIP_MAX 0.01  /* the oracle's carried: clip active on < 1 % of samples */
 #define HELI_LIMIT_SETTLE 0.5     /* s: clip fraction measured from t_s + 0.5 s (the oracle's chatter) */
 #define HELI_LIMIT_NFAST (HELI_NS - HELI_NEST) /* size of the fast part: z and the filter (models/sampled.py FAST) */
+/* kalman: z and the estimator's prior (models/sampled.py FAST_KALMAN) */
+#define HELI_LIMIT_NFAST_KALMAN (HELI_NSK - HELI_NEST)
+#define HELI_LIMIT_NFAST_MAX 10 /* the larger of the two (checked in limit.c) */
 
 /* The tangent start vector: the unit vector with equal entries (limit.c; tests/sampling_oracle.py uses the same). */
 
@@ -105,7 +115,8 @@ double heli_limit_psi_held(const double *pc, double ts);
 /* One run of the sampled loop at period T with freeze time ts, simulated over
  * max(t_end, ts + t_after). Returns 0, or -1 on unusable arguments (T, t_end
  * not finite positive, ts outside [0, tp), sensing unknown, filter
- * coefficients unusable) or if a generated function fails. */
+ * coefficients unusable, kalman: estimator.substeps < 1 (the readers bound it above by
+ * models/estimator.py MAX_SUBSTEPS, the sub-steps the map has) or no converged estimator gain) or if a generated function fails. */
 int heli_limit_simulate(const heli_scenario *sc, double T, double ts, double t_end, double t_after, int sensing,
                         heli_limit_run *out, heli_limit_budget *budget);
 
@@ -130,7 +141,13 @@ typedef struct {
 int heli_limit_check(const heli_scenario *sc, double T, double t_end, int sensing, heli_limit_check_result *out,
                      char *msg, size_t msglen, heli_limit_budget *budget);
 
-/* "ideal sensing" / "the velocity filter" (for messages). */
+/* "ideal sensing" / "the velocity filter" / "the Kalman estimator" (for messages). */
 const char *heli_limit_sensing_name(int sensing);
+
+/* "ideal" / "filter" / "kalman" (JSON, the --sensing argument). */
+const char *heli_limit_sensing_key(int sensing);
+
+/* The sensing the rig runs with rig.estimator = HELI_ESTIMATOR_* (what its gain check analyses). */
+int heli_limit_sensing_of(int estimator);
 
 #endif /* HELI_LIMIT_H */

@@ -29,7 +29,7 @@ int heli_limit_json(const char *scenario_json, int sensing, double max_seconds,
                     heli_limit_result *out, char *msg, size_t len);
 
 /* Layout facts for a foreign-function caller: 0 sizeof(heli_limit_result), 1 HELI_LIMIT_SENSING_IDEAL,
- * 2 HELI_LIMIT_SENSING_FILTER; -1 otherwise. */
+ * 2 HELI_LIMIT_SENSING_FILTER, 3 HELI_LIMIT_SENSING_KALMAN; -1 otherwise. */
 long heli_limit_abi(int what);
 
 #endif /* HELI_LIMIT_API_H */

@@ -10,10 +10,11 @@
 
 int heli_kf_gain(const heli_scenario *sc, double T, double l[HELI_NKL], long *iterations, char *msg,
                  size_t msglen) {
-  static heli_kf_setup_in sin_; /* static: start-up only, keeps the stack small (not reentrant) */
-  static heli_kf_setup_out sout;
-  static heli_kf_riccati_in rin;
-  static heli_kf_riccati_out rout;
+  /* on the stack (about 2 KB): reentrant, so the gain check's thread (heli_limit.h) may call it too */
+  heli_kf_setup_in sin_;
+  heli_kf_setup_out sout;
+  heli_kf_riccati_in rin;
+  heli_kf_riccati_out rout;
   long k;
   *iterations = 0;
   memcpy(sin_.pp, sc->pp, sizeof sin_.pp);

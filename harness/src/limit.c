@@ -9,12 +9,12 @@
 
 #include "common.h"
 #include "heli_api.h"
+#include "heli_estimator.h"
 #include "heli_layout.h"
 
 #define LIMIT_CHUNK 500 /* range check after every 500 samples (as the oracle tests/sampling_oracle.py) */
 
 /* The tangent start vector: all slots equal, unit norm (tests/sampling_oracle.py uses the same). */
-#define HELI_NFILT (HELI_NS - HELI_NX) /* velocity filter states of S */
 HELI_STATIC_ASSERT(HELI_LIMIT_NFAST * HELI_LIMIT_NFAST == HELI_SAMPLED_JAC_SIZE_OUT_JAC, jac_is_nfast_squared);
 
 static double now_s(void) {
@@ -54,7 +54,23 @@ static int budget_spend(heli_limit_budget *b, long k) {
 }
 
 const char *heli_limit_sensing_name(int sensing) {
-  return sensing == HELI_LIMIT_SENSING_FILTER ? "the velocity filter" : "ideal sensing";
+  switch (sensing) {
+    case HELI_LIMIT_SENSING_FILTER: return "the velocity filter";
+    case HELI_LIMIT_SENSING_KALMAN: return "the Kalman estimator";
+    default: return "ideal sensing";
+  }
+}
+
+int heli_limit_sensing_of(int estimator) {
+  return estimator == HELI_ESTIMATOR_KALMAN ? HELI_LIMIT_SENSING_KALMAN : HELI_LIMIT_SENSING_FILTER;
+}
+
+const char *heli_limit_sensing_key(int sensing) {
+  switch (sensing) {
+    case HELI_LIMIT_SENSING_FILTER: return "filter";
+    case HELI_LIMIT_SENSING_KALMAN: return "kalman";
+    default: return "ideal";
+  }
 }
 
 /* psi(t_s) held from t_s on: the generated heli_psi (models/timing.py), nothing retyped here. */
@@ -68,50 +84,145 @@ double heli_limit_psi_held(const double *pc, double ts) {
   return out.psi;
 }
 
-/* Filter states of S at rest at the initial angles (heli_velfilt_reset: s1 = s2 = b2 x0). */
-static void filter_at_rest(double s[HELI_NS], const double fc[HELI_NFC]) {
-  s[HELI_S_FILT_P_S1] = fc[HELI_FC_B2] * s[HELI_S_THETA];
-  s[HELI_S_FILT_P_S2] = fc[HELI_FC_B2] * s[HELI_S_THETA];
-  s[HELI_S_FILT_Y_S1] = fc[HELI_FC_B2] * s[HELI_S_PSI];
-  s[HELI_S_FILT_Y_S2] = fc[HELI_FC_B2] * s[HELI_S_PSI];
+/* The sampled map of one sensing (models/sampled.py): heli_sampled_step/_jac (ideal, filter) or
+ * heli_sampled_kf_step/_jac (kalman), behind one interface so that the run below is written once. */
+typedef struct {
+  int sensing;
+  int ns, nfast;                /* state size (HELI_NS or HELI_NSK) and fast part (HELI_LIMIT_NFAST*) */
+  heli_sampled_step_in f;       /* ideal, filter */
+  heli_sampled_kf_step_in k;    /* kalman */
+  double *s;                    /* the state slot of the active in-struct */
+} limit_map;
+
+HELI_STATIC_ASSERT(HELI_LIMIT_NFAST_KALMAN * HELI_LIMIT_NFAST_KALMAN == HELI_SAMPLED_KF_JAC_SIZE_OUT_JAC,
+                   kf_jac_is_nfast_squared);
+HELI_STATIC_ASSERT(HELI_LIMIT_NFAST <= HELI_LIMIT_NFAST_MAX && HELI_LIMIT_NFAST_KALMAN <= HELI_LIMIT_NFAST_MAX,
+                   nfast_max_bounds_both);
+/* the range check reads theta and theta_dot at the Z slots of either state (X, then the rest) */
+HELI_STATIC_ASSERT(HELI_S_THETA == HELI_Z_THETA && HELI_SK_THETA == HELI_Z_THETA && HELI_S_THETA_DOT == HELI_Z_THETA_DOT &&
+                       HELI_SK_THETA_DOT == HELI_Z_THETA_DOT,
+                   z_leads_both_states);
+/* each Jacobian export takes the ports of its step (map_jac copies the step's in-struct) */
+HELI_STATIC_ASSERT(sizeof(heli_sampled_jac_in) == sizeof(heli_sampled_step_in), jac_takes_the_step_ports);
+HELI_STATIC_ASSERT(sizeof(heli_sampled_kf_jac_in) == sizeof(heli_sampled_kf_step_in), kf_jac_takes_the_step_ports);
+
+/* The map's parameters at period T and freeze time ts, and its state at k = 0:
+ * ideal/filter: X(0), the filter at rest at the initial angles (heli_velfilt_reset: s1 = s2 = b2 x0);
+ * kalman: X(0), the estimator's prior at rest at the initial angles (heli_kf_start), its gain at T
+ * (heli_kf_gain, as heli_rig computes it at start-up). Returns 0 or -1. */
+static int map_init(limit_map *m, const heli_scenario *sc, double T, double ts, int sensing) {
+  memset(m, 0, sizeof *m);
+  m->sensing = sensing;
+  if (sensing == HELI_LIMIT_SENSING_KALMAN) {
+    heli_sampled_kf_step_in *in = &m->k;
+    char msg[256];
+    long iters;
+    if (sc->est.substeps < 1) return -1; /* above: the readers' bound (schema hi = MAX_SUBSTEPS) */
+    if (heli_kf_gain(sc, T, in->l, &iters, msg, sizeof msg) != 0) return -1;
+    memcpy(in->pc, sc->pc, sizeof in->pc);
+    in->pc[HELI_PC_TS] = ts;
+    memcpy(in->refp, sc->refp, sizeof in->refp);
+    memcpy(in->pp, sc->pp, sizeof in->pp);
+    memcpy(in->pp_true, sc->pp_true, sizeof in->pp_true);
+    in->period = T;
+    in->substeps = (double)sc->est.substeps;
+    memcpy(in->sk, sc->x0, HELI_NX * sizeof(double));
+    in->sk[HELI_SK_KF_THETA] = sc->x0[HELI_X_THETA];
+    in->sk[HELI_SK_KF_PSI] = sc->x0[HELI_X_PSI];
+    m->ns = HELI_NSK;
+    m->nfast = HELI_LIMIT_NFAST_KALMAN;
+    m->s = in->sk;
+    return 0;
+  } else {
+    heli_sampled_step_in *in = &m->f;
+    heli_velfilt_coeffs_in fin;
+    heli_velfilt_coeffs_out fout;
+    fin.wc = sc->rig.vel_wc;
+    fin.zeta = sc->rig.vel_zeta;
+    fin.period = T;
+    if (!(fin.wc > 0.0 && fin.zeta > 0.0) || heli_velfilt_coeffs_eval(&fin, &fout) != 0 ||
+        heli_velfilt_coeffs_out_nonfinite(&fout) >= 0)
+      return -1;
+    memcpy(in->fc, fout.fc, sizeof in->fc);
+    memcpy(in->pc, sc->pc, sizeof in->pc);
+    in->pc[HELI_PC_TS] = ts;
+    memcpy(in->refp, sc->refp, sizeof in->refp);
+    memcpy(in->pp, sc->pp, sizeof in->pp);
+    in->period = T;
+    in->sensing = (double)sensing;
+    memcpy(in->s, sc->x0, HELI_NX * sizeof(double));
+    in->s[HELI_S_FILT_P_S1] = in->fc[HELI_FC_B2] * in->s[HELI_S_THETA];
+    in->s[HELI_S_FILT_P_S2] = in->fc[HELI_FC_B2] * in->s[HELI_S_THETA];
+    in->s[HELI_S_FILT_Y_S1] = in->fc[HELI_FC_B2] * in->s[HELI_S_PSI];
+    in->s[HELI_S_FILT_Y_S2] = in->fc[HELI_FC_B2] * in->s[HELI_S_PSI];
+    m->ns = HELI_NS;
+    m->nfast = HELI_LIMIT_NFAST;
+    m->s = in->s;
+    return 0;
+  }
 }
 
-/* heli_sampled_jac takes the ports of heli_sampled_step. */
-static void jac_in_of(const heli_sampled_step_in *in, heli_sampled_jac_in *j) {
-  j->t = in->t;
-  j->period = in->period;
-  memcpy(j->s, in->s, sizeof j->s);
-  memcpy(j->refp, in->refp, sizeof j->refp);
-  memcpy(j->pc, in->pc, sizeof j->pc);
-  memcpy(j->pp, in->pp, sizeof j->pp);
-  memcpy(j->fc, in->fc, sizeof j->fc);
-  j->sensing = in->sensing;
+/* The Jacobian of the fast part at (t, S) into jac (nfast x nfast, column-major); 0, 1 non-finite, -1 failed.
+ * Each Jacobian export takes the ports of its step. */
+static int map_jac(limit_map *m, double t, double *jac) {
+  if (m->sensing == HELI_LIMIT_SENSING_KALMAN) {
+    heli_sampled_kf_jac_in jin;
+    heli_sampled_kf_jac_out jo;
+    m->k.t = t;
+    memcpy(&jin, &m->k, sizeof jin);
+    if (heli_sampled_kf_jac_eval(&jin, &jo) != 0) return -1;
+    if (heli_sampled_kf_jac_out_nonfinite(&jo) >= 0) return 1;
+    memcpy(jac, jo.jac, sizeof jo.jac);
+  } else {
+    heli_sampled_jac_in jin;
+    heli_sampled_jac_out jo;
+    m->f.t = t;
+    memcpy(&jin, &m->f, sizeof jin);
+    if (heli_sampled_jac_eval(&jin, &jo) != 0) return -1;
+    if (heli_sampled_jac_out_nonfinite(&jo) >= 0) return 1;
+    memcpy(jac, jo.jac, sizeof jo.jac);
+  }
+  return 0;
 }
 
-/* d <- J d / |J d|; returns log |J d| (column-major J). */
-static double tangent_step(const double *jac, double d[HELI_LIMIT_NFAST]) {
-  double dn[HELI_LIMIT_NFAST], nrm = 0.0;
+/* S <- the map's S_{k+1} at t; v_cmd: the volts commanded at t. Returns 0 or -1. */
+static int map_step(limit_map *m, double t, double v_cmd[HELI_NV]) {
+  if (m->sensing == HELI_LIMIT_SENSING_KALMAN) {
+    heli_sampled_kf_step_out o;
+    m->k.t = t;
+    if (heli_sampled_kf_step_eval(&m->k, &o) != 0) return -1;
+    memcpy(m->k.sk, o.sk_next, sizeof o.sk_next);
+    memcpy(v_cmd, o.v_cmd, sizeof o.v_cmd);
+  } else {
+    heli_sampled_step_out o;
+    m->f.t = t;
+    if (heli_sampled_step_eval(&m->f, &o) != 0) return -1;
+    memcpy(m->f.s, o.s_next, sizeof o.s_next);
+    memcpy(v_cmd, o.v_cmd, sizeof o.v_cmd);
+  }
+  return 0;
+}
+
+/* d <- J d / |J d|; returns log |J d| (column-major nf x nf J). */
+static double tangent_step(const double *jac, double *d, int nf) {
+  double dn[HELI_LIMIT_NFAST_MAX], nrm = 0.0;
   int i, j;
-  for (i = 0; i < HELI_LIMIT_NFAST; ++i) {
+  for (i = 0; i < nf; ++i) {
     double acc = 0.0;
-    for (j = 0; j < HELI_LIMIT_NFAST; ++j) acc += jac[j * HELI_LIMIT_NFAST + i] * d[j];
+    for (j = 0; j < nf; ++j) acc += jac[j * nf + i] * d[j];
     dn[i] = acc;
     nrm += acc * acc;
   }
   nrm = sqrt(nrm);
-  for (i = 0; i < HELI_LIMIT_NFAST; ++i) d[i] = nrm > 0.0 ? dn[i] / nrm : dn[i];
+  for (i = 0; i < nf; ++i) d[i] = nrm > 0.0 ? dn[i] / nrm : dn[i];
   return nrm > 0.0 ? log(nrm) : -745.0;
 }
 
 int heli_limit_simulate(const heli_scenario *sc, double T, double ts, double t_end, double t_after, int sensing,
                         heli_limit_run *out, heli_limit_budget *budget) {
-  heli_sampled_step_in in;
-  heli_sampled_step_out o;
-  heli_sampled_jac_in jin;
-  heli_sampled_jac_out jo;
-  heli_velfilt_coeffs_in fin;
-  heli_velfilt_coeffs_out fout;
-  double d[HELI_LIMIT_NFAST], horizon, logsum = 0.0, lim_p, lim_y;
+  limit_map map;
+  double d[HELI_LIMIT_NFAST_MAX], jac[HELI_LIMIT_NFAST_MAX * HELI_LIMIT_NFAST_MAX], v_cmd[HELI_NV];
+  double horizon, logsum = 0.0, lim_p, lim_y;
   long n, k, k0, n_clip_window = 0, n_clip = 0;
   int i, jac_bad = 0, brc;
 
@@ -119,54 +230,39 @@ int heli_limit_simulate(const heli_scenario *sc, double T, double ts, double t_e
   if (!(isfinite(T) && T > 0.0 && isfinite(t_end) && t_end > 0.0 && isfinite(t_after) && t_after >= 0.0))
     return -1;
   if (!(isfinite(ts) && ts >= 0.0 && ts < sc->pc[HELI_PC_TP])) return -1;
-  if (sensing != HELI_LIMIT_SENSING_IDEAL && sensing != HELI_LIMIT_SENSING_FILTER) return -1;
-  fin.wc = sc->rig.vel_wc;
-  fin.zeta = sc->rig.vel_zeta;
-  fin.period = T;
-  if (!(fin.wc > 0.0 && fin.zeta > 0.0) || heli_velfilt_coeffs_eval(&fin, &fout) != 0 ||
-      heli_velfilt_coeffs_out_nonfinite(&fout) >= 0)
+  if (sensing != HELI_LIMIT_SENSING_IDEAL && sensing != HELI_LIMIT_SENSING_FILTER &&
+      sensing != HELI_LIMIT_SENSING_KALMAN)
     return -1;
-  memcpy(in.fc, fout.fc, sizeof in.fc);
-  memcpy(in.pc, sc->pc, sizeof in.pc);
-  in.pc[HELI_PC_TS] = ts;
-  memcpy(in.refp, sc->refp, sizeof in.refp);
-  memcpy(in.pp, sc->pp, sizeof in.pp);
-  in.period = T;
-  in.sensing = (double)sensing;
+  if (map_init(&map, sc, T, ts, sensing) != 0) return -1;
   horizon = t_end > ts + t_after ? t_end : ts + t_after;
   n = (long)llround(horizon / T);
   k0 = (long)ceil(ts / T);
   lim_p = sc->pp[HELI_PP_V_MAX_P];
   lim_y = sc->pp[HELI_PP_V_MAX_Y];
   out->ts = ts;
-  out->psi = heli_limit_psi_held(in.pc, ts);
+  out->psi = heli_limit_psi_held(sc->pc, ts);
   out->horizon = horizon;
-
-  /* S(0): X(0), the filter at rest at the initial angles */
-  memcpy(in.s, sc->x0, HELI_NX * sizeof(double));
-  filter_at_rest(in.s, in.fc);
-  for (i = 0; i < HELI_LIMIT_NFAST; ++i) d[i] = 1.0 / sqrt((double)HELI_LIMIT_NFAST);
+  for (i = 0; i < map.nfast; ++i) d[i] = 1.0 / sqrt((double)map.nfast);
 
   for (k = 0; k < n; ++k) {
+    double t = (double)k * T; /* t_k = k T */
     if ((brc = budget_spend(budget, k)) != HELI_LIMIT_OK) return brc;
-    in.t = (double)k * T; /* t_k = k T */
     if (k >= k0 && !jac_bad) {
       /* tangent dynamics at (t_k, S_k), estimates held */
-      jac_in_of(&in, &jin);
-      if (heli_sampled_jac_eval(&jin, &jo) != 0) return -1;
-      if (heli_sampled_jac_out_nonfinite(&jo) >= 0) jac_bad = 1;
-      else logsum += tangent_step(jo.jac, d);
+      int jrc = map_jac(&map, t, jac);
+      if (jrc < 0) return -1;
+      if (jrc > 0) jac_bad = 1;
+      else logsum += tangent_step(jac, d, map.nfast);
     }
-    if (heli_sampled_step_eval(&in, &o) != 0) return -1;
-    if (in.t > ts + HELI_LIMIT_SETTLE) {
+    if (map_step(&map, t, v_cmd) != 0) return -1;
+    if (t > ts + HELI_LIMIT_SETTLE) {
       n_clip_window++;
-      if (fabs(o.v_cmd[HELI_V_V_P]) > lim_p || fabs(o.v_cmd[HELI_V_V_Y]) > lim_y) n_clip++;
+      if (fabs(v_cmd[HELI_V_V_P]) > lim_p || fabs(v_cmd[HELI_V_V_Y]) > lim_y) n_clip++;
     }
-    memcpy(in.s, o.s_next, sizeof in.s);
     /* SAFETY of the analysis: a run that leaves the physical range is not carried */
-    if (heli_first_nonfinite(in.s, HELI_NS) >= 0 ||
+    if (heli_first_nonfinite(map.s, map.ns) >= 0 ||
         (((k + 1) % LIMIT_CHUNK == 0 || k + 1 == n) &&
-         (fabs(in.s[HELI_S_THETA]) > 3.141592653589793 || fabs(in.s[HELI_S_THETA_DOT]) > 1e3))) {
+         (fabs(map.s[HELI_Z_THETA]) > 3.141592653589793 || fabs(map.s[HELI_Z_THETA_DOT]) > 1e3))) {
       out->diverged = 1;
       out->n = k + 1;
       break;

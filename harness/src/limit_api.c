@@ -23,9 +23,11 @@ int heli_limit_json(const char *scenario_json, int sensing, double max_seconds,
     if (msg) snprintf(msg, len, "scenario_json: NULL");
     return HELI_LIMIT_API_ERR_INPUT;
   }
-  if (sensing != HELI_LIMIT_SENSING_IDEAL && sensing != HELI_LIMIT_SENSING_FILTER) {
-    if (msg) snprintf(msg, len, "sensing: must be %d (ideal) or %d (filter), got %d", HELI_LIMIT_SENSING_IDEAL,
-                      HELI_LIMIT_SENSING_FILTER, sensing);
+  if (sensing != HELI_LIMIT_SENSING_IDEAL && sensing != HELI_LIMIT_SENSING_FILTER &&
+      sensing != HELI_LIMIT_SENSING_KALMAN) {
+    if (msg)
+      snprintf(msg, len, "sensing: must be %d (ideal), %d (filter) or %d (kalman), got %d", HELI_LIMIT_SENSING_IDEAL,
+               HELI_LIMIT_SENSING_FILTER, HELI_LIMIT_SENSING_KALMAN, sensing);
     return HELI_LIMIT_API_ERR_INPUT;
   }
   if (!(isfinite(max_seconds) && max_seconds >= 0.0)) {
@@ -55,6 +57,8 @@ long heli_limit_abi(int what) {
       return HELI_LIMIT_SENSING_IDEAL;
     case 2:
       return HELI_LIMIT_SENSING_FILTER;
+    case 3:
+      return HELI_LIMIT_SENSING_KALMAN;
     default:
       return -1;
   }

@@ -22,7 +22,7 @@
  *   gain, encoders rounded to counts), plus optional seeded measurement noise
  *   in counts (--noise-counts) and a one-sample computation delay (--delay 1).
  *   SAFETY: refuses (exit 2) a timing.ts whose held psi the sample rate does
- *   not carry with the velocity filter (heli_limit.h), unless
+ *   not carry with the configured rig.estimator (filter or kalman, heli_limit.h), unless
  *   --allow-unsafe-gain. Rows: the TRUE plant state, then the rig-log extras.
  * --limit: print the limit (latest carried t_s, largest held psi) as JSON.
  *
@@ -121,7 +121,8 @@ static const heli_cli_option sim_opts[] = {
      0},
     {"limit-at", OPT_LIMIT_AT, HELI_CLI_ARG, "TS", "print one sampled-loop stability run at t_s = TS as JSON and exit",
      0},
-    {"sensing", OPT_SENSING, HELI_CLI_ARG, "S", "for --limit and --limit-at: filter or ideal (default filter)", 0},
+    {"sensing", OPT_SENSING, HELI_CLI_ARG, "S",
+     "for --limit and --limit-at: filter, kalman or ideal (default: what rig.estimator runs, filter or kalman)", 0},
     {"gain-check-seconds", OPT_GAIN_CHECK_SECONDS, HELI_CLI_ARG, "S",
      "wall-time backstop of the gain check and of --limit (default and maximum "
      HELI_CLI_STR(HELI_LIMIT_MAX_SECONDS) " s; the bound is HELI_LIMIT_MAX_SAMPLES sampled steps, heli_limit.h): "
@@ -614,7 +615,7 @@ static cJSON *limit_json(double T, int sensing) {
   cJSON *o = cJSON_CreateObject();
   json_add(o, "T", T);
   json_add(o, "rate_hz", 1.0 / T);
-  cJSON_AddStringToObject(o, "sensing", sensing == HELI_LIMIT_SENSING_FILTER ? "filter" : "ideal");
+  cJSON_AddStringToObject(o, "sensing", heli_limit_sensing_key(sensing));
   return o;
 }
 
@@ -732,8 +733,9 @@ static int parse_option(int id, const char *v, sim_args *a) {
       break;
     case OPT_SENSING:
       if (strcmp(v, "filter") == 0) a->sensing = HELI_LIMIT_SENSING_FILTER;
+      else if (strcmp(v, "kalman") == 0) a->sensing = HELI_LIMIT_SENSING_KALMAN;
       else if (strcmp(v, "ideal") == 0) a->sensing = HELI_LIMIT_SENSING_IDEAL;
-      else return bad_value("sensing", "filter or ideal", v);
+      else return bad_value("sensing", "filter, kalman or ideal", v);
       break;
     case OPT_RATE:
       if (parse_double(v, &a->rate) != 0 || a->rate <= 0.0 || a->rate > 1e6)
@@ -787,7 +789,7 @@ static int parse_args(int argc, char **argv, sim_args *a) {
   a->outpath = "-";
   a->t_end = a->rate = a->limit_at = a->check_seconds = -1.0;
   a->integrator = -1;
-  a->sensing = HELI_LIMIT_SENSING_FILTER;
+  a->sensing = -1; /* not given: the scenario's rig.estimator */
   a->ro = ro0;
   heli_cli_init(&c, &sim_spec, argc, argv);
   while ((id = heli_cli_next(&c)) != HELI_CLI_DONE) {
@@ -806,6 +808,7 @@ static int parse_args(int argc, char **argv, sim_args *a) {
 /* --limit / --limit-at: what the sample rate carries, as JSON on stdout. */
 static int run_limit(const heli_scenario *sc, const sim_args *a) {
     double T = 1.0 / sc->rig.sample_rate_hz;
+    int sensing = a->sensing >= 0 ? a->sensing : heli_limit_sensing_of(sc->rig.estimator);
     heli_limit_result lim;
     heli_limit_run run;
     heli_limit_budget budget;
@@ -815,19 +818,19 @@ static int run_limit(const heli_scenario *sc, const sim_args *a) {
     if (a->check_seconds > 0.0) budget.max_seconds = a->check_seconds;
     if (a->limit_at >= 0.0) {
       if (a->limit_at >= sc->pc[HELI_PC_TP] ||
-          heli_limit_simulate(sc, T, a->limit_at, sc->t_end, HELI_LIMIT_T_AFTER, a->sensing, &run, &budget) != 0) {
+          heli_limit_simulate(sc, T, a->limit_at, sc->t_end, HELI_LIMIT_T_AFTER, sensing, &run, &budget) != 0) {
         fprintf(stderr, "heli_sim: --limit-at %g: unusable (t_s must be < timing.tp)\n", a->limit_at);
         return EXIT_USAGE;
       }
-      return print_run_json(stdout, &run, T, a->sensing) == 0 && fflush(stdout) == 0 ? 0 : EXIT_RUNTIME;
+      return print_run_json(stdout, &run, T, sensing) == 0 && fflush(stdout) == 0 ? 0 : EXIT_RUNTIME;
     }
-    if ((lrc = heli_limit_search(sc, T, sc->t_end, HELI_LIMIT_T_AFTER, HELI_LIMIT_TOL, a->sensing, &lim, &budget)) != 0) {
+    if ((lrc = heli_limit_search(sc, T, sc->t_end, HELI_LIMIT_T_AFTER, HELI_LIMIT_TOL, sensing, &lim, &budget)) != 0) {
       fprintf(stderr, "heli_sim: --limit: %s\n", heli_limit_strerror(lrc));
       return EXIT_RUNTIME;
     }
-    if (print_limit_json(stdout, &lim, T, a->sensing, (double)(clock() - c0) / CLOCKS_PER_SEC) != 0) return EXIT_RUNTIME;
+    if (print_limit_json(stdout, &lim, T, sensing, (double)(clock() - c0) / CLOCKS_PER_SEC) != 0) return EXIT_RUNTIME;
     fprintf(stderr, "heli_sim: %.6g Hz with %s carries t_s <= %.4g s (held psi <= %.4g); not carried from t_s = %.4g s\n",
-            1.0 / T, heli_limit_sensing_name(a->sensing), lim.ts_max, lim.psi_max, lim.ts_unstable);
+            1.0 / T, heli_limit_sensing_name(sensing), lim.ts_max, lim.psi_max, lim.ts_unstable);
     return fflush(stdout) == 0 ? 0 : EXIT_RUNTIME;
 }
 
@@ -842,7 +845,9 @@ static int rig_mode_check(const heli_scenario *sc, const sim_args *a, heli_plan 
     int crc;
     heli_limit_budget_init(&budget, NULL);
     if (a->check_seconds > 0.0) budget.max_seconds = a->check_seconds;
-    crc = heli_limit_check(sc, T, sc->t_end, HELI_LIMIT_SENSING_FILTER, &chk, cmsg, sizeof cmsg, &budget);
+    /* SAFETY: the check of the sensing the run uses (rig.estimator) */
+    crc = heli_limit_check(sc, T, sc->t_end, heli_limit_sensing_of(sc->rig.estimator), &chk, cmsg, sizeof cmsg,
+                           &budget);
     double cpu = (double)(clock() - c0) / CLOCKS_PER_SEC;
     if (crc < 0) {
       fprintf(stderr, "heli_sim: %s\n", cmsg);

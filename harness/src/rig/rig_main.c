@@ -4,7 +4,8 @@
  *   heli_rig [OPTION]... CONFIG     (every option: heli_rig --help; the table rig_opts)
  *
  * SAFETY: before the loop drives anything, the gain check (heli_limit.h):
- * the sampled loop at rig.sample_rate_hz with the rig's velocity filter is
+ * the sampled loop at rig.sample_rate_hz with the rig's estimator (rig.estimator:
+ * the velocity filter or the Kalman estimator) is
  * simulated once at the configured timing.ts over the run time (at least
  * t_s + 5 s); if that run is not carried (unstable tangent dynamics, or the
  * amplifier clip active on 1 % or more of the samples from t_s + 0.5 s on),
@@ -47,6 +48,7 @@ typedef struct {
   int crc;                         /* heli_limit_check: 0 carried, 1 not, -1 error */
   double check_s;                  /* s: CPU wall time of the check */
   double sample_rate_hz;
+  int sensing;                     /* HELI_LIMIT_SENSING_* of rig.estimator */
   heli_limit_check_result res;
   heli_scenario sc;                /* the checked copy (x0 moved to rest for quanser) */
 } gain_gate;
@@ -73,7 +75,8 @@ static int gate_check(void *ctx, const heli_scenario *sc, int backend, double T,
   fprintf(stderr, "heli_rig: gain check running (%.6g s at %.6g Hz)\n", run_time, 1.0 / T);
   clock_gettime(CLOCK_MONOTONIC, &c0);
   heli_limit_budget_init(&budget, NULL); /* bounded (heli_limit.h); a stop signal abandons the check thread */
-  g->crc = heli_limit_check(&g->sc, T, run_time, HELI_LIMIT_SENSING_FILTER, &g->res, cmsg, sizeof cmsg, &budget);
+  g->sensing = heli_limit_sensing_of(sc->rig.estimator); /* SAFETY: the check of what the loop runs */
+  g->crc = heli_limit_check(&g->sc, T, run_time, g->sensing, &g->res, cmsg, sizeof cmsg, &budget);
   clock_gettime(CLOCK_MONOTONIC, &c1);
   g->check_s = (double)(c1.tv_sec - c0.tv_sec) + 1e-9 * (double)(c1.tv_nsec - c0.tv_nsec);
   if (heli_rig_stop_signal()) return g->crc < 0 ? -1 : g->crc; /* stopping anyway: no verdict to print */
@@ -107,7 +110,7 @@ static void gate_stats(void *ctx, cJSON *root, int completed) {
   heli_json_add_number(o, "ts", r->ts);
   heli_json_add_number(o, "psi", r->psi);
   heli_json_add_number(o, "sample_rate_hz", g->sample_rate_hz);
-  heli_json_add_string(o, "sensing", "filter");
+  heli_json_add_string(o, "sensing", heli_limit_sensing_key(g->sensing));
   cJSON_AddBoolToObject(o, "carried", r->carried);
   cJSON_AddBoolToObject(o, "diverged", r->diverged);
   heli_json_add_number(o, "lyapunov", r->lyapunov); /* inf when diverged: null */

@@ -1,0 +1,135 @@
+"""The limit analysis with the Kalman estimator (issue 12 item 2): heli_sampled_kf_step / _kf_jac.
+
+The C limit tool (``heli_sim --limit --sensing kalman``, harness/src/limit.c) against its Python
+oracle (tests/sampling_oracle.py on the CasADi functions of the same map, the gain by
+models/estimator.py ``steady_gain``), and against the rig-realistic simulator (``heli_sim --mode
+rig``: the rig's own period code, encoders, clip, DAC): a t_s just inside the limit runs clean and is
+accepted by the gain check without ``--allow-unsafe-gain`` (0.95x the carried psi); one at 1.2x the carried psi is refused
+(exit 2, naming the Kalman limit) and, with the override, pins the volts at the clip sample after
+sample. Horizon 15 s (``sim.t_end``) to keep the runs short: the limit over the paper's 30 s is
+psi 16.55 (t_s 9.396 s), over 15 s psi 17.2 (t_s 9.42 s).
+
+Tolerances as tests/test_limit.py (the same algorithm): ``carried`` and the clip fraction agree
+exactly, the Lyapunov exponents within ``LYAP_TOL``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+import sampling_oracle as sampling
+from heli_ptc.models import scenario
+from heli_ptc.tools import harness, reference
+
+ROOT = Path(__file__).resolve().parent.parent
+PAPER = ROOT / "scenarios" / "paper.json"
+LYAP_TOL = 0.05  # 1/s, as tests/test_limit.py
+T_END = 15.0
+EXIT_OK, EXIT_USAGE = 0, 2
+
+
+@pytest.fixture(scope="module")
+def sim() -> Path:
+    """heli_sim of the equiv build."""
+    return harness.build("equiv", targets=("heli_sim",)) / "heli_sim"
+
+
+def kalman_scenario(path: Path, ts: float, t_end: float = T_END) -> Path:
+    """The paper scenario with rig.estimator = kalman, freeze time ts, end time t_end, written to path."""
+    sc = json.loads(PAPER.read_text())
+    sc.setdefault("rig", {})["estimator"] = "kalman"
+    sc["timing"]["ts"] = ts
+    sc["sim"]["t_end"] = t_end
+    path.write_text(json.dumps(sc))
+    return path
+
+
+@pytest.fixture(scope="module")
+def kal(tmp_path_factory) -> Path:
+    return kalman_scenario(tmp_path_factory.mktemp("kal") / "kalman.json", 9.0)
+
+
+@pytest.fixture(scope="module")
+def limit(sim: Path, kal: Path) -> dict:
+    """The C limit at 1 kHz with the Kalman estimator (--sensing defaults to rig.estimator)."""
+    r = subprocess.run([str(sim), str(kal), "--limit"], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    lim = json.loads(r.stdout)
+    print(f"\nC limit 1 kHz kalman: ts_max {lim['ts_max']:.4f} s (psi {lim['psi_max']:.4g}), not carried from "
+          f"{lim['ts_unstable']:.4f} s, {lim['runs']} runs, {lim['cpu_s']:.2f} s CPU")
+    return lim
+
+
+def test_kalman_limit_is_reported_and_far_above_the_filter(sim: Path, kal: Path, limit: dict) -> None:
+    """The tool names the estimator; the Kalman loop carries psi >= 10 (issue 12's goal), the filter's < 2."""
+    assert limit["sensing"] == "kalman"
+    assert 0.0 < limit["ts_max"] < limit["ts_unstable"] and limit["ts_unstable"] - limit["ts_max"] <= 0.01 + 1e-12
+    assert limit["psi_max"] >= 10.0
+    r = subprocess.run([str(sim), str(kal), "--limit", "--sensing", "filter"], capture_output=True, text=True,
+                       timeout=300)
+    assert r.returncode == 0, r.stderr
+    filt = json.loads(r.stdout)
+    assert filt["sensing"] == "filter" and filt["psi_max"] < 2.0
+
+
+def test_c_and_python_agree_at_the_bracket(sim: Path, kal: Path, limit: dict) -> None:
+    """At ts_max and ts_unstable: carried agrees, clip fraction exact, Lyapunov exponents within LYAP_TOL."""
+    vec = scenario.load_vectors(kal)
+    for ts, want in ((limit["ts_max"], True), (limit["ts_unstable"], False)):
+        r = subprocess.run([str(sim), str(kal), "--limit-at", repr(ts)], capture_output=True, text=True,
+                           timeout=120)
+        assert r.returncode == 0, r.stderr
+        c = json.loads(r.stdout)
+        vv = sampling.with_ts(vec, ts)
+        run = sampling.simulate(vv, 1e-3, t_end=max(vec.t_end, ts + 5.0), sensing="kalman")
+        ok, clip = sampling.carried(vv, run), sampling.chatter(vv, run).clip_fraction
+        print(f"  ts {ts:.4f}: C carried {c['carried']} lyap {c['lyapunov']:+.6f} clip {c['clip_fraction']:.4f} | "
+              f"Py carried {ok} lyap {run.lyapunov:+.6f} clip {clip:.4f}")
+        assert c["sensing"] == "kalman" and c["carried"] is want and ok is want
+        assert c["clip_fraction"] == pytest.approx(clip, abs=1e-12)
+        assert math.isfinite(run.lyapunov) and abs(c["lyapunov"] - run.lyapunov) <= LYAP_TOL
+
+
+def rig_run(sim: Path, scen: Path, out: Path, *extra: str) -> tuple[subprocess.CompletedProcess, np.ndarray | None]:
+    r = subprocess.run([str(sim), str(scen), "--mode", "rig", "--decimate", "1", "-o", str(out), *extra],
+                       capture_output=True, text=True, timeout=300)
+    return r, (np.genfromtxt(out, delimiter=",", names=True) if r.returncode == 0 else None)
+
+
+def after_ts(d: np.ndarray, ts: float) -> tuple[float, float]:
+    """(clip fraction, median |dV_p| per sample) from t_s + 0.5 s on (the limit tool's window)."""
+    m = d["t"] > ts + 0.5
+    clip = float(np.mean((np.abs(d["V_cmd_p"][m]) > 24.0) | (np.abs(d["V_cmd_y"][m]) > 15.0)))
+    return clip, float(np.median(np.abs(np.diff(d["motor_p"][m]))))
+
+
+def test_rig_realistic_agrees_with_the_limit(sim: Path, limit: dict, tmp_path: Path) -> None:
+    """Just inside (0.95x the carried psi): accepted, clean volts; 1.2x: refused, with the override it chatters.
+
+    (At ts_max itself the loop is at its stability margin: median |dV| 0.97 V, measured, where the oracle's
+    chatter threshold is 1 V; the margin of 5 % in psi keeps this test off that edge.)
+    """
+    vec = scenario.load_vectors(kalman_scenario(tmp_path / "probe.json", 9.0))
+    ts_in = reference.ts_for_psi(vec, 0.95 * limit["psi_max"])
+    ts_out = reference.ts_for_psi(vec, 1.2 * limit["psi_max"])
+    inside = kalman_scenario(tmp_path / "inside.json", ts_in)
+    r, d = rig_run(sim, inside, tmp_path / "in.csv")
+    assert r.returncode == EXIT_OK, r.stderr
+    assert "carried at 1000 Hz with the Kalman estimator" in r.stderr
+    clip_in, dv_in = after_ts(d, ts_in)
+    outside = kalman_scenario(tmp_path / "outside.json", ts_out)
+    r_ref, _ = rig_run(sim, outside, tmp_path / "refused.csv")
+    assert r_ref.returncode == EXIT_USAGE, r_ref.stderr
+    assert "refusing:" in r_ref.stderr and "with the Kalman estimator carries at most psi" in r_ref.stderr
+    r, d = rig_run(sim, outside, tmp_path / "out.csv", "--allow-unsafe-gain")
+    assert r.returncode == EXIT_OK, r.stderr
+    clip_out, dv_out = after_ts(d, ts_out)
+    print(f"\nrig-realistic kalman: t_s {ts_in:.4f} (inside): clip {clip_in:.4f}, median |dV| {dv_in:.3f} V; "
+          f"t_s {ts_out:.4f} (psi x1.2): clip {clip_out:.4f}, median |dV| {dv_out:.3f} V")
+    assert clip_in == 0.0 and dv_in < 0.5
+    assert clip_out > 0.1 and dv_out > 5.0
