@@ -55,7 +55,8 @@ FAST: tuple[int, ...] = tuple(
 
 #: Indices of the fast part of SK (plant and estimator prior) for the Kalman loop's stability analysis.
 FAST_KALMAN: tuple[int, ...] = tuple(
-    [signals.SK.index(n) for n in signals.Z.names] + [signals.SK.index(signals.SK_PREFIX + n) for n in signals.XH.names])
+    [signals.SK.index(n) for n in signals.Z.names]
+    + [signals.SK.index(signals.SK_PREFIX + n) for n in signals.XH.names])
 
 
 def velfilt_coefficients(wc: Expr, zeta: Expr, T: Expr) -> list[Expr]:

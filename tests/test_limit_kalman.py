@@ -4,8 +4,8 @@ The C limit tool (``heli_sim --limit --sensing kalman``, harness/src/limit.c) ag
 oracle (tests/sampling_oracle.py on the CasADi functions of the same map, the gain by
 models/estimator.py ``steady_gain``), and against the rig-realistic simulator (``heli_sim --mode
 rig``: the rig's own period code, encoders, clip, DAC): a t_s just inside the limit runs clean and is
-accepted by the gain check without ``--allow-unsafe-gain`` (0.95x the carried psi); one at 1.2x the carried psi is refused
-(exit 2, naming the Kalman limit) and, with the override, pins the volts at the clip sample after
+accepted by the gain check without ``--allow-unsafe-gain`` (0.95x the carried psi); one at 1.2x the
+carried psi is refused (exit 2, naming the Kalman limit) and, with the override, pins the volts at the clip sample after
 sample. Horizon 15 s (``sim.t_end``) to keep the runs short: the limit over the paper's 30 s is
 psi 16.55 (t_s 9.396 s), over 15 s psi 17.2 (t_s 9.42 s).
 
