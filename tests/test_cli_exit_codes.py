@@ -363,7 +363,12 @@ def test_demo_quick_0_report_json_small(tmp_path):
     assert doc["result"] == "PASS" and doc["quick"] and doc["skipped"]
     assert {c["name"] for c in doc["checks"]} >= {"C == CasADi (bit-identical)", "C vs stiff reference",
                                                    "rig loop", "rig-realistic runs (heli_sim --mode rig)"}
-    assert len(doc["psi_limits"]) == 2                # the rig's rate, both sensings
+    assert sorted(r["sensing"] for r in doc["psi_limits"]) == ["filter", "ideal", "kalman"]  # the rig's rate
+    # what the rig can carry, per estimator (issue 12): each estimator's rig-realistic run at its own t_s
+    rr = [r for r in doc["rig_realistic"] if r["mode"] == "rig"]
+    assert {r["estimator"] for r in rr} == {"filter", "kalman"} and all(r["rc"] == 0 for r in rr)
+    assert "## What the rig can carry, per estimator" in (out / "report.md").read_text(encoding="utf-8")
+    assert (out / "fig_rig_capacity_pitch_error.png").exists()
     text = (out / "report.md").read_text(encoding="utf-8")
     assert "(--quick)" in text and "Skipped by --quick" in text
     assert (out / "sim.parquet").exists() and not list(out.glob("*.csv"))[1:]   # rig.csv only

@@ -745,8 +745,8 @@ def c_limit(run: Run, rate_hz: float, sensing: str, scen: Path | None = None) ->
         The scenario.
     rate_hz : float
         Sample rate (Hz).
-    sensing : {"ideal", "filter"}
-        Sensing model.
+    sensing : {"ideal", "filter", "kalman"}
+        Sensing model (``kalman``: the Kalman estimator with the scenario's ``estimator.*``).
     scen : Path, optional
         The scenario file for heli_sim (default: written now; pass one when calling from several threads, so
         that no thread rewrites a file another heli_sim is reading).
@@ -767,11 +767,19 @@ def c_limit(run: Run, rate_hz: float, sensing: str, scen: Path | None = None) ->
     return json.loads(p.stdout)
 
 
-def rig_ts(run: Run, rate_hz: float) -> tuple[float, str]:
+#: What the law sees with each ``rig.estimator`` (for messages).
+ESTIMATOR_SENSING_TEXT: dict[str, str] = {
+    "filter": "encoders + the 20 Hz velocity filter", "kalman": "encoders + the Kalman estimator",
+    "ideal": "the exact state"}
+
+
+def rig_ts(run: Run, rate_hz: float, sensing: str | None = None,
+           lim_d: dict[str, Any] | None = None) -> tuple[float, str]:
     """The freeze time the rig demo uses, computed from what the sample rate carries.
 
     The limit is :func:`c_limit` with the rig's sensing (encoder angles through
-    the 20 Hz velocity filter), the check ``heli_rig`` itself applies; psi is
+    the estimator ``rig.estimator`` configures: the 20 Hz velocity filter or the
+    Kalman estimator), the check ``heli_rig`` itself applies; psi is
     then held at :data:`RIG_PSI_MARGIN` times the largest carried psi, never
     later than the scenario's own t_s.
 
@@ -781,6 +789,10 @@ def rig_ts(run: Run, rate_hz: float) -> tuple[float, str]:
         The scenario.
     rate_hz : float
         Controller sample rate.
+    sensing : {"filter", "kalman", "ideal"}, optional
+        Default: the scenario's ``rig.estimator``.
+    lim_d : dict, optional
+        The :func:`c_limit` result for this rate and sensing when already computed.
 
     Returns
     -------
@@ -792,7 +804,8 @@ def rig_ts(run: Run, rate_hz: float) -> tuple[float, str]:
     from heli_ptc.tools.reference import psi_held, ts_for_psi
 
     vec = run.vec
-    lim_d = c_limit(run, rate_hz, "filter")
+    sensing = sensing or str(vec.values["rig.estimator"])
+    lim_d = lim_d if lim_d is not None else c_limit(run, rate_hz, sensing)
     ts_cfg = float(vec.values["timing.ts"])
     psi_cfg = psi_held(vec, ts_cfg)
     psi_target = RIG_PSI_MARGIN * lim_d["psi_max"]
@@ -801,7 +814,7 @@ def rig_ts(run: Run, rate_hz: float) -> tuple[float, str]:
     else:
         ts_safe = float(ts_for_psi(vec, psi_target))
     ts = min(ts_cfg, ts_safe)
-    head = (f"at {rate_hz:g} Hz with the rig's sensing (encoders + 20 Hz velocity filter, ZOH) the sampled loop "
+    head = (f"at {rate_hz:g} Hz with the rig's sensing ({ESTIMATOR_SENSING_TEXT[sensing]}, ZOH) the sampled loop "
             f"stays stable up to t_s = {lim_d['ts_max']:.3f} s, held psi = {lim_d['psi_max']:.3g} "
             "(heli_sim --limit, the check heli_rig applies)")
     if ts_cfg <= ts_safe:
@@ -812,13 +825,19 @@ def rig_ts(run: Run, rate_hz: float) -> tuple[float, str]:
 
 #: Sample rates of the psi-limit table of the report (Hz).
 LIMIT_RATES_HZ: tuple[float, ...] = (250.0, 500.0, 1000.0, 2000.0, 5000.0)
+#: Sensings of the psi-limit table: ideal (the sample period alone), then every ``rig.estimator`` choice.
+LIMIT_SENSINGS: tuple[str, ...] = ("ideal", "filter", "kalman")
+#: The ``rig.estimator`` choices the report compares, and the encoder noise (counts, seeded) of the
+#: extra rig-realistic run at the rig's rate (issue 12's condition: 0.5 counts).
+ESTIMATORS: tuple[str, ...] = ("filter", "kalman")
+RIG_REALISTIC_NOISE_COUNTS = 0.5
 #: Rates of the continuous vs rig-realistic comparison of the report (Hz).
 RIG_REALISTIC_RATES_HZ: tuple[float, ...] = (1000.0, 5000.0)
 
 
 def psi_limit_table(run: Run, cache_dir: Path | None = None,
                     rates: Sequence[float] = LIMIT_RATES_HZ) -> tuple[list[dict[str, Any]], bool]:
-    """The largest held psi each sample rate carries, ideal sensing and with the velocity filter.
+    """The largest held psi each sample rate carries: ideal sensing, and with each estimator of the rig.
 
     From the C limit tool (``heli_sim --limit``, harness/src/limit.c: the
     algorithm of tests/sampling_oracle.py (the test oracle) on the same generated map),
@@ -861,7 +880,7 @@ def psi_limit_table(run: Run, cache_dir: Path | None = None,
             pass
     from heli_ptc.tools import progress
 
-    jobs = [(sens, r) for sens in ("ideal", "filter") for r in rates]
+    jobs = [(sens, r) for sens in LIMIT_SENSINGS for r in rates]
     with ThreadPoolExecutor(max_workers=2) as ex, progress.bar(len(jobs), "psi limits", "runs") as b:
         futs = [ex.submit(c_limit, run, r, sens, scen) for sens, r in jobs]
         for f in futs:
@@ -881,8 +900,47 @@ def _v_max(run: Run) -> tuple[float, float]:
     return float(pp[signals.PP.index("V_max_p")]), float(pp[signals.PP.index("V_max_y")])
 
 
+#: Width (s) of the bins of the pitch-error traces of the report's log-scale figure (max |x1| per bin).
+TRACE_BIN_S = 0.05
+
+
+def error_trace(t: Any, err: Any, bin_s: float = TRACE_BIN_S) -> tuple[list[float], list[float]]:
+    """Max |error| per bin of ``bin_s`` seconds: a small trace that keeps the peaks (for a log-scale figure).
+
+    Parameters
+    ----------
+    t, err : array_like, shape (N,)
+        Times (s) and errors.
+    bin_s : float
+        Bin width (s).
+
+    Returns
+    -------
+    t_bin, e_bin : list of float
+        The start of each non-empty bin and the max |err| in it.
+    """
+    import numpy as np
+
+    t, err = np.asarray(t, dtype=float), np.abs(np.asarray(err, dtype=float))
+    if t.size == 0:
+        return [], []
+    k = np.floor((t - t[0]) / bin_s).astype(np.int64)
+    starts = np.flatnonzero(np.r_[True, k[1:] != k[:-1]])
+    return [float(x) for x in t[starts]], [float(x) for x in np.maximum.reduceat(err, starts)]
+
+
+def rr_label(r: dict[str, Any]) -> str:
+    """A :func:`rig_realistic_runs` row's name: ``continuous t_s 9.245`` or ``rig kalman 1000 Hz, noise 0.5``."""
+    if r["mode"] == "continuous":
+        return f"continuous t_s {r['ts']:.3f}"
+    return (f"rig {r['estimator']} {r['rate_hz']:g} Hz" + (f", noise {r['noise_counts']:g}" if r["noise_counts"] > 0
+                                                            else ""))
+
+
 def rig_realistic_runs(run: Run, ts: float, rates: Sequence[float] = RIG_REALISTIC_RATES_HZ,
-                       out: Path | None = None, fmt: str = "parquet", full: bool = False) -> list[dict[str, Any]]:
+                       out: Path | None = None, fmt: str = "parquet", full: bool = False,
+                       estimator: str | None = None, noise: tuple[float, float] | None = None
+                       ) -> list[dict[str, Any]]:
     """Continuous vs rig-realistic (``heli_sim --mode rig``) tracking at the same freeze time.
 
     The statistics use every sample of each run (streamed from heli_sim over a pipe); the files keep
@@ -902,15 +960,23 @@ def rig_realistic_runs(run: Run, ts: float, rates: Sequence[float] = RIG_REALIST
         ``"parquet"`` or ``"csv"``.
     full : bool
         Write every row (continuous: every ``sim.decimate``-th step; rig: every sample).
+    estimator : {"filter", "kalman"}, optional
+        ``rig.estimator`` of the rig-realistic runs (default: the scenario's); the files are named
+        after it when it is not the scenario's.
+    noise : (float, float), optional
+        ``(counts, rate_hz)``: one more rig-realistic run at that rate with seeded encoder noise of
+        that many counts (``heli_sim --noise-counts``, its default seed).
 
     Returns
     -------
     list of dict
-        Per run: ``mode``, ``rate_hz`` (NaN for continuous), ``rc``, ``e_theta_deg`` and
+        Per run: ``mode``, ``estimator``, ``ts``, ``noise_counts``, ``rate_hz`` (NaN for continuous), ``rc``,
+        ``e_theta_deg`` and
         ``e_psi_deg`` (max ``|angle - reference|`` of the TRUE plant state from t_p on), ``V_p_peak``,
         ``V_y_peak`` (volts reaching the motors), ``clip_fraction`` (law command beyond the
         clip), ``dV_median`` (median ``|V_p|`` change per sample after t_s + 0.5 s), ``wall_s``, ``csv``
-        (the file), ``rows`` (streamed), ``written``, ``stderr``.
+        (the file), ``rows`` (streamed), ``written``, ``stderr``, ``trace`` (``(t, max |x1| (deg))`` per
+        :data:`TRACE_BIN_S` bin, :func:`error_trace`).
     """
     from concurrent.futures import ThreadPoolExecutor
 
@@ -920,7 +986,11 @@ def rig_realistic_runs(run: Run, ts: float, rates: Sequence[float] = RIG_REALIST
 
     exe = _binary("equiv", "heli_sim")
     out = out or run.out
-    scen = run.scenario_for_c({"timing.ts": ts}, name="rig_realistic_scenario.json")
+    own = str(run.vec.values["rig.estimator"])
+    estimator = estimator or own
+    tag = "" if estimator == own else f"{estimator}_"
+    scen = run.scenario_for_c({"timing.ts": ts, "rig.estimator": estimator},
+                              name=f"rig_realistic_{tag}scenario.json")
     sha = outputs.sha256_of(scen)
     tp = float(run.vec.values["timing.tp"])
     t_end = run.vec.t_end
@@ -929,13 +999,16 @@ def rig_realistic_runs(run: Run, ts: float, rates: Sequence[float] = RIG_REALIST
     dec_c = int(run.vec.values["sim.decimate"])
     n_c = int(round(t_end / run.vec.dt))
 
-    def one(job: tuple[str, float]) -> dict[str, Any]:
-        mode, rate = job
+    def one(job: tuple[str, float, float]) -> dict[str, Any]:
+        mode, rate, counts = job
         suf = outputs.SUFFIX[fmt]
-        path = out / (f"cont_ts{ts:.3f}{suf}" if mode == "continuous" else f"rig_{rate:g}Hz{suf}")
+        noisy = f"_noise{counts:g}" if counts > 0 else ""
+        path = out / (f"cont_ts{ts:.3f}{suf}" if mode == "continuous" else f"rig_{tag}{rate:g}Hz{noisy}{suf}")
         cmd = [str(exe), str(scen), "--mode", mode]
         if mode == "rig":
             cmd += ["--rate", f"{rate:g}", "--decimate", "1"]
+            if counts > 0:
+                cmd += ["--noise-counts", f"{counts:g}"]
             n = int(round(t_end * rate))
             keep = 1 if full else outputs.figure_decimate(n)
             dec = keep
@@ -947,7 +1020,8 @@ def rig_realistic_runs(run: Run, ts: float, rates: Sequence[float] = RIG_REALIST
                 "dt": run.vec.dt if mode == "continuous" else 1.0 / rate, "mode": mode}
         rc, err, st, wall = stream_c_sim(cmd, path, meta, fmt, t_end, f"{mode} {'' if mode == 'continuous' else rate}",
                                          keep_every=keep, keep_rows=True)
-        row: dict[str, Any] = {"mode": mode, "rate_hz": rate, "rc": rc if st is not None or rc else 1,
+        row: dict[str, Any] = {"mode": mode, "estimator": estimator if mode == "rig" else "-", "ts": ts,
+                               "noise_counts": counts, "rate_hz": rate, "rc": rc if st is not None or rc else 1,
                                "wall_s": wall, "csv": rel(path), "stderr": err}
         if rc != 0 or st is None:
             return row
@@ -966,9 +1040,11 @@ def rig_realistic_runs(run: Run, ts: float, rates: Sequence[float] = RIG_REALIST
                                              | (np.abs(rows[:, col["V_cmd_y"]]) > vmax[1])))
         k = t > ts + 0.5
         row["dV_median"] = float(np.median(np.abs(np.diff(rows[k, col["V_p"]])))) if mode == "rig" else math.nan
+        row["trace"] = error_trace(t, np.degrees(rows[:, col["theta"]] - rows[:, col["theta_ref"]]))
         return row
 
-    jobs = [("continuous", math.nan)] + [("rig", float(r)) for r in rates]
+    jobs = ([("continuous", math.nan, 0.0)] + [("rig", float(r), 0.0) for r in rates]
+            + ([("rig", float(noise[1]), float(noise[0]))] if noise is not None and noise[0] > 0 else []))
     with ThreadPoolExecutor(max_workers=2) as ex:  # 2 cores; each thread streams one heli_sim
         return list(ex.map(one, jobs))
 
@@ -1349,17 +1425,27 @@ def cmd_demo(args: argparse.Namespace) -> int:
                                        "tests/sampling_oracle.py), horizon max(sim.t_end, t_s + 5 s)"
                                        + (", cached" if lim_cached else "")
                                        + (", --quick: the rig's rate only" if args.quick else ""))
+        own = str(run.vec.values["rig.estimator"])
+        rr = []
+        for est in ESTIMATORS:  # each estimator at the t_s the rig would run it with (rig_ts's margin)
+            lim_e = next((r for r in lim_rows if r["sensing"] == est and float(r["rate_hz"]) == rate), None)
+            if est == own and ts is not None:
+                ts_e = ts
+            else:
+                ts_e = rig_ts(run, rate, est, lim_e)[0]
+            rr += rig_realistic_runs(run, ts_e, rates, fmt=fmt, full=args.full_resolution, estimator=est,
+                                     noise=(RIG_REALISTIC_NOISE_COUNTS, rate))
         ts_rr = ts if ts is not None else float(run.vec.values["timing.ts"])
-        rr = rig_realistic_runs(run, ts_rr, rates, fmt=fmt, full=args.full_resolution)
         d.extras["rig_realistic"] = rr
         d.extras["rig_realistic_ts"] = ts_rr
         vm = _v_max(run)
         ok = all(r["rc"] == 0 and r["V_p_peak"] <= vm[0] + 1e-9 and r["V_y_peak"] <= vm[1] + 1e-9 for r in rr)
         d.check("rig-realistic runs (heli_sim --mode rig)", ok,
-                "; ".join(f"{r['mode']}{'' if r['mode'] == 'continuous' else ' ' + format(r['rate_hz'], 'g') + ' Hz'}"
+                "; ".join(rr_label(r)
                           + (f": max error after t_p {r['e_theta_deg']:.3g} / {r['e_psi_deg']:.3g} deg"
                              if r["rc"] == 0 else f": exit {r['rc']}: {refusal_reason(r['stderr'])}") for r in rr)
-                + f" (t_s = {ts_rr:.3f} s, {time.perf_counter() - t:.1f} s"
+                + f" (t_s per estimator: {', '.join(sorted({format(r['ts'], '.3f') for r in rr}))} s, "
+                f"{time.perf_counter() - t:.1f} s"
                 + (", limits cached)" if lim_cached else ")"))
     except (StepFailed, subprocess.TimeoutExpired, OSError) as e:
         d.check("rig-realistic runs (heli_sim --mode rig)", False, str(e))
@@ -1444,7 +1530,8 @@ def _finish(d: Demo, traj: Path | None, args: argparse.Namespace) -> int:
                    "checks": [{"name": n, "ok": ok, "detail": det} for n, ok, det in d.checks],
                    "failed": [{"name": n, "reason": det} for n, _, det in failed], "skipped": d.skipped,
                    "summary": s, "psi_limits": d.extras.get("psi_limits", []),
-                   "rig_realistic": d.extras.get("rig_realistic", [])})
+                   "rig_realistic": [{k: v for k, v in r.items() if k != "trace"}
+                                     for r in d.extras.get("rig_realistic", [])]})
     return 1 if failed else 0
 
 

@@ -456,7 +456,7 @@ def write_report(csv_path: str | Path, vec: Vectors, out_dir: str | Path,
             L += ["```", str(rig).rstrip(), "```"]
         L.append("")
 
-    L += rig_capacity_section(extras, vec)
+    L += rig_capacity_section(extras, vec, out)
 
     for sec in extras.get("sections") or []:  # further studies, each a Markdown section
         L += [sec.rstrip(), ""]
@@ -482,8 +482,61 @@ def write_report(csv_path: str | Path, vec: Vectors, out_dir: str | Path,
     return path
 
 
-def rig_capacity_section(extras: dict, vec: Vectors) -> list[str]:
-    """What the rig can carry: the psi-limit table and continuous vs rig-realistic tracking.
+#: Columns of the psi-limit table: the ``heli_sim --limit --sensing`` values, in order, and their headings.
+LIMIT_COLUMNS: tuple[tuple[str, str], ...] = (("ideal", "ideal sensing"), ("filter", "velocity filter"),
+                                             ("kalman", "Kalman estimator"))
+
+
+def _none_carried(r: dict[str, Any] | None) -> bool:
+    return bool(r) and r["ts_max"] == 0.0 and r.get("ts_unstable", 1.0) == 0.0
+
+
+def rig_capacity_figure(rr: list[dict[str, Any]], vec: Vectors, out_dir: Path) -> tuple[str, str] | None:
+    """Pitch error vs time on a log scale, continuous vs rig-realistic, per estimator (issue 12 item 5).
+
+    Parameters
+    ----------
+    rr : list of dict
+        Rows of :func:`heli_ptc.tools.heli.rig_realistic_runs` with a ``trace`` (max |x1| per bin).
+    vec : Vectors
+        The scenario (t_p).
+    out_dir : Path
+        Where to write ``fig_rig_capacity_pitch_error.png``.
+
+    Returns
+    -------
+    (name, title) or None
+        None when no row has a trace.
+    """
+    runs = [r for r in rr if r.get("rc", 1) == 0 and r.get("trace") and r["trace"][0]]
+    if not runs:
+        return None
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from heli_ptc.tools.heli import rr_label
+
+    fig, ax = plt.subplots(figsize=(9, 4.5))
+    for r in runs:
+        t, e = (np.asarray(x, dtype=float) for x in r["trace"])
+        ls = "-" if r["mode"] == "continuous" else ("--" if r.get("noise_counts", 0) > 0 else "-")
+        ax.semilogy(t, np.maximum(e, 1e-8), ls=ls, lw=0.9, label=rr_label(r))
+    ax.axvline(_pc(vec, "tp"), color="k", ls="--", lw=0.8, label="t_p")
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel("max |x1| per 50 ms (deg)")
+    ax.grid(True, which="both", lw=0.3)
+    ax.legend(fontsize=7, ncol=2)
+    name, title = "fig_rig_capacity_pitch_error.png", "Pitch tracking error, continuous vs rig-realistic, per estimator"
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(out_dir / name, dpi=90)
+    plt.close(fig)
+    return name, title
+
+
+def rig_capacity_section(extras: dict, vec: Vectors, out_dir: Path | None = None) -> list[str]:
+    """What the rig can carry, per estimator: the psi-limit table and continuous vs rig-realistic tracking.
 
     Parameters
     ----------
@@ -492,6 +545,8 @@ def rig_capacity_section(extras: dict, vec: Vectors) -> list[str]:
         (see :func:`write_report`); missing keys leave their table out.
     vec : Vectors
         The scenario (its configured t_s, for the ratio column).
+    out_dir : Path, optional
+        Where to write the pitch-error figure (:func:`rig_capacity_figure`); None: no figure.
 
     Returns
     -------
@@ -503,51 +558,61 @@ def rig_capacity_section(extras: dict, vec: Vectors) -> list[str]:
     rr = extras.get("rig_realistic") or []
     if not lim and not rr:
         return L
-    L += ["## What the rig can carry", ""]
+    L += ["## What the rig can carry, per estimator", ""]
     if lim:
         ts_cfg = _pc(vec, "ts")
         tp = _pc(vec, "tp")
         psi_cfg = tp / (tp - ts_cfg) if int(_pc(vec, "psi_kind")) == 0 else math.nan
+        own = str(vec.values["rig.estimator"])
+        present = [(k, h) for k, h in LIMIT_COLUMNS if any(r["sensing"] == k for r in lim)]
         L += ["Latest freeze time t_s (largest held psi) whose sampled loop is carried: perturbations decay "
               "(largest Lyapunov exponent of the fast part < 0) and the amplifier clip is active on under 1 % of "
-              "the samples from t_s + 0.5 s on. "
+              "the samples from t_s + 0.5 s on. Ideal sensing: the exact state at the samples (the sample period "
+              "alone); velocity filter: encoder angles and the 20 Hz Tustin filter's rates (`rig.estimator = "
+              "\"filter\"`); Kalman estimator: the law on the estimator's posterior, its prediction driven by the "
+              "written volts (`rig.estimator = \"kalman\"`, `estimator.*`; models/sampled.py `step_kalman`). "
               + (extras.get("psi_limits_note") or "") + ". heli_rig and heli_sim --mode rig refuse a "
-              "timing.ts beyond the velocity-filter column at their rate (`--allow-unsafe-gain` overrides).", "",
-              "| rate (Hz) | ideal sensing: t_s max (s) | psi max | with the velocity filter: t_s max (s) | "
-              "psi max | configured psi / filter limit |", "|---|---|---|---|---|---|"]
+              f"timing.ts beyond the column of their `rig.estimator` at their rate (this scenario: {own}; "
+              "`--allow-unsafe-gain` overrides).", "",
+              "| rate (Hz) | " + " | ".join(f"{h}: t_s max (s) | psi max" for _, h in present)
+              + f" | configured psi ({psi_cfg:.4g}) / {own} limit |",
+              "|---|" + "---|---|" * len(present) + "---|"]
         by = {(r["sensing"], float(r["rate_hz"])): r for r in lim}
         for rate in sorted({float(r["rate_hz"]) for r in lim}):
-            i, f = by.get(("ideal", rate)), by.get(("filter", rate))
-            cell = (lambda r, k, fmt: format(r[k], fmt) if r else "-")  # noqa: E731
-
-            def none_carried(r: dict[str, Any] | None) -> bool:
-                return bool(r) and r["ts_max"] == 0.0 and r.get("ts_unstable", 1.0) == 0.0
-
-            ratio = (f"{psi_cfg / f['psi_max']:.3g}" if f and math.isfinite(psi_cfg) and not none_carried(f)
+            cells = []
+            for k, _ in present:
+                r = by.get((k, rate))
+                cells += (["none (not even t_s = 0)", "-"] if _none_carried(r) else
+                          [format(r["ts_max"], ".3f") if r else "-", format(r["psi_max"], ".4g") if r else "-"])
+            f = by.get((own, rate))
+            ratio = (f"{psi_cfg / f['psi_max']:.3g}" if f and math.isfinite(psi_cfg) and not _none_carried(f)
                      else "-")
-            fcells = ("none (not even t_s = 0)", "-") if none_carried(f) else (
-                cell(f, "ts_max", ".3f"), cell(f, "psi_max", ".4g"))
-            icells = ("none (not even t_s = 0)", "-") if none_carried(i) else (
-                cell(i, "ts_max", ".3f"), cell(i, "psi_max", ".4g"))
-            L.append(f"| {rate:g} | {icells[0]} | {icells[1]} | {fcells[0]} | {fcells[1]} | {ratio} |")
+            L.append(f"| {rate:g} | " + " | ".join(cells) + f" | {ratio} |")
         L.append("")
     if rr:
-        ts = extras.get("rig_realistic_ts", math.nan)
-        L += [f"Continuous (controller in every RK4 stage, exact state) vs rig-realistic (`heli_sim --mode rig`: "
-              f"the rig's encoders rounded to counts, the Tustin velocity filter, the rig's checks and volts "
-              f"write path, clip, cable gain and DAC), all at t_s = {ts:.3f} s. Errors: max |angle - reference| "
-              f"of the true plant state from t_p on; volts: what reaches the motors; clip: law command beyond "
-              f"the amplifier limit; dV: median |V_p| change per sample after t_s + 0.5 s.", "",
-              "| run | rate (Hz) | max pitch error (deg) | max yaw error (deg) | peak V_p, V_y (V) | clip | "
-              "dV median (V) | wall (s) |", "|---|---|---|---|---|---|---|---|"]
+        L += ["Continuous (controller in every RK4 stage, exact state) vs rig-realistic (`heli_sim --mode rig`: "
+              "the rig's encoders rounded to counts, its estimator, checks and volts write path, clip, cable gain "
+              "and DAC), each estimator at the t_s the rig would run it with (held psi 0.8 x that estimator's "
+              "limit at the rig's rate, never later than the scenario's t_s; the continuous run at the same t_s). "
+              "Errors: max |angle - reference| of the true plant state from t_p on; volts: what reaches the "
+              "motors; clip: law command beyond the amplifier limit; dV: median |V_p| change per sample after "
+              "t_s + 0.5 s; noise: seeded Gaussian encoder noise (counts, `--noise-counts`).", "",
+              "| run | t_s (s) | noise (counts) | max pitch error (deg) | max yaw error (deg) | peak V_p, V_y (V) | "
+              "clip | dV median (V) | wall (s) |", "|---|---|---|---|---|---|---|---|---|"]
+        from heli_ptc.tools.heli import rr_label
+
         for r in rr:
-            rate = "-" if r["mode"] == "continuous" else f"{r['rate_hz']:g}"
+            name = rr_label(r).split(",")[0]
+            head = f"| {name} | {r.get('ts', math.nan):.3f} | {r.get('noise_counts', 0.0):g} |"
             if r.get("rc", 0) != 0:
-                L.append(f"| {r['mode']} | {rate} | exit {r['rc']} | | | | | |")
+                L.append(f"{head} exit {r['rc']} | | | | | |")
                 continue
             dv = "-" if not math.isfinite(r.get("dV_median", math.nan)) else f"{r['dV_median']:.3g}"
-            L.append(f"| {r['mode']} | {rate} | {r['e_theta_deg']:.3g} | {r['e_psi_deg']:.3g} | "
+            L.append(f"{head} {r['e_theta_deg']:.3g} | {r['e_psi_deg']:.3g} | "
                      f"{r['V_p_peak']:.3g}, {r['V_y_peak']:.3g} | {100 * r['clip_fraction']:.2f} % | {dv} | "
                      f"{r['wall_s']:.2f} |")
         L.append("")
+        fig = rig_capacity_figure(rr, vec, out_dir) if out_dir is not None else None
+        if fig is not None:
+            L += [f"![{fig[1]}]({fig[0]})", ""]
     return L
