@@ -1001,7 +1001,8 @@ def extra_sections(log: Callable[[str], None]) -> list[str]:
     Each module measures in its own process-local way and returns Markdown
     lines: :mod:`heli_ptc.tools.bench_f32` (float32 law on the host),
     :mod:`heli_ptc.tools.bench_embedded` (Cortex-M4F under QEMU),
-    :mod:`heli_ptc.tools.bench_sweep` (10,000-run sweeps: local pool, Dask 1 and 2 workers).
+    :mod:`heli_ptc.tools.bench_sweep` (10,000-run sweeps: local pool, Dask 1 and 2 workers),
+    :mod:`heli_ptc.tools.bench_estimator` (the estimator step in heli_rig's period, per estimator).
 
     Parameters
     ----------
@@ -1013,12 +1014,13 @@ def extra_sections(log: Callable[[str], None]) -> list[str]:
     list of str
         Markdown lines; a module that fails contributes one line saying so.
     """
-    from heli_ptc.tools import bench_embedded, bench_f32, bench_sweep
+    from heli_ptc.tools import bench_embedded, bench_estimator, bench_f32, bench_sweep
 
     jobs: list[tuple[str, Callable[[], list[str]]]] = [
         ("float32 law (host)", lambda: bench_f32.render(bench_f32.measure(False))),
         ("Cortex-M4F (QEMU)", bench_embedded.benchmark_lines),
         ("Monte Carlo sweeps (10,000 runs)", lambda: bench_sweep.lines(10000)),
+        ("estimator step in the rig loop", bench_estimator.lines),
     ]
     lines: list[str] = ["", "## Further benchmarks", ""]
     for name, job in jobs:

@@ -114,6 +114,9 @@ typedef struct {
   double exec_max, exec_mean;       /* s: read..write of one period */
   double read_max;                  /* s: the backend's read (UDP round trip; paced: not counted) */
   double ctrl_max, ctrl_mean;       /* s: heli_law_step alone */
+  int estimator;            /* HELI_ESTIMATOR_* (rig.estimator) of the run */
+  double est_max, est_mean;         /* s: the estimator alone: heli_rig_sense (counts -> state: the velocity
+                                     * filter, or the Kalman correction) + heli_rig_written (the Kalman prediction) */
   long log_rows, log_dropped;
   heli_io_stats io;
   int safe_stop_rc;         /* return of the final 0 V write */

@@ -88,7 +88,7 @@ typedef struct {
   long stall_k, stall_ms; /* TEST ONLY: HELI_RIG_INJECT_STALL; stall_k < 0: off */
   long nan_k;             /* TEST ONLY: --inject-nan, the period still to hit; < 0: off or done */
 #endif
-  double z[HELI_NZ], exec_sum, ctrl_sum;
+  double z[HELI_NZ], exec_sum, ctrl_sum, est_sum;
   struct timespec t0;
 } rig_state;
 
@@ -239,6 +239,7 @@ static int rig_configure(rig_state *s) {
     return HELI_RIG_EXIT_USAGE;
   }
   s->res->period = s->T;
+  s->res->estimator = sc.rig.estimator;
   fill_io_config(s);
   return 0;
 }
@@ -385,15 +386,18 @@ static int rig_period_gate(rig_state *s, double t, struct timespec *deadline) {
 }
 
 /* Read and the shared period step (heli_rig_step.h, also used by heli_sim --mode rig). */
-static int rig_control(rig_state *s, double t, int32_t counts[2], double *t_ctrl) {
-  struct timespec c0, c1;
+static int rig_control(rig_state *s, double t, int32_t counts[2], double *t_ctrl, double *t_est) {
+  struct timespec c0, c1, e0, e1;
   int cause = heli_rig_check_jump(&sens, t, s->k, counts, s->res->msg, sizeof s->res->msg); /* SAFETY */
   if (cause != 0) {
     s->z[HELI_Z_THETA] = heli_counts_to_rad(&sens.enc, HELI_AXIS_PITCH, counts[0]);
     s->z[HELI_Z_PSI] = heli_counts_to_rad(&sens.enc, HELI_AXIS_YAW, counts[1]);
     return cause;
   }
+  clock_gettime(CLOCK_MONOTONIC, &e0);
   heli_rig_sense(&sens, s->k, counts, s->z);
+  clock_gettime(CLOCK_MONOTONIC, &e1);
+  *t_est = ts_s(&e1) - ts_s(&e0);
 #ifdef HELI_TEST_HOOKS
   nan_hook(s); /* TEST ONLY (--inject-nan) */
 #endif
@@ -406,7 +410,11 @@ static int rig_control(rig_state *s, double t, int32_t counts[2], double *t_ctrl
   if (cause != 0) return cause;
   cause = heli_rig_write(&io, t, law.out.v, s->res->msg, sizeof s->res->msg); /* SAFETY: clip, cable gain, DAC clip */
   if (cause != 0) return cause;
-  return heli_rig_written(&sens, &io, t, s->res->msg, sizeof s->res->msg); /* the estimator's prediction */
+  clock_gettime(CLOCK_MONOTONIC, &e0);
+  cause = heli_rig_written(&sens, &io, t, s->res->msg, sizeof s->res->msg); /* the estimator's prediction */
+  clock_gettime(CLOCK_MONOTONIC, &e1);
+  *t_est += ts_s(&e1) - ts_s(&e0);
+  return cause;
 }
 
 /* The next period after this one (missed deadlines skipped, cyclictest style), and the overrun streak. */
@@ -430,8 +438,8 @@ static long rig_next_period(rig_state *s, const struct timespec *end, const stru
   return k_next;
 }
 
-static void rig_record(rig_state *s, double t, const int32_t counts[2], const double tm[4]) {
-  /* tm: wake-up latency, exec, read, ctrl (s) */
+static void rig_record(rig_state *s, double t, const int32_t counts[2], const double tm[5]) {
+  /* tm: wake-up latency, exec, read, ctrl, estimator (s) */
   double row[RIG_NCOL];
   heli_rig_result *res = s->res;
   fill_row(row, t, s->z, &law, 1); /* before integrating: the row holds the estimates the law used */
@@ -449,6 +457,8 @@ static void rig_record(rig_state *s, double t, const int32_t counts[2], const do
   if (tm[2] > res->read_max) res->read_max = tm[2];
   if (tm[3] > res->ctrl_max) res->ctrl_max = tm[3];
   s->ctrl_sum += tm[3];
+  if (tm[4] > res->est_max) res->est_max = tm[4];
+  s->est_sum += tm[4];
   hist_add(tm[0]);
   s->n_lat++;
   if (tm[0] > res->lat_max) res->lat_max = tm[0];
@@ -460,7 +470,7 @@ static void rig_record(rig_state *s, double t, const int32_t counts[2], const do
 /* One period: RIG_GO to go on, or the cause. */
 static int rig_period(rig_state *s) {
   int32_t counts[2];
-  double t = (double)s->k * s->T, tm[4] = {0.0, 0.0, 0.0, 0.0};
+  double t = (double)s->k * s->T, tm[5] = {0.0, 0.0, 0.0, 0.0, 0.0};
   struct timespec deadline, wake, after_read, end;
   long k_next;
   int cause = rig_period_gate(s, t, &deadline), rc;
@@ -478,7 +488,7 @@ static int rig_period(rig_state *s) {
     snprintf(s->res->msg, sizeof s->res->msg, "read at t = %.6g s: %s", t, io.msg);
     return HELI_RIG_FAULT_IO;
   }
-  cause = rig_control(s, t, counts, &tm[3]);
+  cause = rig_control(s, t, counts, &tm[3], &tm[4]);
   if (cause != 0) return cause;
 #ifdef HELI_TEST_HOOKS
   stall_hook(s); /* TEST ONLY (HELI_RIG_INJECT_STALL) */
@@ -584,6 +594,7 @@ static int rig_finish(rig_state *s, int cause) {
   res->lat_p99 = hist_quantile(s->n_lat, 0.99);
   res->exec_mean = res->periods ? s->exec_sum / (double)res->periods : 0.0;
   res->ctrl_mean = res->periods ? s->ctrl_sum / (double)res->periods : 0.0;
+  res->est_mean = res->periods ? s->est_sum / (double)res->periods : 0.0;
   res->exit_code = rig_exit_code(res);
   /* The record first, the messages after: a stderr nobody reads cannot change the outcome. */
   if (res->exit_code == HELI_RIG_EXIT_USAGE) rig_log_discard(s->opt->log_path); /* refused: nothing started */

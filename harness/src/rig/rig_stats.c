@@ -19,6 +19,9 @@ static void add_timing(cJSON *o, const heli_rig_result *r) {
   heli_json_add_number(o, "read_max_s", r->read_max);
   heli_json_add_number(o, "ctrl_max_s", r->ctrl_max);
   heli_json_add_number(o, "ctrl_mean_s", r->ctrl_mean);
+  heli_json_add_string(o, "estimator", r->estimator == HELI_ESTIMATOR_KALMAN ? "kalman" : "filter");
+  heli_json_add_number(o, "est_max_s", r->est_max);
+  heli_json_add_number(o, "est_mean_s", r->est_mean);
 }
 
 static void add_io(cJSON *o, const heli_rig_result *r) {
@@ -77,10 +80,11 @@ void rig_stats_print(const heli_rig_result *r) {
   fprintf(stderr,
           "heli_rig: timing: period %.6g s, %ld periods, wake-up latency p50 %.1f us p99 %.1f us max %.1f us, "
           "overruns %ld (longest streak %ld), read max %.1f us, controller (heli_law_step) max %.2f us mean %.2f us, "
-          "period work (read..write) max %.1f us mean %.2f us\n",
+          "period work (read..write) max %.1f us mean %.2f us, estimator (%s) max %.2f us mean %.2f us\n",
           r->period, r->periods, r->lat_p50 * 1e6, r->lat_p99 * 1e6, r->lat_max * 1e6, r->overruns,
           r->overrun_streak_max, r->read_max * 1e6, r->ctrl_max * 1e6, r->ctrl_mean * 1e6, r->exec_max * 1e6,
-          r->exec_mean * 1e6);
+          r->exec_mean * 1e6, r->estimator == HELI_ESTIMATOR_KALMAN ? "kalman: correct + predict" : "filter",
+          r->est_max * 1e6, r->est_mean * 1e6);
   fprintf(stderr,
           "heli_rig: io: %ld reads, %ld writes, lost %ld (longest streak %ld), late %ld, out of sequence %ld, bad %ld; "
           "log rows %ld, dropped %ld\n",
