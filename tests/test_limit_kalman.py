@@ -133,3 +133,32 @@ def test_rig_realistic_agrees_with_the_limit(sim: Path, limit: dict, tmp_path: P
           f"t_s {ts_out:.4f} (psi x1.2): clip {clip_out:.4f}, median |dV| {dv_out:.3f} V")
     assert clip_in == 0.0 and dv_in < 0.5
     assert clip_out > 0.1 and dv_out > 5.0
+
+
+@pytest.mark.realtime
+def test_heli_rig_checks_the_kalman_loop(tmp_path: Path) -> None:
+    """heli_rig with rig.estimator = kalman: t_s = 9 s is accepted by its gain check (no override), the stats
+    name the estimator and its step time; t_s at psi 20 (beyond the Kalman limit, 17.2) is refused (exit 2)."""
+    rig = harness.build("rig", targets=("heli_rig",)) / "heli_rig"
+
+    def tolerant(p: Path) -> Path:  # this test is about the gain check: a loaded CI machine may miss deadlines
+        sc = json.loads(p.read_text())
+        sc["rig"]["max_overrun_streak"] = 1000
+        p.write_text(json.dumps(sc))
+        return p
+
+    log = tmp_path / "k.csv"
+    ok = tolerant(kalman_scenario(tmp_path / "ok.json", 9.0))
+    r = subprocess.run([str(rig), str(ok), "--run-time", "0.5", "--no-realtime", "--backend", "sim", "--log", str(log)],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == EXIT_OK, r.stderr
+    assert "gain check: timing.ts = 9 s holds psi = 10: carried at 1000 Hz with the Kalman estimator" in r.stderr
+    st = json.loads(Path(str(log) + ".stats.json").read_text())
+    assert st["unsafe_gain_override"] is False and st["gain_check"]["sensing"] == "kalman"
+    assert st["estimator"] == "kalman" and 0.0 < st["est_mean_s"] <= st["est_max_s"]
+    bad = tolerant(kalman_scenario(tmp_path / "bad.json", 9.5))
+    r = subprocess.run([str(rig), str(bad), "--run-time", "0.5", "--no-realtime", "--backend", "sim"],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == EXIT_USAGE, r.stderr
+    assert ("refusing: timing.ts = 9.5 s holds psi = 20, but 1000 Hz with the Kalman estimator carries at most"
+            in r.stderr)
