@@ -182,6 +182,18 @@ EXPORTS: tuple[Export, ...] = (
            (_sp("h", "s", "sub-step T / estimator.substeps"), _vp("xh", signals.XH, "estimate"),
             _vp("v", signals.V, "volts written (clipped)"), PPp),
            (Port("xh_next", signals.XH.size, "XH", "estimate after h"),)),
+    # the innovation stop's model-error allowance (models/estimator.py input_gain, mismatch_step)
+    Export("heli_kf_input_gain", "heli_kf",
+           "the estimator model's input acceleration per volt at the linearisation point",
+           (PPp,), (Port("bacc", 4, "2x2 column-major", "d (theta_ddot, psi_ddot) / d (v_p, v_y), rad/s^2/V"),)),
+    Export("heli_kf_mismatch", "heli_kf",
+           "one period of the estimator's prior error per unit relative error of the input acceleration",
+           (_vp("w", signals.XH, "prior error per unit relative input error (0 at rest)"),
+            _vp("v", signals.V, "volts written this period"),
+            _vp("v_prev", signals.V, "volts written the period before"),
+            Port("ad", kf.NX * kf.NX, f"{kf.NX}x{kf.NX} column-major", "A_d (heli_kf_setup)"),
+            _vp("l", signals.KL, "gain L"), Port("bacc", 4, "2x2 column-major", "heli_kf_input_gain")),
+           (Port("w_next", signals.XH.size, "XH", "the prior error of the next period"),)),
     Export("heli_cl_rodas5p", "heli_ros",
            "one RODAS5P step (linearly implicit, order 5, embedded order 4) of the continuous closed loop, "
            "LU of I/(gamma h) - J inside (models/rosenbrock.py)",
@@ -257,6 +269,10 @@ def build(e: Export, options: dict[str, object], name: str | None = None) -> ca.
         out = list(timing.psi_frozen(B, t, tp, ts, kind, m))
     elif e.name == "heli_velfilt_coeffs":
         out = [ca.vertcat(*sampled.velfilt_coefficients(*a))]
+    elif e.name == "heli_kf_input_gain":
+        out = [ca.vertcat(*kf.input_gain(B, a[0]))]
+    elif e.name == "heli_kf_mismatch":
+        out = [ca.vertcat(*kf.mismatch_step(*a))]
     elif e.name == "heli_cl_rodas5p":
         out = rosenbrock.closed_loop_step(rosenbrock.METHOD, *a)
     elif e.name == "heli_scenario_vectors":

@@ -392,6 +392,41 @@ int heli_kf_predict_out_nonfinite(const heli_kf_predict_out *out) {
   return -1;
 }
 
+int heli_kf_input_gain_eval(const heli_kf_input_gain_in *in, heli_kf_input_gain_out *out) {
+  const casadi_real *arg[HELI_API_MAX1(heli_kf_input_gain_SZ_ARG)];
+  casadi_real *res[HELI_API_MAX1(heli_kf_input_gain_SZ_RES)];
+  casadi_int iw[HELI_API_MAX1(heli_kf_input_gain_SZ_IW)];
+  casadi_real w[HELI_API_MAX1(heli_kf_input_gain_SZ_W)];
+  arg[0] = in->pp;
+  res[0] = out->bacc;
+  return heli_kf_input_gain(arg, res, iw, w, 0);
+}
+
+int heli_kf_input_gain_out_nonfinite(const heli_kf_input_gain_out *out) {
+  if (heli_api_nonfinite(out->bacc, sizeof out->bacc / sizeof(double))) return 0;
+  return -1;
+}
+
+int heli_kf_mismatch_eval(const heli_kf_mismatch_in *in, heli_kf_mismatch_out *out) {
+  const casadi_real *arg[HELI_API_MAX1(heli_kf_mismatch_SZ_ARG)];
+  casadi_real *res[HELI_API_MAX1(heli_kf_mismatch_SZ_RES)];
+  casadi_int iw[HELI_API_MAX1(heli_kf_mismatch_SZ_IW)];
+  casadi_real w[HELI_API_MAX1(heli_kf_mismatch_SZ_W)];
+  arg[0] = in->w;
+  arg[1] = in->v;
+  arg[2] = in->v_prev;
+  arg[3] = in->ad;
+  arg[4] = in->l;
+  arg[5] = in->bacc;
+  res[0] = out->w_next;
+  return heli_kf_mismatch(arg, res, iw, w, 0);
+}
+
+int heli_kf_mismatch_out_nonfinite(const heli_kf_mismatch_out *out) {
+  if (heli_api_nonfinite(out->w_next, sizeof out->w_next / sizeof(double))) return 0;
+  return -1;
+}
+
 int heli_cl_rodas5p_eval(const heli_cl_rodas5p_in *in, heli_cl_rodas5p_out *out) {
   const casadi_real *arg[HELI_API_MAX1(heli_cl_rodas5p_SZ_ARG)];
   casadi_real *res[HELI_API_MAX1(heli_cl_rodas5p_SZ_RES)];
@@ -506,6 +541,14 @@ static const int heli_kf_predict_in_sizes[4] = {(int)(sizeof ((heli_kf_predict_i
 static const char *const heli_kf_predict_in_names[4] = {"h", "xh", "v", "pp"};
 static const int heli_kf_predict_out_sizes[1] = {(int)(sizeof ((heli_kf_predict_out *)0)->xh_next / sizeof(double))};
 static const char *const heli_kf_predict_out_names[1] = {"xh_next"};
+static const int heli_kf_input_gain_in_sizes[1] = {(int)(sizeof ((heli_kf_input_gain_in *)0)->pp / sizeof(double))};
+static const char *const heli_kf_input_gain_in_names[1] = {"pp"};
+static const int heli_kf_input_gain_out_sizes[1] = {(int)(sizeof ((heli_kf_input_gain_out *)0)->bacc / sizeof(double))};
+static const char *const heli_kf_input_gain_out_names[1] = {"bacc"};
+static const int heli_kf_mismatch_in_sizes[6] = {(int)(sizeof ((heli_kf_mismatch_in *)0)->w / sizeof(double)), (int)(sizeof ((heli_kf_mismatch_in *)0)->v / sizeof(double)), (int)(sizeof ((heli_kf_mismatch_in *)0)->v_prev / sizeof(double)), (int)(sizeof ((heli_kf_mismatch_in *)0)->ad / sizeof(double)), (int)(sizeof ((heli_kf_mismatch_in *)0)->l / sizeof(double)), (int)(sizeof ((heli_kf_mismatch_in *)0)->bacc / sizeof(double))};
+static const char *const heli_kf_mismatch_in_names[6] = {"w", "v", "v_prev", "ad", "l", "bacc"};
+static const int heli_kf_mismatch_out_sizes[1] = {(int)(sizeof ((heli_kf_mismatch_out *)0)->w_next / sizeof(double))};
+static const char *const heli_kf_mismatch_out_names[1] = {"w_next"};
 static const int heli_cl_rodas5p_in_sizes[8] = {(int)(sizeof ((heli_cl_rodas5p_in *)0)->t / sizeof(double)), (int)(sizeof ((heli_cl_rodas5p_in *)0)->h / sizeof(double)), (int)(sizeof ((heli_cl_rodas5p_in *)0)->x / sizeof(double)), (int)(sizeof ((heli_cl_rodas5p_in *)0)->f0 / sizeof(double)), (int)(sizeof ((heli_cl_rodas5p_in *)0)->refp / sizeof(double)), (int)(sizeof ((heli_cl_rodas5p_in *)0)->pc / sizeof(double)), (int)(sizeof ((heli_cl_rodas5p_in *)0)->pp / sizeof(double)), (int)(sizeof ((heli_cl_rodas5p_in *)0)->pp_true / sizeof(double))};
 static const char *const heli_cl_rodas5p_in_names[8] = {"t", "h", "x", "f0", "refp", "pc", "pp", "pp_true"};
 static const int heli_cl_rodas5p_out_sizes[7] = {(int)(sizeof ((heli_cl_rodas5p_out *)0)->x_next / sizeof(double)), (int)(sizeof ((heli_cl_rodas5p_out *)0)->err / sizeof(double)), (int)(sizeof ((heli_cl_rodas5p_out *)0)->f_next / sizeof(double)), (int)(sizeof ((heli_cl_rodas5p_out *)0)->dense0 / sizeof(double)), (int)(sizeof ((heli_cl_rodas5p_out *)0)->dense1 / sizeof(double)), (int)(sizeof ((heli_cl_rodas5p_out *)0)->dense2 / sizeof(double)), (int)(sizeof ((heli_cl_rodas5p_out *)0)->pivot / sizeof(double))};
@@ -529,6 +572,8 @@ static const heli_api_fn heli_api_fns[] = {
   {"heli_kf_riccati", heli_kf_riccati_n_in, heli_kf_riccati_n_out, heli_kf_riccati_sparsity_in, heli_kf_riccati_sparsity_out, heli_kf_riccati_name_in, heli_kf_riccati_name_out, heli_kf_riccati_work, {heli_kf_riccati_SZ_ARG, heli_kf_riccati_SZ_RES, heli_kf_riccati_SZ_IW, heli_kf_riccati_SZ_W}, 4, 4, heli_kf_riccati_in_names, heli_kf_riccati_out_names, heli_kf_riccati_in_sizes, heli_kf_riccati_out_sizes},
   {"heli_kf_correct", heli_kf_correct_n_in, heli_kf_correct_n_out, heli_kf_correct_sparsity_in, heli_kf_correct_sparsity_out, heli_kf_correct_name_in, heli_kf_correct_name_out, heli_kf_correct_work, {heli_kf_correct_SZ_ARG, heli_kf_correct_SZ_RES, heli_kf_correct_SZ_IW, heli_kf_correct_SZ_W}, 3, 2, heli_kf_correct_in_names, heli_kf_correct_out_names, heli_kf_correct_in_sizes, heli_kf_correct_out_sizes},
   {"heli_kf_predict", heli_kf_predict_n_in, heli_kf_predict_n_out, heli_kf_predict_sparsity_in, heli_kf_predict_sparsity_out, heli_kf_predict_name_in, heli_kf_predict_name_out, heli_kf_predict_work, {heli_kf_predict_SZ_ARG, heli_kf_predict_SZ_RES, heli_kf_predict_SZ_IW, heli_kf_predict_SZ_W}, 4, 1, heli_kf_predict_in_names, heli_kf_predict_out_names, heli_kf_predict_in_sizes, heli_kf_predict_out_sizes},
+  {"heli_kf_input_gain", heli_kf_input_gain_n_in, heli_kf_input_gain_n_out, heli_kf_input_gain_sparsity_in, heli_kf_input_gain_sparsity_out, heli_kf_input_gain_name_in, heli_kf_input_gain_name_out, heli_kf_input_gain_work, {heli_kf_input_gain_SZ_ARG, heli_kf_input_gain_SZ_RES, heli_kf_input_gain_SZ_IW, heli_kf_input_gain_SZ_W}, 1, 1, heli_kf_input_gain_in_names, heli_kf_input_gain_out_names, heli_kf_input_gain_in_sizes, heli_kf_input_gain_out_sizes},
+  {"heli_kf_mismatch", heli_kf_mismatch_n_in, heli_kf_mismatch_n_out, heli_kf_mismatch_sparsity_in, heli_kf_mismatch_sparsity_out, heli_kf_mismatch_name_in, heli_kf_mismatch_name_out, heli_kf_mismatch_work, {heli_kf_mismatch_SZ_ARG, heli_kf_mismatch_SZ_RES, heli_kf_mismatch_SZ_IW, heli_kf_mismatch_SZ_W}, 6, 1, heli_kf_mismatch_in_names, heli_kf_mismatch_out_names, heli_kf_mismatch_in_sizes, heli_kf_mismatch_out_sizes},
   {"heli_cl_rodas5p", heli_cl_rodas5p_n_in, heli_cl_rodas5p_n_out, heli_cl_rodas5p_sparsity_in, heli_cl_rodas5p_sparsity_out, heli_cl_rodas5p_name_in, heli_cl_rodas5p_name_out, heli_cl_rodas5p_work, {heli_cl_rodas5p_SZ_ARG, heli_cl_rodas5p_SZ_RES, heli_cl_rodas5p_SZ_IW, heli_cl_rodas5p_SZ_W}, 8, 7, heli_cl_rodas5p_in_names, heli_cl_rodas5p_out_names, heli_cl_rodas5p_in_sizes, heli_cl_rodas5p_out_sizes},
 };
 
@@ -595,7 +640,7 @@ const char *const heli_names_XH[HELI_NXH] = {"theta", "theta_dot", "psi", "psi_d
 const char *const heli_names_YM[HELI_NYM] = {"theta", "psi"};
 const char *const heli_names_KL[HELI_NKL] = {"theta_by_theta", "theta_by_psi", "theta_dot_by_theta", "theta_dot_by_psi", "psi_by_theta", "psi_by_psi", "psi_dot_by_theta", "psi_dot_by_psi", "d_p_by_theta", "d_p_by_psi", "d_y_by_theta", "d_y_by_psi"};
 const char *const heli_names_SK[HELI_NSK] = {"theta", "theta_dot", "psi", "psi_dot", "phi1_0", "phi1_1", "phi1_2", "phi2_0", "phi2_1", "rho1", "rho2", "kf_theta", "kf_theta_dot", "kf_psi", "kf_psi_dot", "kf_d_p", "kf_d_y"};
-const char *const heli_names_KV[HELI_NKV] = {"schema", "plant__parameter_set", "plant__yaw_inertia", "plant__J_p__given", "plant__J_p", "plant__J_y__given", "plant__J_y", "plant__B_p__given", "plant__B_p", "plant__B_y__given", "plant__B_y", "plant__K_pp__given", "plant__K_pp", "plant__K_py__given", "plant__K_py", "plant__K_yp__given", "plant__K_yp", "plant__K_yy__given", "plant__K_yy", "plant__m_h__given", "plant__m_h", "plant__l_cm__given", "plant__l_cm", "plant__g__given", "plant__g", "true_plant__J_p__given", "true_plant__J_p", "true_plant__J_y__given", "true_plant__J_y", "true_plant__B_p__given", "true_plant__B_p", "true_plant__B_y__given", "true_plant__B_y", "true_plant__K_pp__given", "true_plant__K_pp", "true_plant__K_py__given", "true_plant__K_py", "true_plant__K_yp__given", "true_plant__K_yp", "true_plant__K_yy__given", "true_plant__K_yy", "true_plant__m_h__given", "true_plant__m_h", "true_plant__l_cm__given", "true_plant__l_cm", "true_plant__g__given", "true_plant__g", "initial__theta_deg", "initial__theta_dot_deg_s", "initial__psi_deg", "initial__psi_dot_deg_s", "reference__pitch_amp_deg", "reference__pitch_freq_hz", "reference__pitch_offset_deg", "reference__yaw_amp_deg", "reference__yaw_freq_hz", "reference__yaw_offset_deg", "timing__tp", "timing__ts", "timing__psi_kind", "timing__psi_m", "gains__gamma1", "gains__gamma2", "gains__gamma3", "gains__gamma4", "gains__a1", "gains__a2", "gains__xi1_0", "gains__xi1_1", "gains__xi1_2", "gains__xi1_3", "gains__xi1_4", "gains__xi1_5", "gains__xi1_6", "gains__xi1_7", "gains__xi1_8", "gains__xi2_0", "gains__xi2_1", "gains__xi2_2", "gains__xi2_3", "gains__ups1", "gains__ups2", "bounds__q1", "bounds__qp", "bounds__q2", "bounds__qy", "input_path", "estimates__phi0", "estimates__phi1_0", "estimates__phi1_1", "estimates__phi1_2", "estimates__phi2_0", "estimates__phi2_1", "estimates__rho0", "estimates__rho_0", "estimates__rho_1", "sim__t_end", "sim__dt", "sim__mode", "sim__decimate", "sim__integrator", "sim__rtol", "sim__atol", "rig__sample_rate_hz", "rig__run_time_s", "rig__backend", "rig__theta_limit_deg", "rig__psi_limit_deg", "rig__rate_limit_deg_s", "rig__theta_rest_deg", "rig__enc_counts_p", "rig__enc_counts_y", "rig__enc_sign_p", "rig__enc_sign_y", "rig__vel_filter_wc", "rig__vel_filter_zeta", "rig__udp_port", "rig__udp_timeout_ms", "rig__udp_max_lost", "rig__max_overrun_streak", "rig__lock_memory", "rig__realtime", "rig__estimator", "estimator__q_acc", "estimator__q_dist", "estimator__substeps", "estimator__innov_limit_counts", "estimator__innov_periods"};
+const char *const heli_names_KV[HELI_NKV] = {"schema", "plant__parameter_set", "plant__yaw_inertia", "plant__J_p__given", "plant__J_p", "plant__J_y__given", "plant__J_y", "plant__B_p__given", "plant__B_p", "plant__B_y__given", "plant__B_y", "plant__K_pp__given", "plant__K_pp", "plant__K_py__given", "plant__K_py", "plant__K_yp__given", "plant__K_yp", "plant__K_yy__given", "plant__K_yy", "plant__m_h__given", "plant__m_h", "plant__l_cm__given", "plant__l_cm", "plant__g__given", "plant__g", "true_plant__J_p__given", "true_plant__J_p", "true_plant__J_y__given", "true_plant__J_y", "true_plant__B_p__given", "true_plant__B_p", "true_plant__B_y__given", "true_plant__B_y", "true_plant__K_pp__given", "true_plant__K_pp", "true_plant__K_py__given", "true_plant__K_py", "true_plant__K_yp__given", "true_plant__K_yp", "true_plant__K_yy__given", "true_plant__K_yy", "true_plant__m_h__given", "true_plant__m_h", "true_plant__l_cm__given", "true_plant__l_cm", "true_plant__g__given", "true_plant__g", "initial__theta_deg", "initial__theta_dot_deg_s", "initial__psi_deg", "initial__psi_dot_deg_s", "reference__pitch_amp_deg", "reference__pitch_freq_hz", "reference__pitch_offset_deg", "reference__yaw_amp_deg", "reference__yaw_freq_hz", "reference__yaw_offset_deg", "timing__tp", "timing__ts", "timing__psi_kind", "timing__psi_m", "gains__gamma1", "gains__gamma2", "gains__gamma3", "gains__gamma4", "gains__a1", "gains__a2", "gains__xi1_0", "gains__xi1_1", "gains__xi1_2", "gains__xi1_3", "gains__xi1_4", "gains__xi1_5", "gains__xi1_6", "gains__xi1_7", "gains__xi1_8", "gains__xi2_0", "gains__xi2_1", "gains__xi2_2", "gains__xi2_3", "gains__ups1", "gains__ups2", "bounds__q1", "bounds__qp", "bounds__q2", "bounds__qy", "input_path", "estimates__phi0", "estimates__phi1_0", "estimates__phi1_1", "estimates__phi1_2", "estimates__phi2_0", "estimates__phi2_1", "estimates__rho0", "estimates__rho_0", "estimates__rho_1", "sim__t_end", "sim__dt", "sim__mode", "sim__decimate", "sim__integrator", "sim__rtol", "sim__atol", "rig__sample_rate_hz", "rig__run_time_s", "rig__backend", "rig__theta_limit_deg", "rig__psi_limit_deg", "rig__rate_limit_deg_s", "rig__theta_rest_deg", "rig__enc_counts_p", "rig__enc_counts_y", "rig__enc_sign_p", "rig__enc_sign_y", "rig__vel_filter_wc", "rig__vel_filter_zeta", "rig__udp_port", "rig__udp_timeout_ms", "rig__udp_max_lost", "rig__max_overrun_streak", "rig__lock_memory", "rig__realtime", "rig__estimator", "estimator__q_acc", "estimator__q_dist", "estimator__substeps", "estimator__innov_limit_counts", "estimator__innov_periods", "estimator__innov_model_error"};
 
 void heli_csv_fill(double row[HELI_NCSV], double t, const double x[HELI_NX], const heli_reference_out *ref, const heli_ctrl_step_out *ctrl) {
   row[0] = t;  /* t */

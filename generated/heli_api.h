@@ -319,6 +319,37 @@ int heli_kf_predict_eval(const heli_kf_predict_in *in, heli_kf_predict_out *out)
 /* Index of the first output port holding a NaN or Inf, or -1 (SAFETY checks). */
 int heli_kf_predict_out_nonfinite(const heli_kf_predict_out *out);
 
+/* heli_kf_input_gain ins: the estimator model's input acceleration per volt at the linearisation point */
+typedef struct {
+  double pp[HELI_NPP];         /* PP: plant parameters */
+} heli_kf_input_gain_in;
+/* heli_kf_input_gain outs: the estimator model's input acceleration per volt at the linearisation point */
+typedef struct {
+  double bacc[4];              /* 2x2 column-major: d (theta_ddot, psi_ddot) / d (v_p, v_y), rad/s^2/V */
+} heli_kf_input_gain_out;
+/* heli_kf_input_gain: the estimator model's input acceleration per volt at the linearisation point. Returns 0 on success (CasADi's status otherwise). */
+int heli_kf_input_gain_eval(const heli_kf_input_gain_in *in, heli_kf_input_gain_out *out);
+/* Index of the first output port holding a NaN or Inf, or -1 (SAFETY checks). */
+int heli_kf_input_gain_out_nonfinite(const heli_kf_input_gain_out *out);
+
+/* heli_kf_mismatch ins: one period of the estimator's prior error per unit relative error of the input acceleration */
+typedef struct {
+  double w[HELI_NXH];          /* XH: prior error per unit relative input error (0 at rest) */
+  double v[HELI_NV];           /* V: volts written this period */
+  double v_prev[HELI_NV];      /* V: volts written the period before */
+  double ad[36];               /* 6x6 column-major: A_d (heli_kf_setup) */
+  double l[HELI_NKL];          /* KL: gain L */
+  double bacc[4];              /* 2x2 column-major: heli_kf_input_gain */
+} heli_kf_mismatch_in;
+/* heli_kf_mismatch outs: one period of the estimator's prior error per unit relative error of the input acceleration */
+typedef struct {
+  double w_next[HELI_NXH];     /* XH: the prior error of the next period */
+} heli_kf_mismatch_out;
+/* heli_kf_mismatch: one period of the estimator's prior error per unit relative error of the input acceleration. Returns 0 on success (CasADi's status otherwise). */
+int heli_kf_mismatch_eval(const heli_kf_mismatch_in *in, heli_kf_mismatch_out *out);
+/* Index of the first output port holding a NaN or Inf, or -1 (SAFETY checks). */
+int heli_kf_mismatch_out_nonfinite(const heli_kf_mismatch_out *out);
+
 /* heli_cl_rodas5p ins: one RODAS5P step (linearly implicit, order 5, embedded order 4) of the continuous closed loop, LU of I/(gamma h) - J inside (models/rosenbrock.py) */
 typedef struct {
   double t;                    /* s: time */

@@ -97,6 +97,42 @@ int heli_kf_predict_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_in
 #define heli_kf_predict_SZ_RES 1
 #define heli_kf_predict_SZ_IW 0
 #define heli_kf_predict_SZ_W 0
+int heli_kf_input_gain(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int heli_kf_input_gain_checkout(void);
+void heli_kf_input_gain_release(int mem);
+void heli_kf_input_gain_incref(void);
+void heli_kf_input_gain_decref(void);
+casadi_int heli_kf_input_gain_n_in(void);
+casadi_int heli_kf_input_gain_n_out(void);
+casadi_real heli_kf_input_gain_default_in(casadi_int i);
+const char* heli_kf_input_gain_name_in(casadi_int i);
+const char* heli_kf_input_gain_name_out(casadi_int i);
+const casadi_int* heli_kf_input_gain_sparsity_in(casadi_int i);
+const casadi_int* heli_kf_input_gain_sparsity_out(casadi_int i);
+int heli_kf_input_gain_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int heli_kf_input_gain_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define heli_kf_input_gain_SZ_ARG 1
+#define heli_kf_input_gain_SZ_RES 1
+#define heli_kf_input_gain_SZ_IW 0
+#define heli_kf_input_gain_SZ_W 0
+int heli_kf_mismatch(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int heli_kf_mismatch_checkout(void);
+void heli_kf_mismatch_release(int mem);
+void heli_kf_mismatch_incref(void);
+void heli_kf_mismatch_decref(void);
+casadi_int heli_kf_mismatch_n_in(void);
+casadi_int heli_kf_mismatch_n_out(void);
+casadi_real heli_kf_mismatch_default_in(casadi_int i);
+const char* heli_kf_mismatch_name_in(casadi_int i);
+const char* heli_kf_mismatch_name_out(casadi_int i);
+const casadi_int* heli_kf_mismatch_sparsity_in(casadi_int i);
+const casadi_int* heli_kf_mismatch_sparsity_out(casadi_int i);
+int heli_kf_mismatch_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int heli_kf_mismatch_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define heli_kf_mismatch_SZ_ARG 6
+#define heli_kf_mismatch_SZ_RES 1
+#define heli_kf_mismatch_SZ_IW 0
+#define heli_kf_mismatch_SZ_W 0
 void heli_kf_casadi_version(int* major, int* minor, int* patch);
 int heli_kf_casadi_int_size(void);
 int heli_kf_casadi_real_size(void);

@@ -214,7 +214,7 @@
 #define HELI_SK_KF_D_Y 16  /* rad/s^2: estimator prior: yaw acceleration disturbance (random walk) */
 
 /* KV: scenario values (models/scenario.py SCHEMA order; enum = choice index) */
-#define HELI_NKV 128
+#define HELI_NKV 129
 #define HELI_KV_SCHEMA 0  /* enum: schema */
 #define HELI_KV_PLANT__PARAMETER_SET 1  /* enum: plant.parameter_set */
 #define HELI_KV_PLANT__YAW_INERTIA 2  /* enum: plant.yaw_inertia */
@@ -343,6 +343,7 @@
 #define HELI_KV_ESTIMATOR__SUBSTEPS 125  /* 1: estimator.substeps */
 #define HELI_KV_ESTIMATOR__INNOV_LIMIT_COUNTS 126  /* counts: estimator.innov_limit_counts */
 #define HELI_KV_ESTIMATOR__INNOV_PERIODS 127  /* 1: estimator.innov_periods */
+#define HELI_KV_ESTIMATOR__INNOV_MODEL_ERROR 128  /* 1: estimator.innov_model_error */
 
 #define HELI_PSI_KIND_TP_OVER 0
 #define HELI_PSI_KIND_INVERSE 1
@@ -689,7 +690,7 @@
 /* work array sizes: heli_velfilt_coeffs_SZ_ARG/RES/IW/W in heli_velfilt.h */
 
 /* heli_scenario_vectors: a scenario's parameter vectors and X(0) from its values (models/scenario.py to_vectors)
- *   arg[0] kv[128] (KV): scenario values (models/scenario.py KV)
+ *   arg[0] kv[129] (KV): scenario values (models/scenario.py KV)
  *   res[0] refp[6] (REFP): reference parameters
  *   res[1] pc[30] (PC): controller parameters
  *   res[2] pp[14] (PP): the controller's model of the plant
@@ -699,7 +700,7 @@
 #define HELI_SCENARIO_VECTORS_N_IN 1
 #define HELI_SCENARIO_VECTORS_N_OUT 5
 #define HELI_SCENARIO_VECTORS_IN_KV 0
-#define HELI_SCENARIO_VECTORS_SIZE_IN_KV 128
+#define HELI_SCENARIO_VECTORS_SIZE_IN_KV 129
 #define HELI_SCENARIO_VECTORS_OUT_REFP 0
 #define HELI_SCENARIO_VECTORS_SIZE_OUT_REFP 6
 #define HELI_SCENARIO_VECTORS_OUT_PC 1
@@ -817,6 +818,45 @@
 #define HELI_KF_PREDICT_SIZE_OUT_XH_NEXT 6
 /* work array sizes: heli_kf_predict_SZ_ARG/RES/IW/W in heli_kf.h */
 
+/* heli_kf_input_gain: the estimator model's input acceleration per volt at the linearisation point
+ *   arg[0] pp[14] (PP): plant parameters
+ *   res[0] bacc[4] (2x2 column-major): d (theta_ddot, psi_ddot) / d (v_p, v_y), rad/s^2/V
+ */
+#define HELI_KF_INPUT_GAIN_N_IN 1
+#define HELI_KF_INPUT_GAIN_N_OUT 1
+#define HELI_KF_INPUT_GAIN_IN_PP 0
+#define HELI_KF_INPUT_GAIN_SIZE_IN_PP 14
+#define HELI_KF_INPUT_GAIN_OUT_BACC 0
+#define HELI_KF_INPUT_GAIN_SIZE_OUT_BACC 4
+/* work array sizes: heli_kf_input_gain_SZ_ARG/RES/IW/W in heli_kf.h */
+
+/* heli_kf_mismatch: one period of the estimator's prior error per unit relative error of the input acceleration
+ *   arg[0] w[6] (XH): prior error per unit relative input error (0 at rest)
+ *   arg[1] v[2] (V): volts written this period
+ *   arg[2] v_prev[2] (V): volts written the period before
+ *   arg[3] ad[36] (6x6 column-major): A_d (heli_kf_setup)
+ *   arg[4] l[12] (KL): gain L
+ *   arg[5] bacc[4] (2x2 column-major): heli_kf_input_gain
+ *   res[0] w_next[6] (XH): the prior error of the next period
+ */
+#define HELI_KF_MISMATCH_N_IN 6
+#define HELI_KF_MISMATCH_N_OUT 1
+#define HELI_KF_MISMATCH_IN_W 0
+#define HELI_KF_MISMATCH_SIZE_IN_W 6
+#define HELI_KF_MISMATCH_IN_V 1
+#define HELI_KF_MISMATCH_SIZE_IN_V 2
+#define HELI_KF_MISMATCH_IN_V_PREV 2
+#define HELI_KF_MISMATCH_SIZE_IN_V_PREV 2
+#define HELI_KF_MISMATCH_IN_AD 3
+#define HELI_KF_MISMATCH_SIZE_IN_AD 36
+#define HELI_KF_MISMATCH_IN_L 4
+#define HELI_KF_MISMATCH_SIZE_IN_L 12
+#define HELI_KF_MISMATCH_IN_BACC 5
+#define HELI_KF_MISMATCH_SIZE_IN_BACC 4
+#define HELI_KF_MISMATCH_OUT_W_NEXT 0
+#define HELI_KF_MISMATCH_SIZE_OUT_W_NEXT 6
+/* work array sizes: heli_kf_mismatch_SZ_ARG/RES/IW/W in heli_kf.h */
+
 /* heli_cl_rodas5p: one RODAS5P step (linearly implicit, order 5, embedded order 4) of the continuous closed loop, LU of I/(gamma h) - J inside (models/rosenbrock.py)
  *   arg[0] t[1] (s): time
  *   arg[1] h[1] (s): step
@@ -909,8 +949,8 @@
 #define HELI_CSV_COL_RHO2 35
 
 /* Hash of the layout above: the harness checks it at build time and start-up. */
-#define HELI_LAYOUT_HASH "745a3d1d0e8439494b75b175c3a0e8b7605f9462fca8adbbb3d6d4cd2a3a169b"
-#define HELI_LAYOUT_HASH32 0x745a3d1du
+#define HELI_LAYOUT_HASH "33c80ccc6558bb85d0bac655e09c6f4822b0b274a95caa95efeb96afce8ae7fa"
+#define HELI_LAYOUT_HASH32 0x33c80cccu
 #define HELI_CASADI_VERSION "3.8.2"
 #define HELI_SYMPY_VERSION "1.14.0"
 

@@ -44,7 +44,7 @@ typedef struct {
 #define HELI_PF_NENTRY 5
 #define HELI_PF_TOP_NAMES {HELI_PF_KEY_FORMAT, HELI_PF_KEY_NAME, HELI_PF_KEY_PARAMETERS, HELI_PF_KEY_IDENTIFICATION}
 #define HELI_PF_ENTRY_NAMES {HELI_PF_KEY_VALUE, HELI_PF_KEY_UNIT, HELI_PF_KEY_SOURCE, HELI_PF_KEY_STD_ERROR, HELI_PF_KEY_DOC}
-#define HELI_SCENARIO_NKEYS 93
+#define HELI_SCENARIO_NKEYS 94
 
 #define HELI_KEY_SCHEMA 0
 #define HELI_KEY_NAME 1
@@ -139,6 +139,7 @@ typedef struct {
 #define HELI_KEY_ESTIMATOR_SUBSTEPS 90
 #define HELI_KEY_ESTIMATOR_INNOV_LIMIT_COUNTS 91
 #define HELI_KEY_ESTIMATOR_INNOV_PERIODS 92
+#define HELI_KEY_ESTIMATOR_INNOV_MODEL_ERROR 93
 
 static const heli_key heli_scenario_schema[HELI_SCENARIO_NKEYS] = {
   {"schema", HELI_KEY_ENUM, 1, -HUGE_VAL, HUGE_VAL, 0, 0, "heli-scenario/1", {0.0}, "", "format identifier", 0, -1},
@@ -234,6 +235,7 @@ static const heli_key heli_scenario_schema[HELI_SCENARIO_NKEYS] = {
   {"estimator.substeps", HELI_KEY_INTEGER, 0, 1.0, 4.0, 0, 0, "", {2.0}, "1", "kalman: RK4 sub-steps of the prediction per sample period", 125, -1},
   {"estimator.innov_limit_counts", HELI_KEY_NUMBER, 0, 1.0, 1000000.0, 0, 0, "", {4.0}, "counts", "kalman, SAFETY: an innovation |measured - predicted angle| above this many counts of that axis's encoder, estimator.innov_periods periods in a row, is a safe stop (cause estimator_innovation)", 126, -1},
   {"estimator.innov_periods", HELI_KEY_INTEGER, 0, 1.0, 100000.0, 0, 0, "", {20.0}, "1", "kalman, SAFETY: periods in a row beyond estimator.innov_limit_counts before that safe stop", 127, -1},
+  {"estimator.innov_model_error", HELI_KEY_NUMBER, 0, 0.0, 10.0, 0, 0, "", {0.3}, "1", "kalman, SAFETY: the relative error of the model's input acceleration (K/J) the innovation stop tolerates: its bound is estimator.innov_limit_counts plus this times the innovation such an error causes by the estimator's linearised error dynamics (models/estimator.py mismatch_step); 0: the fixed bound alone", 128, -1},
 };
 
 #endif /* HELI_SCENARIO_SCHEMA_H */

@@ -28,6 +28,17 @@ in the same way: both call the same generated step (bit-identical to CasADi,
 tests/test_pointwise.py) and stop at the first iteration whose ``converged``
 output is 1, so they give the same L bit for bit.
 
+Innovation allowance for model error (the SAFETY stop's bound, harness/src/estimator.c): a relative
+error rho of the model's input acceleration (K/J off by rho) makes the innovation follow, to first
+order, rho times the innovation of the estimator's own linearised error dynamics driven by the
+changes of the input acceleration B_acc V of the written volts (:func:`input_gain`,
+:func:`mismatch_step`; the disturbance states absorb a constant error, so only changes of the volts
+count). The stop's bound per axis is ``estimator.innov_limit_counts`` counts plus
+``estimator.innov_model_error`` times the magnitude of that innovation: the detector tolerates
+that much model error in the start-up and reference transients, and keeps its fixed bound in
+steady tracking (where the mismatch innovation decays to zero), so an encoder jump, a stuck or a
+wrong-signed encoder still stop it.
+
 Convergence criterion: ``delta = max_ij |P'_ij - P_ij| / sqrt(P'_ii P'_jj)``
 (the change of the prior covariance in units of the standard deviations,
 scale-free) at most :data:`GAIN_TOL`; at most :data:`GAIN_MAX_ITER`
@@ -151,6 +162,66 @@ def correct(xprior: Expr, y: Expr, gain: Expr) -> tuple[list[Expr], list[Expr]]:
             acc = acc + signals.KL.pick(gain, kl_slot(name, m))[0] * innov[j]
         xpost.append(acc)
     return xpost, innov
+
+
+def input_gain(b: Backend, pp: Expr) -> list[Expr]:
+    """B_acc = d (theta_ddot, psi_ddot) / d v of the model at the linearisation point, column-major 2x2.
+
+    Parameters
+    ----------
+    b : Backend
+        Symbolic backend.
+    pp : Expr
+        Plant parameters PP of the model.
+
+    Returns
+    -------
+    list of Expr
+        ``[d theta_ddot/d v_p, d psi_ddot/d v_p, d theta_ddot/d v_y, d psi_ddot/d v_y]`` (rad/s^2/V), at theta = 0,
+        zero rates, zero volts (as :func:`linearise`).
+    """
+    x = b.sym("xlin", NX)
+    u = b.sym("vlin", signals.V.size)
+    xs, us = [x[i] for i in range(NX)], [u[j] for j in range(signals.V.size)]
+    f = model_rhs(b, xs, us, pp)
+    at = [(xs[i], 0.0) for i in range(NX)] + [(us[j], 0.0) for j in range(signals.V.size)]
+    rows = [signals.XH.index(acc) for _, acc in DISTURBANCES]
+    return [b.subs(b.diff(f[i], us[j]), at) for j in range(signals.V.size) for i in rows]
+
+
+def mismatch_step(w: Expr, v: Expr, v_prev: Expr, ad: Expr, gain: Expr, bacc: Expr) -> list[Expr]:
+    """One period of the prior error a unit relative error of the input acceleration causes (linearised).
+
+    The true plant's extra acceleration over period k is rho B_acc V_k; it is a step of the true
+    disturbance by rho B_acc (V_k - V_{k-1}) at the start of the period, so the estimator's prior
+    error e (per unit rho) obeys ``e_{k+1} = A_d ((I - L C) e_k + E_d B_acc (V_k - V_{k-1}))``, E_d
+    putting the two accelerations on d_p, d_y; its innovation is C e (the angles of e).
+
+    Parameters
+    ----------
+    w : Expr
+        e_k (XH layout), shape (6,): 0 at rest before the first write.
+    v, v_prev : Expr
+        Volts written at period k and at k - 1 (0 before the first), shape (2,).
+    ad : Expr
+        A_d (``heli_kf_setup``), 6x6 column-major.
+    gain : Expr
+        L (layout :data:`models.signals.KL`).
+    bacc : Expr
+        B_acc (:func:`input_gain`), 2x2 column-major.
+
+    Returns
+    -------
+    list of Expr
+        e_{k+1}, shape (6,).
+    """
+    post, _ = correct(w, [0.0] * signals.YM.size, gain)  # (I - L C) w: the correction with y = 0
+    dv = [v[j] - v_prev[j] for j in range(signals.V.size)]
+    for i, (d_name, _) in enumerate(DISTURBANCES):
+        k = signals.XH.index(d_name)
+        post[k] = post[k] + _sum([bacc[j * len(DISTURBANCES) + i] * dv[j] for j in range(signals.V.size)])
+    adm = unflat(ad)
+    return [_sum([adm[i][j] * post[j] for j in range(NX)]) for i in range(NX)]
 
 
 def kl_slot(state: str, measured: str) -> str:

@@ -236,6 +236,10 @@ SCHEMA: tuple[Key, ...] = (
         "stop (cause estimator_innovation)", default=4.0, lo=1.0, hi=1e6),
     Key("estimator.innov_periods", "integer", "1", "kalman, SAFETY: periods in a row beyond "
         "estimator.innov_limit_counts before that safe stop", default=20, lo=1, hi=100000),
+    Key("estimator.innov_model_error", "number", "1", "kalman, SAFETY: the relative error of the model's input "
+        "acceleration (K/J) the innovation stop tolerates: its bound is estimator.innov_limit_counts plus this "
+        "times the innovation such an error causes by the estimator's linearised error dynamics "
+        "(models/estimator.py mismatch_step); 0: the fixed bound alone", default=0.3, lo=0.0, hi=10.0),
 )
 
 SCHEMA_BY_PATH: dict[str, Key] = {k.path: k for k in SCHEMA}

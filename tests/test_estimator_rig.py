@@ -8,8 +8,10 @@ only the simulated one).
 
 Measured (this machine, seed 1): t_s = 9.0 (psi = 10): max |x1| 0.083 deg, |x3| 0.021 deg after t_p,
 peak 16.2 / 12.4 V, clip 0 %, median |dV| per sample 0.11 V. Under a 20 % K mismatch the start-up
-transient (volts at the clip) gives innovations up to 22 counts for 0.5 s: the default innovation
-bound (4 counts, 20 periods) stops it at 0.08 s; with the bound opened the run tracks to 0.082 deg.
+transient (the disturbance estimates converging after the volts step from 0) gives innovations up to
+22 counts for 0.5 s: the fixed bound (4 counts, 20 periods; estimator.innov_model_error = 0) stops it
+at 0.08 s; the default bound adds 0.3 times the innovation the estimator's linearised error dynamics
+predict for a unit input-acceleration error (18-21 counts predicted vs 19-22 measured) and runs to the end.
 """
 
 from __future__ import annotations
@@ -87,20 +89,28 @@ def test_paper_scenario_at_ts_9_within_the_amplifiers(sim, tmp_path) -> None:
 
 @pytest.mark.parametrize("scale", ["J_p=1.2,J_y=0.8", "B_p=0.8,B_y=1.2", "K=0.8",
                                    "J_p=0.8,J_y=1.2,B_p=1.2,B_y=0.8,K=1.2"])
-def test_mismatch_with_the_bound_opened_tracks_to_0p1_deg(sim, tmp_path, scale) -> None:
-    """+-20 % plant mismatch (the estimator and the law keep the scenario's values), innovation bound
-    opened: stays within 0.1 deg after t_p (measured 0.081-0.084 / 0.018-0.026 deg)."""
+def test_mismatch_with_the_default_bound_tracks_to_0p1_deg(sim, tmp_path, scale) -> None:
+    """+-20 % plant mismatch (the estimator and the law keep the scenario's values), the default
+    (model-error tolerant) innovation bound: no safe stop, within 0.1 deg after t_p (measured
+    0.081-0.084 / 0.018-0.026 deg)."""
     out = tmp_path / "m.csv"
-    r = run(sim, scen(tmp_path, timing__ts=9.0, estimator__innov_limit_counts=1e6), out, "--plant-scale",
-            scale)
+    r = run(sim, scen(tmp_path, timing__ts=9.0), out, "--plant-scale", scale)
     assert r.returncode == EXIT_OK, r.stderr
     m = _metrics(np.genfromtxt(out, delimiter=",", names=True), 10.0)
     assert m["x1"] <= 0.1 and m["x3"] <= 0.1, m
 
 
-def test_k_mismatch_trips_the_default_innovation_bound(sim, tmp_path) -> None:
-    """K 20 % low: the default bound (4 counts, 20 periods) stops safely in the start-up transient."""
-    r = run(sim, scen(tmp_path, timing__ts=9.0), tmp_path / "k.csv", "--plant-scale", "K=0.8")
+def test_k_mismatch_is_tolerated_by_the_default_bound_and_trips_the_fixed_one(sim, tmp_path) -> None:
+    """K 20 % low: the start-up transient's innovations reach 22 counts for 0.5 s. The default bound
+    (4 counts plus estimator.innov_model_error = 0.3 times the model-error innovation, heli_estimator.h)
+    runs to the end and tracks; the fixed bound alone (innov_model_error = 0) stops safely in the transient."""
+    out = tmp_path / "ok.csv"
+    r = run(sim, scen(tmp_path, timing__ts=9.0), out, "--plant-scale", "K=0.8")
+    assert r.returncode == EXIT_OK, r.stderr
+    m = _metrics(np.genfromtxt(out, delimiter=",", names=True), 10.0)
+    assert m["x1"] <= 0.1 and m["x3"] <= 0.1, m
+    r = run(sim, scen(tmp_path, timing__ts=9.0, estimator__innov_model_error=0.0), tmp_path / "k.csv",
+            "--plant-scale", "K=0.8")
     assert r.returncode == EXIT_RUNTIME
     m = re.search(r"safe stop \(([a-z_]+)\).*last write: dac (\S+) / (\S+) V", r.stderr)
     assert m and m.group(1) == "estimator_innovation" and float(m.group(2)) == 0.0 and float(m.group(3)) == 0.0

@@ -203,6 +203,10 @@ def make_points(name, n, seed=SEED):
         # the sampled loop with the estimator (models/sampled.py step_kalman): [z, est, prior], every sub-step count
         "sk": lambda: np.column_stack([z, est, z + 1e-2 * rng.normal(size=z.shape), rng.uniform(-50, 50, (n, 2))]),
         "substeps": lambda: rng.integers(1, 5, n),
+        # the innovation stop's model-error allowance (models/estimator.py mismatch_step)
+        "w": lambda: rng.normal(size=(n, signals.XH.size)) * 10.0 ** rng.uniform(-6, 0, (n, 1)),
+        "v_prev": lambda: rng.uniform(-40, 40, (n, 2)),
+        "bacc": lambda: rng.uniform(-3, 3, (n, 4)),
     }
     if name == "heli_kf_riccati":
         kfp = _kf_riccati_points(rng, pp, n)

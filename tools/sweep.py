@@ -453,9 +453,13 @@ def _run_rig(spec: Spec, doc: Any, vec: Any, seed: int) -> dict[str, Any]:
             tab = None
         if tab is None or tab.size < 2:
             return _failed(stop.group(1) if stop else "sim_failed", r.stderr.strip()[-300:])
-    col = {n: np.atleast_1d(tab[n]) for n in ("t", "x1", "x3", "V_cmd_p", "V_cmd_y", "V_p", "V_y")}
+    col = {n: np.atleast_1d(tab[n]) for n in ("t", "theta", "theta_ref", "psi", "psi_ref", "V_cmd_p", "V_cmd_y",
+                                              "V_p", "V_y")}
     vmax = tuple(float(x) for x in signals.PP.pick(vec.pp, "V_max_p", "V_max_y"))
-    m = _metrics(col["t"], col["x1"], col["x3"], np.column_stack([col["V_cmd_p"], col["V_cmd_y"]]),
+    # the TRUE plant's errors (heli_sim --mode rig writes the true state in theta, psi; the row's x1, x3 are the
+    # law's view, from the measured or estimated state)
+    m = _metrics(col["t"], col["theta"] - col["theta_ref"], col["psi"] - col["psi_ref"],
+                 np.column_stack([col["V_cmd_p"], col["V_cmd_y"]]),
                  np.column_stack([col["V_p"], col["V_y"]]), float(vec.values["timing.tp"]), vmax,
                  float(col["t"][-1]))
     return m | {"stop_cause": stop.group(1) if stop else "none", "error": ""}

@@ -19,6 +19,17 @@
  *   the volts actually written (clipped, after the cable/DAC path) ->
  *   heli_kf_advance: x_prior of the next period, estimator.substeps RK4
  *       sub-steps of T / substeps of the model with those volts held.
+ *
+ * SAFETY, the innovation stop: |innovation| of an axis beyond its bound for
+ * estimator.innov_periods periods in a row. The bound is
+ * estimator.innov_limit_counts counts plus estimator.innov_model_error (rho)
+ * times |C w_k|, w the prior error that a unit relative error of the model's
+ * input acceleration would cause (heli_kf_mismatch, models/estimator.py
+ * mismatch_step: the estimator's linearised error dynamics driven by the
+ * changes of B_acc V of the written volts; w = 0 at rest, v = 0 before the
+ * first write). A model off by up to rho in K/J is tolerated in the start-up
+ * and reference transients; in steady tracking w decays and the fixed bound
+ * catches an encoder jump, a stuck or a wrong-signed encoder.
  */
 #ifndef HELI_ESTIMATOR_H
 #define HELI_ESTIMATOR_H
@@ -43,6 +54,12 @@ typedef struct {
   double innov_lim[HELI_NYM]; /* SAFETY: rad, estimator.innov_limit_counts counts of each axis */
   long innov_periods;        /* SAFETY: periods in a row beyond innov_lim before the stop */
   long innov_streak;         /* periods in a row beyond it so far */
+  double innov_model_error;  /* SAFETY: rho, estimator.innov_model_error */
+  double innov_bound[HELI_NYM]; /* rad: this period's bound, innov_lim + rho |C w| */
+  double ad[HELI_NXH * HELI_NXH]; /* A_d at T (heli_kf_setup), for heli_kf_mismatch */
+  double bacc[4];            /* B_acc (heli_kf_input_gain) */
+  double w[HELI_NXH];        /* prior error per unit relative input error (heli_kf_mismatch) */
+  double v_prev[HELI_NV];    /* the volts of the period before (0 before the first write) */
   double v_last[HELI_NV];    /* the volts written last (held while periods are skipped) */
   int started;               /* 0 until the first reading */
 } heli_kf;

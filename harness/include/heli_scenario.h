@@ -55,6 +55,7 @@ typedef struct {
     int substeps;                /* RK4 sub-steps of the prediction per period */
     double innov_limit_counts;   /* SAFETY: innovation bound, counts of each axis */
     int innov_periods;           /* SAFETY: periods in a row beyond it before the safe stop */
+    double innov_model_error;    /* SAFETY: relative input-acceleration error the bound tolerates (heli_estimator.h) */
   } est;
 } heli_scenario;
 

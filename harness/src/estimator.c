@@ -58,6 +58,27 @@ int heli_kf_init(heli_kf *kf, const heli_scenario *sc, double T, const double ra
     return -1;
   }
   if (heli_kf_gain(sc, T, kf->l, &kf->gain_iterations, msg, msglen) != 0) return -1;
+  {
+    heli_kf_setup_in sin_;
+    heli_kf_setup_out sout;
+    heli_kf_input_gain_in gin;
+    heli_kf_input_gain_out gout;
+    memcpy(sin_.pp, sc->pp, sizeof sin_.pp);
+    sin_.period = T;
+    sin_.q_acc = sc->est.q_acc;
+    sin_.q_dist = sc->est.q_dist;
+    sin_.counts_p = sc->rig.enc_counts_p;
+    sin_.counts_y = sc->rig.enc_counts_y;
+    memcpy(gin.pp, sc->pp, sizeof gin.pp);
+    if (heli_kf_setup_eval(&sin_, &sout) != 0 || heli_kf_setup_out_nonfinite(&sout) >= 0 ||
+        heli_kf_input_gain_eval(&gin, &gout) != 0 || heli_kf_input_gain_out_nonfinite(&gout) >= 0) {
+      snprintf(msg, msglen, "estimator: the innovation allowance's model (heli_kf_setup, heli_kf_input_gain) failed");
+      return -1;
+    }
+    memcpy(kf->ad, sout.ad, sizeof kf->ad);
+    memcpy(kf->bacc, gout.bacc, sizeof kf->bacc);
+  }
+  kf->innov_model_error = sc->est.innov_model_error;
   memcpy(kf->pp, sc->pp, sizeof kf->pp);
   kf->substeps = sc->est.substeps;
   kf->h = T / (double)sc->est.substeps; /* models/estimator.py predict: h = T / substeps */
@@ -72,6 +93,8 @@ void heli_kf_start(heli_kf *kf, const double y[HELI_NYM]) {
   kf->x_prior[HELI_XH_THETA] = y[HELI_YM_THETA];
   kf->x_prior[HELI_XH_PSI] = y[HELI_YM_PSI];
   kf->innov_streak = 0;
+  memset(kf->w, 0, sizeof kf->w); /* at rest, nothing written yet: v = 0 before the first write */
+  memset(kf->v_prev, 0, sizeof kf->v_prev);
   kf->started = 1;
 }
 
@@ -85,9 +108,12 @@ int heli_kf_update(heli_kf *kf, const double y[HELI_NYM]) {
   memcpy(kf->x_post, out.xh_post, sizeof kf->x_post);
   memcpy(kf->innov, out.innov, sizeof kf->innov);
   /* SAFETY: a measurement the model cannot explain, period after period, is a fault (a slipping or
-   * stuck encoder, a wrong sign, a plant far from the model): the estimate is not to be trusted */
-  if (fabs(out.innov[HELI_YM_THETA]) > kf->innov_lim[HELI_YM_THETA] ||
-      fabs(out.innov[HELI_YM_PSI]) > kf->innov_lim[HELI_YM_PSI])
+   * stuck encoder, a wrong sign, a plant far from the model): the estimate is not to be trusted.
+   * The bound tolerates a model error of innov_model_error in the input acceleration (heli_estimator.h). */
+  kf->innov_bound[HELI_YM_THETA] = kf->innov_lim[HELI_YM_THETA] + kf->innov_model_error * fabs(kf->w[HELI_XH_THETA]);
+  kf->innov_bound[HELI_YM_PSI] = kf->innov_lim[HELI_YM_PSI] + kf->innov_model_error * fabs(kf->w[HELI_XH_PSI]);
+  if (!(fabs(out.innov[HELI_YM_THETA]) <= kf->innov_bound[HELI_YM_THETA]) ||
+      !(fabs(out.innov[HELI_YM_PSI]) <= kf->innov_bound[HELI_YM_PSI])) /* a NaN bound counts as beyond */
     kf->innov_streak++;
   else
     kf->innov_streak = 0;
@@ -113,13 +139,36 @@ static int predict_from(heli_kf *kf, const double x0[HELI_NXH], long periods) {
   return 0;
 }
 
+/* The allowance's error state through `periods` periods with v written at the first (heli_kf_mismatch). */
+static int mismatch_from(heli_kf *kf, const double v[HELI_NV], long periods) {
+  heli_kf_mismatch_in in;
+  heli_kf_mismatch_out out;
+  long j;
+  memcpy(in.w, kf->w, sizeof in.w);
+  memcpy(in.ad, kf->ad, sizeof in.ad);
+  memcpy(in.l, kf->l, sizeof in.l);
+  memcpy(in.bacc, kf->bacc, sizeof in.bacc);
+  memcpy(in.v, v, sizeof in.v);
+  for (j = 0; j < periods; ++j) {
+    memcpy(in.v_prev, j == 0 ? kf->v_prev : v, sizeof in.v_prev);
+    if (heli_kf_mismatch_eval(&in, &out) != 0) return -1;
+    memcpy(in.w, out.w_next, sizeof in.w);
+  }
+  if (heli_first_nonfinite(in.w, HELI_NXH) >= 0) return -1;
+  memcpy(kf->w, in.w, sizeof kf->w);
+  memcpy(kf->v_prev, v, sizeof kf->v_prev);
+  return 0;
+}
+
 int heli_kf_advance(heli_kf *kf, const double v_written[HELI_NV], long periods) {
   memcpy(kf->v_last, v_written, sizeof kf->v_last);
+  if (mismatch_from(kf, v_written, periods) != 0) return -1;
   return predict_from(kf, kf->x_post, periods);
 }
 
 int heli_kf_coast(heli_kf *kf, long periods) {
   double x0[HELI_NXH];
   memcpy(x0, kf->x_prior, sizeof x0);
+  if (mismatch_from(kf, kf->v_last, periods) != 0) return -1;
   return predict_from(kf, x0, periods);
 }

@@ -133,10 +133,11 @@ int heli_rig_check(const heli_rig_sensor *s, double t, long k, const double z[HE
   if (s->estimator == HELI_ESTIMATOR_KALMAN && s->kf.innov_streak >= s->kf.innov_periods) {
     snprintf(msg, msglen,
              "estimator innovation at t = %.6g s (period %ld): measured - predicted theta %.4g deg, psi %.4g deg, "
-             "beyond estimator.innov_limit_counts (%.4g / %.4g deg) for %ld periods in a row "
-             "(estimator.innov_periods): an encoder or model fault",
+             "beyond its bound (%.4g / %.4g deg: estimator.innov_limit_counts plus estimator.innov_model_error "
+             "times the model-error innovation) for %ld periods in a row (estimator.innov_periods): an encoder or "
+             "model fault",
              t, k, s->kf.innov[HELI_YM_THETA] * 57.29577951308232, s->kf.innov[HELI_YM_PSI] * 57.29577951308232,
-             s->kf.innov_lim[HELI_YM_THETA] * 57.29577951308232, s->kf.innov_lim[HELI_YM_PSI] * 57.29577951308232,
+             s->kf.innov_bound[HELI_YM_THETA] * 57.29577951308232, s->kf.innov_bound[HELI_YM_PSI] * 57.29577951308232,
              s->kf.innov_streak);
     return HELI_RIG_FAULT_INNOVATION;
   }

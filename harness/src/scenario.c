@@ -605,6 +605,7 @@ static int build_vectors(const value *v, heli_scenario *out, char *err, size_t e
   out->est.substeps = (int)v[HELI_KEY_ESTIMATOR_SUBSTEPS].v[0];
   out->est.innov_limit_counts = v[HELI_KEY_ESTIMATOR_INNOV_LIMIT_COUNTS].v[0];
   out->est.innov_periods = (int)v[HELI_KEY_ESTIMATOR_INNOV_PERIODS].v[0];
+  out->est.innov_model_error = v[HELI_KEY_ESTIMATOR_INNOV_MODEL_ERROR].v[0];
   return 0;
 }
 
