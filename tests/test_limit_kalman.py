@@ -162,3 +162,12 @@ def test_heli_rig_checks_the_kalman_loop(tmp_path: Path) -> None:
     assert r.returncode == EXIT_USAGE, r.stderr
     assert ("refusing: timing.ts = 9.5 s holds psi = 20, but 1000 Hz with the Kalman estimator carries at most"
             in r.stderr)
+
+
+def test_python_api_limit_is_the_tool_s(kal: Path, limit: dict) -> None:
+    """heli_ptc.api.limit(sensing="kalman") (libheli_simulate.so, in-process) gives the tool's bracket."""
+    from heli_ptc import api
+
+    lim = api.limit(api.Scenario.load(kal), sensing="kalman")
+    assert lim.sensing == "kalman"
+    assert (lim.ts_max, lim.psi_max, lim.ts_unstable) == (limit["ts_max"], limit["psi_max"], limit["ts_unstable"])
