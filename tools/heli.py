@@ -1424,7 +1424,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
         d.extras["psi_limits_note"] = ("C limit tool `heli_sim --limit` (harness/src/limit.c, the algorithm of "
                                        "tests/sampling_oracle.py), horizon max(sim.t_end, t_s + 5 s)"
                                        + (", cached" if lim_cached else "")
-                                       + (", --quick: the rig's rate only" if args.quick else ""))
+                                       + (", --quick: the rig's rate only, no noisy runs" if args.quick else ""))
         own = str(run.vec.values["rig.estimator"])
         rr = []
         for est in ESTIMATORS:  # each estimator at the t_s the rig would run it with (rig_ts's margin)
@@ -1434,7 +1434,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
             else:
                 ts_e = rig_ts(run, rate, est, lim_e)[0]
             rr += rig_realistic_runs(run, ts_e, rates, fmt=fmt, full=args.full_resolution, estimator=est,
-                                     noise=(RIG_REALISTIC_NOISE_COUNTS, rate))
+                                     noise=None if args.quick else (RIG_REALISTIC_NOISE_COUNTS, rate))
         ts_rr = ts if ts is not None else float(run.vec.values["timing.ts"])
         d.extras["rig_realistic"] = rr
         d.extras["rig_realistic_ts"] = ts_rr
@@ -1452,6 +1452,8 @@ def cmd_demo(args: argparse.Namespace) -> int:
 
     if args.quick:
         d.skipped.append("Lyapunov study (5.39): skipped (--quick)")
+        d.skipped.append(f"rig-realistic runs with {RIG_REALISTIC_NOISE_COUNTS:g}-count encoder noise: "
+                         "skipped (--quick)")
     else:
         t = time.perf_counter()
         say("      the proof's inequality (5.39) measured along the paper trajectory (tools/lyapunov.py)")
