@@ -900,12 +900,12 @@ def _v_max(run: Run) -> tuple[float, float]:
     return float(pp[signals.PP.index("V_max_p")]), float(pp[signals.PP.index("V_max_y")])
 
 
-#: Width (s) of the bins of the pitch-error traces of the report's log-scale figure (max |x1| per bin).
+#: Width (s) of the bins of the pitch-error traces of the report's log-scale figure (max ``|x1|`` per bin).
 TRACE_BIN_S = 0.05
 
 
 def error_trace(t: Any, err: Any, bin_s: float = TRACE_BIN_S) -> tuple[list[float], list[float]]:
-    """Max |error| per bin of ``bin_s`` seconds: a small trace that keeps the peaks (for a log-scale figure).
+    """Max ``|error|`` per bin of ``bin_s`` seconds: a small trace that keeps the peaks (for a log-scale figure).
 
     Parameters
     ----------
@@ -917,7 +917,7 @@ def error_trace(t: Any, err: Any, bin_s: float = TRACE_BIN_S) -> tuple[list[floa
     Returns
     -------
     t_bin, e_bin : list of float
-        The start of each non-empty bin and the max |err| in it.
+        The start of each non-empty bin and the max ``|err|`` in it.
     """
     import numpy as np
 

@@ -497,7 +497,7 @@ def rig_capacity_figure(rr: list[dict[str, Any]], vec: Vectors, out_dir: Path) -
     Parameters
     ----------
     rr : list of dict
-        Rows of :func:`heli_ptc.tools.heli.rig_realistic_runs` with a ``trace`` (max |x1| per bin).
+        Rows of :func:`heli_ptc.tools.heli.rig_realistic_runs` with a ``trace`` (max ``|x1|`` per bin).
     vec : Vectors
         The scenario (t_p).
     out_dir : Path

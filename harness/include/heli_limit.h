@@ -65,7 +65,8 @@
 #define HELI_LIMIT_NFAST (HELI_NS - HELI_NEST) /* size of the fast part: z and the filter (models/sampled.py FAST) */
 /* kalman: z and the estimator's prior (models/sampled.py FAST_KALMAN) */
 #define HELI_LIMIT_NFAST_KALMAN (HELI_NSK - HELI_NEST)
-#define HELI_LIMIT_NFAST_MAX 10 /* the larger of the two (checked in limit.c) */
+#define HELI_LIMIT_NFAST_MAX \
+  (HELI_LIMIT_NFAST > HELI_LIMIT_NFAST_KALMAN ? HELI_LIMIT_NFAST : HELI_LIMIT_NFAST_KALMAN) /* the larger */
 
 /* The tangent start vector: the unit vector with equal entries (limit.c; tests/sampling_oracle.py uses the same). */
 

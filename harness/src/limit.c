@@ -96,8 +96,6 @@ typedef struct {
 
 HELI_STATIC_ASSERT(HELI_LIMIT_NFAST_KALMAN * HELI_LIMIT_NFAST_KALMAN == HELI_SAMPLED_KF_JAC_SIZE_OUT_JAC,
                    kf_jac_is_nfast_squared);
-HELI_STATIC_ASSERT(HELI_LIMIT_NFAST <= HELI_LIMIT_NFAST_MAX && HELI_LIMIT_NFAST_KALMAN <= HELI_LIMIT_NFAST_MAX,
-                   nfast_max_bounds_both);
 /* the range check reads theta and theta_dot at the Z slots of either state (X, then the rest) */
 HELI_STATIC_ASSERT(HELI_S_THETA == HELI_Z_THETA && HELI_SK_THETA == HELI_Z_THETA && HELI_S_THETA_DOT == HELI_Z_THETA_DOT &&
                        HELI_SK_THETA_DOT == HELI_Z_THETA_DOT,
