@@ -257,7 +257,7 @@ def build(e: Export, options: dict[str, object], name: str | None = None) -> ca.
         out = [ca.reshape(ca.densify(jac), -1, 1)]
     elif e.name == "heli_sampled_kf_step":
         s_next, v_cmd = sampled.step_kalman(B, *a)
-        out = [ca.vertcat(*s_next), ca.vertcat(*v_cmd)]
+        out = [ca.densify(ca.vertcat(*s_next)), ca.densify(ca.vertcat(*v_cmd))]
     elif e.name == "heli_sampled_kf_jac":
         s_next, _ = sampled.step_kalman(B, *a)
         fast = list(sampled.FAST_KALMAN)
@@ -269,10 +269,10 @@ def build(e: Export, options: dict[str, object], name: str | None = None) -> ca.
         out = list(timing.psi_frozen(B, t, tp, ts, kind, m))
     elif e.name == "heli_velfilt_coeffs":
         out = [ca.vertcat(*sampled.velfilt_coefficients(*a))]
-    elif e.name == "heli_kf_input_gain":
-        out = [ca.vertcat(*kf.input_gain(B, a[0]))]
+    elif e.name == "heli_kf_input_gain":  # dense: a model edit may make an entry structurally zero
+        out = [ca.densify(ca.vertcat(*kf.input_gain(B, a[0])))]
     elif e.name == "heli_kf_mismatch":
-        out = [ca.vertcat(*kf.mismatch_step(*a))]
+        out = [ca.densify(ca.vertcat(*kf.mismatch_step(*a)))]
     elif e.name == "heli_cl_rodas5p":
         out = rosenbrock.closed_loop_step(rosenbrock.METHOD, *a)
     elif e.name == "heli_scenario_vectors":
