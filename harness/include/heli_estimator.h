@@ -69,7 +69,8 @@ typedef struct {
 int heli_kf_gain(const heli_scenario *sc, double T, double l[HELI_NKL], long *iterations, char *msg,
                  size_t msglen);
 
-/* Gain and limits; rad_per_count: |encoder gain| of each axis. Returns 0 or -1 with msg. */
+/* Gain, limits and the innovation allowance's model (A_d, B_acc); rad_per_count: |encoder gain| of each
+ * axis. Returns 0 or -1 with msg. */
 int heli_kf_init(heli_kf *kf, const heli_scenario *sc, double T, const double rad_per_count[HELI_NYM], char *msg,
                  size_t msglen);
 

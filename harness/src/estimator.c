@@ -8,6 +8,16 @@
 #include "common.h"
 #include "heli_api.h"
 
+/* The inputs of heli_kf_setup for the scenario at period T. */
+static void setup_in_of(const heli_scenario *sc, double T, heli_kf_setup_in *in) {
+  memcpy(in->pp, sc->pp, sizeof in->pp);
+  in->period = T;
+  in->q_acc = sc->est.q_acc;
+  in->q_dist = sc->est.q_dist;
+  in->counts_p = sc->rig.enc_counts_p;
+  in->counts_y = sc->rig.enc_counts_y;
+}
+
 int heli_kf_gain(const heli_scenario *sc, double T, double l[HELI_NKL], long *iterations, char *msg,
                  size_t msglen) {
   /* on the stack (about 2 KB): reentrant, so the gain check's thread (heli_limit.h) may call it too */
@@ -17,12 +27,7 @@ int heli_kf_gain(const heli_scenario *sc, double T, double l[HELI_NKL], long *it
   heli_kf_riccati_out rout;
   long k;
   *iterations = 0;
-  memcpy(sin_.pp, sc->pp, sizeof sin_.pp);
-  sin_.period = T;
-  sin_.q_acc = sc->est.q_acc;
-  sin_.q_dist = sc->est.q_dist;
-  sin_.counts_p = sc->rig.enc_counts_p;
-  sin_.counts_y = sc->rig.enc_counts_y;
+  setup_in_of(sc, T, &sin_);
   if (heli_kf_setup_eval(&sin_, &sout) != 0 || heli_kf_setup_out_nonfinite(&sout) >= 0) {
     snprintf(msg, msglen, "estimator: the model's discretisation (heli_kf_setup) failed at T = %g s", T);
     return -1;
@@ -63,12 +68,7 @@ int heli_kf_init(heli_kf *kf, const heli_scenario *sc, double T, const double ra
     heli_kf_setup_out sout;
     heli_kf_input_gain_in gin;
     heli_kf_input_gain_out gout;
-    memcpy(sin_.pp, sc->pp, sizeof sin_.pp);
-    sin_.period = T;
-    sin_.q_acc = sc->est.q_acc;
-    sin_.q_dist = sc->est.q_dist;
-    sin_.counts_p = sc->rig.enc_counts_p;
-    sin_.counts_y = sc->rig.enc_counts_y;
+    setup_in_of(sc, T, &sin_);
     memcpy(gin.pp, sc->pp, sizeof gin.pp);
     if (heli_kf_setup_eval(&sin_, &sout) != 0 || heli_kf_setup_out_nonfinite(&sout) >= 0 ||
         heli_kf_input_gain_eval(&gin, &gout) != 0 || heli_kf_input_gain_out_nonfinite(&gout) >= 0) {
