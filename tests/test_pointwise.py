@@ -338,7 +338,9 @@ def condition_floor(f, inputs):
 #: cl_rk4 2.3, sampled_step 2.3, sampled_jac 1.9 (ulps of each Jacobian row's largest entry;
 #: reference by 50-digit central differences, tools/mpref.py); the estimator (models/estimator.py):
 #: kf_setup (a fixed scaling-and-squaring exponential, 3 squarings: each doubles the rounding error)
-#: see the measured value printed by the test, kf_riccati 1.6 (l; delta in ulps of 1), kf_correct, kf_predict.
+#: see the measured value printed by the test, kf_riccati 1.6 (l; delta in ulps of 1), kf_correct, kf_predict,
+#: kf_input_gain 0.21, kf_mismatch 1.2 (the innovation stop's allowance). No 50-digit reference for the
+#: sampled loop with the estimator (heli_sampled_kf_step/_jac): only the bit-for-bit test covers them.
 ULP_BOUND = {
     "heli_reference": 2,
     "heli_ctrl_step": 4,
@@ -355,6 +357,8 @@ ULP_BOUND = {
     "heli_kf_riccati": 4,
     "heli_kf_correct": 2,
     "heli_kf_predict": 2,
+    "heli_kf_input_gain": 2,
+    "heli_kf_mismatch": 4,
 }
 
 #: Fewer 50-digit points where the reference is slow (lazy numeric SymPy, ~0.2 s a point; the

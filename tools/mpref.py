@@ -230,6 +230,10 @@ class MpReference:
         elif name == "heli_kf_correct":
             xpost, innov = kf.correct(*args)
             outs = xpost + innov
+        elif name == "heli_kf_input_gain":
+            outs = kf.input_gain(S, args[0])
+        elif name == "heli_kf_mismatch":
+            outs = kf.mismatch_step(*args)
         elif name == "heli_scenario_vectors":
             o = scenario.to_vectors(S, args[0])
             outs = [x for k in scenario.TARGETS for x in o[k]]
