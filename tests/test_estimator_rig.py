@@ -114,3 +114,40 @@ def test_k_mismatch_is_tolerated_by_the_default_bound_and_trips_the_fixed_one(si
     assert r.returncode == EXIT_RUNTIME
     m = re.search(r"safe stop \(([a-z_]+)\).*last write: dac (\S+) / (\S+) V", r.stderr)
     assert m and m.group(1) == "estimator_innovation" and float(m.group(2)) == 0.0 and float(m.group(3)) == 0.0
+
+
+def test_allowance_predicts_the_mismatch_innovation(sim, tmp_path) -> None:
+    """The innovation stop's allowance model (models/estimator.py mismatch_step) against a run: plant K 20 %
+    low, the bound opened; the measured pitch innovation (from the counts and the logged posterior) peaks
+    at 19-22 counts in the start-up transient, rho = -0.2 times the allowance's innovation is within
+    4 counts of it at every sample (measured residual <= 2.4 counts: the noise), and 0.3 times it is
+    below 0.5 counts after 2 s (the fixed bound is back)."""
+    from heli_ptc.codegen.exports import build, by_name
+    from heli_ptc.models import estimator, scenario, signals
+
+    s = scen(tmp_path, timing__ts=9.0, estimator__innov_limit_counts=1e6, sim__t_end=3.0)
+    out = tmp_path / "k.csv"
+    r = run(sim, s, out, "--plant-scale", "K=0.8")
+    assert r.returncode == EXIT_OK, r.stderr
+    d = np.genfromtxt(out, delimiter=",", names=True)
+    vec = scenario.load_vectors(s)
+    v = vec.values
+    f = {n: build(by_name(n), {"cse": True}) for n in ("heli_kf_setup", "heli_kf_riccati", "heli_kf_input_gain",
+                                                        "heli_kf_mismatch")}
+    ad, qd, rr = (np.array(o).ravel() for o in f["heli_kf_setup"](
+        vec.pp, 1e-3, v["estimator.q_acc"], v["estimator.q_dist"], v["rig.enc_counts_p"], v["rig.enc_counts_y"]))
+    gain = estimator.steady_gain(lambda *a: f["heli_kf_riccati"](*a), ad, qd, rr)[0]
+    bacc = np.array(f["heli_kf_input_gain"](vec.pp)).ravel()
+    q = 2 * np.pi / v["rig.enc_counts_p"]
+    l_tt = gain[signals.KL.index(estimator.kl_slot("theta", "theta"))]
+    y = d["count_p"] * (q * v["rig.enc_sign_p"]) + np.radians(v["rig.theta_rest_deg"])
+    measured = (y - d["theta_meas"]) / (1.0 - l_tt) / q  # innovation = (y - posterior) / (1 - L_tt), counts
+    w, v_prev, pred = np.zeros(signals.XH.size), np.zeros(2), np.zeros(len(d))
+    for k in range(len(d)):
+        pred[k] = w[signals.XH.index("theta")] / q
+        vk = np.array([d["motor_p"][k], d["motor_y"][k]])
+        w = np.array(f["heli_kf_mismatch"](w, vk, v_prev, ad, gain, bacc)).ravel()
+        v_prev = vk
+    assert 19.0 <= np.max(np.abs(measured)) <= 23.0
+    assert np.max(np.abs(measured - (-0.2) * pred)) <= 4.0
+    assert np.max(np.abs(0.3 * pred[d["t"] >= 2.0])) < 0.5
