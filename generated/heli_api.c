@@ -166,8 +166,9 @@ int heli_sampled_step_eval(const heli_sampled_step_in *in, heli_sampled_step_out
   arg[3] = in->refp;
   arg[4] = in->pc;
   arg[5] = in->pp;
-  arg[6] = in->fc;
-  arg[7] = &in->sensing;
+  arg[6] = in->pp_true;
+  arg[7] = in->fc;
+  arg[8] = &in->sensing;
   res[0] = out->s_next;
   res[1] = out->v_cmd;
   return heli_sampled_step(arg, res, iw, w, 0);
@@ -190,8 +191,9 @@ int heli_sampled_jac_eval(const heli_sampled_jac_in *in, heli_sampled_jac_out *o
   arg[3] = in->refp;
   arg[4] = in->pc;
   arg[5] = in->pp;
-  arg[6] = in->fc;
-  arg[7] = &in->sensing;
+  arg[6] = in->pp_true;
+  arg[7] = in->fc;
+  arg[8] = &in->sensing;
   res[0] = out->jac;
   return heli_sampled_jac(arg, res, iw, w, 0);
 }
@@ -497,12 +499,12 @@ static const int heli_cl_rk4_in_sizes[7] = {(int)(sizeof ((heli_cl_rk4_in *)0)->
 static const char *const heli_cl_rk4_in_names[7] = {"t", "dt", "x", "refp", "pc", "pp", "pp_true"};
 static const int heli_cl_rk4_out_sizes[1] = {(int)(sizeof ((heli_cl_rk4_out *)0)->x_next / sizeof(double))};
 static const char *const heli_cl_rk4_out_names[1] = {"x_next"};
-static const int heli_sampled_step_in_sizes[8] = {(int)(sizeof ((heli_sampled_step_in *)0)->t / sizeof(double)), (int)(sizeof ((heli_sampled_step_in *)0)->period / sizeof(double)), (int)(sizeof ((heli_sampled_step_in *)0)->s / sizeof(double)), (int)(sizeof ((heli_sampled_step_in *)0)->refp / sizeof(double)), (int)(sizeof ((heli_sampled_step_in *)0)->pc / sizeof(double)), (int)(sizeof ((heli_sampled_step_in *)0)->pp / sizeof(double)), (int)(sizeof ((heli_sampled_step_in *)0)->fc / sizeof(double)), (int)(sizeof ((heli_sampled_step_in *)0)->sensing / sizeof(double))};
-static const char *const heli_sampled_step_in_names[8] = {"t", "period", "s", "refp", "pc", "pp", "fc", "sensing"};
+static const int heli_sampled_step_in_sizes[9] = {(int)(sizeof ((heli_sampled_step_in *)0)->t / sizeof(double)), (int)(sizeof ((heli_sampled_step_in *)0)->period / sizeof(double)), (int)(sizeof ((heli_sampled_step_in *)0)->s / sizeof(double)), (int)(sizeof ((heli_sampled_step_in *)0)->refp / sizeof(double)), (int)(sizeof ((heli_sampled_step_in *)0)->pc / sizeof(double)), (int)(sizeof ((heli_sampled_step_in *)0)->pp / sizeof(double)), (int)(sizeof ((heli_sampled_step_in *)0)->pp_true / sizeof(double)), (int)(sizeof ((heli_sampled_step_in *)0)->fc / sizeof(double)), (int)(sizeof ((heli_sampled_step_in *)0)->sensing / sizeof(double))};
+static const char *const heli_sampled_step_in_names[9] = {"t", "period", "s", "refp", "pc", "pp", "pp_true", "fc", "sensing"};
 static const int heli_sampled_step_out_sizes[2] = {(int)(sizeof ((heli_sampled_step_out *)0)->s_next / sizeof(double)), (int)(sizeof ((heli_sampled_step_out *)0)->v_cmd / sizeof(double))};
 static const char *const heli_sampled_step_out_names[2] = {"s_next", "v_cmd"};
-static const int heli_sampled_jac_in_sizes[8] = {(int)(sizeof ((heli_sampled_jac_in *)0)->t / sizeof(double)), (int)(sizeof ((heli_sampled_jac_in *)0)->period / sizeof(double)), (int)(sizeof ((heli_sampled_jac_in *)0)->s / sizeof(double)), (int)(sizeof ((heli_sampled_jac_in *)0)->refp / sizeof(double)), (int)(sizeof ((heli_sampled_jac_in *)0)->pc / sizeof(double)), (int)(sizeof ((heli_sampled_jac_in *)0)->pp / sizeof(double)), (int)(sizeof ((heli_sampled_jac_in *)0)->fc / sizeof(double)), (int)(sizeof ((heli_sampled_jac_in *)0)->sensing / sizeof(double))};
-static const char *const heli_sampled_jac_in_names[8] = {"t", "period", "s", "refp", "pc", "pp", "fc", "sensing"};
+static const int heli_sampled_jac_in_sizes[9] = {(int)(sizeof ((heli_sampled_jac_in *)0)->t / sizeof(double)), (int)(sizeof ((heli_sampled_jac_in *)0)->period / sizeof(double)), (int)(sizeof ((heli_sampled_jac_in *)0)->s / sizeof(double)), (int)(sizeof ((heli_sampled_jac_in *)0)->refp / sizeof(double)), (int)(sizeof ((heli_sampled_jac_in *)0)->pc / sizeof(double)), (int)(sizeof ((heli_sampled_jac_in *)0)->pp / sizeof(double)), (int)(sizeof ((heli_sampled_jac_in *)0)->pp_true / sizeof(double)), (int)(sizeof ((heli_sampled_jac_in *)0)->fc / sizeof(double)), (int)(sizeof ((heli_sampled_jac_in *)0)->sensing / sizeof(double))};
+static const char *const heli_sampled_jac_in_names[9] = {"t", "period", "s", "refp", "pc", "pp", "pp_true", "fc", "sensing"};
 static const int heli_sampled_jac_out_sizes[1] = {(int)(sizeof ((heli_sampled_jac_out *)0)->jac / sizeof(double))};
 static const char *const heli_sampled_jac_out_names[1] = {"jac"};
 static const int heli_sampled_kf_step_in_sizes[9] = {(int)(sizeof ((heli_sampled_kf_step_in *)0)->t / sizeof(double)), (int)(sizeof ((heli_sampled_kf_step_in *)0)->period / sizeof(double)), (int)(sizeof ((heli_sampled_kf_step_in *)0)->sk / sizeof(double)), (int)(sizeof ((heli_sampled_kf_step_in *)0)->refp / sizeof(double)), (int)(sizeof ((heli_sampled_kf_step_in *)0)->pc / sizeof(double)), (int)(sizeof ((heli_sampled_kf_step_in *)0)->pp / sizeof(double)), (int)(sizeof ((heli_sampled_kf_step_in *)0)->pp_true / sizeof(double)), (int)(sizeof ((heli_sampled_kf_step_in *)0)->l / sizeof(double)), (int)(sizeof ((heli_sampled_kf_step_in *)0)->substeps / sizeof(double))};
@@ -561,8 +563,8 @@ static const heli_api_fn heli_api_fns[] = {
   {"heli_plant_rk4", heli_plant_rk4_n_in, heli_plant_rk4_n_out, heli_plant_rk4_sparsity_in, heli_plant_rk4_sparsity_out, heli_plant_rk4_name_in, heli_plant_rk4_name_out, heli_plant_rk4_work, {heli_plant_rk4_SZ_ARG, heli_plant_rk4_SZ_RES, heli_plant_rk4_SZ_IW, heli_plant_rk4_SZ_W}, 4, 1, heli_plant_rk4_in_names, heli_plant_rk4_out_names, heli_plant_rk4_in_sizes, heli_plant_rk4_out_sizes},
   {"heli_cl_rhs", heli_cl_rhs_n_in, heli_cl_rhs_n_out, heli_cl_rhs_sparsity_in, heli_cl_rhs_sparsity_out, heli_cl_rhs_name_in, heli_cl_rhs_name_out, heli_cl_rhs_work, {heli_cl_rhs_SZ_ARG, heli_cl_rhs_SZ_RES, heli_cl_rhs_SZ_IW, heli_cl_rhs_SZ_W}, 6, 1, heli_cl_rhs_in_names, heli_cl_rhs_out_names, heli_cl_rhs_in_sizes, heli_cl_rhs_out_sizes},
   {"heli_cl_rk4", heli_cl_rk4_n_in, heli_cl_rk4_n_out, heli_cl_rk4_sparsity_in, heli_cl_rk4_sparsity_out, heli_cl_rk4_name_in, heli_cl_rk4_name_out, heli_cl_rk4_work, {heli_cl_rk4_SZ_ARG, heli_cl_rk4_SZ_RES, heli_cl_rk4_SZ_IW, heli_cl_rk4_SZ_W}, 7, 1, heli_cl_rk4_in_names, heli_cl_rk4_out_names, heli_cl_rk4_in_sizes, heli_cl_rk4_out_sizes},
-  {"heli_sampled_step", heli_sampled_step_n_in, heli_sampled_step_n_out, heli_sampled_step_sparsity_in, heli_sampled_step_sparsity_out, heli_sampled_step_name_in, heli_sampled_step_name_out, heli_sampled_step_work, {heli_sampled_step_SZ_ARG, heli_sampled_step_SZ_RES, heli_sampled_step_SZ_IW, heli_sampled_step_SZ_W}, 8, 2, heli_sampled_step_in_names, heli_sampled_step_out_names, heli_sampled_step_in_sizes, heli_sampled_step_out_sizes},
-  {"heli_sampled_jac", heli_sampled_jac_n_in, heli_sampled_jac_n_out, heli_sampled_jac_sparsity_in, heli_sampled_jac_sparsity_out, heli_sampled_jac_name_in, heli_sampled_jac_name_out, heli_sampled_jac_work, {heli_sampled_jac_SZ_ARG, heli_sampled_jac_SZ_RES, heli_sampled_jac_SZ_IW, heli_sampled_jac_SZ_W}, 8, 1, heli_sampled_jac_in_names, heli_sampled_jac_out_names, heli_sampled_jac_in_sizes, heli_sampled_jac_out_sizes},
+  {"heli_sampled_step", heli_sampled_step_n_in, heli_sampled_step_n_out, heli_sampled_step_sparsity_in, heli_sampled_step_sparsity_out, heli_sampled_step_name_in, heli_sampled_step_name_out, heli_sampled_step_work, {heli_sampled_step_SZ_ARG, heli_sampled_step_SZ_RES, heli_sampled_step_SZ_IW, heli_sampled_step_SZ_W}, 9, 2, heli_sampled_step_in_names, heli_sampled_step_out_names, heli_sampled_step_in_sizes, heli_sampled_step_out_sizes},
+  {"heli_sampled_jac", heli_sampled_jac_n_in, heli_sampled_jac_n_out, heli_sampled_jac_sparsity_in, heli_sampled_jac_sparsity_out, heli_sampled_jac_name_in, heli_sampled_jac_name_out, heli_sampled_jac_work, {heli_sampled_jac_SZ_ARG, heli_sampled_jac_SZ_RES, heli_sampled_jac_SZ_IW, heli_sampled_jac_SZ_W}, 9, 1, heli_sampled_jac_in_names, heli_sampled_jac_out_names, heli_sampled_jac_in_sizes, heli_sampled_jac_out_sizes},
   {"heli_sampled_kf_step", heli_sampled_kf_step_n_in, heli_sampled_kf_step_n_out, heli_sampled_kf_step_sparsity_in, heli_sampled_kf_step_sparsity_out, heli_sampled_kf_step_name_in, heli_sampled_kf_step_name_out, heli_sampled_kf_step_work, {heli_sampled_kf_step_SZ_ARG, heli_sampled_kf_step_SZ_RES, heli_sampled_kf_step_SZ_IW, heli_sampled_kf_step_SZ_W}, 9, 2, heli_sampled_kf_step_in_names, heli_sampled_kf_step_out_names, heli_sampled_kf_step_in_sizes, heli_sampled_kf_step_out_sizes},
   {"heli_sampled_kf_jac", heli_sampled_kf_jac_n_in, heli_sampled_kf_jac_n_out, heli_sampled_kf_jac_sparsity_in, heli_sampled_kf_jac_sparsity_out, heli_sampled_kf_jac_name_in, heli_sampled_kf_jac_name_out, heli_sampled_kf_jac_work, {heli_sampled_kf_jac_SZ_ARG, heli_sampled_kf_jac_SZ_RES, heli_sampled_kf_jac_SZ_IW, heli_sampled_kf_jac_SZ_W}, 9, 1, heli_sampled_kf_jac_in_names, heli_sampled_kf_jac_out_names, heli_sampled_kf_jac_in_sizes, heli_sampled_kf_jac_out_sizes},
   {"heli_psi", heli_psi_n_in, heli_psi_n_out, heli_psi_sparsity_in, heli_psi_sparsity_out, heli_psi_name_in, heli_psi_name_out, heli_psi_work, {heli_psi_SZ_ARG, heli_psi_SZ_RES, heli_psi_SZ_IW, heli_psi_SZ_W}, 2, 2, heli_psi_in_names, heli_psi_out_names, heli_psi_in_sizes, heli_psi_out_sizes},

@@ -124,7 +124,8 @@ typedef struct {
   double s[HELI_NS];           /* S: sampled-loop state [z, est, filter states] */
   double refp[HELI_NREFP];     /* REFP: reference parameters */
   double pc[HELI_NPC];         /* PC: controller parameters */
-  double pp[HELI_NPP];         /* PP: plant parameters */
+  double pp[HELI_NPP];         /* PP: the controller's model of the plant (K^-1, amplifier limits) */
+  double pp_true[HELI_NPP];    /* PP: the integrated plant's parameters (= pp unless the scenario says true_plant.*) */
   double fc[HELI_NFC];         /* FC: velocity filter coefficients */
   double sensing;              /* enum: 0 ideal (exact state), 1 velocity filter */
 } heli_sampled_step_in;
@@ -145,7 +146,8 @@ typedef struct {
   double s[HELI_NS];           /* S: sampled-loop state [z, est, filter states] */
   double refp[HELI_NREFP];     /* REFP: reference parameters */
   double pc[HELI_NPC];         /* PC: controller parameters */
-  double pp[HELI_NPP];         /* PP: plant parameters */
+  double pp[HELI_NPP];         /* PP: the controller's model of the plant (K^-1, amplifier limits) */
+  double pp_true[HELI_NPP];    /* PP: the integrated plant's parameters (= pp unless the scenario says true_plant.*) */
   double fc[HELI_NFC];         /* FC: velocity filter coefficients */
   double sensing;              /* enum: 0 ideal (exact state), 1 velocity filter */
 } heli_sampled_jac_in;

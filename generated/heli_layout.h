@@ -515,13 +515,14 @@
  *   arg[2] s[15] (S): sampled-loop state [z, est, filter states]
  *   arg[3] refp[6] (REFP): reference parameters
  *   arg[4] pc[30] (PC): controller parameters
- *   arg[5] pp[14] (PP): plant parameters
- *   arg[6] fc[4] (FC): velocity filter coefficients
- *   arg[7] sensing[1] (enum): 0 ideal (exact state), 1 velocity filter
+ *   arg[5] pp[14] (PP): the controller's model of the plant (K^-1, amplifier limits)
+ *   arg[6] pp_true[14] (PP): the integrated plant's parameters (= pp unless the scenario says true_plant.*)
+ *   arg[7] fc[4] (FC): velocity filter coefficients
+ *   arg[8] sensing[1] (enum): 0 ideal (exact state), 1 velocity filter
  *   res[0] s_next[15] (S): S at t + T
  *   res[1] v_cmd[2] (V): voltages commanded at t, before the clip
  */
-#define HELI_SAMPLED_STEP_N_IN 8
+#define HELI_SAMPLED_STEP_N_IN 9
 #define HELI_SAMPLED_STEP_N_OUT 2
 #define HELI_SAMPLED_STEP_IN_T 0
 #define HELI_SAMPLED_STEP_SIZE_IN_T 1
@@ -535,9 +536,11 @@
 #define HELI_SAMPLED_STEP_SIZE_IN_PC 30
 #define HELI_SAMPLED_STEP_IN_PP 5
 #define HELI_SAMPLED_STEP_SIZE_IN_PP 14
-#define HELI_SAMPLED_STEP_IN_FC 6
+#define HELI_SAMPLED_STEP_IN_PP_TRUE 6
+#define HELI_SAMPLED_STEP_SIZE_IN_PP_TRUE 14
+#define HELI_SAMPLED_STEP_IN_FC 7
 #define HELI_SAMPLED_STEP_SIZE_IN_FC 4
-#define HELI_SAMPLED_STEP_IN_SENSING 7
+#define HELI_SAMPLED_STEP_IN_SENSING 8
 #define HELI_SAMPLED_STEP_SIZE_IN_SENSING 1
 #define HELI_SAMPLED_STEP_OUT_S_NEXT 0
 #define HELI_SAMPLED_STEP_SIZE_OUT_S_NEXT 15
@@ -551,12 +554,13 @@
  *   arg[2] s[15] (S): sampled-loop state [z, est, filter states]
  *   arg[3] refp[6] (REFP): reference parameters
  *   arg[4] pc[30] (PC): controller parameters
- *   arg[5] pp[14] (PP): plant parameters
- *   arg[6] fc[4] (FC): velocity filter coefficients
- *   arg[7] sensing[1] (enum): 0 ideal (exact state), 1 velocity filter
+ *   arg[5] pp[14] (PP): the controller's model of the plant (K^-1, amplifier limits)
+ *   arg[6] pp_true[14] (PP): the integrated plant's parameters (= pp unless the scenario says true_plant.*)
+ *   arg[7] fc[4] (FC): velocity filter coefficients
+ *   arg[8] sensing[1] (enum): 0 ideal (exact state), 1 velocity filter
  *   res[0] jac[64] (8x8 column-major): d s_next[FAST] / d s[FAST], FAST = (z, filter states)
  */
-#define HELI_SAMPLED_JAC_N_IN 8
+#define HELI_SAMPLED_JAC_N_IN 9
 #define HELI_SAMPLED_JAC_N_OUT 1
 #define HELI_SAMPLED_JAC_IN_T 0
 #define HELI_SAMPLED_JAC_SIZE_IN_T 1
@@ -570,9 +574,11 @@
 #define HELI_SAMPLED_JAC_SIZE_IN_PC 30
 #define HELI_SAMPLED_JAC_IN_PP 5
 #define HELI_SAMPLED_JAC_SIZE_IN_PP 14
-#define HELI_SAMPLED_JAC_IN_FC 6
+#define HELI_SAMPLED_JAC_IN_PP_TRUE 6
+#define HELI_SAMPLED_JAC_SIZE_IN_PP_TRUE 14
+#define HELI_SAMPLED_JAC_IN_FC 7
 #define HELI_SAMPLED_JAC_SIZE_IN_FC 4
-#define HELI_SAMPLED_JAC_IN_SENSING 7
+#define HELI_SAMPLED_JAC_IN_SENSING 8
 #define HELI_SAMPLED_JAC_SIZE_IN_SENSING 1
 #define HELI_SAMPLED_JAC_OUT_JAC 0
 #define HELI_SAMPLED_JAC_SIZE_OUT_JAC 64
@@ -949,8 +955,8 @@
 #define HELI_CSV_COL_RHO2 35
 
 /* Hash of the layout above: the harness checks it at build time and start-up. */
-#define HELI_LAYOUT_HASH "33c80ccc6558bb85d0bac655e09c6f4822b0b274a95caa95efeb96afce8ae7fa"
-#define HELI_LAYOUT_HASH32 0x33c80cccu
+#define HELI_LAYOUT_HASH "57f1f61b216a9e2cfdd95536ef86f58bf3414cf8ebf73586c80543486b889d9c"
+#define HELI_LAYOUT_HASH32 0x57f1f61bu
 #define HELI_CASADI_VERSION "3.8.2"
 #define HELI_SYMPY_VERSION "1.14.0"
 

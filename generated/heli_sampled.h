@@ -39,7 +39,7 @@ const casadi_int* heli_sampled_step_sparsity_in(casadi_int i);
 const casadi_int* heli_sampled_step_sparsity_out(casadi_int i);
 int heli_sampled_step_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int heli_sampled_step_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define heli_sampled_step_SZ_ARG 8
+#define heli_sampled_step_SZ_ARG 9
 #define heli_sampled_step_SZ_RES 2
 #define heli_sampled_step_SZ_IW 0
 #define heli_sampled_step_SZ_W 0
@@ -57,7 +57,7 @@ const casadi_int* heli_sampled_jac_sparsity_in(casadi_int i);
 const casadi_int* heli_sampled_jac_sparsity_out(casadi_int i);
 int heli_sampled_jac_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int heli_sampled_jac_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define heli_sampled_jac_SZ_ARG 8
+#define heli_sampled_jac_SZ_ARG 9
 #define heli_sampled_jac_SZ_RES 1
 #define heli_sampled_jac_SZ_IW 0
 #define heli_sampled_jac_SZ_W 0

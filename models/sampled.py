@@ -4,7 +4,8 @@ On the rig the law runs at a sample period T: at t_k it sees the measured
 state, the motor voltages are held over [t_k, t_k + T] (zero-order hold), the
 plant evolves continuously (integrated here with :data:`N_SUB` RK4 sub-steps
 of T/N_SUB), and the estimates are integrated by forward Euler over the
-period (as ``heli_law_integrate`` in C). Sensing is selected at run time:
+period (as ``heli_law_integrate`` in C); the law uses the model ``pp``, the plant
+integrates the scenario's ``pp_true`` (= pp unless ``true_plant.*``). Sensing is selected at run time:
 
 0. ideal: the law sees the exact state z(t_k);
 1. filter: it sees the exact angles and the rates from the rig's velocity
@@ -79,7 +80,7 @@ def velfilt_coefficients(wc: Expr, zeta: Expr, T: Expr) -> list[Expr]:
     return [b0, -b0, 2.0 * (wc * wc - K * K) / a0, (K * K - 2.0 * zeta * wc * K + wc * wc) / a0]
 
 
-def step(b: Backend, t: Expr, T: Expr, s: Expr, refp: Expr, pc: Expr, pp: Expr,
+def step(b: Backend, t: Expr, T: Expr, s: Expr, refp: Expr, pc: Expr, pp: Expr, pp_true: Expr,
          fc: Expr, sensing: Expr) -> tuple[list[Expr], list[Expr]]:
     """One sample period of the sampled loop.
 
@@ -92,7 +93,9 @@ def step(b: Backend, t: Expr, T: Expr, s: Expr, refp: Expr, pc: Expr, pp: Expr,
     s : Expr
         State S, shape (15,).
     refp, pc, pp : Expr
-        Reference (6,), controller (30,) and plant (14,) parameters.
+        Reference (6,), controller (30,) and the law's model of the plant (14,) parameters.
+    pp_true : Expr
+        The plant's parameters (14,) (= pp unless the scenario says ``true_plant.*``).
     fc : Expr
         Filter coefficients [b0, b2, a1, a2], shape (4,).
     sensing : Expr
@@ -122,7 +125,7 @@ def step(b: Backend, t: Expr, T: Expr, s: Expr, refp: Expr, pc: Expr, pp: Expr,
     v = c["v"]
     h = T / N_SUB
     for _ in range(N_SUB):
-        z = closedloop.rk4(lambda _t, zz: plant.rhs(b, zz, v, pp), 0, h, z)
+        z = closedloop.rk4(lambda _t, zz: plant.rhs(b, zz, v, pp_true), 0, h, z)
     est_next = [est[i] + T * c["est_dot"][i] for i in range(signals.EST.size)]
     nxt = dict(zip(signals.Z.names, z, strict=True)) | dict(zip(signals.EST.names, est_next, strict=True))
     return signals.S.pack(nxt | filt_next), list(c["v_cmd"])

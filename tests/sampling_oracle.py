@@ -171,7 +171,7 @@ def _map(vec: Vectors, T: float, sensing: str) -> tuple[ca.Function, ca.Function
     for ang, _rate, s1, s2 in sampled.FILTERED:
         filt[s1] = filt[s2] = fc[signals.FC.index("b2")] * x0[signals.X.index(ang)]
     s0 = np.concatenate([x0, [filt[n] for n in signals.S.names[signals.X.size:]]])
-    return f, jac, [vec.refp, vec.pc, vec.pp, fc, SENSING[sensing]], s0, len(sampled.FAST)
+    return f, jac, [vec.refp, vec.pc, vec.pp, vec.pp_true, fc, SENSING[sensing]], s0, len(sampled.FAST)
 
 
 def simulate(vec: Vectors, T: float, t_end: float | None = None,

@@ -276,8 +276,8 @@ class MpReference:
         still taken symbolically on its placeholder symbols.
         """
         fl = [[sp.Float(x, self.dps) for x in port] for port in a]
-        (t,), (period,), s, refp, pc, pp, fc, (sensing,) = fl
-        s_next, v_cmd = sampled.step(S, t, period, s, refp, pc, pp, fc, sensing)
+        (t,), (period,), s, refp, pc, pp, pp_true, fc, (sensing,) = fl
+        s_next, v_cmd = sampled.step(S, t, period, s, refp, pc, pp, pp_true, fc, sensing)
         return [[_to_mpf(x, self.dps) for x in s_next], [_to_mpf(x, self.dps) for x in v_cmd]]
 
     def _sampled_jac(self, a: list[list[Any]]) -> list[list[Any]]:

@@ -6,7 +6,8 @@
  * S = [z (4), estimates (7), velocity-filter states (4)], exported to C as
  * heli_sampled_step (S_{k+1}, v_cmd_k) and heli_sampled_jac (the 8x8
  * column-major Jacobian of its fast part, FAST = z + filter states, the
- * estimates held) for sensing ideal and filter; with the Kalman estimator
+ * estimates held; the law on the model pp, the plant integrating the
+ * scenario's pp_true) for sensing ideal and filter; with the Kalman estimator
  * (sensing kalman, rig.estimator = kalman) a map of SK = [z (4), estimates
  * (7), the estimator's prior (6)], heli_sampled_kf_step and heli_sampled_kf_jac
  * (10x10: z + prior), with the estimator's gain at T computed as heli_rig

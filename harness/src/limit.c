@@ -146,6 +146,7 @@ static int map_init(limit_map *m, const heli_scenario *sc, double T, double ts, 
     in->pc[HELI_PC_TS] = ts;
     memcpy(in->refp, sc->refp, sizeof in->refp);
     memcpy(in->pp, sc->pp, sizeof in->pp);
+    memcpy(in->pp_true, sc->pp_true, sizeof in->pp_true);
     in->period = T;
     in->sensing = (double)sensing;
     memcpy(in->s, sc->x0, HELI_NX * sizeof(double));
