@@ -171,3 +171,19 @@ def test_python_api_limit_is_the_tool_s(kal: Path, limit: dict) -> None:
     lim = api.limit(api.Scenario.load(kal), sensing="kalman")
     assert lim.sensing == "kalman"
     assert (lim.ts_max, lim.psi_max, lim.ts_unstable) == (limit["ts_max"], limit["psi_max"], limit["ts_unstable"])
+
+
+def test_the_limit_follows_the_plant(sim: Path, kal: Path, limit: dict, tmp_path: Path) -> None:
+    """true_plant.* (the plant 20 % weaker in K than the model the law and the estimator keep) lowers what
+    1 kHz carries with the estimator: measured psi 17.2 -> 14.9 (15 s horizon)."""
+    vec = scenario.load_vectors(kal)
+    from heli_ptc.models import signals
+
+    sc = json.loads(kal.read_text())
+    sc["true_plant"] = {n: 0.8 * float(vec.pp[signals.PP.index(n)]) for n in ("K_pp", "K_py", "K_yp", "K_yy")}
+    weak = tmp_path / "weak.json"
+    weak.write_text(json.dumps(sc))
+    r = subprocess.run([str(sim), str(weak), "--limit"], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    lim = json.loads(r.stdout)
+    assert 10.0 < lim["psi_max"] < 0.95 * limit["psi_max"], (lim, limit)
