@@ -86,6 +86,12 @@ FCp = _vp("fc", signals.FC, "velocity filter coefficients")
 SENSp = _sp("sensing", "enum", "0 ideal (exact state), 1 velocity filter")
 KVp = _vp("kv", scenario.KV, "scenario values (models/scenario.py KV)")
 MODEp = Port("mode", signals.V.size, "V", "amplifier clip branch per channel: 1 at +V_max, -1 at -V_max, 0 passing")
+# the sampled loop with the Kalman estimator (models/sampled.py step_kalman)
+SKp = _vp("sk", signals.SK, "sampled-loop state [z, est, estimator prior]")
+PPKp = _vp("pp", signals.PP, "the model of the plant: the law's and the estimator's")
+KLp = _vp("l", signals.KL, "estimator gain L (heli_kf_riccati at the fixed point)")
+SUBp = _sp("substeps", "1", "estimator.substeps: RK4 sub-steps of the prediction (1 .. 4)")
+_KF_MAP_IN = (T, _sp("period", "s", "sample period T"), SKp, REFPp, PCp, PPKp, PPTp, KLp, SUBp)
 
 EXPORTS: tuple[Export, ...] = (
     Export("heli_reference", "heli_reference",
@@ -113,14 +119,26 @@ EXPORTS: tuple[Export, ...] = (
            (T, DT, Xp, REFPp, PCp, PPMp, PPTp), (Port("x_next", signals.X.size, "X", "X at t + dt"),)),
     Export("heli_sampled_step", "heli_sampled",
            "one sample period of the rig's sampled loop (ZOH, filter, forward-Euler estimates)",
-           (T, _sp("period", "s", "sample period T"), Sp, REFPp, PCp, PPp, FCp, SENSp),
+           (T, _sp("period", "s", "sample period T"), Sp, REFPp, PCp, PPMp, PPTp, FCp, SENSp),
            (Port("s_next", signals.S.size, "S", "S at t + T"),
             Port("v_cmd", signals.V.size, "V", "voltages commanded at t, before the clip"))),
     Export("heli_sampled_jac", "heli_sampled",
            "Jacobian of the fast part (z, filter) of heli_sampled_step, estimates held; column-major",
-           (T, _sp("period", "s", "sample period T"), Sp, REFPp, PCp, PPp, FCp, SENSp),
+           (T, _sp("period", "s", "sample period T"), Sp, REFPp, PCp, PPMp, PPTp, FCp, SENSp),
            (Port("jac", len(sampled.FAST) ** 2, f"{len(sampled.FAST)}x{len(sampled.FAST)} column-major",
                  "d s_next[FAST] / d s[FAST], FAST = (z, filter states)"),)),
+    Export("heli_sampled_kf_step", "heli_sampled_kf",
+           "one sample period of the rig's sampled loop with the Kalman estimator (correct, ZOH law, plant, "
+           "prediction, forward-Euler estimates)",
+           _KF_MAP_IN,
+           (Port("sk_next", signals.SK.size, "SK", "SK at t + T"),
+            Port("v_cmd", signals.V.size, "V", "voltages commanded at t, before the clip"))),
+    Export("heli_sampled_kf_jac", "heli_sampled_kf",
+           "Jacobian of the fast part (z, estimator prior) of heli_sampled_kf_step, estimates held; column-major",
+           _KF_MAP_IN,
+           (Port("jac", len(sampled.FAST_KALMAN) ** 2,
+                 f"{len(sampled.FAST_KALMAN)}x{len(sampled.FAST_KALMAN)} column-major",
+                 "d sk_next[FAST_KALMAN] / d sk[FAST_KALMAN], FAST_KALMAN = (z, estimator prior)"),)),
     Export("heli_psi", "heli_timing",
            "the prescribed-time function psi(t, t_p) held from t_s on, and its time derivative",
            (T, PCp), (_sp("psi", "1", "psi(t) (psi(t_s) from t_s on)"), _sp("psi_dot", "1/s", "d psi/dt"))),
@@ -165,6 +183,18 @@ EXPORTS: tuple[Export, ...] = (
            (_sp("h", "s", "sub-step T / estimator.substeps"), _vp("xh", signals.XH, "estimate"),
             _vp("v", signals.V, "volts written (clipped)"), PPp),
            (Port("xh_next", signals.XH.size, "XH", "estimate after h"),)),
+    # the innovation stop's model-error allowance (models/estimator.py input_gain, mismatch_step)
+    Export("heli_kf_input_gain", "heli_kf",
+           "the estimator model's input acceleration per volt at the linearisation point",
+           (PPp,), (Port("bacc", 4, "2x2 column-major", "d (theta_ddot, psi_ddot) / d (v_p, v_y), rad/s^2/V"),)),
+    Export("heli_kf_mismatch", "heli_kf",
+           "one period of the estimator's prior error per unit relative error of the input acceleration",
+           (_vp("w", signals.XH, "prior error per unit relative input error (0 at rest)"),
+            _vp("v", signals.V, "volts written this period"),
+            _vp("v_prev", signals.V, "volts written the period before"),
+            Port("ad", kf.NX * kf.NX, f"{kf.NX}x{kf.NX} column-major", "A_d (heli_kf_setup)"),
+            _vp("l", signals.KL, "gain L"), Port("bacc", 4, "2x2 column-major", "heli_kf_input_gain")),
+           (Port("w_next", signals.XH.size, "XH", "the prior error of the next period"),)),
     Export("heli_cl_rodas5p", "heli_ros",
            "one RODAS5P step (linearly implicit, order 5, embedded order 4) of the continuous closed loop, "
            "LU of I/(gamma h) - J inside (models/rosenbrock.py)",
@@ -235,12 +265,24 @@ def build(e: Export, options: dict[str, object], name: str | None = None) -> ca.
         fast = list(sampled.FAST)
         jac = ca.jacobian(ca.vertcat(*s_next)[fast], a[2][fast])
         out = [ca.reshape(ca.densify(jac), -1, 1)]
+    elif e.name == "heli_sampled_kf_step":
+        s_next, v_cmd = sampled.step_kalman(B, *a)
+        out = [ca.densify(ca.vertcat(*s_next)), ca.densify(ca.vertcat(*v_cmd))]
+    elif e.name == "heli_sampled_kf_jac":
+        s_next, _ = sampled.step_kalman(B, *a)
+        fast = list(sampled.FAST_KALMAN)
+        jac = ca.jacobian(ca.vertcat(*s_next)[fast], a[2][fast])
+        out = [ca.reshape(ca.densify(jac), -1, 1)]
     elif e.name == "heli_psi":
         t, pc = a
         tp, ts, kind, m = signals.PC.pick(pc, "tp", "ts", "psi_kind", "psi_m")
         out = list(timing.psi_frozen(B, t, tp, ts, kind, m))
     elif e.name == "heli_velfilt_coeffs":
         out = [ca.vertcat(*sampled.velfilt_coefficients(*a))]
+    elif e.name == "heli_kf_input_gain":  # dense: a model edit may make an entry structurally zero
+        out = [ca.densify(ca.vertcat(*kf.input_gain(B, a[0])))]
+    elif e.name == "heli_kf_mismatch":
+        out = [ca.densify(ca.vertcat(*kf.mismatch_step(*a)))]
     elif e.name == "heli_cl_rodas5p":
         out = rosenbrock.closed_loop_step(rosenbrock.METHOD, *a)
     elif e.name == "heli_cl_clip":

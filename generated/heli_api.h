@@ -124,7 +124,8 @@ typedef struct {
   double s[HELI_NS];           /* S: sampled-loop state [z, est, filter states] */
   double refp[HELI_NREFP];     /* REFP: reference parameters */
   double pc[HELI_NPC];         /* PC: controller parameters */
-  double pp[HELI_NPP];         /* PP: plant parameters */
+  double pp[HELI_NPP];         /* PP: the controller's model of the plant (K^-1, amplifier limits) */
+  double pp_true[HELI_NPP];    /* PP: the integrated plant's parameters (= pp unless the scenario says true_plant.*) */
   double fc[HELI_NFC];         /* FC: velocity filter coefficients */
   double sensing;              /* enum: 0 ideal (exact state), 1 velocity filter */
 } heli_sampled_step_in;
@@ -145,7 +146,8 @@ typedef struct {
   double s[HELI_NS];           /* S: sampled-loop state [z, est, filter states] */
   double refp[HELI_NREFP];     /* REFP: reference parameters */
   double pc[HELI_NPC];         /* PC: controller parameters */
-  double pp[HELI_NPP];         /* PP: plant parameters */
+  double pp[HELI_NPP];         /* PP: the controller's model of the plant (K^-1, amplifier limits) */
+  double pp_true[HELI_NPP];    /* PP: the integrated plant's parameters (= pp unless the scenario says true_plant.*) */
   double fc[HELI_NFC];         /* FC: velocity filter coefficients */
   double sensing;              /* enum: 0 ideal (exact state), 1 velocity filter */
 } heli_sampled_jac_in;
@@ -157,6 +159,49 @@ typedef struct {
 int heli_sampled_jac_eval(const heli_sampled_jac_in *in, heli_sampled_jac_out *out);
 /* Index of the first output port holding a NaN or Inf, or -1 (SAFETY checks). */
 int heli_sampled_jac_out_nonfinite(const heli_sampled_jac_out *out);
+
+/* heli_sampled_kf_step ins: one sample period of the rig's sampled loop with the Kalman estimator (correct, ZOH law, plant, prediction, forward-Euler estimates) */
+typedef struct {
+  double t;                    /* s: time */
+  double period;               /* s: sample period T */
+  double sk[HELI_NSK];         /* SK: sampled-loop state [z, est, estimator prior] */
+  double refp[HELI_NREFP];     /* REFP: reference parameters */
+  double pc[HELI_NPC];         /* PC: controller parameters */
+  double pp[HELI_NPP];         /* PP: the model of the plant: the law's and the estimator's */
+  double pp_true[HELI_NPP];    /* PP: the integrated plant's parameters (= pp unless the scenario says true_plant.*) */
+  double l[HELI_NKL];          /* KL: estimator gain L (heli_kf_riccati at the fixed point) */
+  double substeps;             /* 1: estimator.substeps: RK4 sub-steps of the prediction (1 .. 4) */
+} heli_sampled_kf_step_in;
+/* heli_sampled_kf_step outs: one sample period of the rig's sampled loop with the Kalman estimator (correct, ZOH law, plant, prediction, forward-Euler estimates) */
+typedef struct {
+  double sk_next[HELI_NSK];    /* SK: SK at t + T */
+  double v_cmd[HELI_NV];       /* V: voltages commanded at t, before the clip */
+} heli_sampled_kf_step_out;
+/* heli_sampled_kf_step: one sample period of the rig's sampled loop with the Kalman estimator (correct, ZOH law, plant, prediction, forward-Euler estimates). Returns 0 on success (CasADi's status otherwise). */
+int heli_sampled_kf_step_eval(const heli_sampled_kf_step_in *in, heli_sampled_kf_step_out *out);
+/* Index of the first output port holding a NaN or Inf, or -1 (SAFETY checks). */
+int heli_sampled_kf_step_out_nonfinite(const heli_sampled_kf_step_out *out);
+
+/* heli_sampled_kf_jac ins: Jacobian of the fast part (z, estimator prior) of heli_sampled_kf_step, estimates held; column-major */
+typedef struct {
+  double t;                    /* s: time */
+  double period;               /* s: sample period T */
+  double sk[HELI_NSK];         /* SK: sampled-loop state [z, est, estimator prior] */
+  double refp[HELI_NREFP];     /* REFP: reference parameters */
+  double pc[HELI_NPC];         /* PC: controller parameters */
+  double pp[HELI_NPP];         /* PP: the model of the plant: the law's and the estimator's */
+  double pp_true[HELI_NPP];    /* PP: the integrated plant's parameters (= pp unless the scenario says true_plant.*) */
+  double l[HELI_NKL];          /* KL: estimator gain L (heli_kf_riccati at the fixed point) */
+  double substeps;             /* 1: estimator.substeps: RK4 sub-steps of the prediction (1 .. 4) */
+} heli_sampled_kf_jac_in;
+/* heli_sampled_kf_jac outs: Jacobian of the fast part (z, estimator prior) of heli_sampled_kf_step, estimates held; column-major */
+typedef struct {
+  double jac[100];             /* 10x10 column-major: d sk_next[FAST_KALMAN] / d sk[FAST_KALMAN], FAST_KALMAN = (z, estimator prior) */
+} heli_sampled_kf_jac_out;
+/* heli_sampled_kf_jac: Jacobian of the fast part (z, estimator prior) of heli_sampled_kf_step, estimates held; column-major. Returns 0 on success (CasADi's status otherwise). */
+int heli_sampled_kf_jac_eval(const heli_sampled_kf_jac_in *in, heli_sampled_kf_jac_out *out);
+/* Index of the first output port holding a NaN or Inf, or -1 (SAFETY checks). */
+int heli_sampled_kf_jac_out_nonfinite(const heli_sampled_kf_jac_out *out);
 
 /* heli_psi ins: the prescribed-time function psi(t, t_p) held from t_s on, and its time derivative */
 typedef struct {
@@ -276,6 +321,37 @@ int heli_kf_predict_eval(const heli_kf_predict_in *in, heli_kf_predict_out *out)
 /* Index of the first output port holding a NaN or Inf, or -1 (SAFETY checks). */
 int heli_kf_predict_out_nonfinite(const heli_kf_predict_out *out);
 
+/* heli_kf_input_gain ins: the estimator model's input acceleration per volt at the linearisation point */
+typedef struct {
+  double pp[HELI_NPP];         /* PP: plant parameters */
+} heli_kf_input_gain_in;
+/* heli_kf_input_gain outs: the estimator model's input acceleration per volt at the linearisation point */
+typedef struct {
+  double bacc[4];              /* 2x2 column-major: d (theta_ddot, psi_ddot) / d (v_p, v_y), rad/s^2/V */
+} heli_kf_input_gain_out;
+/* heli_kf_input_gain: the estimator model's input acceleration per volt at the linearisation point. Returns 0 on success (CasADi's status otherwise). */
+int heli_kf_input_gain_eval(const heli_kf_input_gain_in *in, heli_kf_input_gain_out *out);
+/* Index of the first output port holding a NaN or Inf, or -1 (SAFETY checks). */
+int heli_kf_input_gain_out_nonfinite(const heli_kf_input_gain_out *out);
+
+/* heli_kf_mismatch ins: one period of the estimator's prior error per unit relative error of the input acceleration */
+typedef struct {
+  double w[HELI_NXH];          /* XH: prior error per unit relative input error (0 at rest) */
+  double v[HELI_NV];           /* V: volts written this period */
+  double v_prev[HELI_NV];      /* V: volts written the period before */
+  double ad[36];               /* 6x6 column-major: A_d (heli_kf_setup) */
+  double l[HELI_NKL];          /* KL: gain L */
+  double bacc[4];              /* 2x2 column-major: heli_kf_input_gain */
+} heli_kf_mismatch_in;
+/* heli_kf_mismatch outs: one period of the estimator's prior error per unit relative error of the input acceleration */
+typedef struct {
+  double w_next[HELI_NXH];     /* XH: the prior error of the next period */
+} heli_kf_mismatch_out;
+/* heli_kf_mismatch: one period of the estimator's prior error per unit relative error of the input acceleration. Returns 0 on success (CasADi's status otherwise). */
+int heli_kf_mismatch_eval(const heli_kf_mismatch_in *in, heli_kf_mismatch_out *out);
+/* Index of the first output port holding a NaN or Inf, or -1 (SAFETY checks). */
+int heli_kf_mismatch_out_nonfinite(const heli_kf_mismatch_out *out);
+
 /* heli_cl_rodas5p ins: one RODAS5P step (linearly implicit, order 5, embedded order 4) of the continuous closed loop, LU of I/(gamma h) - J inside (models/rosenbrock.py) */
 typedef struct {
   double t;                    /* s: time */
@@ -355,6 +431,7 @@ extern const char *const heli_names_FC[HELI_NFC];
 extern const char *const heli_names_XH[HELI_NXH];
 extern const char *const heli_names_YM[HELI_NYM];
 extern const char *const heli_names_KL[HELI_NKL];
+extern const char *const heli_names_SK[HELI_NSK];
 extern const char *const heli_names_KV[HELI_NKV];
 
 /* One trajectory CSV row (models/signals.py CSV, header HELI_CSV_HEADER) from its sources:

@@ -193,8 +193,28 @@
 #define HELI_KL_D_Y_BY_THETA 10  /* (rad/s^2)/(rad): gain from the theta innovation to d_y */
 #define HELI_KL_D_Y_BY_PSI 11  /* (rad/s^2)/(rad): gain from the psi innovation to d_y */
 
+/* SK: sampled-loop state with the Kalman estimator (models/sampled.py step_kalman): X then the estimator's prior XH */
+#define HELI_NSK 17
+#define HELI_SK_THETA 0  /* rad: pitch angle z1 (0 = level, positive nose up) */
+#define HELI_SK_THETA_DOT 1  /* rad/s: pitch rate z2 */
+#define HELI_SK_PSI 2  /* rad: yaw angle z3 */
+#define HELI_SK_PSI_DOT 3  /* rad/s: yaw rate z4 */
+#define HELI_SK_PHI1_0 4  /* 1/s: estimate of B_p/(J_p+m l^2) */
+#define HELI_SK_PHI1_1 5  /* 1/s^2: estimate of m g l/(J_p+m l^2) */
+#define HELI_SK_PHI1_2 6  /* 1: estimate of m l^2/(J_p+m l^2) */
+#define HELI_SK_PHI2_0 7  /* 1/s: estimate of B_y/J_y */
+#define HELI_SK_PHI2_1 8  /* 1: estimate of 2 m l^2/J_y */
+#define HELI_SK_RHO1 9  /* kg m^2: estimate of rho1 = 1/b_p = J_p + m l^2 */
+#define HELI_SK_RHO2 10  /* kg m^2: estimate of rho2 = 1/b_y = J_y */
+#define HELI_SK_KF_THETA 11  /* rad: estimator prior: pitch angle z1 (0 = level, positive nose up) */
+#define HELI_SK_KF_THETA_DOT 12  /* rad/s: estimator prior: pitch rate z2 */
+#define HELI_SK_KF_PSI 13  /* rad: estimator prior: yaw angle z3 */
+#define HELI_SK_KF_PSI_DOT 14  /* rad/s: estimator prior: yaw rate z4 */
+#define HELI_SK_KF_D_P 15  /* rad/s^2: estimator prior: pitch acceleration disturbance (random walk) */
+#define HELI_SK_KF_D_Y 16  /* rad/s^2: estimator prior: yaw acceleration disturbance (random walk) */
+
 /* KV: scenario values (models/scenario.py SCHEMA order; enum = choice index) */
-#define HELI_NKV 128
+#define HELI_NKV 129
 #define HELI_KV_SCHEMA 0  /* enum: schema */
 #define HELI_KV_PLANT__PARAMETER_SET 1  /* enum: plant.parameter_set */
 #define HELI_KV_PLANT__YAW_INERTIA 2  /* enum: plant.yaw_inertia */
@@ -323,6 +343,7 @@
 #define HELI_KV_ESTIMATOR__SUBSTEPS 125  /* 1: estimator.substeps */
 #define HELI_KV_ESTIMATOR__INNOV_LIMIT_COUNTS 126  /* counts: estimator.innov_limit_counts */
 #define HELI_KV_ESTIMATOR__INNOV_PERIODS 127  /* 1: estimator.innov_periods */
+#define HELI_KV_ESTIMATOR__INNOV_MODEL_ERROR 128  /* 1: estimator.innov_model_error */
 
 #define HELI_PSI_KIND_TP_OVER 0
 #define HELI_PSI_KIND_INVERSE 1
@@ -494,13 +515,14 @@
  *   arg[2] s[15] (S): sampled-loop state [z, est, filter states]
  *   arg[3] refp[6] (REFP): reference parameters
  *   arg[4] pc[30] (PC): controller parameters
- *   arg[5] pp[14] (PP): plant parameters
- *   arg[6] fc[4] (FC): velocity filter coefficients
- *   arg[7] sensing[1] (enum): 0 ideal (exact state), 1 velocity filter
+ *   arg[5] pp[14] (PP): the controller's model of the plant (K^-1, amplifier limits)
+ *   arg[6] pp_true[14] (PP): the integrated plant's parameters (= pp unless the scenario says true_plant.*)
+ *   arg[7] fc[4] (FC): velocity filter coefficients
+ *   arg[8] sensing[1] (enum): 0 ideal (exact state), 1 velocity filter
  *   res[0] s_next[15] (S): S at t + T
  *   res[1] v_cmd[2] (V): voltages commanded at t, before the clip
  */
-#define HELI_SAMPLED_STEP_N_IN 8
+#define HELI_SAMPLED_STEP_N_IN 9
 #define HELI_SAMPLED_STEP_N_OUT 2
 #define HELI_SAMPLED_STEP_IN_T 0
 #define HELI_SAMPLED_STEP_SIZE_IN_T 1
@@ -514,9 +536,11 @@
 #define HELI_SAMPLED_STEP_SIZE_IN_PC 30
 #define HELI_SAMPLED_STEP_IN_PP 5
 #define HELI_SAMPLED_STEP_SIZE_IN_PP 14
-#define HELI_SAMPLED_STEP_IN_FC 6
+#define HELI_SAMPLED_STEP_IN_PP_TRUE 6
+#define HELI_SAMPLED_STEP_SIZE_IN_PP_TRUE 14
+#define HELI_SAMPLED_STEP_IN_FC 7
 #define HELI_SAMPLED_STEP_SIZE_IN_FC 4
-#define HELI_SAMPLED_STEP_IN_SENSING 7
+#define HELI_SAMPLED_STEP_IN_SENSING 8
 #define HELI_SAMPLED_STEP_SIZE_IN_SENSING 1
 #define HELI_SAMPLED_STEP_OUT_S_NEXT 0
 #define HELI_SAMPLED_STEP_SIZE_OUT_S_NEXT 15
@@ -530,12 +554,13 @@
  *   arg[2] s[15] (S): sampled-loop state [z, est, filter states]
  *   arg[3] refp[6] (REFP): reference parameters
  *   arg[4] pc[30] (PC): controller parameters
- *   arg[5] pp[14] (PP): plant parameters
- *   arg[6] fc[4] (FC): velocity filter coefficients
- *   arg[7] sensing[1] (enum): 0 ideal (exact state), 1 velocity filter
+ *   arg[5] pp[14] (PP): the controller's model of the plant (K^-1, amplifier limits)
+ *   arg[6] pp_true[14] (PP): the integrated plant's parameters (= pp unless the scenario says true_plant.*)
+ *   arg[7] fc[4] (FC): velocity filter coefficients
+ *   arg[8] sensing[1] (enum): 0 ideal (exact state), 1 velocity filter
  *   res[0] jac[64] (8x8 column-major): d s_next[FAST] / d s[FAST], FAST = (z, filter states)
  */
-#define HELI_SAMPLED_JAC_N_IN 8
+#define HELI_SAMPLED_JAC_N_IN 9
 #define HELI_SAMPLED_JAC_N_OUT 1
 #define HELI_SAMPLED_JAC_IN_T 0
 #define HELI_SAMPLED_JAC_SIZE_IN_T 1
@@ -549,13 +574,90 @@
 #define HELI_SAMPLED_JAC_SIZE_IN_PC 30
 #define HELI_SAMPLED_JAC_IN_PP 5
 #define HELI_SAMPLED_JAC_SIZE_IN_PP 14
-#define HELI_SAMPLED_JAC_IN_FC 6
+#define HELI_SAMPLED_JAC_IN_PP_TRUE 6
+#define HELI_SAMPLED_JAC_SIZE_IN_PP_TRUE 14
+#define HELI_SAMPLED_JAC_IN_FC 7
 #define HELI_SAMPLED_JAC_SIZE_IN_FC 4
-#define HELI_SAMPLED_JAC_IN_SENSING 7
+#define HELI_SAMPLED_JAC_IN_SENSING 8
 #define HELI_SAMPLED_JAC_SIZE_IN_SENSING 1
 #define HELI_SAMPLED_JAC_OUT_JAC 0
 #define HELI_SAMPLED_JAC_SIZE_OUT_JAC 64
 /* work array sizes: heli_sampled_jac_SZ_ARG/RES/IW/W in heli_sampled.h */
+
+/* heli_sampled_kf_step: one sample period of the rig's sampled loop with the Kalman estimator (correct, ZOH law, plant, prediction, forward-Euler estimates)
+ *   arg[0] t[1] (s): time
+ *   arg[1] period[1] (s): sample period T
+ *   arg[2] sk[17] (SK): sampled-loop state [z, est, estimator prior]
+ *   arg[3] refp[6] (REFP): reference parameters
+ *   arg[4] pc[30] (PC): controller parameters
+ *   arg[5] pp[14] (PP): the model of the plant: the law's and the estimator's
+ *   arg[6] pp_true[14] (PP): the integrated plant's parameters (= pp unless the scenario says true_plant.*)
+ *   arg[7] l[12] (KL): estimator gain L (heli_kf_riccati at the fixed point)
+ *   arg[8] substeps[1] (1): estimator.substeps: RK4 sub-steps of the prediction (1 .. 4)
+ *   res[0] sk_next[17] (SK): SK at t + T
+ *   res[1] v_cmd[2] (V): voltages commanded at t, before the clip
+ */
+#define HELI_SAMPLED_KF_STEP_N_IN 9
+#define HELI_SAMPLED_KF_STEP_N_OUT 2
+#define HELI_SAMPLED_KF_STEP_IN_T 0
+#define HELI_SAMPLED_KF_STEP_SIZE_IN_T 1
+#define HELI_SAMPLED_KF_STEP_IN_PERIOD 1
+#define HELI_SAMPLED_KF_STEP_SIZE_IN_PERIOD 1
+#define HELI_SAMPLED_KF_STEP_IN_SK 2
+#define HELI_SAMPLED_KF_STEP_SIZE_IN_SK 17
+#define HELI_SAMPLED_KF_STEP_IN_REFP 3
+#define HELI_SAMPLED_KF_STEP_SIZE_IN_REFP 6
+#define HELI_SAMPLED_KF_STEP_IN_PC 4
+#define HELI_SAMPLED_KF_STEP_SIZE_IN_PC 30
+#define HELI_SAMPLED_KF_STEP_IN_PP 5
+#define HELI_SAMPLED_KF_STEP_SIZE_IN_PP 14
+#define HELI_SAMPLED_KF_STEP_IN_PP_TRUE 6
+#define HELI_SAMPLED_KF_STEP_SIZE_IN_PP_TRUE 14
+#define HELI_SAMPLED_KF_STEP_IN_L 7
+#define HELI_SAMPLED_KF_STEP_SIZE_IN_L 12
+#define HELI_SAMPLED_KF_STEP_IN_SUBSTEPS 8
+#define HELI_SAMPLED_KF_STEP_SIZE_IN_SUBSTEPS 1
+#define HELI_SAMPLED_KF_STEP_OUT_SK_NEXT 0
+#define HELI_SAMPLED_KF_STEP_SIZE_OUT_SK_NEXT 17
+#define HELI_SAMPLED_KF_STEP_OUT_V_CMD 1
+#define HELI_SAMPLED_KF_STEP_SIZE_OUT_V_CMD 2
+/* work array sizes: heli_sampled_kf_step_SZ_ARG/RES/IW/W in heli_sampled_kf.h */
+
+/* heli_sampled_kf_jac: Jacobian of the fast part (z, estimator prior) of heli_sampled_kf_step, estimates held; column-major
+ *   arg[0] t[1] (s): time
+ *   arg[1] period[1] (s): sample period T
+ *   arg[2] sk[17] (SK): sampled-loop state [z, est, estimator prior]
+ *   arg[3] refp[6] (REFP): reference parameters
+ *   arg[4] pc[30] (PC): controller parameters
+ *   arg[5] pp[14] (PP): the model of the plant: the law's and the estimator's
+ *   arg[6] pp_true[14] (PP): the integrated plant's parameters (= pp unless the scenario says true_plant.*)
+ *   arg[7] l[12] (KL): estimator gain L (heli_kf_riccati at the fixed point)
+ *   arg[8] substeps[1] (1): estimator.substeps: RK4 sub-steps of the prediction (1 .. 4)
+ *   res[0] jac[100] (10x10 column-major): d sk_next[FAST_KALMAN] / d sk[FAST_KALMAN], FAST_KALMAN = (z, estimator prior)
+ */
+#define HELI_SAMPLED_KF_JAC_N_IN 9
+#define HELI_SAMPLED_KF_JAC_N_OUT 1
+#define HELI_SAMPLED_KF_JAC_IN_T 0
+#define HELI_SAMPLED_KF_JAC_SIZE_IN_T 1
+#define HELI_SAMPLED_KF_JAC_IN_PERIOD 1
+#define HELI_SAMPLED_KF_JAC_SIZE_IN_PERIOD 1
+#define HELI_SAMPLED_KF_JAC_IN_SK 2
+#define HELI_SAMPLED_KF_JAC_SIZE_IN_SK 17
+#define HELI_SAMPLED_KF_JAC_IN_REFP 3
+#define HELI_SAMPLED_KF_JAC_SIZE_IN_REFP 6
+#define HELI_SAMPLED_KF_JAC_IN_PC 4
+#define HELI_SAMPLED_KF_JAC_SIZE_IN_PC 30
+#define HELI_SAMPLED_KF_JAC_IN_PP 5
+#define HELI_SAMPLED_KF_JAC_SIZE_IN_PP 14
+#define HELI_SAMPLED_KF_JAC_IN_PP_TRUE 6
+#define HELI_SAMPLED_KF_JAC_SIZE_IN_PP_TRUE 14
+#define HELI_SAMPLED_KF_JAC_IN_L 7
+#define HELI_SAMPLED_KF_JAC_SIZE_IN_L 12
+#define HELI_SAMPLED_KF_JAC_IN_SUBSTEPS 8
+#define HELI_SAMPLED_KF_JAC_SIZE_IN_SUBSTEPS 1
+#define HELI_SAMPLED_KF_JAC_OUT_JAC 0
+#define HELI_SAMPLED_KF_JAC_SIZE_OUT_JAC 100
+/* work array sizes: heli_sampled_kf_jac_SZ_ARG/RES/IW/W in heli_sampled_kf.h */
 
 /* heli_psi: the prescribed-time function psi(t, t_p) held from t_s on, and its time derivative
  *   arg[0] t[1] (s): time
@@ -594,7 +696,7 @@
 /* work array sizes: heli_velfilt_coeffs_SZ_ARG/RES/IW/W in heli_velfilt.h */
 
 /* heli_scenario_vectors: a scenario's parameter vectors and X(0) from its values (models/scenario.py to_vectors)
- *   arg[0] kv[128] (KV): scenario values (models/scenario.py KV)
+ *   arg[0] kv[129] (KV): scenario values (models/scenario.py KV)
  *   res[0] refp[6] (REFP): reference parameters
  *   res[1] pc[30] (PC): controller parameters
  *   res[2] pp[14] (PP): the controller's model of the plant
@@ -604,7 +706,7 @@
 #define HELI_SCENARIO_VECTORS_N_IN 1
 #define HELI_SCENARIO_VECTORS_N_OUT 5
 #define HELI_SCENARIO_VECTORS_IN_KV 0
-#define HELI_SCENARIO_VECTORS_SIZE_IN_KV 128
+#define HELI_SCENARIO_VECTORS_SIZE_IN_KV 129
 #define HELI_SCENARIO_VECTORS_OUT_REFP 0
 #define HELI_SCENARIO_VECTORS_SIZE_OUT_REFP 6
 #define HELI_SCENARIO_VECTORS_OUT_PC 1
@@ -721,6 +823,45 @@
 #define HELI_KF_PREDICT_OUT_XH_NEXT 0
 #define HELI_KF_PREDICT_SIZE_OUT_XH_NEXT 6
 /* work array sizes: heli_kf_predict_SZ_ARG/RES/IW/W in heli_kf.h */
+
+/* heli_kf_input_gain: the estimator model's input acceleration per volt at the linearisation point
+ *   arg[0] pp[14] (PP): plant parameters
+ *   res[0] bacc[4] (2x2 column-major): d (theta_ddot, psi_ddot) / d (v_p, v_y), rad/s^2/V
+ */
+#define HELI_KF_INPUT_GAIN_N_IN 1
+#define HELI_KF_INPUT_GAIN_N_OUT 1
+#define HELI_KF_INPUT_GAIN_IN_PP 0
+#define HELI_KF_INPUT_GAIN_SIZE_IN_PP 14
+#define HELI_KF_INPUT_GAIN_OUT_BACC 0
+#define HELI_KF_INPUT_GAIN_SIZE_OUT_BACC 4
+/* work array sizes: heli_kf_input_gain_SZ_ARG/RES/IW/W in heli_kf.h */
+
+/* heli_kf_mismatch: one period of the estimator's prior error per unit relative error of the input acceleration
+ *   arg[0] w[6] (XH): prior error per unit relative input error (0 at rest)
+ *   arg[1] v[2] (V): volts written this period
+ *   arg[2] v_prev[2] (V): volts written the period before
+ *   arg[3] ad[36] (6x6 column-major): A_d (heli_kf_setup)
+ *   arg[4] l[12] (KL): gain L
+ *   arg[5] bacc[4] (2x2 column-major): heli_kf_input_gain
+ *   res[0] w_next[6] (XH): the prior error of the next period
+ */
+#define HELI_KF_MISMATCH_N_IN 6
+#define HELI_KF_MISMATCH_N_OUT 1
+#define HELI_KF_MISMATCH_IN_W 0
+#define HELI_KF_MISMATCH_SIZE_IN_W 6
+#define HELI_KF_MISMATCH_IN_V 1
+#define HELI_KF_MISMATCH_SIZE_IN_V 2
+#define HELI_KF_MISMATCH_IN_V_PREV 2
+#define HELI_KF_MISMATCH_SIZE_IN_V_PREV 2
+#define HELI_KF_MISMATCH_IN_AD 3
+#define HELI_KF_MISMATCH_SIZE_IN_AD 36
+#define HELI_KF_MISMATCH_IN_L 4
+#define HELI_KF_MISMATCH_SIZE_IN_L 12
+#define HELI_KF_MISMATCH_IN_BACC 5
+#define HELI_KF_MISMATCH_SIZE_IN_BACC 4
+#define HELI_KF_MISMATCH_OUT_W_NEXT 0
+#define HELI_KF_MISMATCH_SIZE_OUT_W_NEXT 6
+/* work array sizes: heli_kf_mismatch_SZ_ARG/RES/IW/W in heli_kf.h */
 
 /* heli_cl_rodas5p: one RODAS5P step (linearly implicit, order 5, embedded order 4) of the continuous closed loop, LU of I/(gamma h) - J inside (models/rosenbrock.py)
  *   arg[0] t[1] (s): time
@@ -859,8 +1000,8 @@
 #define HELI_CSV_COL_RHO2 35
 
 /* Hash of the layout above: the harness checks it at build time and start-up. */
-#define HELI_LAYOUT_HASH "c4697ea7efa5fb2f399422489b8d2a70b18c96a8ddb9e55ae9013f4ec5b4c7fb"
-#define HELI_LAYOUT_HASH32 0xc4697ea7u
+#define HELI_LAYOUT_HASH "b873540c44e4b5746cacab84b3e0784590790239ff73f9ec30d569d5ab60f88b"
+#define HELI_LAYOUT_HASH32 0xb873540cu
 #define HELI_CASADI_VERSION "3.8.2"
 #define HELI_SYMPY_VERSION "1.14.0"
 

@@ -201,6 +201,13 @@ def make_points(name, n, seed=SEED):
         "xh": lambda: np.column_stack([z, rng.uniform(-50, 50, (n, 2))]),
         "y": lambda: np.column_stack([rng.uniform(-1.5, 1.5, n), rng.uniform(-7, 7, n)]),
         "l": lambda: rng.uniform(-2, 2, (n, signals.KL.size)) * 10.0 ** rng.uniform(-3, 1, (n, 1)),
+        # the sampled loop with the estimator (models/sampled.py step_kalman): [z, est, prior], every sub-step count
+        "sk": lambda: np.column_stack([z, est, z + 1e-2 * rng.normal(size=z.shape), rng.uniform(-50, 50, (n, 2))]),
+        "substeps": lambda: rng.integers(1, 5, n),
+        # the innovation stop's model-error allowance (models/estimator.py mismatch_step)
+        "w": lambda: rng.normal(size=(n, signals.XH.size)) * 10.0 ** rng.uniform(-6, 0, (n, 1)),
+        "v_prev": lambda: rng.uniform(-40, 40, (n, 2)),
+        "bacc": lambda: rng.uniform(-3, 3, (n, 4)),
     }
     if name == "heli_kf_riccati":
         kfp = _kf_riccati_points(rng, pp, n)
@@ -283,6 +290,10 @@ def test_points_cover_the_edge_cases(name):
     for k in ("est", "x"):
         if k in d:
             assert np.all(d[k][:, -2:] > 0)
+    if "substeps" in d:  # every sub-step count the map masks (models/estimator.py MAX_SUBSTEPS)
+        from heli_ptc.models.estimator import MAX_SUBSTEPS
+
+        assert set(np.unique(d["substeps"])) == set(range(1, MAX_SUBSTEPS + 1))
 
 
 @pytest.mark.parametrize("name", [e.name for e in EXPORTS])
@@ -349,7 +360,9 @@ def condition_floor(f, inputs):
 #: cl_rk4 2.3, sampled_step 2.3, sampled_jac 1.9 (ulps of each Jacobian row's largest entry;
 #: reference by 50-digit central differences, tools/mpref.py); the estimator (models/estimator.py):
 #: kf_setup (a fixed scaling-and-squaring exponential, 3 squarings: each doubles the rounding error)
-#: see the measured value printed by the test, kf_riccati 1.6 (l; delta in ulps of 1), kf_correct, kf_predict.
+#: see the measured value printed by the test, kf_riccati 1.6 (l; delta in ulps of 1), kf_correct, kf_predict,
+#: kf_input_gain 0.21, kf_mismatch 1.2 (the innovation stop's allowance). No 50-digit reference for the
+#: sampled loop with the estimator (heli_sampled_kf_step/_jac): only the bit-for-bit test covers them.
 ULP_BOUND = {
     "heli_reference": 2,
     "heli_ctrl_step": 4,
@@ -368,6 +381,8 @@ ULP_BOUND = {
     "heli_kf_riccati": 4,
     "heli_kf_correct": 2,
     "heli_kf_predict": 2,
+    "heli_kf_input_gain": 2,
+    "heli_kf_mismatch": 4,
 }
 
 #: Per-output bounds where an output is a combination of the stages with large coefficients (RODAS5P's

@@ -236,6 +236,10 @@ class MpReference:
         elif name == "heli_kf_correct":
             xpost, innov = kf.correct(*args)
             outs = xpost + innov
+        elif name == "heli_kf_input_gain":
+            outs = kf.input_gain(S, args[0])
+        elif name == "heli_kf_mismatch":
+            outs = kf.mismatch_step(*args)
         elif name == "heli_scenario_vectors":
             o = scenario.to_vectors(S, args[0])
             outs = [x for k in scenario.TARGETS for x in o[k]]
@@ -330,8 +334,8 @@ class MpReference:
         still taken symbolically on its placeholder symbols.
         """
         fl = [[sp.Float(x, self.dps) for x in port] for port in a]
-        (t,), (period,), s, refp, pc, pp, fc, (sensing,) = fl
-        s_next, v_cmd = sampled.step(S, t, period, s, refp, pc, pp, fc, sensing)
+        (t,), (period,), s, refp, pc, pp, pp_true, fc, (sensing,) = fl
+        s_next, v_cmd = sampled.step(S, t, period, s, refp, pc, pp, pp_true, fc, sensing)
         return [[_to_mpf(x, self.dps) for x in s_next], [_to_mpf(x, self.dps) for x in v_cmd]]
 
     def _sampled_jac(self, a: list[list[Any]]) -> list[list[Any]]:
