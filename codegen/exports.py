@@ -317,9 +317,11 @@ def build(e: Export, options: dict[str, object], name: str | None = None) -> ca.
 #: harness/src/rig/sensing.c: the velocity filter's coefficients, at start-up; harness/src/estimator.c:
 #: the estimator's correction and prediction), generated also in single precision (generated/heli_*_f32.*,
 #: codegen/float32.py). The estimator's gain (heli_kf_setup, heli_kf_riccati) is a start-up computation
-#: of up to millions of Riccati steps to a 1e-12 tolerance: it stays double (a float32 period takes L).
+#: of up to millions of Riccati steps to a 1e-12 tolerance: it stays double (a float32 period takes L, and
+#: the allowance's A_d and B_acc, heli_kf_input_gain); the allowance's per-period step heli_kf_mismatch is
+#: in the period.
 PERIOD_EXPORTS: tuple[str, ...] = ("heli_reference", "heli_ctrl_step", "heli_velfilt_coeffs", "heli_kf_correct",
-                                   "heli_kf_predict")
+                                   "heli_kf_predict", "heli_kf_mismatch")
 
 
 def by_name(name: str) -> Export:

@@ -130,6 +130,26 @@ int heli_kf_predict_f32_out_nonfinite(const heli_kf_predict_f32_out *out) {
   return -1;
 }
 
+int heli_kf_mismatch_f32_eval(const heli_kf_mismatch_f32_in *in, heli_kf_mismatch_f32_out *out) {
+  const casadi_real *arg[HELI_API_MAX1(heli_kf_mismatch_f32_SZ_ARG)];
+  casadi_real *res[HELI_API_MAX1(heli_kf_mismatch_f32_SZ_RES)];
+  casadi_int iw[HELI_API_MAX1(heli_kf_mismatch_f32_SZ_IW)];
+  casadi_real w[HELI_API_MAX1(heli_kf_mismatch_f32_SZ_W)];
+  arg[0] = in->w;
+  arg[1] = in->v;
+  arg[2] = in->v_prev;
+  arg[3] = in->ad;
+  arg[4] = in->l;
+  arg[5] = in->bacc;
+  res[0] = out->w_next;
+  return heli_kf_mismatch_f32(arg, res, iw, w, 0);
+}
+
+int heli_kf_mismatch_f32_out_nonfinite(const heli_kf_mismatch_f32_out *out) {
+  if (heli_api_f32_nonfinite(out->w_next, sizeof out->w_next / sizeof(float))) return 0;
+  return -1;
+}
+
 typedef struct {
   const char *name;
   casadi_int (*n_in)(void), (*n_out)(void);
@@ -162,6 +182,10 @@ static const int heli_kf_predict_f32_in_sizes[4] = {(int)(sizeof ((heli_kf_predi
 static const char *const heli_kf_predict_f32_in_names[4] = {"h", "xh", "v", "pp"};
 static const int heli_kf_predict_f32_out_sizes[1] = {(int)(sizeof ((heli_kf_predict_f32_out *)0)->xh_next / sizeof(float))};
 static const char *const heli_kf_predict_f32_out_names[1] = {"xh_next"};
+static const int heli_kf_mismatch_f32_in_sizes[6] = {(int)(sizeof ((heli_kf_mismatch_f32_in *)0)->w / sizeof(float)), (int)(sizeof ((heli_kf_mismatch_f32_in *)0)->v / sizeof(float)), (int)(sizeof ((heli_kf_mismatch_f32_in *)0)->v_prev / sizeof(float)), (int)(sizeof ((heli_kf_mismatch_f32_in *)0)->ad / sizeof(float)), (int)(sizeof ((heli_kf_mismatch_f32_in *)0)->l / sizeof(float)), (int)(sizeof ((heli_kf_mismatch_f32_in *)0)->bacc / sizeof(float))};
+static const char *const heli_kf_mismatch_f32_in_names[6] = {"w", "v", "v_prev", "ad", "l", "bacc"};
+static const int heli_kf_mismatch_f32_out_sizes[1] = {(int)(sizeof ((heli_kf_mismatch_f32_out *)0)->w_next / sizeof(float))};
+static const char *const heli_kf_mismatch_f32_out_names[1] = {"w_next"};
 
 static const heli_api_f32_fn heli_api_f32_fns[] = {
   {"heli_reference_f32", heli_reference_f32_n_in, heli_reference_f32_n_out, heli_reference_f32_sparsity_in, heli_reference_f32_sparsity_out, heli_reference_f32_name_in, heli_reference_f32_name_out, heli_reference_f32_work, {heli_reference_f32_SZ_ARG, heli_reference_f32_SZ_RES, heli_reference_f32_SZ_IW, heli_reference_f32_SZ_W}, 2, 1, heli_reference_f32_in_names, heli_reference_f32_out_names, heli_reference_f32_in_sizes, heli_reference_f32_out_sizes},
@@ -169,6 +193,7 @@ static const heli_api_f32_fn heli_api_f32_fns[] = {
   {"heli_velfilt_coeffs_f32", heli_velfilt_coeffs_f32_n_in, heli_velfilt_coeffs_f32_n_out, heli_velfilt_coeffs_f32_sparsity_in, heli_velfilt_coeffs_f32_sparsity_out, heli_velfilt_coeffs_f32_name_in, heli_velfilt_coeffs_f32_name_out, heli_velfilt_coeffs_f32_work, {heli_velfilt_coeffs_f32_SZ_ARG, heli_velfilt_coeffs_f32_SZ_RES, heli_velfilt_coeffs_f32_SZ_IW, heli_velfilt_coeffs_f32_SZ_W}, 3, 1, heli_velfilt_coeffs_f32_in_names, heli_velfilt_coeffs_f32_out_names, heli_velfilt_coeffs_f32_in_sizes, heli_velfilt_coeffs_f32_out_sizes},
   {"heli_kf_correct_f32", heli_kf_correct_f32_n_in, heli_kf_correct_f32_n_out, heli_kf_correct_f32_sparsity_in, heli_kf_correct_f32_sparsity_out, heli_kf_correct_f32_name_in, heli_kf_correct_f32_name_out, heli_kf_correct_f32_work, {heli_kf_correct_f32_SZ_ARG, heli_kf_correct_f32_SZ_RES, heli_kf_correct_f32_SZ_IW, heli_kf_correct_f32_SZ_W}, 3, 2, heli_kf_correct_f32_in_names, heli_kf_correct_f32_out_names, heli_kf_correct_f32_in_sizes, heli_kf_correct_f32_out_sizes},
   {"heli_kf_predict_f32", heli_kf_predict_f32_n_in, heli_kf_predict_f32_n_out, heli_kf_predict_f32_sparsity_in, heli_kf_predict_f32_sparsity_out, heli_kf_predict_f32_name_in, heli_kf_predict_f32_name_out, heli_kf_predict_f32_work, {heli_kf_predict_f32_SZ_ARG, heli_kf_predict_f32_SZ_RES, heli_kf_predict_f32_SZ_IW, heli_kf_predict_f32_SZ_W}, 4, 1, heli_kf_predict_f32_in_names, heli_kf_predict_f32_out_names, heli_kf_predict_f32_in_sizes, heli_kf_predict_f32_out_sizes},
+  {"heli_kf_mismatch_f32", heli_kf_mismatch_f32_n_in, heli_kf_mismatch_f32_n_out, heli_kf_mismatch_f32_sparsity_in, heli_kf_mismatch_f32_sparsity_out, heli_kf_mismatch_f32_name_in, heli_kf_mismatch_f32_name_out, heli_kf_mismatch_f32_work, {heli_kf_mismatch_f32_SZ_ARG, heli_kf_mismatch_f32_SZ_RES, heli_kf_mismatch_f32_SZ_IW, heli_kf_mismatch_f32_SZ_W}, 6, 1, heli_kf_mismatch_f32_in_names, heli_kf_mismatch_f32_out_names, heli_kf_mismatch_f32_in_sizes, heli_kf_mismatch_f32_out_sizes},
 };
 
 /* the first mismatch's place (heli_api_f32_mismatch.what: 1 counts, 2 an input, 3 an output, 4 work) */

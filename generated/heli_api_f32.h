@@ -101,6 +101,24 @@ int heli_kf_predict_f32_eval(const heli_kf_predict_f32_in *in, heli_kf_predict_f
 /* Index of the first output port holding a NaN or Inf, or -1 (SAFETY checks). */
 int heli_kf_predict_f32_out_nonfinite(const heli_kf_predict_f32_out *out);
 
+/* heli_kf_mismatch_f32 ins: one period of the estimator's prior error per unit relative error of the input acceleration */
+typedef struct {
+  float w[HELI_NXH];           /* XH: prior error per unit relative input error (0 at rest) */
+  float v[HELI_NV];            /* V: volts written this period */
+  float v_prev[HELI_NV];       /* V: volts written the period before */
+  float ad[36];                /* 6x6 column-major: A_d (heli_kf_setup) */
+  float l[HELI_NKL];           /* KL: gain L */
+  float bacc[4];               /* 2x2 column-major: heli_kf_input_gain */
+} heli_kf_mismatch_f32_in;
+/* heli_kf_mismatch_f32 outs: one period of the estimator's prior error per unit relative error of the input acceleration */
+typedef struct {
+  float w_next[HELI_NXH];      /* XH: the prior error of the next period */
+} heli_kf_mismatch_f32_out;
+/* heli_kf_mismatch_f32: one period of the estimator's prior error per unit relative error of the input acceleration (float32). Returns 0 on success (CasADi's status otherwise). */
+int heli_kf_mismatch_f32_eval(const heli_kf_mismatch_f32_in *in, heli_kf_mismatch_f32_out *out);
+/* Index of the first output port holding a NaN or Inf, or -1 (SAFETY checks). */
+int heli_kf_mismatch_f32_out_nonfinite(const heli_kf_mismatch_f32_out *out);
+
 /* Check every port of every generated function of this precision against the structs above (see
  * heli_api_layout_check). Returns 0, or -1 with a message naming the function and the port. */
 int heli_api_f32_layout_check(char *msg, size_t len);

@@ -39,11 +39,14 @@ extern "C" {
 /* Add prefix to internal symbols */
 #define casadi_f0 CASADI_PREFIX(f0)
 #define casadi_f1 CASADI_PREFIX(f1)
+#define casadi_f2 CASADI_PREFIX(f2)
 #define casadi_s0 CASADI_PREFIX(s0)
 #define casadi_s1 CASADI_PREFIX(s1)
 #define casadi_s2 CASADI_PREFIX(s2)
 #define casadi_s3 CASADI_PREFIX(s3)
 #define casadi_s4 CASADI_PREFIX(s4)
+#define casadi_s5 CASADI_PREFIX(s5)
+#define casadi_s6 CASADI_PREFIX(s6)
 
 /* Symbol visibility in DLLs */
 #ifndef CASADI_SYMBOL_EXPORT
@@ -74,6 +77,8 @@ static const casadi_int casadi_s1[3] = {2, 1, 1};
 static const casadi_int casadi_s2[3] = {12, 1, 1};
 static const casadi_int casadi_s3[3] = {1, 1, 1};
 static const casadi_int casadi_s4[3] = {14, 1, 1};
+static const casadi_int casadi_s5[3] = {36, 1, 1};
+static const casadi_int casadi_s6[3] = {4, 1, 1};
 
 /* heli_kf_correct_f32:(xh[6],y[2],l[12])->(xh_post[6],innov[2]) */
 static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
@@ -516,6 +521,262 @@ CASADI_SYMBOL_EXPORT int heli_kf_predict_f32_work(casadi_int *sz_arg, casadi_int
 
 CASADI_SYMBOL_EXPORT int heli_kf_predict_f32_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
   if (sz_arg) *sz_arg = 4*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 1*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* heli_kf_mismatch_f32:(w[6],v[2],v_prev[2],ad[36],l[12],bacc[4])->(w_next[6]) */
+static int casadi_f2(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
+  casadi_real a12, a13;
+  a00=arg[3]? arg[3][0] : 0;
+  a01=arg[0]? arg[0][0] : 0;
+  a02=arg[4]? arg[4][0] : 0;
+  a02=(a02*a01);
+  a02=(a01-a02);
+  a03=arg[4]? arg[4][1] : 0;
+  a04=arg[0]? arg[0][2] : 0;
+  a03=(a03*a04);
+  a02=(a02-a03);
+  a00=(a00*a02);
+  a03=arg[3]? arg[3][6] : 0;
+  a05=arg[0]? arg[0][1] : 0;
+  a06=arg[4]? arg[4][2] : 0;
+  a06=(a06*a01);
+  a05=(a05-a06);
+  a06=arg[4]? arg[4][3] : 0;
+  a06=(a06*a04);
+  a05=(a05-a06);
+  a03=(a03*a05);
+  a00=(a00+a03);
+  a03=arg[3]? arg[3][12] : 0;
+  a06=arg[4]? arg[4][4] : 0;
+  a06=(a06*a01);
+  a06=(a04-a06);
+  a07=arg[4]? arg[4][5] : 0;
+  a07=(a07*a04);
+  a06=(a06-a07);
+  a03=(a03*a06);
+  a00=(a00+a03);
+  a03=arg[3]? arg[3][18] : 0;
+  a07=arg[0]? arg[0][3] : 0;
+  a08=arg[4]? arg[4][6] : 0;
+  a08=(a08*a01);
+  a07=(a07-a08);
+  a08=arg[4]? arg[4][7] : 0;
+  a08=(a08*a04);
+  a07=(a07-a08);
+  a03=(a03*a07);
+  a00=(a00+a03);
+  a03=arg[3]? arg[3][24] : 0;
+  a08=arg[0]? arg[0][4] : 0;
+  a09=arg[4]? arg[4][8] : 0;
+  a09=(a09*a01);
+  a08=(a08-a09);
+  a09=arg[4]? arg[4][9] : 0;
+  a09=(a09*a04);
+  a08=(a08-a09);
+  a09=arg[5]? arg[5][0] : 0;
+  a10=arg[1]? arg[1][0] : 0;
+  a11=arg[2]? arg[2][0] : 0;
+  a10=(a10-a11);
+  a09=(a09*a10);
+  a11=arg[5]? arg[5][2] : 0;
+  a12=arg[1]? arg[1][1] : 0;
+  a13=arg[2]? arg[2][1] : 0;
+  a12=(a12-a13);
+  a11=(a11*a12);
+  a09=(a09+a11);
+  a08=(a08+a09);
+  a03=(a03*a08);
+  a00=(a00+a03);
+  a03=arg[3]? arg[3][30] : 0;
+  a09=arg[0]? arg[0][5] : 0;
+  a11=arg[4]? arg[4][10] : 0;
+  a11=(a11*a01);
+  a09=(a09-a11);
+  a11=arg[4]? arg[4][11] : 0;
+  a11=(a11*a04);
+  a09=(a09-a11);
+  a11=arg[5]? arg[5][1] : 0;
+  a11=(a11*a10);
+  a10=arg[5]? arg[5][3] : 0;
+  a10=(a10*a12);
+  a11=(a11+a10);
+  a09=(a09+a11);
+  a03=(a03*a09);
+  a00=(a00+a03);
+  if (res[0]!=0) res[0][0]=a00;
+  a00=arg[3]? arg[3][1] : 0;
+  a00=(a00*a02);
+  a03=arg[3]? arg[3][7] : 0;
+  a03=(a03*a05);
+  a00=(a00+a03);
+  a03=arg[3]? arg[3][13] : 0;
+  a03=(a03*a06);
+  a00=(a00+a03);
+  a03=arg[3]? arg[3][19] : 0;
+  a03=(a03*a07);
+  a00=(a00+a03);
+  a03=arg[3]? arg[3][25] : 0;
+  a03=(a03*a08);
+  a00=(a00+a03);
+  a03=arg[3]? arg[3][31] : 0;
+  a03=(a03*a09);
+  a00=(a00+a03);
+  if (res[0]!=0) res[0][1]=a00;
+  a00=arg[3]? arg[3][2] : 0;
+  a00=(a00*a02);
+  a03=arg[3]? arg[3][8] : 0;
+  a03=(a03*a05);
+  a00=(a00+a03);
+  a03=arg[3]? arg[3][14] : 0;
+  a03=(a03*a06);
+  a00=(a00+a03);
+  a03=arg[3]? arg[3][20] : 0;
+  a03=(a03*a07);
+  a00=(a00+a03);
+  a03=arg[3]? arg[3][26] : 0;
+  a03=(a03*a08);
+  a00=(a00+a03);
+  a03=arg[3]? arg[3][32] : 0;
+  a03=(a03*a09);
+  a00=(a00+a03);
+  if (res[0]!=0) res[0][2]=a00;
+  a00=arg[3]? arg[3][3] : 0;
+  a00=(a00*a02);
+  a03=arg[3]? arg[3][9] : 0;
+  a03=(a03*a05);
+  a00=(a00+a03);
+  a03=arg[3]? arg[3][15] : 0;
+  a03=(a03*a06);
+  a00=(a00+a03);
+  a03=arg[3]? arg[3][21] : 0;
+  a03=(a03*a07);
+  a00=(a00+a03);
+  a03=arg[3]? arg[3][27] : 0;
+  a03=(a03*a08);
+  a00=(a00+a03);
+  a03=arg[3]? arg[3][33] : 0;
+  a03=(a03*a09);
+  a00=(a00+a03);
+  if (res[0]!=0) res[0][3]=a00;
+  a00=arg[3]? arg[3][4] : 0;
+  a00=(a00*a02);
+  a03=arg[3]? arg[3][10] : 0;
+  a03=(a03*a05);
+  a00=(a00+a03);
+  a03=arg[3]? arg[3][16] : 0;
+  a03=(a03*a06);
+  a00=(a00+a03);
+  a03=arg[3]? arg[3][22] : 0;
+  a03=(a03*a07);
+  a00=(a00+a03);
+  a03=arg[3]? arg[3][28] : 0;
+  a03=(a03*a08);
+  a00=(a00+a03);
+  a03=arg[3]? arg[3][34] : 0;
+  a03=(a03*a09);
+  a00=(a00+a03);
+  if (res[0]!=0) res[0][4]=a00;
+  a00=arg[3]? arg[3][5] : 0;
+  a00=(a00*a02);
+  a02=arg[3]? arg[3][11] : 0;
+  a02=(a02*a05);
+  a00=(a00+a02);
+  a02=arg[3]? arg[3][17] : 0;
+  a02=(a02*a06);
+  a00=(a00+a02);
+  a02=arg[3]? arg[3][23] : 0;
+  a02=(a02*a07);
+  a00=(a00+a02);
+  a02=arg[3]? arg[3][29] : 0;
+  a02=(a02*a08);
+  a00=(a00+a02);
+  a02=arg[3]? arg[3][35] : 0;
+  a02=(a02*a09);
+  a00=(a00+a02);
+  if (res[0]!=0) res[0][5]=a00;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int heli_kf_mismatch_f32(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f2(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int heli_kf_mismatch_f32_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void heli_kf_mismatch_f32_release(int mem) {
+}
+
+CASADI_SYMBOL_EXPORT void heli_kf_mismatch_f32_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void heli_kf_mismatch_f32_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int heli_kf_mismatch_f32_n_in(void) { return 6;}
+
+CASADI_SYMBOL_EXPORT casadi_int heli_kf_mismatch_f32_n_out(void) { return 1;}
+
+CASADI_SYMBOL_EXPORT casadi_real heli_kf_mismatch_f32_default_in(casadi_int i) {
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* heli_kf_mismatch_f32_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "w";
+    case 1: return "v";
+    case 2: return "v_prev";
+    case 3: return "ad";
+    case 4: return "l";
+    case 5: return "bacc";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* heli_kf_mismatch_f32_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "w_next";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* heli_kf_mismatch_f32_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s0;
+    case 1: return casadi_s1;
+    case 2: return casadi_s1;
+    case 3: return casadi_s5;
+    case 4: return casadi_s2;
+    case 5: return casadi_s6;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* heli_kf_mismatch_f32_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s0;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int heli_kf_mismatch_f32_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 6;
+  if (sz_res) *sz_res = 1;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int heli_kf_mismatch_f32_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 6*sizeof(const casadi_real*);
   if (sz_res) *sz_res = 1*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
   if (sz_w) *sz_w = 0*sizeof(casadi_real);

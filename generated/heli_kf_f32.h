@@ -61,6 +61,24 @@ int heli_kf_predict_f32_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casad
 #define heli_kf_predict_f32_SZ_RES 1
 #define heli_kf_predict_f32_SZ_IW 0
 #define heli_kf_predict_f32_SZ_W 0
+int heli_kf_mismatch_f32(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int heli_kf_mismatch_f32_checkout(void);
+void heli_kf_mismatch_f32_release(int mem);
+void heli_kf_mismatch_f32_incref(void);
+void heli_kf_mismatch_f32_decref(void);
+casadi_int heli_kf_mismatch_f32_n_in(void);
+casadi_int heli_kf_mismatch_f32_n_out(void);
+casadi_real heli_kf_mismatch_f32_default_in(casadi_int i);
+const char* heli_kf_mismatch_f32_name_in(casadi_int i);
+const char* heli_kf_mismatch_f32_name_out(casadi_int i);
+const casadi_int* heli_kf_mismatch_f32_sparsity_in(casadi_int i);
+const casadi_int* heli_kf_mismatch_f32_sparsity_out(casadi_int i);
+int heli_kf_mismatch_f32_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int heli_kf_mismatch_f32_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define heli_kf_mismatch_f32_SZ_ARG 6
+#define heli_kf_mismatch_f32_SZ_RES 1
+#define heli_kf_mismatch_f32_SZ_IW 0
+#define heli_kf_mismatch_f32_SZ_W 0
 void heli_kf_f32_casadi_version(int* major, int* minor, int* patch);
 int heli_kf_f32_casadi_int_size(void);
 int heli_kf_f32_casadi_real_size(void);

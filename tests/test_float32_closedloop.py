@@ -119,3 +119,30 @@ def test_rig_float32_period_vs_float64(rig_scen, rig_runs, record_property):
     print(f"\nrig run ({rig_scen.name}), float32 period vs float64: RMS e1 after t_p {e32:.4f} vs {e64:.4f} deg; "
           f"max |dtheta| {dth:.3g} deg, max |dV_p| {dv:.3g} V")
     assert abs(e32 - e64) <= 0.01 * e64, (e32, e64)
+
+
+def test_float32_kalman_allowance_as_the_double_rig(bdir, tmp_path):
+    """The float period's innovation stop has the double rig's model-error allowance: with the true plant's
+    K at 0.8x (t_s = 9 s) both precisions run to the end; with estimator.innov_model_error = 0 (the fixed
+    bound) both stop, on the innovation, in the same period."""
+    import json
+
+    d = json.loads(RIG.read_text())
+    d["rig"]["estimator"], d["timing"]["ts"] = "kalman", 9.0
+    pset = scenario.load_vectors(RIG)
+    d["true_plant"] = {k: 0.8 * float(pset.pp[signals.PP.index(k)]) for k in ("K_pp", "K_py", "K_yp", "K_yy")}
+    runs = {}
+    for rho in (None, 0.0):
+        if rho is not None:
+            d.setdefault("estimator", {})["innov_model_error"] = rho
+        p = tmp_path / f"k08_{rho}.json"
+        p.write_text(json.dumps(d))
+        for prec in ("float32", "float64"):
+            runs[rho, prec] = subprocess.run([str(bdir / "heli_f32_sim"), str(p), "--mode", "rig", "--precision", prec,
+                                              "--decimate", "100"], capture_output=True, text=True)
+    for prec in ("float32", "float64"):
+        assert runs[None, prec].returncode == 0, (prec, runs[None, prec].stderr)
+        stopped = runs[0.0, prec]
+        assert stopped.returncode == 1 and "innovation" in stopped.stderr, (prec, stopped.stderr)
+    at = {prec: runs[0.0, prec].stderr.split("t = ")[1].split(" s")[0] for prec in ("float32", "float64")}
+    assert at["float32"] == at["float64"], at

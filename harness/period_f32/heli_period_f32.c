@@ -58,6 +58,8 @@ static int config_ok(heli_period_f32 *p, const heli_period_f32_config *c) {
     /* SAFETY: the innovation test must be able to fire */
     else if (!(isfinite(c->kf_innov_limit_counts) && c->kf_innov_limit_counts > 0.0f)) p->bad = "kf_innov_limit_counts";
     else if (c->kf_innov_periods < 1) p->bad = "kf_innov_periods";
+    else if (!(isfinite(c->kf_innov_model_error) && c->kf_innov_model_error >= 0.0f)) p->bad = "kf_innov_model_error";
+    else if (!all_finite(c->kf_ad, HELI_NXH * HELI_NXH) || !all_finite(c->kf_bacc, 4)) p->bad = "kf_ad";
     else {
       /* the estimator's fields are usable */
     }
@@ -97,6 +99,9 @@ int heli_period_f32_init(heli_period_f32 *p, const heli_period_f32_config *cfg) 
     (void)memcpy(p->kf.cin.l, cfg->kf_gain, sizeof p->kf.cin.l);
     p->kf.innov_lim[HELI_AXIS_PITCH_F32] = cfg->kf_innov_limit_counts * fabsf(p->gain[HELI_AXIS_PITCH_F32]);
     p->kf.innov_lim[HELI_AXIS_YAW_F32] = cfg->kf_innov_limit_counts * fabsf(p->gain[HELI_AXIS_YAW_F32]);
+    (void)memcpy(p->kf.min.ad, cfg->kf_ad, sizeof p->kf.min.ad);
+    (void)memcpy(p->kf.min.l, cfg->kf_gain, sizeof p->kf.min.l);
+    (void)memcpy(p->kf.min.bacc, cfg->kf_bacc, sizeof p->kf.min.bacc);
   }
   p->offset[HELI_AXIS_PITCH_F32] = cfg->theta_rest;
   p->offset[HELI_AXIS_YAW_F32] = 0.0f;
@@ -116,11 +121,31 @@ void heli_period_f32_reset(heli_period_f32 *p) {
   (void)memset(p->kf.cin.xh, 0, sizeof p->kf.cin.xh);
   (void)memset(p->kf.pin.v, 0, sizeof p->kf.pin.v);
   (void)memset(&p->kf.cout, 0, sizeof p->kf.cout);
+  (void)memset(p->kf.min.w, 0, sizeof p->kf.min.w);
+  (void)memset(p->kf.min.v_prev, 0, sizeof p->kf.min.v_prev);
   p->kf.innov_streak = 0;
   p->fault = HELI_PERIOD_F32_OK;
 }
 
 /* ---- rig.estimator = kalman (heli_estimator.h in float) ---- */
+
+/* The allowance's error w over `periods` periods from w0, v_prev0, the volts v written at the first and held
+ * (heli_estimator.h mismatch_from): min.w, min.v_prev. Returns 0 or -1 (a failed or non-finite step). */
+static int kf_mismatch(heli_kf_f32 *kf, const float w0[HELI_NXH], const float v_prev0[HELI_NV], const float v[HELI_NV],
+                       long periods) {
+  heli_kf_mismatch_f32_out out;
+  long j;
+  (void)memcpy(kf->min.w, w0, sizeof kf->min.w);
+  (void)memcpy(kf->min.v, v, sizeof kf->min.v);
+  for (j = 0; j < periods; ++j) {
+    (void)memcpy(kf->min.v_prev, (j == 0) ? v_prev0 : v, sizeof kf->min.v_prev);
+    if (heli_kf_mismatch_f32_eval(&kf->min, &out) != 0) return -1;
+    (void)memcpy(kf->min.w, out.w_next, sizeof kf->min.w);
+  }
+  if (!all_finite(kf->min.w, HELI_NXH)) return -1;
+  (void)memcpy(kf->min.v_prev, v, sizeof kf->min.v_prev);
+  return 0;
+}
 
 /* The prior from x0 over `periods` periods with the volts pin.v held (heli_kf_advance / heli_kf_coast).
  * Returns 0 or -1 (a failed or non-finite prediction). */
@@ -149,10 +174,16 @@ static int kf_sense(heli_period_f32 *p, long k, const float ang[2]) {
     kf->cin.xh[HELI_XH_THETA] = ang[HELI_AXIS_PITCH_F32];
     kf->cin.xh[HELI_XH_PSI] = ang[HELI_AXIS_YAW_F32];
     kf->innov_streak = 0;
+    (void)memset(kf->min.w, 0, sizeof kf->min.w); /* at rest, nothing written yet */
+    (void)memset(kf->min.v_prev, 0, sizeof kf->min.v_prev);
   } else if (k - p->k_prev > 1) { /* skipped periods: coast with the last volts held */
-    float x0[HELI_NXH];
+    float x0[HELI_NXH], w0[HELI_NXH], vp0[HELI_NV];
     (void)memcpy(x0, kf->cin.xh, sizeof x0);
-    if (kf_predict(kf, x0, k - p->k_prev - 1, p->cfg.kf_substeps) != 0) return HELI_PERIOD_F32_ERR_NONFINITE;
+    (void)memcpy(w0, kf->min.w, sizeof w0);
+    (void)memcpy(vp0, kf->min.v_prev, sizeof vp0);
+    if (kf_mismatch(kf, w0, vp0, kf->pin.v, k - p->k_prev - 1) != 0 ||
+        kf_predict(kf, x0, k - p->k_prev - 1, p->cfg.kf_substeps) != 0)
+      return HELI_PERIOD_F32_ERR_NONFINITE;
   } else {
     /* the next period: the prior predicted after the last step */
   }
@@ -160,12 +191,19 @@ static int kf_sense(heli_period_f32 *p, long k, const float ang[2]) {
   kf->cin.y[HELI_YM_PSI] = ang[HELI_AXIS_YAW_F32];
   if (heli_kf_correct_f32_eval(&kf->cin, &kf->cout) != 0 || heli_kf_correct_f32_out_nonfinite(&kf->cout) >= 0)
     return HELI_PERIOD_F32_ERR_NONFINITE;
-  /* SAFETY: a measurement the model cannot explain, period after period, is a fault */
-  if (fabsf(kf->cout.innov[HELI_YM_THETA]) > kf->innov_lim[HELI_AXIS_PITCH_F32] ||
-      fabsf(kf->cout.innov[HELI_YM_PSI]) > kf->innov_lim[HELI_AXIS_YAW_F32])
+  /* SAFETY: a measurement the model cannot explain, period after period, is a fault; the bound tolerates
+   * a model error of kf_innov_model_error in the input acceleration (heli_estimator.h) */
+  kf->innov_bound[HELI_AXIS_PITCH_F32] =
+      kf->innov_lim[HELI_AXIS_PITCH_F32] + p->cfg.kf_innov_model_error * fabsf(kf->min.w[HELI_XH_THETA]);
+  kf->innov_bound[HELI_AXIS_YAW_F32] =
+      kf->innov_lim[HELI_AXIS_YAW_F32] + p->cfg.kf_innov_model_error * fabsf(kf->min.w[HELI_XH_PSI]);
+  if (!(fabsf(kf->cout.innov[HELI_YM_THETA]) <= kf->innov_bound[HELI_AXIS_PITCH_F32]) ||
+      !(fabsf(kf->cout.innov[HELI_YM_PSI]) <= kf->innov_bound[HELI_AXIS_YAW_F32])) /* NaN counts as beyond */
     kf->innov_streak++;
   else
     kf->innov_streak = 0;
+  (void)memcpy(kf->w_post, kf->min.w, sizeof kf->w_post); /* an advance (step, written) starts here */
+  (void)memcpy(kf->v_prev_post, kf->min.v_prev, sizeof kf->v_prev_post);
   for (ax = 0; ax < 2; ++ax) p->ang_prev[ax] = ang[ax];
   p->z[HELI_Z_THETA] = kf->cout.xh_post[HELI_XH_THETA];
   p->z[HELI_Z_THETA_DOT] = kf->cout.xh_post[HELI_XH_THETA_DOT];
@@ -274,7 +312,8 @@ int heli_period_f32_step(heli_period_f32 *p, long k, const int32_t counts[2], fl
   for (i = 0; i < HELI_NEST; ++i) p->in.est[i] += c->period * p->out.est_dot[i]; /* as heli_law_integrate */
   if (c->kalman == 1) { /* the next prior, with the volts returned (heli_period_f32_written: those written) */
     (void)memcpy(p->kf.pin.v, v, sizeof p->kf.pin.v);
-    if (kf_predict(&p->kf, p->kf.cout.xh_post, 1, c->kf_substeps) != 0) {
+    if (kf_mismatch(&p->kf, p->kf.w_post, p->kf.v_prev_post, v, 1) != 0 ||
+        kf_predict(&p->kf, p->kf.cout.xh_post, 1, c->kf_substeps) != 0) {
       p->kf.cin.xh[HELI_XH_THETA] = NAN; /* SAFETY: as heli_rig_written (kf_failed): the next step fails too */
       return fail(p, HELI_PERIOD_F32_ERR_NONFINITE, v); /* SAFETY: stop now, 0 V */
     }
@@ -289,7 +328,8 @@ int heli_period_f32_written(heli_period_f32 *p, const float motor[HELI_NV]) {
   /* SAFETY: a failed prediction stays failed (as heli_rig_written's kf_failed): not predicted over */
   if (!all_finite(p->kf.cin.xh, HELI_NXH)) return HELI_PERIOD_F32_ERR_NONFINITE;
   (void)memcpy(p->kf.pin.v, motor, sizeof p->kf.pin.v);
-  if (kf_predict(&p->kf, p->kf.cout.xh_post, 1, p->cfg.kf_substeps) != 0) {
+  if (kf_mismatch(&p->kf, p->kf.w_post, p->kf.v_prev_post, motor, 1) != 0 ||
+      kf_predict(&p->kf, p->kf.cout.xh_post, 1, p->cfg.kf_substeps) != 0) {
     p->kf.cin.xh[HELI_XH_THETA] = NAN; /* SAFETY: the next step fails with 0 V */
     p->fault = HELI_PERIOD_F32_ERR_NONFINITE;
     return HELI_PERIOD_F32_ERR_NONFINITE;

@@ -23,8 +23,10 @@
  *     with the volts really written if the caller reports them
  *     (heli_period_f32_written: cable gain, DAC); skipped periods coasted with
  *     the last volts held; started at rest at the first reading; SAFETY: the
- *     innovation beyond cfg.kf_innov_limit_counts for cfg.kf_innov_periods
- *     periods in a row stops (HELI_PERIOD_F32_ERR_INNOVATION);
+ *     innovation beyond cfg.kf_innov_limit_counts plus the model-error
+ *     allowance (cfg.kf_innov_model_error times |C w|, w stepped by
+ *     heli_kf_mismatch_f32 with the volts written: heli_estimator.h) for
+ *     cfg.kf_innov_periods periods in a row stops (HELI_PERIOD_F32_ERR_INNOVATION);
  *   SAFETY: encoder jump, finite state, angle and rate limits, rho_hat > 0,
  *     every law output finite, |v| <= V_max: otherwise the step fails and the
  *     volts are 0;
@@ -87,6 +89,9 @@ typedef struct {
   int32_t kf_substeps;         /* prediction sub-steps per period (estimator.substeps) */
   float kf_innov_limit_counts; /* SAFETY: estimator.innov_limit_counts */
   int32_t kf_innov_periods;    /* SAFETY: estimator.innov_periods */
+  float kf_innov_model_error;  /* SAFETY: estimator.innov_model_error (rho of heli_estimator.h) */
+  float kf_ad[HELI_NXH * HELI_NXH]; /* the allowance's A_d (heli_kf_setup, in double) */
+  float kf_bacc[4];            /* the allowance's B_acc (heli_kf_input_gain, in double) */
 } heli_period_f32_config;
 
 typedef struct {
@@ -102,8 +107,13 @@ typedef struct {
   heli_kf_correct_f32_in cin;  /* xh: the prior; y: the angles; l: the gain */
   heli_kf_correct_f32_out cout; /* xh_post: what the law sees; innov */
   heli_kf_predict_f32_in pin;  /* h, pp (the model's: cfg.pp), xh, v: the volts held */
+  heli_kf_mismatch_f32_in min; /* w: the allowance's prior error per unit input error (of the prior in cin.xh);
+                                * v_prev: the volts written last; ad, l, bacc from the configuration */
+  float w_post[HELI_NXH];      /* w and v_prev at this period's correction: where an advance starts from */
+  float v_prev_post[HELI_NV];
   float innov_lim[2];          /* SAFETY: rad [pitch, yaw] */
-  int32_t innov_streak;        /* periods in a row beyond innov_lim */
+  float innov_bound[2];        /* SAFETY: this period's bound, innov_lim + rho |C w| */
+  int32_t innov_streak;        /* periods in a row beyond innov_bound */
 } heli_kf_f32;
 
 typedef struct {
