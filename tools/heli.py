@@ -585,14 +585,15 @@ def run_c_rig(run: Run, extra: dict[str, Any], run_time: float, log: Path | None
     interrupted = False
     with progress.bar(run_time, "heli_rig", "s") as b:
         while True:
-            try:
-                out, err = proc.communicate(timeout=0.5)
-                break
-            except subprocess.TimeoutExpired:
-                progress.advance_to(b, time.perf_counter() - t0)
-                if time.perf_counter() - t0 > deadline and proc.poll() is None:
-                    proc.send_signal(signal.SIGINT)
-                    deadline = math.inf
+            try:  # the outer try: a Ctrl-C inside the timeout handler below is caught as well
+                try:
+                    out, err = proc.communicate(timeout=0.5)
+                    break
+                except subprocess.TimeoutExpired:
+                    progress.advance_to(b, time.perf_counter() - t0)
+                    if time.perf_counter() - t0 > deadline and proc.poll() is None:
+                        proc.send_signal(signal.SIGINT)
+                        deadline = math.inf
             except KeyboardInterrupt:
                 interrupted = True  # heli_rig got the same SIGINT; let it finish its safe stop
     text = (out + ("\n" + err if err.strip() else "")).strip()
