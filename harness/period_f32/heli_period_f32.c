@@ -135,6 +135,7 @@ static int kf_mismatch(heli_kf_f32 *kf, const float w0[HELI_NXH], const float v_
                        long periods) {
   heli_kf_mismatch_f32_out out;
   long j;
+  (void)memset(&out, 0, sizeof out);
   (void)memcpy(kf->min.w, w0, sizeof kf->min.w);
   (void)memcpy(kf->min.v, v, sizeof kf->min.v);
   for (j = 0; j < periods; ++j) {
@@ -177,7 +178,9 @@ static int kf_sense(heli_period_f32 *p, long k, const float ang[2]) {
     (void)memset(kf->min.w, 0, sizeof kf->min.w); /* at rest, nothing written yet */
     (void)memset(kf->min.v_prev, 0, sizeof kf->min.v_prev);
   } else if (k - p->k_prev > 1) { /* skipped periods: coast with the last volts held */
-    float x0[HELI_NXH], w0[HELI_NXH], vp0[HELI_NV];
+    float x0[HELI_NXH];
+    float w0[HELI_NXH];
+    float vp0[HELI_NV];
     (void)memcpy(x0, kf->cin.xh, sizeof x0);
     (void)memcpy(w0, kf->min.w, sizeof w0);
     (void)memcpy(vp0, kf->min.v_prev, sizeof vp0);
