@@ -964,7 +964,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         rig_cmd = [rig_dir / "heli_rig", SCENARIO, "--run-time", f"{rig_time:g}", "--backend", "sim"]
         r = _run(rig_cmd, check=False)
         rig_note = ""
-        if "--allow-unsafe-gain" in r.stderr and "timing:" not in r.stderr:
+        if "refusing:" in r.stderr and "--allow-unsafe-gain" in r.stderr:
             # heli_rig refuses the paper scenario's gain at 1 kHz (a safety check); the loop's
             # timing against the simulated plant is still what is measured here.
             r = _run([*rig_cmd, "--allow-unsafe-gain"], check=False)

@@ -119,8 +119,10 @@ def render(res: dict[str, Any]) -> list[str]:
     lines += ["", f"heli_reference + heli_ctrl_step on {res['points']} states of the paper scenario, "
               f"double and float interleaved, {next(iter(res['builds'].values()))['repeats']} repeats, "
               f"{res['machine']}. On this host float and double arithmetic cost the same (SSE); the "
-              "difference is float libm (sinf, tanhf, powf) against double libm. The gain that matters is on "
-              "an FPU without double (Cortex-M4F: the target figures).", ""]
+              "difference is the elementary functions: float libm (tanhf, powf) and the generated sin/cos "
+              "(generated/heli_trig_f32.c, evaluated in full where glibc's double sin/cos take shortcuts) against "
+              "double libm. The gain that matters is on an FPU without double (Cortex-M4F: the target figures).",
+              ""]
     return lines
 
 
