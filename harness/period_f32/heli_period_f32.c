@@ -165,6 +165,20 @@ static int kf_predict(heli_kf_f32 *kf, const float x0[HELI_NXH], long periods, i
   return 0;
 }
 
+/* The next prior and the allowance's error from this period's posterior, with the volts v held over the
+ * period (heli_kf_advance). On a failure the prior is marked non-finite (SAFETY: as heli_rig_written's
+ * kf_failed, the next correction fails). Returns 0 or -1. */
+static int kf_advance(heli_period_f32 *p, const float v[HELI_NV]) {
+  heli_kf_f32 *kf = &p->kf;
+  (void)memcpy(kf->pin.v, v, sizeof kf->pin.v);
+  if (kf_mismatch(kf, kf->w_post, kf->v_prev_post, v, 1) != 0 ||
+      kf_predict(kf, kf->cout.xh_post, 1, p->cfg.kf_substeps) != 0) {
+    kf->cin.xh[HELI_XH_THETA] = NAN;
+    return -1;
+  }
+  return 0;
+}
+
 /* The correction with the angles of period k: z from the posterior, the innovation streak.
  * Returns 0 or HELI_PERIOD_F32_ERR_NONFINITE. */
 static int kf_sense(heli_period_f32 *p, long k, const float ang[2]) {
@@ -314,12 +328,7 @@ int heli_period_f32_step(heli_period_f32 *p, long k, const int32_t counts[2], fl
   for (i = 0; i < HELI_NV; ++i) v[i] = p->out.v[i];
   for (i = 0; i < HELI_NEST; ++i) p->in.est[i] += c->period * p->out.est_dot[i]; /* as heli_law_integrate */
   if (c->kalman == 1) { /* the next prior, with the volts returned (heli_period_f32_written: those written) */
-    (void)memcpy(p->kf.pin.v, v, sizeof p->kf.pin.v);
-    if (kf_mismatch(&p->kf, p->kf.w_post, p->kf.v_prev_post, v, 1) != 0 ||
-        kf_predict(&p->kf, p->kf.cout.xh_post, 1, c->kf_substeps) != 0) {
-      p->kf.cin.xh[HELI_XH_THETA] = NAN; /* SAFETY: as heli_rig_written (kf_failed): the next step fails too */
-      return fail(p, HELI_PERIOD_F32_ERR_NONFINITE, v); /* SAFETY: stop now, 0 V */
-    }
+    if (kf_advance(p, v) != 0) return fail(p, HELI_PERIOD_F32_ERR_NONFINITE, v); /* SAFETY: stop now, 0 V */
   }
   return HELI_PERIOD_F32_OK;
 }
@@ -330,10 +339,7 @@ int heli_period_f32_written(heli_period_f32 *p, const float motor[HELI_NV]) {
   if (p->k_prev < 0) return HELI_PERIOD_F32_ERR_ORDER;
   /* SAFETY: a failed prediction stays failed (as heli_rig_written's kf_failed): not predicted over */
   if (!all_finite(p->kf.cin.xh, HELI_NXH)) return HELI_PERIOD_F32_ERR_NONFINITE;
-  (void)memcpy(p->kf.pin.v, motor, sizeof p->kf.pin.v);
-  if (kf_mismatch(&p->kf, p->kf.w_post, p->kf.v_prev_post, motor, 1) != 0 ||
-      kf_predict(&p->kf, p->kf.cout.xh_post, 1, p->cfg.kf_substeps) != 0) {
-    p->kf.cin.xh[HELI_XH_THETA] = NAN; /* SAFETY: the next step fails with 0 V */
+  if (kf_advance(p, motor) != 0) {
     p->fault = HELI_PERIOD_F32_ERR_NONFINITE;
     return HELI_PERIOD_F32_ERR_NONFINITE;
   }
