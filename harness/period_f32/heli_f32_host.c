@@ -13,7 +13,6 @@
 #include "heli_plant_model.h"
 #include "heli_rig.h"
 #include "heli_rig_step.h"
-#include "heli_sensing.h"
 
 static void to_f(float *dst, const double *src, int n) {
   int i;
@@ -43,27 +42,19 @@ int heli_f32_config_from_scenario(const heli_scenario *sc, heli_period_f32_confi
   c->psi_limit = (float)sc->rig.psi_limit;
   c->rate_limit = (float)sc->rig.rate_limit;
   if (sc->rig.estimator == HELI_ESTIMATOR_KALMAN) {
-    /* the gain and the allowance's model in double, as the double rig computes them at start-up
-     * (heli_kf_init, heli_estimator.h), rounded to float */
-    static heli_kf kf;
-    double rpc[HELI_NYM];
-    heli_encoder_cfg enc;
-    if (heli_encoder_cfg_init(&enc, sc->rig.enc_counts_p, sc->rig.enc_sign_p, sc->rig.theta_rest, sc->rig.enc_counts_y,
-                              sc->rig.enc_sign_y) != 0) {
-      snprintf(msg, len, "rig.enc_sign_p / rig.enc_sign_y must be +1 or -1, counts > 0");
-      return -1;
-    }
-    rpc[HELI_YM_THETA] = fabs(heli_encoder_gain(&enc, HELI_AXIS_PITCH));
-    rpc[HELI_YM_PSI] = fabs(heli_encoder_gain(&enc, HELI_AXIS_YAW));
-    if (heli_kf_init(&kf, sc, 1.0 / sc->rig.sample_rate_hz, rpc, msg, len) != 0) return -1;
+    /* the gain and the allowance's model in double, computed by the double rig's own start-up
+     * (heli_rig_sensor_init -> heli_kf_init, heli_estimator.h), rounded to float */
+    static heli_rig_sensor sens;
+    const heli_kf *kf = &sens.kf;
+    if (heli_rig_sensor_init(&sens, sc, 1.0 / sc->rig.sample_rate_hz, msg, len) != 0) return -1;
     c->kalman = 1;
-    to_f(c->kf_gain, kf.l, HELI_NKL);
-    c->kf_substeps = (int32_t)kf.substeps;
+    to_f(c->kf_gain, kf->l, HELI_NKL);
+    c->kf_substeps = (int32_t)kf->substeps;
     c->kf_innov_limit_counts = (float)sc->est.innov_limit_counts;
-    c->kf_innov_periods = (int32_t)kf.innov_periods;
-    c->kf_innov_model_error = (float)kf.innov_model_error;
-    to_f(c->kf_ad, kf.ad, HELI_NXH * HELI_NXH);
-    to_f(c->kf_bacc, kf.bacc, 4);
+    c->kf_innov_periods = (int32_t)kf->innov_periods;
+    c->kf_innov_model_error = (float)kf->innov_model_error;
+    to_f(c->kf_ad, kf->ad, HELI_NXH * HELI_NXH);
+    to_f(c->kf_bacc, kf->bacc, 4);
   } else if (sc->rig.estimator != HELI_ESTIMATOR_FILTER) {
     snprintf(msg, len, "rig.estimator: the float32 period has the velocity filter and the Kalman estimator");
     return -1;
