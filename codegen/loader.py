@@ -29,6 +29,7 @@ import shutil
 import subprocess
 import tempfile
 from collections.abc import Sequence
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -97,12 +98,26 @@ def build_shared(gen_dir: Path = GENERATED, flags: Sequence[str] = EQUIVALENCE_F
     CACHE.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(dir=CACHE) as td:
         tmp = Path(td) / out.name
-        cmd = [cc, *flags, "-I", str(gen_dir), *map(str, sources), "-o", str(tmp), "-lm"]
-        r = subprocess.run(cmd, capture_output=True, text=True)
+        # one compiler process per source, as many at a time as there are CPUs (the same flags; -shared only
+        # at the link), then one link: the result is the library one compiler call would have made
+        cflags = [f for f in flags if f != "-shared"]
+        compiles = [[cc, *cflags, "-I", str(gen_dir), "-c", str(p), "-o", str(Path(td) / f"{i}_{p.stem}.o")]
+                    for i, p in enumerate(sources)]
+        with ThreadPoolExecutor(max_workers=os.cpu_count() or 2) as pool:
+            for cmd, r in zip(compiles, pool.map(_compile, compiles), strict=True):
+                if r.returncode != 0:
+                    raise BuildError(f"compiling generated C failed:\n{' '.join(cmd)}\n{r.stderr}")
+        cmd = [cc, *flags, *(c[-1] for c in compiles), "-o", str(tmp), "-lm"]
+        r = _compile(cmd)
         if r.returncode != 0:
-            raise BuildError(f"compiling generated C failed:\n{' '.join(cmd)}\n{r.stderr}")
+            raise BuildError(f"linking generated C failed:\n{' '.join(cmd)}\n{r.stderr}")
         shutil.move(str(tmp), out)
     return out
+
+
+def _compile(cmd: list[str]) -> subprocess.CompletedProcess[str]:
+    """Run one compiler command, output captured."""
+    return subprocess.run(cmd, capture_output=True, text=True)
 
 
 #: dtype kinds accepted as real numbers: floating point, signed and unsigned integers.

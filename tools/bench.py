@@ -956,8 +956,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         log("codegen and harness rebuild in a temp copy")
         repo = copy_repo(tmp / "repo")
         cg = codegen_times(repo, 1 if mode.quick else 3)
-        rb_equiv = _or_nan(lambda: harness_rebuild(repo, "equiv"), log)
-        rb_rig = _or_nan(lambda: harness_rebuild(repo, "rig"), log)
+        # two from-scratch builds are the slowest part of a --quick run and not a smoke test of anything the
+        # other rows do not build: quick mode leaves them out (the rows say so)
+        rb_equiv = rb_rig = float("nan")
+        if not mode.quick:
+            rb_equiv = _or_nan(lambda: harness_rebuild(repo, "equiv"), log)
+            rb_rig = _or_nan(lambda: harness_rebuild(repo, "rig"), log)
 
         log("rig loop")
         rig_time = 1.0 if mode.quick else 10.0
@@ -1136,10 +1140,14 @@ def render(mode: Mode, mach: dict[str, str], builds: dict[str, Build], micro: di
              f"(generator's own: {cg['generate_inner']:.2f} s) | <= 3 s | {_verdict(cg['generate'], 3.0, True)} |")
     L.append(f"| `python -m heli_ptc.codegen check` | — | {cg['check']:.2f} s | <= 3 s "
              f"| {_verdict(cg['check'], 3.0, True)} |")
-    L.append(f"| harness rebuild after regeneration, fresh dir (configure + build, equiv) | — | {rebuild[0]:.2f} s "
-             f"| <= 10 s | {_verdict(rebuild[0], 10.0, True)} |")
-    L.append(f"| same, rig build (adds heli_rig, plant server, test double) | — | {rebuild[1]:.2f} s | <= 10 s "
-             f"| {_verdict(rebuild[1], 10.0, True)} |")
+    if mode.quick:
+        L.append("| harness rebuild after regeneration, fresh dir (configure + build, equiv and rig) | — "
+                 "| not measured (--quick) | <= 10 s | not measured |")
+    else:
+        L.append(f"| harness rebuild after regeneration, fresh dir (configure + build, equiv) | — "
+                 f"| {rebuild[0]:.2f} s | <= 10 s | {_verdict(rebuild[0], 10.0, True)} |")
+        L.append(f"| same, rig build (adds heli_rig, plant server, test double) | — | {rebuild[1]:.2f} s "
+                 f"| <= 10 s | {_verdict(rebuild[1], 10.0, True)} |")
     L.append(f"| heli_rig, 1 kHz, {rig_time}, sim backend (exit {rig_rc}) | — | wake-up latency p50 "
              f"{rig['p50']:.1f} us, p99 {rig['p99']:.1f} us, max {rig['max']:.1f} us; overruns "
              f"{rig['overruns']:.0f} of {rig['periods']:.0f}; controller max {rig['ctrl_max']:.2f} us "
