@@ -317,3 +317,20 @@ def test_export_lookup_matches(clib):
         assert getattr(clib, name) is clib.functions[name]
     with pytest.raises(AttributeError):
         _ = clib.heli_no_such_function
+
+
+def test_build_shared_names_the_failing_source_and_the_compiler_output(tmp_path) -> None:
+    """A generated directory with one broken source: BuildError with its compile command and the compiler's message;
+    the good source beside it still compiles, and nothing is cached."""
+    from heli_ptc.codegen.loader import CACHE, BuildError, build_shared
+    (tmp_path / "good.c").write_text("double heli_good(double x) { return 2.0 * x; }\n")
+    (tmp_path / "broken.c").write_text("double heli_broken(double x) { return x +; }\n")
+    before = set(CACHE.glob("*.so")) if CACHE.exists() else set()
+    with pytest.raises(BuildError, match=r"(?s)compiling generated C failed:.*-c \S*broken\.c.*error"):
+        build_shared(tmp_path)
+    assert set(CACHE.glob("*.so")) == before
+    (tmp_path / "broken.c").unlink()
+    import ctypes
+    lib = ctypes.CDLL(str(build_shared(tmp_path)))
+    lib.heli_good.restype = ctypes.c_double
+    assert lib.heli_good(ctypes.c_double(1.5)) == 3.0
