@@ -30,6 +30,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 import pytest
+from heli_ptc.tools.harness import CMAKE_ARGS
 from xdist_gate import realtime
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -208,17 +209,48 @@ def pristine(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return dst
 
 
-@pytest.mark.parametrize("name", list(DRILLS))
-def test_model_edit_drill(name: str, pristine: Path, tmp_path: Path) -> None:
-    repo = tmp_path / "repo"
+#: The equivalence build of the workspace, where heli_ptc.tools.harness.build("equiv") builds it (so a bench run in
+#: the workspace finds it up to date), configured with the same cache settings.
+EQUIV = Path("build") / "harness-equiv"
+
+
+@pytest.fixture(scope="module")
+def workspace(pristine: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """One clone of the pristine copy, its equivalence harness built once (every target).
+
+    Each drill resets the clone's sources (:func:`reset`), edits, regenerates and rebuilds *incrementally*, as a
+    user editing a checkout does: CMake recompiles what the edit and the reset touched. A stale object would make
+    the drill's whole-run comparison with CasADi fail, so the incremental build is checked along the way.
+    """
+    repo = tmp_path_factory.mktemp("workspace") / "repo"
     subprocess.run(["git", "clone", "-q", str(pristine), str(repo)], check=True, capture_output=True)
+    for cmd in (_configure(repo), ["cmake", "--build", str(repo / EQUIV), "-j2"]):
+        r = _run(cmd, repo)
+        assert r.returncode == 0, r.stdout + r.stderr
+    return repo
+
+
+def _configure(repo: Path) -> list[str]:
+    return ["cmake", "-S", "harness", "-B", str(repo / EQUIV), *CMAKE_ARGS["equiv"]]
+
+
+def reset(repo: Path) -> None:
+    """Put the workspace's sources back to the pristine commit (tracked and untracked files; build/ kept)."""
+    for cmd in (["git", "checkout", "-q", "--", "."], ["git", "clean", "-fdxq", "-e", "/build"]):
+        subprocess.run(cmd, cwd=repo, check=True, capture_output=True)
+
+
+@pytest.mark.parametrize("name", list(DRILLS))
+def test_model_edit_drill(name: str, workspace: Path) -> None:
+    repo = workspace
+    reset(repo)
     DRILLS[name](repo)
     t0 = time.perf_counter()
     r = _run([PY, "-m", "heli_ptc.codegen", "generate"], repo)
     t_gen = time.perf_counter() - t0
     assert r.returncode == 0, r.stderr
-    build = repo / "build" / "equiv"
-    r = _run(["cmake", "-S", "harness", "-B", str(build), "-DHELI_BUILD=equiv"], repo)
+    build = repo / EQUIV
+    r = _run(_configure(repo), repo)
     assert r.returncode == 0, r.stdout + r.stderr
     t0 = time.perf_counter()
     r = _run(["cmake", "--build", str(build), "-j2", "--target", "heli_sim"], repo)
@@ -256,14 +288,13 @@ def test_model_edit_drill(name: str, pristine: Path, tmp_path: Path) -> None:
     print(f"{name}: generate {t_gen:.2f} s, heli_sim build {t_build:.1f} s")
 
 
-def test_param_edit_recompiles_only_what_changed(pristine: Path, tmp_path: Path) -> None:
+def test_param_edit_recompiles_only_what_changed(workspace: Path) -> None:
     """Per-file hashes end to end: after a value edit, make generate touches only the files whose content changed
     (the rest keep their time stamps), so the incremental build compiles only what uses the value."""
-    repo = tmp_path / "repo"
-    subprocess.run(["git", "clone", "-q", str(pristine), str(repo)], check=True, capture_output=True)
-    build = repo / "build" / "equiv"
-    for cmd in (["cmake", "-S", "harness", "-B", str(build), "-DHELI_BUILD=equiv"], ["cmake", "--build", str(build),
-                                                                                     "-j2"]):
+    repo = workspace
+    reset(repo)
+    build = repo / EQUIV
+    for cmd in (_configure(repo), ["cmake", "--build", str(build), "-j2"]):  # up to date with the pristine sources
         r = _run(cmd, repo)
         assert r.returncode == 0, r.stdout + r.stderr
     edit_param_value(repo)
@@ -281,13 +312,15 @@ def test_param_edit_recompiles_only_what_changed(pristine: Path, tmp_path: Path)
     assert "heli_scenario_vectors.c" in compiled
 
 
-@pytest.mark.realtime
 def test_bench_reports_the_generated_code_alone_when_the_hand_written_law_no_longer_matches(
-        pristine: Path, tmp_path: Path) -> None:
+        workspace: Path) -> None:
     """Issue 10 item 6: after a controller-side edit, bench/hand_ctrl.c (a benchmark baseline, not a reference)
-    computes another law: `make bench` says so and reports the generated code alone instead of failing."""
-    repo = tmp_path / "repo"
-    subprocess.run(["git", "clone", "-q", str(pristine), str(repo)], check=True, capture_output=True)
+    computes another law: `make bench` says so and reports the generated code alone instead of failing.
+
+    Not a real-time test: nothing here asserts a timing (a --quick run's numbers are not meaningful, and a rig row
+    that overran on a loaded machine is reported as such, not as a failure of the run)."""
+    repo = workspace
+    reset(repo)
     edit_lagrangian_u_y(repo)
     assert _run([PY, "-m", "heli_ptc.codegen", "generate"], repo).returncode == 0
     out = repo / "B.md"
