@@ -19,15 +19,22 @@ satisfy the Prothero-Robinson conditions. :data:`METHOD` (RODAS5P) is the one
 generated (``heli_cl_rodas5p``), with its continuous extension for output.
 
 The linear solves use one LU factorisation of ``E`` per step
-(:func:`lu_solver`): Doolittle elimination in the natural pivot order, written
-out symbolically so that CasADi drops the structural zeros (the closed loop's
-Jacobian has 53 of 121 entries; the whole generated step is about 7,000 SX
-instructions). No pivoting: every diagonal entry of ``E`` starts at
+(:func:`lu_solver`): Doolittle elimination without pivoting, written out
+symbolically so that CasADi drops the structural zeros, in a fill-reducing
+symmetric order (:func:`closed_loop_order`: approximate minimum degree of the
+Jacobian's pattern; the closed loop's Jacobian has 53 of 121 entries, its
+theta_dot and psi_dot rows and columns are full, and in the natural order they
+fill L in almost completely: 53 of its 55 entries below the diagonal and 39 of
+U's 55 above it are structurally nonzero, 29 and 22 in this order;
+the whole generated step 6,876 SX instructions in the natural order, 5,899 in
+this one). No pivoting: every diagonal entry of ``E`` starts at
 ``1/(gamma h) - J_kk`` with ``J_kk <= 0`` here (kinematic rows have a zero
-diagonal, velocity rows friction and feedback), and the generated step returns
+diagonal, velocity rows friction and feedback; a symmetric order keeps them on
+the diagonal), and the generated step returns
 the smallest pivot relative to its row of ``E``; the driver rejects a step
 whose pivot ratio is below ``HELI_ROS_MIN_PIVOT`` (harness/include/heli_simulate.h)
-and retries with h / 4 (measured on the paper scenario: smallest ratio 3.4e-3).
+and retries with h / 4 (measured on the paper scenario: smallest ratio 3.4e-3,
+the same in both orders).
 The regime of the freeze (t_s) is decided by the step's start, as
 :func:`models.closedloop.rk4` does.
 
@@ -44,6 +51,7 @@ smooth right-hand side inside every step.
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
@@ -164,47 +172,117 @@ RODAS5P = Tableau(
 METHODS: dict[str, Tableau] = {m.name: m for m in (RODAS4, RODAS4P, RODAS5P)}
 
 
-def lu_solver(m: Sequence[Sequence[object]]) -> tuple[Callable[[list[object]], list[object]], object]:
-    """LU factorisation (Doolittle, natural pivot order) of a dense n x n matrix, and its solve.
+def lu_solver(m: Sequence[Sequence[object]],
+              order: Sequence[int] | None = None) -> tuple[Callable[[list[object]], list[object]], list[list[object]]]:
+    """LU factorisation (Doolittle, no pivoting) of a dense n x n matrix in a given elimination order, and its solve.
+
+    The rows and columns are eliminated in ``order`` (a symmetric permutation ``P m P^T``: the diagonal
+    entries stay on the diagonal, so the pivots are the diagonal entries as updated by the elimination).
+    Zero entries (numbers or CasADi's structural zeros) are skipped by the arithmetic of the entries'
+    type, so for symbolic entries a fill-reducing order (:func:`elimination_order`) gives fewer operations.
 
     Parameters
     ----------
     m : sequence of sequences
-        The matrix, ``m[i][j]``, entries numbers or symbolic expressions.
+        The matrix, ``m[i][j]``, shape (n, n); entries numbers or symbolic expressions.
+    order : sequence of int, optional
+        The elimination order, a permutation of 0..n-1; default the natural order 0, 1, ..., n-1.
 
     Returns
     -------
     solve : callable
-        ``solve(b) -> x`` with ``m x = b`` (forward then back substitution).
-    pivot_ratio : expression
-        ``min_k |u_kk| / max_j |u_kj|`` over the rows of U: small when a pivot
-        became small relative to its row during elimination (a step the driver
-        should not trust). Computed with the ``abs``/``min``/``max`` of the
-        entries' type (``fabs``/``fmin``/``fmax`` for CasADi SX).
+        ``solve(b) -> x`` with ``m x = b``, ``b`` and ``x`` of length n (forward then back substitution
+        in ``order``).
+    u : list of lists
+        The factor U in the original indexing, shape (n, n): ``u[i][i]`` is the pivot of row i, ``u[i][j]``
+        for j after i in ``order`` the rest of U's row (other entries: not part of U).
+
+    Raises
+    ------
+    ValueError
+        ``order`` is not a permutation of 0..n-1.
     """
     n = len(m)
+    p = list(range(n)) if order is None else [int(i) for i in order]
+    if sorted(p) != list(range(n)):
+        raise ValueError(f"order: expected a permutation of 0..{n - 1}, got {list(order or [])}")
     u = [list(row) for row in m]
-    low = [[0.0] * n for _ in range(n)]
-    for k in range(n):
-        for i in range(k + 1, n):
+    low: list[list[object]] = [[0.0] * n for _ in range(n)]
+    for a in range(n):
+        k = p[a]
+        for i in p[a + 1:]:
             low[i][k] = u[i][k] / u[k][k]
-            for j in range(k + 1, n):
+            for j in p[a + 1:]:
                 u[i][j] = u[i][j] - low[i][k] * u[k][j]
 
     def solve(b: list[object]) -> list[object]:
         y = list(b)
-        for i in range(n):
-            for k in range(i):
+        for a in range(n):
+            i = p[a]
+            for k in p[:a]:
                 y[i] = y[i] - low[i][k] * y[k]
         x: list[object] = [0.0] * n
-        for i in reversed(range(n)):
+        for a in reversed(range(n)):
+            i = p[a]
             s = y[i]
-            for j in range(i + 1, n):
+            for j in p[a + 1:]:
                 s = s - u[i][j] * x[j]
             x[i] = s / u[i][i]
         return x
 
     return solve, u
+
+
+def elimination_order(pattern: object) -> tuple[int, ...]:
+    """A fill-reducing elimination order for :func:`lu_solver`: approximate minimum degree of the pattern.
+
+    CasADi's ``Sparsity.amd`` (CSparse's AMD, Amestoy, Davis & Duff 1996) of the symmetrised pattern
+    ``S + S^T + I``: a symmetric permutation, so the diagonal stays the diagonal. Structural only (no
+    values), hence the same for every point and every branch of the clip.
+
+    Parameters
+    ----------
+    pattern : casadi.Sparsity
+        The structural nonzeros of the matrix to factorise, shape (n, n).
+
+    Returns
+    -------
+    tuple of int
+        The order, a permutation of 0..n-1.
+    """
+    import casadi as ca
+
+    n = pattern.size1()
+    if pattern.size2() != n:
+        raise ValueError(f"pattern: expected a square sparsity, got {pattern.size1()} x {pattern.size2()}")
+    sym = pattern + pattern.T + ca.Sparsity.diag(n)
+    return tuple(int(i) for i in sym.amd())
+
+
+@functools.cache
+def closed_loop_order() -> tuple[int, ...]:
+    """The elimination order of ``E = I/(gamma h) - J`` in ``heli_cl_rodas5p``: :func:`elimination_order` of J.
+
+    J = dX/dx of :func:`models.closedloop.rhs` with every input symbolic (the clip's ``mode``, the regime
+    ``t_regime`` and the parameters too), so the pattern holds for every step. Used by the export
+    (:func:`closed_loop_step`) and by its 50-digit reference (tools/mpref.py): the pivots, an output, depend
+    on the order.
+
+    Returns
+    -------
+    tuple of int
+        A permutation of the 11 state indices (:data:`models.signals.X`).
+    """
+    import casadi as ca
+    from heli_ptc.models import closedloop, signals
+    from heli_ptc.models.backend import CasadiBackend
+
+    t, tr = ca.SX.sym("t"), ca.SX.sym("t_regime")
+    x, mode = ca.SX.sym("x", signals.X.size), ca.SX.sym("mode", signals.V.size)
+    refp, pc = ca.SX.sym("refp", signals.REFP.size), ca.SX.sym("pc", signals.PC.size)
+    pp, pp_true = ca.SX.sym("pp", signals.PP.size), ca.SX.sym("pp_true", signals.PP.size)
+    rhs = ca.vertcat(*closedloop.rhs(CasadiBackend, t, x, refp, pc, pp, pp_true, t_regime=tr, mode=mode))
+    return elimination_order(ca.jacobian(rhs, x).sparsity())
 
 
 def step(tab: Tableau, f: Callable[[object, list[object]], list[object]], f_t: Sequence[object],
@@ -362,7 +440,7 @@ def closed_loop_step(tab: Tableau, t: object, h: object, x: object, f0: object, 
                       [rhs, jx, jt, ca.vertcat(*margin), ca.vertcat(*own)])
     _, jac, f_t, _, _ = fun(t, x, t, mode, refp, pc, pp, pp_true)
     e = [[(1.0 / (tab.gamma * h) if i == j else 0.0) - jac[i, j] for j in range(n)] for i in range(n)]
-    solve, u = lu_solver(e)
+    solve, u = lu_solver(e, closed_loop_order())
 
     def f(ti: object, xi: list[object]) -> list[object]:
         v = fun(ti, ca.vertcat(*xi), t, mode, refp, pc, pp, pp_true)[0]

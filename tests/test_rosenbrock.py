@@ -86,9 +86,41 @@ def test_dense_output_ends():
     assert np.allclose(R.dense_eval(1.0, y0, yn, terms), yn, rtol=0, atol=1e-15)
 
 
-def test_lu_solver_solves():
+@pytest.mark.parametrize("order", [None, (6, 4, 5, 9, 0, 2, 8, 10, 7, 1, 3), (10, 9, 8, 7, 6, 5, 4, 3, 2, 1, 0)])
+def test_lu_solver_solves(order):
+    """In any elimination order: the solve is m's, and the pivots u[i][i] multiply to det(m)."""
     rng = np.random.default_rng(1)
     m = rng.normal(size=(11, 11)) + 11 * np.eye(11)
     b = rng.normal(size=11)
-    solve, _ = R.lu_solver(m.tolist())
+    solve, u = R.lu_solver(m.tolist(), order)
     assert np.allclose(np.array(solve(list(b)), dtype=float), np.linalg.solve(m, b), rtol=1e-12, atol=1e-14)
+    assert np.isclose(np.prod([u[i][i] for i in range(11)]), np.linalg.det(m), rtol=1e-12)
+
+
+def test_lu_solver_rejects_a_non_permutation():
+    with pytest.raises(ValueError, match="order"):
+        R.lu_solver(np.eye(3).tolist(), (0, 0, 2))
+
+
+def test_closed_loop_order_reduces_fill():
+    """The closed loop's order (approximate minimum degree) leaves fewer structural nonzeros in U."""
+    import casadi as ca
+    from heli_ptc.models import closedloop, signals
+    from heli_ptc.models.backend import CasadiBackend
+
+    order = R.closed_loop_order()
+    assert sorted(order) == list(range(11))
+    syms = [ca.SX.sym(n, k) for n, k in (("t", 1), ("x", 11), ("refp", signals.REFP.size), ("pc", signals.PC.size),
+                                         ("pp", signals.PP.size), ("pt", signals.PP.size), ("mode", 2))]
+    t, x, refp, pc, pp, pt, mode = syms
+    rhs = ca.vertcat(*closedloop.rhs(CasadiBackend, t, x, refp, pc, pp, pt, t_regime=t, mode=mode))
+    nz = ca.jacobian(rhs, x).sparsity()
+    entry = ca.SX.sym("j", 11, 11)
+    e = [[entry[i, j] if nz.has_nz(i, j) or i == j else 0.0 for j in range(11)] for i in range(11)]
+
+    def upper_nonzeros(o):
+        _, u = R.lu_solver(e, o)
+        pos = {k: a for a, k in enumerate(o or range(11))}
+        return sum(not ca.SX(u[i][j]).is_zero() for i in range(11) for j in range(11) if pos[j] > pos[i])
+
+    assert upper_nonzeros(order) < upper_nonzeros(None)

@@ -301,7 +301,7 @@ class MpReference:
             f_t = [(fp[i] - fm[i]) / (2 * d) for i in range(n)]
             e = [[(1 / (mpmath.mpf(tab.gamma) * h) if i == j else 0) - jac[i][j] for j in range(n)]
                  for i in range(n)]
-            solve, u = rosenbrock.lu_solver(e)
+            solve, u = rosenbrock.lu_solver(e, rosenbrock.closed_loop_order())
             x_next, err, ks = rosenbrock.step(tab, f, f_t, f0, t, h, list(x), solve)
             end = g(t + h, x_next)
             pivot = min(abs(u[k][k]) / max(abs(v) for v in e[k]) for k in range(n))
