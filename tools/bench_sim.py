@@ -350,8 +350,66 @@ def render(res: dict[str, Any]) -> list[str]:
                                                                   for a, e, w in ra["sweep"]) + ".")
         L.append(f"- Errors against {s['truth']} (that run took {s['t_truth']:.0f} s).")
         L.append("")
-    m = res["many"]
+    m = res.get("many")  # absent in a run of chosen scenarios only (main)
+    if m is None:
+        return L
     L += [f"- {m['n']} paper runs (rtol 5e-8) with perturbed initial angles (sigma 0.02 rad) through "
           f"simulate(): {m['per_run'] * 1e3:.2f} ms per run; heli_sim's own run (process) "
           f"{m['heli_sim'] * 1e3:.2f} ms: ratio {m['ratio']:.2f} (goal <= 1.2).", ""]
     return L
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Chosen scenarios of this section alone (the measurement behind a change; ``make bench`` stays the source).
+
+    ``python -m heli_ptc.tools.bench_sim [--scenario NAME ...] [--reps N]``: NAME a key of :data:`SCENARIOS`
+    or its first word (``paper``, ``fast``, ``t_p``); prints the section's lines for those scenarios (the
+    perturbed-runs line only without ``--scenario``).
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        Arguments (default ``sys.argv[1:]``).
+
+    Returns
+    -------
+    int
+        0, or 2 for an unknown scenario name.
+    """
+    import argparse
+    import sys
+    import tempfile
+
+    from heli_ptc.tools import harness
+
+    ap = argparse.ArgumentParser(prog="python -m heli_ptc.tools.bench_sim", description=main.__doc__)
+    ap.add_argument("--scenario", action="append", default=[], help="a key of SCENARIOS or its first word")
+    ap.add_argument("--reps", type=int, default=7, help="interleaved repetitions (default 7, as make bench)")
+    a = ap.parse_args(argv)
+    if a.reps < 1:
+        ap.error(f"--reps: expected >= 1, got {a.reps}")
+    chosen = []
+    for want in a.scenario:
+        hit = [k for k in SCENARIOS if k == want or k.split()[0].rstrip(",:") == want]
+        if not hit:
+            print(f"--scenario: {want!r} is none of {', '.join(repr(k) for k in SCENARIOS)}", file=sys.stderr)
+            return 2
+        chosen += [k for k in hit if k not in chosen]
+    sim = harness.build("equiv") / "heli_sim"
+
+    def log(msg: str) -> None:
+        print(msg, file=sys.stderr, flush=True)
+
+    with tempfile.TemporaryDirectory() as d:
+        tmp = Path(d)
+        if not chosen:
+            res = run(sim, tmp, False, log)
+        else:
+            res = {"target": TARGET, "scenarios": [one_scenario(k, *SCENARIOS[k][:2], sim, tmp, a.reps, log,
+                                                                radau_truth=SCENARIOS[k][2]) for k in chosen]}
+    print("\n".join(render(res)))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
