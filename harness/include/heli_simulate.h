@@ -12,8 +12,9 @@
  *   embedded order 4, stiffly accurate, L-stable, free of the Prothero-Robinson
  *   order reduction that costs RODAS5P its order on this stiff loop;
  *   models/rosenbrock.py), one generated call heli_cl_rodas5p per attempted
- *   step (Jacobian and df/dt by CasADi's AD, the LU of I/(gamma h) - J and the
- *   eight stages inside it; no heap anywhere).
+ *   step (Jacobian and df/dt by CasADi's AD, the LU of I/(gamma h) - J in a
+ *   fill-reducing order of J's structure (models/rosenbrock.py
+ *   closed_loop_order) and the eight stages inside it; no heap anywhere).
  *   Error control: err = RMS_i(k6_i / (atol + rtol max(|x_i|, |x_next_i|)));
  *   accept when err <= 1; h_new = h min(HELI_ROS_FAC_MAX, max(HELI_ROS_FAC_MIN,
  *   HELI_ROS_SAFETY err^(-1/5))), not growing right after a rejection. A step
