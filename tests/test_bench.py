@@ -52,3 +52,12 @@ def test_bench_quick_writes_every_row(tmp_path: Path) -> None:
     for line in summary.strip().splitlines()[2:]:
         assert line.count("|") == 6, line
     assert "Hand-written law vs generated" in text
+
+
+def test_bench_sim_refuses_an_unknown_scenario(capsys: pytest.CaptureFixture[str]) -> None:
+    """``python -m heli_ptc.tools.bench_sim --scenario X``: an unknown X is named, exit 2, nothing run."""
+    from heli_ptc.tools import bench_sim
+
+    assert bench_sim.main(["--scenario", "no-such-scenario"]) == 2
+    err = capsys.readouterr().err
+    assert "--scenario" in err and "'no-such-scenario'" in err and "'paper'" in err
