@@ -92,6 +92,11 @@ PPKp = _vp("pp", signals.PP, "the model of the plant: the law's and the estimato
 KLp = _vp("l", signals.KL, "estimator gain L (heli_kf_riccati at the fixed point)")
 SUBp = _sp("substeps", "1", "estimator.substeps: RK4 sub-steps of the prediction (1 .. 4)")
 _KF_MAP_IN = (T, _sp("period", "s", "sample period T"), SKp, REFPp, PCp, PPKp, PPTp, KLp, SUBp)
+# the same maps with a one-sample computation delay (models/sampled.py step_delayed, step_kalman_delayed)
+SDp = _vp("sd", signals.SD, "delayed sampled-loop state [z, est, filter states, held volts]")
+SKDp = _vp("skd", signals.SKD, "delayed sampled-loop state [z, est, estimator prior, held volts]")
+_D_MAP_IN = (T, _sp("period", "s", "sample period T"), SDp, REFPp, PCp, PPMp, PPTp, FCp, SENSp)
+_KFD_MAP_IN = (T, _sp("period", "s", "sample period T"), SKDp, REFPp, PCp, PPKp, PPTp, KLp, SUBp)
 
 EXPORTS: tuple[Export, ...] = (
     Export("heli_reference", "heli_reference",
@@ -139,6 +144,33 @@ EXPORTS: tuple[Export, ...] = (
            (Port("jac", len(sampled.FAST_KALMAN) ** 2,
                  f"{len(sampled.FAST_KALMAN)}x{len(sampled.FAST_KALMAN)} column-major",
                  "d sk_next[FAST_KALMAN] / d sk[FAST_KALMAN], FAST_KALMAN = (z, estimator prior)"),)),
+    Export("heli_sampled_delay_step", "heli_sampled_delay",
+           "one sample period of heli_sampled_step with a one-sample computation delay (the plant holds the "
+           "volts computed one sample before)",
+           _D_MAP_IN,
+           (Port("sd_next", signals.SD.size, "SD", "SD at t + T"),
+            Port("v_cmd", signals.V.size, "V", "voltages commanded at t, before the clip"))),
+    Export("heli_sampled_delay_jac", "heli_sampled_delay",
+           "Jacobian of the fast part (z, filter, held volts) of heli_sampled_delay_step, estimates held; "
+           "column-major",
+           _D_MAP_IN,
+           (Port("jac", len(sampled.FAST_DELAYED) ** 2,
+                 f"{len(sampled.FAST_DELAYED)}x{len(sampled.FAST_DELAYED)} column-major",
+                 "d sd_next[FAST_DELAYED] / d sd[FAST_DELAYED], FAST_DELAYED = (z, filter states, held volts)"),)),
+    Export("heli_sampled_kf_delay_step", "heli_sampled_kf_delay",
+           "one sample period of heli_sampled_kf_step with a one-sample computation delay (the plant and the "
+           "estimator's prediction hold the volts computed one sample before)",
+           _KFD_MAP_IN,
+           (Port("skd_next", signals.SKD.size, "SKD", "SKD at t + T"),
+            Port("v_cmd", signals.V.size, "V", "voltages commanded at t, before the clip"))),
+    Export("heli_sampled_kf_delay_jac", "heli_sampled_kf_delay",
+           "Jacobian of the fast part (z, estimator prior, held volts) of heli_sampled_kf_delay_step, estimates "
+           "held; column-major",
+           _KFD_MAP_IN,
+           (Port("jac", len(sampled.FAST_KALMAN_DELAYED) ** 2,
+                 f"{len(sampled.FAST_KALMAN_DELAYED)}x{len(sampled.FAST_KALMAN_DELAYED)} column-major",
+                 "d skd_next[FAST_KALMAN_DELAYED] / d skd[FAST_KALMAN_DELAYED], FAST_KALMAN_DELAYED = (z, "
+                 "estimator prior, held volts)"),)),
     Export("heli_psi", "heli_timing",
            "the prescribed-time function psi(t, t_p) held from t_s on, and its time derivative",
            (T, PCp), (_sp("psi", "1", "psi(t) (psi(t_s) from t_s on)"), _sp("psi_dot", "1/s", "d psi/dt"))),
@@ -218,6 +250,15 @@ EXPORTS: tuple[Export, ...] = (
 )
 
 
+#: The delayed sampled maps: export -> (the map, its fast part, 1 for the Jacobian export).
+_MAPS = {
+    "heli_sampled_delay_step": (sampled.step_delayed, sampled.FAST_DELAYED, 0),
+    "heli_sampled_delay_jac": (sampled.step_delayed, sampled.FAST_DELAYED, 1),
+    "heli_sampled_kf_delay_step": (sampled.step_kalman_delayed, sampled.FAST_KALMAN_DELAYED, 0),
+    "heli_sampled_kf_delay_jac": (sampled.step_kalman_delayed, sampled.FAST_KALMAN_DELAYED, 1),
+}
+
+
 def _syms(ports: tuple[Port, ...]) -> list[ca.SX]:
     return [ca.SX.sym(p.name, p.size) for p in ports]
 
@@ -273,6 +314,14 @@ def build(e: Export, options: dict[str, object], name: str | None = None) -> ca.
         fast = list(sampled.FAST_KALMAN)
         jac = ca.jacobian(ca.vertcat(*s_next)[fast], a[2][fast])
         out = [ca.reshape(ca.densify(jac), -1, 1)]
+    elif e.name in _MAPS:
+        step_fn, fast, jac_of = _MAPS[e.name]
+        s_next, v_cmd = step_fn(B, *a)
+        if jac_of:
+            jac = ca.jacobian(ca.vertcat(*s_next)[list(fast)], a[2][list(fast)])
+            out = [ca.reshape(ca.densify(jac), -1, 1)]
+        else:
+            out = [ca.densify(ca.vertcat(*s_next)), ca.densify(ca.vertcat(*v_cmd))]
     elif e.name == "heli_psi":
         t, pc = a
         tp, ts, kind, m = signals.PC.pick(pc, "tp", "ts", "psi_kind", "psi_m")

@@ -18,7 +18,9 @@
 #include "heli_reference.h"
 #include "heli_ros.h"
 #include "heli_sampled.h"
+#include "heli_sampled_delay.h"
 #include "heli_sampled_kf.h"
+#include "heli_sampled_kf_delay.h"
 #include "heli_scenario_vectors.h"
 #include "heli_timing.h"
 #include "heli_velfilt.h"
@@ -247,6 +249,102 @@ int heli_sampled_kf_jac_eval(const heli_sampled_kf_jac_in *in, heli_sampled_kf_j
 }
 
 int heli_sampled_kf_jac_out_nonfinite(const heli_sampled_kf_jac_out *out) {
+  if (heli_api_nonfinite(out->jac, sizeof out->jac / sizeof(double))) return 0;
+  return -1;
+}
+
+int heli_sampled_delay_step_eval(const heli_sampled_delay_step_in *in, heli_sampled_delay_step_out *out) {
+  const casadi_real *arg[HELI_API_MAX1(heli_sampled_delay_step_SZ_ARG)];
+  casadi_real *res[HELI_API_MAX1(heli_sampled_delay_step_SZ_RES)];
+  casadi_int iw[HELI_API_MAX1(heli_sampled_delay_step_SZ_IW)];
+  casadi_real w[HELI_API_MAX1(heli_sampled_delay_step_SZ_W)];
+  arg[0] = &in->t;
+  arg[1] = &in->period;
+  arg[2] = in->sd;
+  arg[3] = in->refp;
+  arg[4] = in->pc;
+  arg[5] = in->pp;
+  arg[6] = in->pp_true;
+  arg[7] = in->fc;
+  arg[8] = &in->sensing;
+  res[0] = out->sd_next;
+  res[1] = out->v_cmd;
+  return heli_sampled_delay_step(arg, res, iw, w, 0);
+}
+
+int heli_sampled_delay_step_out_nonfinite(const heli_sampled_delay_step_out *out) {
+  if (heli_api_nonfinite(out->sd_next, sizeof out->sd_next / sizeof(double))) return 0;
+  if (heli_api_nonfinite(out->v_cmd, sizeof out->v_cmd / sizeof(double))) return 1;
+  return -1;
+}
+
+int heli_sampled_delay_jac_eval(const heli_sampled_delay_jac_in *in, heli_sampled_delay_jac_out *out) {
+  const casadi_real *arg[HELI_API_MAX1(heli_sampled_delay_jac_SZ_ARG)];
+  casadi_real *res[HELI_API_MAX1(heli_sampled_delay_jac_SZ_RES)];
+  casadi_int iw[HELI_API_MAX1(heli_sampled_delay_jac_SZ_IW)];
+  casadi_real w[HELI_API_MAX1(heli_sampled_delay_jac_SZ_W)];
+  arg[0] = &in->t;
+  arg[1] = &in->period;
+  arg[2] = in->sd;
+  arg[3] = in->refp;
+  arg[4] = in->pc;
+  arg[5] = in->pp;
+  arg[6] = in->pp_true;
+  arg[7] = in->fc;
+  arg[8] = &in->sensing;
+  res[0] = out->jac;
+  return heli_sampled_delay_jac(arg, res, iw, w, 0);
+}
+
+int heli_sampled_delay_jac_out_nonfinite(const heli_sampled_delay_jac_out *out) {
+  if (heli_api_nonfinite(out->jac, sizeof out->jac / sizeof(double))) return 0;
+  return -1;
+}
+
+int heli_sampled_kf_delay_step_eval(const heli_sampled_kf_delay_step_in *in, heli_sampled_kf_delay_step_out *out) {
+  const casadi_real *arg[HELI_API_MAX1(heli_sampled_kf_delay_step_SZ_ARG)];
+  casadi_real *res[HELI_API_MAX1(heli_sampled_kf_delay_step_SZ_RES)];
+  casadi_int iw[HELI_API_MAX1(heli_sampled_kf_delay_step_SZ_IW)];
+  casadi_real w[HELI_API_MAX1(heli_sampled_kf_delay_step_SZ_W)];
+  arg[0] = &in->t;
+  arg[1] = &in->period;
+  arg[2] = in->skd;
+  arg[3] = in->refp;
+  arg[4] = in->pc;
+  arg[5] = in->pp;
+  arg[6] = in->pp_true;
+  arg[7] = in->l;
+  arg[8] = &in->substeps;
+  res[0] = out->skd_next;
+  res[1] = out->v_cmd;
+  return heli_sampled_kf_delay_step(arg, res, iw, w, 0);
+}
+
+int heli_sampled_kf_delay_step_out_nonfinite(const heli_sampled_kf_delay_step_out *out) {
+  if (heli_api_nonfinite(out->skd_next, sizeof out->skd_next / sizeof(double))) return 0;
+  if (heli_api_nonfinite(out->v_cmd, sizeof out->v_cmd / sizeof(double))) return 1;
+  return -1;
+}
+
+int heli_sampled_kf_delay_jac_eval(const heli_sampled_kf_delay_jac_in *in, heli_sampled_kf_delay_jac_out *out) {
+  const casadi_real *arg[HELI_API_MAX1(heli_sampled_kf_delay_jac_SZ_ARG)];
+  casadi_real *res[HELI_API_MAX1(heli_sampled_kf_delay_jac_SZ_RES)];
+  casadi_int iw[HELI_API_MAX1(heli_sampled_kf_delay_jac_SZ_IW)];
+  casadi_real w[HELI_API_MAX1(heli_sampled_kf_delay_jac_SZ_W)];
+  arg[0] = &in->t;
+  arg[1] = &in->period;
+  arg[2] = in->skd;
+  arg[3] = in->refp;
+  arg[4] = in->pc;
+  arg[5] = in->pp;
+  arg[6] = in->pp_true;
+  arg[7] = in->l;
+  arg[8] = &in->substeps;
+  res[0] = out->jac;
+  return heli_sampled_kf_delay_jac(arg, res, iw, w, 0);
+}
+
+int heli_sampled_kf_delay_jac_out_nonfinite(const heli_sampled_kf_delay_jac_out *out) {
   if (heli_api_nonfinite(out->jac, sizeof out->jac / sizeof(double))) return 0;
   return -1;
 }
@@ -545,6 +643,22 @@ static const int heli_sampled_kf_jac_in_sizes[9] = {(int)(sizeof ((heli_sampled_
 static const char *const heli_sampled_kf_jac_in_names[9] = {"t", "period", "sk", "refp", "pc", "pp", "pp_true", "l", "substeps"};
 static const int heli_sampled_kf_jac_out_sizes[1] = {(int)(sizeof ((heli_sampled_kf_jac_out *)0)->jac / sizeof(double))};
 static const char *const heli_sampled_kf_jac_out_names[1] = {"jac"};
+static const int heli_sampled_delay_step_in_sizes[9] = {(int)(sizeof ((heli_sampled_delay_step_in *)0)->t / sizeof(double)), (int)(sizeof ((heli_sampled_delay_step_in *)0)->period / sizeof(double)), (int)(sizeof ((heli_sampled_delay_step_in *)0)->sd / sizeof(double)), (int)(sizeof ((heli_sampled_delay_step_in *)0)->refp / sizeof(double)), (int)(sizeof ((heli_sampled_delay_step_in *)0)->pc / sizeof(double)), (int)(sizeof ((heli_sampled_delay_step_in *)0)->pp / sizeof(double)), (int)(sizeof ((heli_sampled_delay_step_in *)0)->pp_true / sizeof(double)), (int)(sizeof ((heli_sampled_delay_step_in *)0)->fc / sizeof(double)), (int)(sizeof ((heli_sampled_delay_step_in *)0)->sensing / sizeof(double))};
+static const char *const heli_sampled_delay_step_in_names[9] = {"t", "period", "sd", "refp", "pc", "pp", "pp_true", "fc", "sensing"};
+static const int heli_sampled_delay_step_out_sizes[2] = {(int)(sizeof ((heli_sampled_delay_step_out *)0)->sd_next / sizeof(double)), (int)(sizeof ((heli_sampled_delay_step_out *)0)->v_cmd / sizeof(double))};
+static const char *const heli_sampled_delay_step_out_names[2] = {"sd_next", "v_cmd"};
+static const int heli_sampled_delay_jac_in_sizes[9] = {(int)(sizeof ((heli_sampled_delay_jac_in *)0)->t / sizeof(double)), (int)(sizeof ((heli_sampled_delay_jac_in *)0)->period / sizeof(double)), (int)(sizeof ((heli_sampled_delay_jac_in *)0)->sd / sizeof(double)), (int)(sizeof ((heli_sampled_delay_jac_in *)0)->refp / sizeof(double)), (int)(sizeof ((heli_sampled_delay_jac_in *)0)->pc / sizeof(double)), (int)(sizeof ((heli_sampled_delay_jac_in *)0)->pp / sizeof(double)), (int)(sizeof ((heli_sampled_delay_jac_in *)0)->pp_true / sizeof(double)), (int)(sizeof ((heli_sampled_delay_jac_in *)0)->fc / sizeof(double)), (int)(sizeof ((heli_sampled_delay_jac_in *)0)->sensing / sizeof(double))};
+static const char *const heli_sampled_delay_jac_in_names[9] = {"t", "period", "sd", "refp", "pc", "pp", "pp_true", "fc", "sensing"};
+static const int heli_sampled_delay_jac_out_sizes[1] = {(int)(sizeof ((heli_sampled_delay_jac_out *)0)->jac / sizeof(double))};
+static const char *const heli_sampled_delay_jac_out_names[1] = {"jac"};
+static const int heli_sampled_kf_delay_step_in_sizes[9] = {(int)(sizeof ((heli_sampled_kf_delay_step_in *)0)->t / sizeof(double)), (int)(sizeof ((heli_sampled_kf_delay_step_in *)0)->period / sizeof(double)), (int)(sizeof ((heli_sampled_kf_delay_step_in *)0)->skd / sizeof(double)), (int)(sizeof ((heli_sampled_kf_delay_step_in *)0)->refp / sizeof(double)), (int)(sizeof ((heli_sampled_kf_delay_step_in *)0)->pc / sizeof(double)), (int)(sizeof ((heli_sampled_kf_delay_step_in *)0)->pp / sizeof(double)), (int)(sizeof ((heli_sampled_kf_delay_step_in *)0)->pp_true / sizeof(double)), (int)(sizeof ((heli_sampled_kf_delay_step_in *)0)->l / sizeof(double)), (int)(sizeof ((heli_sampled_kf_delay_step_in *)0)->substeps / sizeof(double))};
+static const char *const heli_sampled_kf_delay_step_in_names[9] = {"t", "period", "skd", "refp", "pc", "pp", "pp_true", "l", "substeps"};
+static const int heli_sampled_kf_delay_step_out_sizes[2] = {(int)(sizeof ((heli_sampled_kf_delay_step_out *)0)->skd_next / sizeof(double)), (int)(sizeof ((heli_sampled_kf_delay_step_out *)0)->v_cmd / sizeof(double))};
+static const char *const heli_sampled_kf_delay_step_out_names[2] = {"skd_next", "v_cmd"};
+static const int heli_sampled_kf_delay_jac_in_sizes[9] = {(int)(sizeof ((heli_sampled_kf_delay_jac_in *)0)->t / sizeof(double)), (int)(sizeof ((heli_sampled_kf_delay_jac_in *)0)->period / sizeof(double)), (int)(sizeof ((heli_sampled_kf_delay_jac_in *)0)->skd / sizeof(double)), (int)(sizeof ((heli_sampled_kf_delay_jac_in *)0)->refp / sizeof(double)), (int)(sizeof ((heli_sampled_kf_delay_jac_in *)0)->pc / sizeof(double)), (int)(sizeof ((heli_sampled_kf_delay_jac_in *)0)->pp / sizeof(double)), (int)(sizeof ((heli_sampled_kf_delay_jac_in *)0)->pp_true / sizeof(double)), (int)(sizeof ((heli_sampled_kf_delay_jac_in *)0)->l / sizeof(double)), (int)(sizeof ((heli_sampled_kf_delay_jac_in *)0)->substeps / sizeof(double))};
+static const char *const heli_sampled_kf_delay_jac_in_names[9] = {"t", "period", "skd", "refp", "pc", "pp", "pp_true", "l", "substeps"};
+static const int heli_sampled_kf_delay_jac_out_sizes[1] = {(int)(sizeof ((heli_sampled_kf_delay_jac_out *)0)->jac / sizeof(double))};
+static const char *const heli_sampled_kf_delay_jac_out_names[1] = {"jac"};
 static const int heli_psi_in_sizes[2] = {(int)(sizeof ((heli_psi_in *)0)->t / sizeof(double)), (int)(sizeof ((heli_psi_in *)0)->pc / sizeof(double))};
 static const char *const heli_psi_in_names[2] = {"t", "pc"};
 static const int heli_psi_out_sizes[2] = {(int)(sizeof ((heli_psi_out *)0)->psi / sizeof(double)), (int)(sizeof ((heli_psi_out *)0)->psi_dot / sizeof(double))};
@@ -601,6 +715,10 @@ static const heli_api_fn heli_api_fns[] = {
   {"heli_sampled_jac", heli_sampled_jac_n_in, heli_sampled_jac_n_out, heli_sampled_jac_sparsity_in, heli_sampled_jac_sparsity_out, heli_sampled_jac_name_in, heli_sampled_jac_name_out, heli_sampled_jac_work, {heli_sampled_jac_SZ_ARG, heli_sampled_jac_SZ_RES, heli_sampled_jac_SZ_IW, heli_sampled_jac_SZ_W}, 9, 1, heli_sampled_jac_in_names, heli_sampled_jac_out_names, heli_sampled_jac_in_sizes, heli_sampled_jac_out_sizes},
   {"heli_sampled_kf_step", heli_sampled_kf_step_n_in, heli_sampled_kf_step_n_out, heli_sampled_kf_step_sparsity_in, heli_sampled_kf_step_sparsity_out, heli_sampled_kf_step_name_in, heli_sampled_kf_step_name_out, heli_sampled_kf_step_work, {heli_sampled_kf_step_SZ_ARG, heli_sampled_kf_step_SZ_RES, heli_sampled_kf_step_SZ_IW, heli_sampled_kf_step_SZ_W}, 9, 2, heli_sampled_kf_step_in_names, heli_sampled_kf_step_out_names, heli_sampled_kf_step_in_sizes, heli_sampled_kf_step_out_sizes},
   {"heli_sampled_kf_jac", heli_sampled_kf_jac_n_in, heli_sampled_kf_jac_n_out, heli_sampled_kf_jac_sparsity_in, heli_sampled_kf_jac_sparsity_out, heli_sampled_kf_jac_name_in, heli_sampled_kf_jac_name_out, heli_sampled_kf_jac_work, {heli_sampled_kf_jac_SZ_ARG, heli_sampled_kf_jac_SZ_RES, heli_sampled_kf_jac_SZ_IW, heli_sampled_kf_jac_SZ_W}, 9, 1, heli_sampled_kf_jac_in_names, heli_sampled_kf_jac_out_names, heli_sampled_kf_jac_in_sizes, heli_sampled_kf_jac_out_sizes},
+  {"heli_sampled_delay_step", heli_sampled_delay_step_n_in, heli_sampled_delay_step_n_out, heli_sampled_delay_step_sparsity_in, heli_sampled_delay_step_sparsity_out, heli_sampled_delay_step_name_in, heli_sampled_delay_step_name_out, heli_sampled_delay_step_work, {heli_sampled_delay_step_SZ_ARG, heli_sampled_delay_step_SZ_RES, heli_sampled_delay_step_SZ_IW, heli_sampled_delay_step_SZ_W}, 9, 2, heli_sampled_delay_step_in_names, heli_sampled_delay_step_out_names, heli_sampled_delay_step_in_sizes, heli_sampled_delay_step_out_sizes},
+  {"heli_sampled_delay_jac", heli_sampled_delay_jac_n_in, heli_sampled_delay_jac_n_out, heli_sampled_delay_jac_sparsity_in, heli_sampled_delay_jac_sparsity_out, heli_sampled_delay_jac_name_in, heli_sampled_delay_jac_name_out, heli_sampled_delay_jac_work, {heli_sampled_delay_jac_SZ_ARG, heli_sampled_delay_jac_SZ_RES, heli_sampled_delay_jac_SZ_IW, heli_sampled_delay_jac_SZ_W}, 9, 1, heli_sampled_delay_jac_in_names, heli_sampled_delay_jac_out_names, heli_sampled_delay_jac_in_sizes, heli_sampled_delay_jac_out_sizes},
+  {"heli_sampled_kf_delay_step", heli_sampled_kf_delay_step_n_in, heli_sampled_kf_delay_step_n_out, heli_sampled_kf_delay_step_sparsity_in, heli_sampled_kf_delay_step_sparsity_out, heli_sampled_kf_delay_step_name_in, heli_sampled_kf_delay_step_name_out, heli_sampled_kf_delay_step_work, {heli_sampled_kf_delay_step_SZ_ARG, heli_sampled_kf_delay_step_SZ_RES, heli_sampled_kf_delay_step_SZ_IW, heli_sampled_kf_delay_step_SZ_W}, 9, 2, heli_sampled_kf_delay_step_in_names, heli_sampled_kf_delay_step_out_names, heli_sampled_kf_delay_step_in_sizes, heli_sampled_kf_delay_step_out_sizes},
+  {"heli_sampled_kf_delay_jac", heli_sampled_kf_delay_jac_n_in, heli_sampled_kf_delay_jac_n_out, heli_sampled_kf_delay_jac_sparsity_in, heli_sampled_kf_delay_jac_sparsity_out, heli_sampled_kf_delay_jac_name_in, heli_sampled_kf_delay_jac_name_out, heli_sampled_kf_delay_jac_work, {heli_sampled_kf_delay_jac_SZ_ARG, heli_sampled_kf_delay_jac_SZ_RES, heli_sampled_kf_delay_jac_SZ_IW, heli_sampled_kf_delay_jac_SZ_W}, 9, 1, heli_sampled_kf_delay_jac_in_names, heli_sampled_kf_delay_jac_out_names, heli_sampled_kf_delay_jac_in_sizes, heli_sampled_kf_delay_jac_out_sizes},
   {"heli_psi", heli_psi_n_in, heli_psi_n_out, heli_psi_sparsity_in, heli_psi_sparsity_out, heli_psi_name_in, heli_psi_name_out, heli_psi_work, {heli_psi_SZ_ARG, heli_psi_SZ_RES, heli_psi_SZ_IW, heli_psi_SZ_W}, 2, 2, heli_psi_in_names, heli_psi_out_names, heli_psi_in_sizes, heli_psi_out_sizes},
   {"heli_velfilt_coeffs", heli_velfilt_coeffs_n_in, heli_velfilt_coeffs_n_out, heli_velfilt_coeffs_sparsity_in, heli_velfilt_coeffs_sparsity_out, heli_velfilt_coeffs_name_in, heli_velfilt_coeffs_name_out, heli_velfilt_coeffs_work, {heli_velfilt_coeffs_SZ_ARG, heli_velfilt_coeffs_SZ_RES, heli_velfilt_coeffs_SZ_IW, heli_velfilt_coeffs_SZ_W}, 3, 1, heli_velfilt_coeffs_in_names, heli_velfilt_coeffs_out_names, heli_velfilt_coeffs_in_sizes, heli_velfilt_coeffs_out_sizes},
   {"heli_scenario_vectors", heli_scenario_vectors_n_in, heli_scenario_vectors_n_out, heli_scenario_vectors_sparsity_in, heli_scenario_vectors_sparsity_out, heli_scenario_vectors_name_in, heli_scenario_vectors_name_out, heli_scenario_vectors_work, {heli_scenario_vectors_SZ_ARG, heli_scenario_vectors_SZ_RES, heli_scenario_vectors_SZ_IW, heli_scenario_vectors_SZ_W}, 1, 5, heli_scenario_vectors_in_names, heli_scenario_vectors_out_names, heli_scenario_vectors_in_sizes, heli_scenario_vectors_out_sizes},
@@ -707,7 +825,9 @@ const char *const heli_names_XH[HELI_NXH] = {"theta", "theta_dot", "psi", "psi_d
 const char *const heli_names_YM[HELI_NYM] = {"theta", "psi"};
 const char *const heli_names_KL[HELI_NKL] = {"theta_by_theta", "theta_by_psi", "theta_dot_by_theta", "theta_dot_by_psi", "psi_by_theta", "psi_by_psi", "psi_dot_by_theta", "psi_dot_by_psi", "d_p_by_theta", "d_p_by_psi", "d_y_by_theta", "d_y_by_psi"};
 const char *const heli_names_SK[HELI_NSK] = {"theta", "theta_dot", "psi", "psi_dot", "phi1_0", "phi1_1", "phi1_2", "phi2_0", "phi2_1", "rho1", "rho2", "kf_theta", "kf_theta_dot", "kf_psi", "kf_psi_dot", "kf_d_p", "kf_d_y"};
-const char *const heli_names_KV[HELI_NKV] = {"schema", "plant__parameter_set", "plant__yaw_inertia", "plant__J_p__given", "plant__J_p", "plant__J_y__given", "plant__J_y", "plant__B_p__given", "plant__B_p", "plant__B_y__given", "plant__B_y", "plant__K_pp__given", "plant__K_pp", "plant__K_py__given", "plant__K_py", "plant__K_yp__given", "plant__K_yp", "plant__K_yy__given", "plant__K_yy", "plant__m_h__given", "plant__m_h", "plant__l_cm__given", "plant__l_cm", "plant__g__given", "plant__g", "true_plant__J_p__given", "true_plant__J_p", "true_plant__J_y__given", "true_plant__J_y", "true_plant__B_p__given", "true_plant__B_p", "true_plant__B_y__given", "true_plant__B_y", "true_plant__K_pp__given", "true_plant__K_pp", "true_plant__K_py__given", "true_plant__K_py", "true_plant__K_yp__given", "true_plant__K_yp", "true_plant__K_yy__given", "true_plant__K_yy", "true_plant__m_h__given", "true_plant__m_h", "true_plant__l_cm__given", "true_plant__l_cm", "true_plant__g__given", "true_plant__g", "initial__theta_deg", "initial__theta_dot_deg_s", "initial__psi_deg", "initial__psi_dot_deg_s", "reference__pitch_amp_deg", "reference__pitch_freq_hz", "reference__pitch_offset_deg", "reference__yaw_amp_deg", "reference__yaw_freq_hz", "reference__yaw_offset_deg", "timing__tp", "timing__ts", "timing__psi_kind", "timing__psi_m", "gains__gamma1", "gains__gamma2", "gains__gamma3", "gains__gamma4", "gains__a1", "gains__a2", "gains__xi1_0", "gains__xi1_1", "gains__xi1_2", "gains__xi1_3", "gains__xi1_4", "gains__xi1_5", "gains__xi1_6", "gains__xi1_7", "gains__xi1_8", "gains__xi2_0", "gains__xi2_1", "gains__xi2_2", "gains__xi2_3", "gains__ups1", "gains__ups2", "bounds__q1", "bounds__qp", "bounds__q2", "bounds__qy", "input_path", "estimates__phi0", "estimates__phi1_0", "estimates__phi1_1", "estimates__phi1_2", "estimates__phi2_0", "estimates__phi2_1", "estimates__rho0", "estimates__rho_0", "estimates__rho_1", "sim__t_end", "sim__dt", "sim__mode", "sim__decimate", "sim__integrator", "sim__rtol", "sim__atol", "rig__sample_rate_hz", "rig__run_time_s", "rig__backend", "rig__theta_limit_deg", "rig__psi_limit_deg", "rig__rate_limit_deg_s", "rig__theta_rest_deg", "rig__enc_counts_p", "rig__enc_counts_y", "rig__enc_sign_p", "rig__enc_sign_y", "rig__vel_filter_wc", "rig__vel_filter_zeta", "rig__udp_port", "rig__udp_timeout_ms", "rig__udp_max_lost", "rig__max_overrun_streak", "rig__lock_memory", "rig__realtime", "rig__estimator", "estimator__q_acc", "estimator__q_dist", "estimator__substeps", "estimator__innov_limit_counts", "estimator__innov_periods", "estimator__innov_model_error"};
+const char *const heli_names_SD[HELI_NSD] = {"theta", "theta_dot", "psi", "psi_dot", "phi1_0", "phi1_1", "phi1_2", "phi2_0", "phi2_1", "rho1", "rho2", "filt_p_s1", "filt_p_s2", "filt_y_s1", "filt_y_s2", "held_V_p", "held_V_y"};
+const char *const heli_names_SKD[HELI_NSKD] = {"theta", "theta_dot", "psi", "psi_dot", "phi1_0", "phi1_1", "phi1_2", "phi2_0", "phi2_1", "rho1", "rho2", "kf_theta", "kf_theta_dot", "kf_psi", "kf_psi_dot", "kf_d_p", "kf_d_y", "held_V_p", "held_V_y"};
+const char *const heli_names_KV[HELI_NKV] = {"schema", "plant__parameter_set", "plant__yaw_inertia", "plant__J_p__given", "plant__J_p", "plant__J_y__given", "plant__J_y", "plant__B_p__given", "plant__B_p", "plant__B_y__given", "plant__B_y", "plant__K_pp__given", "plant__K_pp", "plant__K_py__given", "plant__K_py", "plant__K_yp__given", "plant__K_yp", "plant__K_yy__given", "plant__K_yy", "plant__m_h__given", "plant__m_h", "plant__l_cm__given", "plant__l_cm", "plant__g__given", "plant__g", "true_plant__J_p__given", "true_plant__J_p", "true_plant__J_y__given", "true_plant__J_y", "true_plant__B_p__given", "true_plant__B_p", "true_plant__B_y__given", "true_plant__B_y", "true_plant__K_pp__given", "true_plant__K_pp", "true_plant__K_py__given", "true_plant__K_py", "true_plant__K_yp__given", "true_plant__K_yp", "true_plant__K_yy__given", "true_plant__K_yy", "true_plant__m_h__given", "true_plant__m_h", "true_plant__l_cm__given", "true_plant__l_cm", "true_plant__g__given", "true_plant__g", "initial__theta_deg", "initial__theta_dot_deg_s", "initial__psi_deg", "initial__psi_dot_deg_s", "reference__pitch_amp_deg", "reference__pitch_freq_hz", "reference__pitch_offset_deg", "reference__yaw_amp_deg", "reference__yaw_freq_hz", "reference__yaw_offset_deg", "timing__tp", "timing__ts", "timing__psi_kind", "timing__psi_m", "gains__gamma1", "gains__gamma2", "gains__gamma3", "gains__gamma4", "gains__a1", "gains__a2", "gains__xi1_0", "gains__xi1_1", "gains__xi1_2", "gains__xi1_3", "gains__xi1_4", "gains__xi1_5", "gains__xi1_6", "gains__xi1_7", "gains__xi1_8", "gains__xi2_0", "gains__xi2_1", "gains__xi2_2", "gains__xi2_3", "gains__ups1", "gains__ups2", "bounds__q1", "bounds__qp", "bounds__q2", "bounds__qy", "input_path", "estimates__phi0", "estimates__phi1_0", "estimates__phi1_1", "estimates__phi1_2", "estimates__phi2_0", "estimates__phi2_1", "estimates__rho0", "estimates__rho_0", "estimates__rho_1", "sim__t_end", "sim__dt", "sim__mode", "sim__decimate", "sim__integrator", "sim__rtol", "sim__atol", "rig__sample_rate_hz", "rig__run_time_s", "rig__backend", "rig__theta_limit_deg", "rig__psi_limit_deg", "rig__rate_limit_deg_s", "rig__theta_rest_deg", "rig__enc_counts_p", "rig__enc_counts_y", "rig__enc_sign_p", "rig__enc_sign_y", "rig__vel_filter_wc", "rig__vel_filter_zeta", "rig__udp_port", "rig__udp_timeout_ms", "rig__udp_max_lost", "rig__max_overrun_streak", "rig__lock_memory", "rig__realtime", "rig__delay_samples", "rig__estimator", "estimator__q_acc", "estimator__q_dist", "estimator__substeps", "estimator__innov_limit_counts", "estimator__innov_periods", "estimator__innov_model_error"};
 
 void heli_csv_fill(double row[HELI_NCSV], double t, const double x[HELI_NX], const heli_reference_out *ref, const heli_ctrl_step_out *ctrl) {
   row[0] = t;  /* t */

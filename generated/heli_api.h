@@ -203,6 +203,92 @@ int heli_sampled_kf_jac_eval(const heli_sampled_kf_jac_in *in, heli_sampled_kf_j
 /* Index of the first output port holding a NaN or Inf, or -1 (SAFETY checks). */
 int heli_sampled_kf_jac_out_nonfinite(const heli_sampled_kf_jac_out *out);
 
+/* heli_sampled_delay_step ins: one sample period of heli_sampled_step with a one-sample computation delay (the plant holds the volts computed one sample before) */
+typedef struct {
+  double t;                    /* s: time */
+  double period;               /* s: sample period T */
+  double sd[HELI_NSD];         /* SD: delayed sampled-loop state [z, est, filter states, held volts] */
+  double refp[HELI_NREFP];     /* REFP: reference parameters */
+  double pc[HELI_NPC];         /* PC: controller parameters */
+  double pp[HELI_NPP];         /* PP: the controller's model of the plant (K^-1, amplifier limits) */
+  double pp_true[HELI_NPP];    /* PP: the integrated plant's parameters (= pp unless the scenario says true_plant.*) */
+  double fc[HELI_NFC];         /* FC: velocity filter coefficients */
+  double sensing;              /* enum: 0 ideal (exact state), 1 velocity filter */
+} heli_sampled_delay_step_in;
+/* heli_sampled_delay_step outs: one sample period of heli_sampled_step with a one-sample computation delay (the plant holds the volts computed one sample before) */
+typedef struct {
+  double sd_next[HELI_NSD];    /* SD: SD at t + T */
+  double v_cmd[HELI_NV];       /* V: voltages commanded at t, before the clip */
+} heli_sampled_delay_step_out;
+/* heli_sampled_delay_step: one sample period of heli_sampled_step with a one-sample computation delay (the plant holds the volts computed one sample before). Returns 0 on success (CasADi's status otherwise). */
+int heli_sampled_delay_step_eval(const heli_sampled_delay_step_in *in, heli_sampled_delay_step_out *out);
+/* Index of the first output port holding a NaN or Inf, or -1 (SAFETY checks). */
+int heli_sampled_delay_step_out_nonfinite(const heli_sampled_delay_step_out *out);
+
+/* heli_sampled_delay_jac ins: Jacobian of the fast part (z, filter, held volts) of heli_sampled_delay_step, estimates held; column-major */
+typedef struct {
+  double t;                    /* s: time */
+  double period;               /* s: sample period T */
+  double sd[HELI_NSD];         /* SD: delayed sampled-loop state [z, est, filter states, held volts] */
+  double refp[HELI_NREFP];     /* REFP: reference parameters */
+  double pc[HELI_NPC];         /* PC: controller parameters */
+  double pp[HELI_NPP];         /* PP: the controller's model of the plant (K^-1, amplifier limits) */
+  double pp_true[HELI_NPP];    /* PP: the integrated plant's parameters (= pp unless the scenario says true_plant.*) */
+  double fc[HELI_NFC];         /* FC: velocity filter coefficients */
+  double sensing;              /* enum: 0 ideal (exact state), 1 velocity filter */
+} heli_sampled_delay_jac_in;
+/* heli_sampled_delay_jac outs: Jacobian of the fast part (z, filter, held volts) of heli_sampled_delay_step, estimates held; column-major */
+typedef struct {
+  double jac[100];             /* 10x10 column-major: d sd_next[FAST_DELAYED] / d sd[FAST_DELAYED], FAST_DELAYED = (z, filter states, held volts) */
+} heli_sampled_delay_jac_out;
+/* heli_sampled_delay_jac: Jacobian of the fast part (z, filter, held volts) of heli_sampled_delay_step, estimates held; column-major. Returns 0 on success (CasADi's status otherwise). */
+int heli_sampled_delay_jac_eval(const heli_sampled_delay_jac_in *in, heli_sampled_delay_jac_out *out);
+/* Index of the first output port holding a NaN or Inf, or -1 (SAFETY checks). */
+int heli_sampled_delay_jac_out_nonfinite(const heli_sampled_delay_jac_out *out);
+
+/* heli_sampled_kf_delay_step ins: one sample period of heli_sampled_kf_step with a one-sample computation delay (the plant and the estimator's prediction hold the volts computed one sample before) */
+typedef struct {
+  double t;                    /* s: time */
+  double period;               /* s: sample period T */
+  double skd[HELI_NSKD];       /* SKD: delayed sampled-loop state [z, est, estimator prior, held volts] */
+  double refp[HELI_NREFP];     /* REFP: reference parameters */
+  double pc[HELI_NPC];         /* PC: controller parameters */
+  double pp[HELI_NPP];         /* PP: the model of the plant: the law's and the estimator's */
+  double pp_true[HELI_NPP];    /* PP: the integrated plant's parameters (= pp unless the scenario says true_plant.*) */
+  double l[HELI_NKL];          /* KL: estimator gain L (heli_kf_riccati at the fixed point) */
+  double substeps;             /* 1: estimator.substeps: RK4 sub-steps of the prediction (1 .. 4) */
+} heli_sampled_kf_delay_step_in;
+/* heli_sampled_kf_delay_step outs: one sample period of heli_sampled_kf_step with a one-sample computation delay (the plant and the estimator's prediction hold the volts computed one sample before) */
+typedef struct {
+  double skd_next[HELI_NSKD];  /* SKD: SKD at t + T */
+  double v_cmd[HELI_NV];       /* V: voltages commanded at t, before the clip */
+} heli_sampled_kf_delay_step_out;
+/* heli_sampled_kf_delay_step: one sample period of heli_sampled_kf_step with a one-sample computation delay (the plant and the estimator's prediction hold the volts computed one sample before). Returns 0 on success (CasADi's status otherwise). */
+int heli_sampled_kf_delay_step_eval(const heli_sampled_kf_delay_step_in *in, heli_sampled_kf_delay_step_out *out);
+/* Index of the first output port holding a NaN or Inf, or -1 (SAFETY checks). */
+int heli_sampled_kf_delay_step_out_nonfinite(const heli_sampled_kf_delay_step_out *out);
+
+/* heli_sampled_kf_delay_jac ins: Jacobian of the fast part (z, estimator prior, held volts) of heli_sampled_kf_delay_step, estimates held; column-major */
+typedef struct {
+  double t;                    /* s: time */
+  double period;               /* s: sample period T */
+  double skd[HELI_NSKD];       /* SKD: delayed sampled-loop state [z, est, estimator prior, held volts] */
+  double refp[HELI_NREFP];     /* REFP: reference parameters */
+  double pc[HELI_NPC];         /* PC: controller parameters */
+  double pp[HELI_NPP];         /* PP: the model of the plant: the law's and the estimator's */
+  double pp_true[HELI_NPP];    /* PP: the integrated plant's parameters (= pp unless the scenario says true_plant.*) */
+  double l[HELI_NKL];          /* KL: estimator gain L (heli_kf_riccati at the fixed point) */
+  double substeps;             /* 1: estimator.substeps: RK4 sub-steps of the prediction (1 .. 4) */
+} heli_sampled_kf_delay_jac_in;
+/* heli_sampled_kf_delay_jac outs: Jacobian of the fast part (z, estimator prior, held volts) of heli_sampled_kf_delay_step, estimates held; column-major */
+typedef struct {
+  double jac[144];             /* 12x12 column-major: d skd_next[FAST_KALMAN_DELAYED] / d skd[FAST_KALMAN_DELAYED], FAST_KALMAN_DELAYED = (z, estimator prior, held volts) */
+} heli_sampled_kf_delay_jac_out;
+/* heli_sampled_kf_delay_jac: Jacobian of the fast part (z, estimator prior, held volts) of heli_sampled_kf_delay_step, estimates held; column-major. Returns 0 on success (CasADi's status otherwise). */
+int heli_sampled_kf_delay_jac_eval(const heli_sampled_kf_delay_jac_in *in, heli_sampled_kf_delay_jac_out *out);
+/* Index of the first output port holding a NaN or Inf, or -1 (SAFETY checks). */
+int heli_sampled_kf_delay_jac_out_nonfinite(const heli_sampled_kf_delay_jac_out *out);
+
 /* heli_psi ins: the prescribed-time function psi(t, t_p) held from t_s on, and its time derivative */
 typedef struct {
   double t;                    /* s: time */
@@ -432,6 +518,8 @@ extern const char *const heli_names_XH[HELI_NXH];
 extern const char *const heli_names_YM[HELI_NYM];
 extern const char *const heli_names_KL[HELI_NKL];
 extern const char *const heli_names_SK[HELI_NSK];
+extern const char *const heli_names_SD[HELI_NSD];
+extern const char *const heli_names_SKD[HELI_NSKD];
 extern const char *const heli_names_KV[HELI_NKV];
 
 /* One trajectory CSV row (models/signals.py CSV, header HELI_CSV_HEADER) from its sources:

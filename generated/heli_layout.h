@@ -213,8 +213,50 @@
 #define HELI_SK_KF_D_P 15  /* rad/s^2: estimator prior: pitch acceleration disturbance (random walk) */
 #define HELI_SK_KF_D_Y 16  /* rad/s^2: estimator prior: yaw acceleration disturbance (random walk) */
 
+/* SD: sampled-loop state with a one-sample delay (models/sampled.py step_delayed): S then the held volts */
+#define HELI_NSD 17
+#define HELI_SD_THETA 0  /* rad: pitch angle z1 (0 = level, positive nose up) */
+#define HELI_SD_THETA_DOT 1  /* rad/s: pitch rate z2 */
+#define HELI_SD_PSI 2  /* rad: yaw angle z3 */
+#define HELI_SD_PSI_DOT 3  /* rad/s: yaw rate z4 */
+#define HELI_SD_PHI1_0 4  /* 1/s: estimate of B_p/(J_p+m l^2) */
+#define HELI_SD_PHI1_1 5  /* 1/s^2: estimate of m g l/(J_p+m l^2) */
+#define HELI_SD_PHI1_2 6  /* 1: estimate of m l^2/(J_p+m l^2) */
+#define HELI_SD_PHI2_0 7  /* 1/s: estimate of B_y/J_y */
+#define HELI_SD_PHI2_1 8  /* 1: estimate of 2 m l^2/J_y */
+#define HELI_SD_RHO1 9  /* kg m^2: estimate of rho1 = 1/b_p = J_p + m l^2 */
+#define HELI_SD_RHO2 10  /* kg m^2: estimate of rho2 = 1/b_y = J_y */
+#define HELI_SD_FILT_P_S1 11  /* rad/s: pitch velocity filter state s1 */
+#define HELI_SD_FILT_P_S2 12  /* rad/s: pitch velocity filter state s2 */
+#define HELI_SD_FILT_Y_S1 13  /* rad/s: yaw velocity filter state s1 */
+#define HELI_SD_FILT_Y_S2 14  /* rad/s: yaw velocity filter state s2 */
+#define HELI_SD_HELD_V_P 15  /* V: held over the period (computed one sample before): pitch motor voltage */
+#define HELI_SD_HELD_V_Y 16  /* V: held over the period (computed one sample before): yaw motor voltage */
+
+/* SKD: sampled-loop state with the Kalman estimator and a one-sample delay (models/sampled.py step_kalman_delayed): SK then the held volts */
+#define HELI_NSKD 19
+#define HELI_SKD_THETA 0  /* rad: pitch angle z1 (0 = level, positive nose up) */
+#define HELI_SKD_THETA_DOT 1  /* rad/s: pitch rate z2 */
+#define HELI_SKD_PSI 2  /* rad: yaw angle z3 */
+#define HELI_SKD_PSI_DOT 3  /* rad/s: yaw rate z4 */
+#define HELI_SKD_PHI1_0 4  /* 1/s: estimate of B_p/(J_p+m l^2) */
+#define HELI_SKD_PHI1_1 5  /* 1/s^2: estimate of m g l/(J_p+m l^2) */
+#define HELI_SKD_PHI1_2 6  /* 1: estimate of m l^2/(J_p+m l^2) */
+#define HELI_SKD_PHI2_0 7  /* 1/s: estimate of B_y/J_y */
+#define HELI_SKD_PHI2_1 8  /* 1: estimate of 2 m l^2/J_y */
+#define HELI_SKD_RHO1 9  /* kg m^2: estimate of rho1 = 1/b_p = J_p + m l^2 */
+#define HELI_SKD_RHO2 10  /* kg m^2: estimate of rho2 = 1/b_y = J_y */
+#define HELI_SKD_KF_THETA 11  /* rad: estimator prior: pitch angle z1 (0 = level, positive nose up) */
+#define HELI_SKD_KF_THETA_DOT 12  /* rad/s: estimator prior: pitch rate z2 */
+#define HELI_SKD_KF_PSI 13  /* rad: estimator prior: yaw angle z3 */
+#define HELI_SKD_KF_PSI_DOT 14  /* rad/s: estimator prior: yaw rate z4 */
+#define HELI_SKD_KF_D_P 15  /* rad/s^2: estimator prior: pitch acceleration disturbance (random walk) */
+#define HELI_SKD_KF_D_Y 16  /* rad/s^2: estimator prior: yaw acceleration disturbance (random walk) */
+#define HELI_SKD_HELD_V_P 17  /* V: held over the period (computed one sample before): pitch motor voltage */
+#define HELI_SKD_HELD_V_Y 18  /* V: held over the period (computed one sample before): yaw motor voltage */
+
 /* KV: scenario values (models/scenario.py SCHEMA order; enum = choice index) */
-#define HELI_NKV 129
+#define HELI_NKV 130
 #define HELI_KV_SCHEMA 0  /* enum: schema */
 #define HELI_KV_PLANT__PARAMETER_SET 1  /* enum: plant.parameter_set */
 #define HELI_KV_PLANT__YAW_INERTIA 2  /* enum: plant.yaw_inertia */
@@ -337,13 +379,14 @@
 #define HELI_KV_RIG__MAX_OVERRUN_STREAK 119  /* 1: rig.max_overrun_streak */
 #define HELI_KV_RIG__LOCK_MEMORY 120  /* 1: rig.lock_memory */
 #define HELI_KV_RIG__REALTIME 121  /* 1: rig.realtime */
-#define HELI_KV_RIG__ESTIMATOR 122  /* enum: rig.estimator */
-#define HELI_KV_ESTIMATOR__Q_ACC 123  /* (rad/s^2)^2/Hz: estimator.q_acc */
-#define HELI_KV_ESTIMATOR__Q_DIST 124  /* (rad/s^3)^2/Hz: estimator.q_dist */
-#define HELI_KV_ESTIMATOR__SUBSTEPS 125  /* 1: estimator.substeps */
-#define HELI_KV_ESTIMATOR__INNOV_LIMIT_COUNTS 126  /* counts: estimator.innov_limit_counts */
-#define HELI_KV_ESTIMATOR__INNOV_PERIODS 127  /* 1: estimator.innov_periods */
-#define HELI_KV_ESTIMATOR__INNOV_MODEL_ERROR 128  /* 1: estimator.innov_model_error */
+#define HELI_KV_RIG__DELAY_SAMPLES 122  /* samples: rig.delay_samples */
+#define HELI_KV_RIG__ESTIMATOR 123  /* enum: rig.estimator */
+#define HELI_KV_ESTIMATOR__Q_ACC 124  /* (rad/s^2)^2/Hz: estimator.q_acc */
+#define HELI_KV_ESTIMATOR__Q_DIST 125  /* (rad/s^3)^2/Hz: estimator.q_dist */
+#define HELI_KV_ESTIMATOR__SUBSTEPS 126  /* 1: estimator.substeps */
+#define HELI_KV_ESTIMATOR__INNOV_LIMIT_COUNTS 127  /* counts: estimator.innov_limit_counts */
+#define HELI_KV_ESTIMATOR__INNOV_PERIODS 128  /* 1: estimator.innov_periods */
+#define HELI_KV_ESTIMATOR__INNOV_MODEL_ERROR 129  /* 1: estimator.innov_model_error */
 
 #define HELI_PSI_KIND_TP_OVER 0
 #define HELI_PSI_KIND_INVERSE 1
@@ -659,6 +702,156 @@
 #define HELI_SAMPLED_KF_JAC_SIZE_OUT_JAC 100
 /* work array sizes: heli_sampled_kf_jac_SZ_ARG/RES/IW/W in heli_sampled_kf.h */
 
+/* heli_sampled_delay_step: one sample period of heli_sampled_step with a one-sample computation delay (the plant holds the volts computed one sample before)
+ *   arg[0] t[1] (s): time
+ *   arg[1] period[1] (s): sample period T
+ *   arg[2] sd[17] (SD): delayed sampled-loop state [z, est, filter states, held volts]
+ *   arg[3] refp[6] (REFP): reference parameters
+ *   arg[4] pc[30] (PC): controller parameters
+ *   arg[5] pp[14] (PP): the controller's model of the plant (K^-1, amplifier limits)
+ *   arg[6] pp_true[14] (PP): the integrated plant's parameters (= pp unless the scenario says true_plant.*)
+ *   arg[7] fc[4] (FC): velocity filter coefficients
+ *   arg[8] sensing[1] (enum): 0 ideal (exact state), 1 velocity filter
+ *   res[0] sd_next[17] (SD): SD at t + T
+ *   res[1] v_cmd[2] (V): voltages commanded at t, before the clip
+ */
+#define HELI_SAMPLED_DELAY_STEP_N_IN 9
+#define HELI_SAMPLED_DELAY_STEP_N_OUT 2
+#define HELI_SAMPLED_DELAY_STEP_IN_T 0
+#define HELI_SAMPLED_DELAY_STEP_SIZE_IN_T 1
+#define HELI_SAMPLED_DELAY_STEP_IN_PERIOD 1
+#define HELI_SAMPLED_DELAY_STEP_SIZE_IN_PERIOD 1
+#define HELI_SAMPLED_DELAY_STEP_IN_SD 2
+#define HELI_SAMPLED_DELAY_STEP_SIZE_IN_SD 17
+#define HELI_SAMPLED_DELAY_STEP_IN_REFP 3
+#define HELI_SAMPLED_DELAY_STEP_SIZE_IN_REFP 6
+#define HELI_SAMPLED_DELAY_STEP_IN_PC 4
+#define HELI_SAMPLED_DELAY_STEP_SIZE_IN_PC 30
+#define HELI_SAMPLED_DELAY_STEP_IN_PP 5
+#define HELI_SAMPLED_DELAY_STEP_SIZE_IN_PP 14
+#define HELI_SAMPLED_DELAY_STEP_IN_PP_TRUE 6
+#define HELI_SAMPLED_DELAY_STEP_SIZE_IN_PP_TRUE 14
+#define HELI_SAMPLED_DELAY_STEP_IN_FC 7
+#define HELI_SAMPLED_DELAY_STEP_SIZE_IN_FC 4
+#define HELI_SAMPLED_DELAY_STEP_IN_SENSING 8
+#define HELI_SAMPLED_DELAY_STEP_SIZE_IN_SENSING 1
+#define HELI_SAMPLED_DELAY_STEP_OUT_SD_NEXT 0
+#define HELI_SAMPLED_DELAY_STEP_SIZE_OUT_SD_NEXT 17
+#define HELI_SAMPLED_DELAY_STEP_OUT_V_CMD 1
+#define HELI_SAMPLED_DELAY_STEP_SIZE_OUT_V_CMD 2
+/* work array sizes: heli_sampled_delay_step_SZ_ARG/RES/IW/W in heli_sampled_delay.h */
+
+/* heli_sampled_delay_jac: Jacobian of the fast part (z, filter, held volts) of heli_sampled_delay_step, estimates held; column-major
+ *   arg[0] t[1] (s): time
+ *   arg[1] period[1] (s): sample period T
+ *   arg[2] sd[17] (SD): delayed sampled-loop state [z, est, filter states, held volts]
+ *   arg[3] refp[6] (REFP): reference parameters
+ *   arg[4] pc[30] (PC): controller parameters
+ *   arg[5] pp[14] (PP): the controller's model of the plant (K^-1, amplifier limits)
+ *   arg[6] pp_true[14] (PP): the integrated plant's parameters (= pp unless the scenario says true_plant.*)
+ *   arg[7] fc[4] (FC): velocity filter coefficients
+ *   arg[8] sensing[1] (enum): 0 ideal (exact state), 1 velocity filter
+ *   res[0] jac[100] (10x10 column-major): d sd_next[FAST_DELAYED] / d sd[FAST_DELAYED], FAST_DELAYED = (z, filter states, held volts)
+ */
+#define HELI_SAMPLED_DELAY_JAC_N_IN 9
+#define HELI_SAMPLED_DELAY_JAC_N_OUT 1
+#define HELI_SAMPLED_DELAY_JAC_IN_T 0
+#define HELI_SAMPLED_DELAY_JAC_SIZE_IN_T 1
+#define HELI_SAMPLED_DELAY_JAC_IN_PERIOD 1
+#define HELI_SAMPLED_DELAY_JAC_SIZE_IN_PERIOD 1
+#define HELI_SAMPLED_DELAY_JAC_IN_SD 2
+#define HELI_SAMPLED_DELAY_JAC_SIZE_IN_SD 17
+#define HELI_SAMPLED_DELAY_JAC_IN_REFP 3
+#define HELI_SAMPLED_DELAY_JAC_SIZE_IN_REFP 6
+#define HELI_SAMPLED_DELAY_JAC_IN_PC 4
+#define HELI_SAMPLED_DELAY_JAC_SIZE_IN_PC 30
+#define HELI_SAMPLED_DELAY_JAC_IN_PP 5
+#define HELI_SAMPLED_DELAY_JAC_SIZE_IN_PP 14
+#define HELI_SAMPLED_DELAY_JAC_IN_PP_TRUE 6
+#define HELI_SAMPLED_DELAY_JAC_SIZE_IN_PP_TRUE 14
+#define HELI_SAMPLED_DELAY_JAC_IN_FC 7
+#define HELI_SAMPLED_DELAY_JAC_SIZE_IN_FC 4
+#define HELI_SAMPLED_DELAY_JAC_IN_SENSING 8
+#define HELI_SAMPLED_DELAY_JAC_SIZE_IN_SENSING 1
+#define HELI_SAMPLED_DELAY_JAC_OUT_JAC 0
+#define HELI_SAMPLED_DELAY_JAC_SIZE_OUT_JAC 100
+/* work array sizes: heli_sampled_delay_jac_SZ_ARG/RES/IW/W in heli_sampled_delay.h */
+
+/* heli_sampled_kf_delay_step: one sample period of heli_sampled_kf_step with a one-sample computation delay (the plant and the estimator's prediction hold the volts computed one sample before)
+ *   arg[0] t[1] (s): time
+ *   arg[1] period[1] (s): sample period T
+ *   arg[2] skd[19] (SKD): delayed sampled-loop state [z, est, estimator prior, held volts]
+ *   arg[3] refp[6] (REFP): reference parameters
+ *   arg[4] pc[30] (PC): controller parameters
+ *   arg[5] pp[14] (PP): the model of the plant: the law's and the estimator's
+ *   arg[6] pp_true[14] (PP): the integrated plant's parameters (= pp unless the scenario says true_plant.*)
+ *   arg[7] l[12] (KL): estimator gain L (heli_kf_riccati at the fixed point)
+ *   arg[8] substeps[1] (1): estimator.substeps: RK4 sub-steps of the prediction (1 .. 4)
+ *   res[0] skd_next[19] (SKD): SKD at t + T
+ *   res[1] v_cmd[2] (V): voltages commanded at t, before the clip
+ */
+#define HELI_SAMPLED_KF_DELAY_STEP_N_IN 9
+#define HELI_SAMPLED_KF_DELAY_STEP_N_OUT 2
+#define HELI_SAMPLED_KF_DELAY_STEP_IN_T 0
+#define HELI_SAMPLED_KF_DELAY_STEP_SIZE_IN_T 1
+#define HELI_SAMPLED_KF_DELAY_STEP_IN_PERIOD 1
+#define HELI_SAMPLED_KF_DELAY_STEP_SIZE_IN_PERIOD 1
+#define HELI_SAMPLED_KF_DELAY_STEP_IN_SKD 2
+#define HELI_SAMPLED_KF_DELAY_STEP_SIZE_IN_SKD 19
+#define HELI_SAMPLED_KF_DELAY_STEP_IN_REFP 3
+#define HELI_SAMPLED_KF_DELAY_STEP_SIZE_IN_REFP 6
+#define HELI_SAMPLED_KF_DELAY_STEP_IN_PC 4
+#define HELI_SAMPLED_KF_DELAY_STEP_SIZE_IN_PC 30
+#define HELI_SAMPLED_KF_DELAY_STEP_IN_PP 5
+#define HELI_SAMPLED_KF_DELAY_STEP_SIZE_IN_PP 14
+#define HELI_SAMPLED_KF_DELAY_STEP_IN_PP_TRUE 6
+#define HELI_SAMPLED_KF_DELAY_STEP_SIZE_IN_PP_TRUE 14
+#define HELI_SAMPLED_KF_DELAY_STEP_IN_L 7
+#define HELI_SAMPLED_KF_DELAY_STEP_SIZE_IN_L 12
+#define HELI_SAMPLED_KF_DELAY_STEP_IN_SUBSTEPS 8
+#define HELI_SAMPLED_KF_DELAY_STEP_SIZE_IN_SUBSTEPS 1
+#define HELI_SAMPLED_KF_DELAY_STEP_OUT_SKD_NEXT 0
+#define HELI_SAMPLED_KF_DELAY_STEP_SIZE_OUT_SKD_NEXT 19
+#define HELI_SAMPLED_KF_DELAY_STEP_OUT_V_CMD 1
+#define HELI_SAMPLED_KF_DELAY_STEP_SIZE_OUT_V_CMD 2
+/* work array sizes: heli_sampled_kf_delay_step_SZ_ARG/RES/IW/W in heli_sampled_kf_delay.h */
+
+/* heli_sampled_kf_delay_jac: Jacobian of the fast part (z, estimator prior, held volts) of heli_sampled_kf_delay_step, estimates held; column-major
+ *   arg[0] t[1] (s): time
+ *   arg[1] period[1] (s): sample period T
+ *   arg[2] skd[19] (SKD): delayed sampled-loop state [z, est, estimator prior, held volts]
+ *   arg[3] refp[6] (REFP): reference parameters
+ *   arg[4] pc[30] (PC): controller parameters
+ *   arg[5] pp[14] (PP): the model of the plant: the law's and the estimator's
+ *   arg[6] pp_true[14] (PP): the integrated plant's parameters (= pp unless the scenario says true_plant.*)
+ *   arg[7] l[12] (KL): estimator gain L (heli_kf_riccati at the fixed point)
+ *   arg[8] substeps[1] (1): estimator.substeps: RK4 sub-steps of the prediction (1 .. 4)
+ *   res[0] jac[144] (12x12 column-major): d skd_next[FAST_KALMAN_DELAYED] / d skd[FAST_KALMAN_DELAYED], FAST_KALMAN_DELAYED = (z, estimator prior, held volts)
+ */
+#define HELI_SAMPLED_KF_DELAY_JAC_N_IN 9
+#define HELI_SAMPLED_KF_DELAY_JAC_N_OUT 1
+#define HELI_SAMPLED_KF_DELAY_JAC_IN_T 0
+#define HELI_SAMPLED_KF_DELAY_JAC_SIZE_IN_T 1
+#define HELI_SAMPLED_KF_DELAY_JAC_IN_PERIOD 1
+#define HELI_SAMPLED_KF_DELAY_JAC_SIZE_IN_PERIOD 1
+#define HELI_SAMPLED_KF_DELAY_JAC_IN_SKD 2
+#define HELI_SAMPLED_KF_DELAY_JAC_SIZE_IN_SKD 19
+#define HELI_SAMPLED_KF_DELAY_JAC_IN_REFP 3
+#define HELI_SAMPLED_KF_DELAY_JAC_SIZE_IN_REFP 6
+#define HELI_SAMPLED_KF_DELAY_JAC_IN_PC 4
+#define HELI_SAMPLED_KF_DELAY_JAC_SIZE_IN_PC 30
+#define HELI_SAMPLED_KF_DELAY_JAC_IN_PP 5
+#define HELI_SAMPLED_KF_DELAY_JAC_SIZE_IN_PP 14
+#define HELI_SAMPLED_KF_DELAY_JAC_IN_PP_TRUE 6
+#define HELI_SAMPLED_KF_DELAY_JAC_SIZE_IN_PP_TRUE 14
+#define HELI_SAMPLED_KF_DELAY_JAC_IN_L 7
+#define HELI_SAMPLED_KF_DELAY_JAC_SIZE_IN_L 12
+#define HELI_SAMPLED_KF_DELAY_JAC_IN_SUBSTEPS 8
+#define HELI_SAMPLED_KF_DELAY_JAC_SIZE_IN_SUBSTEPS 1
+#define HELI_SAMPLED_KF_DELAY_JAC_OUT_JAC 0
+#define HELI_SAMPLED_KF_DELAY_JAC_SIZE_OUT_JAC 144
+/* work array sizes: heli_sampled_kf_delay_jac_SZ_ARG/RES/IW/W in heli_sampled_kf_delay.h */
+
 /* heli_psi: the prescribed-time function psi(t, t_p) held from t_s on, and its time derivative
  *   arg[0] t[1] (s): time
  *   arg[1] pc[30] (PC): controller parameters
@@ -696,7 +889,7 @@
 /* work array sizes: heli_velfilt_coeffs_SZ_ARG/RES/IW/W in heli_velfilt.h */
 
 /* heli_scenario_vectors: a scenario's parameter vectors and X(0) from its values (models/scenario.py to_vectors)
- *   arg[0] kv[129] (KV): scenario values (models/scenario.py KV)
+ *   arg[0] kv[130] (KV): scenario values (models/scenario.py KV)
  *   res[0] refp[6] (REFP): reference parameters
  *   res[1] pc[30] (PC): controller parameters
  *   res[2] pp[14] (PP): the controller's model of the plant
@@ -706,7 +899,7 @@
 #define HELI_SCENARIO_VECTORS_N_IN 1
 #define HELI_SCENARIO_VECTORS_N_OUT 5
 #define HELI_SCENARIO_VECTORS_IN_KV 0
-#define HELI_SCENARIO_VECTORS_SIZE_IN_KV 129
+#define HELI_SCENARIO_VECTORS_SIZE_IN_KV 130
 #define HELI_SCENARIO_VECTORS_OUT_REFP 0
 #define HELI_SCENARIO_VECTORS_SIZE_OUT_REFP 6
 #define HELI_SCENARIO_VECTORS_OUT_PC 1
@@ -1000,8 +1193,8 @@
 #define HELI_CSV_COL_RHO2 35
 
 /* Hash of the layout above: the harness checks it at build time and start-up. */
-#define HELI_LAYOUT_HASH "b873540c44e4b5746cacab84b3e0784590790239ff73f9ec30d569d5ab60f88b"
-#define HELI_LAYOUT_HASH32 0xb873540cu
+#define HELI_LAYOUT_HASH "d9831409e1980476ad6d8afc333504eba9f348729981d2ff47f50e1af51c8fff"
+#define HELI_LAYOUT_HASH32 0xd9831409u
 #define HELI_CASADI_VERSION "3.8.2"
 #define HELI_SYMPY_VERSION "1.14.0"
 

@@ -44,7 +44,7 @@ typedef struct {
 #define HELI_PF_NENTRY 5
 #define HELI_PF_TOP_NAMES {HELI_PF_KEY_FORMAT, HELI_PF_KEY_NAME, HELI_PF_KEY_PARAMETERS, HELI_PF_KEY_IDENTIFICATION}
 #define HELI_PF_ENTRY_NAMES {HELI_PF_KEY_VALUE, HELI_PF_KEY_UNIT, HELI_PF_KEY_SOURCE, HELI_PF_KEY_STD_ERROR, HELI_PF_KEY_DOC}
-#define HELI_SCENARIO_NKEYS 94
+#define HELI_SCENARIO_NKEYS 95
 
 #define HELI_KEY_SCHEMA 0
 #define HELI_KEY_NAME 1
@@ -133,13 +133,14 @@ typedef struct {
 #define HELI_KEY_RIG_MAX_OVERRUN_STREAK 84
 #define HELI_KEY_RIG_LOCK_MEMORY 85
 #define HELI_KEY_RIG_REALTIME 86
-#define HELI_KEY_RIG_ESTIMATOR 87
-#define HELI_KEY_ESTIMATOR_Q_ACC 88
-#define HELI_KEY_ESTIMATOR_Q_DIST 89
-#define HELI_KEY_ESTIMATOR_SUBSTEPS 90
-#define HELI_KEY_ESTIMATOR_INNOV_LIMIT_COUNTS 91
-#define HELI_KEY_ESTIMATOR_INNOV_PERIODS 92
-#define HELI_KEY_ESTIMATOR_INNOV_MODEL_ERROR 93
+#define HELI_KEY_RIG_DELAY_SAMPLES 87
+#define HELI_KEY_RIG_ESTIMATOR 88
+#define HELI_KEY_ESTIMATOR_Q_ACC 89
+#define HELI_KEY_ESTIMATOR_Q_DIST 90
+#define HELI_KEY_ESTIMATOR_SUBSTEPS 91
+#define HELI_KEY_ESTIMATOR_INNOV_LIMIT_COUNTS 92
+#define HELI_KEY_ESTIMATOR_INNOV_PERIODS 93
+#define HELI_KEY_ESTIMATOR_INNOV_MODEL_ERROR 94
 
 static const heli_key heli_scenario_schema[HELI_SCENARIO_NKEYS] = {
   {"schema", HELI_KEY_ENUM, 1, -HUGE_VAL, HUGE_VAL, 0, 0, "heli-scenario/1", {0.0}, "", "format identifier", 0, -1},
@@ -229,13 +230,14 @@ static const heli_key heli_scenario_schema[HELI_SCENARIO_NKEYS] = {
   {"rig.max_overrun_streak", HELI_KEY_INTEGER, 0, 1.0, 100000.0, 0, 0, "", {10.0}, "1", "missed deadlines in a row before a safe stop", 119, -1},
   {"rig.lock_memory", HELI_KEY_BOOL, 0, -HUGE_VAL, HUGE_VAL, 0, 0, "", {1.0}, "", "mlockall before the loop (if permitted)", 120, -1},
   {"rig.realtime", HELI_KEY_BOOL, 0, -HUGE_VAL, HUGE_VAL, 0, 0, "", {1.0}, "", "SCHED_FIFO (if permitted)", 121, -1},
-  {"rig.estimator", HELI_KEY_ENUM, 0, -HUGE_VAL, HUGE_VAL, 0, 0, "filter|kalman|=filter", {0.0}, "", "what the law sees: filter = encoder angles + the velocity filter (today's rig), kalman = the model-based estimator (models/estimator.py)", 122, -1},
-  {"estimator.q_acc", HELI_KEY_NUMBER, 0, 0.0, 1000.0, 1, 0, "", {1e-06}, "(rad/s^2)^2/Hz", "kalman: white acceleration noise density on theta_ddot, psi_ddot (larger: faster, noisier rates)", 123, -1},
-  {"estimator.q_dist", HELI_KEY_NUMBER, 0, 0.0, 1000000.0, 1, 0, "", {0.0001}, "(rad/s^3)^2/Hz", "kalman: random-walk density of the acceleration disturbances d_p, d_y (larger: model error absorbed faster)", 124, -1},
-  {"estimator.substeps", HELI_KEY_INTEGER, 0, 1.0, 4.0, 0, 0, "", {2.0}, "1", "kalman: RK4 sub-steps of the prediction per sample period", 125, -1},
-  {"estimator.innov_limit_counts", HELI_KEY_NUMBER, 0, 1.0, 1000000.0, 0, 0, "", {4.0}, "counts", "kalman, SAFETY: an innovation |measured - predicted angle| above this many counts of that axis's encoder, estimator.innov_periods periods in a row, is a safe stop (cause estimator_innovation)", 126, -1},
-  {"estimator.innov_periods", HELI_KEY_INTEGER, 0, 1.0, 100000.0, 0, 0, "", {20.0}, "1", "kalman, SAFETY: periods in a row beyond estimator.innov_limit_counts before that safe stop", 127, -1},
-  {"estimator.innov_model_error", HELI_KEY_NUMBER, 0, 0.0, 10.0, 0, 0, "", {0.3}, "1", "kalman, SAFETY: the relative error of the model's input acceleration (K/J) the innovation stop tolerates: its bound is estimator.innov_limit_counts plus this times the innovation such an error causes by the estimator's linearised error dynamics (models/estimator.py mismatch_step); 0: the fixed bound alone", 128, -1},
+  {"rig.delay_samples", HELI_KEY_INTEGER, 0, 0.0, 1.0, 0, 0, "", {0.0}, "samples", "SAFETY: the computation delay of the rig loop: 0 = the volts computed from the reading at t_k are written at once (read, compute, write within one period), 1 = they are written at t_{k+1} (0 V first); heli_rig writes that way, heli_sim --mode rig simulates it and the gain check analyses it (models/sampled.py step_delayed); heli_sim --delay overrides it", 122, -1},
+  {"rig.estimator", HELI_KEY_ENUM, 0, -HUGE_VAL, HUGE_VAL, 0, 0, "filter|kalman|=filter", {0.0}, "", "what the law sees: filter = encoder angles + the velocity filter (today's rig), kalman = the model-based estimator (models/estimator.py)", 123, -1},
+  {"estimator.q_acc", HELI_KEY_NUMBER, 0, 0.0, 1000.0, 1, 0, "", {1e-06}, "(rad/s^2)^2/Hz", "kalman: white acceleration noise density on theta_ddot, psi_ddot (larger: faster, noisier rates)", 124, -1},
+  {"estimator.q_dist", HELI_KEY_NUMBER, 0, 0.0, 1000000.0, 1, 0, "", {0.0001}, "(rad/s^3)^2/Hz", "kalman: random-walk density of the acceleration disturbances d_p, d_y (larger: model error absorbed faster)", 125, -1},
+  {"estimator.substeps", HELI_KEY_INTEGER, 0, 1.0, 4.0, 0, 0, "", {2.0}, "1", "kalman: RK4 sub-steps of the prediction per sample period", 126, -1},
+  {"estimator.innov_limit_counts", HELI_KEY_NUMBER, 0, 1.0, 1000000.0, 0, 0, "", {4.0}, "counts", "kalman, SAFETY: an innovation |measured - predicted angle| above this many counts of that axis's encoder, estimator.innov_periods periods in a row, is a safe stop (cause estimator_innovation)", 127, -1},
+  {"estimator.innov_periods", HELI_KEY_INTEGER, 0, 1.0, 100000.0, 0, 0, "", {20.0}, "1", "kalman, SAFETY: periods in a row beyond estimator.innov_limit_counts before that safe stop", 128, -1},
+  {"estimator.innov_model_error", HELI_KEY_NUMBER, 0, 0.0, 10.0, 0, 0, "", {0.3}, "1", "kalman, SAFETY: the relative error of the model's input acceleration (K/J) the innovation stop tolerates: its bound is estimator.innov_limit_counts plus this times the innovation such an error causes by the estimator's linearised error dynamics (models/estimator.py mismatch_step); 0: the fixed bound alone", 129, -1},
 };
 
 #endif /* HELI_SCENARIO_SCHEMA_H */

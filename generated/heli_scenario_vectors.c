@@ -67,13 +67,13 @@ CASADI_SYMBOL_EXPORT void heli_scenario_vectors_casadi_version(int* major, int* 
 CASADI_SYMBOL_EXPORT int heli_scenario_vectors_casadi_int_size(void) { return (int) sizeof(casadi_int); }
 CASADI_SYMBOL_EXPORT int heli_scenario_vectors_casadi_real_size(void) { return (int) sizeof(casadi_real); }
 
-static const casadi_int casadi_s0[3] = {129, 1, 1};
+static const casadi_int casadi_s0[3] = {130, 1, 1};
 static const casadi_int casadi_s1[3] = {6, 1, 1};
 static const casadi_int casadi_s2[3] = {30, 1, 1};
 static const casadi_int casadi_s3[3] = {14, 1, 1};
 static const casadi_int casadi_s4[3] = {11, 1, 1};
 
-/* heli_scenario_vectors:(kv[129])->(refp[6],pc[30],pp[14],x0[11],pp_true[14]) */
+/* heli_scenario_vectors:(kv[130])->(refp[6],pc[30],pp[14],x0[11],pp_true[14]) */
 static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22;

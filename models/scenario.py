@@ -221,6 +221,11 @@ SCHEMA: tuple[Key, ...] = (
         default=10, lo=1, hi=100000),
     Key("rig.lock_memory", "bool", "", "mlockall before the loop (if permitted)", default=True),
     Key("rig.realtime", "bool", "", "SCHED_FIFO (if permitted)", default=True),
+    Key("rig.delay_samples", "integer", "samples", "SAFETY: the computation delay of the rig loop: 0 = the "
+        "volts computed from the reading at t_k are written at once (read, compute, write within one period), "
+        "1 = they are written at t_{k+1} (0 V first); heli_rig writes that way, heli_sim --mode rig simulates "
+        "it and the gain check analyses it (models/sampled.py step_delayed); heli_sim --delay overrides it",
+        default=0, lo=0, hi=1),
     # the rig's state estimate (models/estimator.py)
     Key("rig.estimator", "enum", "", "what the law sees: filter = encoder angles + the velocity filter (today's "
         "rig), kalman = the model-based estimator (models/estimator.py)", default="filter",

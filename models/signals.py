@@ -305,7 +305,21 @@ KL = Vector("KL", "estimator gain L[state, measured] (models/estimator.py correc
     Entry(f"{s.name}_by_{m.name}", f"({s.unit})/({m.unit})", f"gain from the {m.name} innovation to {s.name}")
     for s in XH.entries for m in YM.entries))
 
-ALL: tuple[Vector, ...] = (Z, EST, REF, REFP, PC, PP, U, HU, V, DIAG, X, S, FC, XH, YM, KL, SK)
+#: Prefix of the held volts' slots in :data:`SD` and :data:`SKD` (their names repeat those of V).
+HELD_PREFIX = "held_"
+
+#: The held volts of a one-sample computation delay (``rig.delay_samples = 1``): what the plant sees over
+#: [t_k, t_{k+1}], the clipped volts the law computed at t_{k-1} (0 V before the first).
+_HELD = tuple(Entry(f"{HELD_PREFIX}{e.name}", e.unit, f"held over the period (computed one sample before): {e.doc}")
+              for e in V.entries)
+
+SD = Vector("SD", "sampled-loop state with a one-sample delay (models/sampled.py step_delayed): S then the held "
+            "volts", S.entries + _HELD)
+
+SKD = Vector("SKD", "sampled-loop state with the Kalman estimator and a one-sample delay (models/sampled.py "
+             "step_kalman_delayed): SK then the held volts", SK.entries + _HELD)
+
+ALL: tuple[Vector, ...] = (Z, EST, REF, REFP, PC, PP, U, HU, V, DIAG, X, S, FC, XH, YM, KL, SK, SD, SKD)
 
 #: Where each CSV column comes from: a port of the row's sources (``t``; ``x`` = X(t_k), the state the
 #: law saw and the estimates it used; ``r`` = the reference; ``u``, ``hu``, ``v_cmd``, ``v``, ``diag`` =

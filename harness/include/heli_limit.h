@@ -12,7 +12,13 @@
  * (7), the estimator's prior (6)], heli_sampled_kf_step and heli_sampled_kf_jac
  * (10x10: z + prior), with the estimator's gain at T computed as heli_rig
  * computes it (heli_kf_gain), the law's and the estimator's model pp and the
- * plant pp_true. One run (heli_limit_simulate):
+ * plant pp_true. With the scenario's rig.delay_samples = 1 (a one-sample
+ * computation delay: the volts computed at t_k are written at t_{k+1}) the
+ * delayed maps heli_sampled_delay_step/_jac and heli_sampled_kf_delay_step/_jac
+ * (models/sampled.py step_delayed, step_kalman_delayed): the state carries the
+ * held volts (0 V at k = 0), which the plant and the estimator's prediction
+ * hold over the period; the fast part adds them (12x12, 14x14). heli_sim
+ * --delay sets rig.delay_samples before the check. One run (heli_limit_simulate):
  *
  *   S(0) = [X(0), b2 theta0, b2 theta0, b2 psi0, b2 psi0]  (filter at rest,
  *          heli_velfilt_reset); kalman: SK(0) = [X(0), theta0, 0, psi0, 0, 0, 0]
@@ -66,8 +72,14 @@
 #define HELI_LIMIT_NFAST (HELI_NS - HELI_NEST) /* size of the fast part: z and the filter (models/sampled.py FAST) */
 /* kalman: z and the estimator's prior (models/sampled.py FAST_KALMAN) */
 #define HELI_LIMIT_NFAST_KALMAN (HELI_NSK - HELI_NEST)
-#define HELI_LIMIT_NFAST_MAX \
-  (HELI_LIMIT_NFAST > HELI_LIMIT_NFAST_KALMAN ? HELI_LIMIT_NFAST : HELI_LIMIT_NFAST_KALMAN) /* the larger */
+/* rig.delay_samples = 1: the same fast parts and the held volts (models/sampled.py FAST_DELAYED,
+ * FAST_KALMAN_DELAYED) */
+#define HELI_LIMIT_NFAST_DELAY (HELI_NSD - HELI_NEST)
+#define HELI_LIMIT_NFAST_KALMAN_DELAY (HELI_NSKD - HELI_NEST)
+#define HELI_LIMIT_MAX2(a, b) ((a) > (b) ? (a) : (b))
+#define HELI_LIMIT_NFAST_MAX                                                                   \
+  HELI_LIMIT_MAX2(HELI_LIMIT_MAX2(HELI_LIMIT_NFAST, HELI_LIMIT_NFAST_KALMAN),                  \
+                  HELI_LIMIT_MAX2(HELI_LIMIT_NFAST_DELAY, HELI_LIMIT_NFAST_KALMAN_DELAY)) /* the largest */
 
 /* The tangent start vector: the unit vector with equal entries (limit.c; tests/sampling_oracle.py uses the same). */
 
@@ -117,7 +129,7 @@ double heli_limit_psi_held(const double *pc, double ts);
 /* One run of the sampled loop at period T with freeze time ts, simulated over
  * max(t_end, ts + t_after). Returns 0, or -1 on unusable arguments (T, t_end
  * not finite positive, ts outside [0, tp), sensing unknown, filter
- * coefficients unusable, kalman: estimator.substeps < 1 (the readers bound it above by
+ * coefficients unusable, rig.delay_samples not 0 or 1, kalman: estimator.substeps < 1 (the readers bound it above by
  * models/estimator.py MAX_SUBSTEPS, the sub-steps the map has) or no converged estimator gain) or if a generated function fails. */
 int heli_limit_simulate(const heli_scenario *sc, double T, double ts, double t_end, double t_after, int sensing,
                         heli_limit_run *out, heli_limit_budget *budget);

@@ -48,6 +48,7 @@ typedef struct {
     int lock_memory;             /* bool */
     int realtime;                /* bool */
     int estimator;               /* HELI_ESTIMATOR_* (rig.estimator) */
+    int delay_samples;           /* SAFETY: 0 or 1 (rig.delay_samples): the volts of t_k written at t_k or t_{k+1} */
   } rig;
   struct {                       /* estimator.* (models/estimator.py), used when rig.estimator = kalman */
     double q_acc;                /* (rad/s^2)^2/Hz */

@@ -84,14 +84,19 @@ double heli_limit_psi_held(const double *pc, double ts) {
   return out.psi;
 }
 
-/* The sampled map of one sensing (models/sampled.py): heli_sampled_step/_jac (ideal, filter) or
- * heli_sampled_kf_step/_jac (kalman), behind one interface so that the run below is written once. */
+/* The sampled map of one sensing and delay (models/sampled.py): heli_sampled_step/_jac (ideal, filter) or
+ * heli_sampled_kf_step/_jac (kalman); with rig.delay_samples = 1 their delayed versions
+ * heli_sampled_delay_step/_jac and heli_sampled_kf_delay_step/_jac (the state carries the held volts);
+ * behind one interface so that the run below is written once. */
 typedef struct {
   int sensing;
-  int ns, nfast;                /* state size (HELI_NS or HELI_NSK) and fast part (HELI_LIMIT_NFAST*) */
-  heli_sampled_step_in f;       /* ideal, filter */
-  heli_sampled_kf_step_in k;    /* kalman */
-  double *s;                    /* the state slot of the active in-struct */
+  int delay;                        /* 0 or 1: rig.delay_samples */
+  int ns, nfast;                    /* state size (HELI_NS, HELI_NSK, HELI_NSD, HELI_NSKD) and its fast part */
+  heli_sampled_step_in f;           /* ideal, filter */
+  heli_sampled_kf_step_in k;        /* kalman */
+  heli_sampled_delay_step_in fd;    /* ideal, filter, delay 1 */
+  heli_sampled_kf_delay_step_in kd; /* kalman, delay 1 */
+  double *s;                        /* the state slot of the active in-struct */
 } limit_map;
 
 HELI_STATIC_ASSERT(HELI_LIMIT_NFAST_KALMAN * HELI_LIMIT_NFAST_KALMAN == HELI_SAMPLED_KF_JAC_SIZE_OUT_JAC,
@@ -103,12 +108,61 @@ HELI_STATIC_ASSERT(HELI_S_THETA == HELI_Z_THETA && HELI_SK_THETA == HELI_Z_THETA
 /* each Jacobian export takes the ports of its step (map_jac copies the step's in-struct) */
 HELI_STATIC_ASSERT(sizeof(heli_sampled_jac_in) == sizeof(heli_sampled_step_in), jac_takes_the_step_ports);
 HELI_STATIC_ASSERT(sizeof(heli_sampled_kf_jac_in) == sizeof(heli_sampled_kf_step_in), kf_jac_takes_the_step_ports);
+HELI_STATIC_ASSERT(sizeof(heli_sampled_delay_jac_in) == sizeof(heli_sampled_delay_step_in),
+                   delay_jac_takes_the_step_ports);
+HELI_STATIC_ASSERT(sizeof(heli_sampled_kf_delay_jac_in) == sizeof(heli_sampled_kf_delay_step_in),
+                   kf_delay_jac_takes_the_step_ports);
+HELI_STATIC_ASSERT(HELI_LIMIT_NFAST_DELAY * HELI_LIMIT_NFAST_DELAY == HELI_SAMPLED_DELAY_JAC_SIZE_OUT_JAC,
+                   delay_jac_is_nfast_squared);
+HELI_STATIC_ASSERT(HELI_LIMIT_NFAST_KALMAN_DELAY * HELI_LIMIT_NFAST_KALMAN_DELAY ==
+                       HELI_SAMPLED_KF_DELAY_JAC_SIZE_OUT_JAC,
+                   kf_delay_jac_is_nfast_squared);
+/* the delayed states lead with the undelayed ones (X, then the filter or the prior), the held volts last */
+HELI_STATIC_ASSERT(HELI_SD_FILT_Y_S2 == HELI_S_FILT_Y_S2 && HELI_SKD_KF_D_Y == HELI_SK_KF_D_Y &&
+                       HELI_SD_HELD_V_P == HELI_NS && HELI_SKD_HELD_V_P == HELI_NSK && HELI_NSD == HELI_NS + HELI_NV &&
+                       HELI_NSKD == HELI_NSK + HELI_NV,
+                   delayed_states_extend_the_undelayed);
+
+/* delay 1: the delayed map's in-struct from the undelayed one, the held volts 0 V (nothing written before k = 0,
+ * as heli_sim --mode rig --delay 1 and heli_rig with rig.delay_samples = 1 write 0 V first) */
+static void map_delay_init(limit_map *m) {
+  m->delay = 1;
+  if (m->sensing == HELI_LIMIT_SENSING_KALMAN) {
+    heli_sampled_kf_delay_step_in *d = &m->kd;
+    d->period = m->k.period;
+    memcpy(d->refp, m->k.refp, sizeof d->refp);
+    memcpy(d->pc, m->k.pc, sizeof d->pc);
+    memcpy(d->pp, m->k.pp, sizeof d->pp);
+    memcpy(d->pp_true, m->k.pp_true, sizeof d->pp_true);
+    memcpy(d->l, m->k.l, sizeof d->l);
+    d->substeps = m->k.substeps;
+    memcpy(d->skd, m->k.sk, sizeof m->k.sk);
+    d->skd[HELI_SKD_HELD_V_P] = d->skd[HELI_SKD_HELD_V_Y] = 0.0;
+    m->ns = HELI_NSKD;
+    m->nfast = HELI_LIMIT_NFAST_KALMAN_DELAY;
+    m->s = d->skd;
+  } else {
+    heli_sampled_delay_step_in *d = &m->fd;
+    d->period = m->f.period;
+    memcpy(d->refp, m->f.refp, sizeof d->refp);
+    memcpy(d->pc, m->f.pc, sizeof d->pc);
+    memcpy(d->pp, m->f.pp, sizeof d->pp);
+    memcpy(d->pp_true, m->f.pp_true, sizeof d->pp_true);
+    memcpy(d->fc, m->f.fc, sizeof d->fc);
+    d->sensing = m->f.sensing;
+    memcpy(d->sd, m->f.s, sizeof m->f.s);
+    d->sd[HELI_SD_HELD_V_P] = d->sd[HELI_SD_HELD_V_Y] = 0.0;
+    m->ns = HELI_NSD;
+    m->nfast = HELI_LIMIT_NFAST_DELAY;
+    m->s = d->sd;
+  }
+}
 
 /* The map's parameters at period T and freeze time ts, and its state at k = 0:
  * ideal/filter: X(0), the filter at rest at the initial angles (heli_velfilt_reset: s1 = s2 = b2 x0);
  * kalman: X(0), the estimator's prior at rest at the initial angles (heli_kf_start), its gain at T
  * (heli_kf_gain, as heli_rig computes it at start-up). Returns 0 or -1. */
-static int map_init(limit_map *m, const heli_scenario *sc, double T, double ts, int sensing) {
+static int map_init_undelayed(limit_map *m, const heli_scenario *sc, double T, double ts, int sensing) {
   memset(m, 0, sizeof *m);
   m->sensing = sensing;
   if (sensing == HELI_LIMIT_SENSING_KALMAN) {
@@ -161,10 +215,34 @@ static int map_init(limit_map *m, const heli_scenario *sc, double T, double ts, 
   }
 }
 
+/* The map of the scenario's rig.delay_samples (0 or 1; SAFETY: any other value is refused). Returns 0 or -1. */
+static int map_init(limit_map *m, const heli_scenario *sc, double T, double ts, int sensing) {
+  if (sc->rig.delay_samples != 0 && sc->rig.delay_samples != 1) return -1;
+  if (map_init_undelayed(m, sc, T, ts, sensing) != 0) return -1;
+  if (sc->rig.delay_samples == 1) map_delay_init(m);
+  return 0;
+}
+
 /* The Jacobian of the fast part at (t, S) into jac (nfast x nfast, column-major); 0, 1 non-finite, -1 failed.
  * Each Jacobian export takes the ports of its step. */
 static int map_jac(limit_map *m, double t, double *jac) {
-  if (m->sensing == HELI_LIMIT_SENSING_KALMAN) {
+  if (m->delay && m->sensing == HELI_LIMIT_SENSING_KALMAN) {
+    heli_sampled_kf_delay_jac_in jin;
+    heli_sampled_kf_delay_jac_out jo;
+    m->kd.t = t;
+    memcpy(&jin, &m->kd, sizeof jin);
+    if (heli_sampled_kf_delay_jac_eval(&jin, &jo) != 0) return -1;
+    if (heli_sampled_kf_delay_jac_out_nonfinite(&jo) >= 0) return 1;
+    memcpy(jac, jo.jac, sizeof jo.jac);
+  } else if (m->delay) {
+    heli_sampled_delay_jac_in jin;
+    heli_sampled_delay_jac_out jo;
+    m->fd.t = t;
+    memcpy(&jin, &m->fd, sizeof jin);
+    if (heli_sampled_delay_jac_eval(&jin, &jo) != 0) return -1;
+    if (heli_sampled_delay_jac_out_nonfinite(&jo) >= 0) return 1;
+    memcpy(jac, jo.jac, sizeof jo.jac);
+  } else if (m->sensing == HELI_LIMIT_SENSING_KALMAN) {
     heli_sampled_kf_jac_in jin;
     heli_sampled_kf_jac_out jo;
     m->k.t = t;
@@ -186,7 +264,19 @@ static int map_jac(limit_map *m, double t, double *jac) {
 
 /* S <- the map's S_{k+1} at t; v_cmd: the volts commanded at t. Returns 0 or -1. */
 static int map_step(limit_map *m, double t, double v_cmd[HELI_NV]) {
-  if (m->sensing == HELI_LIMIT_SENSING_KALMAN) {
+  if (m->delay && m->sensing == HELI_LIMIT_SENSING_KALMAN) {
+    heli_sampled_kf_delay_step_out o;
+    m->kd.t = t;
+    if (heli_sampled_kf_delay_step_eval(&m->kd, &o) != 0) return -1;
+    memcpy(m->kd.skd, o.skd_next, sizeof o.skd_next);
+    memcpy(v_cmd, o.v_cmd, sizeof o.v_cmd);
+  } else if (m->delay) {
+    heli_sampled_delay_step_out o;
+    m->fd.t = t;
+    if (heli_sampled_delay_step_eval(&m->fd, &o) != 0) return -1;
+    memcpy(m->fd.sd, o.sd_next, sizeof o.sd_next);
+    memcpy(v_cmd, o.v_cmd, sizeof o.v_cmd);
+  } else if (m->sensing == HELI_LIMIT_SENSING_KALMAN) {
     heli_sampled_kf_step_out o;
     m->k.t = t;
     if (heli_sampled_kf_step_eval(&m->k, &o) != 0) return -1;
@@ -326,8 +416,11 @@ int heli_limit_check(const heli_scenario *sc, double T, double t_end, int sensin
                      char *msg, size_t msglen, heli_limit_budget *budget) {
   double ts = sc->pc[HELI_PC_TS];
   const heli_limit_run *r = &out->run;
+  char what[128]; /* the sensing, and the delay when there is one */
   int rc;
   memset(out, 0, sizeof *out);
+  snprintf(what, sizeof what, "%s%s", heli_limit_sensing_name(sensing),
+           sc->rig.delay_samples == 1 ? " and a one-sample delay (rig.delay_samples = 1)" : "");
   rc = heli_limit_simulate(sc, T, ts, t_end, HELI_LIMIT_T_AFTER, sensing, &out->run, budget);
   if (rc == HELI_LIMIT_ERR_BUDGET) { /* SAFETY: not shown to be carried: refused like an uncarried gain */
     snprintf(msg, msglen, "gain check at timing.ts = %g s, %.6g Hz: %s; lower timing.tp/timing.ts or the run "
@@ -342,7 +435,7 @@ int heli_limit_check(const heli_scenario *sc, double T, double t_end, int sensin
     snprintf(msg, msglen,
              "timing.ts = %.4g s holds psi = %.4g: carried at %.6g Hz with %s (Lyapunov exponent %.3g/s, "
              "clip on %.2f %% of samples, %.4g s simulated)",
-             ts, r->psi, 1.0 / T, heli_limit_sensing_name(sensing), r->lyapunov, 100.0 * r->clip_fraction, r->horizon);
+             ts, r->psi, 1.0 / T, what, r->lyapunov, 100.0 * r->clip_fraction, r->horizon);
     return 0;
   }
   /* SAFETY: refusing: find the limit so that the message names it */
@@ -356,7 +449,7 @@ int heli_limit_check(const heli_scenario *sc, double T, double t_end, int sensin
              "timing.ts = %.4g s holds psi = %.4g, not carried at %.6g Hz with %s (%s, Lyapunov exponent %.3g/s, clip "
              "on %.2f %% of samples); the search for the limit stopped: %s; lower timing.ts or raise "
              "rig.sample_rate_hz; --allow-unsafe-gain overrides",
-             ts, r->psi, 1.0 / T, heli_limit_sensing_name(sensing), r->diverged ? "diverged" : "not diverged",
+             ts, r->psi, 1.0 / T, what, r->diverged ? "diverged" : "not diverged",
              r->lyapunov, 100.0 * r->clip_fraction, heli_limit_strerror(rc));
     return 1;
   }
@@ -366,14 +459,14 @@ int heli_limit_check(const heli_scenario *sc, double T, double t_end, int sensin
              "timing.ts = %.4g s holds psi = %.4g, but %.6g Hz with %s carries no held psi at all (not even t_s = 0, "
              "psi = %.4g); configured run: %s, Lyapunov exponent %.3g/s, clip on %.2f %% of samples; raise "
              "rig.sample_rate_hz or change the gains; --allow-unsafe-gain overrides",
-             ts, r->psi, 1.0 / T, heli_limit_sensing_name(sensing), out->limit.psi_max,
+             ts, r->psi, 1.0 / T, what, out->limit.psi_max,
              r->diverged ? "diverged" : "not diverged", r->lyapunov, 100.0 * r->clip_fraction);
   } else {
     snprintf(msg, msglen,
              "timing.ts = %.4g s holds psi = %.4g, but %.6g Hz with %s carries at most psi = %.3g (t_s <= %.3f s); "
              "configured run: %s, Lyapunov exponent %.3g/s, clip on %.2f %% of samples; lower timing.ts or raise "
              "rig.sample_rate_hz; --allow-unsafe-gain overrides",
-             ts, r->psi, 1.0 / T, heli_limit_sensing_name(sensing), out->limit.psi_max, out->limit.ts_max,
+             ts, r->psi, 1.0 / T, what, out->limit.psi_max, out->limit.ts_max,
              r->diverged ? "diverged" : "not diverged", r->lyapunov, 100.0 * r->clip_fraction);
   }
   return 1;

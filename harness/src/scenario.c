@@ -600,6 +600,7 @@ static int build_vectors(const value *v, heli_scenario *out, char *err, size_t e
   out->rig.lock_memory = v[HELI_KEY_RIG_LOCK_MEMORY].v[0] != 0.0;
   out->rig.realtime = v[HELI_KEY_RIG_REALTIME].v[0] != 0.0;
   out->rig.estimator = v[HELI_KEY_RIG_ESTIMATOR].choice;
+  out->rig.delay_samples = (int)v[HELI_KEY_RIG_DELAY_SAMPLES].v[0];
   out->est.q_acc = v[HELI_KEY_ESTIMATOR_Q_ACC].v[0];
   out->est.q_dist = v[HELI_KEY_ESTIMATOR_Q_DIST].v[0];
   out->est.substeps = (int)v[HELI_KEY_ESTIMATOR_SUBSTEPS].v[0];

@@ -20,7 +20,8 @@
  *   conversion) against the rig's sim backend (heli_io_sim_ops: the plant,
  *   HELI_IO_SIM_SUBSTEPS RK4 sub-steps per period, amplifier = DAC x cable
  *   gain, encoders rounded to counts), plus optional seeded measurement noise
- *   in counts (--noise-counts) and a one-sample computation delay (--delay 1).
+ *   in counts (--noise-counts) and a one-sample computation delay (rig.delay_samples = 1, or --delay 1,
+ *   which wins over the key; the gain check analyses the delay the run has).
  *   SAFETY: refuses (exit 2) a timing.ts whose held psi the sample rate does
  *   not carry with the configured rig.estimator (filter or kalman, heli_limit.h), unless
  *   --allow-unsafe-gain. Rows: the TRUE plant state, then the rig-log extras.
@@ -104,8 +105,9 @@ static const heli_cli_option sim_opts[] = {
     {"noise-counts", OPT_NOISE_COUNTS, HELI_CLI_ARG, "S",
      "rig mode: seeded Gaussian noise of S counts (rounded) on each encoder reading (default 0: none)", 0},
     {"delay", OPT_DELAY, HELI_CLI_ARG, "D",
-     "rig mode: 1 = a one-sample computation delay (the volts of period k are written at period k+1; 0 V "
-     "first), 0 = none (default 0)",
+     "rig and sampled modes, --limit, --limit-at: the computation delay in samples: 1 = the volts of period k "
+     "are written at period k+1 (0 V first), 0 = at period k; given, it wins over the scenario's "
+     "rig.delay_samples, which the gain check then analyses too (default: rig.delay_samples)",
      0},
     {"seed", OPT_SEED, HELI_CLI_ARG, "N", "rig mode: the noise seed (default " HELI_CLI_STR(SIM_DEFAULT_SEED) ")", 0},
     {"allow-unsafe-gain", OPT_ALLOW_UNSAFE, HELI_CLI_FLAG, NULL,
@@ -215,6 +217,7 @@ static int dump_vectors(FILE *f, const heli_scenario *sc) {
   json_add(rig, "max_overrun_streak", sc->rig.max_overrun_streak);
   json_add(rig, "lock_memory", sc->rig.lock_memory);
   json_add(rig, "realtime", sc->rig.realtime);
+  (void)heli_json_add_int(rig, "delay_samples", sc->rig.delay_samples);
   cJSON_AddItemToObject(o, "rig", rig);
   return json_emit(f, o);
 }
@@ -415,7 +418,7 @@ static int run_core(FILE *out, const heli_scenario *sc, heli_law *law, long deci
 static int run_sampled(FILE *out, const heli_scenario *sc, heli_law *law, const heli_plan *p, long decimate) {
   heli_plant_rk4_in in;
   heli_plant_rk4_out o;
-  double T = p->T;
+  double T = p->T, held[HELI_NV] = {0.0, 0.0}; /* rig.delay_samples = 1: 0 V first */
   long j, s, n = p->n, m = p->m;
   int rc;
   in.dt = sc->dt;
@@ -427,7 +430,9 @@ static int run_sampled(FILE *out, const heli_scenario *sc, heli_law *law, const 
     if (rc != HELI_LAW_OK) return law_failed(rc, t);
     if (j % decimate == 0 || j == n) write_row(out, t, in.z, law);
     if (j == n) break;
-    memcpy(in.v, law->out.v, sizeof in.v); /* zero-order hold of the law's volts */
+    /* zero-order hold of the law's volts; rig.delay_samples = 1: of the volts computed one sample before */
+    memcpy(in.v, sc->rig.delay_samples ? held : law->out.v, sizeof in.v);
+    memcpy(held, law->out.v, sizeof held);
     for (s = 0; s < m; ++s) {
       if (heli_plant_rk4_eval(&in, &o) != 0) {
         fprintf(stderr, "heli_sim: heli_plant_rk4 failed at t = %.17g s\n", t);
@@ -453,7 +458,7 @@ static int run_sampled(FILE *out, const heli_scenario *sc, heli_law *law, const 
 
 typedef struct {
   double noise_counts; /* sigma of the encoder noise, counts (0: none) */
-  int delay;           /* 1: one-sample computation delay */
+  int delay;           /* --delay: 0 or 1, -1 not given (then rig.delay_samples) */
   unsigned long long seed;
 } heli_rig_sim_opts;
 
@@ -580,7 +585,7 @@ static int run_rig(FILE *out, const heli_scenario *sc, heli_law *law, double T, 
     if (cause) break;
     if (k < n) {
       /* SAFETY: the rig's write path (clip, cable gain, DAC clip) */
-      const double *v = o->delay ? held : law->out.v;
+      const double *v = sc->rig.delay_samples ? held : law->out.v; /* rig.delay_samples (or --delay) */
       cause = heli_rig_write(&rig_io, t, v, msg, sizeof msg);
       if (cause) break;
       cause = heli_rig_written(&sens, &rig_io, t, msg, sizeof msg); /* the estimator's prediction */
@@ -612,16 +617,17 @@ static int run_rig(FILE *out, const heli_scenario *sc, heli_law *law, double T, 
   return cause ? EXIT_RUNTIME : 0;
 }
 
-static cJSON *limit_json(double T, int sensing) {
+static cJSON *limit_json(double T, int sensing, int delay) {
   cJSON *o = cJSON_CreateObject();
   json_add(o, "T", T);
   json_add(o, "rate_hz", 1.0 / T);
   cJSON_AddStringToObject(o, "sensing", heli_limit_sensing_key(sensing));
+  (void)heli_json_add_int(o, "delay_samples", delay);
   return o;
 }
 
-static int print_run_json(FILE *f, const heli_limit_run *r, double T, int sensing) {
-  cJSON *o = limit_json(T, sensing);
+static int print_run_json(FILE *f, const heli_limit_run *r, double T, int sensing, int delay) {
+  cJSON *o = limit_json(T, sensing, delay);
   json_add(o, "ts", r->ts);
   json_add(o, "psi", r->psi);
   json_add(o, "horizon", r->horizon);
@@ -633,8 +639,8 @@ static int print_run_json(FILE *f, const heli_limit_run *r, double T, int sensin
   return json_emit(f, o);
 }
 
-static int print_limit_json(FILE *f, const heli_limit_result *lim, double T, int sensing, double cpu_s) {
-  cJSON *o = limit_json(T, sensing);
+static int print_limit_json(FILE *f, const heli_limit_result *lim, double T, int sensing, int delay, double cpu_s) {
+  cJSON *o = limit_json(T, sensing, delay);
   json_add(o, "ts_max", lim->ts_max);
   json_add(o, "psi_max", lim->psi_max);
   json_add(o, "lyapunov_at", lim->lyapunov_at);
@@ -783,7 +789,7 @@ static int parse_option(int id, const char *v, sim_args *a) {
 
 /* Parse argv into a; -1 to go on, else the exit status (0 after --help). */
 static int parse_args(int argc, char **argv, sim_args *a) {
-  static const heli_rig_sim_opts ro0 = {0.0, 0, SIM_DEFAULT_SEED};
+  static const heli_rig_sim_opts ro0 = {0.0, -1, SIM_DEFAULT_SEED};
   heli_cli c;
   int id, rc;
   memset(a, 0, sizeof *a);
@@ -823,15 +829,20 @@ static int run_limit(const heli_scenario *sc, const sim_args *a) {
         fprintf(stderr, "heli_sim: --limit-at %g: unusable (t_s must be < timing.tp)\n", a->limit_at);
         return EXIT_USAGE;
       }
-      return print_run_json(stdout, &run, T, sensing) == 0 && fflush(stdout) == 0 ? 0 : EXIT_RUNTIME;
+      return print_run_json(stdout, &run, T, sensing, sc->rig.delay_samples) == 0 && fflush(stdout) == 0 ? 0 : EXIT_RUNTIME;
     }
     if ((lrc = heli_limit_search(sc, T, sc->t_end, HELI_LIMIT_T_AFTER, HELI_LIMIT_TOL, sensing, &lim, &budget)) != 0) {
       fprintf(stderr, "heli_sim: --limit: %s\n", heli_limit_strerror(lrc));
       return EXIT_RUNTIME;
     }
-    if (print_limit_json(stdout, &lim, T, sensing, (double)(clock() - c0) / CLOCKS_PER_SEC) != 0) return EXIT_RUNTIME;
-    fprintf(stderr, "heli_sim: %.6g Hz with %s carries t_s <= %.4g s (held psi <= %.4g); not carried from t_s = %.4g s\n",
-            1.0 / T, heli_limit_sensing_name(sensing), lim.ts_max, lim.psi_max, lim.ts_unstable);
+    if (print_limit_json(stdout, &lim, T, sensing, sc->rig.delay_samples, (double)(clock() - c0) / CLOCKS_PER_SEC) !=
+        0)
+      return EXIT_RUNTIME;
+    fprintf(stderr,
+            "heli_sim: %.6g Hz with %s, delay %d sample%s, carries t_s <= %.4g s (held psi <= %.4g); not carried "
+            "from t_s = %.4g s\n",
+            1.0 / T, heli_limit_sensing_name(sensing), sc->rig.delay_samples, sc->rig.delay_samples == 1 ? "" : "s",
+            lim.ts_max, lim.psi_max, lim.ts_unstable);
     return fflush(stdout) == 0 ? 0 : EXIT_RUNTIME;
 }
 
@@ -864,9 +875,10 @@ static int rig_mode_check(const heli_scenario *sc, const sim_args *a, heli_plan 
       fprintf(stderr, "heli_sim: gain check: %s\n", cmsg);
     fprintf(stderr, "heli_sim: gain check took %.3f s CPU (%d simulation%s)\n", cpu,
             1 + (chk.searched ? chk.limit.runs : 0), chk.searched ? "s" : "");
-    if (a->ro.noise_counts > 0.0 || a->ro.delay)
-      fprintf(stderr, "heli_sim: rig mode: encoder noise %g counts (seed %llu), delay %d sample%s\n", a->ro.noise_counts,
-              a->ro.seed, a->ro.delay, a->ro.delay == 1 ? "" : "s");
+    if (a->ro.noise_counts > 0.0 || sc->rig.delay_samples)
+      fprintf(stderr, "heli_sim: rig mode: encoder noise %g counts (seed %llu), delay %d sample%s (%s)\n",
+              a->ro.noise_counts, a->ro.seed, sc->rig.delay_samples, sc->rig.delay_samples == 1 ? "" : "s",
+              a->ro.delay >= 0 ? "--delay" : "rig.delay_samples");
     plan->T = T;
     plan->n = count_steps(sc->t_end, T, "sample period 1/rig.sample_rate_hz");
     plan->m = HELI_IO_SIM_SUBSTEPS;
@@ -895,10 +907,15 @@ int main(int argc, char **argv) {
   }
   if (A.rate > 0.0) sc.rig.sample_rate_hz = A.rate;
   if (A.integrator >= 0) sc.integrator = A.integrator;
-  if ((A.ro.noise_counts > 0.0 || A.ro.delay || A.allow_unsafe || n_plant_scales) && !rig_mode) {
-    fprintf(stderr, "heli_sim: --noise-counts, --delay, --allow-unsafe-gain and --plant-scale need --mode rig\n");
+  if ((A.ro.noise_counts > 0.0 || A.allow_unsafe || n_plant_scales) && !rig_mode) {
+    fprintf(stderr, "heli_sim: --noise-counts, --allow-unsafe-gain and --plant-scale need --mode rig\n");
     return EXIT_USAGE;
   }
+  if (A.ro.delay >= 0 && !sc.sampled && !A.want_limit && A.limit_at < 0.0) {
+    fprintf(stderr, "heli_sim: --delay needs --mode rig or sampled, --limit or --limit-at\n");
+    return EXIT_USAGE;
+  }
+  if (A.ro.delay >= 0) sc.rig.delay_samples = A.ro.delay; /* --delay wins over rig.delay_samples */
 #ifdef HELI_TEST_HOOKS /* TEST ONLY */
   if (enc_fault && !rig_mode) {
     fprintf(stderr, "heli_sim: --fault-encoder needs --mode rig\n");

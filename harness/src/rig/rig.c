@@ -97,6 +97,7 @@ static heli_law law;
 static heli_io io;
 static heli_rig_sensor sens; /* encoders, velocity filters, limits, jump state (heli_rig_step.h) */
 static rig_state R;
+static double rig_held[HELI_NV]; /* rig.delay_samples = 1: the law's volts of the period before (0 V first) */
 
 /* A log row: the CSV columns (generated heli_csv_fill) then the rig's extra columns; NaN where unknown. */
 static void fill_row(double *row, double t, const double z[HELI_NZ], const heli_law *l, int with_law) {
@@ -341,6 +342,9 @@ static int rig_arm(rig_state *s) {
     return HELI_RIG_FAULT_OPEN;
   }
   fprintf(stderr, "heli_rig: backend %s, %.6g Hz, run time %.6g s\n", s->ops->name, 1.0 / s->T, s->run_time);
+  if (sc.rig.delay_samples)
+    fprintf(stderr, "heli_rig: rig.delay_samples = %d: the volts computed at period k are written at period k+1\n",
+            sc.rig.delay_samples);
   return RIG_GO;
 }
 
@@ -408,8 +412,11 @@ static int rig_control(rig_state *s, double t, int32_t counts[2], double *t_ctrl
   clock_gettime(CLOCK_MONOTONIC, &c1);
   *t_ctrl = ts_s(&c1) - ts_s(&c0);
   if (cause != 0) return cause;
-  cause = heli_rig_write(&io, t, law.out.v, s->res->msg, sizeof s->res->msg); /* SAFETY: clip, cable gain, DAC clip */
+  /* SAFETY: clip, cable gain, DAC clip; rig.delay_samples = 1: the volts the law computed in the period before
+   * (0 V first), written only after this period's checks passed (as heli_sim --mode rig --delay 1) */
+  cause = heli_rig_write(&io, t, sc.rig.delay_samples ? rig_held : law.out.v, s->res->msg, sizeof s->res->msg);
   if (cause != 0) return cause;
+  memcpy(rig_held, law.out.v, sizeof rig_held);
   clock_gettime(CLOCK_MONOTONIC, &e0);
   cause = heli_rig_written(&sens, &io, t, s->res->msg, sizeof s->res->msg); /* the estimator's prediction */
   clock_gettime(CLOCK_MONOTONIC, &e1);
@@ -510,6 +517,7 @@ static int rig_period(rig_state *s) {
 static int rig_loop(rig_state *s) {
   int cause = RIG_GO;
   s->res->phase = HELI_RIG_PHASE_LOOP;
+  memset(rig_held, 0, sizeof rig_held); /* rig.delay_samples = 1: 0 V is written first */
   clock_gettime(CLOCK_MONOTONIC, &s->t0);
   for (s->k = 0; cause == RIG_GO;) cause = rig_period(s);
   return cause;

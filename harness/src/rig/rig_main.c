@@ -111,6 +111,7 @@ static void gate_stats(void *ctx, cJSON *root, int completed) {
   heli_json_add_number(o, "psi", r->psi);
   heli_json_add_number(o, "sample_rate_hz", g->sample_rate_hz);
   heli_json_add_string(o, "sensing", heli_limit_sensing_key(g->sensing));
+  heli_json_add_int(o, "delay_samples", g->sc.rig.delay_samples); /* SAFETY: the delay the check analysed */
   cJSON_AddBoolToObject(o, "carried", r->carried);
   cJSON_AddBoolToObject(o, "diverged", r->diverged);
   heli_json_add_number(o, "lyapunov", r->lyapunov); /* inf when diverged: null */
