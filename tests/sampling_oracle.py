@@ -129,6 +129,19 @@ def _functions(kalman: bool = False) -> tuple[ca.Function, ca.Function]:
     return (_CACHE["kf"], _CACHE["kj"]) if kalman else (_CACHE["f"], _CACHE["j"])
 
 
+def _delayed_functions(kalman: bool) -> tuple[ca.Function, ca.Function]:
+    """The exported maps with a one-sample delay (heli_sampled_delay_* or heli_sampled_kf_delay_*)."""
+    key = "kd" if kalman else "fd"
+    if key not in _CACHE:
+        from heli_ptc.codegen.generate import load_options
+
+        opts = load_options()["casadi_options"]
+        stem = "heli_sampled_kf_delay" if kalman else "heli_sampled_delay"
+        _CACHE[key] = build(by_name(stem + "_step"), opts)
+        _CACHE[key + "j"] = build(by_name(stem + "_jac"), opts)
+    return _CACHE[key], _CACHE[key + "j"]
+
+
 def kalman_gain(vec: Vectors, T: float) -> np.ndarray:
     """The estimator's gain at T as heli_rig computes it (models/estimator.py steady_gain on the generated steps).
 
@@ -153,8 +166,18 @@ def kalman_gain(vec: Vectors, T: float) -> np.ndarray:
     return estimator.steady_gain(lambda *a: _CACHE["ric"](*a), ad, qd, r)[0]
 
 
-def _map(vec: Vectors, T: float, sensing: str) -> tuple[ca.Function, ca.Function, list, np.ndarray, int]:
-    """The map of a sensing: step, Jacobian, its parameter ports after (t, T, state), S(0), fast size."""
+def _map(vec: Vectors, T: float, sensing: str, delay: int = 0) -> tuple[ca.Function, ca.Function, list, np.ndarray,
+                                                                     int]:
+    """The map of a sensing: step, Jacobian, its parameter ports after (t, T, state), S(0), fast size.
+
+    delay 1: the delayed map of the same sensing (models/sampled.py step_delayed, step_kalman_delayed), its
+    state the undelayed one followed by the held volts, 0 V at k = 0 (as harness/src/limit.c).
+    """
+    if delay:
+        f, jac, tail, s0, _ = _map(vec, T, sensing)
+        f, jac = _delayed_functions(sensing == "kalman")
+        nf = len(sampled.FAST_KALMAN_DELAYED if sensing == "kalman" else sampled.FAST_DELAYED)
+        return f, jac, tail, np.concatenate([s0, np.zeros(signals.V.size)]), nf
     x0 = vec.x0.copy()
     if sensing == "kalman":
         f, jac = _functions(kalman=True)
@@ -175,7 +198,7 @@ def _map(vec: Vectors, T: float, sensing: str) -> tuple[ca.Function, ca.Function
 
 
 def simulate(vec: Vectors, T: float, t_end: float | None = None,
-             jac_every: int = 20, sensing: str = "ideal") -> SampledRun:
+             jac_every: int = 20, sensing: str = "ideal", delay: int = 0) -> SampledRun:
     """Simulate the sampled loop and record the Jacobian's spectral radius after t_s.
 
     Parameters
@@ -194,6 +217,8 @@ def simulate(vec: Vectors, T: float, t_end: float | None = None,
         the initial angles (``heli_velfilt_reset``). kalman: the estimator's
         map (``heli_sampled_kf_step``), its gain by :func:`kalman_gain`, its prior
         at rest at the initial angles.
+    delay : {0, 1}
+        1: a one-sample computation delay (``rig.delay_samples``): the delayed map of the sensing.
 
     Returns
     -------
@@ -202,7 +227,9 @@ def simulate(vec: Vectors, T: float, t_end: float | None = None,
     """
     if sensing not in SENSING:
         raise ValueError(f"sensing: expected ideal, filter or kalman, got {sensing!r}")
-    f, jac, tail, x0, nf = _map(vec, T, sensing)
+    if delay not in (0, 1):
+        raise ValueError(f"delay: expected 0 or 1, got {delay!r}")
+    f, jac, tail, x0, nf = _map(vec, T, sensing, delay)
     t_end = vec.t_end if t_end is None else t_end
     n = int(round(t_end / T))
     tk = np.arange(n + 1) * T

@@ -204,6 +204,12 @@ def make_points(name, n, seed=SEED):
         # the sampled loop with the estimator (models/sampled.py step_kalman): [z, est, prior], every sub-step count
         "sk": lambda: np.column_stack([z, est, z + 1e-2 * rng.normal(size=z.shape), rng.uniform(-50, 50, (n, 2))]),
         "substeps": lambda: rng.integers(1, 5, n),
+        # the delayed maps (models/sampled.py step_delayed, step_kalman_delayed): the held volts last, beyond the
+        # clip too (what a map may carry is the clipped volts; the generated function takes any)
+        "sd": lambda: np.column_stack([z, est, rng.uniform(-50, 50, (n, signals.S.size - signals.X.size)),
+                                       rng.uniform(-30, 30, (n, signals.V.size))]),
+        "skd": lambda: np.column_stack([z, est, z + 1e-2 * rng.normal(size=z.shape), rng.uniform(-50, 50, (n, 2)),
+                                        rng.uniform(-30, 30, (n, signals.V.size))]),
         # the innovation stop's model-error allowance (models/estimator.py mismatch_step)
         "w": lambda: rng.normal(size=(n, signals.XH.size)) * 10.0 ** rng.uniform(-6, 0, (n, 1)),
         "v_prev": lambda: rng.uniform(-40, 40, (n, 2)),

@@ -85,7 +85,8 @@ def _variants(base: dict[str, Any]) -> dict[str, dict[str, Any]]:
         "defaults_only": {k: v for k, v in base.items() if k not in ("input_path", "name")},
         "rig_values": _with(base, rig={"sample_rate_hz": 500.0, "theta_limit_deg": 33.3, "psi_limit_deg": 170.1,
                                        "rate_limit_deg_s": 123.4, "theta_rest_deg": -41.7, "enc_sign_p": 1.0,
-                                       "udp_timeout_ms": 2.5, "backend": "udp", "lock_memory": False}),
+                                       "udp_timeout_ms": 2.5, "backend": "udp", "lock_memory": False,
+                                       "delay_samples": 1}),
     }
     rng = np.random.default_rng(20240607)
     for i in range(8):
@@ -125,6 +126,7 @@ def test_variant_vectors_bit_identical_to_python(bindir: Path, base: dict[str, A
         assert rig["udp_timeout_s"] == v["rig.udp_timeout_ms"] / 1000.0
         assert rig["backend"] == ("sim", "udp", "quanser").index(v["rig.backend"])
         assert rig["lock_memory"] == int(v["rig.lock_memory"])
+        assert rig["delay_samples"] == v["rig.delay_samples"], name
 
 
 def _bad_files(base: dict[str, Any]) -> dict[str, str]:
@@ -164,6 +166,8 @@ def _bad_files(base: dict[str, Any]) -> dict[str, str]:
         "param_set_unknown": j(_with(base, plant__parameter_set="table")),
         "enc_sign_half": j(_with(base, rig={"enc_sign_p": 0.5})),
         "enc_sign_zero": j(_with(base, rig={"enc_sign_y": 0.0})),
+        "delay_two_samples": j(_with(base, rig={"delay_samples": 2})),  # SAFETY: only 0 and 1 are analysed
+        "delay_fraction": j(_with(base, rig={"delay_samples": 0.5})),
         "empty_section": j(_with(base, rig={})),
         "section_as_leaf": j(_with(base, gains=7.0)),
         "leaf_as_section": j(_with(base, name={"x": 1})),
