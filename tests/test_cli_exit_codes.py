@@ -363,7 +363,10 @@ def test_demo_quick_0_report_json_small(tmp_path):
     assert doc["result"] == "PASS" and doc["quick"] and doc["skipped"]
     assert {c["name"] for c in doc["checks"]} >= {"C == CasADi (bit-identical)", "C vs stiff reference",
                                                    "rig loop", "rig-realistic runs (heli_sim --mode rig)"}
-    assert sorted(r["sensing"] for r in doc["psi_limits"]) == ["filter", "ideal", "kalman"]  # the rig's rate
+    assert sorted(r["sensing"] for r in doc["psi_limits"] if r["delay_samples"] == 0) == ["filter", "ideal",
+                                                                                           "kalman"]  # rig's rate
+    # and each estimator with a one-sample delay (rig.delay_samples = 1)
+    assert sorted(r["sensing"] for r in doc["psi_limits"] if r["delay_samples"] == 1) == ["filter", "kalman"]
     # what the rig can carry, per estimator (issue 12): each estimator's rig-realistic run at its own t_s
     rr = [r for r in doc["rig_realistic"] if r["mode"] == "rig"]
     assert {r["estimator"] for r in rr} == {"filter", "kalman"} and all(r["rc"] == 0 for r in rr)

@@ -53,3 +53,21 @@ def test_section_has_a_column_per_estimator_and_a_row_per_run(vec, tmp_path) -> 
     assert "| rig kalman 1000 Hz | 9.200 | 0.5 | 0.0646 | 0.0221 | 16.1, 11.8 | 0.00 % | 0.64 | 0.90 |" in text
     assert "| rig filter 1000 Hz | 9.200 | 0 | exit 2 |" in text
     assert "(fig_rig_capacity_pitch_error.png)" in text and (tmp_path / "fig_rig_capacity_pitch_error.png").exists()
+
+
+def test_section_shows_the_delay_columns_and_rows(vec, tmp_path) -> None:
+    """Rows with delay_samples = 1 get columns of their own (after the undelayed ones); a delayed rig-realistic
+    run is named so."""
+    lim = [_lim("filter", 1000.0, 2.56, 1.344), _lim("kalman", 1000.0, 9.42, 17.23),
+           {**_lim("kalman", 1000.0, 8.722, 7.826), "delay_samples": 1},
+           {**_lim("filter", 1000.0, 0.723, 1.078), "delay_samples": 1}]
+    rr = [{"mode": "rig", "estimator": "kalman", "delay_samples": 1, "ts": 8.5, "noise_counts": 0.0,
+           "rate_hz": 1000.0, "rc": 0, "e_theta_deg": 0.07, "e_psi_deg": 0.02, "V_p_peak": 16.0, "V_y_peak": 11.0,
+           "clip_fraction": 0.0, "dV_median": 0.2, "wall_s": 1.0}]
+    text = "\n".join(report.rig_capacity_section({"psi_limits": lim, "rig_realistic": rr}, vec, None))
+    assert ("| rate (Hz) | velocity filter: t_s max (s) | psi max | Kalman estimator: t_s max (s) | psi max | "
+            "velocity filter, delay 1: t_s max (s) | psi max | Kalman estimator, delay 1: t_s max (s) | psi max | "
+            "configured psi (100) / filter limit |") in text
+    assert "| 1000 | 2.560 | 1.344 | 9.420 | 17.23 | 0.723 | 1.078 | 8.722 | 7.826 | 74.4 |" in text
+    assert "`rig.delay_samples = 1`" in text
+    assert "| rig kalman 1000 Hz delay 1 | 8.500 | 0 | 0.07 | 0.02 |" in text

@@ -734,7 +734,8 @@ def cmd_report(args: argparse.Namespace) -> int:
     return 0
 
 
-def c_limit(run: Run, rate_hz: float, sensing: str, scen: Path | None = None) -> dict[str, Any]:
+def c_limit(run: Run, rate_hz: float, sensing: str, scen: Path | None = None,
+            delay: int | None = None) -> dict[str, Any]:
     """What a sample rate carries, from the C limit tool ``heli_sim --limit``.
 
     The same code (harness/src/limit.c, the algorithm of
@@ -751,20 +752,23 @@ def c_limit(run: Run, rate_hz: float, sensing: str, scen: Path | None = None) ->
     scen : Path, optional
         The scenario file for heli_sim (default: written now; pass one when calling from several threads, so
         that no thread rewrites a file another heli_sim is reading).
+    delay : {0, 1}, optional
+        The computation delay analysed (``heli_sim --delay``); default: the scenario's ``rig.delay_samples``.
 
     Returns
     -------
     dict
-        The ``--limit`` JSON (``rate_hz``, ``sensing``, ``ts_max``, ``psi_max``,
+        The ``--limit`` JSON (``rate_hz``, ``sensing``, ``delay_samples``, ``ts_max``, ``psi_max``,
         ``ts_unstable``, ``lyapunov_at``, ``runs``, ``cpu_s``).
     """
     exe = _binary("equiv", "heli_sim")
     scen = scen if scen is not None else run.scenario_for_c(name="limit_scenario.json")
-    p = subprocess.run([str(exe), str(scen), "--limit", "--rate", f"{rate_hz:g}", "--sensing", sensing],
+    extra = [] if delay is None else ["--delay", str(int(delay))]
+    p = subprocess.run([str(exe), str(scen), "--limit", "--rate", f"{rate_hz:g}", "--sensing", sensing, *extra],
                        capture_output=True, text=True, timeout=600)
     if p.returncode != 0:
-        raise StepFailed(f"heli_sim --limit --rate {rate_hz:g} --sensing {sensing} exited {p.returncode}: "
-                         f"{p.stderr.strip()}")
+        raise StepFailed(f"heli_sim --limit --rate {rate_hz:g} --sensing {sensing} {' '.join(extra)} exited "
+                         f"{p.returncode}: {p.stderr.strip()}")
     return json.loads(p.stdout)
 
 
@@ -836,9 +840,12 @@ RIG_REALISTIC_NOISE_COUNTS = 0.5
 RIG_REALISTIC_RATES_HZ: tuple[float, ...] = (1000.0, 5000.0)
 
 
-def psi_limit_table(run: Run, cache_dir: Path | None = None,
-                    rates: Sequence[float] = LIMIT_RATES_HZ) -> tuple[list[dict[str, Any]], bool]:
+def psi_limit_table(run: Run, cache_dir: Path | None = None, rates: Sequence[float] = LIMIT_RATES_HZ,
+                    delay_rates: Sequence[float] = ()) -> tuple[list[dict[str, Any]], bool]:
     """The largest held psi each sample rate carries: ideal sensing, and with each estimator of the rig.
+
+    Without a computation delay at every rate of ``rates``; with a one-sample delay (``heli_sim --delay 1``,
+    ``rig.delay_samples = 1``) for each estimator at the rates of ``delay_rates``.
 
     From the C limit tool (``heli_sim --limit``, harness/src/limit.c: the
     algorithm of tests/sampling_oracle.py (the test oracle) on the same generated map),
@@ -852,12 +859,14 @@ def psi_limit_table(run: Run, cache_dir: Path | None = None,
     cache_dir : Path, optional
         Where to keep the cache.
     rates : sequence of float
-        Sample rates (Hz).
+        Sample rates (Hz), no delay.
+    delay_rates : sequence of float
+        Sample rates (Hz) of the rows with a one-sample delay (each of :data:`ESTIMATORS`).
 
     Returns
     -------
     rows : list of dict
-        Per (sensing, rate): the ``--limit`` JSON (``rate_hz``, ``sensing``,
+        Per (sensing, rate, delay): the ``--limit`` JSON (``rate_hz``, ``sensing``, ``delay_samples``,
         ``ts_max``, ``psi_max``, ``ts_unstable``, ``lyapunov_at``, ``runs``, ``cpu_s``).
     cached : bool
         Whether the rows came from the cache.
@@ -869,7 +878,7 @@ def psi_limit_table(run: Run, cache_dir: Path | None = None,
     scen = run.scenario_for_c(name="limit_scenario.json")
     h = hashlib.sha256(scen.read_bytes())
     h.update(exe.read_bytes())
-    h.update(repr(list(rates)).encode())
+    h.update(repr((list(rates), list(delay_rates))).encode())
     key = h.hexdigest()
     cache = cache_dir / "psi_limits.json" if cache_dir is not None else None
     if cache is not None and cache.exists():
@@ -881,9 +890,10 @@ def psi_limit_table(run: Run, cache_dir: Path | None = None,
             pass
     from heli_ptc.tools import progress
 
-    jobs = [(sens, r) for sens in LIMIT_SENSINGS for r in rates]
+    jobs = ([(sens, r, 0) for sens in LIMIT_SENSINGS for r in rates]
+            + [(sens, r, 1) for sens in ESTIMATORS for r in delay_rates])
     with ThreadPoolExecutor(max_workers=2) as ex, progress.bar(len(jobs), "psi limits", "runs") as b:
-        futs = [ex.submit(c_limit, run, r, sens, scen) for sens, r in jobs]
+        futs = [ex.submit(c_limit, run, r, sens, scen, d) for sens, r, d in jobs]
         for f in futs:
             f.add_done_callback(lambda _f: b.update(1))
         rows = [f.result() for f in futs]
@@ -934,14 +944,14 @@ def rr_label(r: dict[str, Any]) -> str:
     """A :func:`rig_realistic_runs` row's name: ``continuous t_s 9.245`` or ``rig kalman 1000 Hz, noise 0.5``."""
     if r["mode"] == "continuous":
         return f"continuous t_s {r['ts']:.3f}"
-    return (f"rig {r['estimator']} {r['rate_hz']:g} Hz" + (f", noise {r['noise_counts']:g}" if r["noise_counts"] > 0
-                                                            else ""))
+    return (f"rig {r['estimator']} {r['rate_hz']:g} Hz" + (" delay 1" if r.get("delay_samples", 0) else "")
+            + (f", noise {r['noise_counts']:g}" if r["noise_counts"] > 0 else ""))
 
 
 def rig_realistic_runs(run: Run, ts: float, rates: Sequence[float] = RIG_REALISTIC_RATES_HZ,
                        out: Path | None = None, fmt: str = "parquet", full: bool = False,
-                       estimator: str | None = None, noise: tuple[float, float] | None = None
-                       ) -> list[dict[str, Any]]:
+                       estimator: str | None = None, noise: tuple[float, float] | None = None,
+                       delay: int = 0, continuous: bool = True) -> list[dict[str, Any]]:
     """Continuous vs rig-realistic (``heli_sim --mode rig``) tracking at the same freeze time.
 
     The statistics use every sample of each run (streamed from heli_sim over a pipe); the files keep
@@ -967,11 +977,17 @@ def rig_realistic_runs(run: Run, ts: float, rates: Sequence[float] = RIG_REALIST
     noise : (float, float), optional
         ``(counts, rate_hz)``: one more rig-realistic run at that rate with seeded encoder noise of
         that many counts (``heli_sim --noise-counts``, its default seed).
+    delay : {0, 1}
+        The rig-realistic runs' computation delay (``heli_sim --delay``; 1: the volts computed at t_k are
+        written at t_{k+1}); their files are named ``rig_[<estimator>_]delay1_...`` then.
+    continuous : bool
+        Whether to include the continuous run at ``ts`` (False: the rig-realistic runs only).
 
     Returns
     -------
     list of dict
-        Per run: ``mode``, ``estimator``, ``ts``, ``noise_counts``, ``rate_hz`` (NaN for continuous), ``rc``,
+        Per run: ``mode``, ``estimator``, ``delay_samples``, ``ts``, ``noise_counts``, ``rate_hz`` (NaN for
+        continuous), ``rc``,
         ``e_theta_deg`` and
         ``e_psi_deg`` (max ``|angle - reference|`` of the TRUE plant state from t_p on), ``V_p_peak``,
         ``V_y_peak`` (volts reaching the motors), ``clip_fraction`` (law command beyond the
@@ -989,7 +1005,7 @@ def rig_realistic_runs(run: Run, ts: float, rates: Sequence[float] = RIG_REALIST
     out = out or run.out
     own = str(run.vec.values["rig.estimator"])
     estimator = estimator or own
-    tag = "" if estimator == own else f"{estimator}_"
+    tag = ("" if estimator == own else f"{estimator}_") + ("delay1_" if delay else "")
     scen = run.scenario_for_c({"timing.ts": ts, "rig.estimator": estimator},
                               name=f"rig_realistic_{tag}scenario.json")
     sha = outputs.sha256_of(scen)
@@ -1007,7 +1023,7 @@ def rig_realistic_runs(run: Run, ts: float, rates: Sequence[float] = RIG_REALIST
         path = out / (f"cont_ts{ts:.3f}{suf}" if mode == "continuous" else f"rig_{tag}{rate:g}Hz{noisy}{suf}")
         cmd = [str(exe), str(scen), "--mode", mode]
         if mode == "rig":
-            cmd += ["--rate", f"{rate:g}", "--decimate", "1"]
+            cmd += ["--rate", f"{rate:g}", "--decimate", "1", "--delay", str(int(delay))]
             if counts > 0:
                 cmd += ["--noise-counts", f"{counts:g}"]
             n = int(round(t_end * rate))
@@ -1021,7 +1037,8 @@ def rig_realistic_runs(run: Run, ts: float, rates: Sequence[float] = RIG_REALIST
                 "dt": run.vec.dt if mode == "continuous" else 1.0 / rate, "mode": mode}
         rc, err, st, wall = stream_c_sim(cmd, path, meta, fmt, t_end, f"{mode} {'' if mode == 'continuous' else rate}",
                                          keep_every=keep, keep_rows=True)
-        row: dict[str, Any] = {"mode": mode, "estimator": estimator if mode == "rig" else "-", "ts": ts,
+        row: dict[str, Any] = {"mode": mode, "estimator": estimator if mode == "rig" else "-",
+                               "delay_samples": int(delay) if mode == "rig" else 0, "ts": ts,
                                "noise_counts": counts, "rate_hz": rate, "rc": rc if st is not None or rc else 1,
                                "wall_s": wall, "csv": rel(path), "stderr": err}
         if rc != 0 or st is None:
@@ -1044,7 +1061,7 @@ def rig_realistic_runs(run: Run, ts: float, rates: Sequence[float] = RIG_REALIST
         row["trace"] = error_trace(t, np.degrees(rows[:, col["theta"]] - rows[:, col["theta_ref"]]))
         return row
 
-    jobs = ([("continuous", math.nan, 0.0)] + [("rig", float(r), 0.0) for r in rates]
+    jobs = ([("continuous", math.nan, 0.0)] * bool(continuous) + [("rig", float(r), 0.0) for r in rates]
             + ([("rig", float(noise[1]), float(noise[0]))] if noise is not None and noise[0] > 0 else []))
     with ThreadPoolExecutor(max_workers=2) as ex:  # 2 cores; each thread streams one heli_sim
         return list(ex.map(one, jobs))
@@ -1420,7 +1437,8 @@ def cmd_demo(args: argparse.Namespace) -> int:
     t = time.perf_counter()
     say("      what the rig can carry: psi limits (heli_sim --limit) and rig-realistic runs (heli_sim --mode rig)")
     try:
-        lim_rows, lim_cached = psi_limit_table(run, run.out, rates if args.quick else LIMIT_RATES_HZ)
+        lim_rows, lim_cached = psi_limit_table(run, run.out, rates if args.quick else LIMIT_RATES_HZ,
+                                               delay_rates=(rate,))
         d.extras["psi_limits"] = lim_rows
         d.extras["psi_limits_note"] = ("C limit tool `heli_sim --limit` (harness/src/limit.c, the algorithm of "
                                        "tests/sampling_oracle.py), horizon max(sim.t_end, t_s + 5 s)"
@@ -1429,13 +1447,22 @@ def cmd_demo(args: argparse.Namespace) -> int:
         own = str(run.vec.values["rig.estimator"])
         rr = []
         for est in ESTIMATORS:  # each estimator at the t_s the rig would run it with (rig_ts's margin)
-            lim_e = next((r for r in lim_rows if r["sensing"] == est and float(r["rate_hz"]) == rate), None)
+            lim_e = next((r for r in lim_rows if r["sensing"] == est and float(r["rate_hz"]) == rate
+                          and r.get("delay_samples", 0) == 0), None)
             if est == own and ts is not None:
                 ts_e = ts
             else:
                 ts_e = rig_ts(run, rate, est, lim_e)[0]
             rr += rig_realistic_runs(run, ts_e, rates, fmt=fmt, full=args.full_resolution, estimator=est,
                                      noise=None if args.quick else (RIG_REALISTIC_NOISE_COUNTS, rate))
+            # with a one-sample delay (rig.delay_samples = 1): at the t_s the delayed limit carries (rig_ts's
+            # margin), the rig's rate, no continuous run (the delay is a rig-side effect); none when the delayed
+            # loop carries no held psi at all
+            lim_d = next((r for r in lim_rows if r["sensing"] == est and float(r["rate_hz"]) == rate
+                          and r.get("delay_samples", 0) == 1), None)
+            if lim_d is not None and not (lim_d["ts_max"] == 0.0 and lim_d["ts_unstable"] == 0.0):
+                rr += rig_realistic_runs(run, rig_ts(run, rate, est, lim_d)[0], (rate,), fmt=fmt,
+                                         full=args.full_resolution, estimator=est, delay=1, continuous=False)
         ts_rr = ts if ts is not None else float(run.vec.values["timing.ts"])
         d.extras["rig_realistic"] = rr
         d.extras["rig_realistic_ts"] = ts_rr

@@ -564,27 +564,35 @@ def rig_capacity_section(extras: dict, vec: Vectors, out_dir: Path | None = None
         tp = _pc(vec, "tp")
         psi_cfg = tp / (tp - ts_cfg) if int(_pc(vec, "psi_kind")) == 0 else math.nan
         own = str(vec.values["rig.estimator"])
-        present = [(k, h) for k, h in LIMIT_COLUMNS if any(r["sensing"] == k for r in lim)]
+        own_delay = int(vec.values["rig.delay_samples"])
+        # (sensing, delay, heading): the columns without delay, then those with a one-sample delay
+        present = [(k, d, h + (", delay 1" if d else "")) for d in (0, 1) for k, h in LIMIT_COLUMNS
+                   if any(r["sensing"] == k and r.get("delay_samples", 0) == d for r in lim)]
+        delay_note = (" Columns \"delay 1\": with a one-sample computation delay (`rig.delay_samples = 1`, "
+                      "`heli_sim --delay 1`: the volts computed at t_k are written at t_{k+1}, the plant and the "
+                      "estimator's prediction hold the volts of t_{k-1}; models/sampled.py `step_delayed`, "
+                      "`step_kalman_delayed`)." if any(d for _, d, _ in present) else "")
         L += ["Latest freeze time t_s (largest held psi) whose sampled loop is carried: perturbations decay "
               "(largest Lyapunov exponent of the fast part < 0) and the amplifier clip is active on under 1 % of "
               "the samples from t_s + 0.5 s on. Ideal sensing: the exact state at the samples (the sample period "
               "alone); velocity filter: encoder angles and the 20 Hz Tustin filter's rates (`rig.estimator = "
               "\"filter\"`); Kalman estimator: the law on the estimator's posterior, its prediction driven by the "
               "written volts (`rig.estimator = \"kalman\"`, `estimator.*`; models/sampled.py `step_kalman`). "
-              + (extras.get("psi_limits_note") or "") + ". heli_rig and heli_sim --mode rig refuse a "
-              f"timing.ts beyond the column of their `rig.estimator` at their rate (this scenario: {own}; "
-              "`--allow-unsafe-gain` overrides).", "",
-              "| rate (Hz) | " + " | ".join(f"{h}: t_s max (s) | psi max" for _, h in present)
-              + f" | configured psi ({psi_cfg:.4g}) / {own} limit |",
+              + (extras.get("psi_limits_note") or "") + "." + delay_note + " heli_rig and heli_sim --mode rig "
+              "refuse a timing.ts beyond the column of their `rig.estimator` and `rig.delay_samples` at their rate "
+              f"(this scenario: {own}" + (", delay 1" if own_delay else "") + "; `--allow-unsafe-gain` "
+              "overrides).", "",
+              "| rate (Hz) | " + " | ".join(f"{h}: t_s max (s) | psi max" for _, _, h in present)
+              + f" | configured psi ({psi_cfg:.4g}) / {own}" + (", delay 1" if own_delay else "") + " limit |",
               "|---|" + "---|---|" * len(present) + "---|"]
-        by = {(r["sensing"], float(r["rate_hz"])): r for r in lim}
+        by = {(r["sensing"], float(r["rate_hz"]), r.get("delay_samples", 0)): r for r in lim}
         for rate in sorted({float(r["rate_hz"]) for r in lim}):
             cells = []
-            for k, _ in present:
-                r = by.get((k, rate))
+            for k, d, _ in present:
+                r = by.get((k, rate, d))
                 cells += (["none (not even t_s = 0)", "-"] if _none_carried(r) else
                           [format(r["ts_max"], ".3f") if r else "-", format(r["psi_max"], ".4g") if r else "-"])
-            f = by.get((own, rate))
+            f = by.get((own, rate, own_delay))
             ratio = (f"{psi_cfg / f['psi_max']:.3g}" if f and math.isfinite(psi_cfg) and not _none_carried(f)
                      else "-")
             L.append(f"| {rate:g} | " + " | ".join(cells) + f" | {ratio} |")
@@ -593,7 +601,8 @@ def rig_capacity_section(extras: dict, vec: Vectors, out_dir: Path | None = None
         L += ["Continuous (controller in every RK4 stage, exact state) vs rig-realistic (`heli_sim --mode rig`: "
               "the rig's encoders rounded to counts, its estimator, checks and volts write path, clip, cable gain "
               "and DAC), each estimator at the t_s the rig would run it with (held psi 0.8 x that estimator's "
-              "limit at the rig's rate, never later than the scenario's t_s; the continuous run at the same t_s). "
+              "limit at the rig's rate, never later than the scenario's t_s; the continuous run at the same t_s; "
+              "\"delay 1\": with a one-sample computation delay, at 0.8 x the delayed limit). "
               "Errors: max |angle - reference| of the true plant state from t_p on; volts: what reaches the "
               "motors; clip: law command beyond the amplifier limit; dV: median |V_p| change per sample after "
               "t_s + 0.5 s; noise: seeded Gaussian encoder noise (counts, `--noise-counts`).", "",
