@@ -614,7 +614,7 @@ def _run_overrides(scenario: Scenario, mode: str, t_end: float | None, dt: float
 def simulate(scenario: Scenario, mode: str | None = None, *, t_end: float | None = None, dt: float | None = None,
              decimate: int | None = None, integrator: str | None = None, rtol: float | None = None,
              atol: float | None = None, x0: ArrayLike | None = None, h0: float = 0.0, h_max: float = 0.0,
-             max_steps: int = 0, noise_counts: float = 0.0, delay: int = 0, seed: int = 1,
+             max_steps: int = 0, noise_counts: float = 0.0, delay: int | None = None, seed: int = 1,
              allow_unsafe_gain: bool = False) -> SimulationResult:
     """Simulate the closed loop of a scenario.
 
@@ -655,8 +655,9 @@ def simulate(scenario: Scenario, mode: str | None = None, *, t_end: float | None
         Continuous rodas5p: cap on attempted steps (0: the C default).
     noise_counts : float
         Rig mode: sigma of seeded Gaussian encoder noise, counts (0: none).
-    delay : {0, 1}
-        Rig mode: 1 = one-sample computation delay.
+    delay : {0, 1}, optional
+        Rig mode: 1 = one-sample computation delay, 0 = none (``heli_sim --delay``, which wins over the
+        scenario's ``rig.delay_samples``); default: the scenario's ``rig.delay_samples``.
     seed : int
         Rig mode: noise seed (>= 0).
     allow_unsafe_gain : bool
@@ -689,10 +690,11 @@ def simulate(scenario: Scenario, mode: str | None = None, *, t_end: float | None
     return _heli_sim(run, mode, extra)
 
 
-def _rig_flags(mode: str, noise_counts: float, delay: int, seed: int, allow_unsafe_gain: bool) -> list[str]:
+def _rig_flags(mode: str, noise_counts: float, delay: int | None, seed: int, allow_unsafe_gain: bool) -> list[str]:
     """The rig-mode options as heli_sim flags (checked); outside rig mode they must keep their defaults."""
     if mode != "rig":
-        for name, given in (("noise_counts", noise_counts != 0.0), ("delay", delay != 0), ("seed", seed != 1),
+        for name, given in (("noise_counts", noise_counts != 0.0), ("delay", delay not in (None, 0)),
+                            ("seed", seed != 1),
                             ("allow_unsafe_gain", allow_unsafe_gain is not False)):
             if given:
                 raise ValueError(f"{name}: a rig-mode option, not for mode={mode!r}")
@@ -700,11 +702,12 @@ def _rig_flags(mode: str, noise_counts: float, delay: int, seed: int, allow_unsa
     noise = _check_real("noise_counts", noise_counts)
     if noise < 0.0:
         raise ValueError(f"noise_counts: must be >= 0, got {noise!r}")
-    if _check_int("delay", delay, 0) not in (0, 1):
+    if delay is not None and _check_int("delay", delay, 0) not in (0, 1):
         raise ValueError(f"delay: must be 0 or 1, got {delay!r}")
     if not isinstance(allow_unsafe_gain, bool):
         raise TypeError(f"allow_unsafe_gain: expected a bool, got {type(allow_unsafe_gain).__name__}")
-    flags = ["--noise-counts", repr(noise), "--delay", str(int(delay)), "--seed", str(_check_int("seed", seed, 0))]
+    flags = ["--noise-counts", repr(noise), "--seed", str(_check_int("seed", seed, 0))]
+    flags += [] if delay is None else ["--delay", str(int(delay))]  # None: the scenario's rig.delay_samples
     return flags + (["--allow-unsafe-gain"] if allow_unsafe_gain else [])
 
 
@@ -1113,7 +1116,8 @@ def limit(scenario: Scenario, rate_hz: float | None = None, sensing: str = "filt
     Parameters
     ----------
     scenario : Scenario
-        Gains, plant, reference and t_p (its ``timing.ts`` is what is searched for).
+        Gains, plant, reference and t_p (its ``timing.ts`` is what is searched for); its
+        ``rig.delay_samples`` is the computation delay analysed (1: the delayed map).
     rate_hz : float, optional
         Sample rate, Hz, as the scenario key ``rig.sample_rate_hz`` (its range); default the
         scenario's.
