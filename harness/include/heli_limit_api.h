@@ -5,7 +5,8 @@
  * messages as heli_sim's), then heli_limit_search at T = 1 / rig.sample_rate_hz
  * with the defaults of heli_limit.h (HELI_LIMIT_T_AFTER, HELI_LIMIT_TOL,
  * horizon from sim.t_end), exactly as heli_sim --limit --sensing S computes it
- * (the rate is the scenario's key, so its range is the schema's).
+ * (the rate is the scenario's key, so its range is the schema's; the delay is
+ * the scenario's rig.delay_samples, as heli_sim without --delay).
  *
  * Thread-safe: no static state (every buffer on the caller's or the callee's
  * stack; the JSON reader's tree is allocated and freed inside the call).
