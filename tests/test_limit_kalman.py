@@ -322,3 +322,27 @@ def test_heli_rig_checks_and_writes_with_the_delay(tmp_path: Path) -> None:
     assert volts[0] == 0.0
     assert np.allclose(volts[1:], ctrl["V_p"][:-1], atol=0.02) and not np.allclose(volts[1:], ctrl["V_p"][1:],
                                                                                      atol=0.02)
+
+
+def test_sampled_mode_holds_the_volts_of_the_sample_before(sim: Path, tmp_path: Path) -> None:
+    """heli_sim --mode sampled --delay 1: over [0, T] the plant holds 0 V, over [T, 2T] the law's volts of t_0
+    (the generated plant RK4 step, CasADi == C bit for bit, iterated as heli_sim does)."""
+    from heli_ptc.codegen.exports import build, by_name
+    from heli_ptc.codegen.generate import load_options
+    from heli_ptc.models import signals
+
+    out = tmp_path / "s.csv"
+    r = subprocess.run([str(sim), str(PAPER), "--mode", "sampled", "--delay", "1", "--t-end", "0.003", "--decimate",
+                        "1", "-o", str(out)], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0, r.stderr
+    d = np.genfromtxt(out, delimiter=",", names=True)
+    vec = scenario.load_vectors(PAPER)
+    rk4 = build(by_name("heli_plant_rk4"), load_options()["casadi_options"])
+    m = round(1.0 / vec.values["rig.sample_rate_hz"] / vec.dt)
+    z = np.array(signals.X.pick(vec.x0, *signals.Z.names))
+    for row, v in ((1, [0.0, 0.0]), (2, [d["V_p"][0], d["V_y"][0]])):
+        for _ in range(m):
+            z = np.array(rk4(vec.dt, z, v, vec.pp_true)).ravel()
+        got = np.array([d[n][row] for n in signals.Z.names])
+        assert np.array_equal(got, z), (row, got, z)
+    assert abs(d["V_p"][0]) > 1.0  # the law's first volts are not 0 V: the first row tells the delay apart
