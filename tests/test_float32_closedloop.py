@@ -146,3 +146,20 @@ def test_float32_kalman_allowance_as_the_double_rig(bdir, tmp_path):
         assert stopped.returncode == 1 and "innovation" in stopped.stderr, (prec, stopped.stderr)
     at = {prec: runs[0.0, prec].stderr.split("t = ")[1].split(" s")[0] for prec in ("float32", "float64")}
     assert at["float32"] == at["float64"], at
+
+
+def test_a_delayed_rig_is_refused_not_run_without_its_delay(bdir, tmp_path):
+    """rig.delay_samples = 1 (the rig writes the volts one period late): heli_f32_sim's rig runs (both precisions)
+    and the float period's configuration (--dump-config, what the target gets) refuse it with the key's name."""
+    import json
+
+    d = json.loads(RIG.read_text())
+    d["rig"]["delay_samples"] = 1
+    p = tmp_path / "rig_delay.json"
+    p.write_text(json.dumps(d))
+    for args in (["--mode", "rig", "--precision", "float32"], ["--mode", "rig", "--precision", "float64"],
+                 ["--dump-config", str(tmp_path / "cfg.bin")]):
+        r = subprocess.run([str(bdir / "heli_f32_sim"), str(p), *args], capture_output=True, text=True)
+        assert r.returncode != 0 and "rig.delay_samples = 1" in r.stderr, (args, r.returncode, r.stderr)
+        assert not r.stdout.strip(), args
+    assert not (tmp_path / "cfg.bin").exists()
