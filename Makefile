@@ -43,7 +43,7 @@ lint: bootstrap
 	$(VENV)/bin/ruff check heli_ptc models codegen tools tests
 
 test: bootstrap
-	$(PY) -m pytest -n auto --dist loadfile
+	$(PY) -m pytest -n auto --dist loadfile --no-loadscope-reorder
 
 demo: bootstrap
 	$(PY) -m heli_ptc.tools.heli demo $(if $(filter 1,$(FROZEN)),--frozen,)

@@ -20,6 +20,15 @@ def pytest_runtest_protocol(item: pytest.Item, nextitem: pytest.Item | None):
         xdist_gate.release()
 
 
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """The files that hold a ``slow`` test first (a stable sort: every other order kept).
+
+    ``make test`` distributes whole files (``--dist loadfile --no-loadscope-reorder``): a long file handed out last
+    would run alone at the end while the other worker idles, so the long ones start first."""
+    slow = {item.path for item in items if item.get_closest_marker("slow") is not None}
+    items.sort(key=lambda item: item.path not in slow)
+
+
 @pytest.fixture(scope="session")
 def root() -> Path:
     return ROOT

@@ -23,8 +23,9 @@ ROOT = Path(__file__).resolve().parent.parent
 TARGETS = ("fuzz_scenario", "fuzz_packet")
 FUZZ_SECONDS = 15
 
-pytestmark = pytest.mark.skipif(shutil.which("clang") is None,
-                                reason="clang not installed (tools/bootstrap.sh installs clang libclang-rt-14-dev)")
+pytestmark = [pytest.mark.skipif(shutil.which("clang") is None,
+                                 reason="clang not installed (tools/bootstrap.sh installs clang libclang-rt-14-dev)"),
+              pytest.mark.slow]  # a long file: started first (tests/conftest.py)
 
 
 @pytest.fixture(scope="module")

@@ -28,6 +28,8 @@ import pytest
 import test_rig as tr
 from heli_ptc.tools import harness
 
+pytestmark = pytest.mark.slow  # a long file: started first (tests/conftest.py)
+
 ROOT = Path(__file__).resolve().parent.parent
 PAPER = ROOT / "scenarios" / "paper.json"
 BAD = sorted((ROOT / "fuzz" / "corpus" / "scenario").glob("bad_*.json"))

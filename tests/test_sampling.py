@@ -15,6 +15,8 @@ import sampling_oracle as sampling
 from heli_ptc.models import scenario
 from heli_ptc.tools import reference
 
+pytestmark = pytest.mark.slow  # a long file: started first (tests/conftest.py)
+
 
 @pytest.fixture(scope="module")
 def vec(root):

@@ -35,6 +35,8 @@ import pytest
 import heli_ptc
 from heli_ptc import ROOT
 
+pytestmark = pytest.mark.slow  # a long file: started first (tests/conftest.py)
+
 needs_git = pytest.mark.skipif(not (ROOT / ".git").exists(), reason="needs a git checkout (git ls-files)")
 
 VERSION = heli_ptc.__version__
