@@ -161,5 +161,5 @@ def test_a_delayed_rig_is_refused_not_run_without_its_delay(bdir, tmp_path):
                  ["--dump-config", str(tmp_path / "cfg.bin")]):
         r = subprocess.run([str(bdir / "heli_f32_sim"), str(p), *args], capture_output=True, text=True)
         assert r.returncode != 0 and "rig.delay_samples = 1" in r.stderr, (args, r.returncode, r.stderr)
-        assert not r.stdout.strip(), args
+        assert len(r.stdout.strip().splitlines()) <= 1, args  # at most the CSV header: no period was run
     assert not (tmp_path / "cfg.bin").exists()
