@@ -25,6 +25,7 @@ from __future__ import annotations
 import ctypes
 import hashlib
 import os
+import re
 import shutil
 import subprocess
 import tempfile
@@ -101,17 +102,61 @@ def build_shared(gen_dir: Path = GENERATED, flags: Sequence[str] = EQUIVALENCE_F
         # one compiler process per source, as many at a time as there are CPUs (the same flags; -shared only
         # at the link), then one link: the result is the library one compiler call would have made
         cflags = [f for f in flags if f != "-shared"]
-        compiles = [[cc, *cflags, "-I", str(gen_dir), "-c", str(p), "-o", str(Path(td) / f"{i}_{p.stem}.o")]
-                    for i, p in enumerate(sources)]
+        objects = _object_paths(gen_dir, sources, [cc, *cflags])
+        compiles = [[cc, *cflags, "-I", str(gen_dir), "-c", str(p), "-o", str(Path(td) / o.name)]
+                    for p, o in zip(sources, objects, strict=True) if not o.exists()]
         with ThreadPoolExecutor(max_workers=os.cpu_count() or 2) as pool:
             for cmd, r in zip(compiles, pool.map(_compile, compiles), strict=True):
                 if r.returncode != 0:
                     raise BuildError(f"compiling generated C failed:\n{' '.join(cmd)}\n{r.stderr}")
-        cmd = [cc, *flags, *(c[-1] for c in compiles), "-o", str(tmp), "-lm"]
+        objects[0].parent.mkdir(parents=True, exist_ok=True)
+        for c in compiles:
+            os.replace(c[-1], objects[0].parent / Path(c[-1]).name)
+        cmd = [cc, *flags, *map(str, objects), "-o", str(tmp), "-lm"]
         r = _compile(cmd)
         if r.returncode != 0:
             raise BuildError(f"linking generated C failed:\n{' '.join(cmd)}\n{r.stderr}")
         shutil.move(str(tmp), out)
+    return out
+
+
+def _object_paths(gen_dir: Path, sources: Sequence[Path], command: Sequence[str]) -> list[Path]:
+    """Where each source's object is cached.
+
+    Each object is named by a hash of its compile command, the source's own bytes and the bytes of every header of
+    ``gen_dir`` it includes, directly or through other headers: a model edit recompiles only the sources whose text
+    or headers changed.
+
+    Parameters
+    ----------
+    gen_dir : Path
+        The generated sources' directory (the only one searched for headers).
+    sources : sequence of Path
+        The ``.c`` files, n of them.
+    command : sequence of str
+        Compiler and flags.
+
+    Returns
+    -------
+    list of Path
+        n object paths under ``CACHE/obj`` (they may not exist yet).
+    """
+    include = re.compile(rb'^\s*#\s*include\s*"([^"]+)"', re.M)
+
+    def headers(text: bytes, seen: set[str]) -> set[str]:
+        for name in (m.decode() for m in include.findall(text)):
+            if name not in seen and (gen_dir / name).is_file():
+                seen.add(name)
+                headers((gen_dir / name).read_bytes(), seen)
+        return seen
+
+    out = []
+    for p in sources:
+        text = p.read_bytes()
+        h = hashlib.sha256("\0".join(command).encode() + b"\0" + p.name.encode() + b"\0" + text)
+        for name in sorted(headers(text, set())):
+            h.update(b"\0" + name.encode() + b"\0" + (gen_dir / name).read_bytes())
+        out.append(CACHE / "obj" / f"{p.stem}_{h.hexdigest()[:16]}.o")
     return out
 
 

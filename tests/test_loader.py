@@ -334,3 +334,39 @@ def test_build_shared_names_the_failing_source_and_the_compiler_output(tmp_path)
     lib = ctypes.CDLL(str(build_shared(tmp_path)))
     lib.heli_good.restype = ctypes.c_double
     assert lib.heli_good(ctypes.c_double(1.5)) == 3.0
+
+
+def test_build_shared_recompiles_only_sources_whose_text_or_headers_changed(tmp_path) -> None:
+    """The per-source object cache: an edit of one source, or of a header (directly or through another header),
+    gives new objects for exactly the sources it reaches; the library computes the edited functions."""
+    import ctypes
+
+    from heli_ptc.codegen.loader import EQUIVALENCE_FLAGS, _object_paths, build_shared
+
+    (tmp_path / "k.h").write_text("#define HELI_K 2.0\n")
+    (tmp_path / "via.h").write_text('#include "k.h"\n')
+    (tmp_path / "a.c").write_text('#include "via.h"\ndouble heli_a(double x) { return HELI_K * x; }\n')
+    (tmp_path / "b.c").write_text("double heli_b(double x) { return x + 1.0; }\n")
+    (tmp_path / "c.c").write_text("double heli_c(double x) { return x - 1.0; }\n")
+    sources = sorted(tmp_path.glob("*.c"))
+    cmd = ["cc", *(f for f in EQUIVALENCE_FLAGS if f != "-shared")]
+
+    def objects() -> dict[str, object]:
+        return {p.name: o for p, o in zip(sources, _object_paths(tmp_path, sources, cmd), strict=True)}
+
+    def call(lib: ctypes.CDLL, name: str, x: float) -> float:
+        f = getattr(lib, name)
+        f.restype, f.argtypes = ctypes.c_double, [ctypes.c_double]
+        return f(x)
+
+    first = objects()
+    build_shared(tmp_path, cc="cc")
+    assert all(o.exists() for o in first.values())
+    (tmp_path / "b.c").write_text("double heli_b(double x) { return x + 2.0; }\n")
+    after_b = objects()
+    assert [n for n in first if first[n] != after_b[n]] == ["b.c"]
+    (tmp_path / "k.h").write_text("#define HELI_K 3.0\n")  # reaches a.c through via.h
+    after_k = objects()
+    assert [n for n in first if after_b[n] != after_k[n]] == ["a.c"]
+    lib = ctypes.CDLL(str(build_shared(tmp_path, cc="cc")))
+    assert (call(lib, "heli_a", 1.0), call(lib, "heli_b", 1.0), call(lib, "heli_c", 1.0)) == (3.0, 3.0, 0.0)
