@@ -188,6 +188,8 @@ def one_scenario(name: str, changes: dict[str, dict[str, Any]], t_end: float, si
                                                        atol=rtol * 1e-2),
         "heli_sim rk4": lambda: _wall([str(sim), str(path), "-o", str(tmp / "k.csv"), "--decimate",
                                        str(GRID_DECIMATE)]),
+        # like for like with simulate() rodas5p: the fixed-step RK4 in-process, the same grid
+        "simulate() rk4": lambda: sim_api.simulate(vec, "rk4", decimate=GRID_DECIMATE),
     }
     ra = out["radau"]
     if ra is not None and ra["err"] <= TARGET:  # Radau at its matched tolerance: interleaved like the others
@@ -279,6 +281,11 @@ def summary_rows(res: dict[str, Any], verdict: Callable[[float, float, bool], st
                 rr = s["radau"]["wall"] / t["simulate() rodas5p"]
                 label = f"SciPy Radau {s['radau']['wall']:.2f} s (one run, its error {s['radau']['err']:.1e})"
             L.append(f"| {what} | {label} | {rr:.0f}x faster | >= 100x | {verdict(rr, 100.0, False)} |")
+        if "simulate() rk4" in r:  # both in-process: the comparison without process start-up and CSV rows
+            rk = r["simulate() rk4"]
+            L.append(f"| {what}: {t['simulate() rodas5p'] * 1e3:.1f} ms | simulate() rk4 (in-process, like for "
+                     f"like) {t['simulate() rk4'] * 1e3:.1f} ms | {rk:.2f}x faster | >= 20x "
+                     f"| {verdict(rk, 20.0, False)} |")
         rh = s["ratios"]["heli_sim rk4"]
         L.append(f"| heli_sim rodas5p process, {s['name']}: {t['heli_sim rodas5p'] * 1e3:.1f} ms | heli_sim rk4 "
                  f"{t['heli_sim rk4'] * 1e3:.1f} ms | {rh:.1f}x faster | >= 20x | {verdict(rh, 20.0, False)} |")
@@ -323,6 +330,9 @@ def render(res: dict[str, Any]) -> list[str]:
                      f"{s['ratios'][label]:.2f}x | {s['ratios_inproc'][label]:.2f}x |")
         L.append(f"| heli_sim rk4, dt 1e-4 | fixed | {s['rk4_err']:.1e} | {t['heli_sim rk4'] * 1e3:.1f} ms | "
                  f"{s['ratios']['heli_sim rk4']:.1f}x | {s['ratios_inproc']['heli_sim rk4']:.1f}x |")
+        if "simulate() rk4" in t:
+            L.append(f"| simulate() rk4, dt 1e-4 | fixed | same | {t['simulate() rk4'] * 1e3:.1f} ms | "
+                     f"{s['ratios']['simulate() rk4']:.1f}x | {s['ratios_inproc']['simulate() rk4']:.1f}x |")
         ra = s["radau"]
         if ra is not None:
             if "SciPy Radau" in t:
