@@ -24,16 +24,19 @@ static void to_d(double *dst, const float *src, int n) {
   for (i = 0; i < n; ++i) dst[i] = (double)src[i];
 }
 
+/* SAFETY: the float period and heli_f32_sim's rig runs write the volts of the period they computed them in; a
+ * scenario that says the rig writes them one period later is refused, not run without its delay (the gain check
+ * of that scenario is of the delayed loop, heli_limit.h). Returns -1 (msg set) for a delayed scenario, else 0. */
+static int refuse_delay(const heli_scenario *sc, char *msg, size_t len) {
+  if (sc->rig.delay_samples == 0) return 0;
+  snprintf(msg, len, "rig.delay_samples = %d: the float32 period and heli_f32_sim's rig runs have no computation "
+           "delay (only 0)", sc->rig.delay_samples);
+  return -1;
+}
+
 int heli_f32_config_from_scenario(const heli_scenario *sc, heli_period_f32_config *c, char *msg, size_t len) {
   memset(c, 0, sizeof *c);
-  if (sc->rig.delay_samples != 0) {
-    /* SAFETY: the float period writes the volts of the period it computed them in; a scenario that says the rig
-     * writes them one period later is refused, not run without its delay (the gain check of that scenario is
-     * of the delayed loop, heli_limit.h) */
-    snprintf(msg, len, "rig.delay_samples = %d: the float32 period has no computation delay (only 0)",
-             sc->rig.delay_samples);
-    return -1;
-  }
+  if (refuse_delay(sc, msg, len) != 0) return -1;
   to_f(c->refp, sc->refp, HELI_NREFP);
   to_f(c->pc, sc->pc, HELI_NPC);
   to_f(c->pp, sc->pp, HELI_NPP);
@@ -216,11 +219,7 @@ int heli_f32_run_rig(const char *scenario, int precision, double t_end, long dec
   int cause = 0, rc;
   if (!args_ok(scenario, precision, decimate, emit, msg, len)) return -1;
   if (heli_scenario_load(scenario, &sc, msg, len) != 0) return -1;
-  if (sc.rig.delay_samples != 0) { /* SAFETY: not run without the delay the scenario says the rig has */
-    snprintf(msg, len, "rig.delay_samples = %d: heli_f32_sim's rig runs have no computation delay (only 0)",
-             sc.rig.delay_samples);
-    return -1;
-  }
+  if (refuse_delay(&sc, msg, len) != 0) return -1; /* SAFETY: both precisions (float64 takes no config) */
   if (t_end <= 0.0) t_end = sc.t_end;
   T = 1.0 / sc.rig.sample_rate_hz;
   n = lround(t_end / T);
