@@ -373,6 +373,20 @@ PERIOD_EXPORTS: tuple[str, ...] = ("heli_reference", "heli_ctrl_step", "heli_vel
                                    "heli_kf_predict", "heli_kf_mismatch")
 
 
+#: The files of the sampled-loop maps (heli_sampled_*): the gain check's and the limit tool's
+#: (harness/src/limit.c), evaluated before a rig run starts, never in its period.
+ANALYSIS_FILES: tuple[str, ...] = tuple(sorted({e.file for e in EXPORTS if e.name.startswith("heli_sampled_")}))
+
+#: Compiler options appended, per generated ``.c``, to the build's own (so they win). Generation writes
+#: them into manifest.json (``compile_options``), where harness/CMakeLists.txt and
+#: :func:`heli_ptc.codegen.loader.build_shared` read them. The sampled-loop maps are about 2/3 of the
+#: generated C; GCC compiles them at -O1 in about 40 % of the -O2 time, and ``heli_sim --limit`` (16
+#: sampled-loop runs) takes the same time either way (README.md, "The C harness"). The level
+#: changes no result in the equivalence build (no -ffast-math; -ffp-contract=off stays); a rig build with
+#: -march may contract multiply-adds at -O2 and not at -O1, a rounding difference of its gain check only.
+COMPILE_OPTIONS: dict[str, tuple[str, ...]] = {f"{stem}.c": ("-O1",) for stem in ANALYSIS_FILES}
+
+
 def by_name(name: str) -> Export:
     """The export called ``name``."""
     for e in EXPORTS:

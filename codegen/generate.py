@@ -20,7 +20,7 @@ from typing import Any
 import casadi as ca
 import sympy
 from heli_ptc.codegen import api, trig_f32
-from heli_ptc.codegen.exports import EXPORTS, Export, build
+from heli_ptc.codegen.exports import COMPILE_OPTIONS, EXPORTS, Export, build
 from heli_ptc.codegen.float32 import Float32Error, to_float32
 from heli_ptc.models import params, scenario, signals
 
@@ -468,6 +468,8 @@ def render(opts: dict[str, Any]) -> tuple[dict[str, str], dict[str, Any]]:
                                   for e in var.exports],
                       # generated C the exports call besides libm (to be compiled with them)
                       "runtime": [f"{trig_f32.STEM}.c"] if var.real == "float" else []} for var in VARIANTS],
+        # per-file compiler options, appended to a build's own (codegen/exports.py COMPILE_OPTIONS)
+        "compile_options": {name: list(o) for name, o in sorted(COMPILE_OPTIONS.items())},
         "fix": FIX_COMMAND,
     }
     return files, manifest

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import ctypes
 import hashlib
+import json
 import os
 import re
 import shutil
@@ -67,7 +68,7 @@ def build_shared(gen_dir: Path = GENERATED, flags: Sequence[str] = EQUIVALENCE_F
     gen_dir : Path
         Directory with the generated sources.
     flags : sequence of str
-        Compiler flags.
+        Compiler flags; a source's own options (:func:`compile_options`) follow them.
     cc : str, optional
         Compiler (default ``$CC`` or ``cc``).
     pattern : str, optional
@@ -93,6 +94,7 @@ def build_shared(gen_dir: Path = GENERATED, flags: Sequence[str] = EQUIVALENCE_F
     for p in sorted(gen_dir.glob("*.[ch]")):
         h.update(p.name.encode() + b"\0" + p.read_bytes())
     h.update(" ".join([cc, *flags, *(p.name for p in sources)]).encode())
+    h.update(json.dumps(compile_options(gen_dir), sort_keys=True).encode())
     out = CACHE / f"libheli_{h.hexdigest()[:16]}.so"
     if out.exists():
         return out
@@ -102,9 +104,11 @@ def build_shared(gen_dir: Path = GENERATED, flags: Sequence[str] = EQUIVALENCE_F
         # one compiler process per source, as many at a time as there are CPUs (the same flags; -shared only
         # at the link), then one link: the result is the library one compiler call would have made
         cflags = [f for f in flags if f != "-shared"]
-        objects = _object_paths(gen_dir, sources, [cc, *cflags])
-        compiles = [[cc, *cflags, "-I", str(gen_dir), "-c", str(p), "-o", str(Path(td) / o.name)]
-                    for p, o in zip(sources, objects, strict=True) if not o.exists()]
+        extra = compile_options(gen_dir)
+        commands = [[cc, *cflags, *extra.get(p.name, ())] for p in sources]
+        objects = _object_paths(gen_dir, sources, commands)
+        compiles = [[*c, "-I", str(gen_dir), "-c", str(p), "-o", str(Path(td) / o.name)]
+                    for c, p, o in zip(commands, sources, objects, strict=True) if not o.exists()]
         with ThreadPoolExecutor(max_workers=os.cpu_count() or 2) as pool:
             for cmd, r in zip(compiles, pool.map(_compile, compiles), strict=True):
                 if r.returncode != 0:
@@ -120,7 +124,30 @@ def build_shared(gen_dir: Path = GENERATED, flags: Sequence[str] = EQUIVALENCE_F
     return out
 
 
-def _object_paths(gen_dir: Path, sources: Sequence[Path], command: Sequence[str]) -> list[Path]:
+def compile_options(gen_dir: Path) -> dict[str, tuple[str, ...]]:
+    """The per-file compiler options of ``gen_dir`` (its manifest.json's ``compile_options``).
+
+    Appended to a build's own flags, as harness/CMakeLists.txt does (codegen/exports.py
+    ``COMPILE_OPTIONS``: the one list).
+
+    Parameters
+    ----------
+    gen_dir : Path
+        A generated directory; without a manifest.json (a test's hand-made directory) there are none.
+
+    Returns
+    -------
+    dict of str to tuple of str
+        Options by file name (``heli_sampled.c`` ...).
+    """
+    path = gen_dir / "manifest.json"
+    if not path.is_file():
+        return {}
+    opts = json.loads(path.read_text()).get("compile_options", {})
+    return {name: tuple(v) for name, v in opts.items()}
+
+
+def _object_paths(gen_dir: Path, sources: Sequence[Path], commands: Sequence[Sequence[str]]) -> list[Path]:
     """Where each source's object is cached.
 
     Each object is named by a hash of its compile command, the source's own bytes and the bytes of every header of
@@ -133,8 +160,8 @@ def _object_paths(gen_dir: Path, sources: Sequence[Path], command: Sequence[str]
         The generated sources' directory (the only one searched for headers).
     sources : sequence of Path
         The ``.c`` files, n of them.
-    command : sequence of str
-        Compiler and flags.
+    commands : sequence of sequences of str
+        Compiler and flags, one per source.
 
     Returns
     -------
@@ -151,7 +178,7 @@ def _object_paths(gen_dir: Path, sources: Sequence[Path], command: Sequence[str]
         return seen
 
     out = []
-    for p in sources:
+    for p, command in zip(sources, commands, strict=True):
         text = p.read_bytes()
         h = hashlib.sha256("\0".join(command).encode() + b"\0" + p.name.encode() + b"\0" + text)
         for name in sorted(headers(text, set())):

@@ -106,6 +106,23 @@ set_source_files_properties(${HELI_GENERATED_SOURCES} PROPERTIES
 # conversion and the reader's checks, even in a rig build with -march (review finding).
 set_property(SOURCE src/scenario.c "${HELI_GENERATED_DIR}/heli_scenario_vectors.c" APPEND PROPERTY
              COMPILE_OPTIONS -ffp-contract=off)
+# Per-file options of the generated C (codegen/exports.py COMPILE_OPTIONS, written into manifest.json):
+# appended after a target's own, so they win (the sampled-loop maps at -O1: a faster build, the same results).
+string(JSON _ncopt ERROR_VARIABLE _jerr LENGTH "${_manifest_text}" compile_options)
+if(NOT _jerr AND _ncopt GREATER 0)
+  math(EXPR _last "${_ncopt} - 1")
+  foreach(i RANGE ${_last})
+    string(JSON _name MEMBER "${_manifest_text}" compile_options ${i})
+    string(JSON _nflags LENGTH "${_manifest_text}" compile_options "${_name}")
+    if(_nflags GREATER 0)
+      math(EXPR _lastflag "${_nflags} - 1")
+      foreach(j RANGE ${_lastflag})
+        string(JSON _flag GET "${_manifest_text}" compile_options "${_name}" ${j})
+        set_property(SOURCE "${HELI_GENERATED_DIR}/${_name}" APPEND PROPERTY COMPILE_OPTIONS "${_flag}")
+      endforeach()
+    endif()
+  endforeach()
+endif()
 add_library(heli_core STATIC
   ${HELI_GENERATED_SOURCES}
   src/scenario.c
