@@ -313,7 +313,8 @@ def test_usage_2(args, capsys):
 def test_rig_returns_heli_rigs_codes(tmp_path, capsys):
     """0 a run, 1 a fault (a pitch limit the start violates), 2 the gain check refusing (reason printed)."""
     base = ["rig", str(PAPER), "--run-time", "0.3", "--out", str(tmp_path)]
-    assert heli.main(base + ["--ts", "0.7", "--json"]) == 0
+    # (the exit codes are tested, not the deadlines: missed ones are not a stop on a loaded CI core)
+    assert heli.main(base + ["--ts", "0.7", "--json", "--set", "rig.max_overrun_streak=100000"]) == 0
     assert json.loads(capsys.readouterr().out)["exit_code"] == 0
     assert heli.main(base + ["--ts", "0.7", "--set", "rig.theta_limit_deg=5"]) == 1
     capsys.readouterr()
@@ -340,7 +341,8 @@ def test_rig_signal_128_plus_n(tmp_path):
     """Ctrl-C reaches heli_rig too: heli rig waits for its safe stop and returns its 128 + SIGINT."""
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     p = subprocess.Popen([sys.executable, "-m", "heli_ptc.tools.heli", "rig", str(PAPER), "--ts", "0.7",
-                          "--run-time", "30", "--out", str(tmp_path)], cwd=ROOT, env=env, stdout=subprocess.PIPE,
+                          "--run-time", "30", "--out", str(tmp_path),
+                          "--set", "rig.max_overrun_streak=100000"], cwd=ROOT, env=env, stdout=subprocess.PIPE,
                          stderr=subprocess.PIPE, text=True, start_new_session=True)
     t0 = time.perf_counter()
     while not _heli_rig_pids(p.pid) and time.perf_counter() - t0 < 60 and p.poll() is None:

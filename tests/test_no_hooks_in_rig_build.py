@@ -103,9 +103,12 @@ def test_no_hook_in_the_table_the_help_or_the_binary(plain_bindir: Path, prog: s
 
 @pytest.fixture(scope="module")
 def ts0(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """paper.json with timing.ts = 0 (the gain check: one short run)."""
+    """paper.json with timing.ts = 0 (the gain check: one short run), deadlines not a stop (a loaded machine)."""
     d = json.loads((ROOT / "scenarios" / "paper.json").read_text())
     d["timing"]["ts"] = 0.0
+    # what is tested is the hook's environment variable, not the deadlines: a 0.05 s run on a loaded CI core can
+    # miss 10 in a row (seen: 41 ms of wake-up latency), which is heli_rig's overrun stop, exit 1
+    d.setdefault("rig", {})["max_overrun_streak"] = 100000
     p = tmp_path_factory.mktemp("nohooks") / "ts0.json"
     p.write_text(json.dumps(d))
     return p
