@@ -379,7 +379,7 @@ ANALYSIS_FILES: tuple[str, ...] = tuple(sorted({e.file for e in EXPORTS if e.nam
 
 #: Compiler options appended, per generated ``.c``, to the build's own (so they win). Generation writes
 #: them into manifest.json (``compile_options``), where harness/CMakeLists.txt and
-#: :func:`heli_ptc.codegen.loader.build_shared` read them. The sampled-loop maps are about 2/3 of the
+#: :func:`heli_ptc.codegen.loader.build_shared` read them. The sampled-loop maps are about 4/5 of the
 #: generated C; GCC compiles them at -O1 in about 40 % of the -O2 time, and ``heli_sim --limit`` (16
 #: sampled-loop runs) takes the same time either way (README.md, "The C harness"). The level
 #: changes no result in the equivalence build (no -ffast-math; -ffp-contract=off stays); a rig build with
