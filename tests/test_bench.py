@@ -37,9 +37,11 @@ ROWS = (
 
 @pytest.mark.skipif(shutil.which("cmake") is None or shutil.which("objdump") is None,
                     reason="needs cmake and binutils")
-@pytest.mark.realtime
 def test_bench_quick_writes_every_row(tmp_path: Path) -> None:
-    """``python -m heli_ptc.tools.bench --quick`` exits 0 and its report has every row and a verdict."""
+    """``python -m heli_ptc.tools.bench --quick`` exits 0 and its report has every row and a verdict.
+
+    Not a real-time test (it runs beside the others): nothing here asserts a timing, and a rig row that overran on
+    a loaded machine is reported as such, not as a failure of the run."""
     out = tmp_path / "BENCH.md"
     r = subprocess.run([sys.executable, "-m", "heli_ptc.tools.bench", "--quick", "--out", str(out)],
                        cwd=ROOT, capture_output=True, text=True, timeout=300)
