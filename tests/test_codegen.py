@@ -68,17 +68,25 @@ def test_manifest_records_versions_and_hash(rendered, tmp_path):
 
 # --- drift and bad input, in a temporary copy of the repository ------------------------------
 
-@pytest.fixture()
-def repo_copy(root, tmp_path):
-    dst = tmp_path / "repo"
+@pytest.fixture(scope="module")
+def synced_copy(root, tmp_path_factory):
+    """A copy of what generation reads and writes, in sync (generated, then checked) whatever the checkout's state."""
+    dst = tmp_path_factory.mktemp("codegen") / "repo"
     dst.mkdir()
     for d in ("heli_ptc", "models", "codegen", "scenarios", "generated"):
         shutil.copytree(root / d, dst / d, ignore=shutil.ignore_patterns("__pycache__"))
     shutil.copy2(root / "pyproject.toml", dst / "pyproject.toml")
-    # start from a copy that is in sync whatever the state of the checkout
     r = _run(dst, "generate")
     assert r.returncode == 0, r.stderr
     assert _run(dst, "check").returncode == 0
+    return dst
+
+
+@pytest.fixture()
+def repo_copy(synced_copy, tmp_path):
+    """A test's own copy of :func:`synced_copy` (to edit): generated and checked once per module, not per test."""
+    dst = tmp_path / "repo"
+    shutil.copytree(synced_copy, dst, ignore=shutil.ignore_patterns("__pycache__"))
     return dst
 
 
