@@ -327,10 +327,13 @@ def test_layout_disagreeing_with_generated_code_is_refused(tmp_path: Path) -> No
 
 
 def test_editing_a_generated_file_after_configure_fails_the_next_build(tmp_path: Path) -> None:
-    """CMAKE_CONFIGURE_DEPENDS: a plain `cmake --build` re-runs the manifest check."""
+    """CMAKE_CONFIGURE_DEPENDS: a plain `cmake --build` re-runs the manifest check (configured, not built yet:
+    the check runs before anything compiles)."""
     g = _gen_copy(tmp_path)
-    bdir, err = _build_copy(tmp_path, g)
-    assert bdir is not None, err
+    bdir = tmp_path / "build"
+    r = subprocess.run(["cmake", "-S", str(harness.HARNESS), "-B", str(bdir), *harness.CMAKE_ARGS["equiv"],
+                        f"-DHELI_GENERATED_DIR={g.resolve()}"], capture_output=True, text=True)
+    assert r.returncode == 0, r.stdout + r.stderr
     with (g / "heli_plant.c").open("a") as fh:
         fh.write("/* edited by hand */\n")
     r = subprocess.run(["cmake", "--build", str(bdir), "--target", "heli_sim"], capture_output=True, text=True)
