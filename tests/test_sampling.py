@@ -23,10 +23,23 @@ def vec(root):
     return scenario.load_vectors(root / "scenarios" / "paper.json")
 
 
+@pytest.fixture(scope="module")
+def limit(vec):
+    """``limit(rate_hz, sensing)``: the oracle's bisection at tol 0.05 s, each (rate, sensing) once per module."""
+    done = {}
+
+    def get(rate_hz: float, sensing: str = "ideal") -> sampling.Limit:
+        if (rate_hz, sensing) not in done:
+            done[rate_hz, sensing] = sampling.ts_limit(vec, 1.0 / rate_hz, sensing=sensing, tol=0.05)
+        return done[rate_hz, sensing]
+
+    return get
+
+
 @pytest.mark.parametrize("rate_hz,sensing", [(500.0, "ideal"), (1000.0, "ideal"), (1000.0, "filter")])
-def test_predicted_limit_is_confirmed_by_simulation(vec, rate_hz, sensing):
+def test_predicted_limit_is_confirmed_by_simulation(vec, limit, rate_hz, sensing):
     T = 1.0 / rate_hz
-    lim = sampling.ts_limit(vec, T, sensing=sensing, tol=0.05)
+    lim = limit(rate_hz, sensing)
     assert 0.0 < lim.ts_max < lim.ts_unstable < vec.pc[sampling.PC_TP]
     t_end = max(vec.t_end, reference.ts_for_psi(vec, 1.2 * lim.psi_max) + 5.0)
 
@@ -45,15 +58,15 @@ def test_predicted_limit_is_confirmed_by_simulation(vec, rate_hz, sensing):
     assert ch_a.chattering or run_a.diverged, ch_a
 
 
-def test_faster_sampling_carries_more_gain(vec):
-    l_slow = sampling.ts_limit(vec, 1.0 / 500.0, tol=0.05)
-    l_fast = sampling.ts_limit(vec, 1.0 / 2000.0, tol=0.05)
+def test_faster_sampling_carries_more_gain(limit):
+    l_slow = limit(500.0)
+    l_fast = limit(2000.0)
     assert l_fast.psi_max > 1.5 * l_slow.psi_max
 
 
-def test_the_paper_freeze_time_is_beyond_what_1khz_carries(vec):
+def test_the_paper_freeze_time_is_beyond_what_1khz_carries(vec, limit):
     """README, Findings: at 1 kHz the voltages chatter well before t_s = 9.9 s."""
-    lim = sampling.ts_limit(vec, 1e-3, tol=0.05)
+    lim = limit(1000.0)
     assert reference.psi_held(vec, 9.9) > lim.psi_max
     run = sampling.simulate(sampling.with_ts(vec, 9.9), 1e-3, t_end=15.0)
     ch = sampling.chatter(sampling.with_ts(vec, 9.9), run)
