@@ -352,7 +352,7 @@ def test_build_shared_recompiles_only_sources_whose_text_or_headers_changed(tmp_
     cmd = ["cc", *(f for f in EQUIVALENCE_FLAGS if f != "-shared")]
 
     def objects() -> dict[str, object]:
-        return {p.name: o for p, o in zip(sources, _object_paths(tmp_path, sources, cmd), strict=True)}
+        return {p.name: o for p, o in zip(sources, _object_paths(tmp_path, sources, [cmd] * len(sources)), strict=True)}
 
     def call(lib: ctypes.CDLL, name: str, x: float) -> float:
         f = getattr(lib, name)
