@@ -42,8 +42,14 @@ harness: bootstrap
 lint: bootstrap
 	$(VENV)/bin/ruff check heli_ptc models codegen tools tests
 
+# Two runs: everything but the real-time tests on every CPU (whole files per worker, long files first), then
+# the real-time tests (heli_rig against the wall clock) in one process, alone. Both always run; the first
+# failure's exit status is make's.
 test: bootstrap
-	$(PY) -m pytest -n auto --dist loadfile --no-loadscope-reorder
+	@rc=0; \
+	$(PY) -m pytest -n auto --dist loadfile --no-loadscope-reorder -m "not realtime" || rc=$$?; \
+	$(PY) -m pytest -m realtime || { r=$$?; [ $$rc -ne 0 ] || rc=$$r; }; \
+	exit $$rc
 
 demo: bootstrap
 	$(PY) -m heli_ptc.tools.heli demo $(if $(filter 1,$(FROZEN)),--frozen,)

@@ -64,8 +64,10 @@ def test_scenario_path_relative_to_cwd(tmp_path):
 
 @pytest.mark.slow
 @pytest.mark.skipif(not (ROOT / "tools" / "harness.py").exists(), reason="C harness not present")
-@pytest.mark.realtime
 def test_whole_demo(tmp_path):
+    # Not a real-time test (it runs beside the others): `make demo` is what a user runs on a development
+    # machine, and its rig step allows 0.25 s of missed deadlines in a row for that (tools/heli.py, step 5).
+    # Held alone, the whole demo (80-150 s, of which the rig loop is 2.5 s) left the other worker idle.
     out = tmp_path / "demo"
     r = heli("demo", "--frozen", "--out", str(out), "--rig-time", "2", timeout=600)
     print(r.stdout[-4000:])
