@@ -97,6 +97,11 @@ SDp = _vp("sd", signals.SD, "delayed sampled-loop state [z, est, filter states, 
 SKDp = _vp("skd", signals.SKD, "delayed sampled-loop state [z, est, estimator prior, held volts]")
 _D_MAP_IN = (T, _sp("period", "s", "sample period T"), SDp, REFPp, PCp, PPMp, PPTp, FCp, SENSp)
 _KFD_MAP_IN = (T, _sp("period", "s", "sample period T"), SKDp, REFPp, PCp, PPKp, PPTp, KLp, SUBp)
+# the RODAS5P step's Jacobian: the structural nonzeros of dX/dx (models/rosenbrock.py closed_loop_jac_pattern)
+NJAC = rosenbrock.closed_loop_jac_pattern().nnz()
+JAC_LAYOUT = "J nonzeros"
+JAC_DOC = ("the structural nonzeros of closed_loop_jac_pattern (models/rosenbrock.py) in CasADi's column-major "
+           "order (column by column, rows ascending)")
 
 EXPORTS: tuple[Export, ...] = (
     Export("heli_reference", "heli_reference",
@@ -229,8 +234,11 @@ EXPORTS: tuple[Export, ...] = (
            (Port("w_next", signals.XH.size, "XH", "the prior error of the next period"),)),
     Export("heli_cl_rodas5p", "heli_ros",
            "one RODAS5P step (linearly implicit, order 5, embedded order 4) of the continuous closed loop, "
-           "LU of I/(gamma h) - J inside (models/rosenbrock.py)",
-           (T, _sp("h", "s", "step"), Xp, Port("f0", signals.X.size, "X", "dX/dt at (t, x) in mode"), MODEp,
+           "LU of I/(gamma h) - J inside; takes f, J and df/dt at its start and returns them at its end "
+           "(models/rosenbrock.py closed_loop_step)",
+           (T, _sp("h", "s", "step"), Xp, Port("f0", signals.X.size, "X", "dX/dt at (t, x) in mode"),
+            Port("jac", NJAC, JAC_LAYOUT, "dX/dx at (t, x) in mode, " + JAC_DOC),
+            Port("f_t", signals.X.size, "X", "d(dX/dt)/dt at (t, x) in mode"), MODEp,
             REFPp, PCp, PPMp, PPTp),
            (Port("x_next", signals.X.size, "X", "X at t + h (order 5)"),
             Port("err", signals.X.size, "X", "x_next minus the embedded order-4 solution"),
@@ -239,7 +247,18 @@ EXPORTS: tuple[Export, ...] = (
               for m in range(len(rosenbrock.METHOD.dense))),
             _sp("pivot", "1", "smallest LU pivot relative to its row of I/(gamma h) - J"),
             Port("margin", signals.V.size, "V", "clip margins at (t + h, x_next) in mode (>= 0: mode holds)"),
-            Port("own", signals.V.size, "V", "the clip's own branch at (t + h, x_next): 1, -1 or 0 per channel"))),
+            Port("own", signals.V.size, "V", "the clip's own branch at (t + h, x_next): 1, -1 or 0 per channel"),
+            Port("jac_next", NJAC, JAC_LAYOUT, "dX/dx at (t + h, x_next), regime of the step's start, " + JAC_DOC),
+            Port("f_t_next", signals.X.size, "X", "d(dX/dt)/dt at (t + h, x_next), regime of the step's start"))),
+    Export("heli_cl_rodas5p_start", "heli_ros",
+           "what heli_cl_rodas5p takes at a start or restart (t, x) in a branch of the clip: dX/dt, J, df/dt "
+           "(regime of t), the branch's margins and the clip's own branch (models/rosenbrock.py closed_loop_start)",
+           (T, Xp, MODEp, REFPp, PCp, PPMp, PPTp),
+           (Port("f", signals.X.size, "X", "dX/dt at (t, x) in mode"),
+            Port("jac", NJAC, JAC_LAYOUT, "dX/dx at (t, x) in mode, " + JAC_DOC),
+            Port("f_t", signals.X.size, "X", "d(dX/dt)/dt at (t, x) in mode"),
+            Port("margin", signals.V.size, "V", "clip margins at (t, x) in mode (>= 0: mode holds)"),
+            Port("own", signals.V.size, "V", "the clip's own branch at (t, x): 1, -1 or 0 per channel"))),
     Export("heli_cl_clip", "heli_ros",
            "the continuous closed loop with the amplifier clip's branch frozen: dX/dt, the branch's margins and "
            "the clip's own branch (models/closedloop.py clip_margins)",
@@ -334,6 +353,8 @@ def build(e: Export, options: dict[str, object], name: str | None = None) -> ca.
         out = [ca.densify(ca.vertcat(*kf.mismatch_step(*a)))]
     elif e.name == "heli_cl_rodas5p":
         out = rosenbrock.closed_loop_step(rosenbrock.METHOD, *a)
+    elif e.name == "heli_cl_rodas5p_start":
+        out = rosenbrock.closed_loop_start(*a)
     elif e.name == "heli_cl_clip":
         t, x, mode, refp, pc, pp, pp_true = a
         margin, own = closedloop.clip_margins(B, t, x, refp, pc, pp, pp_true, mode)

@@ -536,11 +536,13 @@ int heli_cl_rodas5p_eval(const heli_cl_rodas5p_in *in, heli_cl_rodas5p_out *out)
   arg[1] = &in->h;
   arg[2] = in->x;
   arg[3] = in->f0;
-  arg[4] = in->mode;
-  arg[5] = in->refp;
-  arg[6] = in->pc;
-  arg[7] = in->pp;
-  arg[8] = in->pp_true;
+  arg[4] = in->jac;
+  arg[5] = in->f_t;
+  arg[6] = in->mode;
+  arg[7] = in->refp;
+  arg[8] = in->pc;
+  arg[9] = in->pp;
+  arg[10] = in->pp_true;
   res[0] = out->x_next;
   res[1] = out->err;
   res[2] = out->f_next;
@@ -550,6 +552,8 @@ int heli_cl_rodas5p_eval(const heli_cl_rodas5p_in *in, heli_cl_rodas5p_out *out)
   res[6] = &out->pivot;
   res[7] = out->margin;
   res[8] = out->own;
+  res[9] = out->jac_next;
+  res[10] = out->f_t_next;
   return heli_cl_rodas5p(arg, res, iw, w, 0);
 }
 
@@ -563,6 +567,37 @@ int heli_cl_rodas5p_out_nonfinite(const heli_cl_rodas5p_out *out) {
   if (!isfinite(out->pivot)) return 6;
   if (heli_api_nonfinite(out->margin, sizeof out->margin / sizeof(double))) return 7;
   if (heli_api_nonfinite(out->own, sizeof out->own / sizeof(double))) return 8;
+  if (heli_api_nonfinite(out->jac_next, sizeof out->jac_next / sizeof(double))) return 9;
+  if (heli_api_nonfinite(out->f_t_next, sizeof out->f_t_next / sizeof(double))) return 10;
+  return -1;
+}
+
+int heli_cl_rodas5p_start_eval(const heli_cl_rodas5p_start_in *in, heli_cl_rodas5p_start_out *out) {
+  const casadi_real *arg[HELI_API_MAX1(heli_cl_rodas5p_start_SZ_ARG)];
+  casadi_real *res[HELI_API_MAX1(heli_cl_rodas5p_start_SZ_RES)];
+  casadi_int iw[HELI_API_MAX1(heli_cl_rodas5p_start_SZ_IW)];
+  casadi_real w[HELI_API_MAX1(heli_cl_rodas5p_start_SZ_W)];
+  arg[0] = &in->t;
+  arg[1] = in->x;
+  arg[2] = in->mode;
+  arg[3] = in->refp;
+  arg[4] = in->pc;
+  arg[5] = in->pp;
+  arg[6] = in->pp_true;
+  res[0] = out->f;
+  res[1] = out->jac;
+  res[2] = out->f_t;
+  res[3] = out->margin;
+  res[4] = out->own;
+  return heli_cl_rodas5p_start(arg, res, iw, w, 0);
+}
+
+int heli_cl_rodas5p_start_out_nonfinite(const heli_cl_rodas5p_start_out *out) {
+  if (heli_api_nonfinite(out->f, sizeof out->f / sizeof(double))) return 0;
+  if (heli_api_nonfinite(out->jac, sizeof out->jac / sizeof(double))) return 1;
+  if (heli_api_nonfinite(out->f_t, sizeof out->f_t / sizeof(double))) return 2;
+  if (heli_api_nonfinite(out->margin, sizeof out->margin / sizeof(double))) return 3;
+  if (heli_api_nonfinite(out->own, sizeof out->own / sizeof(double))) return 4;
   return -1;
 }
 
@@ -695,10 +730,14 @@ static const int heli_kf_mismatch_in_sizes[6] = {(int)(sizeof ((heli_kf_mismatch
 static const char *const heli_kf_mismatch_in_names[6] = {"w", "v", "v_prev", "ad", "l", "bacc"};
 static const int heli_kf_mismatch_out_sizes[1] = {(int)(sizeof ((heli_kf_mismatch_out *)0)->w_next / sizeof(double))};
 static const char *const heli_kf_mismatch_out_names[1] = {"w_next"};
-static const int heli_cl_rodas5p_in_sizes[9] = {(int)(sizeof ((heli_cl_rodas5p_in *)0)->t / sizeof(double)), (int)(sizeof ((heli_cl_rodas5p_in *)0)->h / sizeof(double)), (int)(sizeof ((heli_cl_rodas5p_in *)0)->x / sizeof(double)), (int)(sizeof ((heli_cl_rodas5p_in *)0)->f0 / sizeof(double)), (int)(sizeof ((heli_cl_rodas5p_in *)0)->mode / sizeof(double)), (int)(sizeof ((heli_cl_rodas5p_in *)0)->refp / sizeof(double)), (int)(sizeof ((heli_cl_rodas5p_in *)0)->pc / sizeof(double)), (int)(sizeof ((heli_cl_rodas5p_in *)0)->pp / sizeof(double)), (int)(sizeof ((heli_cl_rodas5p_in *)0)->pp_true / sizeof(double))};
-static const char *const heli_cl_rodas5p_in_names[9] = {"t", "h", "x", "f0", "mode", "refp", "pc", "pp", "pp_true"};
-static const int heli_cl_rodas5p_out_sizes[9] = {(int)(sizeof ((heli_cl_rodas5p_out *)0)->x_next / sizeof(double)), (int)(sizeof ((heli_cl_rodas5p_out *)0)->err / sizeof(double)), (int)(sizeof ((heli_cl_rodas5p_out *)0)->f_next / sizeof(double)), (int)(sizeof ((heli_cl_rodas5p_out *)0)->dense0 / sizeof(double)), (int)(sizeof ((heli_cl_rodas5p_out *)0)->dense1 / sizeof(double)), (int)(sizeof ((heli_cl_rodas5p_out *)0)->dense2 / sizeof(double)), (int)(sizeof ((heli_cl_rodas5p_out *)0)->pivot / sizeof(double)), (int)(sizeof ((heli_cl_rodas5p_out *)0)->margin / sizeof(double)), (int)(sizeof ((heli_cl_rodas5p_out *)0)->own / sizeof(double))};
-static const char *const heli_cl_rodas5p_out_names[9] = {"x_next", "err", "f_next", "dense0", "dense1", "dense2", "pivot", "margin", "own"};
+static const int heli_cl_rodas5p_in_sizes[11] = {(int)(sizeof ((heli_cl_rodas5p_in *)0)->t / sizeof(double)), (int)(sizeof ((heli_cl_rodas5p_in *)0)->h / sizeof(double)), (int)(sizeof ((heli_cl_rodas5p_in *)0)->x / sizeof(double)), (int)(sizeof ((heli_cl_rodas5p_in *)0)->f0 / sizeof(double)), (int)(sizeof ((heli_cl_rodas5p_in *)0)->jac / sizeof(double)), (int)(sizeof ((heli_cl_rodas5p_in *)0)->f_t / sizeof(double)), (int)(sizeof ((heli_cl_rodas5p_in *)0)->mode / sizeof(double)), (int)(sizeof ((heli_cl_rodas5p_in *)0)->refp / sizeof(double)), (int)(sizeof ((heli_cl_rodas5p_in *)0)->pc / sizeof(double)), (int)(sizeof ((heli_cl_rodas5p_in *)0)->pp / sizeof(double)), (int)(sizeof ((heli_cl_rodas5p_in *)0)->pp_true / sizeof(double))};
+static const char *const heli_cl_rodas5p_in_names[11] = {"t", "h", "x", "f0", "jac", "f_t", "mode", "refp", "pc", "pp", "pp_true"};
+static const int heli_cl_rodas5p_out_sizes[11] = {(int)(sizeof ((heli_cl_rodas5p_out *)0)->x_next / sizeof(double)), (int)(sizeof ((heli_cl_rodas5p_out *)0)->err / sizeof(double)), (int)(sizeof ((heli_cl_rodas5p_out *)0)->f_next / sizeof(double)), (int)(sizeof ((heli_cl_rodas5p_out *)0)->dense0 / sizeof(double)), (int)(sizeof ((heli_cl_rodas5p_out *)0)->dense1 / sizeof(double)), (int)(sizeof ((heli_cl_rodas5p_out *)0)->dense2 / sizeof(double)), (int)(sizeof ((heli_cl_rodas5p_out *)0)->pivot / sizeof(double)), (int)(sizeof ((heli_cl_rodas5p_out *)0)->margin / sizeof(double)), (int)(sizeof ((heli_cl_rodas5p_out *)0)->own / sizeof(double)), (int)(sizeof ((heli_cl_rodas5p_out *)0)->jac_next / sizeof(double)), (int)(sizeof ((heli_cl_rodas5p_out *)0)->f_t_next / sizeof(double))};
+static const char *const heli_cl_rodas5p_out_names[11] = {"x_next", "err", "f_next", "dense0", "dense1", "dense2", "pivot", "margin", "own", "jac_next", "f_t_next"};
+static const int heli_cl_rodas5p_start_in_sizes[7] = {(int)(sizeof ((heli_cl_rodas5p_start_in *)0)->t / sizeof(double)), (int)(sizeof ((heli_cl_rodas5p_start_in *)0)->x / sizeof(double)), (int)(sizeof ((heli_cl_rodas5p_start_in *)0)->mode / sizeof(double)), (int)(sizeof ((heli_cl_rodas5p_start_in *)0)->refp / sizeof(double)), (int)(sizeof ((heli_cl_rodas5p_start_in *)0)->pc / sizeof(double)), (int)(sizeof ((heli_cl_rodas5p_start_in *)0)->pp / sizeof(double)), (int)(sizeof ((heli_cl_rodas5p_start_in *)0)->pp_true / sizeof(double))};
+static const char *const heli_cl_rodas5p_start_in_names[7] = {"t", "x", "mode", "refp", "pc", "pp", "pp_true"};
+static const int heli_cl_rodas5p_start_out_sizes[5] = {(int)(sizeof ((heli_cl_rodas5p_start_out *)0)->f / sizeof(double)), (int)(sizeof ((heli_cl_rodas5p_start_out *)0)->jac / sizeof(double)), (int)(sizeof ((heli_cl_rodas5p_start_out *)0)->f_t / sizeof(double)), (int)(sizeof ((heli_cl_rodas5p_start_out *)0)->margin / sizeof(double)), (int)(sizeof ((heli_cl_rodas5p_start_out *)0)->own / sizeof(double))};
+static const char *const heli_cl_rodas5p_start_out_names[5] = {"f", "jac", "f_t", "margin", "own"};
 static const int heli_cl_clip_in_sizes[7] = {(int)(sizeof ((heli_cl_clip_in *)0)->t / sizeof(double)), (int)(sizeof ((heli_cl_clip_in *)0)->x / sizeof(double)), (int)(sizeof ((heli_cl_clip_in *)0)->mode / sizeof(double)), (int)(sizeof ((heli_cl_clip_in *)0)->refp / sizeof(double)), (int)(sizeof ((heli_cl_clip_in *)0)->pc / sizeof(double)), (int)(sizeof ((heli_cl_clip_in *)0)->pp / sizeof(double)), (int)(sizeof ((heli_cl_clip_in *)0)->pp_true / sizeof(double))};
 static const char *const heli_cl_clip_in_names[7] = {"t", "x", "mode", "refp", "pc", "pp", "pp_true"};
 static const int heli_cl_clip_out_sizes[3] = {(int)(sizeof ((heli_cl_clip_out *)0)->x_dot / sizeof(double)), (int)(sizeof ((heli_cl_clip_out *)0)->margin / sizeof(double)), (int)(sizeof ((heli_cl_clip_out *)0)->own / sizeof(double))};
@@ -728,7 +767,8 @@ static const heli_api_fn heli_api_fns[] = {
   {"heli_kf_predict", heli_kf_predict_n_in, heli_kf_predict_n_out, heli_kf_predict_sparsity_in, heli_kf_predict_sparsity_out, heli_kf_predict_name_in, heli_kf_predict_name_out, heli_kf_predict_work, {heli_kf_predict_SZ_ARG, heli_kf_predict_SZ_RES, heli_kf_predict_SZ_IW, heli_kf_predict_SZ_W}, 4, 1, heli_kf_predict_in_names, heli_kf_predict_out_names, heli_kf_predict_in_sizes, heli_kf_predict_out_sizes},
   {"heli_kf_input_gain", heli_kf_input_gain_n_in, heli_kf_input_gain_n_out, heli_kf_input_gain_sparsity_in, heli_kf_input_gain_sparsity_out, heli_kf_input_gain_name_in, heli_kf_input_gain_name_out, heli_kf_input_gain_work, {heli_kf_input_gain_SZ_ARG, heli_kf_input_gain_SZ_RES, heli_kf_input_gain_SZ_IW, heli_kf_input_gain_SZ_W}, 1, 1, heli_kf_input_gain_in_names, heli_kf_input_gain_out_names, heli_kf_input_gain_in_sizes, heli_kf_input_gain_out_sizes},
   {"heli_kf_mismatch", heli_kf_mismatch_n_in, heli_kf_mismatch_n_out, heli_kf_mismatch_sparsity_in, heli_kf_mismatch_sparsity_out, heli_kf_mismatch_name_in, heli_kf_mismatch_name_out, heli_kf_mismatch_work, {heli_kf_mismatch_SZ_ARG, heli_kf_mismatch_SZ_RES, heli_kf_mismatch_SZ_IW, heli_kf_mismatch_SZ_W}, 6, 1, heli_kf_mismatch_in_names, heli_kf_mismatch_out_names, heli_kf_mismatch_in_sizes, heli_kf_mismatch_out_sizes},
-  {"heli_cl_rodas5p", heli_cl_rodas5p_n_in, heli_cl_rodas5p_n_out, heli_cl_rodas5p_sparsity_in, heli_cl_rodas5p_sparsity_out, heli_cl_rodas5p_name_in, heli_cl_rodas5p_name_out, heli_cl_rodas5p_work, {heli_cl_rodas5p_SZ_ARG, heli_cl_rodas5p_SZ_RES, heli_cl_rodas5p_SZ_IW, heli_cl_rodas5p_SZ_W}, 9, 9, heli_cl_rodas5p_in_names, heli_cl_rodas5p_out_names, heli_cl_rodas5p_in_sizes, heli_cl_rodas5p_out_sizes},
+  {"heli_cl_rodas5p", heli_cl_rodas5p_n_in, heli_cl_rodas5p_n_out, heli_cl_rodas5p_sparsity_in, heli_cl_rodas5p_sparsity_out, heli_cl_rodas5p_name_in, heli_cl_rodas5p_name_out, heli_cl_rodas5p_work, {heli_cl_rodas5p_SZ_ARG, heli_cl_rodas5p_SZ_RES, heli_cl_rodas5p_SZ_IW, heli_cl_rodas5p_SZ_W}, 11, 11, heli_cl_rodas5p_in_names, heli_cl_rodas5p_out_names, heli_cl_rodas5p_in_sizes, heli_cl_rodas5p_out_sizes},
+  {"heli_cl_rodas5p_start", heli_cl_rodas5p_start_n_in, heli_cl_rodas5p_start_n_out, heli_cl_rodas5p_start_sparsity_in, heli_cl_rodas5p_start_sparsity_out, heli_cl_rodas5p_start_name_in, heli_cl_rodas5p_start_name_out, heli_cl_rodas5p_start_work, {heli_cl_rodas5p_start_SZ_ARG, heli_cl_rodas5p_start_SZ_RES, heli_cl_rodas5p_start_SZ_IW, heli_cl_rodas5p_start_SZ_W}, 7, 5, heli_cl_rodas5p_start_in_names, heli_cl_rodas5p_start_out_names, heli_cl_rodas5p_start_in_sizes, heli_cl_rodas5p_start_out_sizes},
   {"heli_cl_clip", heli_cl_clip_n_in, heli_cl_clip_n_out, heli_cl_clip_sparsity_in, heli_cl_clip_sparsity_out, heli_cl_clip_name_in, heli_cl_clip_name_out, heli_cl_clip_work, {heli_cl_clip_SZ_ARG, heli_cl_clip_SZ_RES, heli_cl_clip_SZ_IW, heli_cl_clip_SZ_W}, 7, 3, heli_cl_clip_in_names, heli_cl_clip_out_names, heli_cl_clip_in_sizes, heli_cl_clip_out_sizes},
 };
 

@@ -438,19 +438,21 @@ int heli_kf_mismatch_eval(const heli_kf_mismatch_in *in, heli_kf_mismatch_out *o
 /* Index of the first output port holding a NaN or Inf, or -1 (SAFETY checks). */
 int heli_kf_mismatch_out_nonfinite(const heli_kf_mismatch_out *out);
 
-/* heli_cl_rodas5p ins: one RODAS5P step (linearly implicit, order 5, embedded order 4) of the continuous closed loop, LU of I/(gamma h) - J inside (models/rosenbrock.py) */
+/* heli_cl_rodas5p ins: one RODAS5P step (linearly implicit, order 5, embedded order 4) of the continuous closed loop, LU of I/(gamma h) - J inside; takes f, J and df/dt at its start and returns them at its end (models/rosenbrock.py closed_loop_step) */
 typedef struct {
   double t;                    /* s: time */
   double h;                    /* s: step */
   double x[HELI_NX];           /* X: closed-loop state [z, est] */
   double f0[HELI_NX];          /* X: dX/dt at (t, x) in mode */
+  double jac[53];              /* J nonzeros: dX/dx at (t, x) in mode, the structural nonzeros of closed_loop_jac_pattern (models/rosenbrock.py) in CasADi's column-major order (column by column, rows ascending) */
+  double f_t[HELI_NX];         /* X: d(dX/dt)/dt at (t, x) in mode */
   double mode[HELI_NV];        /* V: amplifier clip branch per channel: 1 at +V_max, -1 at -V_max, 0 passing */
   double refp[HELI_NREFP];     /* REFP: reference parameters */
   double pc[HELI_NPC];         /* PC: controller parameters */
   double pp[HELI_NPP];         /* PP: the controller's model of the plant (K^-1, amplifier limits) */
   double pp_true[HELI_NPP];    /* PP: the integrated plant's parameters (= pp unless the scenario says true_plant.*) */
 } heli_cl_rodas5p_in;
-/* heli_cl_rodas5p outs: one RODAS5P step (linearly implicit, order 5, embedded order 4) of the continuous closed loop, LU of I/(gamma h) - J inside (models/rosenbrock.py) */
+/* heli_cl_rodas5p outs: one RODAS5P step (linearly implicit, order 5, embedded order 4) of the continuous closed loop, LU of I/(gamma h) - J inside; takes f, J and df/dt at its start and returns them at its end (models/rosenbrock.py closed_loop_step) */
 typedef struct {
   double x_next[HELI_NX];      /* X: X at t + h (order 5) */
   double err[HELI_NX];         /* X: x_next minus the embedded order-4 solution */
@@ -461,11 +463,36 @@ typedef struct {
   double pivot;                /* 1: smallest LU pivot relative to its row of I/(gamma h) - J */
   double margin[HELI_NV];      /* V: clip margins at (t + h, x_next) in mode (>= 0: mode holds) */
   double own[HELI_NV];         /* V: the clip's own branch at (t + h, x_next): 1, -1 or 0 per channel */
+  double jac_next[53];         /* J nonzeros: dX/dx at (t + h, x_next), regime of the step's start, the structural nonzeros of closed_loop_jac_pattern (models/rosenbrock.py) in CasADi's column-major order (column by column, rows ascending) */
+  double f_t_next[HELI_NX];    /* X: d(dX/dt)/dt at (t + h, x_next), regime of the step's start */
 } heli_cl_rodas5p_out;
-/* heli_cl_rodas5p: one RODAS5P step (linearly implicit, order 5, embedded order 4) of the continuous closed loop, LU of I/(gamma h) - J inside (models/rosenbrock.py). Returns 0 on success (CasADi's status otherwise). */
+/* heli_cl_rodas5p: one RODAS5P step (linearly implicit, order 5, embedded order 4) of the continuous closed loop, LU of I/(gamma h) - J inside; takes f, J and df/dt at its start and returns them at its end (models/rosenbrock.py closed_loop_step). Returns 0 on success (CasADi's status otherwise). */
 int heli_cl_rodas5p_eval(const heli_cl_rodas5p_in *in, heli_cl_rodas5p_out *out);
 /* Index of the first output port holding a NaN or Inf, or -1 (SAFETY checks). */
 int heli_cl_rodas5p_out_nonfinite(const heli_cl_rodas5p_out *out);
+
+/* heli_cl_rodas5p_start ins: what heli_cl_rodas5p takes at a start or restart (t, x) in a branch of the clip: dX/dt, J, df/dt (regime of t), the branch's margins and the clip's own branch (models/rosenbrock.py closed_loop_start) */
+typedef struct {
+  double t;                    /* s: time */
+  double x[HELI_NX];           /* X: closed-loop state [z, est] */
+  double mode[HELI_NV];        /* V: amplifier clip branch per channel: 1 at +V_max, -1 at -V_max, 0 passing */
+  double refp[HELI_NREFP];     /* REFP: reference parameters */
+  double pc[HELI_NPC];         /* PC: controller parameters */
+  double pp[HELI_NPP];         /* PP: the controller's model of the plant (K^-1, amplifier limits) */
+  double pp_true[HELI_NPP];    /* PP: the integrated plant's parameters (= pp unless the scenario says true_plant.*) */
+} heli_cl_rodas5p_start_in;
+/* heli_cl_rodas5p_start outs: what heli_cl_rodas5p takes at a start or restart (t, x) in a branch of the clip: dX/dt, J, df/dt (regime of t), the branch's margins and the clip's own branch (models/rosenbrock.py closed_loop_start) */
+typedef struct {
+  double f[HELI_NX];           /* X: dX/dt at (t, x) in mode */
+  double jac[53];              /* J nonzeros: dX/dx at (t, x) in mode, the structural nonzeros of closed_loop_jac_pattern (models/rosenbrock.py) in CasADi's column-major order (column by column, rows ascending) */
+  double f_t[HELI_NX];         /* X: d(dX/dt)/dt at (t, x) in mode */
+  double margin[HELI_NV];      /* V: clip margins at (t, x) in mode (>= 0: mode holds) */
+  double own[HELI_NV];         /* V: the clip's own branch at (t, x): 1, -1 or 0 per channel */
+} heli_cl_rodas5p_start_out;
+/* heli_cl_rodas5p_start: what heli_cl_rodas5p takes at a start or restart (t, x) in a branch of the clip: dX/dt, J, df/dt (regime of t), the branch's margins and the clip's own branch (models/rosenbrock.py closed_loop_start). Returns 0 on success (CasADi's status otherwise). */
+int heli_cl_rodas5p_start_eval(const heli_cl_rodas5p_start_in *in, heli_cl_rodas5p_start_out *out);
+/* Index of the first output port holding a NaN or Inf, or -1 (SAFETY checks). */
+int heli_cl_rodas5p_start_out_nonfinite(const heli_cl_rodas5p_start_out *out);
 
 /* heli_cl_clip ins: the continuous closed loop with the amplifier clip's branch frozen: dX/dt, the branch's margins and the clip's own branch (models/closedloop.py clip_margins) */
 typedef struct {

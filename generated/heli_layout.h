@@ -1056,16 +1056,18 @@
 #define HELI_KF_MISMATCH_SIZE_OUT_W_NEXT 6
 /* work array sizes: heli_kf_mismatch_SZ_ARG/RES/IW/W in heli_kf.h */
 
-/* heli_cl_rodas5p: one RODAS5P step (linearly implicit, order 5, embedded order 4) of the continuous closed loop, LU of I/(gamma h) - J inside (models/rosenbrock.py)
+/* heli_cl_rodas5p: one RODAS5P step (linearly implicit, order 5, embedded order 4) of the continuous closed loop, LU of I/(gamma h) - J inside; takes f, J and df/dt at its start and returns them at its end (models/rosenbrock.py closed_loop_step)
  *   arg[0] t[1] (s): time
  *   arg[1] h[1] (s): step
  *   arg[2] x[11] (X): closed-loop state [z, est]
  *   arg[3] f0[11] (X): dX/dt at (t, x) in mode
- *   arg[4] mode[2] (V): amplifier clip branch per channel: 1 at +V_max, -1 at -V_max, 0 passing
- *   arg[5] refp[6] (REFP): reference parameters
- *   arg[6] pc[30] (PC): controller parameters
- *   arg[7] pp[14] (PP): the controller's model of the plant (K^-1, amplifier limits)
- *   arg[8] pp_true[14] (PP): the integrated plant's parameters (= pp unless the scenario says true_plant.*)
+ *   arg[4] jac[53] (J nonzeros): dX/dx at (t, x) in mode, the structural nonzeros of closed_loop_jac_pattern (models/rosenbrock.py) in CasADi's column-major order (column by column, rows ascending)
+ *   arg[5] f_t[11] (X): d(dX/dt)/dt at (t, x) in mode
+ *   arg[6] mode[2] (V): amplifier clip branch per channel: 1 at +V_max, -1 at -V_max, 0 passing
+ *   arg[7] refp[6] (REFP): reference parameters
+ *   arg[8] pc[30] (PC): controller parameters
+ *   arg[9] pp[14] (PP): the controller's model of the plant (K^-1, amplifier limits)
+ *   arg[10] pp_true[14] (PP): the integrated plant's parameters (= pp unless the scenario says true_plant.*)
  *   res[0] x_next[11] (X): X at t + h (order 5)
  *   res[1] err[11] (X): x_next minus the embedded order-4 solution
  *   res[2] f_next[11] (X): dX/dt at (t + h, x_next), regime of the step's start
@@ -1075,9 +1077,11 @@
  *   res[6] pivot[1] (1): smallest LU pivot relative to its row of I/(gamma h) - J
  *   res[7] margin[2] (V): clip margins at (t + h, x_next) in mode (>= 0: mode holds)
  *   res[8] own[2] (V): the clip's own branch at (t + h, x_next): 1, -1 or 0 per channel
+ *   res[9] jac_next[53] (J nonzeros): dX/dx at (t + h, x_next), regime of the step's start, the structural nonzeros of closed_loop_jac_pattern (models/rosenbrock.py) in CasADi's column-major order (column by column, rows ascending)
+ *   res[10] f_t_next[11] (X): d(dX/dt)/dt at (t + h, x_next), regime of the step's start
  */
-#define HELI_CL_RODAS5P_N_IN 9
-#define HELI_CL_RODAS5P_N_OUT 9
+#define HELI_CL_RODAS5P_N_IN 11
+#define HELI_CL_RODAS5P_N_OUT 11
 #define HELI_CL_RODAS5P_IN_T 0
 #define HELI_CL_RODAS5P_SIZE_IN_T 1
 #define HELI_CL_RODAS5P_IN_H 1
@@ -1086,15 +1090,19 @@
 #define HELI_CL_RODAS5P_SIZE_IN_X 11
 #define HELI_CL_RODAS5P_IN_F0 3
 #define HELI_CL_RODAS5P_SIZE_IN_F0 11
-#define HELI_CL_RODAS5P_IN_MODE 4
+#define HELI_CL_RODAS5P_IN_JAC 4
+#define HELI_CL_RODAS5P_SIZE_IN_JAC 53
+#define HELI_CL_RODAS5P_IN_F_T 5
+#define HELI_CL_RODAS5P_SIZE_IN_F_T 11
+#define HELI_CL_RODAS5P_IN_MODE 6
 #define HELI_CL_RODAS5P_SIZE_IN_MODE 2
-#define HELI_CL_RODAS5P_IN_REFP 5
+#define HELI_CL_RODAS5P_IN_REFP 7
 #define HELI_CL_RODAS5P_SIZE_IN_REFP 6
-#define HELI_CL_RODAS5P_IN_PC 6
+#define HELI_CL_RODAS5P_IN_PC 8
 #define HELI_CL_RODAS5P_SIZE_IN_PC 30
-#define HELI_CL_RODAS5P_IN_PP 7
+#define HELI_CL_RODAS5P_IN_PP 9
 #define HELI_CL_RODAS5P_SIZE_IN_PP 14
-#define HELI_CL_RODAS5P_IN_PP_TRUE 8
+#define HELI_CL_RODAS5P_IN_PP_TRUE 10
 #define HELI_CL_RODAS5P_SIZE_IN_PP_TRUE 14
 #define HELI_CL_RODAS5P_OUT_X_NEXT 0
 #define HELI_CL_RODAS5P_SIZE_OUT_X_NEXT 11
@@ -1114,7 +1122,53 @@
 #define HELI_CL_RODAS5P_SIZE_OUT_MARGIN 2
 #define HELI_CL_RODAS5P_OUT_OWN 8
 #define HELI_CL_RODAS5P_SIZE_OUT_OWN 2
+#define HELI_CL_RODAS5P_OUT_JAC_NEXT 9
+#define HELI_CL_RODAS5P_SIZE_OUT_JAC_NEXT 53
+#define HELI_CL_RODAS5P_OUT_F_T_NEXT 10
+#define HELI_CL_RODAS5P_SIZE_OUT_F_T_NEXT 11
 /* work array sizes: heli_cl_rodas5p_SZ_ARG/RES/IW/W in heli_ros.h */
+
+/* heli_cl_rodas5p_start: what heli_cl_rodas5p takes at a start or restart (t, x) in a branch of the clip: dX/dt, J, df/dt (regime of t), the branch's margins and the clip's own branch (models/rosenbrock.py closed_loop_start)
+ *   arg[0] t[1] (s): time
+ *   arg[1] x[11] (X): closed-loop state [z, est]
+ *   arg[2] mode[2] (V): amplifier clip branch per channel: 1 at +V_max, -1 at -V_max, 0 passing
+ *   arg[3] refp[6] (REFP): reference parameters
+ *   arg[4] pc[30] (PC): controller parameters
+ *   arg[5] pp[14] (PP): the controller's model of the plant (K^-1, amplifier limits)
+ *   arg[6] pp_true[14] (PP): the integrated plant's parameters (= pp unless the scenario says true_plant.*)
+ *   res[0] f[11] (X): dX/dt at (t, x) in mode
+ *   res[1] jac[53] (J nonzeros): dX/dx at (t, x) in mode, the structural nonzeros of closed_loop_jac_pattern (models/rosenbrock.py) in CasADi's column-major order (column by column, rows ascending)
+ *   res[2] f_t[11] (X): d(dX/dt)/dt at (t, x) in mode
+ *   res[3] margin[2] (V): clip margins at (t, x) in mode (>= 0: mode holds)
+ *   res[4] own[2] (V): the clip's own branch at (t, x): 1, -1 or 0 per channel
+ */
+#define HELI_CL_RODAS5P_START_N_IN 7
+#define HELI_CL_RODAS5P_START_N_OUT 5
+#define HELI_CL_RODAS5P_START_IN_T 0
+#define HELI_CL_RODAS5P_START_SIZE_IN_T 1
+#define HELI_CL_RODAS5P_START_IN_X 1
+#define HELI_CL_RODAS5P_START_SIZE_IN_X 11
+#define HELI_CL_RODAS5P_START_IN_MODE 2
+#define HELI_CL_RODAS5P_START_SIZE_IN_MODE 2
+#define HELI_CL_RODAS5P_START_IN_REFP 3
+#define HELI_CL_RODAS5P_START_SIZE_IN_REFP 6
+#define HELI_CL_RODAS5P_START_IN_PC 4
+#define HELI_CL_RODAS5P_START_SIZE_IN_PC 30
+#define HELI_CL_RODAS5P_START_IN_PP 5
+#define HELI_CL_RODAS5P_START_SIZE_IN_PP 14
+#define HELI_CL_RODAS5P_START_IN_PP_TRUE 6
+#define HELI_CL_RODAS5P_START_SIZE_IN_PP_TRUE 14
+#define HELI_CL_RODAS5P_START_OUT_F 0
+#define HELI_CL_RODAS5P_START_SIZE_OUT_F 11
+#define HELI_CL_RODAS5P_START_OUT_JAC 1
+#define HELI_CL_RODAS5P_START_SIZE_OUT_JAC 53
+#define HELI_CL_RODAS5P_START_OUT_F_T 2
+#define HELI_CL_RODAS5P_START_SIZE_OUT_F_T 11
+#define HELI_CL_RODAS5P_START_OUT_MARGIN 3
+#define HELI_CL_RODAS5P_START_SIZE_OUT_MARGIN 2
+#define HELI_CL_RODAS5P_START_OUT_OWN 4
+#define HELI_CL_RODAS5P_START_SIZE_OUT_OWN 2
+/* work array sizes: heli_cl_rodas5p_start_SZ_ARG/RES/IW/W in heli_ros.h */
 
 /* heli_cl_clip: the continuous closed loop with the amplifier clip's branch frozen: dX/dt, the branch's margins and the clip's own branch (models/closedloop.py clip_margins)
  *   arg[0] t[1] (s): time
@@ -1193,8 +1247,8 @@
 #define HELI_CSV_COL_RHO2 35
 
 /* Hash of the layout above: the harness checks it at build time and start-up. */
-#define HELI_LAYOUT_HASH "d9831409e1980476ad6d8afc333504eba9f348729981d2ff47f50e1af51c8fff"
-#define HELI_LAYOUT_HASH32 0xd9831409u
+#define HELI_LAYOUT_HASH "0ba272a57ef1a5a682420ca229f50593a5665a44f67e873e39427411aa2322ed"
+#define HELI_LAYOUT_HASH32 0x0ba272a5u
 #define HELI_CASADI_VERSION "3.8.2"
 #define HELI_SYMPY_VERSION "1.14.0"
 

@@ -39,10 +39,28 @@ const casadi_int* heli_cl_rodas5p_sparsity_in(casadi_int i);
 const casadi_int* heli_cl_rodas5p_sparsity_out(casadi_int i);
 int heli_cl_rodas5p_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int heli_cl_rodas5p_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define heli_cl_rodas5p_SZ_ARG 9
-#define heli_cl_rodas5p_SZ_RES 9
+#define heli_cl_rodas5p_SZ_ARG 11
+#define heli_cl_rodas5p_SZ_RES 11
 #define heli_cl_rodas5p_SZ_IW 0
 #define heli_cl_rodas5p_SZ_W 0
+int heli_cl_rodas5p_start(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int heli_cl_rodas5p_start_checkout(void);
+void heli_cl_rodas5p_start_release(int mem);
+void heli_cl_rodas5p_start_incref(void);
+void heli_cl_rodas5p_start_decref(void);
+casadi_int heli_cl_rodas5p_start_n_in(void);
+casadi_int heli_cl_rodas5p_start_n_out(void);
+casadi_real heli_cl_rodas5p_start_default_in(casadi_int i);
+const char* heli_cl_rodas5p_start_name_in(casadi_int i);
+const char* heli_cl_rodas5p_start_name_out(casadi_int i);
+const casadi_int* heli_cl_rodas5p_start_sparsity_in(casadi_int i);
+const casadi_int* heli_cl_rodas5p_start_sparsity_out(casadi_int i);
+int heli_cl_rodas5p_start_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int heli_cl_rodas5p_start_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define heli_cl_rodas5p_start_SZ_ARG 7
+#define heli_cl_rodas5p_start_SZ_RES 5
+#define heli_cl_rodas5p_start_SZ_IW 0
+#define heli_cl_rodas5p_start_SZ_W 0
 int heli_cl_clip(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int heli_cl_clip_checkout(void);
 void heli_cl_clip_release(int mem);

@@ -260,18 +260,20 @@ def elimination_order(pattern: object) -> tuple[int, ...]:
 
 
 @functools.cache
-def closed_loop_order() -> tuple[int, ...]:
-    """The elimination order of ``E = I/(gamma h) - J`` in ``heli_cl_rodas5p``: :func:`elimination_order` of J.
+def closed_loop_jac_pattern() -> object:
+    """The structural nonzeros of J = dX/dx of the continuous closed loop, for every point, branch and regime.
 
-    J = dX/dx of :func:`models.closedloop.rhs` with every input symbolic (the clip's ``mode``, the regime
-    ``t_regime`` and the parameters too), so the pattern holds for every step. Used by the export
-    (:func:`closed_loop_step`) and by its 50-digit reference (tools/mpref.py): the pivots, an output, depend
-    on the order.
+    J of :func:`models.closedloop.rhs` with every input symbolic (the clip's ``mode``, the regime
+    ``t_regime`` and the parameters too), so the pattern holds for every step. The Jacobian passed into and
+    out of ``heli_cl_rodas5p`` and returned by ``heli_cl_rodas5p_start`` is the vector of J's entries on this
+    pattern in its nonzero order (:func:`jac_nonzeros`: CasADi's compressed column storage, column by column,
+    rows ascending within a column); its length ``nnz()`` is the ports' size (``HELI_CL_RODAS5P_SIZE_IN_JAC``
+    in generated/heli_layout.h).
 
     Returns
     -------
-    tuple of int
-        A permutation of the 11 state indices (:data:`models.signals.X`).
+    casadi.Sparsity
+        Shape (11, 11).
     """
     import casadi as ca
     from heli_ptc.models import closedloop, signals
@@ -282,7 +284,79 @@ def closed_loop_order() -> tuple[int, ...]:
     refp, pc = ca.SX.sym("refp", signals.REFP.size), ca.SX.sym("pc", signals.PC.size)
     pp, pp_true = ca.SX.sym("pp", signals.PP.size), ca.SX.sym("pp_true", signals.PP.size)
     rhs = ca.vertcat(*closedloop.rhs(CasadiBackend, t, x, refp, pc, pp, pp_true, t_regime=tr, mode=mode))
-    return elimination_order(ca.jacobian(rhs, x).sparsity())
+    return ca.jacobian(rhs, x).sparsity()
+
+
+def jac_nonzeros(jac: object) -> list[object]:
+    """The entries of a closed-loop Jacobian on :func:`closed_loop_jac_pattern`, in its nonzero order.
+
+    Parameters
+    ----------
+    jac : casadi.SX
+        dX/dx, shape (11, 11) (sparse or dense; an entry outside the pattern that is not a zero is an error).
+
+    Returns
+    -------
+    list of casadi.SX
+        ``closed_loop_jac_pattern().nnz()`` scalars (a structural zero of ``jac`` inside the pattern: 0).
+
+    Raises
+    ------
+    ValueError
+        ``jac`` has a nonzero entry outside the pattern.
+    """
+    import casadi as ca
+
+    pat = closed_loop_jac_pattern()
+    jac = ca.SX(jac)
+    rows, cols = pat.get_triplet()
+    inside = set(zip(rows, cols, strict=True))
+    outside = [(i, j) for i, j in zip(*jac.sparsity().get_triplet(), strict=True)
+               if (i, j) not in inside and not jac[i, j].is_zero()] if jac.shape == pat.shape else []
+    if jac.shape != pat.shape or outside:
+        raise ValueError(f"jac: expected a {pat.size1()}x{pat.size2()} Jacobian zero outside "
+                         f"closed_loop_jac_pattern(), got {jac.size1()}x{jac.size2()} (nonzero at {outside[:3]})")
+    return [jac[i, j] for i, j in zip(rows, cols, strict=True)]
+
+
+def jac_dense(nz: Sequence[object], n: int) -> list[list[object]]:
+    """The n x n matrix with entries ``nz`` on :func:`closed_loop_jac_pattern` (the inverse of :func:`jac_nonzeros`).
+
+    Parameters
+    ----------
+    nz : sequence
+        ``closed_loop_jac_pattern().nnz()`` entries (symbolic or numbers) in the pattern's nonzero order.
+    n : int
+        Size (11).
+
+    Returns
+    -------
+    list of lists
+        ``m[i][j]``, shape (n, n); 0.0 off the pattern.
+    """
+    rows, cols = closed_loop_jac_pattern().get_triplet()
+    if len(nz) != len(rows):
+        raise ValueError(f"nz: expected {len(rows)} Jacobian nonzeros, got {len(nz)}")
+    m: list[list[object]] = [[0.0] * n for _ in range(n)]
+    for v, i, j in zip(nz, rows, cols, strict=True):
+        m[i][j] = v
+    return m
+
+
+@functools.cache
+def closed_loop_order() -> tuple[int, ...]:
+    """The elimination order of ``E = I/(gamma h) - J`` in ``heli_cl_rodas5p``: :func:`elimination_order` of J.
+
+    Of :func:`closed_loop_jac_pattern` (every input symbolic), so the order holds for every step. Used by the
+    export (:func:`closed_loop_step`) and by its 50-digit reference (tools/mpref.py): the pivots, an output,
+    depend on the order.
+
+    Returns
+    -------
+    tuple of int
+        A permutation of the 11 state indices (:data:`models.signals.X`).
+    """
+    return elimination_order(closed_loop_jac_pattern())
 
 
 def step(tab: Tableau, f: Callable[[object, list[object]], list[object]], f_t: Sequence[object],
@@ -387,8 +461,42 @@ def dense_eval(theta: float, x: Sequence[float], x_next: Sequence[float],
 METHOD = RODAS5P
 
 
-def closed_loop_step(tab: Tableau, t: object, h: object, x: object, f0: object, mode: object, refp: object,
-                     pc: object, pp: object, pp_true: object) -> list[object]:
+@functools.cache
+def closed_loop_point_function() -> object:
+    """The closed loop at one point in a frozen branch and regime: dX/dt, J's nonzeros, df/dt, margins, own branch.
+
+    ``fun(t, x, t_regime, mode, refp, pc, pp, pp_true) -> [f, jac, f_t, margin, own]``: ``f`` =
+    :func:`models.closedloop.rhs` with the clip's branch ``mode`` and the freeze regime of ``t_regime``,
+    ``jac`` = df/dx on :func:`closed_loop_jac_pattern` (:func:`jac_nonzeros`), ``f_t`` = df/dt (CasADi's AD),
+    ``margin`` and ``own`` = :func:`models.closedloop.clip_margins`. The one definition the step
+    (:func:`closed_loop_step`: its stages and its end point) and the start export ``heli_cl_rodas5p_start``
+    (``t_regime = t``) evaluate, so that the values a step returns for its end point and the ones a restart
+    computes there are the same formula.
+
+    Returns
+    -------
+    casadi.Function
+        SX function; inputs (1, 11, 1, 2, 6, 30, 14, 14), outputs (11, nnz, 11, 2, 2).
+    """
+    import casadi as ca
+    from heli_ptc.models import closedloop, signals
+    from heli_ptc.models.backend import CasadiBackend
+
+    tt, xx, tr = ca.SX.sym("t"), ca.SX.sym("x", signals.X.size), ca.SX.sym("t_regime")
+    mode = ca.SX.sym("mode", signals.V.size)
+    refp, pc = ca.SX.sym("refp", signals.REFP.size), ca.SX.sym("pc", signals.PC.size)
+    pp, pp_true = ca.SX.sym("pp", signals.PP.size), ca.SX.sym("pp_true", signals.PP.size)
+    rhs = ca.vertcat(*closedloop.rhs(CasadiBackend, tt, xx, refp, pc, pp, pp_true, t_regime=tr, mode=mode))
+    margin, own = closedloop.clip_margins(CasadiBackend, tt, xx, refp, pc, pp, pp_true, mode, t_regime=tr)
+    jnz = ca.vertcat(*jac_nonzeros(ca.jacobian(rhs, xx)))
+    outs = [rhs, jnz, ca.jacobian(rhs, tt), ca.vertcat(*margin), ca.vertcat(*own)]
+    return ca.Function("heli_cl_point", [tt, xx, tr, mode, refp, pc, pp, pp_true], [ca.densify(o) for o in outs],
+                       ["t", "x", "t_regime", "mode", "refp", "pc", "pp", "pp_true"],
+                       ["f", "jac", "f_t", "margin", "own"])
+
+
+def closed_loop_step(tab: Tableau, t: object, h: object, x: object, f0: object, jac: object, f_t: object,
+                     mode: object, refp: object, pc: object, pp: object, pp_true: object) -> list[object]:
     """One step of a Rosenbrock method on the continuous closed loop, symbolic (CasADi SX).
 
     Every stage, the Jacobian and f_t use the regime of the freeze time decided
@@ -399,6 +507,17 @@ def closed_loop_step(tab: Tableau, t: object, h: object, x: object, f0: object, 
     branch; the driver locates where the branch stops being the clip's own
     (``margin`` < 0) and restarts there (harness/src/simulate.c).
 
+    The step's start values ``f0``, ``jac`` (J = df/dx on :func:`closed_loop_jac_pattern`, its nonzero order)
+    and ``f_t`` are inputs, and the same three are outputs at the step's end (``f_next``, ``jac_next``,
+    ``f_t_next``), from the one evaluation of :func:`closed_loop_point_function` at (t + h, x_next) that also
+    gives ``margin`` and ``own`` (CasADi's common subexpressions share the primal between them): the next step
+    takes them unchanged, so a step evaluates the closed loop at the 7 stages after the first and at its end,
+    and no longer once more at its start. Regime: the end-point values use ``t_regime = t``, the step's
+    start, while the next step's regime is that of its own start t + h; the two are the same side of t_s
+    except for the step that lands on t_s, after which the driver restarts (``heli_cl_rodas5p_start`` at t_s,
+    frozen psi) and does not use them. The same holds for the clip's branch: after a branch change the driver
+    restarts in the new branch.
+
     Parameters
     ----------
     tab : Tableau
@@ -408,8 +527,13 @@ def closed_loop_step(tab: Tableau, t: object, h: object, x: object, f0: object, 
     x : casadi.SX
         Closed-loop state X at t, shape (11,).
     f0 : casadi.SX
-        dX/dt at (t, x) in ``mode`` (the caller has it: ``heli_cl_clip`` at a
-        start or restart, ``f_next`` of the previous step otherwise).
+        dX/dt at (t, x) in ``mode``, shape (11,).
+    jac : casadi.SX
+        dX/dx at (t, x) in ``mode``: the ``closed_loop_jac_pattern().nnz()`` nonzeros (53) in the pattern's order.
+    f_t : casadi.SX
+        dX/dt's partial derivative in t at (t, x) in ``mode``, shape (11,). (``f0``, ``jac``, ``f_t``: from
+        ``heli_cl_rodas5p_start`` at a start or restart, the previous step's ``f_next``, ``jac_next``,
+        ``f_t_next`` otherwise.)
     mode : casadi.SX
         The clip's branch per channel (1, -1, 0), shape (2,).
     refp, pc, pp, pp_true : casadi.SX
@@ -423,23 +547,16 @@ def closed_loop_step(tab: Tableau, t: object, h: object, x: object, f0: object, 
         (11 each, :func:`dense_terms`), ``pivot`` (scalar: min over rows of
         ``|u_kk| / max_j |E_kj|``, the smallest pivot of the LU relative to its
         row of E), ``margin`` and ``own`` (2 each: :func:`models.closedloop.clip_margins`
-        at (t + h, x_next) in ``mode``).
+        at (t + h, x_next) in ``mode``), ``jac_next`` (nnz) and ``f_t_next`` (11) at (t + h, x_next) in the
+        step's regime and mode.
     """
     import casadi as ca
-    from heli_ptc.models import closedloop, signals
-    from heli_ptc.models.backend import CasadiBackend
+    from heli_ptc.models import signals
 
     n = signals.X.size
-    tt = ca.SX.sym("tt")
-    xx = ca.SX.sym("xx", n)
-    rhs = ca.vertcat(*closedloop.rhs(CasadiBackend, tt, xx, refp, pc, pp, pp_true, t_regime=t, mode=mode))
-    margin, own = closedloop.clip_margins(CasadiBackend, tt, xx, refp, pc, pp, pp_true, mode, t_regime=t)
-    jx = ca.densify(ca.jacobian(rhs, xx))
-    jt = ca.jacobian(rhs, tt)
-    fun = ca.Function("f", [tt, xx, t, mode, refp, pc, pp, pp_true],
-                      [rhs, jx, jt, ca.vertcat(*margin), ca.vertcat(*own)])
-    _, jac, f_t, _, _ = fun(t, x, t, mode, refp, pc, pp, pp_true)
-    e = [[(1.0 / (tab.gamma * h) if i == j else 0.0) - jac[i, j] for j in range(n)] for i in range(n)]
+    fun = closed_loop_point_function()
+    jm = jac_dense([jac[k] for k in range(closed_loop_jac_pattern().nnz())], n)
+    e = [[(1.0 / (tab.gamma * h) if i == j else 0.0) - jm[i][j] for j in range(n)] for i in range(n)]
     solve, u = lu_solver(e, closed_loop_order())
 
     def f(ti: object, xi: list[object]) -> list[object]:
@@ -448,7 +565,8 @@ def closed_loop_step(tab: Tableau, t: object, h: object, x: object, f0: object, 
 
     xs = [x[q] for q in range(n)]
     x_next, err, ks = step(tab, f, [f_t[q] for q in range(n)], [f0[q] for q in range(n)], t, h, xs, solve)
-    f_next, _, _, margin_next, own_next = fun(t + h, ca.vertcat(*x_next), t, mode, refp, pc, pp, pp_true)
+    f_next, jac_next, f_t_next, margin_next, own_next = fun(t + h, ca.vertcat(*x_next), t, mode, refp, pc, pp,
+                                                            pp_true)
     pivot = None
     for k in range(n):
         # max_j |E_kj| over the row's structural nonzeros only (the same value: the diagonal entry is one
@@ -460,4 +578,29 @@ def closed_loop_step(tab: Tableau, t: object, h: object, x: object, f0: object, 
         r = ca.fabs(u[k][k]) / row
         pivot = r if pivot is None else ca.fmin(pivot, r)
     dense = [ca.vertcat(*d) for d in dense_terms(tab, ks)]
-    return [ca.vertcat(*x_next), ca.vertcat(*err), f_next, *dense, pivot, margin_next, own_next]
+    return [ca.vertcat(*x_next), ca.vertcat(*err), f_next, *dense, pivot, margin_next, own_next, jac_next, f_t_next]
+
+
+def closed_loop_start(t: object, x: object, mode: object, refp: object, pc: object, pp: object,
+                      pp_true: object) -> list[object]:
+    """What a RODAS step needs at a start or restart (t, x) in ``mode``: ``heli_cl_rodas5p_start``.
+
+    :func:`closed_loop_point_function` at (t, x) with ``t_regime = t``, the regime of a step starting there.
+
+    Parameters
+    ----------
+    t : casadi.SX
+        Time (s), scalar.
+    x : casadi.SX
+        Closed-loop state X, shape (11,).
+    mode : casadi.SX
+        The clip's branch per channel, shape (2,).
+    refp, pc, pp, pp_true : casadi.SX
+        As :func:`closed_loop_step`.
+
+    Returns
+    -------
+    list of casadi.SX
+        ``f`` (11), ``jac`` (nnz, :func:`closed_loop_jac_pattern` order), ``f_t`` (11), ``margin`` (2), ``own`` (2).
+    """
+    return list(closed_loop_point_function()(t, x, t, mode, refp, pc, pp, pp_true))

@@ -14,7 +14,7 @@ import os
 
 import numpy as np
 import pytest
-from heli_ptc.codegen.exports import EXPORTS
+from heli_ptc.codegen.exports import EXPORTS, NJAC
 from heli_ptc.models import params, signals
 
 N_POINTS = 10_000
@@ -183,6 +183,8 @@ def _make_points(name, n, seed):
         "dt": lambda: 10.0 ** rng.uniform(-5, -2, n),
         "h": lambda: 10.0 ** rng.uniform(-6, -2, n),  # a RODAS5P step, an estimator sub-step
         "f0": lambda: rng.uniform(-50, 50, (n, signals.X.size)),
+        "f_t": lambda: rng.uniform(-50, 50, (n, signals.X.size)),  # heli_cl_rodas5p: replaced below
+        "jac": lambda: rng.uniform(-50, 50, (n, NJAC)),
         "mode": lambda: rng.integers(-1, 2, (n, signals.V.size)).astype(float),  # the clip's branch per channel
         "T": lambda: period,
         "period": lambda: period,
@@ -249,13 +251,16 @@ def _make_points(name, n, seed):
         own = np.array(clip(d["t"].T, d["x"].T, d["mode"].T, *args)[2]).T
         held = rng.random(n) < 0.2
         d["mode"][:] = np.where(held[:, None] & (own != 0.0), -own, own)
-        # and f0 = dX/dt in that branch, as the driver passes it (a random f0 with a passing branch can drive a
-        # stage to unbounded volts)
-        d["f0"][:] = np.array(clip(d["t"].T, d["x"].T, d["mode"].T, *args)[0]).T
+        # and f0, J, df/dt in that branch, as the driver passes them (heli_cl_rodas5p_start, or the previous
+        # step's end: the same values, tests/test_rodas_fused.py); a random f0 with a passing branch can drive a
+        # stage to unbounded volts
+        start = build(by_name("heli_cl_rodas5p_start"), {"cse": True}).map(n)
+        f0, jac, f_t = (np.array(o).T for o in start(d["t"].T, d["x"].T, d["mode"].T, *args)[:3])
+        d["f0"][:], d["jac"][:], d["f_t"][:] = f0, jac, f_t
         # where the step is non-finite the driver retries with h / 4: so do the points (2 of 10,000 here)
         step = build(export, {"cse": True}).map(n)
         for _ in range(8):
-            bad = ~np.all(np.isfinite(np.array(step(*[a.T for a in out])[0])), axis=0)
+            bad = ~np.all([np.all(np.isfinite(np.array(o)), axis=0) for o in step(*[a.T for a in out])], axis=0)
             if not bad.any():
                 break
             d["h"][bad] *= 0.25
@@ -391,6 +396,7 @@ ULP_BOUND = {
     "heli_cl_rk4": 4,
     "heli_cl_clip": 4,
     "heli_cl_rodas5p": 32,
+    "heli_cl_rodas5p_start": 4,
     "heli_sampled_step": 4,
     "heli_sampled_jac": 4,
     "heli_psi": 4,
@@ -408,12 +414,41 @@ ULP_BOUND = {
 #: error estimate, the last stage, and its dense-output vectors: coefficients up to 112, so their own
 #: cancellation, not seen by the input-sensitivity floor; measured at the default seed: err 242,
 #: dense0 9.4, dense1 715, dense2 341). A wrong coefficient or stage would be off by ~1e13 ulps.
-ULP_BOUND_PORT = {"heli_cl_rodas5p": {"err": 2048, "dense0": 2048, "dense1": 2048, "dense2": 2048}}
+#: The Jacobians and df/dt of the RODAS5P exports (in ulps of their row's largest derivative, see
+#: _DERIVATIVE_PORTS) get the same 2048: measured at the default seed and seeds 1, 2: rodas5p jac_next 21, 150,
+#: 302, f_t_next 14, 2.5, 14; rodas5p_start jac 51, 195, 106, f_t 42, 79, 54 (the AD's own cancellation, beyond
+#: the row's largest entry). A wrong entry or a wrong order of the nonzeros is off by about 1e13 ulps.
+ULP_BOUND_PORT = {"heli_cl_rodas5p": {"err": 2048, "dense0": 2048, "dense1": 2048, "dense2": 2048,
+                                      "jac_next": 2048, "f_t_next": 2048},
+                  "heli_cl_rodas5p_start": {"jac": 2048, "f_t": 2048}}
 
 #: Fewer 50-digit points where the reference is slow (lazy numeric SymPy, ~0.2 s a point; the
 #: Jacobian takes 16 of those).
-N_MP_BY = {"heli_cl_rodas5p": 40, "heli_sampled_step": 40,
+N_MP_BY = {"heli_cl_rodas5p": 40, "heli_cl_rodas5p_start": 40, "heli_sampled_step": 40,
             "heli_sampled_jac": 6, "heli_kf_setup": 20, "heli_kf_riccati": 200}
+
+
+#: The Jacobian outputs of the RODAS5P exports (CasADi's AD; reference by 50-digit central differences,
+#: tools/mpref.py) and the df/dt output of the same point. Like heli_sampled_jac's, they are measured in ulps of
+#: their row's largest derivative, max(max_j |J_ij|, |df_i/dt|): AD sums products whose cancellation an entry's
+#: own magnitude or input sensitivity does not see (measured at the default seed: see the printed values).
+_DERIVATIVE_PORTS = {"jac": "f_t", "jac_next": "f_t_next"}
+
+
+def _derivative_row_floor(outputs, exact):
+    """Per output port: the row-scale floor of the derivative ports (shape (N, size)), None for the others."""
+    from heli_ptc.models.rosenbrock import closed_loop_jac_pattern
+
+    rows = np.array(closed_loop_jac_pattern().get_triplet()[0])
+    ex = {p.name: np.abs(e.astype(float)) for p, e in zip(outputs, exact, strict=True)}
+    floors = {}
+    for jac, f_t in _DERIVATIVE_PORTS.items():
+        if jac in ex:
+            scale = ex[f_t].copy()  # (N, 11)
+            for i in range(scale.shape[1]):
+                scale[:, i] = np.maximum(scale[:, i], ex[jac][:, rows == i].max(axis=1, initial=0.0))
+            floors[jac], floors[f_t] = scale[:, rows], scale
+    return [floors.get(p.name) for p in outputs]
 
 
 def _sigma_dot_floor(inputs, diag):
@@ -457,8 +492,11 @@ def test_c_vs_50_digits(name, clib, cfuncs, mpref, record_property):
     else:
         cond = condition_floor(cfuncs[name], sub)
     worst = {}
-    for port, c, ex, cf in zip(clib.functions[name].export.outputs, c_out, exact, cond, strict=True):
+    outputs = clib.functions[name].export.outputs
+    for port, c, ex, cf, rf in zip(outputs, c_out, exact, cond, _derivative_row_floor(outputs, exact), strict=True):
         floor = np.maximum(np.median(np.abs(ex.astype(float)), axis=0), cf)
+        if rf is not None:
+            floor = np.maximum(floor, rf)
         if name == "heli_ctrl_step" and port.name == "diag":
             floor = np.maximum(floor, _sigma_dot_floor(sub, ex.astype(float)))
         if name == "heli_kf_riccati" and port.name == "delta":

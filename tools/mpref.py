@@ -167,6 +167,7 @@ class MpReference:
     def __init__(self, dps: int = DPS) -> None:
         self.dps = dps
         self._fns: dict[str, Callable[[list[list[Any]]], list[list[Any]]]] = {}
+        self._point: tuple[Callable[..., list[Any]], Callable[..., tuple[list[Any], ...]]] | None = None
 
     # -- construction -------------------------------------------------------------------------
     def _build(self, name: str) -> Callable[[list[list[Any]]], list[list[Any]]]:
@@ -195,6 +196,8 @@ class MpReference:
             return cl_rk4
         if name == "heli_cl_rodas5p":
             return self._cl_rodas5p()
+        if name == "heli_cl_rodas5p_start":
+            return self._cl_rodas5p_start()
         if name == "heli_kf_predict":
             rhs_e = _symbols(by_name("heli_kf_predict"))
             _h, xh_s, v_s, pp_s = rhs_e
@@ -257,18 +260,17 @@ class MpReference:
 
         return evaluate
 
-    def _cl_rodas5p(self) -> Callable[[list[list[Any]]], list[list[Any]]]:
-        """heli_cl_rodas5p at ``dps`` digits: the step formula of models/rosenbrock.py evaluated in mpmath.
+    def _cl_point(self) -> tuple[Callable[..., list[Any]], Callable[..., tuple[list[Any], ...]]]:
+        """The closed loop at one point in a frozen branch and regime (models/rosenbrock.py closed_loop_point_function).
 
-        The right-hand side (branch ``mode``, regime of the step's start), the margins and the own branch
-        are lambdified from the models; the Jacobian and df/dt (CasADi's AD in the export) by 50-digit
-        central differences (step 10^-(dps/2) relative: error far below a double's ulp; the frozen branch
-        and regime make the right-hand side smooth there); the LU, the stages and the dense terms are the
-        same generic functions the export is built from (:func:`models.rosenbrock.lu_solver`,
-        :func:`~models.rosenbrock.step`, :func:`~models.rosenbrock.dense_terms`), with the tableau's double
-        coefficients.
+        Returns ``(g, point)``: ``g(t, x, t_regime, mode, refp, pc, pp, ppt) -> f + margin + own`` lambdified
+        from the models, and ``point(...) -> (f, jac, f_t, margin, own)`` with the Jacobian's nonzeros (the
+        pattern's order) and df/dt (CasADi's AD in the export) by 50-digit central differences of ``g``
+        (step 10^-(dps/2) relative: error far below a double's ulp; the frozen branch and regime make the
+        right-hand side smooth there). Built once, shared by the step and its start.
         """
-        tab = rosenbrock.METHOD
+        if self._point is not None:
+            return self._point
         e_clip = by_name("heli_cl_clip")
         rargs = _symbols(e_clip) + [S.sym("t_regime", 1)]
         t_s, x_s, m_s, refp_s, pc_s, pp_s, ppt_s, tr_s = rargs
@@ -276,36 +278,73 @@ class MpReference:
         exprs = list(closedloop.rhs(S, t_s[0], x_s, refp_s, pc_s, pp_s, ppt_s, t_regime=tr_s[0], mode=m_s))
         fn = _lambdify(rargs, [sp.sympify(o) for o in exprs + list(margin) + list(own)])
         n = signals.X.size
+        rows, cols = rosenbrock.closed_loop_jac_pattern().get_triplet()
 
-        def cl_rodas5p(a: list[list[Any]]) -> list[list[Any]]:
-            (t,), (h,), x, f0, mode, refp, pc, pp, ppt = a
+        def g(tt: Any, xx: list[Any], tr: Any, mode: list[Any], refp: list[Any], pc: list[Any], pp: list[Any],
+              ppt: list[Any]) -> list[Any]:
+            return list(fn(tt, *xx, *mode, *refp, *pc, *pp, *ppt, tr))
 
-            def g(tt: Any, xx: list[Any]) -> list[Any]:
-                return list(fn(tt, *xx, *mode, *refp, *pc, *pp, *ppt, t))
-
-            def f(tt: Any, xx: list[Any]) -> list[Any]:
-                return g(tt, xx)[:n]
-
+        def point(tt: Any, xx: list[Any], tr: Any, *par: list[Any]) -> tuple[list[Any], ...]:
             eps = mpmath.mpf(10) ** (-(self.dps // 2))
             jac = [[mpmath.mpf(0)] * n for _ in range(n)]
             for j in range(n):
-                d = eps * max(1, abs(x[j]))
-                xp, xm = list(x), list(x)
+                d = eps * max(1, abs(xx[j]))
+                xp, xm = list(xx), list(xx)
                 xp[j] += d
                 xm[j] -= d
-                fp, fm = f(t, xp), f(t, xm)
+                fp, fm = g(tt, xp, tr, *par)[:n], g(tt, xm, tr, *par)[:n]
                 for i in range(n):
                     jac[i][j] = (fp[i] - fm[i]) / (2 * d)
-            d = eps * max(1, abs(t))
-            fp, fm = f(t + d, x), f(t - d, x)
+            d = eps * max(1, abs(tt))
+            fp, fm = g(tt + d, xx, tr, *par)[:n], g(tt - d, xx, tr, *par)[:n]
             f_t = [(fp[i] - fm[i]) / (2 * d) for i in range(n)]
+            mid = g(tt, xx, tr, *par)
+            jnz = [jac[i][j] for i, j in zip(rows, cols, strict=True)]
+            return mid[:n], jnz, f_t, mid[n:n + 2], mid[n + 2:]
+
+        self._point = (g, point)
+        return self._point
+
+    def _cl_rodas5p_start(self) -> Callable[[list[list[Any]]], list[list[Any]]]:
+        """heli_cl_rodas5p_start at ``dps`` digits: :meth:`_cl_point` at (t, x) with ``t_regime = t``."""
+        _, point = self._cl_point()
+
+        def start(a: list[list[Any]]) -> list[list[Any]]:
+            (t,), x, mode, refp, pc, pp, ppt = a
+            return list(point(t, list(x), t, mode, refp, pc, pp, ppt))
+
+        return start
+
+    def _cl_rodas5p(self) -> Callable[[list[list[Any]]], list[list[Any]]]:
+        """heli_cl_rodas5p at ``dps`` digits: the step formula of models/rosenbrock.py evaluated in mpmath.
+
+        The right-hand side (branch ``mode``, regime of the step's start), the margins and the own branch
+        are lambdified from the models (:meth:`_cl_point`); J (the ``jac`` input's nonzeros on the pattern) and
+        df/dt are the step's inputs, as in the export; the end point's J and df/dt (``jac_next``,
+        ``f_t_next``) by 50-digit central differences there; the LU, the stages and the dense terms are the
+        same generic functions the export is built from (:func:`models.rosenbrock.lu_solver`,
+        :func:`~models.rosenbrock.step`, :func:`~models.rosenbrock.dense_terms`), with the tableau's double
+        coefficients.
+        """
+        tab = rosenbrock.METHOD
+        g, point = self._cl_point()
+        n = signals.X.size
+
+        def cl_rodas5p(a: list[list[Any]]) -> list[list[Any]]:
+            (t,), (h,), x, f0, jnz, f_t, mode, refp, pc, pp, ppt = a
+            par = (mode, refp, pc, pp, ppt)
+
+            def f(tt: Any, xx: list[Any]) -> list[Any]:
+                return g(tt, xx, t, *par)[:n]
+
+            jac = rosenbrock.jac_dense(jnz, n)
             e = [[(1 / (mpmath.mpf(tab.gamma) * h) if i == j else 0) - jac[i][j] for j in range(n)]
                  for i in range(n)]
             solve, u = rosenbrock.lu_solver(e, rosenbrock.closed_loop_order())
             x_next, err, ks = rosenbrock.step(tab, f, f_t, f0, t, h, list(x), solve)
-            end = g(t + h, x_next)
+            f_next, jac_next, f_t_next, margin, own = point(t + h, x_next, t, *par)
             pivot = min(abs(u[k][k]) / max(abs(v) for v in e[k]) for k in range(n))
-            return [x_next, err, end[:n], *rosenbrock.dense_terms(tab, ks), [pivot], end[n:n + 2], end[n + 2:]]
+            return [x_next, err, f_next, *rosenbrock.dense_terms(tab, ks), [pivot], margin, own, jac_next, f_t_next]
 
         return cl_rodas5p
 

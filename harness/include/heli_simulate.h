@@ -12,9 +12,15 @@
  *   embedded order 4, stiffly accurate, L-stable, free of the Prothero-Robinson
  *   order reduction that costs RODAS5P its order on this stiff loop;
  *   models/rosenbrock.py), one generated call heli_cl_rodas5p per attempted
- *   step (Jacobian and df/dt by CasADi's AD, the LU of I/(gamma h) - J in a
- *   fill-reducing order of J's structure (models/rosenbrock.py
- *   closed_loop_order) and the eight stages inside it; no heap anywhere).
+ *   step (the LU of I/(gamma h) - J in a fill-reducing order of J's structure
+ *   (models/rosenbrock.py closed_loop_order) and the eight stages inside it;
+ *   no heap anywhere). The step takes f, J (its structural nonzeros,
+ *   models/rosenbrock.py closed_loop_jac_pattern) and df/dt at its start and
+ *   returns them at its end, by CasADi's AD from the same evaluation of the
+ *   closed loop that gives f_next and the clip's margins there; the next step
+ *   starts from them, a rejected or redone attempt from the same start reuses
+ *   them, and a start or restart (t = 0, t_s, a new branch of the clip)
+ *   computes them with heli_cl_rodas5p_start.
  *   Error control: err = RMS_i(k6_i / (atol + rtol max(|x_i|, |x_next_i|)));
  *   accept when err <= 1; h_new = h min(HELI_ROS_FAC_MAX, max(HELI_ROS_FAC_MIN,
  *   HELI_ROS_SAFETY err^(-1/5))), not growing right after a rejection. A step
@@ -22,7 +28,8 @@
  *   to its row) is rejected and h divided by 4.
  *   Breakpoints: t_s (when 0 < t_s < N dt): a step ends exactly at t_s, the
  *   regime of every step is decided by its start (as heli_cl_rk4), and the
- *   integration restarts at t_s with f = heli_cl_clip(t_s, x) (frozen psi). The
+ *   integration restarts at t_s with f, J, df/dt = heli_cl_rodas5p_start(t_s, x)
+ *   (frozen psi; the step that lands on t_s returned them in the live regime). The
  *   reference is a sum of sinusoids: no other non-smooth point in time.
  *   The amplifier clip (the exact min/max of the plant, a kink of the right-hand side in x at
  *   |V_cmd| = V_max; never smoothed): every step integrates one branch of it per channel, in.mode
@@ -32,8 +39,8 @@
  *   An accepted step whose end margin is < 0 is not taken: the first zero of the smallest margin is
  *   located on the step's dense output (heli_cl_clip evaluated there; Illinois regula falsi to
  *   HELI_ROS_EVENT_TOL_T in time), the step is redone from its start to end just past it (not stretched
- *   to a breakpoint, error-tested again), and the integration restarts there in the new branch with f
- *   recomputed in it (heli_cl_clip); the next step size is the one proposed before the switch. The
+ *   to a breakpoint, error-tested again), and the integration restarts there in the new branch with f,
+ *   J and df/dt recomputed in it (heli_cl_rodas5p_start); the next step size is the one proposed before the switch. The
  *   channel at the surface enters its neighbouring branch even if the redone step ended a hair before it
  *   (its |margin| is reported as max_overshoot); every other channel takes the clip's own branch. The
  *   right-hand side is continuous across the surface (the clip is), so the surface is crossed, not slid
@@ -84,7 +91,8 @@ typedef struct {
   long rejected;       /* rodas5p: rejected by the error test */
   long failed;         /* rodas5p: rejected for a non-finite result or a small pivot */
   long rhs_evals;      /* right-hand side evaluations (RK4: 4 per step) */
-  long jac_evals;      /* rodas5p: Jacobian evaluations (one per attempted step) */
+  long jac_evals;      /* rodas5p: Jacobian evaluations: one at the end of every attempted step (a rejected or
+                        * redone attempt's is discarded) and one per start or restart (heli_cl_rodas5p_start) */
   long lu;             /* rodas5p: LU factorisations (one per attempted step) */
   double h_min, h_max; /* rodas5p: smallest and largest accepted step, s */
   double min_pivot;    /* rodas5p: smallest relative LU pivot of an accepted step */

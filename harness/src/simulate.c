@@ -143,6 +143,26 @@ static double min_margin(const double *m) {
   return v;
 }
 
+/* What a step needs at a start or restart (t, x) in mode (heli_cl_rodas5p_start): f, J's nonzeros and df/dt
+ * into the step's inputs; returns the smallest margin there in *m_start. */
+static int start_at(double t, heli_cl_rodas5p_in *step, double *m_start) {
+  heli_cl_rodas5p_start_in in;
+  heli_cl_rodas5p_start_out out;
+  in.t = t;
+  memcpy(in.x, step->x, sizeof in.x);
+  memcpy(in.mode, step->mode, sizeof in.mode);
+  memcpy(in.refp, step->refp, sizeof in.refp);
+  memcpy(in.pc, step->pc, sizeof in.pc);
+  memcpy(in.pp, step->pp, sizeof in.pp);
+  memcpy(in.pp_true, step->pp_true, sizeof in.pp_true);
+  if (heli_cl_rodas5p_start_eval(&in, &out) != 0 || heli_cl_rodas5p_start_out_nonfinite(&out) >= 0) return -1;
+  memcpy(step->f0, out.f, sizeof step->f0);
+  memcpy(step->jac, out.jac, sizeof step->jac);
+  memcpy(step->f_t, out.f_t, sizeof step->f_t);
+  *m_start = min_margin(out.margin);
+  return 0;
+}
+
 /* Where in the accepted step (t, h; margin m0 >= 0 at its start, m1 < 0 at its end, both the minimum over the
  * channels in the step's mode) a margin first crosses zero, on the step's dense output: Illinois' regula falsi
  * on theta in (0, 1], to HELI_ROS_EVENT_TOL_T in time. Returns theta_hi, the end of the last bracket (the margin
@@ -195,15 +215,14 @@ static int run_rodas5p(const double *refp, const double *pc, const double *pp, c
   memcpy(in.pp, pp, sizeof in.pp);
   memcpy(in.pp_true, pp_true, sizeof in.pp_true);
   memset(in.mode, 0, sizeof in.mode);
-  /* the clip's own branch at the start, then f in it (= heli_cl_rhs: the branch is the clip's own) */
+  /* the clip's own branch at the start, then f, J and df/dt in it (f = heli_cl_rhs: the branch is the clip's own) */
   if (clip_at(0.0, in.x, in.mode, refp, pc, pp, pp_true, &c) != 0 ||
-      (memcpy(in.mode, c.own, sizeof in.mode), clip_at(0.0, in.x, in.mode, refp, pc, pp, pp_true, &c)) != 0) {
+      (memcpy(in.mode, c.own, sizeof in.mode), start_at(0.0, &in, &m_start)) != 0) {
     say(msg, len, "the right-hand side is non-finite at t = 0 (rodas5p)");
     return HELI_SIM_ERR_RUNTIME;
   }
-  memcpy(in.f0, c.x_dot, sizeof in.f0);
-  m_start = min_margin(c.margin);
   st->rhs_evals += 2;
+  st->jac_evals++;
   if ((rc = emit(ctx, row++, 0.0, in.x)) != 0) return rc;
   k_next = next_row_k(0, n, o->decimate);
   if (o->h0 > 0.0) {
@@ -241,8 +260,8 @@ static int run_rodas5p(const double *refp, const double *pc, const double *pp, c
     }
     in.t = t;
     in.h = h;
-    rc = heli_cl_rodas5p_eval(&in, &out);
-    st->jac_evals++;
+    rc = heli_cl_rodas5p_eval(&in, &out); /* J, df/dt of in (the step's start) reused by a retry from it */
+    st->jac_evals++;                      /* the one at the attempt's end (jac_next) */
     st->lu++;
     st->rhs_evals += HELI_ROS_RHS_PER_STEP;
     if (rc != 0 || heli_cl_rodas5p_out_nonfinite(&out) >= 0 || !(out.pivot >= HELI_ROS_MIN_PIVOT)) {
@@ -321,25 +340,26 @@ static int run_rodas5p(const double *refp, const double *pc, const double *pp, c
       }
     }
     if (last && t_stop == ts && ts < t_final) {
-      /* restart at the freeze: psi_dot jumps to 0, so V_cmd jumps: the clip's own branch there, f in it */
+      /* restart at the freeze: psi_dot jumps to 0, so V_cmd jumps: the clip's own branch there, f, J, df/dt in
+       * it in the frozen regime (the step's end values are of the live one) */
       if (clip_at(ts, in.x, in.mode, refp, pc, pp, pp_true, &c) != 0 ||
-          (memcpy(in.mode, c.own, sizeof in.mode), clip_at(ts, in.x, in.mode, refp, pc, pp, pp_true, &c)) != 0) {
+          (memcpy(in.mode, c.own, sizeof in.mode), start_at(ts, &in, &m_start)) != 0) {
         say(msg, len, "the right-hand side is non-finite at t_s = %.17g s (rodas5p)", ts);
         return HELI_SIM_ERR_RUNTIME;
       }
       st->rhs_evals += 2;
-      memcpy(in.f0, c.x_dot, sizeof in.f0);
-      m_start = min_margin(c.margin);
-    } else if (changed) { /* restart in the new branch of the clip */
-      if (clip_at(t_new, in.x, in.mode, refp, pc, pp, pp_true, &c) != 0) {
+      st->jac_evals++;
+    } else if (changed) { /* restart in the new branch of the clip: f, J, df/dt in it */
+      if (start_at(t_new, &in, &m_start) != 0) {
         say(msg, len, "the right-hand side is non-finite at t = %.17g s (rodas5p restart)", t_new);
         return HELI_SIM_ERR_RUNTIME;
       }
       st->rhs_evals++;
-      memcpy(in.f0, c.x_dot, sizeof in.f0);
-      m_start = min_margin(c.margin);
-    } else {
+      st->jac_evals++;
+    } else { /* the step's end values (t_new = t + h, the same regime and branch) start the next step */
       memcpy(in.f0, out.f_next, sizeof in.f0);
+      memcpy(in.jac, out.jac_next, sizeof in.jac);
+      memcpy(in.f_t, out.f_t_next, sizeof in.f_t);
       m_start = min_margin(out.margin);
     }
     t = t_new;
