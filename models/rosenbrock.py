@@ -27,7 +27,9 @@ theta_dot and psi_dot rows and columns are full, and in the natural order they
 fill L in almost completely: 53 of its 55 entries below the diagonal and 39 of
 U's 55 above it are structurally nonzero, 29 and 22 in this order;
 the whole generated step 6,876 SX instructions in the natural order, 5,899 in
-this one). No pivoting: every diagonal entry of ``E`` starts at
+this one, when it still evaluated J at its start; 5,882 since it takes J, on
+the pattern :func:`closed_loop_jac_pattern`, and returns J at its end, see
+:func:`closed_loop_step`). No pivoting: every diagonal entry of ``E`` starts at
 ``1/(gamma h) - J_kk`` with ``J_kk <= 0`` here (kinematic rows have a zero
 diagonal, velocity rows friction and feedback; a symmetric order keeps them on
 the diagonal), and the generated step returns

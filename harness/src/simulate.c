@@ -356,7 +356,7 @@ static int run_rodas5p(const double *refp, const double *pc, const double *pp, c
       }
       st->rhs_evals++;
       st->jac_evals++;
-    } else { /* the step's end values (t_new = t + h, the same regime and branch) start the next step */
+    } else { /* the step's end values (t_new = t + h: the same regime and branch) start the next step */
       memcpy(in.f0, out.f_next, sizeof in.f0);
       memcpy(in.jac, out.jac_next, sizeof in.jac);
       memcpy(in.f_t, out.f_t_next, sizeof in.f_t);
