@@ -14,7 +14,7 @@ import os
 
 import numpy as np
 import pytest
-from heli_ptc.codegen.exports import EXPORTS, NJAC
+from heli_ptc.codegen.exports import EXPORTS, JAC_LAYOUT, NJAC
 from heli_ptc.models import params, signals
 
 N_POINTS = 10_000
@@ -441,9 +441,10 @@ def _derivative_row_floor(outputs, exact):
 
     rows = np.array(closed_loop_jac_pattern().get_triplet()[0])
     ex = {p.name: np.abs(e.astype(float)) for p, e in zip(outputs, exact, strict=True)}
+    layout = {p.name: p.layout for p in outputs}
     floors = {}
     for jac, f_t in _DERIVATIVE_PORTS.items():
-        if jac in ex:
+        if layout.get(jac) == JAC_LAYOUT:  # the RODAS5P exports' J nonzeros (not heli_sampled_jac's 8x8)
             scale = ex[f_t].copy()  # (N, 11)
             for i in range(scale.shape[1]):
                 scale[:, i] = np.maximum(scale[:, i], ex[jac][:, rows == i].max(axis=1, initial=0.0))
