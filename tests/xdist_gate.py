@@ -10,6 +10,12 @@ at the same time. The lock is fair (a turnstile lock taken before the gate), so
 a waiting real-time section is not starved by a stream of short tests.
 
 Without pytest-xdist (``PYTEST_XDIST_WORKER`` unset) nothing is locked.
+
+``make test`` runs the marked tests in a second pytest run of their own, after the parallel one
+(``-m "not realtime"``): there the gate serves the ``with realtime():`` blocks only, and no worker idles
+while the other drains its current test before each marked one (measured on a cold CI run: 350 s of
+idle worker time, 156 s of it the whole demo held alone, no longer marked). The marker and the gate
+still apply to any other pytest-xdist run.
 """
 
 from __future__ import annotations
