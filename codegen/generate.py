@@ -22,7 +22,7 @@ import sympy
 from heli_ptc.codegen import api, trig_f32
 from heli_ptc.codegen.exports import COMPILE_OPTIONS, EXPORTS, Export, build
 from heli_ptc.codegen.float32 import Float32Error, to_float32
-from heli_ptc.models import params, scenario, signals
+from heli_ptc.models import params, rosenbrock, scenario, signals
 
 from heli_ptc import ROOT, require_checkout
 
@@ -186,6 +186,11 @@ def layout_header(digest: str) -> str:
             layout_desc.append(f"{e.name}.out.{i}.{p.name}.{p.size}")
         lines.append(f"/* work array sizes: {e.name}_SZ_ARG/RES/IW/W in {e.file}.h */")
         lines.append("")
+    tab = rosenbrock.METHOD
+    lines.append(f"/* The Rosenbrock method of heli_cl_rodas5p (models/rosenbrock.py METHOD: {tab.name}). */")
+    lines.append(f"#define HELI_ROS_ORDER {tab.order}  /* of the solution; its error estimate is of order one less */")
+    lines.append(f"#define HELI_ROS_STAGES {tab.stages}  /* a right-hand side each but the first (f0), and f_next */")
+    lines.append("")
     lines.append("/* Trajectory CSV header (models/signals.py CSV), SI units; rows by heli_csv_fill (heli_api.h). */")
     lines.append(f"#define HELI_NCSV {len(signals.CSV_COLUMNS)}")
     lines.append(f'#define HELI_CSV_HEADER "{",".join(signals.CSV_COLUMNS)}"')

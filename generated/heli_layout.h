@@ -1206,6 +1206,10 @@
 #define HELI_CL_CLIP_SIZE_OUT_OWN 2
 /* work array sizes: heli_cl_clip_SZ_ARG/RES/IW/W in heli_ros.h */
 
+/* The Rosenbrock method of heli_cl_rodas5p (models/rosenbrock.py METHOD: rodas5p). */
+#define HELI_ROS_ORDER 5  /* of the solution; its error estimate is of order one less */
+#define HELI_ROS_STAGES 8  /* a right-hand side each but the first (f0), and f_next */
+
 /* Trajectory CSV header (models/signals.py CSV), SI units; rows by heli_csv_fill (heli_api.h). */
 #define HELI_NCSV 36
 #define HELI_CSV_HEADER "t,theta,theta_dot,psi,psi_dot,theta_ref,psi_ref,x1,x2,x3,x4,sigma1,sigma2,h1,h2,h1_dot,h2_dot,psi_t,psi_t_dot,ubar_p,ubar_y,u_p,u_y,hu_p,hu_y,V_cmd_p,V_cmd_y,V_p,V_y,phi1_0,phi1_1,phi1_2,phi2_0,phi2_1,rho1,rho2"

@@ -64,8 +64,8 @@ enum { HELI_INTEGRATOR_RK4 = 0, HELI_INTEGRATOR_RODAS5P = 1 };
 
 enum { HELI_SIM_OK = 0, HELI_SIM_ERR_RUNTIME = 1, HELI_SIM_ERR_INPUT = 2 };
 
-#define HELI_ROS_EXP 0.2          /* 1 / (order of the error estimate + 1) */
-#define HELI_ROS_RHS_PER_STEP 8   /* right-hand sides per attempted step: stages 2..8 and f_next */
+#define HELI_ROS_EXP (1.0 / HELI_ROS_ORDER) /* 1 / (order of the error estimate + 1), heli_layout.h */
+#define HELI_ROS_RHS_PER_STEP HELI_ROS_STAGES /* right-hand sides per attempted step: stages 2..s and f_next */
 #define HELI_ROS_SAFETY 0.9
 #define HELI_ROS_FAC_MIN 0.2
 #define HELI_ROS_FAC_MAX 6.0
