@@ -94,7 +94,8 @@ def build_shared(gen_dir: Path = GENERATED, flags: Sequence[str] = EQUIVALENCE_F
     for p in sorted(gen_dir.glob("*.[ch]")):
         h.update(p.name.encode() + b"\0" + p.read_bytes())
     h.update(" ".join([cc, *flags, *(p.name for p in sources)]).encode())
-    h.update(json.dumps(compile_options(gen_dir), sort_keys=True).encode())
+    extra = compile_options(gen_dir)
+    h.update(json.dumps(extra, sort_keys=True).encode())
     out = CACHE / f"libheli_{h.hexdigest()[:16]}.so"
     if out.exists():
         return out
@@ -104,7 +105,6 @@ def build_shared(gen_dir: Path = GENERATED, flags: Sequence[str] = EQUIVALENCE_F
         # one compiler process per source, as many at a time as there are CPUs (the same flags; -shared only
         # at the link), then one link: the result is the library one compiler call would have made
         cflags = [f for f in flags if f != "-shared"]
-        extra = compile_options(gen_dir)
         commands = [[cc, *cflags, *extra.get(p.name, ())] for p in sources]
         objects = _object_paths(gen_dir, sources, commands)
         compiles = [[*c, "-I", str(gen_dir), "-c", str(p), "-o", str(Path(td) / o.name)]
