@@ -278,15 +278,35 @@ def closed_loop_jac_pattern() -> object:
         Shape (11, 11).
     """
     import casadi as ca
+
+    inputs, rhs, _, _ = _symbolic_closed_loop()
+    return ca.jacobian(rhs, inputs[1]).sparsity()
+
+
+@functools.cache
+def _symbolic_closed_loop() -> tuple[list[object], object, list[object], list[object]]:
+    """The closed loop with every input symbolic: the one expression the pattern and the point function use.
+
+    Returns
+    -------
+    inputs : list of casadi.SX
+        ``[t, x, t_regime, mode, refp, pc, pp, pp_true]``, shapes (1, 11, 1, 2, 6, 30, 14, 14).
+    rhs : casadi.SX
+        :func:`models.closedloop.rhs` in the branch ``mode`` and the regime of ``t_regime``, shape (11,).
+    margin, own : list of casadi.SX
+        :func:`models.closedloop.clip_margins` there, 2 each.
+    """
+    import casadi as ca
     from heli_ptc.models import closedloop, signals
     from heli_ptc.models.backend import CasadiBackend
 
-    t, tr = ca.SX.sym("t"), ca.SX.sym("t_regime")
-    x, mode = ca.SX.sym("x", signals.X.size), ca.SX.sym("mode", signals.V.size)
+    tt, xx, tr = ca.SX.sym("t"), ca.SX.sym("x", signals.X.size), ca.SX.sym("t_regime")
+    mode = ca.SX.sym("mode", signals.V.size)
     refp, pc = ca.SX.sym("refp", signals.REFP.size), ca.SX.sym("pc", signals.PC.size)
     pp, pp_true = ca.SX.sym("pp", signals.PP.size), ca.SX.sym("pp_true", signals.PP.size)
-    rhs = ca.vertcat(*closedloop.rhs(CasadiBackend, t, x, refp, pc, pp, pp_true, t_regime=tr, mode=mode))
-    return ca.jacobian(rhs, x).sparsity()
+    rhs = ca.vertcat(*closedloop.rhs(CasadiBackend, tt, xx, refp, pc, pp, pp_true, t_regime=tr, mode=mode))
+    margin, own = closedloop.clip_margins(CasadiBackend, tt, xx, refp, pc, pp, pp_true, mode, t_regime=tr)
+    return [tt, xx, tr, mode, refp, pc, pp, pp_true], rhs, list(margin), list(own)
 
 
 def jac_nonzeros(jac: object) -> list[object]:
@@ -481,18 +501,12 @@ def closed_loop_point_function() -> object:
         SX function; inputs (1, 11, 1, 2, 6, 30, 14, 14), outputs (11, nnz, 11, 2, 2).
     """
     import casadi as ca
-    from heli_ptc.models import closedloop, signals
-    from heli_ptc.models.backend import CasadiBackend
 
-    tt, xx, tr = ca.SX.sym("t"), ca.SX.sym("x", signals.X.size), ca.SX.sym("t_regime")
-    mode = ca.SX.sym("mode", signals.V.size)
-    refp, pc = ca.SX.sym("refp", signals.REFP.size), ca.SX.sym("pc", signals.PC.size)
-    pp, pp_true = ca.SX.sym("pp", signals.PP.size), ca.SX.sym("pp_true", signals.PP.size)
-    rhs = ca.vertcat(*closedloop.rhs(CasadiBackend, tt, xx, refp, pc, pp, pp_true, t_regime=tr, mode=mode))
-    margin, own = closedloop.clip_margins(CasadiBackend, tt, xx, refp, pc, pp, pp_true, mode, t_regime=tr)
+    inputs, rhs, margin, own = _symbolic_closed_loop()
+    tt, xx = inputs[0], inputs[1]
     jnz = ca.vertcat(*jac_nonzeros(ca.jacobian(rhs, xx)))
     outs = [rhs, jnz, ca.jacobian(rhs, tt), ca.vertcat(*margin), ca.vertcat(*own)]
-    return ca.Function("heli_cl_point", [tt, xx, tr, mode, refp, pc, pp, pp_true], [ca.densify(o) for o in outs],
+    return ca.Function("heli_cl_point", inputs, [ca.densify(o) for o in outs],
                        ["t", "x", "t_regime", "mode", "refp", "pc", "pp", "pp_true"],
                        ["f", "jac", "f_t", "margin", "own"])
 
